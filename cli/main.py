@@ -1,0 +1,68 @@
+"""Entry point of the ``corridor`` console script.
+
+Each subcommand group lives in its own module exposing ``register(subparsers)``; the parser it
+adds sets ``func(args) -> int``. Modules are imported lazily by name so that ``corridor map``
+does not pay for importing FastAPI or MAVSDK.
+"""
+from __future__ import annotations
+
+import argparse
+import importlib
+import sys
+
+from cli.common import fail
+
+# subcommand -> module that registers it
+COMMANDS = {
+    "map": "cli.map_cmd",
+    "plan": "cli.plan_cmd",
+    "bench": "cli.bench_cmd",
+    "fly": "cli.fly_cmd",
+    "sim": "cli.sim_cmd",
+    "replay": "cli.replay_cmd",
+    "serve": "cli.serve_cmd",
+}
+
+
+def build_parser(only: str | None = None) -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(prog="corridor", description="UAV inspection path planning for urban pipe corridors")
+    sub = parser.add_subparsers(dest="command", metavar="COMMAND")
+    for name, module in COMMANDS.items():
+        if only and name != only:
+            sub.add_parser(name, help="(run 'corridor %s --help')" % name)
+            continue
+        try:
+            importlib.import_module(module).register(sub)
+        except ModuleNotFoundError as exc:
+            if exc.name != module:
+                raise
+            sub.add_parser(name, help="(not available in this build)")
+    return parser
+
+
+def main(argv: list[str] | None = None) -> int:
+    argv = list(sys.argv[1:] if argv is None else argv)
+    first = next((a for a in argv if not a.startswith("-")), None)
+    parser = build_parser(first if first in COMMANDS else None)
+    args = parser.parse_args(argv)
+    if not getattr(args, "func", None):
+        parser.print_help()
+        return 0 if not argv else 2
+    from mapping.errors import MapError
+
+    errors: tuple[type[BaseException], ...] = (MapError,)
+    for mod, cls in (("planner.errors", "PlanError"), ("flight.errors", "FlightError")):
+        try:
+            errors += (getattr(importlib.import_module(mod), cls),)
+        except (ImportError, AttributeError):
+            pass
+    try:
+        return int(args.func(args) or 0)
+    except errors as exc:
+        return fail(str(exc))
+    except KeyboardInterrupt:
+        return fail("interrupted", 130)
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,81 @@
+"""``corridor map show SCENE|FILE``: build or load a map, print its summary, draw it."""
+from __future__ import annotations
+
+import argparse
+import time
+
+from cli.common import add_common, emit, out_dir
+
+
+def register(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser("map", help="build, inspect and convert corridor maps")
+    msub = p.add_subparsers(dest="map_command", metavar="ACTION", required=True)
+    show = msub.add_parser("show", help="summary and PNG of a scene or a point-cloud/map file")
+    show.add_argument("source", help="scene name or folder (missions/scenes/scene1), or a .ply/.pcd/.xyz/.pts/.npy/.npz file")
+    show.add_argument("--resolution", type=float, default=None, help="voxel edge in metres (default: the scene's, else 0.1)")
+    show.add_argument("--save", metavar="FILE.npz", help="also save the map file")
+    show.add_argument("--octree-file", metavar="FILE.json", help="also write open3d's octree file")
+    add_common(show)
+    show.set_defaults(func=show_cmd)
+
+
+def load_source(source: str, resolution: float | None):
+    """A scene (with its points) or a bare map: returns (map, scene-or-None)."""
+    from mapping import Map, load_scene
+    from mapping.scenes import resolve_scene_path
+
+    if resolve_scene_path(source):
+        sc = load_scene(source, resolution)
+        return sc.map, sc
+    return Map.from_file(source, resolution or 0.1), None
+
+
+def show_cmd(args: argparse.Namespace) -> int:
+    from mapping.render import save_map_png
+
+    t0 = time.perf_counter()
+    m, sc = load_source(args.source, args.resolution)
+    summary = m.summary()
+    summary["build_s"] = round(time.perf_counter() - t0, 3)
+    out = out_dir(args, f"out/map-{m.name}")
+    png = out / f"{m.name}.png"
+    if sc is not None:
+        clear = m.clearance(sc.fixed_points, "linear")
+        summary["scene"] = sc.as_dict()
+        summary["scene"]["fixed_point_clearance_m"] = clear.round(3).tolist()
+        save_map_png(m, png, sc.start, sc.inspection_points, sc.end)
+    else:
+        save_map_png(m, png)
+    summary["png"] = str(png)
+    if args.save:
+        summary["map_file"] = str(m.save(args.save))
+    if args.octree_file:
+        summary["octree_file"] = str(m.save_octree(args.octree_file))
+    emit(args, summary, human)
+    return 0
+
+
+def _mb(b: int) -> str:
+    return f"{b / 1e6:.1f} MB"
+
+
+def human(s: dict) -> str:
+    (x0, y0, z0), (x1, y1, z1) = s["bounds_m"]
+    mem = s["memory_bytes"]
+    oc = s.get("octree", {})
+    lines = [
+        f"map {s['name']}",
+        f"  bounds      x {x0:.2f}..{x1:.2f}  y {y0:.2f}..{y1:.2f}  z {z0:.2f}..{z1:.2f} m",
+        f"  resolution  {s['resolution_m']} m   grid {' x '.join(map(str, s['shape']))} = {s['cells']:,} cells",
+        f"  occupied    {s['occupied_cells']:,} cells ({100 * s['occupied_cells'] / s['cells']:.2f} %)",
+        f"  octree      depth {oc.get('depth')}, {oc.get('nodes', 0):,} nodes ({oc.get('leaf_nodes', 0):,} leaves)",
+        f"  memory      grid {_mb(mem['grid_bool'])} (bit-packed {_mb(mem['grid_packed'])}), "
+        f"octree ~{_mb(mem.get('octree_estimated', 0))}, distance field {_mb(mem['distance_field'])}",
+        f"  clearance   free space: max {s['free_clearance_m']['max']:.2f} m, mean {s['free_clearance_m']['mean']:.2f} m",
+    ]
+    if "scene" in s:
+        sc = s["scene"]
+        lines.append(f"  scene       {len(sc['inspection_points'])} inspection points, safety distance {sc['safety_distance']} m")
+        lines.append("  clearance at start / points / end: " + ", ".join(f"{c:.2f}" for c in sc["fixed_point_clearance_m"]))
+    lines.append(f"  picture     {s['png']}   (built in {s['build_s']} s)")
+    return "\n".join(lines)

@@ -1,0 +1,192 @@
+"""``Map``: one corridor map = occupancy grid + octree + distance field, with a file format.
+
+File format (``.npz``, numpy's zip of arrays, readable without this package):
+
+- ``format``: the string ``corridor-map/1``
+- ``occupied_bits``: ``numpy.packbits`` of the C-ordered bool grid
+- ``shape`` (3,) int64, ``origin`` (3,) float64 metres (ENU), ``resolution`` () float64 metres
+- ``georef`` (3,) float64: lat (deg), lon (deg), alt (m AMSL) of the origin, or NaN if none
+- ``name`` str
+- ``distance`` (optional) float32 grid of ``DistanceField.centre_distance`` (a cache)
+
+The octree is not stored: it is rebuilt from the grid exactly (``Map.octree``); ``save_octree``
+writes open3d's own octree file for users who want it.
+"""
+from __future__ import annotations
+
+from functools import cached_property
+from pathlib import Path
+
+import numpy as np
+
+from mapping.distance import DistanceField
+from mapping.errors import MapError
+from mapping.grid import DEFAULT_MAX_CELLS, DEFAULT_RESOLUTION, OccupancyGrid, voxelize
+from mapping.loaders import load_points
+from mapping.octree import OctreeStats, build_octree, octree_stats
+
+FORMAT = "corridor-map/1"
+
+
+class Map:
+    """A corridor map. Cheap to construct; the octree and distance field are built on first use."""
+
+    def __init__(self, grid: OccupancyGrid, name: str = "map",
+                 georef: tuple[float, float, float] | None = None,
+                 distance: DistanceField | None = None) -> None:
+        self.grid = grid
+        self.name = name
+        self.georef = None if georef is None or not np.isfinite(georef).all() else tuple(map(float, georef))
+        if distance is not None:
+            self.__dict__["distance"] = distance
+
+    # -- construction -------------------------------------------------------------------
+    @classmethod
+    def from_points(cls, points: np.ndarray, resolution: float = DEFAULT_RESOLUTION, *,
+                    name: str = "map", padding: float | None = None,
+                    bounds: np.ndarray | None = None, max_cells: int = DEFAULT_MAX_CELLS,
+                    georef: tuple[float, float, float] | None = None) -> "Map":
+        return cls(voxelize(points, resolution, padding=padding, bounds=bounds, max_cells=max_cells),
+                   name=name, georef=georef)
+
+    @classmethod
+    def from_file(cls, path: str | Path, resolution: float = DEFAULT_RESOLUTION, *,
+                  file_format: str | None = None, max_cells: int = DEFAULT_MAX_CELLS, **kw) -> "Map":
+        """A saved map (``.npz``) or a point cloud (PLY, PCD, XYZ, PTS, NPY) voxelised at ``resolution``."""
+        path = Path(path)
+        if path.suffix.lower() == ".npz" and file_format is None:
+            return cls.load(path)
+        pts = load_points(path, file_format)
+        return cls.from_points(pts, resolution, name=kw.pop("name", path.stem), max_cells=max_cells, **kw)
+
+    @classmethod
+    def from_boxes(cls, boxes: list[dict] | np.ndarray, bounds: np.ndarray,
+                   resolution: float = DEFAULT_RESOLUTION, *, name: str = "boxes",
+                   max_cells: int = DEFAULT_MAX_CELLS) -> "Map":
+        """Map from axis-aligned solid boxes: each ``{"min": [x,y,z], "max": [x,y,z]}`` or a
+        (B, 2, 3) array, inside ``bounds`` ((2, 3) metres). A voxel is occupied if its centre
+        lies in a box."""
+        b = np.asarray(bounds, dtype=np.float64)
+        if b.shape != (2, 3) or not np.isfinite(b).all() or np.any(b[1] <= b[0]):
+            raise MapError(f"bounds must be [[xmin, ymin, zmin], [xmax, ymax, zmax]] with max > min, got {np.asarray(bounds).tolist()}")
+        res = float(resolution)
+        # Reuse voxelize's checks and sizing with the two bound corners as the "cloud".
+        grid = voxelize(b, res, bounds=b, max_cells=max_cells)
+        grid.occupied[:] = False
+        arr = _boxes_array(boxes)
+        centres_axes = [grid.origin[a] + (np.arange(grid.shape[a]) + 0.5) * res for a in range(3)]
+        for i, (lo, hi) in enumerate(arr):
+            sl = []
+            for a in range(3):
+                c = centres_axes[a]
+                sl.append(slice(int(np.searchsorted(c, lo[a], "left")), int(np.searchsorted(c, hi[a], "right"))))
+            grid.occupied[tuple(sl)] = True
+        return cls(grid, name=name)
+
+    # -- derived structures -------------------------------------------------------------
+    @cached_property
+    def distance(self) -> DistanceField:
+        return DistanceField(self.grid)
+
+    @cached_property
+    def octree(self):
+        return build_octree(self.grid)
+
+    def octree_stats(self) -> OctreeStats:
+        return octree_stats(self.octree)
+
+    # -- queries used by the planner and the flight report --------------------------------
+    @property
+    def resolution(self) -> float:
+        return self.grid.resolution
+
+    @property
+    def bounds(self) -> np.ndarray:
+        return self.grid.bounds
+
+    def clearance(self, points: np.ndarray, method: str = "nearest") -> np.ndarray:
+        """Metres from each point to the nearest occupied voxel; 0 outside the map."""
+        return self.distance.clearance(points, method)
+
+    def contains(self, points: np.ndarray) -> np.ndarray:
+        return self.grid.contains(points)
+
+    # -- summary ------------------------------------------------------------------------
+    def summary(self, with_octree: bool = True) -> dict:
+        g = self.grid
+        free = ~g.occupied
+        clear = self.distance.centre_distance[free] - 0.5 * g.resolution if free.any() else np.zeros(1)
+        out = {
+            "name": self.name,
+            "bounds_m": g.bounds.round(4).tolist(),
+            "resolution_m": g.resolution,
+            "shape": list(g.shape),
+            "cells": int(np.prod(g.shape)),
+            "occupied_cells": g.occupied_count,
+            "memory_bytes": {"grid_bool": g.nbytes, "grid_packed": int(np.ceil(g.occupied.size / 8)),
+                             "distance_field": self.distance.nbytes},
+            "free_clearance_m": {"max": float(clear.max()), "mean": float(clear.mean()),
+                                 "p50": float(np.percentile(clear, 50))},
+            "georef": list(self.georef) if self.georef else None,
+        }
+        if with_octree:
+            st = self.octree_stats()
+            out["octree"] = st.as_dict()
+            out["memory_bytes"]["octree_estimated"] = st.estimated_bytes
+        return out
+
+    # -- files --------------------------------------------------------------------------
+    def save(self, path: str | Path, with_distance: bool = False) -> Path:
+        path = Path(path)
+        g = self.grid
+        arrays = dict(format=np.array(FORMAT), occupied_bits=np.packbits(g.occupied.ravel()),
+                      shape=np.asarray(g.shape, dtype=np.int64), origin=g.origin,
+                      resolution=np.float64(g.resolution), name=np.array(self.name),
+                      georef=np.asarray(self.georef if self.georef else (np.nan,) * 3, dtype=np.float64))
+        if with_distance:
+            arrays["distance"] = self.distance.centre_distance
+        np.savez_compressed(path, **arrays)
+        return path if path.suffix == ".npz" else path.with_name(path.name + ".npz")
+
+    @classmethod
+    def load(cls, path: str | Path) -> "Map":
+        path = Path(path)
+        try:
+            with np.load(path, allow_pickle=False) as z:
+                if "format" not in z or str(z["format"]) != FORMAT:
+                    raise MapError(f"{path.name}: not a corridor map file (expected format {FORMAT})")
+                shape = tuple(int(s) for s in z["shape"])
+                occ = np.unpackbits(z["occupied_bits"], count=int(np.prod(shape))).astype(bool).reshape(shape)
+                grid = OccupancyGrid(occ, z["origin"], float(z["resolution"]))
+                dist = DistanceField(grid, z["distance"]) if "distance" in z else None
+                return cls(grid, name=str(z["name"]), georef=tuple(z["georef"]), distance=dist)
+        except MapError:
+            raise
+        except Exception as exc:
+            raise MapError(f"{path.name}: cannot read map file ({exc})") from exc
+
+    def save_octree(self, path: str | Path) -> Path:
+        """open3d's own octree file (JSON; large: about 400 bytes per occupied voxel)."""
+        import open3d as o3d
+
+        if not o3d.io.write_octree(str(path), self.octree):
+            raise MapError(f"{path}: open3d could not write the octree")
+        return Path(path)
+
+
+def _boxes_array(boxes) -> np.ndarray:
+    if isinstance(boxes, np.ndarray):
+        arr = boxes.astype(np.float64)
+    else:
+        try:
+            arr = np.asarray([[b["min"], b["max"]] for b in boxes], dtype=np.float64)
+        except (KeyError, TypeError, ValueError) as exc:
+            raise MapError(f"boxes must be a list of {{'min': [x, y, z], 'max': [x, y, z]}} ({exc})") from exc
+    if arr.ndim != 3 or arr.shape[1:] != (2, 3):
+        raise MapError(f"boxes must have shape (B, 2, 3), got {arr.shape}")
+    if not np.isfinite(arr).all():
+        raise MapError("boxes: coordinates must be finite numbers")
+    bad = np.flatnonzero(np.any(arr[:, 1] < arr[:, 0], axis=1))
+    if len(bad):
+        raise MapError(f"boxes[{int(bad[0])}]: max must be >= min on every axis, got {arr[bad[0]].tolist()}")
+    return arr

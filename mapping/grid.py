@@ -1,0 +1,121 @@
+"""Occupancy grid: the voxelised corridor, with an explicit origin, resolution and shape.
+
+Frame: ENU metres (x east, y north, z up). Voxel (i, j, k) covers
+``origin + [i, i+1) * resolution`` on x (likewise y, z); its centre is
+``origin + (i + 0.5) * resolution``. Every occupied voxel is an obstacle (paper, Section 2.1).
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from mapping.errors import MapError
+from mapping.loaders import check_points
+
+#: Refuse grids larger than this many cells unless the caller raises the limit (50 M cells is
+#: 50 MB of occupancy and 200 MB of float32 distance field).
+DEFAULT_MAX_CELLS = 50_000_000
+DEFAULT_RESOLUTION = 0.1
+
+
+@dataclass
+class OccupancyGrid:
+    occupied: np.ndarray  # bool, shape (nx, ny, nz)
+    origin: np.ndarray  # (3,) float64, metres: the minimum corner of voxel (0, 0, 0)
+    resolution: float  # metres per voxel edge
+
+    def __post_init__(self) -> None:
+        self.occupied = np.ascontiguousarray(self.occupied, dtype=bool)
+        self.origin = np.asarray(self.origin, dtype=np.float64).reshape(3)
+        self.resolution = float(self.resolution)
+        if self.occupied.ndim != 3:
+            raise MapError(f"occupancy grid must be 3-D, got shape {self.occupied.shape}")
+        check_resolution(self.resolution)
+
+    @property
+    def shape(self) -> tuple[int, int, int]:
+        return tuple(int(s) for s in self.occupied.shape)  # type: ignore[return-value]
+
+    @property
+    def bounds(self) -> np.ndarray:
+        """(2, 3): min and max corner of the grid in metres."""
+        return np.stack([self.origin, self.origin + np.asarray(self.shape) * self.resolution])
+
+    @property
+    def occupied_count(self) -> int:
+        return int(np.count_nonzero(self.occupied))
+
+    def occupied_indices(self) -> np.ndarray:
+        """(M, 3) int indices of occupied voxels."""
+        return np.argwhere(self.occupied)
+
+    def occupied_centres(self) -> np.ndarray:
+        """(M, 3) metres: centres of occupied voxels."""
+        return self.index_to_world(self.occupied_indices())
+
+    def index_to_world(self, idx: np.ndarray) -> np.ndarray:
+        return self.origin + (np.asarray(idx, dtype=np.float64) + 0.5) * self.resolution
+
+    def world_to_index(self, points: np.ndarray) -> np.ndarray:
+        """Integer voxel index of each point (may lie outside the grid; see ``contains``)."""
+        return np.floor((np.asarray(points, dtype=np.float64) - self.origin) / self.resolution).astype(np.int64)
+
+    def contains(self, points: np.ndarray) -> np.ndarray:
+        """Bool mask: which points lie inside the grid's bounds."""
+        idx = self.world_to_index(points)
+        return np.all((idx >= 0) & (idx < np.asarray(self.shape)), axis=-1)
+
+    def is_occupied(self, points: np.ndarray) -> np.ndarray:
+        """Bool mask: point lies in an occupied voxel (points outside the grid count as occupied)."""
+        pts = np.asarray(points, dtype=np.float64)
+        inside = self.contains(pts)
+        out = np.ones(pts.shape[:-1], dtype=bool)
+        idx = self.world_to_index(pts[inside])
+        out[inside] = self.occupied[idx[:, 0], idx[:, 1], idx[:, 2]]
+        return out
+
+    @property
+    def nbytes(self) -> int:
+        return int(self.occupied.nbytes)
+
+
+def check_resolution(resolution: float) -> float:
+    if not np.isfinite(resolution) or resolution <= 0:
+        raise MapError(f"resolution must be a positive number of metres, got {resolution}")
+    return float(resolution)
+
+
+def voxelize(points: np.ndarray, resolution: float = DEFAULT_RESOLUTION, *,
+             padding: float | None = None, bounds: np.ndarray | None = None,
+             max_cells: int = DEFAULT_MAX_CELLS) -> OccupancyGrid:
+    """Turn an (N, 3) cloud into an occupancy grid: a voxel is occupied if any point falls in it.
+
+    The grid spans the cloud's bounding box grown by ``padding`` metres (default one voxel), or
+    the given ``bounds`` ((2, 3) min and max corner), snapped to whole voxels.
+    Raises MapError for an empty/NaN cloud, a bad resolution or a grid over ``max_cells``.
+    """
+    pts = check_points(points)
+    res = check_resolution(resolution)
+    if bounds is None:
+        pad = res if padding is None else float(padding)
+        lo = pts.min(axis=0) - pad
+        hi = pts.max(axis=0) + pad
+    else:
+        b = np.asarray(bounds, dtype=np.float64)
+        if b.shape != (2, 3) or not np.isfinite(b).all() or np.any(b[1] <= b[0]):
+            raise MapError(f"bounds must be [[xmin, ymin, zmin], [xmax, ymax, zmax]] with max > min, got {b.tolist()}")
+        lo, hi = b
+    origin = np.floor(lo / res) * res
+    shape = np.maximum(np.ceil((hi - origin) / res - 1e-9).astype(np.int64), 1)
+    cells = int(np.prod(shape))
+    if cells > max_cells:
+        ext = (hi - lo).round(2).tolist()
+        raise MapError(f"map of {ext} m at {res} m resolution needs {shape.tolist()} = {cells:,} voxels, "
+                       f"over the limit of {max_cells:,}; use a coarser resolution or crop the cloud")
+    idx = np.floor((pts - origin) / res).astype(np.int64)
+    keep = np.all((idx >= 0) & (idx < shape), axis=1)
+    idx = idx[keep]
+    occ = np.zeros(tuple(shape), dtype=bool)
+    occ[idx[:, 0], idx[:, 1], idx[:, 2]] = True
+    return OccupancyGrid(occ, origin, res)

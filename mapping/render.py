@@ -1,0 +1,79 @@
+"""Pictures of a map for people: a top view and a side view, with points and paths drawn on.
+
+Walls, floors and ceilings are occupied everywhere, so a plain max-projection would be solid
+black. Each view instead shades the *number* of occupied voxels along the line of sight: a
+floor or ceiling adds one or two, a wall, pipe or support run along the view adds many.
+Used by ``corridor map show``, the planner's and the flight report's PNGs.
+"""
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+
+from mapping.corridor_map import Map
+
+
+def _shade(counts: np.ndarray) -> np.ndarray:
+    return np.log1p(counts.astype(np.float32))
+
+
+def new_figure(m: Map, rows: int = 2, extra_rows: int = 0, width: float = 14.0):
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    ext = m.bounds[1] - m.bounds[0]
+    top_h = max(ext[1] / ext[0] * width, 2.0)
+    side_h = max(ext[2] / ext[0] * width, 1.6)
+    heights = [top_h, side_h] + [3.0] * extra_rows
+    fig, axes = plt.subplots(rows + extra_rows, 1, figsize=(width, sum(heights) + 1.2),
+                             gridspec_kw={"height_ratios": heights}, squeeze=False)
+    return fig, [a[0] for a in axes]
+
+
+def draw_map(ax_top, ax_side, m: Map) -> None:
+    g = m.grid
+    (x0, y0, z0), (x1, y1, z1) = g.bounds
+    ax_top.imshow(_shade(g.occupied.sum(axis=2)).T, origin="lower", extent=(x0, x1, y0, y1),
+                  cmap="Greys", aspect="equal", interpolation="nearest")
+    ax_top.set_ylabel("y north (m)")
+    ax_top.set_title(f"{m.name}: top view (shade = occupied voxels per column)")
+    ax_side.imshow(_shade(g.occupied.sum(axis=1)).T, origin="lower", extent=(x0, x1, z0, z1),
+                   cmap="Greys", aspect="equal", interpolation="nearest")
+    ax_side.set_xlabel("x east (m)")
+    ax_side.set_ylabel("z up (m)")
+    ax_side.set_title("side view (looking north)")
+
+
+def draw_points(ax_top, ax_side, start=None, points=None, end=None) -> None:
+    for ax, (i, j) in ((ax_top, (0, 1)), (ax_side, (0, 2))):
+        if start is not None:
+            ax.plot(start[i], start[j], "o", color="red", ms=9, label="start", zorder=5)
+        if points is not None and len(points):
+            p = np.asarray(points)
+            ax.plot(p[:, i], p[:, j], "D", color="gold", mec="black", ms=8, label="inspection", zorder=5)
+            for k, q in enumerate(p):
+                ax.annotate(str(k + 1), (q[i], q[j]), textcoords="offset points", xytext=(4, 4), fontsize=8)
+        if end is not None:
+            ax.plot(end[i], end[j], "o", color="limegreen", mec="black", ms=9, label="end", zorder=5)
+    ax_top.legend(loc="upper right", fontsize=8)
+
+
+def draw_path(ax_top, ax_side, path: np.ndarray, label: str, color: str = "tab:blue", **kw) -> None:
+    p = np.asarray(path)
+    ax_top.plot(p[:, 0], p[:, 1], "-", color=color, label=label, lw=1.5, **kw)
+    ax_side.plot(p[:, 0], p[:, 2], "-", color=color, lw=1.5, **kw)
+
+
+def save_map_png(m: Map, path: str | Path, start=None, points=None, end=None) -> Path:
+    fig, (top, side) = new_figure(m)
+    draw_map(top, side, m)
+    draw_points(top, side, start, points, end)
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    import matplotlib.pyplot as plt
+
+    plt.close(fig)
+    return Path(path)
