@@ -35,7 +35,7 @@ def show_cmd(args: argparse.Namespace) -> int:
 
     t0 = time.perf_counter()
     m, sc = load_source(args.source, args.resolution)
-    summary = m.summary()
+    summary = m.summary(seeds=sc.fixed_points if sc is not None else None)
     summary["build_s"] = round(time.perf_counter() - t0, 3)
     out = out_dir(args, f"out/map-{m.name}")
     png = out / f"{m.name}.png"
@@ -71,7 +71,8 @@ def human(s: dict) -> str:
         f"  octree      depth {oc.get('depth')}, {oc.get('nodes', 0):,} nodes ({oc.get('leaf_nodes', 0):,} leaves)",
         f"  memory      grid {_mb(mem['grid_bool'])} (bit-packed {_mb(mem['grid_packed'])}), "
         f"octree ~{_mb(mem.get('octree_estimated', 0))}, distance field {_mb(mem['distance_field'])}",
-        f"  clearance   free space: max {s['free_clearance_m']['max']:.2f} m, mean {s['free_clearance_m']['mean']:.2f} m",
+        f"  clearance   {s['free_clearance_m']['over']}: max {s['free_clearance_m']['max']:.2f} m, "
+        f"mean {s['free_clearance_m']['mean']:.2f} m, median {s['free_clearance_m']['p50']:.2f} m",
     ]
     if "scene" in s:
         sc = s["scene"]

@@ -112,9 +112,25 @@ class Map:
         return self.grid.contains(points)
 
     # -- summary ------------------------------------------------------------------------
-    def summary(self, with_octree: bool = True) -> dict:
+    def free_space(self, seeds: np.ndarray | None = None) -> np.ndarray:
+        """Bool grid of free voxels; with ``seeds`` ((K, 3) metres) only the free voxels
+        face-connected to a seed: the corridor's inside, not the void behind its walls."""
+        free = ~self.grid.occupied
+        if seeds is None:
+            return free
+        from scipy import ndimage
+
+        labels, _ = ndimage.label(free)
+        seeds = np.asarray(seeds, dtype=np.float64).reshape(-1, 3)
+        idx = self.grid.world_to_index(seeds[self.grid.contains(seeds)])
+        keep = np.unique(labels[tuple(idx.T)])
+        return np.isin(labels, keep[keep > 0])
+
+    def summary(self, with_octree: bool = True, seeds: np.ndarray | None = None) -> dict:
+        """Figures for people and the API; clearance statistics over the free space reachable
+        from ``seeds`` (e.g. the mission points) when given, else over all free voxels."""
         g = self.grid
-        free = ~g.occupied
+        free = self.free_space(seeds)
         clear = self.distance.centre_distance[free] - 0.5 * g.resolution if free.any() else np.zeros(1)
         out = {
             "name": self.name,
@@ -126,7 +142,9 @@ class Map:
             "memory_bytes": {"grid_bool": g.nbytes, "grid_packed": int(np.ceil(g.occupied.size / 8)),
                              "distance_field": self.distance.nbytes},
             "free_clearance_m": {"max": float(clear.max()), "mean": float(clear.mean()),
-                                 "p50": float(np.percentile(clear, 50))},
+                                 "p50": float(np.percentile(clear, 50)),
+                                 "free_cells": int(free.sum()),
+                                 "over": "free space reachable from the mission points" if seeds is not None else "all free voxels"},
             "georef": list(self.georef) if self.georef else None,
         }
         if with_octree:

@@ -7,8 +7,11 @@ neighbourhood search (the paper's l^3 - 1 neighbour scan) per waypoint.
 Definition: ``centre_distance[i, j, k]`` is the distance in metres from the centre of voxel
 (i, j, k) to the centre of the nearest occupied voxel (0 in an occupied voxel). ``clearance(p)``
 is that distance at ``p`` (nearest voxel or trilinear) minus half a voxel, i.e. the distance to
-the nearest occupied voxel's face along an axis: conservative, never above the true gap to the
-occupied cube. Points outside the grid get clearance 0 (unknown space is not safe).
+the nearest occupied voxel's face along an axis. ``linear`` interpolates between voxel centres
+(exact along an axis, within a few mm elsewhere); ``nearest`` takes the value at the centre of
+the voxel holding the point, so it can be off by up to half a voxel diagonal (0.087 m at 0.1 m
+resolution): callers that need a guarantee add that margin. Points outside the grid get
+clearance 0 (unknown space is not safe).
 """
 from __future__ import annotations
 

@@ -58,7 +58,7 @@ def draw_points(ax_top, ax_side, start=None, points=None, end=None) -> None:
                 ax.annotate(str(k + 1), (q[i], q[j]), textcoords="offset points", xytext=(4, 4), fontsize=8)
         if end is not None:
             ax.plot(end[i], end[j], "o", color="limegreen", mec="black", ms=9, label="end", zorder=5)
-    ax_top.legend(loc="upper right", fontsize=8)
+    ax_top.legend(loc="upper left", bbox_to_anchor=(1.0, 1.0), fontsize=8)
 
 
 def draw_path(ax_top, ax_side, path: np.ndarray, label: str, color: str = "tab:blue", **kw) -> None:
