@@ -13,10 +13,12 @@ import numpy as np
 
 from mapping.grid import OccupancyGrid
 
-# Rough per-node sizes of open3d's C++ octree (shared_ptr children array + vtable + payload),
-# used only to report an estimate: open3d exposes no memory figure.
-_INTERNAL_NODE_BYTES = 8 * 16 + 16
-_LEAF_NODE_BYTES = 16 + 24
+# Per-node sizes of open3d's C++ octree (shared_ptr children array, control blocks, heap
+# overhead, colour payload), fitted to the RSS growth measured by benchmarks/bench_mapping.py
+# (about 31 MB for scene 1's 283 k nodes); used to report an estimate, since open3d exposes no
+# memory figure.
+_INTERNAL_NODE_BYTES = 160
+_LEAF_NODE_BYTES = 100
 
 
 def octree_depth(grid: OccupancyGrid) -> int:
