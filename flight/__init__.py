@@ -1,0 +1,17 @@
+"""Flight: planned path -> MAVLink mission (PX4 items, .plan, WPL), fly it over MAVSDK on any
+MAVLink vehicle (PX4 SITL or the built-in one), record the track, and report how well it
+followed the plan. Imports ``mapping`` (and ``planner`` only for path.json); never the service.
+"""
+from flight.errors import (FlightError, MissionError, ProfileError, AnchorMismatch, FlightFileError, TlogError,
+                           NoVehicle, UploadRejected, ArmingDenied, FlightTimeout, LinkLost)
+from flight.geo import GeoPoint, MapProjection, EARTH_RADIUS_M, enu_to_ned, ned_to_enu
+from flight.profile import Profile
+from flight.mission import Mission, PlannedPath, build_mission, mission_from_items, item_positions
+from flight.track import Track
+
+__all__ = [
+    "FlightError", "MissionError", "ProfileError", "AnchorMismatch", "FlightFileError", "TlogError", "NoVehicle",
+    "UploadRejected", "ArmingDenied", "FlightTimeout", "LinkLost", "GeoPoint", "MapProjection", "EARTH_RADIUS_M",
+    "enu_to_ned", "ned_to_enu", "Profile", "Mission", "PlannedPath", "build_mission", "mission_from_items",
+    "item_positions", "Track",
+]

@@ -1,0 +1,65 @@
+"""The flight layer's errors: one base type (``FlightError``) the CLI prints as one line and the
+service maps to 4xx, with subclasses for the failures a caller may want to tell apart."""
+from __future__ import annotations
+
+from typing import Any
+
+
+class FlightError(RuntimeError):
+    """Anything the flight layer cannot do, with a message a user can act on."""
+
+
+class MissionError(FlightError, ValueError):
+    """A plan, profile, anchoring or mission item that cannot become (or come from) a mission."""
+
+
+class ProfileError(MissionError):
+    """A flight profile value out of range."""
+
+
+class AnchorMismatch(MissionError):
+    """The vehicle's home is not where the map's fixed georeference puts the start point."""
+
+
+class FlightFileError(FlightError, ValueError):
+    """A mission file (.plan, WPL, mission_items.json, path.json) that cannot be read."""
+
+
+class TlogError(FlightError, ValueError):
+    """A telemetry log that cannot be read or holds no usable flight."""
+
+
+class NoVehicle(FlightError):
+    """No MAVLink vehicle answered on the connection URL in time."""
+
+
+class UploadRejected(FlightError):
+    """The vehicle refused the mission upload (``result`` is the MAVLink/MAVSDK result code)."""
+
+    def __init__(self, message: str, result: Any = None):
+        super().__init__(message)
+        self.result = result
+
+
+class ArmingDenied(FlightError):
+    """The vehicle refused to arm."""
+
+    def __init__(self, message: str, result: Any = None):
+        super().__init__(message)
+        self.result = result
+
+
+class FlightTimeout(FlightError):
+    """A flight phase took longer than allowed (``track`` holds what was recorded so far)."""
+
+    def __init__(self, message: str, track: Any = None):
+        super().__init__(message)
+        self.track = track
+
+
+class LinkLost(FlightError):
+    """Telemetry stopped mid-flight; ``track`` is the partial track recorded until then."""
+
+    def __init__(self, message: str, track: Any = None):
+        super().__init__(message)
+        self.track = track

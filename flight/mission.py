@@ -1,0 +1,417 @@
+"""Planned path + anchoring -> MAVLink mission items (and back).
+
+Items are dicts shaped exactly like PX4's ``mission_items.json`` (``seq, frame, command, current,
+autocontinue, param1..param4, x, y, z, mission_type``; NaN where PX4 has ``null``).
+
+Anchoring. The vehicle sits on the ground at its home and takes off vertically from there, so
+**home is the point on the floor under the plan's start point** (map ENU ``(sx, sy, floor_z)``);
+the floor height comes from the map (top of the highest occupied voxel below the start), or is
+given (``ground_z``). A waypoint's relative altitude (``z`` of a frame-6 item) is therefore its
+map ``z - floor_z``, and the takeoff climbs to the start point's height above the floor
+(``profile.takeoff_alt_m`` overrides it). Two anchorings:
+
+* default: the start point maps to the vehicle's reported home and the rest follows in the local
+  frame (lat/lon by PX4's projection around home);
+* fixed georeference (lat, lon, alt of the map origin): lat/lon come from projecting the map
+  frame around the origin, and a home farther than ``anchor_tolerance_m`` from where the map
+  puts the floor under the start is an ``AnchorMismatch`` before anything is uploaded.
+
+Mission layout: seq 0 ``NAV_TAKEOFF`` (frame 6, at home), seq 1 ``DO_CHANGE_SPEED`` (frame 2),
+seq 2.. one ``NAV_WAYPOINT`` per path waypoint (frame 6; param1 hold: ``takeoff_hold_s`` at the
+start point, ``hold_s`` at the other fixed points; param2 acceptance radius; param4 NaN), last
+``NAV_LAND`` at the end point (or ``NAV_LOITER_UNLIM`` there).
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+from flight.errors import AnchorMismatch, MissionError
+from flight.geo import GeoPoint, MapProjection, deg_to_e7, e7_to_deg, enu_to_geodetic, geodetic_to_enu
+from flight.profile import Profile
+
+# MAVLink constants used here (common.xml).
+MAV_FRAME_MISSION = 2
+MAV_FRAME_GLOBAL = 0
+MAV_FRAME_GLOBAL_RELATIVE_ALT = 3
+MAV_FRAME_GLOBAL_INT = 5
+MAV_FRAME_GLOBAL_RELATIVE_ALT_INT = 6
+MAV_CMD_NAV_WAYPOINT = 16
+MAV_CMD_NAV_LOITER_UNLIM = 17
+MAV_CMD_NAV_LAND = 21
+MAV_CMD_NAV_TAKEOFF = 22
+MAV_CMD_DO_CHANGE_SPEED = 178
+
+#: commands whose x/y/z are a position
+POSITION_COMMANDS = {MAV_CMD_NAV_WAYPOINT, MAV_CMD_NAV_LOITER_UNLIM, MAV_CMD_NAV_LAND, MAV_CMD_NAV_TAKEOFF,
+                     18, 19, 31}  # + LOITER_TURNS, LOITER_TIME, LOITER_TO_ALT
+ITEM_KEYS = ("seq", "frame", "command", "current", "autocontinue", "param1", "param2", "param3", "param4",
+             "x", "y", "z", "mission_type")
+
+
+# ---- planned path ----------------------------------------------------------------------------
+@dataclass
+class PlannedPath:
+    """Waypoints (N, 3) in the map ENU frame; ``fixed_index`` marks start, inspection points, end."""
+
+    waypoints: np.ndarray
+    fixed_index: list[int]
+    name: str = "path"
+    meta: dict = field(default_factory=dict)
+
+    def __post_init__(self) -> None:
+        w = np.asarray(self.waypoints, dtype=np.float64)
+        if w.ndim != 2 or w.shape[1] != 3 or len(w) < 2:
+            raise MissionError(f"{self.name}: waypoints must be a list of at least 2 [x, y, z] points, got shape {w.shape}")
+        bad = np.flatnonzero(~np.all(np.isfinite(w), axis=1))
+        if bad.size:
+            raise MissionError(f"{self.name}: waypoint {int(bad[0])} is not finite: {w[bad[0]].tolist()}")
+        self.waypoints = w
+        try:
+            fi = [int(i) for i in self.fixed_index]
+        except (TypeError, ValueError) as exc:
+            raise MissionError(f"{self.name}: fixed_index must be a list of integers") from exc
+        if any(i < 0 or i >= len(w) for i in fi):
+            raise MissionError(f"{self.name}: fixed_index {fi} has entries outside 0..{len(w) - 1}")
+        if any(b <= a for a, b in zip(fi, fi[1:])):
+            raise MissionError(f"{self.name}: fixed_index {fi} must be strictly increasing")
+        self.fixed_index = fi
+
+    @classmethod
+    def from_json(cls, d: Any, name: str = "path.json") -> "PlannedPath":
+        """Read a ``corridor-path/1`` document (dict, or an object with ``to_json()``)."""
+        if hasattr(d, "to_json") and not isinstance(d, dict):
+            d = d.to_json()
+        if not isinstance(d, dict):
+            raise MissionError(f"{name}: a planned path must be a JSON object, got {type(d).__name__}")
+        if "waypoints" not in d:
+            raise MissionError(f"{name}: no 'waypoints' (is this a corridor path.json?)")
+        fmt = d.get("format", "corridor-path/1")
+        if not str(fmt).startswith("corridor-path/"):
+            raise MissionError(f"{name}: format {fmt!r} is not corridor-path/1")
+        if str(d.get("frame", "ENU")).upper() != "ENU":
+            raise MissionError(f"{name}: frame {d.get('frame')!r} is not ENU")
+        try:
+            w = np.asarray(d["waypoints"], dtype=np.float64)
+        except (TypeError, ValueError) as exc:
+            raise MissionError(f"{name}: waypoints are not numbers: {exc}") from exc
+        fi = d.get("fixed_index")
+        if fi is None:
+            fi = [0, len(w) - 1]
+        meta = {k: d[k] for k in ("map", "scene", "uav_radius", "safety_distance", "algorithm", "seed") if k in d}
+        return cls(w, fi, name=str(d.get("scene") or d.get("map") or name), meta=meta)
+
+    @property
+    def start(self) -> np.ndarray:
+        return self.waypoints[0]
+
+    @property
+    def end(self) -> np.ndarray:
+        return self.waypoints[-1]
+
+    def kind(self, i: int) -> str:
+        """``start``, ``inspection``, ``end`` for fixed points, else ``waypoint``."""
+        if i == 0:
+            return "start"
+        if i == len(self.waypoints) - 1 and i in self.fixed_index:
+            return "end"
+        return "inspection" if i in self.fixed_index else "waypoint"
+
+
+def floor_below(m, point) -> float:
+    """Height of the floor under ``point``: top of the highest occupied voxel below it, the median
+    over the 3 x 3 columns around it (a sampled floor can have holes). Errors if there is none."""
+    g = m.grid
+    p = np.asarray(point, dtype=np.float64).reshape(3)
+    if not bool(g.contains(p[None])[0]):
+        raise MissionError(f"start point {p.round(3).tolist()} lies outside the map bounds {g.bounds.round(3).tolist()}")
+    i, j, k = (int(v) for v in g.world_to_index(p[None])[0])
+    if g.occupied[i, j, k]:
+        raise MissionError(f"start point {p.round(3).tolist()} lies inside an obstacle")
+    nx, ny, _ = g.shape
+    tops = []
+    for a in range(max(i - 1, 0), min(i + 2, nx)):
+        for b in range(max(j - 1, 0), min(j + 2, ny)):
+            occ = np.flatnonzero(g.occupied[a, b, :k])
+            if occ.size:
+                tops.append(g.origin[2] + (occ[-1] + 1) * g.resolution)
+    if not tops:
+        raise MissionError(f"no floor under the start point {p.round(3).tolist()} in the map: give ground_z")
+    return float(np.median(tops))
+
+
+# ---- items -----------------------------------------------------------------------------------
+def make_item(seq: int, command: int, frame: int, x: int = 0, y: int = 0, z: float = 0.0,
+              param1: float = 0.0, param2: float = 0.0, param3: float = 0.0, param4: float = 0.0,
+              current: int = 0, autocontinue: int = 1, mission_type: int = 0) -> dict:
+    return {"seq": int(seq), "frame": int(frame), "command": int(command), "current": int(current),
+            "autocontinue": int(autocontinue), "param1": float(param1), "param2": float(param2),
+            "param3": float(param3), "param4": float(param4), "x": int(x), "y": int(y), "z": float(z),
+            "mission_type": int(mission_type)}
+
+
+def normalize_items(items: Any, source: str = "mission") -> list[dict]:
+    """Check a list of item dicts (``null`` -> NaN, missing ``mission_type`` -> 0) and return copies."""
+    if isinstance(items, dict) and "items" in items:
+        items = items["items"]
+    if not isinstance(items, list) or not items:
+        raise MissionError(f"{source}: expected a non-empty list of mission items")
+    out = []
+    for n, it in enumerate(items):
+        if not isinstance(it, dict):
+            raise MissionError(f"{source}: item {n} is not an object")
+        missing = [k for k in ITEM_KEYS if k not in it and k != "mission_type"]
+        if missing:
+            raise MissionError(f"{source}: item {n} lacks {', '.join(missing)}")
+        try:
+            d = {k: it.get(k, 0) for k in ITEM_KEYS}
+            for k in ("param1", "param2", "param3", "param4", "z"):
+                d[k] = float("nan") if d[k] is None else float(d[k])
+            for k in ("seq", "frame", "command", "current", "autocontinue", "x", "y", "mission_type"):
+                d[k] = int(d[k])
+        except (TypeError, ValueError) as exc:
+            raise MissionError(f"{source}: item {n} has a non-numeric field: {exc}") from exc
+        if d["seq"] != n:
+            raise MissionError(f"{source}: item {n} has seq {d['seq']} (items must be numbered 0, 1, 2, ...)")
+        out.append(d)
+    return out
+
+
+def items_equal(a: list[dict], b: list[dict], tol: float = 1e-4) -> list[str]:
+    """Field-by-field differences between two item lists (empty when equal; NaN equals NaN)."""
+    diffs = []
+    if len(a) != len(b):
+        diffs.append(f"{len(a)} items vs {len(b)}")
+    for ia, ib in zip(a, b):
+        for k in ITEM_KEYS:
+            va, vb = ia.get(k, 0), ib.get(k, 0)
+            va = float("nan") if va is None else va
+            vb = float("nan") if vb is None else vb
+            if isinstance(va, float) or isinstance(vb, float):
+                if (math.isnan(va) and math.isnan(vb)) or abs(float(va) - float(vb)) <= tol * max(1.0, abs(float(va))):
+                    continue
+            elif va == vb:
+                continue
+            diffs.append(f"seq {ia.get('seq')}: {k} {va!r} != {vb!r}")
+    return diffs
+
+
+def items_to_json(items: list[dict]) -> list[dict]:
+    """Items with NaN as ``None`` (what ``mission_items.json`` holds)."""
+    return [{k: (None if isinstance(v, float) and math.isnan(v) else v) for k, v in it.items()} for it in items]
+
+
+@dataclass
+class Mission:
+    """MAVLink mission of a planned path: ``items``, the ``home`` it was anchored to, the plan,
+    home's position in the map frame (``home_map``), and which item flies which waypoint."""
+
+    items: list[dict]
+    home: GeoPoint
+    plan: PlannedPath
+    home_map: np.ndarray
+    waypoint_seq: list[int]
+    takeoff_alt: float
+    profile: Profile = field(default_factory=Profile)
+    georeference: GeoPoint | None = None
+
+    def __post_init__(self) -> None:
+        self.home_map = np.asarray(self.home_map, dtype=np.float64).reshape(3)
+        if len(self.waypoint_seq) != len(self.plan.waypoints):
+            raise MissionError(f"waypoint_seq has {len(self.waypoint_seq)} entries for {len(self.plan.waypoints)} waypoints")
+
+    # frames -----------------------------------------------------------------------------------
+    def map_to_local(self, p) -> np.ndarray:
+        """Map ENU -> ENU relative to home."""
+        a = np.asarray(p, dtype=np.float64)
+        if self.georeference is None:
+            return a - self.home_map
+        lat, lon, alt = enu_to_geodetic(self.georeference, a)
+        loc = geodetic_to_enu(self.home, lat, lon)
+        loc[..., 2] = a[..., 2] - self.home_map[2]
+        return loc
+
+    def local_to_map(self, p, home: GeoPoint | None = None) -> np.ndarray:
+        """ENU relative to ``home`` (default the mission's home) -> map ENU. A different home (PX4
+        re-sets home at arming) shifts horizontally; heights stay relative to the floor."""
+        a = np.array(p, dtype=np.float64)
+        if home is not None and (home.lat, home.lon) != (self.home.lat, self.home.lon):
+            shift = geodetic_to_enu(self.home, home.lat, home.lon)
+            a[..., :2] += shift[:2]
+        if self.georeference is None:
+            return a + self.home_map
+        lat, lon, _ = enu_to_geodetic(self.home, a)
+        m = geodetic_to_enu(self.georeference, lat, lon)
+        m[..., 2] = a[..., 2] + self.home_map[2]
+        return m
+
+    def planned_local(self, home: GeoPoint | None = None, origin: GeoPoint | None = None,
+                      home_offset: np.ndarray | None = None) -> np.ndarray:
+        """(N, 3) the uploaded waypoints as the vehicle flies them, ENU relative to ``home`` (the
+        home at arming; default the mission's). With ``origin`` and ``home_offset`` (home in the
+        origin's local frame), lat/lon are projected around the origin instead, as PX4 does."""
+        pts = item_positions(self.items, home or self.home, origin=origin, home_offset=home_offset)
+        return np.array([pts[s] for s in self.waypoint_seq])
+
+    def acceptance_radius(self) -> np.ndarray:
+        return np.array([_accept(self.items[s], self.profile) for s in self.waypoint_seq])
+
+    def hold(self) -> np.ndarray:
+        return np.array([self.items[s]["param1"] if self.items[s]["command"] == MAV_CMD_NAV_WAYPOINT else 0.0
+                         for s in self.waypoint_seq])
+
+    @property
+    def last_waypoint_seq(self) -> int:
+        return self.waypoint_seq[-1]
+
+    # json -------------------------------------------------------------------------------------
+    def to_json(self) -> dict:
+        return {"format": "corridor-mission/1", "items": items_to_json(self.items), "home": self.home.as_dict(),
+                "home_map": self.home_map.tolist(), "waypoint_seq": list(self.waypoint_seq),
+                "takeoff_alt": self.takeoff_alt, "profile": self.profile.to_json(),
+                "georeference": self.georeference.as_dict() if self.georeference else None,
+                "plan": {"waypoints": self.plan.waypoints.tolist(), "fixed_index": self.plan.fixed_index,
+                         "name": self.plan.name, "meta": self.plan.meta}}
+
+    @classmethod
+    def from_json(cls, d: dict) -> "Mission":
+        try:
+            plan = PlannedPath(d["plan"]["waypoints"], d["plan"]["fixed_index"], d["plan"].get("name", "path"),
+                               d["plan"].get("meta", {}))
+            return cls(normalize_items(d["items"]), GeoPoint.from_dict(d["home"]), plan, d["home_map"],
+                       list(d["waypoint_seq"]), float(d["takeoff_alt"]), Profile.from_json(d.get("profile")),
+                       GeoPoint.from_dict(d["georeference"]) if d.get("georeference") else None)
+        except (KeyError, TypeError) as exc:
+            raise MissionError(f"not a corridor mission document: missing {exc}") from exc
+
+
+def _accept(item: dict, profile: Profile) -> float:
+    if item["command"] == MAV_CMD_NAV_WAYPOINT and item["param2"] > 0:
+        return float(item["param2"])
+    return float(profile.acceptance_radius_m)
+
+
+def build_mission(plan: Any, profile: Profile | None = None, home: GeoPoint | dict | None = None, *,
+                  map=None, ground_z: float | None = None, georeference: GeoPoint | dict | None = None,
+                  anchor_tolerance_m: float = 1.0) -> Mission:
+    """Planned path (``path.json`` dict, ``PlanResult`` or ``PlannedPath``) -> ``Mission``.
+
+    ``home``: the vehicle's reported home (lat, lon, alt AMSL). ``map`` (a ``mapping.Map``) gives
+    the floor under the start; else ``ground_z`` (map z of the floor); else the floor is taken
+    ``profile.takeoff_alt_m`` below the start. ``georeference``: lat/lon/alt of the map origin, to
+    fly the map's own georeference (home must then be within ``anchor_tolerance_m`` of the floor
+    under the start point, horizontally and vertically)."""
+    profile = profile or Profile()
+    path = plan if isinstance(plan, PlannedPath) else PlannedPath.from_json(plan)
+    if home is None:
+        raise MissionError("no home position: the vehicle must report one before the mission can be anchored")
+    home = home if isinstance(home, GeoPoint) else GeoPoint.from_dict(home)
+    geo = None if georeference is None else (georeference if isinstance(georeference, GeoPoint) else GeoPoint.from_dict(georeference))
+    start = path.start
+    if ground_z is not None:
+        floor_z = float(ground_z)
+    elif map is not None:
+        floor_z = floor_below(map, start)
+    elif profile.takeoff_alt_m is not None:
+        floor_z = float(start[2] - profile.takeoff_alt_m)
+    else:
+        raise MissionError("cannot tell where the floor under the start point is: give the map, ground_z or profile.takeoff_alt_m")
+    start_height = float(start[2] - floor_z)
+    takeoff_alt = float(profile.takeoff_alt_m) if profile.takeoff_alt_m is not None else start_height
+    if start_height < 0.3:
+        raise MissionError(f"the start point is {start_height:.2f} m above the floor (z {floor_z:.2f}); need at least 0.3 m to take off")
+    home_map = np.array([start[0], start[1], floor_z])
+
+    if geo is None:
+        lat, lon, _ = enu_to_geodetic(home, path.waypoints - home_map)
+    else:
+        lat, lon, _ = enu_to_geodetic(geo, path.waypoints)
+        exp_lat, exp_lon, exp_alt = enu_to_geodetic(geo, home_map)
+        d = geodetic_to_enu(GeoPoint(float(exp_lat), float(exp_lon), float(exp_alt)), home.lat, home.lon, home.alt)
+        dh, dv = float(np.hypot(d[0], d[1])), float(d[2])
+        if dh > anchor_tolerance_m or abs(dv) > anchor_tolerance_m:
+            raise AnchorMismatch(
+                f"vehicle home ({home.lat:.7f}, {home.lon:.7f}, {home.alt:.2f} m) is {dh:.2f} m horizontally and "
+                f"{dv:+.2f} m vertically from the floor under the start point in the map's georeference "
+                f"({float(exp_lat):.7f}, {float(exp_lon):.7f}, {float(exp_alt):.2f} m); tolerance {anchor_tolerance_m} m. "
+                "Move the vehicle to the start point or fly without the fixed georeference.")
+    rel_alt = path.waypoints[:, 2] - floor_z
+
+    nan = float("nan")
+    items = [make_item(0, MAV_CMD_NAV_TAKEOFF, MAV_FRAME_GLOBAL_RELATIVE_ALT_INT, deg_to_e7(home.lat), deg_to_e7(home.lon),
+                       takeoff_alt, param4=nan, current=1),
+             make_item(1, MAV_CMD_DO_CHANGE_SPEED, MAV_FRAME_MISSION, param1=1.0, param2=profile.cruise_speed_m_s, param3=-1.0)]
+    seqs = []
+    for i in range(len(path.waypoints)):
+        kind = path.kind(i)
+        hold = profile.takeoff_hold_s if kind == "start" else (profile.hold_s if kind in ("inspection", "end") else 0.0)
+        seqs.append(len(items))
+        items.append(make_item(len(items), MAV_CMD_NAV_WAYPOINT, MAV_FRAME_GLOBAL_RELATIVE_ALT_INT, deg_to_e7(lat[i]),
+                               deg_to_e7(lon[i]), float(rel_alt[i]), param1=hold, param2=profile.acceptance_radius_m,
+                               param4=nan))
+    if profile.final_action == "land":
+        items.append(make_item(len(items), MAV_CMD_NAV_LAND, MAV_FRAME_GLOBAL_RELATIVE_ALT_INT, deg_to_e7(lat[-1]),
+                               deg_to_e7(lon[-1]), 0.0, param4=nan))
+    else:
+        items.append(make_item(len(items), MAV_CMD_NAV_LOITER_UNLIM, MAV_FRAME_GLOBAL_RELATIVE_ALT_INT, deg_to_e7(lat[-1]),
+                               deg_to_e7(lon[-1]), float(rel_alt[-1]), param4=nan))
+    return Mission(items, home, path, home_map, seqs, takeoff_alt, profile, geo)
+
+
+# ---- inverse: items -> local points ----------------------------------------------------------
+def item_positions(items: list[dict], home: GeoPoint, *, origin: GeoPoint | None = None,
+                   home_offset: np.ndarray | None = None) -> dict[int, np.ndarray]:
+    """seq -> ENU position relative to ``home`` of every position item. Frame 6/3 heights are
+    relative to home, frames 5/0 are AMSL; ``x``/``y`` are 1e-7 degrees for ``*_INT`` frames.
+    With ``origin`` + ``home_offset``, lat/lon are projected around the origin and shifted by
+    home's offset (PX4's local frame)."""
+    out: dict[int, np.ndarray] = {}
+    for it in items:
+        if it["command"] not in POSITION_COMMANDS or it["frame"] == MAV_FRAME_MISSION:
+            continue
+        if it["frame"] in (MAV_FRAME_GLOBAL_INT, MAV_FRAME_GLOBAL_RELATIVE_ALT_INT, 10):
+            lat, lon = e7_to_deg(it["x"]), e7_to_deg(it["y"])
+        elif it["frame"] in (MAV_FRAME_GLOBAL, MAV_FRAME_GLOBAL_RELATIVE_ALT):
+            lat, lon = float(it["x"]), float(it["y"])
+        else:
+            raise MissionError(f"item {it['seq']}: frame {it['frame']} is not a global frame this tool can place")
+        if (it["x"], it["y"]) == (0, 0):
+            lat, lon = home.lat, home.lon  # PX4: 0/0 means "here"
+        if origin is not None and home_offset is not None:
+            n, e = MapProjection(origin.lat, origin.lon).project(lat, lon)
+            xy = np.array([float(e) - home_offset[0], float(n) - home_offset[1]])
+        else:
+            xy = geodetic_to_enu(home, lat, lon)[:2]
+        up = it["z"] if it["frame"] in (MAV_FRAME_GLOBAL_RELATIVE_ALT_INT, MAV_FRAME_GLOBAL_RELATIVE_ALT) else it["z"] - home.alt
+        out[int(it["seq"])] = np.array([xy[0], xy[1], float(up)])
+    return out
+
+
+def mission_from_items(items: Any, home: GeoPoint | dict, profile: Profile | None = None, name: str = "mission") -> Mission:
+    """A ``Mission`` for items flown by someone else (e.g. PX4's ``mission_items.json``). The map
+    frame is then home's local ENU frame; the planned path is the takeoff point followed by every
+    ``NAV_WAYPOINT``, and every waypoint counts as a fixed point."""
+    items = normalize_items(items, name)
+    home = home if isinstance(home, GeoPoint) else GeoPoint.from_dict(home)
+    profile = profile or Profile()
+    pos = item_positions(items, home)
+    takeoff = [it for it in items if it["command"] == MAV_CMD_NAV_TAKEOFF]
+    wps = [it for it in items if it["command"] == MAV_CMD_NAV_WAYPOINT]
+    if not wps:
+        raise MissionError(f"{name}: no NAV_WAYPOINT items")
+    seqs = ([takeoff[0]["seq"]] if takeoff else []) + [it["seq"] for it in wps]
+    pts = np.array([pos[s] for s in seqs])
+    plan = PlannedPath(pts, list(range(len(pts))), name=name, meta={"from": "mission items"})
+    takeoff_alt = float(takeoff[0]["z"]) if takeoff else float(pts[0, 2])
+    speeds = [it["param2"] for it in items if it["command"] == MAV_CMD_DO_CHANGE_SPEED and it["param2"] > 0]
+    radii = [it["param2"] for it in wps if it["param2"] > 0]
+    try:
+        prof = profile.with_changes(cruise_speed_m_s=speeds[0] if speeds else None,
+                                    acceptance_radius_m=max(radii) if radii else None,
+                                    takeoff_alt_m=takeoff_alt if takeoff_alt > 0.3 else None)
+    except MissionError:
+        prof = profile
+    return Mission(items, home, plan, np.zeros(3), seqs, takeoff_alt, prof, None)

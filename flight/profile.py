@@ -1,0 +1,125 @@
+"""Flight profile: how a planned path is flown (speed, radii, holds, takeoff, final action) and
+the PX4 parameters set before the flight so that a PX4 vehicle (and the built-in one, which
+honours the same parameters) flies it that way.
+
+Defaults are for a narrow pipe corridor (slow and tight) and answer the quirks seen in the real
+PX4 SITL recordings in ``missions/flights/px4-sih/``:
+
+* Takeoff accepted 0.8 m early (at takeoff alt - ``NAV_MC_ALT_RAD``) while still climbing, then
+  an overshoot of up to 1.5 m (``dense_curve_2p0``: high vertical speed allowed at WP 1).
+  -> ``NAV_MC_ALT_RAD`` 0.2 m, slower climb (``MPC_TKO_SPEED``, ``MPC_Z_V_AUTO_UP`` 1 m/s) and a
+  hold waypoint at the start point right after takeoff (``takeoff_hold_s``) so the vehicle
+  settles above home before it enters the corridor.
+* Vertical risers skipped: a waypoint directly above the previous one within ``NAV_MC_ALT_RAD``
+  counts as reached at once (``stairs_1p0``). -> ``NAV_MC_ALT_RAD`` 0.2 m, so altitude changes
+  of a planned path are flown, not skipped.
+* A multi-metre excursion after just missing a 0.3 m acceptance circle (``zigzag_1p5_repeat``:
+  passed at 0.32 m, 5 m excursion). PX4 tracks its setpoint with 0.3-0.4 m RMS noise, so a 0.3 m
+  circle can be missed. -> acceptance radius 0.5 m (the recorded passes came within 0.07-0.33 m
+  of the waypoints, so 0.5 m leaves margin), and a slow cruise (1 m/s) so a corner is entered
+  at low speed; ``MPC_XY_ERR_MAX`` 1 m keeps the setpoint close to the vehicle.
+* Corner cutting grows with speed and radius (``corner_5p0_stock``: 1.7 m at 5 m/s, 2 m radius).
+  -> 1 m/s cruise, ``MPC_ACC_HOR`` 2 m/s^2.
+"""
+from __future__ import annotations
+
+from typing import Literal
+
+from pydantic import BaseModel, ConfigDict, Field, ValidationError, model_validator
+
+from flight.errors import ProfileError
+
+#: PX4 parameter -> (min, max) accepted in ``extra_params`` (PX4's own documented ranges).
+PX4_PARAM_RANGES: dict[str, tuple[float, float]] = {
+    "NAV_MC_ALT_RAD": (0.05, 200.0),
+    "NAV_ACC_RAD": (0.05, 200.0),
+    "MPC_XY_CRUISE": (0.0, 20.0),
+    "MPC_XY_VEL_MAX": (0.0, 20.0),
+    "MPC_ACC_HOR": (2.0, 15.0),
+    "MPC_JERK_AUTO": (1.0, 80.0),
+    "MPC_XY_ERR_MAX": (0.1, 10.0),
+    "MPC_XY_TRAJ_P": (0.1, 1.0),
+    "MPC_TKO_SPEED": (1.0, 5.0),
+    "MPC_Z_V_AUTO_UP": (0.5, 8.0),
+    "MPC_Z_V_AUTO_DN": (0.5, 4.0),
+    "MPC_LAND_SPEED": (0.6, 4.0),
+    "MPC_YAW_MODE": (0, 4),
+    "MIS_TAKEOFF_ALT": (0.0, 200.0),
+    "COM_DISARM_LAND": (-1.0, 20.0),
+}
+
+
+class Profile(BaseModel):
+    """How to fly a planned path. Field names are the service's query parameters."""
+
+    model_config = ConfigDict(extra="forbid", frozen=True)
+
+    cruise_speed_m_s: float = Field(1.0, gt=0.0, le=15.0, description="horizontal cruise speed (DO_CHANGE_SPEED, MPC_XY_CRUISE)")
+    acceptance_radius_m: float = Field(0.5, ge=0.1, le=10.0, description="horizontal acceptance radius of every waypoint (param2)")
+    altitude_acceptance_m: float = Field(0.2, ge=0.05, le=5.0, description="vertical acceptance (NAV_MC_ALT_RAD)")
+    hold_s: float = Field(2.0, ge=0.0, le=600.0, description="hold time at inspection points (param1)")
+    takeoff_hold_s: float = Field(2.0, ge=0.0, le=600.0, description="hold at the start point right after takeoff")
+    takeoff_alt_m: float | None = Field(None, gt=0.3, le=100.0,
+                                        description="takeoff altitude above home; default: the start point's height above the floor")
+    takeoff_speed_m_s: float = Field(1.0, ge=1.0, le=5.0, description="climb speed in takeoff (MPC_TKO_SPEED)")
+    climb_speed_m_s: float = Field(1.0, ge=0.5, le=8.0, description="max climb speed in missions (MPC_Z_V_AUTO_UP)")
+    descent_speed_m_s: float = Field(1.0, ge=0.5, le=4.0, description="max descent speed in missions (MPC_Z_V_AUTO_DN)")
+    horizontal_accel_m_s2: float = Field(2.0, ge=2.0, le=15.0, description="MPC_ACC_HOR")
+    jerk_m_s3: float = Field(4.0, ge=1.0, le=80.0, description="MPC_JERK_AUTO")
+    max_position_error_m: float = Field(1.0, ge=0.1, le=10.0, description="MPC_XY_ERR_MAX")
+    final_action: Literal["land", "loiter"] = Field("land", description="after the last waypoint: land there or loiter")
+    extra_params: dict[str, float] = Field(default_factory=dict, description="further PX4 parameters to set before flight")
+
+    @model_validator(mode="after")
+    def _check(self) -> "Profile":
+        for name, value in self.extra_params.items():
+            if not name or len(name) > 16 or not name.replace("_", "").isalnum() or name.upper() != name:
+                raise ValueError(f"extra_params: {name!r} is not a PX4 parameter name (upper case, at most 16 characters)")
+            lo_hi = PX4_PARAM_RANGES.get(name)
+            if lo_hi and not lo_hi[0] <= float(value) <= lo_hi[1]:
+                raise ValueError(f"extra_params: {name}={value} is outside PX4's range [{lo_hi[0]}, {lo_hi[1]}]")
+        if self.cruise_speed_m_s > self.px4_params().get("MPC_XY_VEL_MAX", 12.0):
+            raise ValueError(f"cruise_speed_m_s {self.cruise_speed_m_s} exceeds MPC_XY_VEL_MAX")
+        return self
+
+    @classmethod
+    def create(cls, **fields) -> "Profile":
+        """Build a profile, turning pydantic's validation error into one ``ProfileError`` line."""
+        try:
+            return cls(**{k: v for k, v in fields.items() if v is not None or k == "takeoff_alt_m"})
+        except ValidationError as exc:
+            raise ProfileError("invalid flight profile: " + "; ".join(
+                f"{'.'.join(str(p) for p in e['loc']) or 'profile'}: {e['msg']}" for e in exc.errors())) from None
+
+    @classmethod
+    def from_json(cls, d: dict | None) -> "Profile":
+        if d is None:
+            return cls()
+        if not isinstance(d, dict):
+            raise ProfileError(f"flight profile must be a JSON object, got {type(d).__name__}")
+        return cls.create(**d)
+
+    def to_json(self) -> dict:
+        return self.model_dump()
+
+    def with_changes(self, **changes) -> "Profile":
+        return Profile.create(**{**self.model_dump(), **{k: v for k, v in changes.items() if v is not None}})
+
+    def px4_params(self) -> dict[str, float]:
+        """PX4 parameters to set before the flight (name -> value); ints for integer params."""
+        p: dict[str, float] = {
+            "MPC_XY_CRUISE": self.cruise_speed_m_s,
+            "NAV_ACC_RAD": self.acceptance_radius_m,
+            "NAV_MC_ALT_RAD": self.altitude_acceptance_m,
+            "MPC_ACC_HOR": self.horizontal_accel_m_s2,
+            "MPC_JERK_AUTO": self.jerk_m_s3,
+            "MPC_XY_ERR_MAX": self.max_position_error_m,
+            "MPC_TKO_SPEED": self.takeoff_speed_m_s,
+            "MPC_Z_V_AUTO_UP": self.climb_speed_m_s,
+            "MPC_Z_V_AUTO_DN": self.descent_speed_m_s,
+            "MPC_YAW_MODE": 0,
+        }
+        p.update({k: float(v) for k, v in self.extra_params.items()})
+        if "MPC_YAW_MODE" in self.extra_params:
+            p["MPC_YAW_MODE"] = int(self.extra_params["MPC_YAW_MODE"])
+        return p
