@@ -1,0 +1,130 @@
+"""What every algorithm shares: the run signature, the result, budget bookkeeping, bounds.
+
+Signature (every module in ``planner.algorithms`` exposes it as ``run``)::
+
+    run(problem: LegProblem, population: int, iterations: int, rng: numpy.random.Generator,
+        params: dict | None = None, callback=None) -> AlgorithmResult
+
+Budget rule (the same for all algorithms): a run gets exactly ``population * iterations`` cost
+evaluations, ``population`` per iteration, and the evaluation of the initial population IS
+iteration 1. So an algorithm evaluates its initial population, then does ``iterations - 1``
+update steps of ``population`` evaluations each. GSPSODE splits the population between its
+two players (P//2 for SPSO, P - P//2 for DE), so it uses the same P per iteration.
+``callback(iteration, best_cost)`` is called after every iteration (1-based); returning True
+stops the run (``AlgorithmResult.stopped``). ``curve[i]`` is the best cost found up to and
+including iteration i + 1.
+
+``Tracker`` does the counting and refuses to go over budget, so no algorithm can take more
+evaluations than another.
+"""
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+from typing import Callable
+
+import numpy as np
+
+from planner.errors import PlanError
+
+Callback = Callable[[int, float], "bool | None"]
+
+#: the smallest population any algorithm accepts (DE rand/1 needs 4 distinct vectors;
+#: GSPSODE's DE player gets P - P//2 >= 4 only from 8 up, checked there)
+MIN_POPULATION = 4
+
+
+@dataclass
+class AlgorithmResult:
+    best_w: np.ndarray  # (N, 3) Cartesian waypoints of the best path found
+    best_cost: float
+    curve: list[float]  # best cost so far after each iteration
+    evaluations: int
+    wall_s: float
+    stopped: bool = False  # True if the callback stopped the run early
+    algorithm: str = ""
+    extra: dict = field(default_factory=dict)
+
+
+def check_run_args(population, iterations, min_population: int = MIN_POPULATION) -> tuple[int, int]:
+    for name, val, lo in (("population", population, min_population), ("iterations", iterations, 1)):
+        if isinstance(val, bool) or not isinstance(val, (int, np.integer)) or val < lo:
+            raise PlanError(f"{name} must be an integer >= {lo}, got {val!r}")
+    return int(population), int(iterations)
+
+
+def merge_params(defaults: dict, params: dict | None, algorithm: str) -> dict:
+    """``defaults`` updated with ``params``; unknown keys are an error (typos silently ignored
+    would make a benchmark compare the wrong thing)."""
+    out = dict(defaults)
+    for k, v in (params or {}).items():
+        if k not in defaults:
+            raise PlanError(f"{algorithm}: unknown parameter {k!r} (known: {', '.join(sorted(defaults))})")
+        out[k] = v
+    return out
+
+
+class Tracker:
+    """Counts evaluations against the budget, keeps the best path, the curve and the clock."""
+
+    def __init__(self, problem, population: int, iterations: int, callback: Callback | None = None,
+                 algorithm: str = "") -> None:
+        self.problem = problem
+        self.population, self.iterations = population, iterations
+        self.budget = population * iterations
+        self.callback = callback
+        self.algorithm = algorithm
+        self.evaluations = 0
+        self.iteration = 0
+        self.best_cost = np.inf
+        self.best_w = problem.straight_line()
+        self.curve: list[float] = []
+        self.stopped = False
+        self.t0 = time.perf_counter()
+
+    def evaluate(self, W: np.ndarray) -> np.ndarray:
+        """Score Cartesian waypoint sets (P, N, 3), counting them and updating the best."""
+        n = W.shape[0]
+        if self.evaluations + n > self.budget:
+            raise RuntimeError(f"{self.algorithm}: evaluation budget {self.budget} exceeded")
+        costs = self.problem.evaluate(W)
+        self.evaluations += n
+        i = int(np.argmin(costs))
+        if costs[i] < self.best_cost:
+            self.best_cost = float(costs[i])
+            self.best_w = np.array(W[i], dtype=np.float64)
+        return costs
+
+    def evaluate_spherical(self, S: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Score spherical vectors (P, N, 3); returns (costs, Cartesian waypoints)."""
+        W = self.problem.to_cartesian(S)
+        return self.evaluate(W), W
+
+    def end_iteration(self) -> bool:
+        """Close an iteration: record the curve, report; True if the run must stop."""
+        self.iteration += 1
+        self.curve.append(self.best_cost)
+        if self.callback is not None and self.callback(self.iteration, self.best_cost):
+            self.stopped = self.iteration < self.iterations
+            return True
+        return self.iteration >= self.iterations
+
+    def result(self, **extra) -> AlgorithmResult:
+        return AlgorithmResult(best_w=self.best_w, best_cost=float(self.best_cost), curve=list(self.curve),
+                               evaluations=self.evaluations, wall_s=time.perf_counter() - self.t0,
+                               stopped=self.stopped, algorithm=self.algorithm, extra=extra)
+
+
+def mirror(x: np.ndarray, lo: np.ndarray, hi: np.ndarray, v: np.ndarray | None = None):
+    """Reflect positions that left [lo, hi] back inside (x -> 2 lo - x), flip the velocity of
+    those components, and clip what is still out (a step longer than the box). Returns x (and v)."""
+    below, above = x < lo, x > hi
+    x = np.where(below, 2 * lo - x, np.where(above, 2 * hi - x, x))
+    x = np.clip(x, lo, hi)
+    if v is None:
+        return x
+    return x, np.where(below | above, -v, v)
+
+
+def clamp_velocity(v: np.ndarray, vmax: np.ndarray) -> np.ndarray:
+    return np.clip(v, -vmax, vmax)

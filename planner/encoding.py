@@ -1,0 +1,62 @@
+"""Spherical-vector encoding of a leg (SPSO, paper Eqs. 9 and 11), and its inverse.
+
+A leg's N free waypoints are N segment vectors u_j = (rho_j, psi_j, phi_j) chained from the
+leg start a (the last segment w_N -> b is implied):
+
+    x_j = x_j-1 + rho_j cos(psi_j) cos(phi_j)
+    y_j = y_j-1 + rho_j cos(psi_j) sin(phi_j)
+    z_j = z_j-1 + rho_j sin(psi_j)
+
+psi is the elevation (climb angle) in (-pi/2, pi/2) and phi the azimuth in the horizontal
+plane, both absolute (ENU). The paper's Eq. 11 writes sin(psi) for the horizontal part, i.e. psi
+measured from the vertical, but bounds psi to (-pi/2, pi/2) and calls it the climb angle; we
+take the elevation reading, which is consistent with its bounds and with Eq. 5.
+
+Bounds (``spherical_bounds``) are centred on the leg's direction as in Phung & Ha's SPSO:
+phi in phi0 +- ``PHI_RANGE``, psi in psi0 +- ``PSI_RANGE`` (clipped to +-pi/2), rho in
+[0, ``RHO_FACTOR`` * chord / (N + 1)] (twice the even spacing), where phi0, psi0 are the
+azimuth and elevation of the chord a -> b. The paper's rho in (0, path_length) would let one
+segment leave the corridor; a tighter bound is what makes the encoding useful.
+"""
+from __future__ import annotations
+
+import numpy as np
+
+#: half-width of the azimuth bounds around the chord's azimuth (radians): a T junction leg
+#: needs segments up to ~90 degrees off its chord
+PHI_RANGE = np.pi / 2
+#: half-width of the elevation bounds around the chord's elevation (radians)
+PSI_RANGE = np.pi / 3
+#: rho upper bound as a multiple of chord / (N + 1)
+RHO_FACTOR = 2.0
+
+
+def spherical_bounds(a, b, n: int, phi_range: float = PHI_RANGE, psi_range: float = PSI_RANGE,
+                     rho_factor: float = RHO_FACTOR) -> tuple[np.ndarray, np.ndarray]:
+    """(N, 3) lower and upper bounds of (rho, psi, phi) for a leg a -> b."""
+    d = np.asarray(b, float) - np.asarray(a, float)
+    chord = float(np.linalg.norm(d))
+    phi0 = float(np.arctan2(d[1], d[0]))
+    psi0 = float(np.arctan2(d[2], np.hypot(d[0], d[1])))
+    lo = np.array([0.0, max(psi0 - psi_range, -np.pi / 2), phi0 - phi_range])
+    hi = np.array([rho_factor * chord / (n + 1), min(psi0 + psi_range, np.pi / 2), phi0 + phi_range])
+    return np.tile(lo, (n, 1)), np.tile(hi, (n, 1))
+
+
+def spherical_to_cartesian(S: np.ndarray, a) -> np.ndarray:
+    """(..., N, 3) spherical (rho, psi, phi) -> (..., N, 3) waypoints, chained from ``a``."""
+    S = np.asarray(S, dtype=np.float64)
+    rho, psi, phi = S[..., 0], S[..., 1], S[..., 2]
+    h = rho * np.cos(psi)
+    steps = np.stack([h * np.cos(phi), h * np.sin(phi), rho * np.sin(psi)], axis=-1)
+    return np.asarray(a, dtype=np.float64) + np.cumsum(steps, axis=-2)
+
+
+def cartesian_to_spherical(W: np.ndarray, a) -> np.ndarray:
+    """Inverse of ``spherical_to_cartesian`` (angles of zero-length steps are 0)."""
+    W = np.asarray(W, dtype=np.float64)
+    prev = np.concatenate([np.broadcast_to(np.asarray(a, float), W[..., :1, :].shape), W[..., :-1, :]], axis=-2)
+    d = W - prev
+    hl = np.hypot(d[..., 0], d[..., 1])
+    rho = np.sqrt(hl ** 2 + d[..., 2] ** 2)
+    return np.stack([rho, np.arctan2(d[..., 2], hl), np.arctan2(d[..., 1], d[..., 0])], axis=-1)
