@@ -1,0 +1,97 @@
+"""DE: differential evolution, rand/1/bin with greedy selection (paper Section 3.3, Eqs. 13-14).
+
+    U_i = X_r1 + F (X_r2 - X_r3),  i, r1, r2, r3 distinct             (Eq. 13)
+    X'_i,j = U_i,j if rand_j <= CR or j = j_rand, else X_i,j          (Eq. 14)
+    X_i <- X'_i if cost(X'_i) <= cost(X_i)                            (greedy selection)
+
+On the spherical encoding of ``planner.encoding`` by default (the same one SPSO and GSPSODE
+use, so DE, SPSO and GSPSODE differ only in their search operators); ``encoding="cartesian"``
+runs it on the waypoints directly. Trial components outside the bounds are mirrored back.
+Table 2: CR = 0.9, F = 0.5. Its "r = 0.98" is not explained in the paper and is not used.
+GSPSODE passes ``base`` (the bargained x1*) to replace X_r1 (Eq. 19).
+"""
+from __future__ import annotations
+
+import numpy as np
+
+from planner.algorithms.base import AlgorithmResult, Tracker, check_run_args, merge_params, mirror
+from planner.errors import PlanError
+
+DEFAULTS = {"CR": 0.9, "F": 0.5, "encoding": "spherical"}
+
+
+def distinct_indices(n: int, k: int, rng: np.random.Generator) -> np.ndarray:
+    """(n, k) indices, each row k distinct values in [0, n) all different from the row number."""
+    if n < k + 1:
+        raise PlanError(f"DE needs a population of at least {k + 1}, got {n}")
+    rows = np.arange(n)
+    out = np.empty((n, k), dtype=np.int64)
+    for j in range(k):
+        col = rng.integers(0, n, size=n)
+        while True:
+            clash = col == rows
+            for q in range(j):
+                clash |= col == out[:, q]
+            if not clash.any():
+                break
+            col[clash] = rng.integers(0, n, size=int(clash.sum()))
+        out[:, j] = col
+    return out
+
+
+class DEPlayer:
+    """One DE population; ``step`` is one generation (n evaluations). Used by DE and GSPSODE."""
+
+    def __init__(self, problem, tracker: Tracker, n: int, rng: np.random.Generator, params: dict) -> None:
+        self.problem, self.tracker, self.n, self.rng, self.p = problem, tracker, n, rng, params
+        self.spherical = params["encoding"] == "spherical"
+        if params["encoding"] not in ("spherical", "cartesian"):
+            raise PlanError(f"de: encoding must be 'spherical' or 'cartesian', got {params['encoding']!r}")
+        N = problem.n_waypoints
+        if self.spherical:
+            self.lo, self.hi = problem.sph_lo, problem.sph_hi
+            self.x = problem.random_spherical(n, rng)
+        else:
+            self.lo, self.hi = problem.xl.reshape(N, 3), problem.xu.reshape(N, 3)
+            self.x = problem.random_cartesian(n, rng)
+        self.cost = self._evaluate(self.x)
+        i = int(np.argmin(self.cost))
+        self.last_best = (self.x[i].copy(), float(self.cost[i]))
+
+    def _evaluate(self, x: np.ndarray) -> np.ndarray:
+        if self.spherical:
+            return self.tracker.evaluate_spherical(x)[0]
+        return self.tracker.evaluate(x)
+
+    def step(self, base: np.ndarray | None = None) -> tuple[np.ndarray, float]:
+        """One generation; ``base`` replaces X_r1 for every trial (GSPSODE, Eq. 19). Returns the
+        best individual of the population after selection (Eq. 15)."""
+        n, D = self.n, self.x.shape[1] * 3
+        r = distinct_indices(n, 3, self.rng)
+        b = self.x[r[:, 0]] if base is None else base[None]
+        U = b + self.p["F"] * (self.x[r[:, 1]] - self.x[r[:, 2]])
+        cross = self.rng.random((n, D)) <= self.p["CR"]
+        cross[np.arange(n), self.rng.integers(0, D, size=n)] = True
+        trial = np.where(cross.reshape(self.x.shape), U, self.x)
+        trial = mirror(trial, self.lo, self.hi)
+        tc = self._evaluate(trial)
+        keep = tc <= self.cost
+        self.x[keep] = trial[keep]
+        self.cost[keep] = tc[keep]
+        i = int(np.argmin(self.cost))
+        self.last_best = (self.x[i].copy(), float(self.cost[i]))
+        return self.last_best
+
+
+def run(problem, population: int, iterations: int, rng: np.random.Generator,
+        params: dict | None = None, callback=None) -> AlgorithmResult:
+    population, iterations = check_run_args(population, iterations)
+    p = merge_params(DEFAULTS, params, "de")
+    tr = Tracker(problem, population, iterations, callback, "de")
+    pop = DEPlayer(problem, tr, population, rng, p)
+    if not tr.end_iteration():
+        while True:
+            pop.step()
+            if tr.end_iteration():
+                break
+    return tr.result()

@@ -1,0 +1,76 @@
+"""SPSO: spherical-vector particle swarm optimisation (paper Section 3.2, Eqs. 9-12; Phung & Ha 2021).
+
+A particle is a leg's N segment vectors (rho, psi, phi) (``planner.encoding``), bounded by the
+leg's spherical bounds, centred on its direction. Update (Eq. 10), element-wise random r1, r2:
+
+    v <- w_k v + eta1 r1 (pbest - x) + eta2 r2 (leader - x),   x <- x + v
+
+``leader`` is the swarm's global best (GSPSODE replaces it by the bargained x2*, Eq. 20).
+Velocities are clamped to +- ``vmax_frac`` of each variable's range; a particle leaving the
+bounds is mirrored back inside and its velocity component reversed.
+
+Table 2 gives w = 1, eta1 = eta2 = 1.5. With w = 1 and no damping the swarm diverges (the
+velocity only grows until the clamp), so, as in Phung & Ha's reference code, the inertia is damped
+geometrically: w_k = w * w_damp^k with w_damp = 0.98 (set ``w_damp=1`` for the literal reading).
+"""
+from __future__ import annotations
+
+import numpy as np
+
+from planner.algorithms.base import (AlgorithmResult, Tracker, check_run_args, clamp_velocity,
+                                     merge_params, mirror)
+
+DEFAULTS = {"w": 1.0, "w_damp": 0.98, "eta1": 1.5, "eta2": 1.5, "vmax_frac": 0.2}
+
+
+class SPSOPlayer:
+    """One swarm; ``step`` is one iteration (n evaluations). Used by SPSO and GSPSODE."""
+
+    def __init__(self, problem, tracker: Tracker, n: int, rng: np.random.Generator, params: dict) -> None:
+        self.problem, self.tracker, self.n, self.rng, self.p = problem, tracker, n, rng, params
+        self.lo, self.hi = problem.sph_lo, problem.sph_hi
+        self.vmax = params["vmax_frac"] * (self.hi - self.lo)
+        self.w = float(params["w"])
+        self.x = problem.random_spherical(n, rng)
+        self.v = np.zeros_like(self.x)
+        cost, _ = tracker.evaluate_spherical(self.x)
+        self.pbest, self.pbest_cost = self.x.copy(), cost.copy()
+        self._set_gbest()
+        self.last_best = (self.x[int(np.argmin(cost))].copy(), float(cost.min()))
+
+    def _set_gbest(self) -> None:
+        g = int(np.argmin(self.pbest_cost))
+        self.gbest, self.gbest_cost = self.pbest[g].copy(), float(self.pbest_cost[g])
+
+    def step(self, leader: np.ndarray | None = None) -> tuple[np.ndarray, float]:
+        """One iteration. Returns the best particle of this iteration's population (Eq. 15)."""
+        lead = self.gbest if leader is None else leader
+        r1 = self.rng.random(self.x.shape)
+        r2 = self.rng.random(self.x.shape)
+        self.v = (self.w * self.v + self.p["eta1"] * r1 * (self.pbest - self.x)
+                  + self.p["eta2"] * r2 * (lead - self.x))
+        self.v = clamp_velocity(self.v, self.vmax)
+        self.x, self.v = mirror(self.x + self.v, self.lo, self.hi, self.v)
+        self.w *= self.p["w_damp"]
+        cost, _ = self.tracker.evaluate_spherical(self.x)
+        better = cost < self.pbest_cost
+        self.pbest[better] = self.x[better]
+        self.pbest_cost[better] = cost[better]
+        self._set_gbest()
+        i = int(np.argmin(cost))
+        self.last_best = (self.x[i].copy(), float(cost[i]))
+        return self.last_best
+
+
+def run(problem, population: int, iterations: int, rng: np.random.Generator,
+        params: dict | None = None, callback=None) -> AlgorithmResult:
+    population, iterations = check_run_args(population, iterations)
+    p = merge_params(DEFAULTS, params, "spso")
+    tr = Tracker(problem, population, iterations, callback, "spso")
+    swarm = SPSOPlayer(problem, tr, population, rng, p)
+    if not tr.end_iteration():
+        while True:
+            swarm.step()
+            if tr.end_iteration():
+                break
+    return tr.result()

@@ -1,0 +1,148 @@
+"""``PlanResult``: a planned route and the ``path.json`` document (format ``corridor-path/1``).
+
+``path.json`` holds the joined path (start, every leg's waypoints, inspection points, end) in
+metres ENU, the map/scene it was planned on, the fixed points and their indices in the path,
+the cost and its breakdown, the reference lower bound and the run's convergence curve. It is
+what ``corridor plan`` writes, ``corridor fly``/``replay`` read and the service stores.
+
+``cost`` is the sum of the legs' costs, the objective the algorithms minimised (so it equals
+``curve[-1]``); ``breakdown`` scores the joined path as one (dense sampling, the true turns at
+the fixed points); ``breakdown["cost"]`` is F of that joined path.
+"""
+from __future__ import annotations
+
+import json
+import math
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from planner.errors import PlanError
+
+FORMAT = "corridor-path/1"
+_BREAKDOWN_KEYS = ("F1", "F2", "F3", "min_clearance", "feasible", "length")
+
+
+@dataclass
+class PlanResult:
+    path: np.ndarray  # (M, 3) metres ENU, start ... end
+    fixed_index: list[int]  # index in path of each fixed point
+    fixed_points: np.ndarray  # (K + 2, 3)
+    cost: float
+    breakdown: dict
+    curve: list[float]
+    evaluations: int
+    wall_s: float
+    algorithm: str = "gspsode"
+    seed: int | None = 0
+    map: str = "map"
+    scene: str | None = None
+    safety_distance: float = 0.5
+    uav_radius: float = 0.25
+    lower_bound: float | None = None
+    leg_lower_bounds: list | None = None
+    legs: list[dict] = field(default_factory=list)  # per leg: cost, evaluations, wall_s, feasible
+    stopped: bool = False
+    settings: dict = field(default_factory=dict)  # population, iterations, n_waypoints, weights
+
+    @property
+    def feasible(self) -> bool:
+        return bool(self.breakdown.get("feasible", False))
+
+    @property
+    def length(self) -> float:
+        return float(self.breakdown.get("length", float("nan")))
+
+    def summary(self) -> dict:
+        """The ``corridor plan --json`` summary."""
+        return {"cost": self.cost, "breakdown": self.breakdown, "feasible": self.feasible,
+                "length": self.length, "lower_bound": self.lower_bound,
+                "min_clearance": self.breakdown.get("min_clearance"), "evaluations": self.evaluations,
+                "wall_s": self.wall_s}
+
+    def to_json(self) -> dict:
+        return {"format": FORMAT, "map": self.map, "scene": self.scene, "frame": "ENU",
+                "algorithm": self.algorithm, "seed": self.seed,
+                "fixed_points": np.asarray(self.fixed_points, float).tolist(),
+                "fixed_index": [int(i) for i in self.fixed_index],
+                "waypoints": np.asarray(self.path, float).tolist(), "cost": float(self.cost),
+                "breakdown": _plain(self.breakdown), "lower_bound": self.lower_bound,
+                "leg_lower_bounds": self.leg_lower_bounds,
+                "safety_distance": self.safety_distance, "uav_radius": self.uav_radius,
+                "curve": [float(c) for c in self.curve], "evaluations": int(self.evaluations),
+                "wall_s": float(self.wall_s), "legs": _plain(self.legs), "stopped": self.stopped,
+                "settings": _plain(self.settings)}
+
+    @classmethod
+    def from_json(cls, d: dict) -> "PlanResult":
+        """Read a ``path.json`` document; PlanError saying which field is wrong."""
+        if not isinstance(d, dict):
+            raise PlanError(f"path document must be a JSON object, got {type(d).__name__}")
+        if d.get("format") != FORMAT:
+            raise PlanError(f"not a path document: format is {d.get('format')!r}, expected {FORMAT!r}")
+        for key in ("waypoints", "fixed_points", "fixed_index", "cost", "breakdown"):
+            if key not in d:
+                raise PlanError(f"path document: missing field {key!r}")
+        if d.get("frame", "ENU") != "ENU":
+            raise PlanError(f"path document: frame must be 'ENU', got {d.get('frame')!r}")
+        path = _points(d["waypoints"], "waypoints")
+        fixed = _points(d["fixed_points"], "fixed_points")
+        idx = d["fixed_index"]
+        if (not isinstance(idx, list) or len(idx) != len(fixed)
+                or not all(isinstance(i, int) and 0 <= i < len(path) for i in idx)):
+            raise PlanError(f"path document: fixed_index must list one index into waypoints per fixed point")
+        if not np.allclose(path[idx], fixed, atol=1e-6):
+            raise PlanError("path document: waypoints at fixed_index differ from fixed_points")
+        bd = d["breakdown"]
+        if not isinstance(bd, dict) or any(k not in bd for k in _BREAKDOWN_KEYS):
+            raise PlanError(f"path document: breakdown must hold {', '.join(_BREAKDOWN_KEYS)}")
+        return cls(path=path, fixed_index=list(idx), fixed_points=fixed, cost=float(d["cost"]),
+                   breakdown=dict(bd), curve=[float(c) for c in d.get("curve", [])],
+                   evaluations=int(d.get("evaluations", 0)), wall_s=float(d.get("wall_s", 0.0)),
+                   algorithm=str(d.get("algorithm", "")), seed=d.get("seed"), map=str(d.get("map", "map")),
+                   scene=d.get("scene"), safety_distance=float(d.get("safety_distance", 0.5)),
+                   uav_radius=float(d.get("uav_radius", 0.25)), lower_bound=d.get("lower_bound"),
+                   leg_lower_bounds=d.get("leg_lower_bounds"), legs=list(d.get("legs", [])),
+                   stopped=bool(d.get("stopped", False)), settings=dict(d.get("settings", {})))
+
+    def save(self, path: str | Path) -> Path:
+        path = Path(path)
+        path.write_text(json.dumps(self.to_json(), indent=1))
+        return path
+
+    @classmethod
+    def load(cls, path: str | Path) -> "PlanResult":
+        path = Path(path)
+        try:
+            d = json.loads(path.read_text())
+        except (OSError, json.JSONDecodeError) as exc:
+            raise PlanError(f"{path}: cannot read path file ({exc})") from exc
+        return cls.from_json(d)
+
+
+def _points(v, name: str) -> np.ndarray:
+    try:
+        a = np.asarray(v, dtype=np.float64)
+    except (TypeError, ValueError) as exc:
+        raise PlanError(f"path document: {name} must be a list of [x, y, z] ({exc})") from exc
+    if a.ndim != 2 or a.shape[1] != 3 or len(a) < 2 or not np.isfinite(a).all():
+        raise PlanError(f"path document: {name} must be at least two finite [x, y, z], got shape {a.shape}")
+    return a
+
+
+def _plain(o):
+    """numpy scalars/arrays -> JSON types; non-finite floats -> None (JSON has no NaN)."""
+    if isinstance(o, dict):
+        return {str(k): _plain(v) for k, v in o.items()}
+    if isinstance(o, (list, tuple)):
+        return [_plain(v) for v in o]
+    if isinstance(o, np.ndarray):
+        return _plain(o.tolist())
+    if isinstance(o, (bool, np.bool_)):
+        return bool(o)
+    if isinstance(o, (int, np.integer)):
+        return int(o)
+    if isinstance(o, (float, np.floating)):
+        return float(o) if math.isfinite(o) else None
+    return o
