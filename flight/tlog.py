@@ -105,7 +105,9 @@ def read_tlog(path: str | Path, *, system: int = 1, component: int = 1,
             elif typ == "STATUSTEXT":
                 texts.append((boot_ms, str(msg.text).strip("\x00").strip()))
             elif typ == "HOME_POSITION":
-                home_msgs.append((boot_ms, msg))
+                # when home was set: its own time_usec if plausible, else when it arrived
+                tu = float(getattr(msg, "time_usec", 0) or 0) / 1000.0
+                home_msgs.append((tu if 0 < tu <= boot_ms + 1000 else boot_ms, msg))
             elif typ == "GPS_GLOBAL_ORIGIN":
                 origin = _geo_from_msg(msg)
             elif typ == "MISSION_CURRENT":
@@ -149,10 +151,12 @@ def read_tlog(path: str | Path, *, system: int = 1, component: int = 1,
         last_waypoint_seq = totals[-1] - 1 if totals else None
     land_seq = {it["seq"] for it in mission or [] if it["command"] == MAV_CMD_NAV_LAND}
 
-    # home during the flight: latest HOME_POSITION received while armed (else the latest before)
-    end = disarm if disarm is not None else np.inf
-    during = [m for t, m in home_msgs if arm <= t <= end]
-    before = [m for t, m in home_msgs if t < arm]
+    # home during the flight: the latest HOME_POSITION set between arming and the end of the
+    # mission (PX4 sets it at arming and at takeoff, and again at landing), else the latest before
+    t_last_reached = reached.get(last_waypoint_seq) if last_waypoint_seq is not None else None
+    end = t_last_reached if t_last_reached is not None else (disarm if disarm is not None else np.inf)
+    during = [m for t, m in home_msgs if arm - 50 <= t <= end]
+    before = [m for t, m in home_msgs if t < arm - 50]
     home_msg = during[-1] if during else (before[-1] if before else None)
     home = _geo_from_msg(home_msg) if home_msg is not None else None
     home_before = _geo_from_msg(before[-1]) if before else None

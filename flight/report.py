@@ -1,0 +1,363 @@
+"""Tracking report: how well a flown ``Track`` followed its ``Mission``'s planned path.
+
+Everything is measured in the vehicle's frame (ENU metres relative to the home set at arming),
+where the planned points are the uploaded items as the vehicle places them (lat/lon projected
+with PX4's projection around the EKF origin when the track knows it, heights relative to home).
+The planned polyline is: the point on the ground under the takeoff point, the takeoff point,
+then every waypoint (the definition of the PX4 recordings' ``summary.json``).
+
+Cross-track distance (``mode="progress"``, the default): each sample is matched to one segment
+of the polyline, with segment indices that never decrease along the flight (dynamic
+programming, minimum total distance), so a path that passes near itself is not matched to the
+wrong leg. ``mode="summary"`` uses the plain minimum over all segments, as ``summary.json``
+does. PX4's own test metric (``test/mavsdk_tests`` ``check_tracks_mission``: distance to the line
+through the previous and the active mission item) is reported next to it.
+
+Windows: ``mission`` = arming to the last waypoint reported reached (phases takeoff + mission);
+closest approaches use arming to the land command.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from flight.errors import FlightError
+from flight.mission import Mission, POSITION_COMMANDS, item_positions
+from flight.track import Track
+
+
+# ---- geometry -----------------------------------------------------------------------------
+def segment_distances(p: np.ndarray, a: np.ndarray, b: np.ndarray, horizontal: bool = False,
+                      chunk: int = 4096) -> np.ndarray:
+    """(T, S) distance of each point of ``p`` (T, 3) to each segment ``a[s]``-``b[s]``; with
+    ``horizontal`` only x/y count (a vertical segment becomes a point)."""
+    if horizontal:
+        p, a, b = p[:, :2], a[:, :2], b[:, :2]
+    ab = b - a
+    L2 = np.einsum("ij,ij->i", ab, ab)
+    out = np.empty((len(p), len(a)))
+    for s in range(0, len(p), chunk):
+        q = p[s:s + chunk, None, :] - a[None]
+        with np.errstate(invalid="ignore", divide="ignore"):
+            u = np.where(L2 > 1e-12, np.einsum("tsk,sk->ts", q, ab) / np.where(L2 > 1e-12, L2, 1.0), 0.0)
+        u = np.clip(u, 0.0, 1.0)
+        out[s:s + chunk] = np.linalg.norm(q - u[..., None] * ab[None], axis=2)
+    return out
+
+
+def monotone_match(d: np.ndarray) -> np.ndarray:
+    """Segment index per sample, non-decreasing in time, minimising the summed distance."""
+    T, S = d.shape
+    back = np.empty((T, S), dtype=np.int32)
+    cost = d[0].copy()
+    back[0] = np.arange(S)
+    for t in range(1, T):
+        # best predecessor s' <= s: running minimum of cost and its argmin
+        arg = np.arange(S)
+        best = cost.copy()
+        for s in range(1, S):
+            if best[s - 1] < best[s]:
+                best[s] = best[s - 1]
+                arg[s] = arg[s - 1]
+        back[t] = arg
+        cost = best + d[t]
+    seg = np.empty(T, dtype=np.int64)
+    seg[-1] = int(np.argmin(cost))
+    for t in range(T - 1, 0, -1):
+        seg[t - 1] = back[t, seg[t]]
+    return seg
+
+
+def point_line_distance(p: np.ndarray, a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Distance of points to the infinite lines through a-b (to a when a == b), row-wise."""
+    ab = b - a
+    n = np.linalg.norm(ab, axis=1)
+    q = p - a
+    cr = np.linalg.norm(np.cross(q, ab), axis=1)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        return np.where(n > 1e-9, cr / np.where(n > 1e-9, n, 1.0), np.linalg.norm(q, axis=1))
+
+
+def _stats(x: np.ndarray) -> dict:
+    if x.size == 0:
+        return {"max_m": None, "rms_m": None, "p95_m": None, "mean_m": None}
+    return {"max_m": float(np.max(x)), "rms_m": float(np.sqrt(np.mean(x * x))),
+            "p95_m": float(np.percentile(x, 95)), "mean_m": float(np.mean(x))}
+
+
+# ---- analysis -----------------------------------------------------------------------------
+@dataclass
+class TrackingAnalysis:
+    """The report (``report``, a JSON-ready dict) plus the series its PNG is drawn from."""
+
+    report: dict
+    t: np.ndarray                 # window sample times
+    xte: np.ndarray               # 3-D cross-track per window sample
+    xte_h: np.ndarray             # horizontal cross-track per window sample
+    leg: np.ndarray               # leg index per window sample
+    flown_map: np.ndarray         # (T, 3) whole airborne track in the map frame
+    planned_map: np.ndarray       # (V, 3) planned polyline in the map frame
+    waypoints_map: np.ndarray     # (N, 3)
+    fixed_index: list[int] = field(default_factory=list)
+    px4_t: np.ndarray | None = None
+    px4_metric: np.ndarray | None = None
+
+
+def analyse(track: Track, mission: Mission, *, map=None, uav_radius: float | None = None,
+            mode: str = "progress") -> TrackingAnalysis:
+    """Compute the tracking report of ``track`` flown for ``mission`` (see module doc)."""
+    if mode not in ("progress", "summary"):
+        raise FlightError(f"report mode must be 'progress' or 'summary', not {mode!r}")
+    if len(track) == 0:
+        raise FlightError("the track is empty: nothing to report")
+    air = track.airborne()
+    if not air.any():
+        raise FlightError("the track has no samples between arming and disarm (was the vehicle ever armed?)")
+    home = track.home or mission.home
+    use_origin = track.origin is not None and track.home_offset is not None
+    kw = dict(origin=track.origin, home_offset=track.home_offset) if use_origin else {}
+    pos_items = item_positions(mission.items, home, **kw)
+    wps = np.array([pos_items[s] for s in mission.waypoint_seq])
+    takeoff_seq = next((it["seq"] for it in mission.items if it["command"] == 22), None)
+    takeoff = pos_items[takeoff_seq] if takeoff_seq is not None else wps[0]
+    ground = np.array([takeoff[0], takeoff[1], 0.0])
+
+    # polyline vertices; vertex_of[i] = vertex of waypoint i
+    verts, vertex_of = [ground, takeoff], []
+    for w in wps:
+        if np.linalg.norm(w - verts[-1]) > 1e-3:
+            verts.append(w)
+        vertex_of.append(len(verts) - 1)
+    V = np.array(verts)
+    if len(V) < 2:
+        raise FlightError("the planned path has no extent")
+    A, B = V[:-1], V[1:]
+    # legs: between fixed vertices (ground, then the plan's fixed points)
+    fixed_v = sorted({0, 1} | {vertex_of[i] for i in mission.plan.fixed_index})
+    if fixed_v[-1] != len(V) - 1:
+        fixed_v.append(len(V) - 1)
+    seg_leg = np.searchsorted(np.array(fixed_v), np.arange(len(A)), side="right") - 1
+
+    win = track.mask("takeoff", "mission")
+    if not win.any():
+        raise FlightError("the track has no samples in the mission window (arming to the last waypoint)")
+    t = track.t[win]
+    P = track.pos[win]
+    d3 = segment_distances(P, A, B)
+    dh = segment_distances(P, A, B, horizontal=True)
+    if mode == "progress":
+        seg = monotone_match(d3)
+        xte = d3[np.arange(len(P)), seg]
+        xte_h = dh[np.arange(len(P)), seg]
+    else:
+        seg = np.argmin(d3, axis=1)
+        xte = d3.min(axis=1)
+        xte_h = dh.min(axis=1)
+    # altitude error at the 3-D closest point of the matched segment
+    ab = B[seg] - A[seg]
+    L2 = np.einsum("ij,ij->i", ab, ab)
+    u = np.clip(np.einsum("ij,ij->i", P - A[seg], ab) / np.where(L2 > 1e-12, L2, 1.0), 0, 1)
+    alt_err = P[:, 2] - (A[seg, 2] + u * ab[:, 2])
+    leg = seg_leg[seg]
+
+    to_map = lambda p: mission.local_to_map(p, home=track.home)  # noqa: E731
+    flown_map = to_map(track.pos[air])
+    P_map = to_map(P)
+    wps_map = to_map(wps)
+    V_map = to_map(V)
+
+    i_w = int(np.argmax(xte))
+    names = _leg_names(mission, fixed_v, vertex_of)
+    worst = {"t_s": float(t[i_w]), "xte_m": float(xte[i_w]), "xte_horizontal_m": float(xte_h[i_w]),
+             "leg": int(leg[i_w]), "leg_name": names[int(leg[i_w])], "segment": int(seg[i_w]),
+             "mission_seq": int(track.mission_seq[win][i_w]), "position_map": P_map[i_w].round(3).tolist(),
+             "position_local": P[i_w].round(3).tolist()}
+    legs = []
+    for k in range(len(fixed_v) - 1):
+        m = leg == k
+        st = _stats(xte[m])
+        legs.append({"index": k, "name": names[k], "samples": int(m.sum()),
+                     "t_start_s": float(t[m][0]) if m.any() else None, "t_end_s": float(t[m][-1]) if m.any() else None,
+                     **st, "horizontal_max_m": float(xte_h[m].max()) if m.any() else None})
+
+    # waypoints: closest approach from arming to the land command
+    ca = track.mask("takeoff", "mission", "loiter")
+    Pc, tc = track.pos[ca], track.t[ca]
+    radii, holds = mission.acceptance_radius(), mission.hold()
+    alt_tol = float(mission.profile.altitude_acceptance_m)
+    later_reached = sorted(track.reached)
+    wp_rows = []
+    for i, w in enumerate(wps):
+        dd = np.linalg.norm(Pc - w, axis=1)
+        ddh = np.linalg.norm(Pc[:, :2] - w[:2], axis=1)
+        dz = Pc[:, 2] - w[2]
+        j = int(np.argmin(dd)) if len(dd) else None
+        inside = (ddh <= radii[i]) & (np.abs(dz) <= alt_tol)
+        seq = mission.waypoint_seq[i]
+        wp_rows.append({
+            "index": i, "seq": int(seq), "kind": mission.plan.kind(i), "planned_map": wps_map[i].round(3).tolist(),
+            "acceptance_radius_m": float(radii[i]), "hold_s": float(holds[i]),
+            "closest_3d_m": float(dd[j]) if j is not None else None,
+            "closest_horizontal_m": float(ddh.min()) if len(ddh) else None,
+            "t_closest_s": float(tc[j]) if j is not None else None,
+            "vertical_offset_at_closest_m": float(dz[j]) if j is not None else None,
+            "within_acceptance": bool(inside.any()),
+            "first_inside_t_s": float(tc[np.argmax(inside)]) if inside.any() else None,
+            "reported_reached_t_s": track.reached.get(int(seq)),
+            "passed": bool(any(s >= seq for s in later_reached)),
+        })
+    insp = [r for r in wp_rows if r["kind"] in ("start", "inspection", "end")]
+    missed = [r["index"] for r in insp if not r["within_acceptance"]]
+
+    # times and lengths
+    ev = track.meta.get("events", {}) if isinstance(track.meta, dict) else {}
+    t_air = track.t[air]
+    flight_time = float(ev.get("disarm", t_air[-1]) - 0.0) if "disarm" in ev else float(t_air[-1] - min(0.0, t_air[0]))
+    mission_time = float(t[-1] - max(0.0, t[0])) if "last_waypoint_reached" not in ev else float(ev["last_waypoint_reached"])
+    planned_len = float(np.linalg.norm(np.diff(V, axis=0), axis=1).sum())
+
+    # clearance of the flown track
+    clearance = None
+    if map is not None:
+        cl = np.asarray(map.clearance(flown_map, method="linear"), dtype=np.float64)
+        inside_map = np.asarray(map.contains(flown_map), dtype=bool)
+        k = int(np.argmin(cl))
+        r = uav_radius if uav_radius is not None else mission.plan.meta.get("uav_radius")
+        clearance = {"min_m": float(cl[k]), "t_s": float(t_air[k]), "position_map": flown_map[k].round(3).tolist(),
+                     "samples_outside_map": int((~inside_map).sum()),
+                     "uav_radius_m": None if r is None else float(r),
+                     "margin_m": None if r is None else float(cl[k] - float(r)),
+                     "ok": None if r is None else bool(cl[k] > float(r))}
+
+    # PX4 test metric: distance to the line prev item -> active item while 0 < current < total
+    px4_t, px4_d = _px4_metric(track, mission, pos_items)
+    px4 = {**_stats(px4_d), "samples": int(px4_d.size),
+           "worst_t_s": float(px4_t[np.argmax(px4_d)]) if px4_d.size else None,
+           "definition": "PX4 test/mavsdk_tests check_tracks_mission: 3-D distance to the line through the "
+                         "previous and the active mission item, while 0 < current < total"}
+
+    rep = {
+        "format": "corridor-flight-report/1",
+        "mode": mode,
+        "plan": mission.plan.name,
+        "frame": "map ENU" if map is not None or mission.plan.meta.get("from") != "mission items" else "home ENU",
+        "window": {"name": "mission", "definition": "arming to the last waypoint reported reached",
+                   "t_start_s": float(t[0]), "t_end_s": float(t[-1]), "samples": int(len(t)),
+                   "last_waypoint_reached": "last_waypoint_reached" in ev},
+        "cross_track": {**_stats(xte), "horizontal": _stats(xte_h),
+                        "altitude_error": {"max_abs_m": float(np.abs(alt_err).max()), "rms_m": float(np.sqrt(np.mean(alt_err ** 2))),
+                                           "min_m": float(alt_err.min()), "max_m": float(alt_err.max())}},
+        "worst": worst,
+        "legs": legs,
+        "waypoints": wp_rows,
+        "inspection_points_reached": not missed,
+        "inspection_points_missed": missed,
+        "flight_time_s": flight_time,
+        "mission_time_s": mission_time,
+        "flown_length_m": track.flown_length(air),
+        "flown_length_mission_m": float(np.linalg.norm(np.diff(P, axis=0), axis=1).sum()) if len(P) > 1 else 0.0,
+        "planned_length_m": planned_len,
+        "clearance": clearance,
+        "px4_metric": px4,
+        "samples": {"total": len(track), "airborne": int(air.sum()),
+                    "rate_hz": float((len(t) - 1) / (t[-1] - t[0])) if len(t) > 1 and t[-1] > t[0] else None},
+        "frame_note": "PX4 local frame (EKF origin)" if use_origin else "projection around home",
+    }
+    return TrackingAnalysis(rep, t, xte, xte_h, leg, flown_map, V_map, wps_map, list(mission.plan.fixed_index),
+                            px4_t, px4_d)
+
+
+def _leg_names(mission: Mission, fixed_v: list[int], vertex_of: list[int]) -> list[str]:
+    vname = {0: "ground", 1: "takeoff point"}
+    for i in mission.plan.fixed_index:
+        kind = mission.plan.kind(i)
+        vname[vertex_of[i]] = {"start": "start", "end": "end"}.get(kind, f"waypoint {i}" if kind == "waypoint" else f"point {i}")
+    if mission.plan.meta.get("from") == "mission items":
+        for i, v in enumerate(vertex_of):
+            vname[v] = "takeoff point" if i == 0 else f"WP{i}"
+    return [f"{vname.get(a, f'vertex {a}')} -> {vname.get(b, f'vertex {b}')}" for a, b in zip(fixed_v, fixed_v[1:])]
+
+
+def _px4_metric(track: Track, mission: Mission, pos_items: dict) -> tuple[np.ndarray, np.ndarray]:
+    total = len(mission.items)
+    m = track.mask("takeoff", "mission") & (track.mission_seq > 0) & (track.mission_seq < total)
+    idx = np.flatnonzero(m)
+    pos_seqs = sorted(pos_items)
+    prev_of = {}
+    for s in range(total):
+        prev = [q for q in pos_seqs if q < s]
+        if s in pos_items and prev:
+            prev_of[s] = prev[-1]
+    keep = [i for i in idx if int(track.mission_seq[i]) in prev_of]
+    if not keep:
+        return np.zeros(0), np.zeros(0)
+    keep = np.array(keep)
+    cur = track.mission_seq[keep]
+    a = np.array([pos_items[prev_of[int(s)]] for s in cur])
+    b = np.array([pos_items[int(s)] for s in cur])
+    return track.t[keep], point_line_distance(track.pos[keep], a, b)
+
+
+def tracking_report(track: Track, mission: Mission, *, map=None, uav_radius: float | None = None,
+                    mode: str = "progress") -> dict:
+    """The tracking report as a JSON-ready dict (see ``analyse``)."""
+    return analyse(track, mission, map=map, uav_radius=uav_radius, mode=mode).report
+
+
+def summary_figures(track: Track, mission: Mission) -> dict:
+    """The figures of ``summary.json``'s ``deviation_from_planned_path.mission_window``, computed
+    its way (plain minimum over the planned polyline), for comparison with PX4's recordings."""
+    rep = analyse(track, mission, mode="summary").report
+    ct = rep["cross_track"]
+    return {"samples": rep["window"]["samples"],
+            "horizontal_max_m": ct["horizontal"]["max_m"], "horizontal_rms_m": ct["horizontal"]["rms_m"],
+            "horizontal_mean_m": ct["horizontal"]["mean_m"], "3d_max_m": ct["max_m"], "3d_rms_m": ct["rms_m"],
+            "altitude_error_max_abs_m": ct["altitude_error"]["max_abs_m"], "altitude_error_rms_m": ct["altitude_error"]["rms_m"]}
+
+
+# ---- picture -------------------------------------------------------------------------------
+def save_report_png(analysis: TrackingAnalysis, path: str | Path, map=None, title: str | None = None) -> Path:
+    """Planned vs flown over the map (top and side views) and cross-track error over time."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fl, pl, wp = analysis.flown_map, analysis.planned_map, analysis.waypoints_map
+    if map is not None:
+        from mapping.render import draw_map, draw_path, new_figure
+
+        fig, axes = new_figure(map, extra_rows=1)
+        top, side, err = axes
+        draw_map(top, side, map)
+    else:
+        fig, (top, side, err) = plt.subplots(3, 1, figsize=(12, 11), gridspec_kw={"height_ratios": [3, 1.5, 1.5]})
+        top.set_aspect("equal")
+        top.set_ylabel("y north (m)")
+        side.set_xlabel("x east (m)")
+        side.set_ylabel("z up (m)")
+        from mapping.render import draw_path
+    draw_path(top, side, pl, "planned", color="tab:blue")
+    draw_path(top, side, fl, "flown", color="tab:red", alpha=0.8)
+    fx = wp[analysis.fixed_index] if analysis.fixed_index else wp[:0]
+    for ax, (i, j) in ((top, (0, 1)), (side, (0, 2))):
+        ax.plot(wp[:, i], wp[:, j], ".", color="tab:blue", ms=4)
+        ax.plot(fx[:, i], fx[:, j], "D", color="gold", mec="black", ms=6, label="fixed points" if ax is top else None)
+        w = analysis.report["worst"]["position_map"]
+        ax.plot(w[i], w[j], "x", color="black", ms=10, mew=2, label="worst cross-track" if ax is top else None)
+    top.legend(loc="upper left", bbox_to_anchor=(1.0, 1.0), fontsize=8)
+    top.set_title(title or f"{analysis.report['plan']}: planned vs flown")
+    err.plot(analysis.t, analysis.xte, "-", color="tab:red", lw=1, label="cross-track 3-D")
+    err.plot(analysis.t, analysis.xte_h, "-", color="tab:orange", lw=0.8, alpha=0.8, label="cross-track horizontal")
+    if analysis.px4_metric is not None and analysis.px4_metric.size:
+        err.plot(analysis.px4_t, analysis.px4_metric, ":", color="tab:gray", lw=0.8, label="PX4 test metric")
+    err.set_xlabel("time since arming (s)")
+    err.set_ylabel("error (m)")
+    err.grid(True, alpha=0.3)
+    err.legend(loc="upper right", fontsize=8)
+    fig.tight_layout()
+    fig.savefig(path, dpi=100)
+    plt.close(fig)
+    return Path(path)
