@@ -1,0 +1,84 @@
+"""``create_app(settings)``: the FastAPI app with its store, maps, jobs and error handlers.
+
+Start-up (lifespan): open the store, register the benchmark scenes as maps, start the worker
+backend, then recover what a previous run left (re-queue plans, fail interrupted flights)."""
+from __future__ import annotations
+
+import logging
+from contextlib import asynccontextmanager
+
+from fastapi import FastAPI, Request
+from fastapi.responses import JSONResponse
+
+from mapping import MapError
+from service import __version__
+from service.settings import Settings
+
+log = logging.getLogger("corridor.service")
+
+DESCRIPTION = """Plan UAV inspection flights through pipe corridors and fly them on MAVLink vehicles.
+
+Reads are open; every request that changes state or commands a vehicle needs
+`Authorization: Bearer <token>` (the token `corridor serve` printed, or `CORRIDOR_API_TOKEN`).
+Errors are `{"detail": ...}` saying what is wrong and where."""
+
+
+def _error_classes():
+    out = [(MapError, 400)]
+    try:
+        from planner.errors import PlanError
+
+        out.append((PlanError, 400))
+    except ImportError:  # pragma: no cover
+        pass
+    try:
+        from flight import errors as fe
+
+        out += [(fe.NoVehicle, 409), (fe.FlightError, 400)]
+    except ImportError:  # pragma: no cover
+        pass
+    return out
+
+
+def create_app(settings: Settings | None = None, *, start_jobs: bool = True) -> FastAPI:
+    settings = settings or Settings()
+
+    @asynccontextmanager
+    async def lifespan(app: FastAPI):
+        from service.jobs import JobManager
+        from service.maps import MapRegistry
+        from service.store import Store
+
+        settings.data_dir.mkdir(parents=True, exist_ok=True)
+        store = Store(settings.db_path, settings.sqlite_synchronous)
+        maps = MapRegistry(store, settings.data_dir)
+        new = maps.register_scenes(settings.scenes)
+        if new:
+            log.info("registered scene maps %s", new)
+        jobs = JobManager(settings, store, maps)
+        app.state.settings, app.state.store, app.state.maps, app.state.jobs = settings, store, maps, jobs
+        if start_jobs:
+            jobs.start()
+        try:
+            yield
+        finally:
+            jobs.stop()
+
+    app = FastAPI(title="corridor-planner", version=__version__, description=DESCRIPTION, lifespan=lifespan)
+    app.state.settings = settings
+
+    for cls, code in _error_classes():
+        app.add_exception_handler(cls, _handler(code))
+
+    from service.routers import flights, health, maps, plans, replays, vehicles
+
+    for r in (health, maps, plans, vehicles, flights, replays):
+        app.include_router(r.router)
+    return app
+
+
+def _handler(code: int):
+    async def handle(request: Request, exc: Exception) -> JSONResponse:
+        return JSONResponse({"detail": str(exc)}, status_code=code)
+
+    return handle

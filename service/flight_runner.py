@@ -1,0 +1,60 @@
+"""Run one flight job in its thread: the stored plan -> mission -> the configured vehicle (the
+built-in SITL vehicle is launched for the flight and stopped after) -> track, tlog, report."""
+from __future__ import annotations
+
+import math
+import time
+from pathlib import Path
+
+import numpy as np
+
+
+def report_dict(rep) -> dict:
+    """A tracking report (object with ``to_json``/``as_dict``, or a dict) as JSON-safe dict."""
+    from service.plan_runner import clean_json
+
+    for attr in ("to_json", "as_dict", "summary"):
+        if hasattr(rep, attr) and not isinstance(rep, dict):
+            rep = getattr(rep, attr)()
+            break
+    return clean_json(rep)
+
+
+def run_flight(jobs, fid: str) -> None:
+    from flight.errors import FlightError
+    from flight.profile import Profile
+    from flight.run import fly_plan
+
+    store, settings = jobs.store, jobs.settings
+    row = store.get_flight(fid)
+    if row is None or row["status"] != "queued":
+        return
+    plan = store.get_plan(row["plan_id"])
+    vehicle = settings.vehicle(row["vehicle"])
+    out = jobs.flight_dir(fid)
+    store.update_flight(fid, status="running", started=time.time(), out_dir=str(out),
+                        progress={"phase": "starting"})
+    last = [0.0]
+
+    def progress(info: dict) -> None:
+        now = time.time()
+        if now - last[0] >= 0.5:
+            last[0] = now
+            from service.plan_runner import clean_json
+
+            store.update_flight(fid, durable=False, progress=clean_json(dict(info)))
+
+    profile = Profile.from_json(row["request"].get("profile"))
+    try:
+        m = jobs.maps.load(plan["map_id"])
+    except KeyError:
+        m = None
+    try:
+        rep = fly_plan(plan["result"], profile=profile, out_dir=out, vehicle=vehicle.kind,
+                       url=vehicle.url if vehicle.kind != "sim" else None, map=m, progress=progress,
+                       timeout_s=settings.flight_time_limit_s)
+    except FlightError as exc:
+        store.update_flight(fid, status="failed", finished=time.time(), error=str(exc))
+        return
+    store.update_flight(fid, status="done", finished=time.time(), report=report_dict(rep),
+                        progress={"phase": "done"})

@@ -1,0 +1,217 @@
+"""Job lifecycle: the queue of plans and flights, their status in the store, cancellation,
+time limits and recovery after a restart.
+
+- A plan is driven by one of ``workers`` driver threads in the API process; the heavy work
+  (every leg of the route, in parallel) runs on the backend (``service.workers``). The driver
+  writes progress (throttled, not fsynced) and the final result (fsynced) to the store, which
+  is what ``GET /plans/{id}`` and the SSE stream read: nothing heavy happens in the event loop.
+- A flight is I/O (MAVLink over UDP, a SITL subprocess): it runs in a thread of its own, one
+  flight per vehicle at a time.
+- Status machine: plan queued -> running -> done | failed | cancelled; flight queued -> running
+  -> done | failed. On start, ``Store.recover`` puts interrupted plans back in the queue and
+  fails interrupted flights, then the queue is refilled from the store, oldest first.
+"""
+from __future__ import annotations
+
+import logging
+import queue
+import threading
+import time
+import traceback
+from concurrent.futures import ThreadPoolExecutor
+from pathlib import Path
+
+from service.store import Store
+from service.workers import JobCancelled, JobTimeout, WorkerCrashed, make_backend
+
+log = logging.getLogger("corridor.jobs")
+
+PROGRESS_EVERY_S = 0.25
+
+
+class JobManager:
+    def __init__(self, settings, store: Store, maps) -> None:
+        self.settings = settings
+        self.store = store
+        self.maps = maps
+        self.backend = None
+        self._queue: queue.Queue[str | None] = queue.Queue()
+        self._queued: set[str] = set()
+        self._cancel: dict[str, threading.Event] = {}
+        self._lock = threading.Lock()
+        self._stopping = threading.Event()
+        self._drivers: list[threading.Thread] = []
+        self._flights = ThreadPoolExecutor(max_workers=max(len(settings.vehicles), 1), thread_name_prefix="flight")
+        self._busy_vehicles: set[str] = set()
+
+    @property
+    def worker_count(self) -> int:
+        return self.backend.workers if self.backend is not None else self.settings.workers
+
+    # -- lifecycle -------------------------------------------------------------------------
+    def start(self) -> None:
+        requeue, interrupted = self.store.recover()
+        if requeue:
+            log.warning("re-queued %d plan(s) from the previous run: %s", len(requeue), requeue)
+        if interrupted:
+            log.warning("marked %d interrupted flight(s) failed: %s", len(interrupted), interrupted)
+        self.backend = make_backend(self.settings)
+        for i in range(self.worker_count):
+            t = threading.Thread(target=self._drive, name=f"plan-driver-{i}", daemon=True)
+            t.start()
+            self._drivers.append(t)
+        for pid in requeue:
+            self.submit_plan(pid)
+
+    def stop(self) -> None:
+        """Stop accepting work; running plans are stopped and left ``queued`` in the store so
+        the next start runs them again."""
+        self._stopping.set()
+        with self._lock:
+            for ev in self._cancel.values():
+                ev.set()
+        for _ in self._drivers:
+            self._queue.put(None)
+        for t in self._drivers:
+            t.join(timeout=5)
+        self._flights.shutdown(wait=False, cancel_futures=True)
+        if self.backend is not None:
+            self.backend.shutdown()
+
+    # -- plans -----------------------------------------------------------------------------
+    def submit_plan(self, plan_id: str) -> None:
+        with self._lock:
+            if plan_id in self._queued:
+                return
+            self._queued.add(plan_id)
+        self._queue.put(plan_id)
+
+    def cancel_plan(self, plan_id: str) -> None:
+        self.store.request_cancel(plan_id)
+        with self._lock:
+            ev = self._cancel.get(plan_id)
+        if ev is not None:
+            ev.set()
+
+    def _drive(self) -> None:
+        while True:
+            pid = self._queue.get()
+            if pid is None or self._stopping.is_set():
+                return
+            with self._lock:
+                self._queued.discard(pid)
+            try:
+                self._run_plan(pid)
+            except Exception:  # never let a driver thread die
+                log.exception("plan %s: unexpected error in the driver", pid)
+
+    def _run_plan(self, pid: str) -> None:
+        row = self.store.get_plan(pid)
+        if row is None or row["status"] != "queued" or row["cancel_requested"]:
+            return
+        spec = row["request"]
+        ev = threading.Event()
+        with self._lock:
+            self._cancel[pid] = ev
+        started = time.time()
+        self.store.update_plan(pid, status="running", started=started, progress=0.0, best_cost=None, error=None,
+                               attempts=(row["attempts"] or 0) + 1)
+        deadline = started + float(spec.get("time_limit_s") or self.settings.plan_time_limit_s)
+        last = [0.0]
+
+        def progress(fraction: float, best_cost: float) -> None:
+            now = time.time()
+            if now - last[0] >= PROGRESS_EVERY_S or fraction >= 1.0:
+                last[0] = now
+                bc = float(best_cost) if best_cost is not None and best_cost == best_cost and abs(best_cost) < 1e300 else None
+                self.store.update_plan(pid, durable=False, progress=float(min(max(fraction, 0.0), 1.0)), best_cost=bc)
+
+        def should_stop() -> bool:
+            if ev.is_set():
+                return True
+            if time.time() > deadline:
+                return True
+            return False
+
+        try:
+            from service.plan_runner import run_plan
+
+            result = run_plan(pid, spec, self.maps.path(spec["map_id"]), self.backend, progress=progress,
+                              should_stop=should_stop, deadline=deadline, map_obj=self.maps.load(spec["map_id"]))
+            if ev.is_set():
+                raise JobCancelled("cancelled")
+            if time.time() > deadline and result is None:
+                raise JobTimeout("time limit exceeded")
+        except JobCancelled:
+            if self._stopping.is_set() and not self.store.get_plan_status(pid)["cancel_requested"]:
+                self.store.update_plan(pid, status="queued", progress=0.0, best_cost=None, started=None)
+            else:
+                self.store.update_plan(pid, status="cancelled", finished=time.time(), error="cancelled by request")
+            return
+        except JobTimeout:
+            lim = spec.get("time_limit_s") or self.settings.plan_time_limit_s
+            self.store.update_plan(pid, status="failed", finished=time.time(),
+                                   error=f"time limit exceeded: the plan ran longer than {lim:g} s and was stopped")
+            return
+        except WorkerCrashed as exc:
+            self.store.update_plan(pid, status="failed", finished=time.time(), error=str(exc))
+            return
+        except Exception as exc:
+            from mapping import MapError
+
+            try:
+                from planner import PlanError
+            except ImportError:  # pragma: no cover
+                PlanError = MapError  # type: ignore[misc]
+            if isinstance(exc, (PlanError, MapError)):
+                msg = str(exc)
+            else:
+                log.error("plan %s failed:\n%s", pid, traceback.format_exc())
+                msg = f"internal error in the planner: {type(exc).__name__}: {exc}"
+            self.store.update_plan(pid, status="failed", finished=time.time(), error=msg)
+            return
+        finally:
+            with self._lock:
+                self._cancel.pop(pid, None)
+        n = self.store.update_plan(pid, status="done", finished=time.time(), progress=1.0, result=result,
+                                   best_cost=result.get("cost"))
+        if not n:  # pragma: no cover
+            log.error("plan %s: could not store the result", pid)
+
+    # -- flights ---------------------------------------------------------------------------
+    def vehicle_busy(self, name: str) -> bool:
+        with self._lock:
+            return name in self._busy_vehicles
+
+    def reserve_vehicle(self, name: str) -> bool:
+        with self._lock:
+            if name in self._busy_vehicles:
+                return False
+            self._busy_vehicles.add(name)
+            return True
+
+    def release_vehicle(self, name: str) -> None:
+        with self._lock:
+            self._busy_vehicles.discard(name)
+
+    def submit_flight(self, flight_id: str) -> None:
+        self._flights.submit(self._run_flight_safe, flight_id)
+
+    def _run_flight_safe(self, fid: str) -> None:
+        row = self.store.get_flight(fid)
+        try:
+            from service.flight_runner import run_flight
+
+            run_flight(self, fid)
+        except Exception as exc:
+            log.error("flight %s failed:\n%s", fid, traceback.format_exc())
+            self.store.update_flight(fid, status="failed", finished=time.time(),
+                                     error=f"internal error: {type(exc).__name__}: {exc}")
+        finally:
+            if row is not None:
+                self.release_vehicle(row["vehicle"])
+
+    def flight_dir(self, fid: str) -> Path:
+        d = Path(self.settings.data_dir) / "flights" / fid
+        d.mkdir(parents=True, exist_ok=True)
+        return d

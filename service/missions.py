@@ -1,0 +1,85 @@
+"""``GET /plans/{id}/mission``: a finished plan as MAVLink mission items, a QGroundControl
+``.plan`` or WPL 110. The flight profile's fields are query parameters (``flight.Profile`` is
+the source of truth; its nested ``extra_params`` is left to ``POST /flights``)."""
+from __future__ import annotations
+
+from typing import Literal, Optional
+
+from fastapi import HTTPException
+from fastapi.responses import JSONResponse, PlainTextResponse
+from pydantic import BaseModel, ConfigDict, Field, create_model
+
+from flight.profile import Profile
+
+MissionFormat = Literal["mavlink", "plan", "wpl"]
+
+#: Home used to anchor a mission when neither the map has a georeference nor the caller gives
+#: one: PX4 SITL's default home (Zurich), which the built-in vehicle uses too.
+DEFAULT_HOME = {"lat": 47.397742, "lon": 8.545594, "alt": 488.0}
+
+
+def _profile_query_model() -> type[BaseModel]:
+    fields = {}
+    for name, f in Profile.model_fields.items():
+        if name == "extra_params":
+            continue
+        ann = f.annotation
+        fields[name] = (Optional[ann], Field(None, description=f.description))  # type: ignore[valid-type]
+    fields["home_lat"] = (Optional[float], Field(None, ge=-90, le=90, allow_inf_nan=False,
+                                                 description="vehicle home latitude, degrees (default: the map's georeference, else PX4 SITL's home)"))
+    fields["home_lon"] = (Optional[float], Field(None, ge=-180, le=180, allow_inf_nan=False, description="home longitude, degrees"))
+    fields["home_alt"] = (Optional[float], Field(None, ge=-1000, le=10000, allow_inf_nan=False, description="home altitude AMSL, metres"))
+    return create_model("ProfileQuery", __config__=ConfigDict(extra="forbid"), **fields)
+
+
+ProfileQuery = _profile_query_model()
+
+
+def _checked_numbers(q: BaseModel) -> dict:
+    import math
+
+    out = {}
+    for k, v in q.model_dump().items():
+        if isinstance(v, float) and not math.isfinite(v):
+            raise HTTPException(422, [{"loc": ["query", k], "msg": "must be a finite number", "type": "finite_number"}])
+        out[k] = v
+    return out
+
+
+def build_for_plan(plan_row: dict, q: BaseModel, maps=None):
+    """(Mission, profile) for a done plan with the query's profile and home."""
+    from flight import GeoPoint, Profile, build_mission
+
+    vals = _checked_numbers(q)
+    home_q = {k: vals.pop(k) for k in ("home_lat", "home_lon", "home_alt")}
+    profile = Profile.create(**{k: v for k, v in vals.items() if v is not None})
+    doc = plan_row["result"]
+    m = None
+    if maps is not None:
+        try:
+            m = maps.load(plan_row["map_id"])
+        except KeyError:
+            m = None
+    if home_q["home_lat"] is not None or home_q["home_lon"] is not None:
+        if home_q["home_lat"] is None or home_q["home_lon"] is None:
+            raise HTTPException(400, "home_lat and home_lon must be given together")
+        home = GeoPoint(home_q["home_lat"], home_q["home_lon"], home_q["home_alt"] or 0.0)
+    else:
+        home = GeoPoint(**DEFAULT_HOME)
+    return build_mission(doc, profile, home, map=m), profile
+
+
+def mission_response(plan_row: dict, fmt: str, q: BaseModel, maps=None):
+    from flight.files import export_plan, export_wpl
+    from flight.mission import items_to_json
+
+    mission, _ = build_for_plan(plan_row, q, maps)
+    name = f"{plan_row['id']}"
+    if fmt == "mavlink":
+        return JSONResponse({"plan_id": plan_row["id"], "home": mission.home.as_dict(), "items": items_to_json(mission.items)})
+    if fmt == "plan":
+        doc = export_plan(mission)
+        return JSONResponse(doc if isinstance(doc, dict) else __import__("json").loads(doc),
+                            headers={"Content-Disposition": f'attachment; filename="{name}.plan"'})
+    text = export_wpl(mission)
+    return PlainTextResponse(text, headers={"Content-Disposition": f'attachment; filename="{name}.waypoints"'})

@@ -1,0 +1,1 @@
+"""One router per resource: maps, plans (with missions), vehicles, flights, replays, health."""

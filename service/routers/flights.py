@@ -1,0 +1,90 @@
+"""``/flights``: fly a finished plan on a configured vehicle (202, runs in a flight thread),
+its status and progress, and its files: track (CSV), telemetry log, report picture."""
+from __future__ import annotations
+
+from pathlib import Path
+
+from fastapi import APIRouter, Depends, HTTPException
+from fastapi.responses import FileResponse
+
+from service.dependencies import get_jobs, get_settings, get_store, require_token
+from service.schemas import ERRORS, FlightAccepted, FlightOut, FlightRequest
+from service.store import new_id
+
+router = APIRouter(prefix="/flights", tags=["flights"])
+
+
+def flight_out(row: dict) -> FlightOut:
+    return FlightOut(**{k: row.get(k) for k in FlightOut.model_fields})
+
+
+@router.post("", status_code=202, response_model=FlightAccepted, responses=ERRORS,
+             dependencies=[Depends(require_token)], summary="fly a done plan on a configured vehicle")
+def create_flight(req: FlightRequest, settings=Depends(get_settings), store=Depends(get_store),
+                  jobs=Depends(get_jobs)) -> FlightAccepted:
+    from flight import Profile
+
+    vehicle = settings.vehicle(req.vehicle)
+    if vehicle is None:
+        raise HTTPException(404, f"vehicle: {req.vehicle!r} is not configured on this server "
+                                 f"(GET /vehicles lists {[v.name for v in settings.vehicles]})")
+    plan = store.get_plan(req.plan_id)
+    if plan is None:
+        raise HTTPException(404, f"plan_id: plan {req.plan_id!r} not found")
+    if plan["status"] != "done":
+        raise HTTPException(409, f"plan_id: plan {req.plan_id!r} is {plan['status']}, not done: nothing to fly yet")
+    profile = Profile.from_json(req.profile)  # ProfileError -> 400 naming the field
+    if not jobs.reserve_vehicle(vehicle.name):
+        raise HTTPException(409, f"vehicle: {vehicle.name!r} is busy with another flight; wait for it to finish")
+    try:
+        fid = new_id("flight")
+        store.add_flight(fid, req.plan_id, vehicle.name, {"plan_id": req.plan_id, "vehicle": vehicle.name,
+                                                          "profile": profile.to_json()})
+    except BaseException:
+        jobs.release_vehicle(vehicle.name)
+        raise
+    jobs.submit_flight(fid)
+    return FlightAccepted(id=fid, status="queued")
+
+
+def _get(store, flight_id: str) -> dict:
+    row = store.get_flight(flight_id)
+    if row is None:
+        raise HTTPException(404, f"flight {flight_id!r} not found")
+    return row
+
+
+@router.get("/{flight_id}", response_model=FlightOut, responses=ERRORS, summary="status, progress, tracking report")
+def get_flight(flight_id: str, store=Depends(get_store)) -> FlightOut:
+    return flight_out(_get(store, flight_id))
+
+
+def _file(store, flight_id: str, names: tuple[str, ...], what: str) -> Path:
+    row = _get(store, flight_id)
+    d = Path(row["out_dir"]) if row.get("out_dir") else None
+    for n in names:
+        if d is not None and (d / n).is_file():
+            return d / n
+    raise HTTPException(404 if row["status"] in ("done", "failed") else 409,
+                        f"flight {flight_id!r} ({row['status']}) has no {what}"
+                        + ("" if row["status"] in ("done", "failed") else " yet"))
+
+
+@router.get("/{flight_id}/track", responses={**ERRORS, 200: {"content": {"text/csv": {}}}},
+            summary="the flown track (CSV, ENU metres relative to home)")
+def get_track(flight_id: str, store=Depends(get_store)):
+    return FileResponse(_file(store, flight_id, ("track.csv",), "track"), media_type="text/csv",
+                        filename=f"{flight_id}-track.csv")
+
+
+@router.get("/{flight_id}/tlog", responses={**ERRORS, 200: {"content": {"application/octet-stream": {}}}},
+            summary="the MAVLink telemetry log (.tlog)")
+def get_tlog(flight_id: str, store=Depends(get_store)):
+    return FileResponse(_file(store, flight_id, ("flight.tlog",), "telemetry log"),
+                        media_type="application/octet-stream", filename=f"{flight_id}.tlog")
+
+
+@router.get("/{flight_id}/report.png", responses={**ERRORS, 200: {"content": {"image/png": {}}}},
+            summary="the tracking report picture")
+def get_report_png(flight_id: str, store=Depends(get_store)):
+    return FileResponse(_file(store, flight_id, ("report.png",), "report picture"), media_type="image/png")

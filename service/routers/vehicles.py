@@ -1,0 +1,15 @@
+"""``/vehicles``: the vehicles this server may fly (configured, never a raw URL from a client)."""
+from __future__ import annotations
+
+from fastapi import APIRouter, Depends
+
+from service.dependencies import get_jobs, get_settings
+from service.schemas import VehicleList, VehicleOut
+
+router = APIRouter(prefix="/vehicles", tags=["vehicles"])
+
+
+@router.get("", response_model=VehicleList, summary="configured vehicles")
+def list_vehicles(settings=Depends(get_settings), jobs=Depends(get_jobs)) -> VehicleList:
+    return VehicleList(vehicles=[VehicleOut(name=v.name, kind=v.kind, url=v.url, description=v.description,
+                                            busy=jobs.vehicle_busy(v.name)) for v in settings.vehicles])

@@ -1,0 +1,214 @@
+"""The API contract: request and response bodies as pydantic models (they generate
+``/openapi.json``). Numbers are finite, points are ``[x, y, z]`` metres in the map's ENU frame."""
+from __future__ import annotations
+
+from typing import Annotated, Any, Literal
+
+from pydantic import BaseModel, ConfigDict, Field, model_validator
+
+Finite = Annotated[float, Field(allow_inf_nan=False)]
+Point = Annotated[list[Finite], Field(min_length=3, max_length=3, description="[x, y, z] metres, map frame (ENU)")]
+PlanStatus = Literal["queued", "running", "done", "failed", "cancelled"]
+FlightStatus = Literal["queued", "running", "done", "failed"]
+
+
+def _algorithms() -> tuple[str, ...]:
+    try:
+        from planner import ALGORITHMS
+
+        names = tuple(ALGORITHMS)
+        return names or ("gspsode",)
+    except Exception:  # planner not importable: the request is still validated when it runs
+        return ("gspsode",)
+
+
+ALGORITHM_NAMES = _algorithms()
+Algorithm = Literal[ALGORITHM_NAMES]  # type: ignore[valid-type]
+
+
+class Strict(BaseModel):
+    model_config = ConfigDict(extra="forbid")
+
+
+# -- maps ----------------------------------------------------------------------------------
+class Box(Strict):
+    min: Point
+    max: Point
+
+
+class BoxesMapRequest(Strict):
+    """A map made of solid axis-aligned boxes inside ``bounds``."""
+
+    name: str = Field("boxes", min_length=1, max_length=80, pattern=r"^[A-Za-z0-9_.\- ]+$")
+    resolution: Finite = Field(0.1, gt=0, le=10)
+    bounds: Annotated[list[Point], Field(min_length=2, max_length=2, description="[[xmin,ymin,zmin],[xmax,ymax,zmax]]")]
+    boxes: Annotated[list[Box], Field(max_length=10_000)]
+
+
+class SceneInfo(BaseModel):
+    start: Point
+    inspection_points: list[Point]
+    end: Point
+    safety_distance: float
+    uav_radius: float
+    description: str = ""
+
+
+class OctreeInfo(BaseModel):
+    model_config = ConfigDict(extra="allow")
+    depth: int
+    nodes: int
+    leaf_nodes: int
+    internal_nodes: int
+
+
+class MapInfo(BaseModel):
+    id: str
+    name: str
+    kind: Literal["scene", "points", "boxes"]
+    bounds: list[list[float]] = Field(description="[[xmin,ymin,zmin],[xmax,ymax,zmax]] metres")
+    resolution: float
+    shape: list[int]
+    cells: int
+    occupied_cells: int
+    octree: OctreeInfo | None = Field(None, description="octree statistics (computed on first GET /maps/{id})")
+    scene: SceneInfo | None = Field(None, description="the benchmark mission of a scene map")
+    created: float
+
+
+class MapList(BaseModel):
+    maps: list[MapInfo]
+
+
+class VoxelsOut(BaseModel):
+    id: str
+    total_occupied: int
+    count: int
+    step: int = Field(description="decimation: one centre per step^3 block of voxels")
+    voxel_size: float
+    centres: list[list[float]]
+
+
+# -- plans ---------------------------------------------------------------------------------
+class PlanRequest(Strict):
+    """A planning job. On a scene map, ``start``/``inspection_points``/``end`` default to the
+    scene's mission; on any other map ``start`` and ``end`` are required."""
+
+    map_id: str = Field(min_length=1, max_length=80)
+    start: Point | None = None
+    inspection_points: Annotated[list[Point], Field(max_length=200)] | None = None
+    end: Point | None = None
+    algorithm: Algorithm = "gspsode"  # type: ignore[valid-type]
+    population: int = Field(40, ge=2, le=2000)
+    iterations: int = Field(40, ge=1, le=10_000)
+    waypoints: int = Field(20, ge=1, le=500, description="free waypoints of the path (the planner's n_waypoints)")
+    weights: dict[str, Finite] | None = Field(None, description="cost weights (planner.CostWeights fields)")
+    seed: int = Field(0, ge=0, le=2**32 - 1)
+    safety_distance: Finite | None = Field(None, ge=0, le=10)
+    uav_radius: Finite | None = Field(None, ge=0, le=5)
+    time_limit_s: Finite | None = Field(None, gt=0, description="fail the job after this long (capped by the server)")
+
+
+class PlanAccepted(BaseModel):
+    id: str
+    status: PlanStatus
+
+
+class PlanResultOut(BaseModel):
+    """The ``path.json`` document (format ``corridor-path/1``) plus the headline numbers."""
+
+    model_config = ConfigDict(extra="allow")
+    waypoints: list[list[float]]
+    fixed_index: list[int]
+    cost: float | None
+    breakdown: dict[str, Any]
+    lower_bound: float | None = None
+    min_clearance: float | None = None
+    curve: list[float | None] = []
+    evaluations: int | None = None
+    wall_s: float | None = None
+
+
+class PlanOut(BaseModel):
+    id: str
+    map_id: str
+    status: PlanStatus
+    progress: float = Field(ge=0, le=1)
+    best_cost: float | None = None
+    error: str | None = None
+    attempts: int = 0
+    created: float
+    started: float | None = None
+    finished: float | None = None
+    request: dict[str, Any] | None = None
+    result: PlanResultOut | None = None
+
+
+class PlanList(BaseModel):
+    plans: list[PlanOut]
+
+
+# -- vehicles and flights ------------------------------------------------------------------
+class VehicleOut(BaseModel):
+    name: str
+    kind: Literal["sim", "mavlink"]
+    url: str
+    description: str = ""
+    busy: bool = Field(description="a flight is running on it")
+
+
+class VehicleList(BaseModel):
+    vehicles: list[VehicleOut]
+
+
+class FlightRequest(Strict):
+    plan_id: str = Field(min_length=1, max_length=80)
+    vehicle: str = Field("sim", min_length=1, max_length=40)
+    profile: dict[str, Any] | None = Field(None, description="flight.Profile fields (speed, radii, holds, ...)")
+
+
+class FlightAccepted(BaseModel):
+    id: str
+    status: FlightStatus
+
+
+class FlightOut(BaseModel):
+    id: str
+    plan_id: str
+    vehicle: str
+    status: FlightStatus
+    progress: dict[str, Any] | None = Field(None, description="mission item, position while flying")
+    error: str | None = None
+    report: dict[str, Any] | None = Field(None, description="the tracking report when done")
+    created: float
+    started: float | None = None
+    finished: float | None = None
+    request: dict[str, Any] | None = None
+
+
+class ReplayOut(BaseModel):
+    id: str
+    plan_id: str
+    report: dict[str, Any]
+
+
+class Health(BaseModel):
+    status: Literal["ok"]
+    backend: Literal["local", "ray"]
+    workers: int
+    queue_depth: int = Field(description="plans queued, not yet running")
+    running_plans: int
+    running_flights: int
+    version: str
+
+
+class ErrorOut(BaseModel):
+    detail: Any
+
+
+ERRORS = {c: {"model": ErrorOut} for c in (400, 401, 404, 409, 413)}
+
+
+
+
+__all__ = [n for n in dir() if not n.startswith("_")]

@@ -1,0 +1,63 @@
+"""Service settings: command-line flags of ``corridor serve`` override environment variables
+(prefix ``CORRIDOR_``, e.g. ``CORRIDOR_DATA_DIR``, ``CORRIDOR_API_TOKEN``), which override the
+embedded defaults (SQLite in ``./corridor-data``, one local worker per core, vehicle ``sim``)."""
+from __future__ import annotations
+
+import os
+from pathlib import Path
+from typing import Literal
+
+from pydantic import BaseModel, Field, field_validator
+from pydantic_settings import BaseSettings, SettingsConfigDict
+
+
+class VehicleConfig(BaseModel):
+    """A vehicle the server may fly. ``kind="sim"`` is the built-in MAVLink vehicle, started on
+    demand for each flight; ``kind="mavlink"`` is an external vehicle reached at ``url``."""
+
+    name: str = Field(pattern=r"^[A-Za-z0-9_.-]{1,40}$")
+    kind: Literal["sim", "mavlink"] = "sim"
+    url: str = "udp://127.0.0.1:14540"
+    description: str = ""
+
+
+def _default_workers() -> int:
+    return max(os.cpu_count() or 1, 1)
+
+
+class Settings(BaseSettings):
+    model_config = SettingsConfigDict(env_prefix="CORRIDOR_", extra="ignore")
+
+    host: str = "127.0.0.1"
+    port: int = Field(8000, ge=0, le=65535)
+    data_dir: Path = Path("corridor-data")
+    workers: int = Field(default_factory=_default_workers, ge=1, le=256)
+    backend: Literal["local", "ray"] = "local"
+    ray_address: str | None = None  # None: start a local Ray; "auto" or "ray://host:10001" to join
+    api_token: str | None = None  # generated (and printed) by ``corridor serve`` when unset
+    scenes: list[str] = ["scene1", "scene2", "scene3"]
+    vehicles: list[VehicleConfig] = [VehicleConfig(name="sim", kind="sim", url="udp://127.0.0.1:14540",
+                                                   description="built-in SITL vehicle (flight.sim), started on demand")]
+    # limits
+    max_upload_bytes: int = Field(64 * 1024 * 1024, ge=1024)
+    max_voxels: int = Field(20_000_000, ge=1000)
+    max_budget: int = Field(200 * 200 * 40, ge=1)  # population x iterations x waypoints
+    max_inspection_points: int = Field(50, ge=0)
+    plan_time_limit_s: float = Field(900.0, gt=0)
+    flight_time_limit_s: float = Field(1800.0, gt=0)
+    max_queued_jobs: int = Field(1000, ge=1)
+    # SQLite: NORMAL is durable against a killed process in WAL mode; FULL also against power loss
+    sqlite_synchronous: Literal["NORMAL", "FULL"] = "FULL"
+    worker_nice: int = Field(10, ge=0, le=19)
+
+    @field_validator("data_dir")
+    @classmethod
+    def _expand(cls, v: Path) -> Path:
+        return Path(v).expanduser()
+
+    @property
+    def db_path(self) -> Path:
+        return self.data_dir / "corridor.db"
+
+    def vehicle(self, name: str) -> VehicleConfig | None:
+        return next((v for v in self.vehicles if v.name == name), None)

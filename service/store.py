@@ -1,0 +1,228 @@
+"""The service's durable store: one SQLite file in the data folder.
+
+Every accepted map, plan, flight and replay is a row, committed before the API answers, so a
+killed server loses nothing it has acknowledged. Only the API process writes (workers report
+through their futures), so there is one writer and many readers:
+
+- ``journal_mode=WAL``: readers never wait for the writer, so ``GET /plans/{id}`` stays cheap
+  while progress is being written.
+- ``synchronous``: in WAL mode ``NORMAL`` already survives a killed process (a commit is in the
+  WAL in the OS cache before ``commit()`` returns); ``FULL`` (the default here) also fsyncs the
+  WAL on each commit so an acknowledged job survives a power cut. Progress updates, which are
+  worthless after a crash, are written with ``durable=False`` (``NORMAL``) to skip the fsync.
+
+Connections are per thread (sqlite3 objects must not be shared across threads unguarded);
+writes are serialised by a lock so ``BEGIN IMMEDIATE`` never has to wait on ourselves.
+"""
+from __future__ import annotations
+
+import json
+import sqlite3
+import threading
+import time
+import uuid
+from pathlib import Path
+from typing import Any, Iterable
+
+SCHEMA = """
+CREATE TABLE IF NOT EXISTS maps (
+  id TEXT PRIMARY KEY, name TEXT NOT NULL, kind TEXT NOT NULL, path TEXT NOT NULL,
+  summary TEXT NOT NULL, scene TEXT, octree TEXT, created REAL NOT NULL
+);
+CREATE TABLE IF NOT EXISTS plans (
+  id TEXT PRIMARY KEY, map_id TEXT NOT NULL, status TEXT NOT NULL, request TEXT NOT NULL,
+  progress REAL NOT NULL DEFAULT 0, best_cost REAL, error TEXT, result TEXT,
+  cancel_requested INTEGER NOT NULL DEFAULT 0, attempts INTEGER NOT NULL DEFAULT 0,
+  created REAL NOT NULL, started REAL, finished REAL, updated REAL NOT NULL
+);
+CREATE INDEX IF NOT EXISTS plans_status ON plans(status);
+CREATE TABLE IF NOT EXISTS flights (
+  id TEXT PRIMARY KEY, plan_id TEXT NOT NULL, vehicle TEXT NOT NULL, status TEXT NOT NULL,
+  request TEXT NOT NULL, progress TEXT, error TEXT, report TEXT, out_dir TEXT,
+  created REAL NOT NULL, started REAL, finished REAL, updated REAL NOT NULL
+);
+CREATE INDEX IF NOT EXISTS flights_status ON flights(status);
+CREATE TABLE IF NOT EXISTS replays (
+  id TEXT PRIMARY KEY, plan_id TEXT NOT NULL, report TEXT NOT NULL, out_dir TEXT, created REAL NOT NULL
+);
+"""
+
+JSON_COLUMNS = {"summary", "scene", "octree", "request", "result", "progress", "report"}
+ACTIVE = ("queued", "running")
+
+
+def new_id(prefix: str) -> str:
+    return f"{prefix}-{uuid.uuid4().hex[:12]}"
+
+
+def _row(r: sqlite3.Row | None) -> dict | None:
+    if r is None:
+        return None
+    d = dict(r)
+    for k in JSON_COLUMNS & d.keys():
+        if isinstance(d[k], str):
+            d[k] = json.loads(d[k])
+    return d
+
+
+def _enc(v: Any) -> Any:
+    return json.dumps(v, allow_nan=False) if isinstance(v, (dict, list)) else v
+
+
+class Store:
+    def __init__(self, path: str | Path, synchronous: str = "FULL") -> None:
+        self.path = Path(path)
+        self.path.parent.mkdir(parents=True, exist_ok=True)
+        self.synchronous = synchronous
+        self._local = threading.local()
+        self._write_lock = threading.Lock()
+        with self._write_lock:
+            c = self._conn()
+            c.executescript(SCHEMA)
+
+    # -- connections ----------------------------------------------------------------------
+    def _conn(self) -> sqlite3.Connection:
+        c = getattr(self._local, "conn", None)
+        if c is None:
+            c = sqlite3.connect(self.path, timeout=30, isolation_level=None, check_same_thread=True)
+            c.row_factory = sqlite3.Row
+            c.execute("PRAGMA journal_mode=WAL")
+            c.execute("PRAGMA busy_timeout=30000")
+            c.execute(f"PRAGMA synchronous={self.synchronous}")
+            self._local.conn = c
+            self._local.sync = self.synchronous
+        return c
+
+    def _write(self, sql: str, params: Iterable = (), durable: bool = True) -> int:
+        with self._write_lock:
+            c = self._conn()
+            want = self.synchronous if durable else "NORMAL"
+            if self._local.sync != want:
+                c.execute(f"PRAGMA synchronous={want}")
+                self._local.sync = want
+            c.execute("BEGIN IMMEDIATE")
+            try:
+                n = c.execute(sql, tuple(params)).rowcount
+                c.execute("COMMIT")
+            except BaseException:
+                c.execute("ROLLBACK")
+                raise
+            return n
+
+    def _one(self, sql: str, params: Iterable = ()) -> dict | None:
+        return _row(self._conn().execute(sql, tuple(params)).fetchone())
+
+    def _all(self, sql: str, params: Iterable = ()) -> list[dict]:
+        return [_row(r) for r in self._conn().execute(sql, tuple(params)).fetchall()]
+
+    def _insert(self, table: str, fields: dict, durable: bool = True) -> None:
+        cols = ", ".join(fields)
+        qs = ", ".join("?" for _ in fields)
+        self._write(f"INSERT INTO {table} ({cols}) VALUES ({qs})", [_enc(v) for v in fields.values()], durable)
+
+    def _update(self, table: str, id_: str, fields: dict, durable: bool = True, where: str = "") -> int:
+        if table in ("plans", "flights"):
+            fields = {**fields, "updated": time.time()}
+        sets = ", ".join(f"{k} = ?" for k in fields)
+        return self._write(f"UPDATE {table} SET {sets} WHERE id = ? {where}",
+                           [_enc(v) for v in fields.values()] + [id_], durable)
+
+    # -- maps -----------------------------------------------------------------------------
+    def add_map(self, id_: str, name: str, kind: str, path: str, summary: dict, scene: dict | None = None,
+                octree: dict | None = None, replace: bool = False) -> None:
+        if replace:
+            self._write("DELETE FROM maps WHERE id = ?", (id_,))
+        self._insert("maps", dict(id=id_, name=name, kind=kind, path=path, summary=summary, scene=scene,
+                                  octree=octree, created=time.time()))
+
+    def get_map(self, id_: str) -> dict | None:
+        return self._one("SELECT * FROM maps WHERE id = ?", (id_,))
+
+    def list_maps(self) -> list[dict]:
+        return self._all("SELECT * FROM maps ORDER BY created, id")
+
+    def set_map_octree(self, id_: str, octree: dict) -> None:
+        self._update("maps", id_, {"octree": octree})
+
+    # -- plans ----------------------------------------------------------------------------
+    def add_plan(self, id_: str, map_id: str, request: dict) -> dict:
+        now = time.time()
+        self._insert("plans", dict(id=id_, map_id=map_id, status="queued", request=request, created=now, updated=now))
+        return self.get_plan(id_)  # type: ignore[return-value]
+
+    def get_plan(self, id_: str) -> dict | None:
+        return self._one("SELECT * FROM plans WHERE id = ?", (id_,))
+
+    def get_plan_status(self, id_: str) -> dict | None:
+        """The small columns only: what a poller needs, without the result document."""
+        return self._one("SELECT id, map_id, status, progress, best_cost, error, cancel_requested, attempts, "
+                         "created, started, finished, updated FROM plans WHERE id = ?", (id_,))
+
+    def list_plans(self, status: Iterable[str] | None = None, limit: int = 100) -> list[dict]:
+        cols = "id, map_id, status, progress, best_cost, error, created, started, finished, updated"
+        if status:
+            st = list(status)
+            return self._all(f"SELECT {cols} FROM plans WHERE status IN ({','.join('?' * len(st))}) "
+                             "ORDER BY created LIMIT ?", st + [limit])
+        return self._all(f"SELECT {cols} FROM plans ORDER BY created DESC LIMIT ?", (limit,))
+
+    def update_plan(self, id_: str, durable: bool = True, only_if_active: bool = False, **fields) -> int:
+        where = "AND status IN ('queued', 'running')" if only_if_active else ""
+        return self._update("plans", id_, fields, durable, where)
+
+    def request_cancel(self, id_: str) -> int:
+        """Cancel a queued plan at once; flag a running one for its worker. Returns rows changed."""
+        now = time.time()
+        n = self._write("UPDATE plans SET status = 'cancelled', cancel_requested = 1, finished = ?, updated = ?, "
+                        "error = 'cancelled by request' WHERE id = ? AND status = 'queued'", (now, now, id_))
+        n += self._write("UPDATE plans SET cancel_requested = 1, updated = ? WHERE id = ? AND status = 'running'",
+                         (now, id_))
+        return n
+
+    def count_plans(self, status: str) -> int:
+        return int(self._conn().execute("SELECT COUNT(*) FROM plans WHERE status = ?", (status,)).fetchone()[0])
+
+    # -- flights --------------------------------------------------------------------------
+    def add_flight(self, id_: str, plan_id: str, vehicle: str, request: dict) -> dict:
+        now = time.time()
+        self._insert("flights", dict(id=id_, plan_id=plan_id, vehicle=vehicle, status="queued", request=request,
+                                     created=now, updated=now))
+        return self.get_flight(id_)  # type: ignore[return-value]
+
+    def get_flight(self, id_: str) -> dict | None:
+        return self._one("SELECT * FROM flights WHERE id = ?", (id_,))
+
+    def list_flights(self, status: Iterable[str] | None = None, limit: int = 100) -> list[dict]:
+        if status:
+            st = list(status)
+            return self._all(f"SELECT * FROM flights WHERE status IN ({','.join('?' * len(st))}) ORDER BY created "
+                             "LIMIT ?", st + [limit])
+        return self._all("SELECT * FROM flights ORDER BY created DESC LIMIT ?", (limit,))
+
+    def update_flight(self, id_: str, durable: bool = True, **fields) -> int:
+        return self._update("flights", id_, fields, durable)
+
+    def count_flights(self, status: str) -> int:
+        return int(self._conn().execute("SELECT COUNT(*) FROM flights WHERE status = ?", (status,)).fetchone()[0])
+
+    # -- replays --------------------------------------------------------------------------
+    def add_replay(self, id_: str, plan_id: str, report: dict, out_dir: str | None) -> None:
+        self._insert("replays", dict(id=id_, plan_id=plan_id, report=report, out_dir=out_dir, created=time.time()))
+
+    def get_replay(self, id_: str) -> dict | None:
+        return self._one("SELECT * FROM replays WHERE id = ?", (id_,))
+
+    # -- recovery -------------------------------------------------------------------------
+    def recover(self) -> tuple[list[str], list[str]]:
+        """After a restart: plans that were queued or running go back to the queue (in the
+        order they were accepted); flights that were running are failed ``interrupted``.
+        Returns (requeued plan ids, interrupted flight ids)."""
+        plans = [p["id"] for p in self.list_plans(ACTIVE, limit=1_000_000)]
+        now = time.time()
+        self._write("UPDATE plans SET status = 'queued', progress = 0, best_cost = NULL, started = NULL, "
+                    "updated = ? WHERE status = 'running'", (now,))
+        flights = [f["id"] for f in self.list_flights(ACTIVE, limit=1_000_000)]
+        self._write("UPDATE flights SET status = 'failed', finished = ?, updated = ?, error = 'interrupted: the server "
+                    "stopped during this flight; it was not re-flown (check the vehicle before flying again)' "
+                    "WHERE status IN ('queued', 'running')", (now, now))
+        return plans, flights

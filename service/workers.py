@@ -1,0 +1,335 @@
+"""Where the heavy work runs: worker processes on this machine (``LocalBackend``) or tasks on a
+Ray cluster (``RayBackend``). Both offer the same calls, used by ``service.plan_runner``:
+
+- ``legs(plan_id, tasks, ...)``: the legs of a plan in parallel (``plan_route(leg_map=...)``),
+  results yielded in order as they arrive;
+- ``call(fn, *args, ...)``: one task (the grid lower bound of a plan).
+
+Progress and cancellation cross the process boundary. Locally a ``multiprocessing`` Manager
+holds a queue the legs report ``(plan, leg, fraction, best cost)`` on (throttled) and a dict of
+stop flags the legs' iteration callback reads, so a cancelled or over-time plan stops at the
+next iteration; a leg that does not stop within ``STOP_GRACE_S`` is stopped by force (pebble
+kills the worker process running it and starts a fresh one). On Ray, progress arrives per
+finished leg and stopping is ``ray.cancel(force=True)``. A worker that dies (segfault, OOM
+kill) raises ``WorkerCrashed`` for the job whose task it held; the pool replaces the worker
+and other jobs carry on.
+
+Workers are spawned (not forked: the API process has threads and an event loop), run at a
+lower priority (``os.nice``) so the API stays responsive when every core is busy planning,
+and use one thread each for numba/BLAS so N workers use N cores.
+"""
+from __future__ import annotations
+
+import concurrent.futures as cf
+import copy
+import multiprocessing
+import os
+import threading
+import time
+from collections import OrderedDict
+from typing import Any, Callable, Iterator
+
+POLL_S = 0.1
+STOP_GRACE_S = 3.0
+REPORT_EVERY_S = 0.2
+THREAD_ENV = ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS", "NUMBA_NUM_THREADS")
+
+
+class JobCancelled(Exception):
+    """The job was cancelled (by DELETE or by the server shutting down)."""
+
+
+class JobTimeout(Exception):
+    """The job ran past its time limit."""
+
+
+class WorkerCrashed(Exception):
+    """The worker process (or Ray worker) running the job's task died."""
+
+
+# ---------------------------------------------------------------------------------------------
+# Worker side (runs in the worker processes)
+
+_MAPS: OrderedDict[str, Any] = OrderedDict()
+
+
+def init_worker(nice: int) -> None:
+    """Runs once in every local worker process."""
+    for k in THREAD_ENV:
+        os.environ.setdefault(k, "1")
+    if nice:
+        try:
+            os.nice(nice)
+        except OSError:  # not permitted: run at normal priority
+            pass
+
+
+def worker_map(path: str):
+    """The map at ``path``, loaded once per worker process (a few kept)."""
+    m = _MAPS.get(path)
+    if m is None:
+        from mapping import Map
+
+        m = _MAPS[path] = Map.load(path)
+        while len(_MAPS) > 4:
+            _MAPS.popitem(last=False)
+    return m
+
+
+def run_leg(fn: Callable, task, plan_id: str, index: int, map_path: str | None, channel, flags) -> Any:
+    """One leg in a worker: restore the distance field the API process left out of the pickle
+    (the worker loads the map file once), then ``fn(task, callback)``, reporting progress and
+    stopping when the plan's flag is set."""
+    if map_path is not None and getattr(task.leg, "_field", None) is None:
+        task.leg._field = worker_map(map_path).distance.centre_distance.ravel()
+    iterations = max(int(task.iterations), 1)
+    last = [0.0]
+
+    def callback(it: int, best: float) -> bool:
+        now = time.monotonic()
+        if now - last[0] < REPORT_EVERY_S and it < iterations:
+            return False
+        last[0] = now
+        try:
+            if channel is not None:
+                channel.put((plan_id, index, it / iterations, float(best)))
+            return bool(flags is not None and flags.get(plan_id))
+        except Exception:  # the API process went away: finish quietly
+            return True
+
+    return fn(task, callback)
+
+
+def lower_bound_task(map_path: str, fixed_points, safety_distance: float, uav_radius: float):
+    from planner.lower_bound import leg_lower_bounds
+
+    return leg_lower_bounds(worker_map(map_path), fixed_points, safety_distance, uav_radius)
+
+
+def _call(fn: Callable, args: tuple) -> Any:
+    return fn(*args)
+
+
+def _stop_exc(deadline) -> Exception:
+    return JobTimeout("time limit exceeded") if deadline is not None and time.time() > deadline else JobCancelled("cancelled")
+
+
+def _crash_message(exc) -> str:
+    code = getattr(exc, "exitcode", None)
+    sig = f", killed by signal {-code}" if isinstance(code, int) and code < 0 else ""
+    return f"worker process died while running this job (exit code {code}{sig})"
+
+
+# ---------------------------------------------------------------------------------------------
+# Local process pool
+
+
+class LocalBackend:
+    """A pebble ``ProcessPool`` of ``workers`` spawned processes (pebble rather than
+    ``concurrent.futures.ProcessPoolExecutor``: it can stop one running task and survives a
+    worker dying, where the executor breaks as a whole)."""
+
+    name = "local"
+
+    def __init__(self, workers: int, nice: int = 10) -> None:
+        import pebble
+
+        for k in THREAD_ENV:  # inherited by the spawned workers
+            os.environ.setdefault(k, "1")
+        ctx = multiprocessing.get_context("spawn")
+        self.workers = int(workers)
+        self.pool = pebble.ProcessPool(max_workers=self.workers, context=ctx, initializer=init_worker,
+                                       initargs=(nice,))
+        self._manager = ctx.Manager()
+        self.channel = self._manager.Queue()
+        self.flags = self._manager.dict()
+        self._listeners: dict[str, Callable[[int, float, float], None]] = {}
+        self._lock = threading.Lock()
+        self._reader = threading.Thread(target=self._read_progress, name="progress-reader", daemon=True)
+        self._closing = False
+        self._reader.start()
+
+    # progress ------------------------------------------------------------------------------
+    def listen(self, plan_id: str, fn: Callable[[int, float, float], None] | None) -> None:
+        with self._lock:
+            if fn is None:
+                self._listeners.pop(plan_id, None)
+                self.flags.pop(plan_id, None)
+            else:
+                self._listeners[plan_id] = fn
+
+    def _read_progress(self) -> None:
+        import queue as _q
+
+        while not self._closing:
+            try:
+                plan_id, index, frac, best = self.channel.get(timeout=0.5)
+            except _q.Empty:
+                continue
+            except (EOFError, OSError, BrokenPipeError):
+                return
+            with self._lock:
+                fn = self._listeners.get(plan_id)
+            if fn is not None:
+                try:
+                    fn(index, frac, best)
+                except Exception:  # a listener error must not stop the reader
+                    pass
+
+    # tasks ---------------------------------------------------------------------------------
+    def submit(self, fn: Callable, *args) -> cf.Future:
+        return self.pool.schedule(_call, args=(fn, args))
+
+    def legs(self, plan_id: str, fn: Callable, tasks: list, *, map_path: str | None, deadline: float | None,
+             should_stop: Callable[[], bool]) -> Iterator:
+        futs = []
+        for i, t in enumerate(tasks):
+            light = t
+            if map_path is not None and getattr(t.leg, "_field", None) is not None:
+                light = copy.copy(t)
+                light.leg = copy.copy(t.leg)
+                light.leg._field = None  # the worker reloads it from the map file
+            futs.append(self.submit(run_leg, fn, light, plan_id, i, map_path, self.channel, self.flags))
+        return self._iter(plan_id, futs, deadline, should_stop)
+
+    def call(self, fn: Callable, *args, deadline: float | None = None,
+             should_stop: Callable[[], bool] | None = None) -> Any:
+        return next(self._iter(None, [self.submit(fn, *args)], deadline, should_stop))
+
+    def _iter(self, plan_id, futs: list[cf.Future], deadline, should_stop) -> Iterator:
+        from pebble import ProcessExpired
+
+        stop_at = None
+        try:
+            for f in futs:
+                while True:
+                    try:
+                        r = f.result(timeout=POLL_S)
+                        break
+                    except cf.TimeoutError:
+                        pass
+                    now = time.time()
+                    stopping = (should_stop is not None and should_stop()) or (deadline is not None and now > deadline)
+                    if stopping and stop_at is None:
+                        if plan_id is None:
+                            raise _stop_exc(deadline)
+                        self.flags[plan_id] = True  # the legs stop at their next iteration
+                        stop_at = now + STOP_GRACE_S
+                    if stop_at is not None and now > stop_at:
+                        raise _stop_exc(deadline)  # did not stop in time: stopped by force below
+                yield r
+        except ProcessExpired as exc:
+            raise WorkerCrashed(_crash_message(exc)) from None
+        finally:
+            for f in futs:
+                if not f.done():
+                    f.cancel()  # pebble: stops the worker running it
+
+    def shutdown(self) -> None:
+        self._closing = True
+        self.pool.stop()
+        self.pool.join(timeout=10)
+        try:
+            self._manager.shutdown()
+        except Exception:
+            pass
+
+
+# ---------------------------------------------------------------------------------------------
+# Ray
+
+
+class RayBackend:
+    """The same jobs as Ray tasks, for when one machine is not enough: ``address=None`` starts
+    a local Ray with ``workers`` CPUs; ``"auto"`` or ``"ray://head:10001"`` joins a cluster.
+    Each task asks for one CPU and carries its whole leg (distance field included: Ray workers
+    may be on other machines without the map file). The project must be installed on the Ray
+    workers (docker/compose.yaml does)."""
+
+    name = "ray"
+
+    def __init__(self, workers: int, address: str | None = None, nice: int = 10) -> None:
+        import ray
+
+        self.ray = ray
+        if not ray.is_initialized():
+            kw: dict = {"include_dashboard": False, "log_to_driver": False, "ignore_reinit_error": True,
+                        "runtime_env": {"env_vars": {k: "1" for k in THREAD_ENV}}}
+            if address:
+                ray.init(address=address, **kw)
+            else:
+                ray.init(num_cpus=int(workers), **kw)
+        self.workers = int(ray.cluster_resources().get("CPU", workers))
+        self._remote = ray.remote(num_cpus=1, max_retries=0)(_ray_task)
+        self._nice = nice
+
+    def listen(self, plan_id: str, fn) -> None:  # progress comes per finished leg
+        return None
+
+    def submit(self, fn: Callable, *args):
+        return self._remote.remote(fn, args, self._nice)
+
+    def legs(self, plan_id: str, fn: Callable, tasks: list, *, map_path: str | None, deadline: float | None,
+             should_stop: Callable[[], bool]) -> Iterator:
+        return self._iter([self.submit(fn, t) for t in tasks], deadline, should_stop)
+
+    def call(self, fn: Callable, *args, deadline: float | None = None,
+             should_stop: Callable[[], bool] | None = None) -> Any:
+        if fn is lower_bound_task:  # the map file is local: send the map itself
+            from mapping import Map
+
+            fn, args = _ray_lower_bound, (Map.load(args[0]),) + tuple(args[1:])
+        return next(self._iter([self.submit(fn, *args)], deadline, should_stop))
+
+    def _iter(self, refs: list, deadline, should_stop) -> Iterator:
+        ray = self.ray
+        from ray import exceptions as rex
+
+        try:
+            for ref in refs:
+                while True:
+                    ready, _ = ray.wait([ref], timeout=POLL_S)
+                    if ready:
+                        break
+                    if should_stop is not None and should_stop():
+                        raise JobCancelled("cancelled")
+                    if deadline is not None and time.time() > deadline:
+                        raise JobTimeout("time limit exceeded")
+                try:
+                    yield ray.get(ref)
+                except rex.RayTaskError as exc:  # re-raise the task's own exception (PlanError, ...)
+                    inner = getattr(exc, "cause", None)
+                    raise (inner if isinstance(inner, BaseException) else exc.as_instanceof_cause()) from None
+                except (rex.WorkerCrashedError, rex.NodeDiedError, rex.ObjectLostError) as exc:
+                    raise WorkerCrashed(f"Ray worker died while running this job ({type(exc).__name__})") from None
+        finally:
+            for r in refs:
+                try:
+                    ray.cancel(r, force=True)
+                except Exception:  # finished tasks cannot be cancelled
+                    pass
+
+    def shutdown(self) -> None:
+        try:
+            self.ray.shutdown()
+        except Exception:
+            pass
+
+
+def _ray_task(fn: Callable, args: tuple, nice: int) -> Any:
+    if not getattr(_ray_task, "_niced", False):
+        init_worker(nice)
+        _ray_task._niced = True  # type: ignore[attr-defined]
+    return fn(*args)
+
+
+def _ray_lower_bound(m, fixed_points, safety_distance, uav_radius):
+    from planner.lower_bound import leg_lower_bounds
+
+    return leg_lower_bounds(m, fixed_points, safety_distance, uav_radius)
+
+
+def make_backend(settings) -> LocalBackend | RayBackend:
+    if settings.backend == "ray":
+        return RayBackend(settings.workers, settings.ray_address, settings.worker_nice)
+    return LocalBackend(settings.workers, settings.worker_nice)
