@@ -390,10 +390,13 @@ def item_positions(items: list[dict], home: GeoPoint, *, origin: GeoPoint | None
     return out
 
 
-def mission_from_items(items: Any, home: GeoPoint | dict, profile: Profile | None = None, name: str = "mission") -> Mission:
+def mission_from_items(items: Any, home: GeoPoint | dict, profile: Profile | None = None, name: str = "mission",
+                       altitude_acceptance_m: float | None = 0.8) -> Mission:
     """A ``Mission`` for items flown by someone else (e.g. PX4's ``mission_items.json``). The map
     frame is then home's local ENU frame; the planned path is the takeoff point followed by every
-    ``NAV_WAYPOINT``, and every waypoint counts as a fixed point."""
+    ``NAV_WAYPOINT``, and every waypoint counts as a fixed point. Cruise speed and acceptance
+    radius come from the items; the vertical acceptance is ``altitude_acceptance_m`` (default
+    PX4's stock ``NAV_MC_ALT_RAD`` 0.8 m, as the vehicle's own setting is not in the items)."""
     items = normalize_items(items, name)
     home = home if isinstance(home, GeoPoint) else GeoPoint.from_dict(home)
     profile = profile or Profile()
@@ -411,7 +414,8 @@ def mission_from_items(items: Any, home: GeoPoint | dict, profile: Profile | Non
     try:
         prof = profile.with_changes(cruise_speed_m_s=speeds[0] if speeds else None,
                                     acceptance_radius_m=max(radii) if radii else None,
-                                    takeoff_alt_m=takeoff_alt if takeoff_alt > 0.3 else None)
+                                    takeoff_alt_m=takeoff_alt if takeoff_alt > 0.3 else None,
+                                    altitude_acceptance_m=altitude_acceptance_m)
     except MissionError:
         prof = profile
     return Mission(items, home, plan, np.zeros(3), seqs, takeoff_alt, prof, None)
