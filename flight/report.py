@@ -53,16 +53,13 @@ def monotone_match(d: np.ndarray) -> np.ndarray:
     back = np.empty((T, S), dtype=np.int32)
     cost = d[0].copy()
     back[0] = np.arange(S)
+    ar = np.arange(S)
     for t in range(1, T):
-        # best predecessor s' <= s: running minimum of cost and its argmin
-        arg = np.arange(S)
-        best = cost.copy()
-        for s in range(1, S):
-            if best[s - 1] < best[s]:
-                best[s] = best[s - 1]
-                arg[s] = arg[s - 1]
-        back[t] = arg
+        # best predecessor s' <= s: running minimum of the cost and where it is attained
+        best = np.minimum.accumulate(cost)
+        back[t] = np.maximum.accumulate(np.where(cost <= best, ar, 0))
         cost = best + d[t]
+        cost -= cost.min()  # keep the numbers small over long tracks
     seg = np.empty(T, dtype=np.int64)
     seg[-1] = int(np.argmin(cost))
     for t in range(T - 1, 0, -1):

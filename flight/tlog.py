@@ -42,6 +42,12 @@ class TlogFlight:
     statustext: list[tuple[float, str]] = field(default_factory=list)
     counts: dict[str, int] = field(default_factory=dict)
     arm_boot_ms: float = 0.0
+    raw: dict = field(default_factory=dict, repr=False)
+
+    def with_mission(self, items: list[dict]) -> "TlogFlight":
+        """The same log re-read knowing the mission flown (phases depend on which seq is the
+        last waypoint), without parsing the file again."""
+        return _build(self.raw, items)
 
 
 def _geo_from_msg(msg) -> GeoPoint:
@@ -121,6 +127,17 @@ def read_tlog(path: str | Path, *, system: int = 1, component: int = 1,
     except Exception as exc:
         raise TlogError(f"{p}: unreadable MAVLink data: {exc}") from exc
 
+    raw = dict(p=p, system=system, component=component, lpn=lpn, gpi=gpi, hb=hb, texts=texts, home_msgs=home_msgs,
+               origin=origin, current=current, reached=reached, landed=landed, counts=counts,
+               mission_sets=mission_sets, acks=acks)
+    return _build(raw, items)
+
+
+def _build(raw: dict, items: list[dict] | None) -> "TlogFlight":
+    p, system, component = raw["p"], raw["system"], raw["component"]
+    lpn, gpi, hb, texts, home_msgs = raw["lpn"], raw["gpi"], raw["hb"], raw["texts"], raw["home_msgs"]
+    origin, current, reached, landed = raw["origin"], raw["current"], raw["reached"], raw["landed"]
+    counts, mission_sets, acks = raw["counts"], raw["mission_sets"], raw["acks"]
     if not lpn and not gpi:
         raise TlogError(f"{p}: no LOCAL_POSITION_NED or GLOBAL_POSITION_INT from system {system}/{component} "
                         f"(messages seen: {', '.join(sorted(counts)) or 'none'})")
@@ -234,7 +251,7 @@ def read_tlog(path: str | Path, *, system: int = 1, component: int = 1,
     track = Track(t, pos, vel, seq, list(phase), home, origin, home_offset,
                   {k: (v - arm) / 1000.0 for k, v in reached.items()},
                   {"source": str(p), "last_waypoint_seq": last_waypoint_seq, "events": events})
-    return TlogFlight(track, logged, home_before, events, [((tt - arm) / 1000.0, s) for tt, s in texts], counts, arm)
+    return TlogFlight(track, logged, home_before, events, [((tt - arm) / 1000.0, s) for tt, s in texts], counts, arm, raw)
 
 
 def _collect_mission(sets: list[dict], typ: str, msg, from_vehicle: bool) -> None:
