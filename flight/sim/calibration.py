@@ -1,0 +1,201 @@
+"""Yardstick for the built-in vehicle: the real PX4 SITL recordings in
+``missions/flights/px4-sih/`` and the figures that compare a flown track with PX4's.
+
+Frame: both tracks are compared in the mission frame, ENU metres relative to the home the
+waypoints were projected around (PX4's lat/lon projected with PX4's projection around that home,
+heights relative to home as PX4 flies them). Window: arming to the last waypoint reported
+reached ("mission window" of the recordings).
+
+Figures (``compare``):
+
+* ``track_distance``: for every sample of our track in the window, the 3-D distance to PX4's
+  flown track (the polyline through its samples), progress-aware: a sample whose current
+  mission item is ``s`` is only matched against PX4 samples whose current item is within
+  ``s - 1 .. s + 1`` (so a path passing near itself is not matched to the wrong leg); median,
+  95th percentile, max;
+* ``duration``: arming to the last waypoint reached, ours vs PX4's (relative difference);
+* ``closest_approach``: per waypoint, the 3-D closest approach from arming to the land command,
+  ours vs PX4's (absolute difference).
+"""
+from __future__ import annotations
+
+import csv
+import json
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from flight.geo import GeoPoint, MapProjection
+from flight.mission import item_positions, normalize_items
+
+RECORDINGS = Path(__file__).resolve().parents[2] / "missions" / "flights" / "px4-sih"
+#: the recorded missions the vehicle is calibrated on (the repeat is a second, noisier run)
+CALIBRATION_FLIGHTS = ("zigzag_1p5", "stairs_1p0", "dense_curve_2p0", "corner_5p0_stock")
+
+
+@dataclass
+class Recording:
+    name: str
+    items: list[dict]
+    home: GeoPoint
+    t: np.ndarray            # s since arming
+    pos: np.ndarray          # (T, 3) ENU relative to home
+    seq: np.ndarray          # current mission item
+    phase: list[str]
+    reached: dict[int, float]
+    land_t: float
+    cruise: float
+    summary: dict = field(repr=False, default_factory=dict)
+
+    @property
+    def last_reached_t(self) -> float:
+        return max(self.reached.values())
+
+
+def load_recording(name: str, root: Path = RECORDINGS) -> Recording:
+    d = Path(root) / name
+    items = normalize_items(json.loads((d / "mission_items.json").read_text())["items"], name)
+    summ = json.loads((d / "summary.json").read_text())
+    h = summ["frames"]["home_used_for_waypoint_projection"]
+    home = GeoPoint(h["lat_deg"], h["lon_deg"], h["abs_alt_m"])
+    rows = list(csv.DictReader((d / "track.csv").open()))
+    rows = [r for r in rows if r["lat_deg"] not in ("", None)]
+    lat = np.array([float(r["lat_deg"]) for r in rows])
+    lon = np.array([float(r["lon_deg"]) for r in rows])
+    up = np.array([float(r["rel_alt_m"]) for r in rows])
+    n, e = MapProjection(home.lat, home.lon).project(lat, lon)
+    pos = np.stack([e, n, up], axis=1)
+    t = np.array([float(r["t_s"]) for r in rows])
+    seq = np.array([int(r["mission_seq"]) if r["mission_seq"] not in ("", None) else -1 for r in rows])
+    reached = {int(k): float(v) for k, v in summ["mission_item_reached_t_s"].items()}
+    cruise = next(float(it["param2"]) for it in items if it["command"] == 178)
+    return Recording(name, items, home, t, pos, seq, [r["phase"] for r in rows], reached,
+                     float(summ["events_t_s"]["land_ack"]), cruise, summ)
+
+
+def waypoint_positions(rec: Recording) -> dict[int, np.ndarray]:
+    """seq -> ENU (relative to the projection home) of every NAV_WAYPOINT."""
+    pos = item_positions(rec.items, rec.home)
+    return {s: p for s, p in pos.items() if rec.items[s]["command"] == 16}
+
+
+def _point_to_polyline(p: np.ndarray, line: np.ndarray) -> float:
+    if len(line) == 1:
+        return float(np.linalg.norm(line[0] - p))
+    a, b = line[:-1], line[1:]
+    ab = b - a
+    L2 = np.einsum("ij,ij->i", ab, ab)
+    u = np.clip(np.einsum("ij,ij->i", p - a, ab) / np.where(L2 > 0, L2, 1.0), 0.0, 1.0)
+    q = a + ab * u[:, None]
+    return float(np.min(np.linalg.norm(q - p, axis=1)))
+
+
+def track_distances(t, pos, seq, rec: Recording, t_end: float) -> np.ndarray:
+    """Progress-aware distance of each of our samples (0 <= t <= t_end) to PX4's track."""
+    m_px = (rec.t >= 0.0) & (rec.t <= rec.last_reached_t)
+    px_pos, px_seq = rec.pos[m_px], rec.seq[m_px]
+    m = (t >= 0.0) & (t <= t_end)
+    out = []
+    for p, s in zip(pos[m], seq[m]):
+        sel = np.flatnonzero(np.abs(px_seq - s) <= 1)
+        if sel.size == 0:
+            sel = np.arange(len(px_pos))
+        # contiguous runs of selected samples form polylines
+        runs = np.split(sel, np.flatnonzero(np.diff(sel) > 1) + 1)
+        out.append(min(_point_to_polyline(p, px_pos[r]) for r in runs if r.size))
+    return np.array(out)
+
+
+def closest_approaches(t, pos, wps: dict[int, np.ndarray], t_land: float) -> dict[int, float]:
+    m = (t >= 0.0) & (t <= t_land)
+    return {s: float(np.min(np.linalg.norm(pos[m] - w, axis=1))) for s, w in wps.items()}
+
+
+def compare(t, pos, seq, reached: dict[int, float], land_t: float, rec: Recording) -> dict:
+    """Figures of one flown track against the recording (see module docstring)."""
+    t = np.asarray(t, float)
+    pos = np.asarray(pos, float)
+    seq = np.asarray(seq, int)
+    last_wp = max(s for s in waypoint_positions(rec))
+    our_end = reached.get(last_wp)
+    if our_end is None:
+        return {"flight": rec.name, "error": f"our flight never reached the last waypoint (seq {last_wp})"}
+    d = track_distances(t, pos, seq, rec, our_end)
+    wps = waypoint_positions(rec)
+    ca_ours = closest_approaches(t, pos, wps, land_t)
+    ca_px4 = closest_approaches(rec.t, rec.pos, wps, rec.land_t)
+    ca_diff = {s: abs(ca_ours[s] - ca_px4[s]) for s in wps}
+    px_dur = rec.last_reached_t
+    return {
+        "flight": rec.name,
+        "cruise_m_s": rec.cruise,
+        "samples": int(d.size),
+        "track_distance_median_m": float(np.median(d)),
+        "track_distance_p95_m": float(np.percentile(d, 95)),
+        "track_distance_max_m": float(np.max(d)),
+        "duration_s": float(our_end),
+        "px4_duration_s": float(px_dur),
+        "duration_rel_diff": float(abs(our_end - px_dur) / px_dur),
+        "closest_approach_max_diff_m": float(max(ca_diff.values())),
+        "closest_approach_ours_m": {int(k): round(v, 3) for k, v in ca_ours.items()},
+        "closest_approach_px4_m": {int(k): round(v, 3) for k, v in ca_px4.items()},
+    }
+
+
+def limits_for(rec: Recording) -> tuple[float, float]:
+    """(median, p95) limits for the track distance: the issue's targets by cruise speed."""
+    return (0.25, 0.6) if rec.cruise <= 2.0 + 1e-9 else (0.5, 1.2)
+
+
+def passes(fig: dict, rec: Recording) -> list[str]:
+    """Which targets a comparison misses (empty list: all met)."""
+    if "error" in fig:
+        return [fig["error"]]
+    med, p95 = limits_for(rec)
+    bad = []
+    if fig["track_distance_median_m"] > med:
+        bad.append(f"median track distance {fig['track_distance_median_m']:.3f} m > {med}")
+    if fig["track_distance_p95_m"] > p95:
+        bad.append(f"95th percentile track distance {fig['track_distance_p95_m']:.3f} m > {p95}")
+    if fig["duration_rel_diff"] > 0.15:
+        bad.append(f"duration {fig['duration_s']:.1f} s vs PX4 {fig['px4_duration_s']:.1f} s (> 15 %)")
+    if fig["closest_approach_max_diff_m"] > 0.25:
+        bad.append(f"closest approach differs by up to {fig['closest_approach_max_diff_m']:.3f} m (> 0.25)")
+    return bad
+
+
+def fly_offline(rec: Recording, noise_level: float = 0.0, seed: int = 0, dt: float = 0.02, max_s: float = 400.0):
+    """Fly the recording's items on the model directly (no MAVLink): the same sequence the
+    recorded flights used (arm, mission start, land command once the mission is finished).
+    Returns (t, pos ENU rel. home, seq, reached, land_t)."""
+    from flight.sim.model import Multicopter, Noise
+    from flight.sim.params import ParamStore
+
+    params = ParamStore({"MPC_XY_CRUISE": rec.cruise})
+    v = Multicopter(rec.home, params, dt=dt, noise=Noise(level=noise_level, seed=seed))
+    v.set_mission(rec.items)
+    v.set_mode(4, 4)
+    for _ in range(int(0.5 / dt)):
+        v.step()
+    v.arm()
+    t0 = v.s.t
+    ts, ps, ss = [], [], []
+    reached: dict[int, float] = {}
+    land_t = None
+    while v.s.t - t0 < max_s:
+        v.step()
+        for ev in v.events:
+            if ev.kind == "reached":
+                reached[int(ev.value)] = v.s.t - t0
+        v.events.clear()
+        ts.append(v.s.t - t0)
+        n, e, dd = v.s.pos
+        ps.append((e - v.home_local[1], n - v.home_local[0], -(dd - v.home_local[2])))
+        ss.append(v.cur_seq)
+        if v.mission_finished and land_t is None:
+            v.land()
+            land_t = v.s.t - t0
+        if land_t is not None and not v.armed:
+            break
+    return np.array(ts), np.array(ps), np.array(ss), reached, (land_t if land_t is not None else ts[-1])
