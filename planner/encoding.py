@@ -20,7 +20,14 @@ segment leave the corridor; a tighter bound is what makes the encoding useful.
 """
 from __future__ import annotations
 
+import math
+
 import numpy as np
+
+try:
+    import numba
+except ImportError:  # pragma: no cover
+    numba = None
 
 #: half-width of the azimuth bounds around the chord's azimuth (radians): a T junction leg
 #: needs segments up to ~90 degrees off its chord
@@ -44,12 +51,70 @@ def spherical_bounds(a, b, n: int, phi_range: float = PHI_RANGE, psi_range: floa
 
 
 def spherical_to_cartesian(S: np.ndarray, a) -> np.ndarray:
-    """(..., N, 3) spherical (rho, psi, phi) -> (..., N, 3) waypoints, chained from ``a``."""
+    """(..., N, 3) spherical (rho, psi, phi) -> (..., N, 3) waypoints, chained from ``a``.
+
+    Computed by the same numba routine (``sph_step``, sequential sums) that the cost kernel
+    uses on spherical input, so a path and its cost agree bit for bit."""
     S = np.asarray(S, dtype=np.float64)
-    rho, psi, phi = S[..., 0], S[..., 1], S[..., 2]
-    h = rho * np.cos(psi)
-    steps = np.stack([h * np.cos(phi), h * np.sin(phi), rho * np.sin(psi)], axis=-1)
-    return np.asarray(a, dtype=np.float64) + np.cumsum(steps, axis=-2)
+    lead = S.shape[:-2]
+    flat = np.ascontiguousarray(S.reshape((-1,) + S.shape[-2:]))
+    out = np.empty_like(flat)
+    _sph2cart(flat, np.asarray(a, dtype=np.float64).reshape(3), out)
+    return out.reshape(lead + S.shape[-2:])
+
+
+def _jit(f):
+    return numba.njit(cache=True, nogil=True)(f) if numba is not None else f
+
+
+_PIO2 = math.pi / 2
+_TWO_OVER_PI = 2.0 / math.pi
+
+
+@_jit
+def sincos(x: float) -> tuple[float, float]:
+    """(sin x, cos x) to ~1e-15 for |x| < 10: quadrant reduction and Taylor polynomials on
+    [-pi/4, pi/4] (numba's libm calls cost ~10 ns each; this is ~2 ns)."""
+    n = math.floor(x * _TWO_OVER_PI + 0.5)
+    r = x - n * _PIO2
+    z = r * r
+    s = r * (1.0 + z * (-1.0 / 6 + z * (1.0 / 120 + z * (-1.0 / 5040 + z * (1.0 / 362880 + z * (
+        -1.0 / 39916800 + z * (1.0 / 6227020800)))))))
+    c = 1.0 + z * (-0.5 + z * (1.0 / 24 + z * (-1.0 / 720 + z * (1.0 / 40320 + z * (
+        -1.0 / 3628800 + z * (1.0 / 479001600 + z * (-1.0 / 87178291200)))))))
+    q = int(n) & 3
+    if q == 0:
+        return s, c
+    if q == 1:
+        return c, -s
+    if q == 2:
+        return -s, -c
+    return -c, s
+
+
+@_jit
+def sph_step(rho: float, psi: float, phi: float) -> tuple[float, float, float]:
+    """Cartesian step of one spherical segment vector (Eq. 11, elevation convention)."""
+    sp, cp = sincos(psi)
+    sf, cf = sincos(phi)
+    h = rho * cp
+    return h * cf, h * sf, rho * sp
+
+
+@_jit
+def _sph2cart(S, a, out):
+    for p in range(S.shape[0]):
+        x = a[0]
+        y = a[1]
+        z = a[2]
+        for j in range(S.shape[1]):
+            dx, dy, dz = sph_step(S[p, j, 0], S[p, j, 1], S[p, j, 2])
+            x += dx
+            y += dy
+            z += dz
+            out[p, j, 0] = x
+            out[p, j, 1] = y
+            out[p, j, 2] = z
 
 
 def cartesian_to_spherical(W: np.ndarray, a) -> np.ndarray:

@@ -42,6 +42,7 @@ from dataclasses import asdict, dataclass, field
 
 import numpy as np
 
+from planner.encoding import _jit, sph_step
 from planner.errors import PlanError
 
 try:  # numba is a dependency; the numpy reference still works without it
@@ -84,15 +85,44 @@ class CostWeights:
 # ---------------------------------------------------------------------------------------------
 # The kernel
 
+_TAN_PI_8 = math.tan(math.pi / 8)
+_ATAN_C = (0.9999999999955764, -0.33333333191655223, 0.19999987527135768, -0.1428523066302667,
+           0.11101213130472473, -0.08975313957295238, 0.06906879710395501, -0.03660492068181071)
+_C0, _C1, _C2, _C3, _C4, _C5, _C6, _C7 = _ATAN_C
 
-def _leg_terms_py(W, a, b, pd, has_pd, nd, has_nd, field, shape, strides, origin, inv_res, res,
+
+@_jit
+def fast_atan2(y: float, x: float) -> float:
+    """atan2 to ~2e-13 rad (least-squares odd polynomial on [0, tan(pi/8)] after the usual
+    reductions); about 5x faster than the libm call in numba, and the angles dominate the
+    kernel's time. The numpy reference uses ``numpy.arctan2``."""
+    ax = abs(x)
+    ay = abs(y)
+    mx = max(ax, ay)
+    a = min(ax, ay) / (mx if mx > 0.0 else 1.0)
+    big = a > _TAN_PI_8
+    t = (a - 1.0) / (a + 1.0) if big else a
+    z = t * t
+    r = (math.pi / 4 if big else 0.0) + t * (_C0 + z * (_C1 + z * (_C2 + z * (_C3 + z * (_C4 + z * (_C5 + z * (_C6 + z * _C7)))))))
+    r = math.pi / 2 - r if ay > ax else r
+    r = math.pi - r if x < 0.0 else r
+    return -r if y < 0.0 else r
+
+
+def _leg_terms_py(W, sph, a, b, pd, has_pd, nd, has_nd, field, shape, strides, origin, inv_res, res,
                   lo, hi, l, r, spacing, skip, out):
     """Per path of W (P, N, 3): F1, F2 (unweighted by b2, with k), turn sum, climb sum,
-    violation V, min clearance, number of infeasible samples. Written for numba."""
+    violation V, min clearance, number of infeasible samples. Written for numba. With ``sph``
+    W holds spherical vectors (rho, psi, phi), chained from a like ``spherical_to_cartesian``."""
     P = W.shape[0]
     N = W.shape[1]
     half = 0.5 * res
-    margin = math.sqrt(3.0) * res
+    lm = l + math.sqrt(3.0) * res  # c > lm proves clearance >= l within c - lm (see module doc)
+    nx = float(shape[0])
+    ny = float(shape[1])
+    nz = float(shape[2])
+    s0 = strides[0]
+    s1 = strides[1]
     for p in range(P):
         f1 = 0.0
         f2 = 0.0
@@ -108,12 +138,22 @@ def _leg_terms_py(W, a, b, pd, has_pd, nd, has_nd, field, shape, strides, origin
         have_prev = has_pd
         hxp = pd[0]
         hyp = pd[1]
-        psip = math.atan2(pd[2], math.sqrt(pd[0] * pd[0] + pd[1] * pd[1]))
+        R = 0.0  # radius of the current safe ball (skip mode)
+        bx = 0.0
+        by = 0.0
+        bz = 0.0
+        psip = fast_atan2(pd[2], math.sqrt(pd[0] * pd[0] + pd[1] * pd[1]))
         for s in range(N + 2):
             if s < N:
-                qx = W[p, s, 0]
-                qy = W[p, s, 1]
-                qz = W[p, s, 2]
+                if sph:
+                    sx, sy, sz = sph_step(W[p, s, 0], W[p, s, 1], W[p, s, 2])
+                    qx = px + sx
+                    qy = py + sy
+                    qz = pz + sz
+                else:
+                    qx = W[p, s, 0]
+                    qy = W[p, s, 1]
+                    qz = W[p, s, 2]
             elif s == N:
                 qx = b[0]
                 qy = b[1]
@@ -132,11 +172,11 @@ def _leg_terms_py(W, a, b, pd, has_pd, nd, has_nd, field, shape, strides, origin
             if not math.isfinite(L):
                 bad = True
                 break
-            psi = math.atan2(dz, hl)
+            psi = fast_atan2(dz, hl)
             if have_prev:
                 cr = hxp * dy - hyp * dx
                 dt = hxp * dx + hyp * dy
-                turn += abs(math.atan2(abs(cr), dt))
+                turn += fast_atan2(abs(cr), dt)
                 climb += abs(psi - psip)
             have_prev = True
             hxp = dx
@@ -145,32 +185,46 @@ def _leg_terms_py(W, a, b, pd, has_pd, nd, has_nd, field, shape, strides, origin
             if s == N + 1:
                 break
             f1 += L
-            # safety samples along p -> q
+            # safety samples along p -> q: uniform at i * h0, or (skip) only where the last
+            # safe ball (centre bx.., radius R: no point in it can be closer than l) ends
             n = int(math.ceil(L / spacing))
             if n < 1:
                 n = 1
             h0 = L / n
             t = 0.0
+            ux = dx / L if L > 0.0 else 0.0
+            uy = dy / L if L > 0.0 else 0.0
+            uz = dz / L if L > 0.0 else 0.0
+            if skip and R > 0.0:
+                vx = px - bx
+                vy = py - by
+                vz = pz - bz
+                bb = ux * vx + uy * vy + uz * vz
+                cc = vx * vx + vy * vy + vz * vz - R * R
+                if cc < 0.0:
+                    t = -bb + math.sqrt(bb * bb - cc)
             i = 0
             while True:
                 if skip:
-                    if t >= L - 1e-9 * (L + 1.0) and i > 0:
+                    if t >= L:
                         break
+                    x = px + t * ux
+                    y = py + t * uy
+                    z = pz + t * uz
                 else:
                     if i >= n:
                         break
                     t = i * h0
-                frac = t / L if L > 0.0 else 0.0
-                x = px + frac * dx
-                y = py + frac * dy
-                z = pz + frac * dz
-                fx = math.floor((x - origin[0]) * inv_res)
-                fy = math.floor((y - origin[1]) * inv_res)
-                fz = math.floor((z - origin[2]) * inv_res)
-                inside = (fx >= 0 and fx < shape[0] and fy >= 0 and fy < shape[1]
-                          and fz >= 0 and fz < shape[2])
+                    frac = t / L if L > 0.0 else 0.0
+                    x = px + frac * dx
+                    y = py + frac * dy
+                    z = pz + frac * dz
+                fx = (x - origin[0]) * inv_res
+                fy = (y - origin[1]) * inv_res
+                fz = (z - origin[2]) * inv_res
+                inside = (fx >= 0.0 and fx < nx and fy >= 0.0 and fy < ny and fz >= 0.0 and fz < nz)
                 if inside:
-                    c = field[int(fx) * strides[0] + int(fy) * strides[1] + int(fz)] - half
+                    c = field[int(fx) * s0 + int(fy) * s1 + int(fz)] - half
                     if c < 0.0:
                         c = 0.0
                     depth = r - c
@@ -179,18 +233,22 @@ def _leg_terms_py(W, a, b, pd, has_pd, nd, has_nd, field, shape, strides, origin
                     ox = max(lo[0] - x, 0.0, x - hi[0])
                     oy = max(lo[1] - y, 0.0, y - hi[1])
                     oz = max(lo[2] - z, 0.0, z - hi[2])
-                    depth = r + math.sqrt(ox * ox + oy * oy + oz * oz)
+                    dout = math.sqrt(ox * ox + oy * oy + oz * oz)
+                    depth = r + dout
                 step = h0
-                if skip and inside and c > l + margin:
-                    jump = c - l - margin
-                    db = min(x - lo[0], hi[0] - x, y - lo[1], hi[1] - y, z - lo[2], hi[2] - z)
-                    if db < jump:
-                        jump = db
-                    if jump > step:
-                        step = jump
-                w = h0
-                if skip and t + w > L:
-                    w = L - t
+                if skip:
+                    R = 0.0
+                    if inside:
+                        if c > lm:
+                            R = c - lm
+                            bx = x
+                            by = y
+                            bz = z
+                            if R > step:
+                                step = R
+                    elif dout > step:
+                        step = dout  # outside: coarse steps, the violation only ranks the path
+                w = step if step < L - t else L - t
                 if c < minc:
                     minc = c
                 if c < l:
@@ -222,6 +280,18 @@ def _leg_terms_py(W, a, b, pd, has_pd, nd, has_nd, field, shape, strides, origin
             out[p, 6] = nbad
 
 
+@_jit
+def _combine(T, wv, out):
+    """Cost per row of terms T with weight vector (b1, b2 k, b3 a1, b3 a2, base, scale)."""
+    for p in range(T.shape[0]):
+        c = wv[0] * T[p, 0] + wv[1] * T[p, 1] + wv[2] * T[p, 2] + wv[3] * T[p, 3]
+        if T[p, 6] > 0:
+            c = c + wv[4] + wv[5] * T[p, 4]
+        if not (c < NONFINITE_COST):  # also catches NaN
+            c = NONFINITE_COST
+        out[p] = c
+
+
 if numba is not None:
     _leg_terms_nb = numba.njit(cache=True, nogil=True)(_leg_terms_py)
 else:  # pragma: no cover
@@ -242,11 +312,13 @@ class LegProblem:
     direction. Picklable (the service runs legs in worker processes).
     """
 
-    def __init__(self, a, b, n_waypoints: int, *, field: np.ndarray, grid_shape, origin,
-                 resolution: float, map_bounds: np.ndarray, weights: CostWeights,
-                 safety_distance: float, uav_radius: float, prev_dir=None, next_dir=None,
-                 sample_spacing: float | None = None, search_margin: float | None = None,
-                 index: int = 0, skip: bool = True) -> None:
+    def __init__(self, a, b, n_waypoints: int, *, field: np.ndarray, origin, resolution: float,
+                 weights: CostWeights, safety_distance: float, uav_radius: float, prev_dir=None,
+                 next_dir=None, sample_spacing: float | None = None, index: int = 0,
+                 skip: bool = True) -> None:
+        """``field``: the leg region's clearance grid (``region_field``), (nx, ny, nz) float32
+        metres between voxel centres, with the region's border folded in; ``origin`` its
+        minimum corner."""
         self.index = int(index)
         self.a = np.asarray(a, dtype=np.float64).reshape(3)
         self.b = np.asarray(b, dtype=np.float64).reshape(3)
@@ -257,24 +329,20 @@ class LegProblem:
         self.uav_radius = float(uav_radius)
         self.prev_dir = None if prev_dir is None else _unit(prev_dir)
         self.next_dir = None if next_dir is None else _unit(next_dir)
+        field = np.asarray(field)
+        if field.ndim != 3:
+            raise PlanError(f"leg {index}: the clearance field must be a 3-D grid, got shape {field.shape}")
+        self._shape = np.asarray(field.shape, dtype=np.int64)
         self._field = np.ascontiguousarray(field, dtype=np.float32).ravel()
-        self._shape = np.asarray(grid_shape, dtype=np.int64)
         self._strides = np.array([self._shape[1] * self._shape[2], self._shape[2], 1], dtype=np.int64)
-        self._origin = np.asarray(origin, dtype=np.float64)
+        self._origin = np.asarray(origin, dtype=np.float64).reshape(3)
         self.resolution = float(resolution)
-        self.map_bounds = np.asarray(map_bounds, dtype=np.float64)
+        self.box = np.stack([self._origin, self._origin + self._shape * self.resolution])
+        self.map_bounds = self.box  # the leg's world: outside it is "outside the map"
         self.sample_spacing = float(sample_spacing) if sample_spacing else 0.5 * self.resolution
         self.skip = bool(skip)
         self.n_evaluated = 0  # paths scored so far (all entry points)
         self.chord = float(np.linalg.norm(self.b - self.a))
-        lo = np.minimum(self.a, self.b)
-        hi = np.maximum(self.a, self.b)
-        if search_margin is not None:
-            m = float(search_margin)
-            lo, hi = lo - m, hi + m
-        else:
-            lo, hi = self.map_bounds[0].copy(), self.map_bounds[1].copy()
-        self.box = np.stack([np.maximum(lo, self.map_bounds[0]), np.minimum(hi, self.map_bounds[1])])
         self.xl = np.tile(self.box[0], self.n_waypoints)
         self.xu = np.tile(self.box[1], self.n_waypoints)
         # pymoo-style attributes
@@ -287,30 +355,34 @@ class LegProblem:
         self.sph_xu = self.sph_hi.ravel()
 
     # -- scoring ------------------------------------------------------------------------
-    def terms(self, W: np.ndarray, backend: str = "numba") -> np.ndarray:
-        """(P, N, 3) -> (P, 7) raw terms (see T_* columns); ``backend`` numba or numpy."""
+    def terms(self, W: np.ndarray, backend: str = "numba", spherical: bool = False) -> np.ndarray:
+        """(P, N, 3) -> (P, 7) raw terms (see T_* columns); ``backend`` numba or numpy;
+        ``spherical``: W holds spherical vectors (numba backend only)."""
         W = np.ascontiguousarray(W, dtype=np.float64)
         if W.ndim != 3 or W.shape[1:] != (self.n_waypoints, 3):
             raise PlanError(f"leg {self.index}: waypoints must have shape (P, {self.n_waypoints}, 3), got {W.shape}")
         self.n_evaluated += W.shape[0]
         if backend == "numpy":
-            return leg_terms_numpy(self, W)
+            return leg_terms_numpy(self, self.to_cartesian(W) if spherical else W)
         out = np.empty((W.shape[0], N_TERMS), dtype=np.float64)
         pd = self.prev_dir if self.prev_dir is not None else np.zeros(3)
         nd = self.next_dir if self.next_dir is not None else np.zeros(3)
-        _leg_terms_nb(W, self.a, self.b, pd, self.prev_dir is not None, nd, self.next_dir is not None,
+        _leg_terms_nb(W, bool(spherical), self.a, self.b, pd, self.prev_dir is not None, nd, self.next_dir is not None,
                       self._field, self._shape, self._strides, self._origin, 1.0 / self.resolution,
                       self.resolution, self.map_bounds[0], self.map_bounds[1], self.safety_distance,
                       self.uav_radius, self.sample_spacing, self.skip, out)
         return out
 
-    def cost_from_terms(self, T: np.ndarray) -> np.ndarray:
+    def _weight_vector(self) -> np.ndarray:
         w = self.weights
-        f3 = w.a1 * T[:, T_TURN] + w.a2 * T[:, T_CLIMB]
-        cost = w.b1 * T[:, T_F1] + w.b2 * w.k * T[:, T_F2] + w.b3 * f3
-        infeasible = T[:, T_NBAD] > 0
-        cost = np.where(infeasible, cost + w.infeasible_base + w.infeasible_scale * T[:, T_VIOL], cost)
-        return np.minimum(np.nan_to_num(cost, nan=NONFINITE_COST, posinf=NONFINITE_COST), NONFINITE_COST)
+        return np.array([w.b1, w.b2 * w.k, w.b3 * w.a1, w.b3 * w.a2, w.infeasible_base, w.infeasible_scale])
+
+    def cost_from_terms(self, T: np.ndarray) -> np.ndarray:
+        """(P, 7) terms -> (P,) costs: b1 F1 + b2 F2 + b3 F3 (+ the infeasibility penalty)."""
+        T = np.asarray(T, dtype=np.float64)
+        out = np.empty(T.shape[0])
+        _combine(T, self._weight_vector(), out)
+        return out
 
     def evaluate(self, W: np.ndarray, backend: str = "numba") -> np.ndarray:
         """Costs of Cartesian waypoint sets ``(..., N, 3) -> (...)``; always finite."""
@@ -352,8 +424,10 @@ class LegProblem:
         return cartesian_to_spherical(W, self.a)
 
     def evaluate_spherical(self, S: np.ndarray) -> np.ndarray:
-        """(P, N, 3) spherical (rho, psi, phi) -> (P,) costs."""
-        return self.evaluate(self.to_cartesian(S))
+        """(P, N, 3) spherical (rho, psi, phi) -> (P,) costs (conversion inside the kernel;
+        equal to ``evaluate(to_cartesian(S))``)."""
+        S = np.asarray(S, dtype=np.float64)
+        return self.cost_from_terms(self.terms(S.reshape((-1, self.n_waypoints, 3)), spherical=True)).reshape(S.shape[:-2])
 
     def straight_line(self) -> np.ndarray:
         """(N, 3) waypoints evenly spaced on the chord a -> b."""
@@ -380,6 +454,29 @@ class LegProblem:
     def __repr__(self) -> str:
         return (f"LegProblem(index={self.index}, a={self.a.tolist()}, b={self.b.tolist()}, "
                 f"N={self.n_waypoints}, chord={self.chord:.2f} m)")
+
+
+def region_field(m, lo=None, hi=None) -> tuple[np.ndarray, np.ndarray]:
+    """The planner's clearance grid of a region of map ``m`` (whole voxels covering [lo, hi],
+    clipped to the map): ``Map.distance.centre_distance`` there, capped by each voxel centre's
+    distance to the region's border, so that leaving the region is like meeting an obstacle
+    (unknown space is not safe) and the kernel's skip-ahead never crosses the border.
+    Returns (field (nx, ny, nz) float32, origin (3,))."""
+    g = m.grid
+    shape = np.asarray(g.shape)
+    i0 = np.zeros(3, dtype=np.int64) if lo is None else np.clip(np.floor((np.asarray(lo) - g.origin) / g.resolution + 1e-9).astype(np.int64), 0, shape)
+    i1 = shape.copy() if hi is None else np.clip(np.ceil((np.asarray(hi) - g.origin) / g.resolution - 1e-9).astype(np.int64), 0, shape)
+    i1 = np.maximum(i1, i0 + 1)
+    f = np.array(m.distance.centre_distance[i0[0]:i1[0], i0[1]:i1[1], i0[2]:i1[2]], dtype=np.float32)
+    res = g.resolution
+    for ax in range(3):
+        n = f.shape[ax]
+        k = np.arange(n)
+        border = (np.minimum(k, n - 1 - k) + 1.0) * res  # centre -> border plus the half voxel clearance() removes
+        sh = [1, 1, 1]
+        sh[ax] = n
+        np.minimum(f, border.reshape(sh).astype(np.float32), out=f)
+    return f, g.origin + i0 * res
 
 
 def _breakdown(t: np.ndarray, cost: float, w: CostWeights) -> dict:
@@ -496,18 +593,22 @@ class RouteProblem:
             if np.linalg.norm(fp[i + 1] - fp[i]) < 1e-6:
                 raise PlanError(f"{names[i]} and {names[i + 1]} are the same point: a leg needs two distinct ends")
         self.legs: list[LegProblem] = []
-        dfield = map.distance
+        self.search_margin = search_margin
         for i in range(len(fp) - 1):
             a, b = fp[i], fp[i + 1]
             chord = float(np.linalg.norm(b - a))
-            margin = max(3.0, 0.5 * chord) if search_margin == "auto" else search_margin
+            if search_margin is None:
+                fld, org = region_field(map)
+            else:
+                margin = max(3.0, 0.5 * chord) if search_margin == "auto" else float(search_margin)
+                fld, org = region_field(map, np.minimum(a, b) - margin, np.maximum(a, b) + margin)
             self.legs.append(LegProblem(
-                a, b, self.n_waypoints, field=dfield.centre_distance, grid_shape=map.grid.shape,
-                origin=map.grid.origin, resolution=map.resolution, map_bounds=map.bounds,
+                a, b, self.n_waypoints, field=fld, origin=org, resolution=map.resolution,
                 weights=self.weights, safety_distance=l, uav_radius=r,
                 prev_dir=(fp[i] - fp[i - 1]) if i > 0 else None,
                 next_dir=(fp[i + 2] - fp[i + 1]) if i + 2 < len(fp) else None,
-                sample_spacing=sample_spacing, search_margin=margin, index=i, skip=skip))
+                sample_spacing=sample_spacing, index=i, skip=skip))
+        self._whole = None
 
     @property
     def n_legs(self) -> int:
@@ -527,11 +628,13 @@ class RouteProblem:
         path = np.asarray(path, dtype=np.float64)
         if path.ndim != 2 or path.shape[1] != 3 or len(path) < 2:
             raise PlanError(f"path must have shape (M, 3) with M >= 2, got {path.shape}")
-        whole = LegProblem(path[0], path[-1], len(path) - 2, field=self.map.distance.centre_distance,
-                           grid_shape=self.map.grid.shape, origin=self.map.grid.origin,
-                           resolution=self.map.resolution, map_bounds=self.map.bounds,
-                           weights=self.weights, safety_distance=self.safety_distance,
-                           uav_radius=self.uav_radius, sample_spacing=self.sample_spacing)
+        if self._whole is None:
+            self._whole = region_field(self.map)
+        fld, org = self._whole
+        whole = LegProblem(path[0], path[-1], len(path) - 2, field=fld, origin=org,
+                           resolution=self.map.resolution, weights=self.weights,
+                           safety_distance=self.safety_distance, uav_radius=self.uav_radius,
+                           sample_spacing=self.sample_spacing)
         return whole.breakdown(path[1:-1]) if len(path) > 2 else whole.breakdown(np.zeros((0, 3)))
 
     def describe(self) -> dict:

@@ -95,10 +95,18 @@ class Tracker:
             self.best_w = np.array(W[i], dtype=np.float64)
         return costs
 
-    def evaluate_spherical(self, S: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """Score spherical vectors (P, N, 3); returns (costs, Cartesian waypoints)."""
-        W = self.problem.to_cartesian(S)
-        return self.evaluate(W), W
+    def evaluate_spherical(self, S: np.ndarray) -> np.ndarray:
+        """Score spherical vectors (P, N, 3) (SPSO/DE/GSPSODE), counting and updating the best."""
+        n = S.shape[0]
+        if self.evaluations + n > self.budget:
+            raise RuntimeError(f"{self.algorithm}: evaluation budget {self.budget} exceeded")
+        costs = self.problem.evaluate_spherical(S)
+        self.evaluations += n
+        i = int(np.argmin(costs))
+        if costs[i] < self.best_cost:
+            self.best_cost = float(costs[i])
+            self.best_w = self.problem.to_cartesian(S[i:i + 1])[0]
+        return costs
 
     def end_iteration(self) -> bool:
         """Close an iteration: record the curve, report; True if the run must stop."""

@@ -14,29 +14,53 @@ from __future__ import annotations
 
 import numpy as np
 
-from planner.algorithms.base import AlgorithmResult, Tracker, check_run_args, merge_params, mirror
+from planner.algorithms.base import AlgorithmResult, Tracker, check_run_args, merge_params
+from planner.encoding import _jit
 from planner.errors import PlanError
 
 DEFAULTS = {"CR": 0.9, "F": 0.5, "encoding": "spherical"}
 
 
 def distinct_indices(n: int, k: int, rng: np.random.Generator) -> np.ndarray:
-    """(n, k) indices, each row k distinct values in [0, n) all different from the row number."""
+    """(n, k) indices: row i holds k distinct values in [0, n), all different from i, drawn
+    uniformly without rejection (draw from the n - 1 - j values left, then step over the
+    already excluded ones in ascending order)."""
     if n < k + 1:
         raise PlanError(f"DE needs a population of at least {k + 1}, got {n}")
-    rows = np.arange(n)
+    excl = np.arange(n)[:, None]
     out = np.empty((n, k), dtype=np.int64)
     for j in range(k):
-        col = rng.integers(0, n, size=n)
-        while True:
-            clash = col == rows
-            for q in range(j):
-                clash |= col == out[:, q]
-            if not clash.any():
-                break
-            col[clash] = rng.integers(0, n, size=int(clash.sum()))
-        out[:, j] = col
+        d = rng.integers(0, n - 1 - j, size=n)
+        for q in range(excl.shape[1]):
+            d += d >= excl[:, q]
+        out[:, j] = d
+        excl = np.sort(np.concatenate([excl, d[:, None]], axis=1), axis=1)
     return out
+
+
+@_jit
+def de_trial(x, r, base, use_base, F, cross, lo, hi, out):
+    """Trial vectors (Eqs. 13-14, or 19 with ``use_base``), mirrored into the bounds."""
+    n, N, K = x.shape
+    for i in range(n):
+        for j in range(N):
+            for k in range(K):
+                if cross[i, j * K + k]:
+                    b = base[j, k] if use_base else x[r[i, 0], j, k]
+                    u = b + F * (x[r[i, 1], j, k] - x[r[i, 2], j, k])
+                    a = lo[j, k]
+                    h = hi[j, k]
+                    if u < a:
+                        u = 2 * a - u
+                    elif u > h:
+                        u = 2 * h - u
+                    if u < a:
+                        u = a
+                    elif u > h:
+                        u = h
+                else:
+                    u = x[i, j, k]
+                out[i, j, k] = u
 
 
 class DEPlayer:
@@ -60,7 +84,7 @@ class DEPlayer:
 
     def _evaluate(self, x: np.ndarray) -> np.ndarray:
         if self.spherical:
-            return self.tracker.evaluate_spherical(x)[0]
+            return self.tracker.evaluate_spherical(x)
         return self.tracker.evaluate(x)
 
     def step(self, base: np.ndarray | None = None) -> tuple[np.ndarray, float]:
@@ -68,12 +92,11 @@ class DEPlayer:
         best individual of the population after selection (Eq. 15)."""
         n, D = self.n, self.x.shape[1] * 3
         r = distinct_indices(n, 3, self.rng)
-        b = self.x[r[:, 0]] if base is None else base[None]
-        U = b + self.p["F"] * (self.x[r[:, 1]] - self.x[r[:, 2]])
         cross = self.rng.random((n, D)) <= self.p["CR"]
         cross[np.arange(n), self.rng.integers(0, D, size=n)] = True
-        trial = np.where(cross.reshape(self.x.shape), U, self.x)
-        trial = mirror(trial, self.lo, self.hi)
+        trial = np.empty_like(self.x)
+        de_trial(self.x, r, self.x[0] if base is None else np.ascontiguousarray(base, dtype=np.float64),
+                 base is not None, float(self.p["F"]), cross, self.lo, self.hi, trial)
         tc = self._evaluate(trial)
         keep = tc <= self.cost
         self.x[keep] = trial[keep]

@@ -17,10 +17,44 @@ from __future__ import annotations
 
 import numpy as np
 
-from planner.algorithms.base import (AlgorithmResult, Tracker, check_run_args, clamp_velocity,
-                                     merge_params, mirror)
+from planner.algorithms.base import AlgorithmResult, Tracker, check_run_args, merge_params
+from planner.encoding import _jit
 
 DEFAULTS = {"w": 1.0, "w_damp": 0.98, "eta1": 1.5, "eta2": 1.5, "vmax_frac": 0.2}
+
+
+@_jit
+def spso_move(x, v, pbest, lead, r1, r2, w, eta1, eta2, vmax, lo, hi):
+    """In place: Eq. 10 velocity update, clamp to +-vmax, move, mirror at the bounds (the same
+    rule as ``base.mirror``: reflect, reverse that velocity component, clip). One pass instead
+    of a dozen numpy temporaries: the swarm update is a large share of a run's time."""
+    P, N, K = x.shape
+    for p in range(P):
+        for j in range(N):
+            for k in range(K):
+                xi = x[p, j, k]
+                vi = (w * v[p, j, k] + eta1 * r1[p, j, k] * (pbest[p, j, k] - xi)
+                      + eta2 * r2[p, j, k] * (lead[j, k] - xi))
+                vm = vmax[j, k]
+                if vi > vm:
+                    vi = vm
+                elif vi < -vm:
+                    vi = -vm
+                xn = xi + vi
+                a = lo[j, k]
+                b = hi[j, k]
+                if xn < a:
+                    xn = 2 * a - xn
+                    vi = -vi
+                elif xn > b:
+                    xn = 2 * b - xn
+                    vi = -vi
+                if xn < a:
+                    xn = a
+                elif xn > b:
+                    xn = b
+                x[p, j, k] = xn
+                v[p, j, k] = vi
 
 
 class SPSOPlayer:
@@ -33,7 +67,7 @@ class SPSOPlayer:
         self.w = float(params["w"])
         self.x = problem.random_spherical(n, rng)
         self.v = np.zeros_like(self.x)
-        cost, _ = tracker.evaluate_spherical(self.x)
+        cost = tracker.evaluate_spherical(self.x)
         self.pbest, self.pbest_cost = self.x.copy(), cost.copy()
         self._set_gbest()
         self.last_best = (self.x[int(np.argmin(cost))].copy(), float(cost.min()))
@@ -47,12 +81,10 @@ class SPSOPlayer:
         lead = self.gbest if leader is None else leader
         r1 = self.rng.random(self.x.shape)
         r2 = self.rng.random(self.x.shape)
-        self.v = (self.w * self.v + self.p["eta1"] * r1 * (self.pbest - self.x)
-                  + self.p["eta2"] * r2 * (lead - self.x))
-        self.v = clamp_velocity(self.v, self.vmax)
-        self.x, self.v = mirror(self.x + self.v, self.lo, self.hi, self.v)
+        spso_move(self.x, self.v, self.pbest, np.ascontiguousarray(lead, dtype=np.float64), r1, r2,
+                  float(self.w), float(self.p["eta1"]), float(self.p["eta2"]), self.vmax, self.lo, self.hi)
         self.w *= self.p["w_damp"]
-        cost, _ = self.tracker.evaluate_spherical(self.x)
+        cost = self.tracker.evaluate_spherical(self.x)
         better = cost < self.pbest_cost
         self.pbest[better] = self.x[better]
         self.pbest_cost[better] = cost[better]
