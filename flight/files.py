@@ -238,3 +238,41 @@ def export_items_json(mission: Mission | list[dict], path: str | Path | None = N
     doc = {"items": items_to_json(items)}
     _write(json.dumps(doc, indent=1), path)
     return doc
+
+
+def import_plan_with_mavsdk(plan: str | Path | dict) -> list[dict]:
+    """Parse a ``.plan`` with MAVSDK's own importer (``MissionRaw.import_qgroundcontrol_mission_
+    from_string``), with no vehicle: a MAVSDK instance on a ``raw://`` connection is shown one
+    autopilot HEARTBEAT so that it hands out a System to attach the plugin to. Returns the items
+    as dicts (MAVSDK keeps the file's frame, e.g. 3 where we upload 6)."""
+    from mavsdk import ComponentType, Configuration, Mavsdk
+    from mavsdk.plugins.mission_raw import MissionRaw, MissionRawError
+    from pymavlink.dialects.v20 import common as mavlink2
+
+    if isinstance(plan, dict):
+        text = json.dumps(plan)
+    else:
+        text, _ = _read(plan, ".plan file")
+    sdk = Mavsdk(Configuration.create_with_component_type(ComponentType.GROUND_STATION))
+    try:
+        sdk.add_any_connection("raw://")
+        link = mavlink2.MAVLink(None, srcSystem=1, srcComponent=1)
+        hb = link.heartbeat_encode(mavlink2.MAV_TYPE_QUADROTOR, mavlink2.MAV_AUTOPILOT_PX4, 0, 0,
+                                   mavlink2.MAV_STATE_STANDBY).pack(link)
+        system = None
+        for _ in range(5):
+            sdk.pass_received_raw_bytes(hb)
+            system = sdk.first_autopilot(0.5)
+            if system is not None:
+                break
+        if system is None:
+            raise FlightFileError("MAVSDK did not accept the local heartbeat; cannot run its .plan importer")
+        try:
+            data = MissionRaw(system).import_qgroundcontrol_mission_from_string(text)
+        except MissionRawError as exc:
+            raise FlightFileError(f"MAVSDK rejected the .plan: {exc}") from exc
+        return [{k: getattr(it, k) for k in ("seq", "frame", "command", "current", "autocontinue", "param1", "param2",
+                                                "param3", "param4", "x", "y", "z", "mission_type")}
+                for it in data.mission_items]
+    finally:
+        sdk.destroy()
