@@ -1,0 +1,103 @@
+"""ACO: ant colony optimisation for continuous domains (ACO_R, Socha & Dorigo 2008) on the
+Cartesian waypoints (the paper's ACO baseline, [32]), vectorised over the ants.
+
+The pheromone is an archive of the k best paths found so far (each a leg's N waypoints in the
+leg's search box), sorted by cost. Each iteration P ants build P new paths (P evaluations,
+the common budget rule): ant a picks a guiding archive path l, then samples every coordinate
+from a Gaussian centred on that path's coordinate with standard deviation
+
+    sigma_l,i = xi * sum_e |s_e,i - s_l,i| / (k - 1)
+
+(the archive's spread around path l: wide early, narrowing as the archive converges, which
+plays the role of pheromone evaporation). The new paths join the archive and the k best
+survive. Coordinates leaving the box are mirrored back. The first iteration's P paths
+(``planner.algorithms.pso.initial_paths``: by default the same initial path distribution as
+SPSO/DE/GSPSODE) fill the archive with their k best.
+
+Table 2's parameters, as far as they apply: the choice of the guiding path is the ant's
+transition rule p_l ~ tau_l^alpha * eta_l^beta with
+
+- tau_l the pheromone of archive rank l: ACO_R's rank weight exp(-(l-1)^2 / (2 q^2 k^2)),
+  q = 0.5; alpha = 10 (Table 2) sharpens it (the same as q / sqrt(alpha) = 0.16: strongly
+  elitist, as a pheromone factor of 10 is on a lattice);
+- eta_l the heuristic desirability 1 / cost_l, beta = 1 (Table 2).
+
+The guiding factor gamma = 1 and initial pheromone tau0 = 1.2 belong to lattice ACO (a guide
+towards the goal node, a uniform initial table); ACO_R has neither (its paths end at b by
+construction, its initial pheromone is the random first archive), so they are not used.
+
+Archive size and xi: Socha & Dorigo use k = 50 and xi = 0.85. With xi = 0.85 the run stalls
+here: jittering all 75 coordinates by the archive spread (~0.5 m, more than the 0.3-0.6 m
+between waypoints) always makes a path longer and sharper than its guide, so the archive never
+improves (measured on scene 1: no improvement in 200 iterations). We keep k = 50 and use
+xi = 0.2, the best of {0.05, 0.1, 0.2, 0.3, 0.5, 0.85} x k in {10, 20, 50, 100} on scene 1 at
+P = I = 200 (tuned up, not down). A lattice ACO with all four Table 2 parameters was also
+tried and dropped: with P x M x N node choices per iteration (M ~ 150 lattice nodes per
+station) it ran ~30x slower than the cost evaluations and ended infeasible on the stair legs.
+"""
+from __future__ import annotations
+
+import numpy as np
+
+from planner.algorithms.base import AlgorithmResult, Tracker, check_run_args, merge_params, mirror
+from planner.algorithms.pso import initial_paths
+from planner.errors import PlanError
+
+DEFAULTS = {"alpha": 10.0, "beta": 1.0, "q": 0.5, "xi": 0.2, "archive": 50, "init": "spherical"}
+
+
+def run(problem, population: int, iterations: int, rng: np.random.Generator,
+        params: dict | None = None, callback=None) -> AlgorithmResult:
+    population, iterations = check_run_args(population, iterations)
+    p = merge_params(DEFAULTS, params, "aco")
+    k = min(population, int(p["archive"])) if p["archive"] is not None else population
+    if k < 2:
+        raise PlanError(f"aco: archive must hold at least 2 paths, got {p['archive']}")
+    tr = Tracker(problem, population, iterations, callback, "aco")
+    N = problem.n_waypoints
+    xi = float(p["xi"])
+    lo = np.tile(problem.box[0], N)
+    hi = np.tile(problem.box[1], N)
+    x = initial_paths(problem, population, rng, p["init"])
+    cost = tr.evaluate(x)
+    order = np.argsort(cost, kind="stable")[:k]
+    arch, arch_cost = x.reshape(population, -1)[order], cost[order]
+    if tr.end_iteration():
+        return tr.result()
+    while True:
+        prob = guide_probabilities(arch_cost, float(p["alpha"]), float(p["beta"]), float(p["q"]))
+        guide = rng.choice(k, size=population, p=prob)
+        rows, inv = np.unique(guide, return_inverse=True)
+        sigma = xi * _spread(arch, rows)[inv]
+        ants = arch[guide] + sigma * rng.normal(0.0, 1.0, sigma.shape)
+        ants = mirror(ants, lo, hi)
+        acost = tr.evaluate(ants.reshape(population, N, 3))
+        pool = np.concatenate([arch, ants])
+        pool_cost = np.concatenate([arch_cost, acost])
+        keep = np.argsort(pool_cost, kind="stable")[:k]
+        arch, arch_cost = pool[keep], pool_cost[keep]
+        if tr.end_iteration():
+            break
+    return tr.result()
+
+
+def guide_probabilities(cost_sorted: np.ndarray, alpha: float, beta: float, q: float) -> np.ndarray:
+    """p_l ~ tau_l^alpha eta_l^beta over an archive sorted by cost (best first)."""
+    k = len(cost_sorted)
+    rank = np.arange(k)
+    log_tau = -(rank ** 2) / (2.0 * (q * k) ** 2)
+    # eta = 1 / cost; costs are > 0 for any real path (length > 0), guard anyway
+    log_eta = -np.log(np.maximum(cost_sorted, 1e-12))
+    lp = alpha * log_tau + beta * log_eta
+    p = np.exp(lp - lp.max())
+    return p / p.sum()
+
+
+def _spread(archive: np.ndarray, rows: np.ndarray, chunk: int = 64) -> np.ndarray:
+    """sum_e |s_e - s_l| / (k - 1) for each l in ``rows`` -> (len(rows), D)."""
+    k = len(archive)
+    out = np.empty((len(rows), archive.shape[1]))
+    for s in range(0, len(rows), chunk):
+        r = rows[s:s + chunk]
+        out[s:s + chunk] = np.abs(archive[None, :, :] - archive[r][:, None, :]).sum(axis=1) / max(k - 1, 1)
+    return out

@@ -1,0 +1,93 @@
+"""GA: real-coded genetic algorithm on the Cartesian waypoints (the paper's GA baseline, [31]).
+
+An individual is a leg's N waypoints (N, 3) in the leg's search box (``LegProblem.box``),
+initialised like PSO's (``planner.algorithms.pso.initial_paths``: by default the same initial
+path distribution as SPSO/DE/GSPSODE). One generation makes P offspring (P
+evaluations, the common budget rule):
+
+1. Selection: binary tournament (``tournament`` = 2) on cost, with replacement.
+2. Crossover: consecutive selected parents are paired; with probability ``Pc`` (Table 2: 0.2)
+   a pair is recombined by simulated binary crossover (SBX, Deb & Agrawal 1995, distribution
+   index ``eta_c`` = 15, each gene recombined with probability 0.5), otherwise the children
+   are copies of the parents.
+3. Mutation: each gene (coordinate) mutates with probability ``Pm`` (Table 2: 0.2) by adding
+   Gaussian noise N(0, sigma_k^2 * range^2), where ``range`` is the box's extent on that axis
+   and sigma_k shrinks linearly from ``sigma`` to ``sigma_end`` over the run (the shrinking
+   Gaussian mutation of MATLAB's ``ga``, the paper's platform). Genes leaving the box are
+   mirrored back inside.
+4. Survivor selection with elitism: parents and offspring are merged and the best P survive
+   ((mu + lambda), so the best path is never lost).
+
+Interpretations: Table 2 gives only Pc and Pm. Pc is read per parent pair and Pm per gene;
+with Pm per individual 0.8 x 0.8 = 64 % of the offspring would be unchanged copies that
+spend evaluations on known costs. SBX's eta_c = 15 is Deb's usual value. The mutation scale is
+not in the paper: sigma = 0.01 of the box range shrinking to 0.0005 was the best of
+{0.1, 0.03, 0.01, 0.005} on scene 1 at P = I = 200 (0.1, a common textbook start, scored ~40 %
+worse: with 15 of 75 genes mutated per child, large steps wreck a path's smoothness), so the
+baseline is tuned up, not down.
+"""
+from __future__ import annotations
+
+import numpy as np
+
+from planner.algorithms.base import AlgorithmResult, Tracker, check_run_args, merge_params, mirror
+
+from planner.algorithms.pso import box_bounds, initial_paths
+
+DEFAULTS = {"Pc": 0.2, "Pm": 0.2, "eta_c": 15.0, "sigma": 0.01, "sigma_end": 0.0005, "tournament": 2,
+            "init": "spherical"}
+
+
+def tournament_select(cost: np.ndarray, n: int, size: int, rng: np.random.Generator) -> np.ndarray:
+    """Indices of ``n`` winners of ``size``-way tournaments (lowest cost wins)."""
+    entrants = rng.integers(0, len(cost), size=(n, size))
+    return entrants[np.arange(n), np.argmin(cost[entrants], axis=1)]
+
+
+def sbx(p1: np.ndarray, p2: np.ndarray, eta: float, rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray]:
+    """Simulated binary crossover of parent arrays (same shape), each gene with probability 0.5
+    (unbounded form; the caller mirrors children into the box)."""
+    u = rng.random(p1.shape)
+    beta = np.where(u <= 0.5, (2 * u) ** (1 / (eta + 1)), (1 / (2 * (1 - u))) ** (1 / (eta + 1)))
+    swap = rng.random(p1.shape) < 0.5
+    beta = np.where(swap, beta, 1.0)  # beta = 1 leaves the gene pair unchanged
+    c1 = 0.5 * ((1 + beta) * p1 + (1 - beta) * p2)
+    c2 = 0.5 * ((1 - beta) * p1 + (1 + beta) * p2)
+    return c1, c2
+
+
+def run(problem, population: int, iterations: int, rng: np.random.Generator,
+        params: dict | None = None, callback=None) -> AlgorithmResult:
+    population, iterations = check_run_args(population, iterations)
+    p = merge_params(DEFAULTS, params, "ga")
+    tr = Tracker(problem, population, iterations, callback, "ga")
+    lo, hi = box_bounds(problem)
+    span = hi - lo
+    P = population
+    x = initial_paths(problem, P, rng, p["init"])
+    cost = tr.evaluate(x)
+    if tr.end_iteration():
+        return tr.result()
+    gen = 1
+    while True:
+        frac = gen / max(iterations - 1, 1)
+        sigma = p["sigma"] + (p["sigma_end"] - p["sigma"]) * frac
+        sel = tournament_select(cost, P + (P % 2), int(p["tournament"]), rng)
+        a, b = x[sel[0::2]], x[sel[1::2]]
+        c1, c2 = sbx(a, b, float(p["eta_c"]), rng)
+        do = rng.random(len(a)) < p["Pc"]
+        c1 = np.where(do[:, None, None], c1, a)
+        c2 = np.where(do[:, None, None], c2, b)
+        kids = np.concatenate([c1, c2])[:P]
+        mutate = rng.random(kids.shape) < p["Pm"]
+        kids = kids + mutate * rng.normal(0.0, 1.0, kids.shape) * (sigma * span)
+        kids = mirror(kids, lo, hi)
+        kcost = tr.evaluate(kids)
+        pool = np.concatenate([x, kids])
+        pool_cost = np.concatenate([cost, kcost])
+        keep = np.argsort(pool_cost, kind="stable")[:P]
+        x, cost = pool[keep], pool_cost[keep]
+        gen += 1
+        if tr.end_iteration():
+            break
+    return tr.result()

@@ -1,0 +1,85 @@
+"""PSO: classic global-best particle swarm on the Cartesian waypoints (the paper's PSO baseline, [19]).
+
+A particle is a leg's N waypoints (N, 3), bounded by the leg's Cartesian search box
+(``LegProblem.box``) and initialised by ``LegProblem.random_cartesian``. Update, with
+element-wise uniform r1, r2:
+
+    v <- w_k v + eta1 r1 (pbest - x) + eta2 r2 (gbest - x),   x <- x + v
+
+Table 2: w = 1, eta1 = eta2 = 1.5. For a fair comparison with SPSO the swarm mechanics are
+exactly SPSO's (``planner.algorithms.spso``): inertia damped geometrically (w_k = w * 0.98^k,
+``w_damp=1`` gives the literal undamped reading), velocities clamped to +- ``vmax_frac`` of
+each coordinate's range, particles that leave the box mirrored back with the velocity
+component reversed. The only difference from SPSO is the encoding (waypoints instead of
+segment vectors), which is what the paper compares.
+
+Initial population (``init``, shared by PSO, GA and ACO through ``initial_paths``):
+``"spherical"`` (default) draws the same distribution of initial paths as SPSO, DE and GSPSODE
+(random segment vectors in the leg's spherical bounds, chained from the leg start), converted
+to waypoints and mirrored into the box, so all six algorithms start from the same kind of
+paths and differ only in encoding and operators. ``"box"`` is uniform in the box, sorted along
+the chord (``LegProblem.random_cartesian``); on the benchmark scenes almost none of those
+paths is feasible (the box spans both corridor levels and the rock around them), and with the
+default small budgets the Cartesian methods then often end infeasible.
+"""
+from __future__ import annotations
+
+import numpy as np
+
+from planner.algorithms.base import (AlgorithmResult, Tracker, check_run_args, clamp_velocity,
+                                     merge_params, mirror)
+from planner.algorithms.spso import DEFAULTS as SPSO_DEFAULTS
+
+from planner.errors import PlanError
+
+DEFAULTS = {"w": SPSO_DEFAULTS["w"], "w_damp": SPSO_DEFAULTS["w_damp"], "eta1": SPSO_DEFAULTS["eta1"],
+            "eta2": SPSO_DEFAULTS["eta2"], "vmax_frac": SPSO_DEFAULTS["vmax_frac"], "init": "spherical"}
+
+INITS = ("spherical", "box")
+
+
+def box_bounds(problem) -> tuple[np.ndarray, np.ndarray]:
+    """(N, 3) lower and upper bounds of the waypoints: the leg's Cartesian search box."""
+    N = problem.n_waypoints
+    return np.tile(problem.box[0], (N, 1)), np.tile(problem.box[1], (N, 1))
+
+
+def initial_paths(problem, population: int, rng: np.random.Generator, init: str) -> np.ndarray:
+    """(P, N, 3) initial waypoints of the Cartesian methods (see the module docstring)."""
+    if init == "spherical":
+        lo, hi = box_bounds(problem)
+        return mirror(problem.to_cartesian(problem.random_spherical(population, rng)), lo, hi)
+    if init == "box":
+        return problem.random_cartesian(population, rng)
+    raise PlanError(f"init must be one of {', '.join(INITS)}, got {init!r}")
+
+
+def run(problem, population: int, iterations: int, rng: np.random.Generator,
+        params: dict | None = None, callback=None) -> AlgorithmResult:
+    population, iterations = check_run_args(population, iterations)
+    p = merge_params(DEFAULTS, params, "pso")
+    tr = Tracker(problem, population, iterations, callback, "pso")
+    lo, hi = box_bounds(problem)
+    vmax = p["vmax_frac"] * (hi - lo)
+    x = initial_paths(problem, population, rng, p["init"])
+    v = np.zeros_like(x)
+    cost = tr.evaluate(x)
+    pbest, pbest_cost = x.copy(), cost.copy()
+    w = float(p["w"])
+    if tr.end_iteration():
+        return tr.result()
+    while True:
+        g = int(np.argmin(pbest_cost))
+        r1 = rng.random(x.shape)
+        r2 = rng.random(x.shape)
+        v = w * v + p["eta1"] * r1 * (pbest - x) + p["eta2"] * r2 * (pbest[g] - x)
+        v = clamp_velocity(v, vmax)
+        x, v = mirror(x + v, lo, hi, v)
+        w *= p["w_damp"]
+        cost = tr.evaluate(x)
+        better = cost < pbest_cost
+        pbest[better] = x[better]
+        pbest_cost[better] = cost[better]
+        if tr.end_iteration():
+            break
+    return tr.result()
