@@ -429,6 +429,17 @@ class LegProblem:
         S = np.asarray(S, dtype=np.float64)
         return self.cost_from_terms(self.terms(S.reshape((-1, self.n_waypoints, 3)), spherical=True)).reshape(S.shape[:-2])
 
+    def clearance(self, points: np.ndarray) -> np.ndarray:
+        """Clearance (..., 3) -> (...) metres as the cost sees it: nearest voxel of the leg's
+        region field (border included), 0 outside the region."""
+        pts = np.asarray(points, dtype=np.float64)
+        flat = pts.reshape(-1, 3)
+        fidx = np.floor((flat - self._origin) * (1.0 / self.resolution))
+        inside = np.all((fidx >= 0) & (fidx < self._shape), axis=1)
+        lin = np.where(inside, fidx.astype(np.int64) @ self._strides, 0) if len(flat) else np.zeros(0, np.int64)
+        c = np.where(inside, np.maximum(self._field[lin].astype(np.float64) - 0.5 * self.resolution, 0.0), 0.0)
+        return c.reshape(pts.shape[:-1])
+
     def straight_line(self) -> np.ndarray:
         """(N, 3) waypoints evenly spaced on the chord a -> b."""
         t = np.arange(1, self.n_waypoints + 1)[:, None] / (self.n_waypoints + 1)
