@@ -5,9 +5,12 @@ backend, then recover what a previous run left (re-queue plans, fail interrupted
 from __future__ import annotations
 
 import logging
+import math
 from contextlib import asynccontextmanager
 
 from fastapi import FastAPI, Request
+from fastapi.encoders import jsonable_encoder
+from fastapi.exceptions import RequestValidationError
 from fastapi.responses import JSONResponse
 
 from mapping import MapError
@@ -69,12 +72,32 @@ def create_app(settings: Settings | None = None, *, start_jobs: bool = True) -> 
 
     for cls, code in _error_classes():
         app.add_exception_handler(cls, _handler(code))
+    app.add_exception_handler(RequestValidationError, _validation_handler)
 
     from service.routers import flights, health, maps, plans, replays, vehicles
 
     for r in (health, maps, plans, vehicles, flights, replays):
         app.include_router(r.router)
     return app
+
+
+def _json_safe(o):
+    """Validation errors echo the input; NaN/inf (which Python's JSON parser accepts) cannot go
+    back out as JSON, so they are returned as strings."""
+    if isinstance(o, float) and not math.isfinite(o):
+        return str(o)
+    if isinstance(o, dict):
+        return {k: _json_safe(v) for k, v in o.items()}
+    if isinstance(o, (list, tuple)):
+        return [_json_safe(v) for v in o]
+    return o
+
+
+async def _validation_handler(request: Request, exc: RequestValidationError) -> JSONResponse:
+    errors = jsonable_encoder(exc.errors(), custom_encoder={bytes: lambda b: b.decode("utf-8", "replace")[:200]})
+    for e in errors:
+        e.pop("url", None)
+    return JSONResponse({"detail": _json_safe(errors)}, status_code=422)
 
 
 def _handler(code: int):

@@ -3,7 +3,7 @@
 the source of truth; its nested ``extra_params`` is left to ``POST /flights``)."""
 from __future__ import annotations
 
-from typing import Literal, Optional
+from typing import Annotated, Literal, Optional
 
 from fastapi import HTTPException
 from fastapi.responses import JSONResponse, PlainTextResponse
@@ -19,11 +19,11 @@ DEFAULT_HOME = {"lat": 47.397742, "lon": 8.545594, "alt": 488.0}
 
 
 def _profile_query_model() -> type[BaseModel]:
-    fields = {}
+    fields: dict = {"format": (MissionFormat, Field("mavlink", description="mavlink (items JSON) | plan (QGroundControl) | wpl (QGC WPL 110)"))}
     for name, f in Profile.model_fields.items():
         if name == "extra_params":
             continue
-        ann = f.annotation
+        ann = Annotated[(f.annotation, *f.metadata)] if f.metadata else f.annotation  # keep gt/le bounds
         fields[name] = (Optional[ann], Field(None, description=f.description))  # type: ignore[valid-type]
     fields["home_lat"] = (Optional[float], Field(None, ge=-90, le=90, allow_inf_nan=False,
                                                  description="vehicle home latitude, degrees (default: the map's georeference, else PX4 SITL's home)"))
@@ -32,7 +32,7 @@ def _profile_query_model() -> type[BaseModel]:
     return create_model("ProfileQuery", __config__=ConfigDict(extra="forbid"), **fields)
 
 
-ProfileQuery = _profile_query_model()
+MissionQuery = _profile_query_model()
 
 
 def _checked_numbers(q: BaseModel) -> dict:
@@ -51,6 +51,7 @@ def build_for_plan(plan_row: dict, q: BaseModel, maps=None):
     from flight import GeoPoint, Profile, build_mission
 
     vals = _checked_numbers(q)
+    vals.pop("format", None)
     home_q = {k: vals.pop(k) for k in ("home_lat", "home_lon", "home_alt")}
     profile = Profile.create(**{k: v for k, v in vals.items() if v is not None})
     doc = plan_row["result"]
@@ -69,11 +70,12 @@ def build_for_plan(plan_row: dict, q: BaseModel, maps=None):
     return build_mission(doc, profile, home, map=m), profile
 
 
-def mission_response(plan_row: dict, fmt: str, q: BaseModel, maps=None):
+def mission_response(plan_row: dict, q: BaseModel, maps=None):
     from flight.files import export_plan, export_wpl
     from flight.mission import items_to_json
 
     mission, _ = build_for_plan(plan_row, q, maps)
+    fmt = q.format
     name = f"{plan_row['id']}"
     if fmt == "mavlink":
         return JSONResponse({"plan_id": plan_row["id"], "home": mission.home.as_dict(), "items": items_to_json(mission.items)})

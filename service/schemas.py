@@ -4,7 +4,7 @@ from __future__ import annotations
 
 from typing import Annotated, Any, Literal
 
-from pydantic import BaseModel, ConfigDict, Field, model_validator
+from pydantic import BaseModel, ConfigDict, Field
 
 Finite = Annotated[float, Field(allow_inf_nan=False)]
 Point = Annotated[list[Finite], Field(min_length=3, max_length=3, description="[x, y, z] metres, map frame (ENU)")]
@@ -42,7 +42,7 @@ class BoxesMapRequest(Strict):
     name: str = Field("boxes", min_length=1, max_length=80, pattern=r"^[A-Za-z0-9_.\- ]+$")
     resolution: Finite = Field(0.1, gt=0, le=10)
     bounds: Annotated[list[Point], Field(min_length=2, max_length=2, description="[[xmin,ymin,zmin],[xmax,ymax,zmax]]")]
-    boxes: Annotated[list[Box], Field(max_length=10_000)]
+    boxes: Annotated[list[Box], Field(min_length=1, max_length=10_000)]
 
 
 class SceneInfo(BaseModel):

@@ -155,13 +155,11 @@ def done_plan(store, plan_id: str) -> dict:
     return row
 
 
-from service.missions import MissionFormat, ProfileQuery, mission_response  # noqa: E402
+from service.missions import MissionQuery, mission_response  # noqa: E402
 
 
 @router.get("/{plan_id}/mission", responses={**ERRORS, 200: {"content": {"application/json": {}, "text/plain": {}}}},
             summary="the plan as MAVLink mission items, a QGroundControl .plan or WPL 110")
-def get_mission(plan_id: str, profile: Annotated[ProfileQuery, Query()],
-                format: MissionFormat = Query("mavlink", description="mavlink | plan | wpl"),
-                store=Depends(get_store), maps=Depends(get_maps)):
+def get_mission(plan_id: str, q: Annotated[MissionQuery, Query()], store=Depends(get_store), maps=Depends(get_maps)):
     row = done_plan(store, plan_id)
-    return mission_response(row, format, profile, maps)
+    return mission_response(row, q, maps)

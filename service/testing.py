@@ -1,0 +1,107 @@
+"""A real ``corridor serve`` in a subprocess on a free port with its own data folder: what the
+service tests and the load benchmark talk to (over HTTP, like any client)."""
+from __future__ import annotations
+
+import os
+import signal
+import socket
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+import httpx
+
+
+def free_port() -> int:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+class ServerProcess:
+    def __init__(self, data_dir: str | Path | None = None, *, workers: int = 2, backend: str = "local",
+                 token: str = "test-token", env: dict | None = None, port: int | None = None,
+                 extra_args: list[str] | None = None) -> None:
+        self.data_dir = Path(data_dir or tempfile.mkdtemp(prefix="corridor-serve-"))
+        self.workers, self.backend, self.token = workers, backend, token
+        self.port = port or free_port()
+        self.base = f"http://127.0.0.1:{self.port}"
+        self.env = {**os.environ, "CORRIDOR_API_TOKEN": token, **(env or {})}
+        self.extra_args = extra_args or []
+        self.proc: subprocess.Popen | None = None
+        self.log_path = self.data_dir / "server.log"
+
+    @property
+    def auth(self) -> dict:
+        return {"Authorization": f"Bearer {self.token}"}
+
+    def start(self, timeout: float = 120.0) -> "ServerProcess":
+        self.data_dir.mkdir(parents=True, exist_ok=True)
+        cmd = [sys.executable, "-m", "cli.main", "serve", "--port", str(self.port), "--data-dir", str(self.data_dir),
+               "--workers", str(self.workers), "--backend", self.backend, "--log-level", "warning", *self.extra_args]
+        self._log = open(self.log_path, "ab")
+        self.proc = subprocess.Popen(cmd, stdout=self._log, stderr=subprocess.STDOUT, env=self.env,
+                                     cwd=Path(__file__).resolve().parent.parent, start_new_session=True)
+        t0 = time.time()
+        while time.time() - t0 < timeout:
+            if self.proc.poll() is not None:
+                raise RuntimeError(f"server exited with {self.proc.returncode}:\n{self.log()}")
+            try:
+                if httpx.get(self.base + "/health", timeout=2).status_code == 200:
+                    return self
+            except httpx.HTTPError:
+                pass
+            time.sleep(0.2)
+        self.stop()
+        raise RuntimeError(f"server did not answer within {timeout} s:\n{self.log()}")
+
+    def log(self) -> str:
+        try:
+            return self.log_path.read_text(errors="replace")[-5000:]
+        except OSError:
+            return ""
+
+    def kill(self) -> None:
+        """SIGKILL the whole process group (server, its workers, the Manager), as a crash would."""
+        if self.proc and self.proc.poll() is None:
+            os.killpg(self.proc.pid, signal.SIGKILL)
+            self.proc.wait(10)
+
+    def stop(self) -> None:
+        if self.proc and self.proc.poll() is None:
+            self.proc.send_signal(signal.SIGINT)
+            try:
+                self.proc.wait(20)
+            except subprocess.TimeoutExpired:
+                os.killpg(self.proc.pid, signal.SIGKILL)
+                self.proc.wait(10)
+        if self.proc and self.proc.poll() is None:
+            return
+        try:  # leftover workers of a stopped server
+            os.killpg(self.proc.pid, signal.SIGKILL)
+        except (ProcessLookupError, PermissionError, AttributeError, TypeError):
+            pass
+        if getattr(self, "_log", None):
+            self._log.close()
+
+    def __enter__(self) -> "ServerProcess":
+        return self.start()
+
+    def __exit__(self, *exc) -> None:
+        self.stop()
+
+    # small client helpers -------------------------------------------------------------------
+    def client(self, **kw) -> httpx.Client:
+        return httpx.Client(base_url=self.base, timeout=kw.pop("timeout", 30), **kw)
+
+    def wait_plan(self, plan_id: str, timeout: float = 120.0, until=("done", "failed", "cancelled")) -> dict:
+        t0 = time.time()
+        with self.client() as c:
+            while time.time() - t0 < timeout:
+                d = c.get(f"/plans/{plan_id}").json()
+                if d["status"] in until:
+                    return d
+                time.sleep(0.2)
+        raise TimeoutError(f"plan {plan_id} still {d['status']} after {timeout} s")
