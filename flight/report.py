@@ -8,8 +8,9 @@ then every waypoint (the definition of the PX4 recordings' ``summary.json``).
 
 Cross-track distance (``mode="progress"``, the default): each sample is matched to one segment
 of the polyline, with segment indices that never decrease along the flight (dynamic
-programming, minimum total distance), so a path that passes near itself is not matched to the
-wrong leg. ``mode="summary"`` uses the plain minimum over all segments, as ``summary.json``
+programming, minimum total distance), within a window around the leg of the mission item the
+vehicle was flying to (MISSION_CURRENT), so a path that passes near itself is not matched to
+the wrong leg. ``mode="summary"`` uses the plain minimum over all segments, as ``summary.json``
 does. PX4's own test metric (``test/mavsdk_tests`` ``check_tracks_mission``: distance to the line
 through the previous and the active mission item) is reported next to it.
 
@@ -65,6 +66,23 @@ def monotone_match(d: np.ndarray) -> np.ndarray:
     for t in range(T - 1, 0, -1):
         seg[t - 1] = back[t, seg[t]]
     return seg
+
+
+def _seq_window(active: np.ndarray, vertex_seq: list[int], n_seg: int) -> np.ndarray:
+    """(T, S) bool: segments a sample may be matched to, given the mission item it was flying
+    to: the leg into that item's vertex, the leg before it (the item switches on entering the
+    acceptance radius, before the corner) and the leg after it (telemetry lag). Samples with no
+    known item (or past the end) may match any segment."""
+    vs = np.asarray(vertex_seq)
+    T = active.size
+    out = np.ones((T, n_seg), dtype=bool)
+    known = (active >= 0) & (active <= vs.max())
+    # vertex being flown to: first vertex (>= 1) whose seq >= the active item
+    target = np.searchsorted(np.maximum.accumulate(vs[1:]), active[known], side="left") + 1
+    j = np.arange(n_seg)[None, :]
+    tgt = target[:, None]
+    out[known] = (j >= tgt - 2) & (j <= tgt)
+    return out
 
 
 def point_line_distance(p: np.ndarray, a: np.ndarray, b: np.ndarray) -> np.ndarray:
@@ -128,6 +146,11 @@ def analyse(track: Track, mission: Mission, *, map=None, uav_radius: float | Non
             verts.append(w)
         vertex_of.append(len(verts) - 1)
     V = np.array(verts)
+    # mission seq flown towards at each vertex (a merged vertex takes the later item's seq)
+    vertex_seq = [takeoff_seq if takeoff_seq is not None else mission.waypoint_seq[0]] * 2
+    vertex_seq += [0] * (len(V) - 2)
+    for i, v in enumerate(vertex_of):
+        vertex_seq[v] = max(vertex_seq[v], mission.waypoint_seq[i]) if v < 2 else mission.waypoint_seq[i]
     if len(V) < 2:
         raise FlightError("the planned path has no extent")
     A, B = V[:-1], V[1:]
@@ -145,7 +168,8 @@ def analyse(track: Track, mission: Mission, *, map=None, uav_radius: float | Non
     d3 = segment_distances(P, A, B)
     dh = segment_distances(P, A, B, horizontal=True)
     if mode == "progress":
-        seg = monotone_match(d3)
+        allowed = _seq_window(track.mission_seq[win], vertex_seq, len(A))
+        seg = monotone_match(np.where(allowed, d3, np.inf))
         xte = d3[np.arange(len(P)), seg]
         xte_h = dh[np.arange(len(P)), seg]
     else:
@@ -215,14 +239,23 @@ def analyse(track: Track, mission: Mission, *, map=None, uav_radius: float | Non
     mission_time = float(t[-1] - max(0.0, t[0])) if "last_waypoint_reached" not in ev else float(ev["last_waypoint_reached"])
     planned_len = float(np.linalg.norm(np.diff(V, axis=0), axis=1).sum())
 
-    # clearance of the flown track
+    # clearance of the flown track: from the moment the climb passes half the takeoff altitude
+    # to the land command (on the floor, before and after, the distance to it is ~0 by nature)
     clearance = None
     if map is not None:
-        cl = np.asarray(map.clearance(flown_map, method="linear"), dtype=np.float64)
-        inside_map = np.asarray(map.contains(flown_map), dtype=bool)
+        up_ok = np.flatnonzero(air & (track.pos[:, 2] >= 0.5 * mission.takeoff_alt))
+        cw = track.mask("takeoff", "mission", "loiter")
+        if up_ok.size:
+            cw[: up_ok[0]] = False
+        cw_pts = mission.local_to_map(track.pos[cw], home=track.home)
+        if not len(cw_pts):
+            raise FlightError("the track never climbed to half the takeoff altitude: no clearance to report")
+        cl = np.asarray(map.clearance(cw_pts, method="linear"), dtype=np.float64)
+        inside_map = np.asarray(map.contains(cw_pts), dtype=bool)
         k = int(np.argmin(cl))
         r = uav_radius if uav_radius is not None else mission.plan.meta.get("uav_radius")
-        clearance = {"min_m": float(cl[k]), "t_s": float(t_air[k]), "position_map": flown_map[k].round(3).tolist(),
+        clearance = {"min_m": float(cl[k]), "t_s": float(track.t[cw][k]), "position_map": cw_pts[k].round(3).tolist(),
+                     "window": "climb past half the takeoff altitude to the land command",
                      "samples_outside_map": int((~inside_map).sum()),
                      "uav_radius_m": None if r is None else float(r),
                      "margin_m": None if r is None else float(cl[k] - float(r)),
