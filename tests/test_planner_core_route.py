@@ -1,0 +1,139 @@
+"""plan_route: joined path, seeds bit for bit serial vs process pool, progress and stop,
+path.json, bad input; and the ``corridor plan`` command."""
+import json
+from concurrent.futures import ProcessPoolExecutor
+
+import numpy as np
+import pytest
+
+from cli.main import main
+from mapping import Map
+from planner import PlanError, PlanResult, RouteProblem, plan_route
+
+
+def corridor_map():
+    """12 x 4 x 3 m with a block in y < 2.5 over 5 <= x <= 7 and a pillar at x = 9."""
+    return Map.from_boxes([{"min": [5, 0, 0], "max": [7, 2.5, 3]}, {"min": [9, 1.5, 0], "max": [9.4, 2.5, 3]}],
+                          [[0, 0, 0], [12, 4, 3]], 0.1, name="corridor")
+
+
+FIXED = [[1, 1, 1.5], [4, 3.2, 1.5], [8, 3.2, 1.2], [11, 1, 1.5]]
+
+
+@pytest.fixture(scope="module")
+def route():
+    return RouteProblem(corridor_map(), FIXED, n_waypoints=6, safety_distance=0.4, name="corridor")
+
+
+def test_plan_route_joins_legs_and_reports(route):
+    seen = []
+    r = plan_route(route, "gspsode", population=24, iterations=30, seed=1, progress=lambda f, c: seen.append((f, c)))
+    assert r.path.shape == (1 + 3 * 7, 3)
+    assert r.fixed_index == [0, 7, 14, 21]
+    assert np.array_equal(r.path[r.fixed_index], np.asarray(FIXED, float))
+    assert r.evaluations == 3 * 24 * 30 and len(r.curve) == 30
+    assert r.cost == pytest.approx(sum(leg["cost"] for leg in r.legs)) == pytest.approx(r.curve[-1])
+    assert r.feasible and r.breakdown["min_clearance"] >= 0.25
+    fracs = [f for f, _ in seen]
+    assert fracs == sorted(fracs) and fracs[-1] == pytest.approx(1.0)
+    assert r.lower_bound is not None and r.lower_bound >= sum(
+        np.linalg.norm(np.diff(np.asarray(FIXED), axis=0), axis=1)) - 1e-6
+    assert r.length >= r.lower_bound * 0.97
+
+
+def test_seeded_runs_are_identical_serially_and_in_a_process_pool(route):
+    a = plan_route(route, "gspsode", 16, 10, seed=7, lower_bound=False)
+    b = plan_route(route, "gspsode", 16, 10, seed=7, lower_bound=False)
+    with ProcessPoolExecutor(2) as ex:
+        c = plan_route(route, "gspsode", 16, 10, seed=7, lower_bound=False, leg_map=ex.map)
+    assert np.array_equal(a.path, b.path) and np.array_equal(a.path, c.path)
+    assert a.curve == c.curve and a.cost == c.cost
+    d = plan_route(route, "gspsode", 16, 10, seed=8, lower_bound=False)
+    assert not np.array_equal(a.path, d.path)
+
+
+def test_should_stop_ends_the_plan_early(route):
+    calls = {"n": 0}
+
+    def stop():
+        calls["n"] += 1
+        return calls["n"] > 5
+
+    r = plan_route(route, "spso", 16, 50, seed=0, should_stop=stop, lower_bound=False)
+    assert r.stopped
+    assert r.evaluations < 3 * 16 * 50
+    assert [leg["ran"] for leg in r.legs] == [True, False, False]
+    assert r.path.shape == (22, 3)  # unplanned legs are straight chords, still a full path
+
+
+def test_path_json_round_trip(route, tmp_path):
+    r = plan_route(route, "de", 16, 5, seed=0, lower_bound=False)
+    f = r.save(tmp_path / "path.json")
+    d = json.loads(f.read_text())
+    assert d["format"] == "corridor-path/1" and d["frame"] == "ENU" and d["algorithm"] == "de"
+    for key in ("map", "scene", "fixed_points", "fixed_index", "waypoints", "cost", "breakdown",
+                "lower_bound", "safety_distance", "uav_radius", "curve", "evaluations", "wall_s", "seed"):
+        assert key in d
+    back = PlanResult.load(f)
+    assert np.array_equal(back.path, r.path) and back.cost == r.cost and back.breakdown == r.to_json()["breakdown"]
+    d["fixed_index"] = [0, 1, 2, 3]
+    with pytest.raises(PlanError, match="fixed_index|fixed_points"):
+        PlanResult.from_json(d)
+    with pytest.raises(PlanError, match="format"):
+        PlanResult.from_json({"format": "something-else"})
+
+
+def test_bad_input_is_a_plan_error():
+    m = corridor_map()
+    with pytest.raises(PlanError, match="inside or touching an obstacle"):
+        RouteProblem(m, [[1, 1, 1.5], [6, 1, 1.5]])
+    with pytest.raises(PlanError, match="outside the map"):
+        RouteProblem(m, [[1, 1, 1.5], [20, 1, 1.5]])
+    with pytest.raises(PlanError, match="at least two"):
+        RouteProblem(m, [[1, 1, 1.5]])
+    with pytest.raises(PlanError, match="same point"):
+        RouteProblem(m, [[1, 1, 1.5], [1, 1, 1.5], [3, 1, 1.5]])
+    with pytest.raises(PlanError, match="n_waypoints"):
+        RouteProblem(m, FIXED, n_waypoints=0)
+    with pytest.raises(PlanError, match="safety_distance"):
+        RouteProblem(m, FIXED, safety_distance=0.1, uav_radius=0.25)
+    with pytest.raises(PlanError, match="finite"):
+        RouteProblem(m, [[1, 1, np.nan], [3, 1, 1.5]])
+    rp = RouteProblem(m, FIXED, n_waypoints=4)
+    with pytest.raises(PlanError, match="unknown algorithm"):
+        plan_route(rp, "hill-climbing")
+    with pytest.raises(PlanError, match="population"):
+        plan_route(rp, "spso", population=3)
+    with pytest.raises(PlanError, match="population"):
+        plan_route(rp, "gspsode", population=7)
+    with pytest.raises(PlanError, match="iterations"):
+        plan_route(rp, "de", population=10, iterations=0)
+    with pytest.raises(PlanError, match="seed"):
+        plan_route(rp, "de", population=10, iterations=2, seed=-1)
+    with pytest.raises(PlanError, match="unknown parameter"):
+        plan_route(rp, "de", population=10, iterations=2, params={"cr": 0.5})
+
+
+def test_corridor_plan_on_a_map_file(tmp_path, capsys):
+    mf = corridor_map().save(tmp_path / "corridor.npz")
+    out = tmp_path / "out"
+    code = main(["plan", str(mf), "--start", "1,1,1.5", "--points", "4,3.2,1.5;8,3.2,1.2", "--end", "11,1,1.5",
+                 "--safety-distance", "0.4", "--population", "16", "--iterations", "8", "--waypoints", "5",
+                 "--out", str(out), "--json", "--no-lower-bound"])
+    assert code == 0
+    s = json.loads(capsys.readouterr().out)
+    for key in ("cost", "breakdown", "feasible", "length", "lower_bound", "min_clearance", "evaluations", "wall_s"):
+        assert key in s
+    assert s["evaluations"] == 3 * 16 * 8
+    assert (out / "path.json").is_file() and (out / "path.png").stat().st_size > 10_000
+    assert PlanResult.load(out / "path.json").path.shape == (1 + 3 * 6, 3)
+
+
+def test_corridor_plan_errors_are_one_line(tmp_path, capsys):
+    mf = corridor_map().save(tmp_path / "corridor.npz")
+    assert main(["plan", str(mf), "--start", "1,1", "--end", "11,1,1.5"]) == 2
+    assert "--start: entry 1" in capsys.readouterr().err
+    assert main(["plan", str(mf), "--start", "6,1,1.5", "--end", "11,1,1.5", "--json"]) == 2
+    assert "obstacle" in capsys.readouterr().err
+    assert main(["plan", str(mf), "--end", "11,1,1.5"]) == 2
+    assert "needs --start" in capsys.readouterr().err
