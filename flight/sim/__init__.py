@@ -1,0 +1,111 @@
+"""The built-in SITL vehicle: a separate process speaking standard MAVLink 2 over UDP like PX4
+SITL (see ``flight.sim.server``), flying a PX4-like multicopter model (``flight.sim.model``).
+
+``launch_vehicle(...)`` starts it as a subprocess and returns a handle with the connection URL a
+client should use (``udpin://127.0.0.1:<port>``: the vehicle sends to that port, as PX4 SITL
+sends to 14540) and ``stop()``. ``corridor sim`` runs it in the foreground.
+"""
+from __future__ import annotations
+
+import json
+import os
+import socket
+import subprocess
+import sys
+import time
+from dataclasses import dataclass, field
+
+from flight.errors import FlightError
+
+
+def free_udp_port(host: str = "127.0.0.1") -> int:
+    s = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    try:
+        s.bind((host, 0))
+        return s.getsockname()[1]
+    finally:
+        s.close()
+
+
+@dataclass
+class VehicleHandle:
+    """A running built-in vehicle. ``url`` is what a MAVSDK client connects with."""
+
+    process: subprocess.Popen
+    gcs_port: int
+    vehicle_port: int
+    speedup: float
+    options: dict = field(default_factory=dict)
+
+    @property
+    def url(self) -> str:
+        return f"udpin://127.0.0.1:{self.gcs_port}"
+
+    def alive(self) -> bool:
+        return self.process.poll() is None
+
+    def stop(self, timeout: float = 5.0) -> None:
+        if self.process.poll() is None:
+            self.process.terminate()
+            try:
+                self.process.wait(timeout)
+            except subprocess.TimeoutExpired:
+                self.process.kill()
+                self.process.wait(timeout)
+        for f in (self.process.stdout, self.process.stderr):
+            if f:
+                f.close()
+
+    def __enter__(self) -> "VehicleHandle":
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.stop()
+
+
+def launch_vehicle(gcs_port: int | None = None, speedup: float = 1.0, noise: float = 0.0, seed: int = 0,
+                   home: tuple[float, float, float] | None = None, params: dict | None = None,
+                   reject_upload: str | int | None = None, deny_arming: bool = False,
+                   link_loss_after_s: float | None = None, no_home: bool = False,
+                   gcs_host: str = "127.0.0.1", timeout_s: float = 20.0) -> VehicleHandle:
+    """Start the built-in vehicle in a subprocess that sends to ``gcs_host:gcs_port`` (a free
+    port by default) and wait until it runs. Fault options are for testing clients."""
+    port = gcs_port or free_udp_port(gcs_host)
+    cmd = [sys.executable, "-m", "flight.sim", "--gcs-host", gcs_host, "--gcs-port", str(port),
+           "--speedup", repr(float(speedup)), "--noise", repr(float(noise)), "--seed", str(int(seed)),
+           "--parent-pid", str(os.getpid())]
+    if home is not None:
+        cmd += ["--home", ",".join(repr(float(v)) for v in home)]
+    if params:
+        cmd += ["--params", json.dumps(params)]
+    if reject_upload is not None:
+        cmd += ["--reject-upload", str(reject_upload)]
+    if deny_arming:
+        cmd += ["--deny-arming"]
+    if link_loss_after_s is not None:
+        cmd += ["--link-loss-after", repr(float(link_loss_after_s))]
+    if no_home:
+        cmd += ["--no-home"]
+    env = dict(os.environ)
+    root = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
+    env["PYTHONPATH"] = root + (os.pathsep + env["PYTHONPATH"] if env.get("PYTHONPATH") else "")
+    proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=env)
+    deadline = time.monotonic() + timeout_s
+    line = ""
+    while time.monotonic() < deadline:
+        line = proc.stdout.readline()
+        if line.startswith("READY"):
+            break
+        if proc.poll() is not None:
+            err = proc.stderr.read()
+            raise FlightError(f"built-in vehicle failed to start: {err.strip().splitlines()[-1] if err.strip() else proc.returncode}")
+    else:
+        proc.kill()
+        raise FlightError(f"built-in vehicle did not start within {timeout_s:.0f} s")
+    info = dict(kv.split("=", 1) for kv in line.split()[1:])
+    return VehicleHandle(proc, port, int(info.get("port", 0)), float(speedup),
+                         {"noise": noise, "seed": seed, "reject_upload": reject_upload, "deny_arming": deny_arming,
+                          "link_loss_after_s": link_loss_after_s, "no_home": no_home})
+
+
+__all__ = ["launch_vehicle", "VehicleHandle", "free_udp_port"]

@@ -1,0 +1,80 @@
+"""``python -m flight.sim``: run the built-in vehicle in the foreground (``corridor sim`` too)."""
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import signal
+import sys
+
+
+def add_arguments(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--gcs-host", default="127.0.0.1", help="where the ground station listens (default 127.0.0.1)")
+    p.add_argument("--gcs-port", type=int, default=14540, help="ground station port the vehicle sends to (PX4 SITL: 14540)")
+    p.add_argument("--port", type=int, default=0, help="the vehicle's own UDP port (default: any free port; PX4 SITL uses 14580)")
+    p.add_argument("--bind", default="127.0.0.1", help="address the vehicle binds to")
+    p.add_argument("--speedup", type=float, default=1.0, help="simulated seconds per wall second")
+    p.add_argument("--noise", type=float, default=0.0, help="disturbance level: 0 off, 1 SIH-like (0.3-0.4 m RMS vs setpoint)")
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--home", default=None, help="LAT,LON,ALT of the spawn point (default PX4's Zurich home)")
+    p.add_argument("--params", default=None, help="JSON object of PX4 parameter overrides")
+    p.add_argument("--duration", type=float, default=None, help="stop after this many simulated seconds")
+    p.add_argument("--reject-upload", default=None, help="fault: answer mission uploads with this MAV_MISSION_RESULT")
+    p.add_argument("--deny-arming", action="store_true", help="fault: refuse to arm")
+    p.add_argument("--link-loss-after", type=float, default=None, help="fault: go silent this many seconds after arming")
+    p.add_argument("--no-home", action="store_true", help="fault: no GPS fix, no home position")
+    p.add_argument("--parent-pid", type=int, default=None, help=argparse.SUPPRESS)
+
+
+def run(args: argparse.Namespace) -> int:
+    from flight.geo import GeoPoint
+    from flight.sim.server import DEFAULT_HOME, Faults, VehicleServer, mission_result_code
+
+    home = DEFAULT_HOME
+    if args.home:
+        try:
+            lat, lon, alt = (float(v) for v in args.home.split(","))
+        except ValueError:
+            raise SystemExit(f"--home must be LAT,LON,ALT, got {args.home!r}")
+        home = GeoPoint(lat, lon, alt)
+    params = json.loads(args.params) if args.params else None
+    faults = Faults(reject_upload=mission_result_code(args.reject_upload) if args.reject_upload else None,
+                    deny_arming=args.deny_arming, link_loss_after_s=args.link_loss_after, no_home=args.no_home)
+    try:
+        srv = VehicleServer(bind=(args.bind, args.port), target=(args.gcs_host, args.gcs_port), home=home,
+                            speedup=args.speedup, noise=args.noise, seed=args.seed, params=params, faults=faults)
+    except (KeyError, ValueError, OSError) as exc:
+        sys.stderr.write(f"corridor sim: {exc}\n")
+        return 2
+    stop = {"flag": False}
+
+    def on_signal(*_):
+        stop["flag"] = True
+
+    signal.signal(signal.SIGTERM, on_signal)
+    signal.signal(signal.SIGINT, on_signal)
+    parent = args.parent_pid
+    counter = {"n": 0}
+
+    def should_stop() -> bool:
+        counter["n"] += 1
+        if parent and counter["n"] % 200 == 0:
+            try:
+                os.kill(parent, 0)
+            except OSError:
+                return True
+        return stop["flag"]
+
+    print(f"READY port={srv.port} gcs={args.gcs_host}:{args.gcs_port} speedup={args.speedup}", flush=True)
+    srv.run(duration_s=args.duration, stop=should_stop)
+    return 0
+
+
+def main(argv=None) -> int:
+    p = argparse.ArgumentParser(prog="python -m flight.sim", description="built-in MAVLink multicopter (PX4-like)")
+    add_arguments(p)
+    return run(p.parse_args(argv))
+
+
+if __name__ == "__main__":
+    sys.exit(main())
