@@ -26,7 +26,7 @@ from planner.errors import PlanError
 
 PRESETS: dict[str, dict] = {
     # finishes in a few minutes on a 2-core machine (all 6 algorithms x 3 scenes x 10 runs)
-    "default": {"population": 60, "iterations": 60, "waypoints": 25, "runs": 10},
+    "default": {"population": 100, "iterations": 100, "waypoints": 25, "runs": 10},
     # the paper's Section 4.1 setting
     "paper": {"population": 500, "iterations": 500, "waypoints": 25, "runs": 10},
 }
