@@ -136,11 +136,16 @@ def load_mission_for_replay(plan: str | Path | dict, flight: TlogFlight, *, map=
             raise FlightError(f"{name}: the plan's map ({doc.get('scene') or doc.get('map')!r}) is not available; "
                               "give --map SCENE|FILE so the floor under the start point is known")
         mission = build_mission(doc, prof, home_rec, map=m)
-        logged = flight.items
+        logged, source = flight.items, "the tlog's mission upload"
+        if not logged and sibling is not None and sibling.is_file():
+            # a flight folder written by `corridor fly` keeps the uploaded items next to path.json
+            logged, source = normalize_items(_load_json(sibling), sibling.name), sibling.name
         if logged:
             _check_same_mission(mission, logged, home_rec)
             mission.items = logged
-            notes.append("items from the tlog's mission upload")
+            notes.append(f"items from {source}")
+        else:
+            notes.append("items rebuilt from the plan with the given (or default) profile")
         return mission, m, notes
     raise FlightFileError(f"{name}: not a plan this tool knows (path.json, mission_items.json, mission.json, .plan)")
 

@@ -161,3 +161,18 @@ def test_broken_tlogs_are_clear_errors(tmp_path):
     w.close()
     with pytest.raises(TlogError, match="never armed"):
         read_tlog(tmp_path / "ground.tlog")
+
+
+def test_replay_takes_the_flown_items_from_the_flight_folder(scene, tmp_path):
+    """No upload in the log, but `corridor fly` left mission_items.json next to path.json: the
+    report then uses the radii that were flown, not the default profile's."""
+    from flight.files import export_items_json
+
+    sc, plan = scene
+    flown = build_mission(plan, Profile(acceptance_radius_m=0.8), HOME, map=sc.map)
+    write_flight(tmp_path / "flight.tlog", flown, upload=False)
+    (tmp_path / "path.json").write_text(json.dumps(plan))
+    export_items_json(flown, tmp_path / "mission_items.json")
+    res = replay_tlog(tmp_path / "flight.tlog", tmp_path / "path.json")
+    assert "items from mission_items.json" in res.notes
+    assert {w["acceptance_radius_m"] for w in res.report["waypoints"]} == {0.8}
