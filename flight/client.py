@@ -100,6 +100,7 @@ class _Recorder:
         self.mission_acks: list[int] = []
         self.command_acks: list[tuple[int, int]] = []
         self.disarmed_after_flight = False
+        self.events: dict[str, float] = {}
 
     def rel_t(self) -> float:
         return self.last_boot_s - (self.arm_boot_s if self.arm_boot_s is not None else self.last_boot_s)
@@ -135,6 +136,7 @@ class _Recorder:
                     self.arm_boot_s = self.last_boot_s
             if self.armed and not armed and self.ever_armed:
                 self.disarmed_after_flight = True
+                self.events["disarm"] = self.rel_t()
             self.armed = armed
         elif name == "HOME_POSITION":
             self.home_local = (f["x"], f["y"], f["z"])
@@ -147,8 +149,9 @@ class _Recorder:
             s = int(f["seq"])
             if self.ever_armed:
                 self.reached.setdefault(s, self.rel_t())
-                if s >= self.last_wp:
+                if s >= self.last_wp and not self.mission_done:
                     self.mission_done = True
+                    self.events["last_waypoint_reached"] = self.rel_t()
         elif name == "EXTENDED_SYS_STATE":
             self.landed_state = int(f["landed_state"])
         elif name == "STATUSTEXT":
@@ -172,7 +175,7 @@ class _Recorder:
         return Track(t[order], np.array(self.pos, dtype=float).reshape(n, 3)[order],
                      np.array(self.vel, dtype=float).reshape(n, 3)[order], np.array(self.seq, dtype=np.int64)[order],
                      [self.phase[i] for i in order], self.home, self.origin, home_offset, dict(self.reached),
-                     {"source": "mavsdk", "statustexts": self.statustexts[-50:]})
+                     {"source": "mavsdk", "statustexts": self.statustexts[-50:], "events": dict(self.events)})
 
 
 RAW_MESSAGES = ("LOCAL_POSITION_NED", "HEARTBEAT", "HOME_POSITION", "GPS_GLOBAL_ORIGIN", "MISSION_CURRENT",
@@ -358,6 +361,7 @@ async def fly_mission_async(mission: Mission | Callable[[GeoPoint], Mission], ur
                 try:
                     await asyncio.wait_for(action.land(), 10.0)
                     rec.land_sent = True
+                    rec.events["land_command"] = rec.rel_t()
                 except (ActionError, asyncio.TimeoutError) as exc:
                     raise FlightError(f"vehicle refused the land command after the mission: {exc}") from None
             if rec.rel_t() > to.flight or now - wall_armed > 3 * to.flight:

@@ -139,6 +139,7 @@ class Multicopter:
         self._ft_version = -1
         self._in_air_reported = False
         self.takeoff_detected = False
+        self.ground_z = 0.0           # local NED down of the ground under the vehicle while landing / landed
 
     # ---- helpers ------------------------------------------------------------------------------
     def p(self, name: str) -> float:
@@ -212,6 +213,7 @@ class Multicopter:
         self.takeoff_detected = False
         # PX4 sets home again at arming
         self.home_local = (self.s.pos[0], self.s.pos[1], self.s.pos[2])
+        self.ground_z = self.s.pos[2]
         lat, lon, alt = self.global_position()
         self.home = GeoPoint(lat, lon, alt)
         self.emit("home")
@@ -412,7 +414,27 @@ class Multicopter:
         else:
             self._begin_land((target[0], target[1]), mission=True)
 
+    def landing_ground(self, xy) -> float:
+        """Local NED down of the ground where the vehicle lands. The vehicle has no terrain model:
+        a NAV_LAND item's altitude is the ground at its position, home's at home; elsewhere the
+        ground is taken 0.5 m below the lowest mission position (never above where it is now)."""
+        z_now = self.s.pos[2]
+        cands = []
+        for it in self.items:
+            if it["command"] == NAV_LAND:
+                n, e, d = self.item_local(it)
+                if math.hypot(n - xy[0], e - xy[1]) < 2.0 and d >= z_now:
+                    cands.append(d)
+        hl = self.home_local
+        if math.hypot(hl[0] - xy[0], hl[1] - xy[1]) < 2.0 and hl[2] >= z_now:
+            cands.append(hl[2])
+        if cands:
+            return min(cands)
+        lows = [self.item_local(it)[2] for it in self.items if it["command"] in POSITION_CMDS and it["command"] != NAV_LAND]
+        return max(max(lows + [hl[2]]) + 0.5, z_now + 0.5)
+
     def _begin_land(self, xy, mission: bool = False) -> None:
+        self.ground_z = self.landing_ground(xy)
         self._takeoff = None
         self._land = {"xy": (float(xy[0]), float(xy[1])), "mission": mission, "vz": max(self.s.vel[2], 0.0)}
         self.landed_state = 4
@@ -606,7 +628,7 @@ class Multicopter:
 
     def _land_setpoints(self) -> None:
         p, s, ld = self.p, self.s, self._land
-        h = self.alt_rel
+        h = self.ground_z - s.pos[2]
         if h > p("MPC_LAND_ALT1"):
             v = p("MPC_Z_VEL_MAX_DN")
         elif h > p("MPC_LAND_ALT2"):
@@ -670,8 +692,8 @@ class Multicopter:
             acc = s.acc[i] + self._dist[i] + wind[i]
             s.vel[i] += acc * dt
             s.pos[i] += s.vel[i] * dt
-        ground = self.home_local[2]
-        if s.pos[2] > ground:
+        ground = self.ground_z
+        if (self._land is not None or self.landed) and s.pos[2] > ground:
             s.pos[2] = ground
             if s.vel[2] > 0:
                 s.vel[2] = 0.0
@@ -691,7 +713,7 @@ class Multicopter:
         if not self.armed:
             return
         s = self.s
-        on_ground = s.pos[2] >= self.home_local[2] - 0.02
+        on_ground = s.pos[2] >= self.ground_z - 0.02
         if self._land is not None and "pending" not in self._land:
             if on_ground and self._touchdown_t is None:
                 self._touchdown_t = s.t
