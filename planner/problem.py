@@ -12,11 +12,15 @@ Cost of a leg path a, w_1..w_N, b (N + 1 segments), F = b1 F1 + b2 F2 + b3 F3:
   sample with clearance c < l (safety distance) costs k (l - c) per metre of path it stands
   for: F2 = k * sum (l - c_s) h_s. Integrating per metre (not per sample) makes the cost
   independent of the sample spacing. Clearance is the map's distance field at the nearest voxel
-  (``mapping.DistanceField.clearance(method="nearest")``); outside the map it is 0.
-- Feasibility: a sample with c < uav_radius, or outside the map, makes the path infeasible.
+  (``mapping.DistanceField.clearance(method="nearest")``), capped by the distance to the border
+  of the leg's region (``region_field``: the box around the leg's two fixed points grown by
+  ``search_margin``, default max(3 m, chord / 2), clipped to the map), so that border counts as
+  an obstacle; outside the region it is 0. The region bounds every encoding alike (it is the
+  Cartesian encodings' box, ``LegProblem.box``) and keeps a leg's data small (cache, pickling).
+- Feasibility: a sample with c < uav_radius, or outside the region, makes the path infeasible.
   An infeasible path costs F + ``infeasible_base`` + ``infeasible_scale`` * V, where
-  V = sum (r - c_s) h_s (metres x metres of violation; outside the map the depth is r plus the
-  distance to the map box), so infeasible paths are ranked by how infeasible they are and every
+  V = sum (r - c_s) h_s (metres x metres of violation; outside the region the depth is r plus
+  the distance to the region), so infeasible paths are ranked by how infeasible they are and every
   infeasible path costs more than any feasible one of sane length. Costs are always finite
   (non-finite waypoints get ``NONFINITE_COST``).
 - F3 (Eqs. 3-6): a1 * sum of turning angles between consecutive segments projected on the
@@ -28,12 +32,16 @@ Cost of a leg path a, w_1..w_N, b (N + 1 segments), F = b1 F1 + b2 F2 + b3 F3:
   at a fixed point is charged on both sides against the neighbour's chord, which both legs
   know in advance. ``RouteProblem.breakdown`` scores the joined path with its true turns.
 
-The safety sampling runs in a numba kernel that skips ahead where the distance field proves
-no cost is possible: from a sample with clearance c >= l + m (m = sqrt(3) * resolution bounds
-the nearest-voxel lookup's error, and the step never crosses the map border) the next
-c - l - m metres cannot hold a sample closer than l, so only samples that could cost are
-taken at the full spacing. ``skip=False`` samples uniformly and matches the pure-numpy
-reference (``leg_terms_numpy``) to rounding; tests compare both.
+The safety sampling runs in a numba kernel that skips ahead where it is proven that no sample
+could cost anything: ``safe_radius`` gives per voxel the gap from its cube to the nearest voxel
+cube with clearance < l (or the region border), so from a sample in voxel v every point within
+that radius has clearance >= l; the kernel jumps to where that ball ends (carrying the ball over
+to the next segment) and samples at the full spacing only near obstacles, where the cost is. The
+skipped samples would have added exactly 0 to F2 and nothing to the infeasibility, so F2 differs
+from uniform sampling only by where the samples fall. ``skip=False`` samples uniformly and
+matches the pure-numpy reference (``leg_terms_numpy``) to rounding; tests compare both.
+Outside the region the samples are spaced by the distance to the region (they only rank an
+infeasible path).
 """
 from __future__ import annotations
 
@@ -117,7 +125,6 @@ def _leg_terms_py(W, sph, a, b, pd, has_pd, nd, has_nd, field, shape, strides, o
     P = W.shape[0]
     N = W.shape[1]
     half = 0.5 * res
-    lm = l + math.sqrt(3.0) * res  # c > lm proves clearance >= l within c - lm (see module doc)
     nx = float(shape[0])
     ny = float(shape[1])
     nz = float(shape[2])
@@ -208,55 +215,47 @@ def _leg_terms_py(W, sph, a, b, pd, has_pd, nd, has_nd, field, shape, strides, o
                 if skip:
                     if t >= L:
                         break
-                    x = px + t * ux
-                    y = py + t * uy
-                    z = pz + t * uz
                 else:
                     if i >= n:
                         break
                     t = i * h0
-                    frac = t / L if L > 0.0 else 0.0
-                    x = px + frac * dx
-                    y = py + frac * dy
-                    z = pz + frac * dz
+                x = px + t * ux
+                y = py + t * uy
+                z = pz + t * uz
                 fx = (x - origin[0]) * inv_res
                 fy = (y - origin[1]) * inv_res
                 fz = (z - origin[2]) * inv_res
-                inside = (fx >= 0.0 and fx < nx and fy >= 0.0 and fy < ny and fz >= 0.0 and fz < nz)
+                inside = (fx >= 0.0) & (fx < nx) & (fy >= 0.0) & (fy < ny) & (fz >= 0.0) & (fz < nz)
                 if inside:
-                    c = field[int(fx) * s0 + int(fy) * s1 + int(fz)] - half
-                    if c < 0.0:
-                        c = 0.0
-                    depth = r - c
+                    lin = 2 * (int(fx) * s0 + int(fy) * s1 + int(fz))
+                    c = max(field[lin] - half, 0.0)
+                    sr = field[lin + 1]
+                    dout = 0.0
                 else:
                     c = 0.0
                     ox = max(lo[0] - x, 0.0, x - hi[0])
                     oy = max(lo[1] - y, 0.0, y - hi[1])
                     oz = max(lo[2] - z, 0.0, z - hi[2])
                     dout = math.sqrt(ox * ox + oy * oy + oz * oz)
-                    depth = r + dout
+                # branch-free accumulation (mispredicted branches cost more than the arithmetic)
                 step = h0
                 if skip:
                     R = 0.0
                     if inside:
-                        if c > lm:
-                            R = c - lm
+                        if sr > 0.0:
+                            R = sr
                             bx = x
                             by = y
                             bz = z
-                            if R > step:
-                                step = R
-                    elif dout > step:
-                        step = dout  # outside: coarse steps, the violation only ranks the path
-                w = step if step < L - t else L - t
-                if c < minc:
-                    minc = c
-                if c < l:
-                    f2 += (l - c) * w
-                if not inside or c < r:
-                    nbad += 1
-                    if depth > 0.0:
-                        viol += depth * w
+                            step = max(step, R)
+                    else:
+                        step = max(step, dout)  # outside: coarse steps, the violation only ranks the path
+                w = min(step, L - t)
+                minc = min(minc, c)
+                f2 += max(l - c, 0.0) * w
+                bad = (c < r) | (not inside)
+                nbad += bad
+                viol += (r - c + dout) * w if bad else 0.0
                 t += step
                 i += 1
             px = qx
@@ -333,7 +332,9 @@ class LegProblem:
         if field.ndim != 3:
             raise PlanError(f"leg {index}: the clearance field must be a 3-D grid, got shape {field.shape}")
         self._shape = np.asarray(field.shape, dtype=np.int64)
-        self._field = np.ascontiguousarray(field, dtype=np.float32).ravel()
+        self._kern = np.empty((field.size, 2), dtype=np.float32)  # (centre distance, safe radius)
+        self._kern[:, 0] = field.ravel()
+        self._kern[:, 1] = safe_radius(field, resolution, safety_distance).ravel()
         self._strides = np.array([self._shape[1] * self._shape[2], self._shape[2], 1], dtype=np.int64)
         self._origin = np.asarray(origin, dtype=np.float64).reshape(3)
         self.resolution = float(resolution)
@@ -343,6 +344,7 @@ class LegProblem:
         self.skip = bool(skip)
         self.n_evaluated = 0  # paths scored so far (all entry points)
         self.chord = float(np.linalg.norm(self.b - self.a))
+        self._init_views()
         self.xl = np.tile(self.box[0], self.n_waypoints)
         self.xu = np.tile(self.box[1], self.n_waypoints)
         # pymoo-style attributes
@@ -353,6 +355,20 @@ class LegProblem:
         self.sph_lo, self.sph_hi = spherical_bounds(self.a, self.b, self.n_waypoints)
         self.sph_xl = self.sph_lo.ravel()
         self.sph_xu = self.sph_hi.ravel()
+
+    def _init_views(self) -> None:
+        self._field = self._kern[:, 0]  # centre distance per voxel (a view: not pickled twice)
+        self._kern_flat = self._kern.ravel()
+
+    def __getstate__(self):
+        d = self.__dict__.copy()
+        d.pop("_field", None)
+        d.pop("_kern_flat", None)
+        return d
+
+    def __setstate__(self, d):
+        self.__dict__.update(d)
+        self._init_views()
 
     # -- scoring ------------------------------------------------------------------------
     def terms(self, W: np.ndarray, backend: str = "numba", spherical: bool = False) -> np.ndarray:
@@ -368,7 +384,7 @@ class LegProblem:
         pd = self.prev_dir if self.prev_dir is not None else np.zeros(3)
         nd = self.next_dir if self.next_dir is not None else np.zeros(3)
         _leg_terms_nb(W, bool(spherical), self.a, self.b, pd, self.prev_dir is not None, nd, self.next_dir is not None,
-                      self._field, self._shape, self._strides, self._origin, 1.0 / self.resolution,
+                      self._kern_flat, self._shape, self._strides, self._origin, 1.0 / self.resolution,
                       self.resolution, self.map_bounds[0], self.map_bounds[1], self.safety_distance,
                       self.uav_radius, self.sample_spacing, self.skip, out)
         return out
@@ -467,6 +483,30 @@ class LegProblem:
                 f"N={self.n_waypoints}, chord={self.chord:.2f} m)")
 
 
+def safe_radius(field: np.ndarray, resolution: float, safety_distance: float) -> np.ndarray:
+    """Per voxel v, metres: the gap between v's cube and the nearest voxel cube whose clearance
+    is below the safety distance (or the grid's border). No point within that distance of any
+    point of v can cost anything (c >= l there), so the kernel may skip that far, exactly.
+    Cube-to-cube gaps are centre distances with every axis offset reduced by one voxel, which is
+    the Euclidean distance transform to the costly set dilated by a 3x3x3 cube."""
+    from scipy import ndimage
+
+    res = float(resolution)
+    costly = (field.astype(np.float64) - 0.5 * res) < safety_distance
+    if costly.any():
+        near = ndimage.binary_dilation(costly, structure=np.ones((3, 3, 3), bool))
+        sr = ndimage.distance_transform_edt(~near, sampling=res) if not near.all() else np.zeros(field.shape)
+    else:
+        sr = np.full(field.shape, np.inf)
+    for ax in range(3):  # and never past the grid's border
+        n = field.shape[ax]
+        k = np.arange(n)
+        sh = [1, 1, 1]
+        sh[ax] = n
+        sr = np.minimum(sr, (np.minimum(k, n - 1 - k) * res).reshape(sh))
+    return sr.astype(np.float32)
+
+
 def region_field(m, lo=None, hi=None) -> tuple[np.ndarray, np.ndarray]:
     """The planner's clearance grid of a region of map ``m`` (whole voxels covering [lo, hi],
     clipped to the map): ``Map.distance.centre_distance`` there, capped by each voxel centre's
@@ -532,17 +572,16 @@ def leg_terms_numpy(leg: LegProblem, W: np.ndarray) -> np.ndarray:
     flat_n = n.ravel()
     rep = np.repeat(np.arange(flat_n.size), flat_n)
     i = np.arange(rep.size) - np.repeat(np.cumsum(flat_n) - flat_n, flat_n)
-    Lr = L.ravel()[rep]
     t = i * h0.ravel()[rep]
-    frac = np.divide(t, Lr, out=np.zeros_like(t), where=Lr > 0)
+    u = np.divide(seg, L[..., None], out=np.zeros_like(seg), where=L[..., None] > 0).reshape(-1, 3)
     p0 = pts[:, :-1].reshape(-1, 3)[rep]
-    x = p0 + frac[:, None] * seg.reshape(-1, 3)[rep]
+    x = p0 + t[:, None] * u[rep]
     fidx = np.floor((x - leg._origin) * (1.0 / leg.resolution))
     inside = np.all((fidx >= 0) & (fidx < leg._shape), axis=1)
     lin = np.where(inside, fidx.astype(np.int64) @ leg._strides, 0)
     c = np.where(inside, np.maximum(leg._field[lin].astype(np.float64) - 0.5 * leg.resolution, 0.0), 0.0)
     over = np.maximum(np.maximum(leg.map_bounds[0] - x, x - leg.map_bounds[1]), 0.0)
-    depth = np.where(inside, leg.uav_radius - c, leg.uav_radius + np.sqrt((over ** 2).sum(1)))
+    depth = leg.uav_radius - c + np.where(inside, 0.0, np.sqrt((over ** 2).sum(1)))
     w = h0.ravel()[rep]
     owner = rep // (N + 1)
     l = leg.safety_distance
