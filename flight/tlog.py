@@ -8,8 +8,9 @@ messages of dialects pymavlink does not know (PX4 main's ``development``) decode
 ``UNKNOWN_<id>`` and are skipped.
 
 Positions: LOCAL_POSITION_NED relative to the home position valid during the flight
-(HOME_POSITION x/y/z, the latest one sent while armed), converted to ENU; without
-LOCAL_POSITION_NED, GLOBAL_POSITION_INT projected around home is used.
+(HOME_POSITION x/y/z, the latest one set between arming and the end of the mission), converted
+to ENU; when GLOBAL_POSITION_INT is more than twice as dense (or the only one), it is used
+instead, projected around home (heights: its relative altitude).
 """
 from __future__ import annotations
 
@@ -205,7 +206,10 @@ def _build(raw: dict, items: list[dict] | None) -> "TlogFlight":
     t_land = min(cands) if cands and (disarm is None or min(cands) < disarm) else None
 
     # samples
-    if lpn:
+    # LOCAL_POSITION_NED unless GLOBAL_POSITION_INT is much denser (a GCS's default streams:
+    # PX4 sends LOCAL_POSITION_NED at 1 Hz and GLOBAL_POSITION_INT at 5 Hz unless asked)
+    use_lpn = bool(lpn) and len(lpn) * 2 >= len(gpi)
+    if use_lpn:
         a = np.array(lpn)
         tb_ms = a[:, 0]
         ned = a[:, 1:4]
@@ -216,9 +220,10 @@ def _build(raw: dict, items: list[dict] | None) -> "TlogFlight":
         tb_ms = a[:, 0]
         ref = home or GeoPoint(a[0, 1], a[0, 2], 0.0)
         n, e = MapProjection(ref.lat, ref.lon).project(a[:, 1], a[:, 2])
-        pos = np.stack([e, n, a[:, 3]], axis=1)
+        pos = np.stack([e, n, a[:, 3]], axis=1)  # relative_alt is already relative to home
         vel = ned_to_enu(a[:, 4:7])
         home_offset = None
+        origin = None
     order = np.argsort(tb_ms, kind="stable")
     tb_ms, pos, vel = tb_ms[order], pos[order], vel[order]
     keep = np.concatenate([[True], np.diff(tb_ms) > 0])  # drop repeated boot times

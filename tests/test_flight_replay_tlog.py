@@ -176,3 +176,31 @@ def test_replay_takes_the_flown_items_from_the_flight_folder(scene, tmp_path):
     res = replay_tlog(tmp_path / "flight.tlog", tmp_path / "path.json")
     assert "items from mission_items.json" in res.notes
     assert {w["acceptance_radius_m"] for w in res.report["waypoints"]} == {0.8}
+
+
+def test_global_position_only_tlog(tmp_path):
+    """A GCS log without LOCAL_POSITION_NED: GLOBAL_POSITION_INT projected around home."""
+    from flight.geo import enu_to_geodetic
+
+    w = TlogWriter(tmp_path / "gpi.tlog")
+    home = mav.MAVLink_home_position_message(int(HOME.lat * 1e7), int(HOME.lon * 1e7), int(HOME.alt * 1000), 0, 0, 0,
+                                             [1, 0, 0, 0], 0, 0, 0, 0)
+    for ms in range(0, 12000, 200):
+        armed = 2000 <= ms < 11000
+        if ms % 1000 == 0:
+            w.put(ms, mav.MAVLink_heartbeat_message(2, 12, (128 if armed else 0) | 1, 0, 4, 3))
+            w.put(ms, home)
+        east = max(0.0, (ms - 2000) / 1000.0)
+        lat, lon, _ = enu_to_geodetic(HOME, [east, 0.0, 2.0])
+        w.put(ms, mav.MAVLink_global_position_int_message(ms, int(round(float(lat) * 1e7)), int(round(float(lon) * 1e7)),
+                                                           int(HOME.alt * 1000 + 2000), 2000, 0, 100, 0, 0))
+    w.close()
+    fl = read_tlog(tmp_path / "gpi.tlog")
+    tr = fl.track
+    # the arming heartbeat has no boot time: it gets the latest timed message's (one sample early at most)
+    assert 1800 <= fl.arm_boot_ms <= 2000
+    armed = tr.airborne()
+    boot_s = tr.t + fl.arm_boot_ms / 1000.0
+    assert np.allclose(tr.pos[:, 0], np.maximum(boot_s - 2.0, 0.0), atol=0.01)  # 1e-7 deg rounding only
+    assert np.allclose(tr.pos[:, 2], 2.0)
+    assert np.allclose(tr.vel[armed][:, 0], 1.0) and tr.home_offset is None
