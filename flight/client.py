@@ -109,6 +109,8 @@ class _Recorder:
         if not self.armed:
             return "disarmed" if self.ever_armed else "pre_arm"
         if self.land_sent or self.landed_state == 4:
+            self.land_sent = True      # sticky until disarm (landing ends ON_GROUND, still armed)
+            self.events.setdefault("land_command", self.rel_t())
             return "land"
         if not self.reached:
             return "takeoff"

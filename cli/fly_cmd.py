@@ -1,0 +1,109 @@
+"""``corridor fly SCENE|PATH.json [--vehicle URL] [--speed ...]``: plan (for a scene), build the
+mission, fly it on a MAVLink vehicle (the built-in one unless ``--vehicle`` is given; for PX4
+SITL use ``--vehicle udpin://0.0.0.0:14540``), print the tracking report and write
+``report.json``, ``track.csv``, ``flight.tlog``, ``mission.plan`` and ``report.png`` to
+``--out``. Exit 0 when the targets are met, 1 when not (with ``--strict``), 2 on errors."""
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from pathlib import Path
+
+from cli.common import add_common, emit, out_dir
+
+
+def register(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser("fly", help="fly a planned path (or plan a scene and fly it) on a MAVLink vehicle")
+    p.add_argument("source", help="a scene name (scene1, scene2, scene3: planned first) or a path.json")
+    p.add_argument("--vehicle", metavar="URL", default=None,
+                   help="MAVLink connection URL (PX4 SITL: udpin://0.0.0.0:14540); default: start the built-in vehicle")
+    p.add_argument("--speed", type=float, default=None, help="cruise speed m/s (profile default 1.0)")
+    p.add_argument("--acceptance-radius", type=float, default=None, help="waypoint acceptance radius m (default 0.5)")
+    p.add_argument("--hold", type=float, default=None, help="hold at inspection points, s (default 2)")
+    p.add_argument("--takeoff-alt", type=float, default=None, help="takeoff altitude above home, m (default: the start point's)")
+    p.add_argument("--final", choices=("land", "loiter"), default=None, help="after the last waypoint (default land)")
+    p.add_argument("--profile", metavar="FILE.json", default=None, help="flight profile as a JSON object")
+    p.add_argument("--speedup", type=float, default=1.0, help="built-in vehicle: simulated seconds per wall second")
+    p.add_argument("--noise", type=float, default=0.0, help="built-in vehicle: disturbance level (1 = SIH-like)")
+    p.add_argument("--seed", type=int, default=0, help="planner and built-in vehicle seed")
+    p.add_argument("--population", type=int, default=60, help="planner population when flying a scene")
+    p.add_argument("--iterations", type=int, default=60, help="planner iterations when flying a scene")
+    p.add_argument("--waypoints", type=int, default=8, help="planner waypoints per leg when flying a scene")
+    p.add_argument("--strict", action="store_true", help="exit 1 when a target (points reached, max XTE, clearance) is missed")
+    add_common(p)
+    p.set_defaults(func=fly_cmd)
+
+
+def _plan_scene(name: str, args) -> dict:
+    from mapping import load_scene
+    from planner import RouteProblem, plan_route
+
+    sc = load_scene(name)
+    problem = RouteProblem(sc.map, sc.fixed_points, n_waypoints=args.waypoints, safety_distance=sc.safety_distance,
+                           uav_radius=sc.uav_radius, name=sc.name, scene=sc.name)
+    res = plan_route(problem, population=args.population, iterations=args.iterations, seed=args.seed, lower_bound=False)
+    return res.to_json()
+
+
+def fly_cmd(args: argparse.Namespace) -> int:
+    from flight.errors import FlightError, FlightFileError
+    from flight.profile import Profile
+    from flight.run import fly_plan
+    from mapping.scenes import resolve_scene_path
+
+    src = args.source
+    if resolve_scene_path(src):
+        plan = _plan_scene(src, args)
+        name = src
+    else:
+        p = Path(src)
+        if not p.exists():
+            raise FlightFileError(f"{src}: no such scene or path.json")
+        try:
+            plan = json.loads(p.read_text())
+        except (OSError, json.JSONDecodeError) as exc:
+            raise FlightFileError(f"cannot read {src}: {exc}") from exc
+        name = p.stem
+    base = {}
+    if args.profile:
+        try:
+            base = json.loads(Path(args.profile).read_text())
+        except (OSError, json.JSONDecodeError) as exc:
+            raise FlightFileError(f"cannot read profile {args.profile}: {exc}") from exc
+        if not isinstance(base, dict):
+            raise FlightFileError(f"{args.profile}: a profile is a JSON object")
+    profile = Profile.from_json(base).with_changes(cruise_speed_m_s=args.speed, acceptance_radius_m=args.acceptance_radius,
+                                                   hold_s=args.hold, takeoff_alt_m=args.takeoff_alt,
+                                                   final_action=args.final)
+    if args.speedup <= 0:
+        raise FlightError(f"--speedup must be > 0, got {args.speedup}")
+    out = out_dir(args, f"out/fly-{name}")
+    (out / "path.json").write_text(json.dumps(plan))
+
+    def progress(ev: dict) -> None:
+        if args.json:
+            return
+        if ev.get("event") == "reached":
+            sys.stderr.write(f"  t={ev['t']:6.1f} s  reached item {ev['seq']} of {ev['of']}\n")
+        elif ev.get("event") == "vehicle":
+            sys.stderr.write(f"  built-in vehicle on {ev['url']} (speed-up {ev['speedup']}, noise {ev['noise']})\n")
+
+    rep = fly_plan(plan, args.vehicle, profile, out, progress=progress, speedup=args.speedup, noise=args.noise,
+                   seed=args.seed)
+    emit(args, rep, human)
+    return 1 if args.strict and not rep["targets"]["all_met"] else 0
+
+
+def human(r: dict) -> str:
+    ct, tg, fl = r["cross_track"], r["targets"], r["flight"]
+    cl = r.get("clearance") or {}
+    lines = [f"flew {r['plan']} on {fl['url']}{' (built-in vehicle)' if fl['builtin_vehicle'] else ''}: "
+             f"{r['mission_time_s']:.1f} s mission, {r['flown_length_m']:.1f} m flown of {r['planned_length_m']:.1f} m planned",
+             f"  cross-track 3-D max {ct['max_m']:.2f} m, RMS {ct['rms_m']:.2f} m, p95 {ct['p95_m']:.2f} m",
+             f"  inspection points reached: {'all' if tg['inspection_points_reached'] else 'MISSED ' + str(r['inspection_points_missed'])}",
+             (f"  min clearance {cl['min_m']:.2f} m (UAV radius {cl['uav_radius_m']})" if cl else "  clearance: no map"),
+             f"  targets {'met' if tg['all_met'] else 'MISSED'} (max XTE < {tg['max_xte_limit_m']} m, every point reached, "
+             f"clearance > UAV radius)",
+             f"  files in {Path(r['files']['report']).parent}"]
+    return "\n".join(lines)
