@@ -202,6 +202,12 @@ def _leg_terms_py(W, sph, a, b, pd, has_pd, nd, has_nd, field, shape, strides, o
             ux = dx / L if L > 0.0 else 0.0
             uy = dy / L if L > 0.0 else 0.0
             uz = dz / L if L > 0.0 else 0.0
+            gx = (px - origin[0]) * inv_res
+            gy = (py - origin[1]) * inv_res
+            gz = (pz - origin[2]) * inv_res
+            gux = ux * inv_res
+            guy = uy * inv_res
+            guz = uz * inv_res
             if skip and R > 0.0:
                 vx = px - bx
                 vy = py - by
@@ -219,12 +225,9 @@ def _leg_terms_py(W, sph, a, b, pd, has_pd, nd, has_nd, field, shape, strides, o
                     if i >= n:
                         break
                     t = i * h0
-                x = px + t * ux
-                y = py + t * uy
-                z = pz + t * uz
-                fx = (x - origin[0]) * inv_res
-                fy = (y - origin[1]) * inv_res
-                fz = (z - origin[2]) * inv_res
+                fx = gx + t * gux  # grid coordinates of the sample
+                fy = gy + t * guy
+                fz = gz + t * guz
                 inside = (fx >= 0.0) & (fx < nx) & (fy >= 0.0) & (fy < ny) & (fz >= 0.0) & (fz < nz)
                 if inside:
                     lin = 2 * (int(fx) * s0 + int(fy) * s1 + int(fz))
@@ -232,6 +235,9 @@ def _leg_terms_py(W, sph, a, b, pd, has_pd, nd, has_nd, field, shape, strides, o
                     sr = field[lin + 1]
                     dout = 0.0
                 else:
+                    x = px + t * ux
+                    y = py + t * uy
+                    z = pz + t * uz
                     c = 0.0
                     ox = max(lo[0] - x, 0.0, x - hi[0])
                     oy = max(lo[1] - y, 0.0, y - hi[1])
@@ -244,9 +250,9 @@ def _leg_terms_py(W, sph, a, b, pd, has_pd, nd, has_nd, field, shape, strides, o
                     if inside:
                         if sr > 0.0:
                             R = sr
-                            bx = x
-                            by = y
-                            bz = z
+                            bx = px + t * ux
+                            by = py + t * uy
+                            bz = pz + t * uz
                             step = max(step, R)
                     else:
                         step = max(step, dout)  # outside: coarse steps, the violation only ranks the path
@@ -334,7 +340,8 @@ class LegProblem:
         self._shape = np.asarray(field.shape, dtype=np.int64)
         self._kern = np.empty((field.size, 2), dtype=np.float32)  # (centre distance, safe radius)
         self._kern[:, 0] = field.ravel()
-        self._kern[:, 1] = safe_radius(field, resolution, safety_distance).ravel()
+        # the safe radius is only needed for skipping (uniform sampling never reads it)
+        self._kern[:, 1] = safe_radius(field, resolution, safety_distance).ravel() if skip else 0.0
         self._strides = np.array([self._shape[1] * self._shape[2], self._shape[2], 1], dtype=np.int64)
         self._origin = np.asarray(origin, dtype=np.float64).reshape(3)
         self.resolution = float(resolution)
@@ -576,7 +583,8 @@ def leg_terms_numpy(leg: LegProblem, W: np.ndarray) -> np.ndarray:
     u = np.divide(seg, L[..., None], out=np.zeros_like(seg), where=L[..., None] > 0).reshape(-1, 3)
     p0 = pts[:, :-1].reshape(-1, 3)[rep]
     x = p0 + t[:, None] * u[rep]
-    fidx = np.floor((x - leg._origin) * (1.0 / leg.resolution))
+    inv = 1.0 / leg.resolution
+    fidx = np.floor((p0 - leg._origin) * inv + t[:, None] * (u[rep] * inv))  # the kernel's formula
     inside = np.all((fidx >= 0) & (fidx < leg._shape), axis=1)
     lin = np.where(inside, fidx.astype(np.int64) @ leg._strides, 0)
     c = np.where(inside, np.maximum(leg._field[lin].astype(np.float64) - 0.5 * leg.resolution, 0.0), 0.0)
@@ -684,7 +692,7 @@ class RouteProblem:
         whole = LegProblem(path[0], path[-1], len(path) - 2, field=fld, origin=org,
                            resolution=self.map.resolution, weights=self.weights,
                            safety_distance=self.safety_distance, uav_radius=self.uav_radius,
-                           sample_spacing=self.sample_spacing)
+                           sample_spacing=self.sample_spacing, skip=False)
         return whole.breakdown(path[1:-1]) if len(path) > 2 else whole.breakdown(np.zeros((0, 3)))
 
     def describe(self) -> dict:

@@ -27,25 +27,41 @@ def distinct_indices(n: int, k: int, rng: np.random.Generator) -> np.ndarray:
     already excluded ones in ascending order)."""
     if n < k + 1:
         raise PlanError(f"DE needs a population of at least {k + 1}, got {n}")
-    excl = np.arange(n)[:, None]
     out = np.empty((n, k), dtype=np.int64)
-    for j in range(k):
-        d = rng.integers(0, n - 1 - j, size=n)
-        for q in range(excl.shape[1]):
-            d += d >= excl[:, q]
-        out[:, j] = d
-        excl = np.sort(np.concatenate([excl, d[:, None]], axis=1), axis=1)
+    _distinct(rng.random((n, k)), out)
     return out
 
 
 @_jit
-def de_trial(x, r, base, use_base, F, cross, lo, hi, out):
-    """Trial vectors (Eqs. 13-14, or 19 with ``use_base``), mirrored into the bounds."""
+def _distinct(u, out):
+    n, k = out.shape
+    excl = np.empty(k + 1, dtype=np.int64)
+    for i in range(n):
+        excl[0] = i
+        m = 1
+        for j in range(k):
+            d = int(u[i, j] * (n - 1 - j))
+            for q in range(m):  # excl[:m] is sorted ascending
+                if d >= excl[q]:
+                    d += 1
+            out[i, j] = d
+            q = m  # insert d keeping excl sorted
+            while q > 0 and excl[q - 1] > d:
+                excl[q] = excl[q - 1]
+                q -= 1
+            excl[q] = d
+            m += 1
+
+
+@_jit
+def de_trial(x, r, base, use_base, F, ucross, CR, jrand, lo, hi, out):
+    """Trial vectors (Eqs. 13-14, or 19 with ``use_base``), mirrored into the bounds. Component
+    (j, k) of trial i comes from the mutant if ucross[i, 3j + k] <= CR or 3j + k == jrand[i]."""
     n, N, K = x.shape
     for i in range(n):
         for j in range(N):
             for k in range(K):
-                if cross[i, j * K + k]:
+                if ucross[i, j * K + k] <= CR or j * K + k == jrand[i]:
                     b = base[j, k] if use_base else x[r[i, 0], j, k]
                     u = b + F * (x[r[i, 1], j, k] - x[r[i, 2], j, k])
                     a = lo[j, k]
@@ -92,11 +108,11 @@ class DEPlayer:
         best individual of the population after selection (Eq. 15)."""
         n, D = self.n, self.x.shape[1] * 3
         r = distinct_indices(n, 3, self.rng)
-        cross = self.rng.random((n, D)) <= self.p["CR"]
-        cross[np.arange(n), self.rng.integers(0, D, size=n)] = True
+        ucross = self.rng.random((n, D), dtype=np.float32)
+        jrand = self.rng.integers(0, D, size=n)
         trial = np.empty_like(self.x)
         de_trial(self.x, r, self.x[0] if base is None else np.ascontiguousarray(base, dtype=np.float64),
-                 base is not None, float(self.p["F"]), cross, self.lo, self.hi, trial)
+                 base is not None, float(self.p["F"]), ucross, np.float32(self.p["CR"]), jrand, self.lo, self.hi, trial)
         tc = self._evaluate(trial)
         keep = tc <= self.cost
         self.x[keep] = trial[keep]

@@ -79,9 +79,8 @@ class SPSOPlayer:
     def step(self, leader: np.ndarray | None = None) -> tuple[np.ndarray, float]:
         """One iteration. Returns the best particle of this iteration's population (Eq. 15)."""
         lead = self.gbest if leader is None else leader
-        r1 = self.rng.random(self.x.shape)
-        r2 = self.rng.random(self.x.shape)
-        spso_move(self.x, self.v, self.pbest, np.ascontiguousarray(lead, dtype=np.float64), r1, r2,
+        r = self.rng.random((2,) + self.x.shape, dtype=np.float32)
+        spso_move(self.x, self.v, self.pbest, np.ascontiguousarray(lead, dtype=np.float64), r[0], r[1],
                   float(self.w), float(self.p["eta1"]), float(self.p["eta2"]), self.vmax, self.lo, self.hi)
         self.w *= self.p["w_damp"]
         cost = self.tracker.evaluate_spherical(self.x)
