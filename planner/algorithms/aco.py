@@ -26,14 +26,15 @@ The guiding factor gamma = 1 and initial pheromone tau0 = 1.2 belong to lattice 
 towards the goal node, a uniform initial table); ACO_R has neither (its paths end at b by
 construction, its initial pheromone is the random first archive), so they are not used.
 
-Archive size and xi: Socha & Dorigo use k = 50 and xi = 0.85. With xi = 0.85 the run stalls
-here: jittering all 75 coordinates by the archive spread (~0.5 m, more than the 0.3-0.6 m
-between waypoints) always makes a path longer and sharper than its guide, so the archive never
-improves (measured on scene 1: no improvement in 200 iterations). We keep k = 50 and use
-xi = 0.2, the best of {0.05, 0.1, 0.2, 0.3, 0.5, 0.85} x k in {10, 20, 50, 100} on scene 1 at
-P = I = 200 (tuned up, not down). A lattice ACO with all four Table 2 parameters was also
-tried and dropped: with P x M x N node choices per iteration (M ~ 150 lattice nodes per
-station) it ran ~30x slower than the cost evaluations and ended infeasible on the stair legs.
+Archive size and xi: Socha & Dorigo use k = 50 and xi = 0.85. We keep k = 50; xi sets the
+trade-off here. Jittering all 75 coordinates by the archive spread at once easily makes a path
+longer and sharper than its guide, so with a large xi the archive improves rarely (at 0.85 some
+legs never improve on their initial best), while a small xi collapses the archive early (at
+0.1 every scene-2 leg ends infeasible). xi = 0.5 was the best of {0.1, 0.2, 0.35, 0.5, 0.7,
+0.85} on scenes 1 and 2 at P = I = 100-200 (tuned up, not down). A lattice ACO with all four
+Table 2 parameters was also tried and dropped: with P x M x N node choices per iteration
+(M ~ 150 lattice nodes per station) it ran ~30x slower than the cost evaluations and ended
+infeasible on the stair legs.
 """
 from __future__ import annotations
 
@@ -43,7 +44,7 @@ from planner.algorithms.base import AlgorithmResult, Tracker, check_run_args, me
 from planner.algorithms.pso import initial_paths
 from planner.errors import PlanError
 
-DEFAULTS = {"alpha": 10.0, "beta": 1.0, "q": 0.5, "xi": 0.2, "archive": 50, "init": "spherical"}
+DEFAULTS = {"alpha": 10.0, "beta": 1.0, "q": 0.5, "xi": 0.5, "archive": 50, "init": "spherical"}
 
 
 def run(problem, population: int, iterations: int, rng: np.random.Generator,

@@ -11,8 +11,9 @@ evaluations, the common budget rule):
    index ``eta_c`` = 15, each gene recombined with probability 0.5), otherwise the children
    are copies of the parents.
 3. Mutation: each gene (coordinate) mutates with probability ``Pm`` (Table 2: 0.2) by adding
-   Gaussian noise N(0, sigma_k^2 * range^2), where ``range`` is the box's extent on that axis
-   and sigma_k shrinks linearly from ``sigma`` to ``sigma_end`` over the run (the shrinking
+   Gaussian noise N(0, (sigma_k * unit)^2), where ``unit`` is the leg's mean waypoint spacing
+   chord / (N + 1) (``sigma_unit="spacing"``; ``"box"`` uses each axis' box extent) and
+   sigma_k shrinks linearly from ``sigma`` to ``sigma_end`` over the run (the shrinking
    Gaussian mutation of MATLAB's ``ga``, the paper's platform). Genes leaving the box are
    mirrored back inside.
 4. Survivor selection with elitism: parents and offspring are merged and the best P survive
@@ -21,21 +22,23 @@ evaluations, the common budget rule):
 Interpretations: Table 2 gives only Pc and Pm. Pc is read per parent pair and Pm per gene;
 with Pm per individual 0.8 x 0.8 = 64 % of the offspring would be unchanged copies that
 spend evaluations on known costs. SBX's eta_c = 15 is Deb's usual value. The mutation scale is
-not in the paper: sigma = 0.01 of the box range shrinking to 0.0005 was the best of
-{0.1, 0.03, 0.01, 0.005} on scene 1 at P = I = 200 (0.1, a common textbook start, scored ~40 %
-worse: with 15 of 75 genes mutated per child, large steps wreck a path's smoothness), so the
-baseline is tuned up, not down.
+not in the paper; it was chosen to make the GA as good as we could on scenes 1 and 2 at
+P = I = 100-200 (tuned up, not down): a fraction of the box range (0.1, a common textbook
+start, ~40 % worse; 0.01 good on scene 1 but never feasible on scene 2, whose leg boxes are
+60 m long, so 0.01 of x is 0.6 m but 0.045 m across) lost to the waypoint spacing unit, where
+0.2 -> 0.005 was the best of {0.05, 0.1, 0.2, 0.3, 0.6} on both scenes.
 """
 from __future__ import annotations
 
 import numpy as np
 
 from planner.algorithms.base import AlgorithmResult, Tracker, check_run_args, merge_params, mirror
+from planner.errors import PlanError
 
 from planner.algorithms.pso import box_bounds, initial_paths
 
-DEFAULTS = {"Pc": 0.2, "Pm": 0.2, "eta_c": 15.0, "sigma": 0.01, "sigma_end": 0.0005, "tournament": 2,
-            "init": "spherical"}
+DEFAULTS = {"Pc": 0.2, "Pm": 0.2, "eta_c": 15.0, "sigma": 0.2, "sigma_end": 0.005, "tournament": 2,
+            "init": "spherical", "sigma_unit": "spacing"}
 
 
 def tournament_select(cost: np.ndarray, n: int, size: int, rng: np.random.Generator) -> np.ndarray:
@@ -62,7 +65,12 @@ def run(problem, population: int, iterations: int, rng: np.random.Generator,
     p = merge_params(DEFAULTS, params, "ga")
     tr = Tracker(problem, population, iterations, callback, "ga")
     lo, hi = box_bounds(problem)
-    span = hi - lo
+    if p["sigma_unit"] == "box":
+        span = hi - lo
+    elif p["sigma_unit"] == "spacing":
+        span = np.full_like(lo, problem.chord / (problem.n_waypoints + 1))
+    else:
+        raise PlanError(f"ga: sigma_unit must be 'box' or 'spacing', got {p['sigma_unit']!r}")
     P = population
     x = initial_paths(problem, P, rng, p["init"])
     cost = tr.evaluate(x)
