@@ -8,6 +8,8 @@ File format (``.npz``, numpy's zip of arrays, readable without this package):
 - ``georef`` (3,) float64: lat (deg), lon (deg), alt (m AMSL) of the origin, or NaN if none
 - ``name`` str
 - ``distance`` (optional) float32 grid of ``DistanceField.centre_distance`` (a cache)
+- ``reachable_bits`` (optional) ``numpy.packbits`` of the reachable-free-space mask (see
+  ``Map.restricted_to``)
 
 The octree is not stored: it is rebuilt from the grid exactly (``Map.octree``); ``save_octree``
 writes open3d's own octree file for users who want it.
@@ -33,9 +35,14 @@ class Map:
 
     def __init__(self, grid: OccupancyGrid, name: str = "map",
                  georef: tuple[float, float, float] | None = None,
-                 distance: DistanceField | None = None) -> None:
+                 distance: DistanceField | None = None,
+                 reachable: np.ndarray | None = None) -> None:
         self.grid = grid
         self.name = name
+        #: None, or a bool grid of the free voxels a vehicle can reach from the mission points;
+        #: the rest (the void behind a scanned wall, which a surface scan leaves "free") is
+        #: treated as an obstacle by the distance field.
+        self.reachable = None if reachable is None else np.ascontiguousarray(reachable, dtype=bool)
         self.georef = None if georef is None or not np.isfinite(georef).all() else tuple(map(float, georef))
         if distance is not None:
             self.__dict__["distance"] = distance
@@ -86,8 +93,28 @@ class Map:
     # -- derived structures -------------------------------------------------------------
     @cached_property
     def distance(self) -> DistanceField:
-        return DistanceField(self.grid)
+        blocked = None if self.reachable is None else ~self.reachable
+        return DistanceField(self.grid, blocked=blocked)
 
+    def restricted_to(self, seeds: np.ndarray) -> "Map":
+        """The same map with only the free space face-connected to ``seeds`` counted as free.
+
+        A LiDAR sees surfaces, so the rock behind a corridor wall voxelises as free space with
+        metres of "clearance"; a planner whose straight chord crosses two walls would then see
+        a short cut through it. Unknown space is not safe: here it becomes an obstacle for the
+        distance field (the occupancy grid and octree stay as scanned). Raises MapError if a
+        seed is outside the map or in an occupied voxel.
+        """
+        seeds = np.asarray(seeds, dtype=np.float64).reshape(-1, 3)
+        inside = self.grid.contains(seeds)
+        if not inside.all():
+            i = int(np.flatnonzero(~inside)[0])
+            raise MapError(f"point {i} {seeds[i].round(3).tolist()} is outside the map bounds {self.bounds.round(3).tolist()}")
+        occ = self.grid.is_occupied(seeds)
+        if occ.any():
+            i = int(np.flatnonzero(occ)[0])
+            raise MapError(f"point {i} {seeds[i].round(3).tolist()} lies in an occupied voxel")
+        return Map(self.grid, name=self.name, georef=self.georef, reachable=self.free_space(seeds))
     @cached_property
     def octree(self):
         return build_octree(self.grid)
@@ -115,7 +142,7 @@ class Map:
     def free_space(self, seeds: np.ndarray | None = None) -> np.ndarray:
         """Bool grid of free voxels; with ``seeds`` ((K, 3) metres) only the free voxels
         face-connected to a seed: the corridor's inside, not the void behind its walls."""
-        free = ~self.grid.occupied
+        free = ~self.grid.occupied if self.reachable is None else self.reachable
         if seeds is None:
             return free
         from scipy import ndimage
@@ -163,6 +190,8 @@ class Map:
                       georef=np.asarray(self.georef if self.georef else (np.nan,) * 3, dtype=np.float64))
         if with_distance:
             arrays["distance"] = self.distance.centre_distance
+        if self.reachable is not None:
+            arrays["reachable_bits"] = np.packbits(self.reachable.ravel())
         np.savez_compressed(path, **arrays)
         return path if path.suffix == ".npz" else path.with_name(path.name + ".npz")
 
@@ -177,7 +206,10 @@ class Map:
                 occ = np.unpackbits(z["occupied_bits"], count=int(np.prod(shape))).astype(bool).reshape(shape)
                 grid = OccupancyGrid(occ, z["origin"], float(z["resolution"]))
                 dist = DistanceField(grid, z["distance"]) if "distance" in z else None
-                return cls(grid, name=str(z["name"]), georef=tuple(z["georef"]), distance=dist)
+                reach = None
+                if "reachable_bits" in z:
+                    reach = np.unpackbits(z["reachable_bits"], count=occ.size).astype(bool).reshape(shape)
+                return cls(grid, name=str(z["name"]), georef=tuple(z["georef"]), distance=dist, reachable=reach)
         except MapError:
             raise
         except Exception as exc:

@@ -25,20 +25,23 @@ NO_OBSTACLE = np.float32(1e6)
 
 
 class DistanceField:
-    def __init__(self, grid: OccupancyGrid, centre_distance: np.ndarray | None = None) -> None:
+    def __init__(self, grid: OccupancyGrid, centre_distance: np.ndarray | None = None,
+                 blocked: np.ndarray | None = None) -> None:
+        """``blocked``: extra voxels to treat as obstacles (e.g. unreachable free space)."""
         self.grid = grid
         if centre_distance is None:
-            centre_distance = self.compute(grid)
+            centre_distance = self.compute(grid, blocked)
         self.centre_distance = np.ascontiguousarray(centre_distance, dtype=np.float32)
         self._flat = self.centre_distance.ravel()
         self._shape = np.asarray(grid.shape, dtype=np.int64)
         self._strides = np.array([grid.shape[1] * grid.shape[2], grid.shape[2], 1], dtype=np.int64)
 
     @staticmethod
-    def compute(grid: OccupancyGrid) -> np.ndarray:
-        if not grid.occupied.any():
+    def compute(grid: OccupancyGrid, blocked: np.ndarray | None = None) -> np.ndarray:
+        obstacle = grid.occupied if blocked is None else (grid.occupied | blocked)
+        if not obstacle.any():
             return np.full(grid.shape, NO_OBSTACLE, dtype=np.float32)
-        d = ndimage.distance_transform_edt(~grid.occupied, sampling=grid.resolution)
+        d = ndimage.distance_transform_edt(~obstacle, sampling=grid.resolution)
         return d.astype(np.float32)
 
     @property

@@ -27,7 +27,7 @@ from mapping.errors import MapError
 from mapping.loaders import load_points, save_points
 
 SCENES_DIR = Path(__file__).resolve().parent.parent / "missions" / "scenes"
-GENERATOR_VERSION = "1"
+GENERATOR_VERSION = "2"
 
 
 @dataclass
@@ -79,12 +79,18 @@ def load_scene(ref: str | Path, resolution: float | None = None, *, use_cache: b
         raise MapError(f"{path}: invalid YAML ({exc})") from exc
     res = float(resolution or spec.get("resolution", 0.1))
     m = _cached_map(path, spec, res) if use_cache else build_scene_map(spec, res)
+    if m.reachable is None:  # restrict even when the cache is bypassed
+        m = m.restricted_to(_fixed_points(spec))
     sc = Scene(name=spec["name"], description=spec.get("description", ""), map=m,
                start=np.asarray(spec["start"], float), end=np.asarray(spec["end"], float),
                inspection_points=np.asarray(spec["inspection_points"], float).reshape(-1, 3),
                safety_distance=float(spec["safety_distance"]), uav_radius=float(spec.get("uav_radius", 0.25)),
                resolution=res, path=path, extra={k: v for k, v in spec.items() if k in ("georef",)})
     return sc
+
+
+def _fixed_points(spec: dict) -> np.ndarray:
+    return np.vstack([spec["start"], np.asarray(spec["inspection_points"], float).reshape(-1, 3), spec["end"]])
 
 
 def _cache_dir() -> Path:
@@ -102,6 +108,7 @@ def _cached_map(path: Path, spec: dict, res: float) -> Map:
         except MapError:
             f.unlink(missing_ok=True)
     m = build_scene_map(spec, res, cloud_path=_cache_dir() / f"{spec['name']}-{key}.ply")
+    m = m.restricted_to(_fixed_points(spec))
     tmp = f.with_suffix(".tmp.npz")
     m.save(tmp, with_distance=True)
     os.replace(tmp, f)

@@ -128,3 +128,24 @@ def test_empty_grid_distance_field_is_large_not_nan():
     assert g.occupied_count == 0
     d = DistanceField(g)
     assert np.isfinite(d.centre_distance).all() and d.centre_distance.min() > 100
+
+
+def test_restricting_to_reachable_space_closes_the_void_behind_walls():
+    # two parallel corridors separated by a 0.3 m-thick solid wall, scanned as surfaces only
+    bounds = [[0, 0, 0], [6, 5, 2]]
+    walls = [{"min": [0, 2.0, 0], "max": [6, 2.1, 2]}, {"min": [0, 2.9, 0], "max": [6, 3.0, 2]}]
+    m = Map.from_boxes(walls, bounds, 0.1)
+    behind = np.array([[3.0, 2.5, 1.0]])  # the "free" void inside the wall
+    assert m.clearance(behind)[0] > 0.3
+    r = m.restricted_to(np.array([[1.0, 1.0, 1.0], [1.0, 4.0, 1.0]]))
+    assert r.clearance(behind)[0] == 0.0
+    inside = np.array([[3.0, 1.0, 1.0]])
+    np.testing.assert_allclose(r.clearance(inside), m.clearance(inside))
+    assert r.grid is m.grid and r.reachable.sum() < (~m.grid.occupied).sum()
+    back = Map.load(r.save("/tmp/restricted-test.npz"))
+    assert np.array_equal(back.reachable, r.reachable)
+    assert back.clearance(behind)[0] == 0.0
+    with pytest.raises(MapError, match="occupied"):
+        m.restricted_to(np.array([[3.0, 2.05, 1.0]]))
+    with pytest.raises(MapError, match="outside the map"):
+        m.restricted_to(np.array([[30.0, 1.0, 1.0]]))

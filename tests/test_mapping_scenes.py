@@ -58,3 +58,9 @@ def test_generated_cloud_is_deterministic_and_noisy():
 def test_unknown_scene_is_a_clear_error():
     with pytest.raises(MapError, match="not a scene"):
         load_scene("scene99")
+
+
+def test_scene3_rock_between_corridors_is_not_free():
+    sc = load_scene("scene3")
+    rock = np.array([[30.0, 10.0, 1.5]])  # between the main corridor and the branch
+    assert sc.map.clearance(rock)[0] == 0.0
