@@ -14,8 +14,9 @@ Procedure as implemented:
    product of gains (v1 - c1)(v2 - c2) over pairs whose gains are both >= 0 (individual
    rationality, Eq. 8's x >= v read for minimisation: a gain is v - cost).
 5. x1* (an SPSO elite) becomes DE's base vector (Eq. 19, replacing X_r1 of rand/1) and x2* (a
-   DE elite) becomes SPSO's leader (Eq. 20, replacing the global best) for every iteration of
-   the next round; the disagreement point of the next round is swapped: v1 = x2*, v2 = x1*
+   DE elite) becomes SPSO's leader (Eq. 20, replacing the global best) in the next iteration,
+   the first of the next round; then both players use their own operators again (rand/1,
+   global best). The disagreement point of the next round is swapped: v1 = x2*, v2 = x1*
    (Eq. 21).
 6. The result is the best path evaluated during the whole run (never worse than the better
    of x1*, x2*, step VII).
@@ -36,8 +37,11 @@ Interpretations of the paper's text (it leaves these open):
   player's best rational elite: the bargaining solution is (best of M1 u {v1}, best of
   M2 u {v2}) measured against the swapped disagreement point. ``nash_bargain`` nevertheless
   evaluates the product over the whole set, as the paper states it.
-- x1*, x2* are used for the whole next round (not only its first iteration); ``base_scope =
-  "first"`` uses them only in the round's first iteration.
+- x1*, x2* steer "the next iteration" (the paper's words): the first iteration of the next
+  round only (``base_scope="first"``, the default). ``base_scope="round"`` uses them for every
+  iteration of the round; measured on scenes 1 and 3 (P = I = 200, 3 seeds) that is much worse
+  (mean cost 105 vs 81 and 115 vs 87): DE/best-style search around a fixed base vector and a
+  swarm pulled to a fixed leader stagnate.
 - SPSO's inertia w = 1 is damped by 0.98 per iteration (see ``planner.algorithms.spso``).
 - The "protocol condition" of step VII is the evaluation budget (or a stop request).
 """
@@ -51,7 +55,7 @@ from planner.algorithms.base import AlgorithmResult, Tracker, check_run_args, me
 from planner.errors import PlanError
 
 DEFAULTS = {**spso_mod.DEFAULTS, "CR": de_mod.DEFAULTS["CR"], "F": de_mod.DEFAULTS["F"],
-            "n_round": 10, "base_scope": "round"}
+            "n_round": 10, "base_scope": "first"}
 
 #: smallest population: the DE player needs P - P//2 >= 4
 MIN_POPULATION = 8
