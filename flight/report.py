@@ -8,9 +8,9 @@ then every waypoint (the definition of the PX4 recordings' ``summary.json``).
 
 Cross-track distance (``mode="progress"``, the default): each sample is matched to one segment
 of the polyline, with segment indices that never decrease along the flight (dynamic
-programming, minimum total distance), within a window around the leg of the mission item the
-vehicle was flying to (MISSION_CURRENT), so a path that passes near itself is not matched to
-the wrong leg. ``mode="summary"`` uses the plain minimum over all segments, as ``summary.json``
+programming, minimum total distance), within one leg of the mission items the vehicle was
+flying to (MISSION_CURRENT) within 2 s of the sample, so a path that passes near itself is not
+matched to the wrong leg. ``mode="summary"`` uses the plain minimum over all segments, as ``summary.json``
 does. PX4's own test metric (``test/mavsdk_tests`` ``check_tracks_mission``: distance to the line
 through the previous and the active mission item) is reported next to it.
 
@@ -68,20 +68,26 @@ def monotone_match(d: np.ndarray) -> np.ndarray:
     return seg
 
 
-def _seq_window(active: np.ndarray, vertex_seq: list[int], n_seg: int) -> np.ndarray:
-    """(T, S) bool: segments a sample may be matched to, given the mission item it was flying
-    to: the leg into that item's vertex, the leg before it (the item switches on entering the
-    acceptance radius, before the corner) and the leg after it (telemetry lag). Samples with no
-    known item (or past the end) may match any segment."""
+def _seq_window(t: np.ndarray, active: np.ndarray, vertex_seq: list[int], n_seg: int, lag_s: float) -> np.ndarray:
+    """(T, S) bool: segments a sample may be matched to, given the mission items the vehicle was
+    flying to within ``lag_s`` seconds of it (telemetry of the active item can lag the position
+    by a few waypoints on a dense path): for each such item, the leg into its waypoint, the leg
+    before (the item switches on entering the acceptance radius, before the corner) and the leg
+    after. Samples with no known item (or past the end) may match any segment."""
     vs = np.asarray(vertex_seq)
     T = active.size
     out = np.ones((T, n_seg), dtype=bool)
     known = (active >= 0) & (active <= vs.max())
+    if not known.any():
+        return out
     # vertex being flown to: first vertex (>= 1) whose seq >= the active item
-    target = np.searchsorted(np.maximum.accumulate(vs[1:]), active[known], side="left") + 1
+    target = np.full(T, -1)
+    target[known] = np.searchsorted(np.maximum.accumulate(vs[1:]), active[known], side="left") + 1
+    tk, gk = t[known], np.maximum.accumulate(target[known])
+    lo = np.searchsorted(tk, t[known] - lag_s, side="left")
+    hi = np.searchsorted(tk, t[known] + lag_s, side="right") - 1
     j = np.arange(n_seg)[None, :]
-    tgt = target[:, None]
-    out[known] = (j >= tgt - 2) & (j <= tgt)
+    out[known] = (j >= gk[lo][:, None] - 2) & (j <= gk[hi][:, None])
     return out
 
 
@@ -121,8 +127,10 @@ class TrackingAnalysis:
 
 
 def analyse(track: Track, mission: Mission, *, map=None, uav_radius: float | None = None,
-            mode: str = "progress") -> TrackingAnalysis:
-    """Compute the tracking report of ``track`` flown for ``mission`` (see module doc)."""
+            mode: str = "progress", lag_s: float = 2.0) -> TrackingAnalysis:
+    """Compute the tracking report of ``track`` flown for ``mission`` (see module doc).
+    ``lag_s``: in progress mode, a sample may match the legs of the mission items active within
+    this many seconds of it."""
     if mode not in ("progress", "summary"):
         raise FlightError(f"report mode must be 'progress' or 'summary', not {mode!r}")
     if len(track) == 0:
@@ -168,7 +176,7 @@ def analyse(track: Track, mission: Mission, *, map=None, uav_radius: float | Non
     d3 = segment_distances(P, A, B)
     dh = segment_distances(P, A, B, horizontal=True)
     if mode == "progress":
-        allowed = _seq_window(track.mission_seq[win], vertex_seq, len(A))
+        allowed = _seq_window(t, track.mission_seq[win], vertex_seq, len(A), lag_s)
         seg = monotone_match(np.where(allowed, d3, np.inf))
         xte = d3[np.arange(len(P)), seg]
         xte_h = dh[np.arange(len(P)), seg]
