@@ -195,3 +195,15 @@ def test_progress_without_mission_progress_still_monotone():
     a = analyse(tr, m)
     assert np.all(np.diff(a.report and a.leg) >= 0)
     assert a.report["cross_track"]["max_m"] == pytest.approx(0.3, abs=0.005)
+
+
+def test_lagging_mission_progress_on_a_dense_path():
+    """The active item arrives 1 s late (live telemetry on a path with waypoints 0.5 m apart):
+    a perfect flight still shows no cross-track error."""
+    xs = np.arange(0.0, 10.01, 0.5)
+    wps = [[x, 0.0, 2.0] for x in xs] + [[10.0, y, 2.0] for y in np.arange(0.5, 5.01, 0.5)]
+    m = build_mission({"waypoints": wps, "fixed_index": [0, len(wps) - 1]}, PROFILE, HOME, ground_z=0.0)
+    tr = fly(m)
+    lag = int(1.0 / 0.05)
+    tr.mission_seq = np.concatenate([np.zeros(lag, dtype=int), tr.mission_seq[:-lag]])
+    assert tracking_report(tr, m)["cross_track"]["max_m"] < 0.01
