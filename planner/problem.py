@@ -14,7 +14,7 @@ Cost of a leg path a, w_1..w_N, b (N + 1 segments), F = b1 F1 + b2 F2 + b3 F3:
   independent of the sample spacing. Clearance is the map's distance field at the nearest voxel
   (``mapping.DistanceField.clearance(method="nearest")``), capped by the distance to the border
   of the leg's region (``region_field``: the box around the leg's two fixed points grown by
-  ``search_margin``, default max(3 m, chord / 2), clipped to the map), so that border counts as
+  ``search_margin``, default max(3 m, chord / 4), clipped to the map), so that border counts as
   an obstacle; outside the region it is 0. The region bounds every encoding alike (it is the
   Cartesian encodings' box, ``LegProblem.box``) and keeps a leg's data small (cache, pickling).
 - Feasibility: a sample with c < uav_radius, or outside the region, makes the path infeasible.
@@ -338,10 +338,7 @@ class LegProblem:
         if field.ndim != 3:
             raise PlanError(f"leg {index}: the clearance field must be a 3-D grid, got shape {field.shape}")
         self._shape = np.asarray(field.shape, dtype=np.int64)
-        self._kern = np.empty((field.size, 2), dtype=np.float32)  # (centre distance, safe radius)
-        self._kern[:, 0] = field.ravel()
-        # the safe radius is only needed for skipping (uniform sampling never reads it)
-        self._kern[:, 1] = safe_radius(field, resolution, safety_distance).ravel() if skip else 0.0
+        self._field3 = np.ascontiguousarray(field, dtype=np.float32)
         self._strides = np.array([self._shape[1] * self._shape[2], self._shape[2], 1], dtype=np.int64)
         self._origin = np.asarray(origin, dtype=np.float64).reshape(3)
         self.resolution = float(resolution)
@@ -364,13 +361,25 @@ class LegProblem:
         self.sph_xu = self.sph_hi.ravel()
 
     def _init_views(self) -> None:
-        self._field = self._kern[:, 0]  # centre distance per voxel (a view: not pickled twice)
-        self._kern_flat = self._kern.ravel()
+        self._field = self._field3.ravel()  # centre distance per voxel, flat (a view)
+        self._kern_flat = None  # (centre distance, safe radius) interleaved, built on first use
+        self._kern_sr = False
+
+    def _kernel_field(self) -> np.ndarray:
+        """The kernel's grid: centre distance and safe radius side by side (one cache line per
+        lookup). Built lazily, so constructing a problem (the service validates requests that
+        way) stays cheap and a worker process builds its own leg's copy."""
+        if self._kern_flat is None or (self.skip and not self._kern_sr):
+            k = np.empty((self._field.size, 2), dtype=np.float32)
+            k[:, 0] = self._field
+            k[:, 1] = safe_radius(self._field3, self.resolution, self.safety_distance).ravel() if self.skip else 0.0
+            self._kern_flat, self._kern_sr = k.ravel(), self.skip
+        return self._kern_flat
 
     def __getstate__(self):
         d = self.__dict__.copy()
-        d.pop("_field", None)
-        d.pop("_kern_flat", None)
+        for k in ("_field", "_kern_flat", "_kern_sr"):
+            d.pop(k, None)
         return d
 
     def __setstate__(self, d):
@@ -391,7 +400,7 @@ class LegProblem:
         pd = self.prev_dir if self.prev_dir is not None else np.zeros(3)
         nd = self.next_dir if self.next_dir is not None else np.zeros(3)
         _leg_terms_nb(W, bool(spherical), self.a, self.b, pd, self.prev_dir is not None, nd, self.next_dir is not None,
-                      self._kern_flat, self._shape, self._strides, self._origin, 1.0 / self.resolution,
+                      self._kernel_field(), self._shape, self._strides, self._origin, 1.0 / self.resolution,
                       self.resolution, self.map_bounds[0], self.map_bounds[1], self.safety_distance,
                       self.uav_radius, self.sample_spacing, self.skip, out)
         return out
@@ -658,7 +667,7 @@ class RouteProblem:
             if search_margin is None:
                 fld, org = region_field(map)
             else:
-                margin = max(3.0, 0.5 * chord) if search_margin == "auto" else float(search_margin)
+                margin = max(3.0, 0.25 * chord) if search_margin == "auto" else float(search_margin)
                 fld, org = region_field(map, np.minimum(a, b) - margin, np.maximum(a, b) + margin)
             self.legs.append(LegProblem(
                 a, b, self.n_waypoints, field=fld, origin=org, resolution=map.resolution,
