@@ -28,6 +28,9 @@ Interpretations of the paper's text (it leaves these open):
 - "N" in steps III-V is the round length, not the waypoint count N = 25: ``n_round``, default
   10. Table 2's "MaxIter = 1000, MaxFES = 2000" cannot be reconciled with P = I = 500 and are
   not used; the budget is P x I evaluations like every algorithm.
+- M_k holds min(pop_k) of each iteration (Eq. 15): for SPSO the best *current* particle, not
+  the personal or global best; for DE (greedy selection) that is its best member. A
+  disagreement point is a solution with its cost (x1*, x2* must be vectors for Eqs. 19-20).
 - Gains for minimisation are v - cost. Eq. 8 requires the disagreement point to be in the
   feasible set, so each player's set is M_k plus its disagreement point (gain 0). When no
   elite of a player beats its disagreement point, that player's component stays v_k (Eq. 18
