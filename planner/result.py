@@ -33,7 +33,7 @@ class PlanResult:
     breakdown: dict
     curve: list[float]
     evaluations: int
-    wall_s: float
+    wall_s: float  # wall time of the optimisation (legs), without the lower bound
     algorithm: str = "gspsode"
     seed: int | None = 0
     map: str = "map"

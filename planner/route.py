@@ -96,6 +96,7 @@ def plan_route(problem: RouteProblem, algorithm: str = "gspsode", population: in
             if should_stop is not None and should_stop() and k + 1 < n:
                 stopped = True
                 break
+    wall = time.perf_counter() - t0  # the optimisation only (not the lower bound / breakdown)
     leg_w, legs_info = [], []
     for leg, r in zip(problem.legs, results):
         if r is None:
@@ -115,7 +116,7 @@ def plan_route(problem: RouteProblem, algorithm: str = "gspsode", population: in
     return PlanResult(
         path=path, fixed_index=fixed_index, fixed_points=problem.fixed_points.copy(),
         cost=float(sum(li["cost"] for li in legs_info)), breakdown=problem.breakdown(path), curve=curve,
-        evaluations=int(sum(li["evaluations"] for li in legs_info)), wall_s=time.perf_counter() - t0,
+        evaluations=int(sum(li["evaluations"] for li in legs_info)), wall_s=wall,
         algorithm=algorithm, seed=int(seed), map=problem.name, scene=problem.scene,
         safety_distance=problem.safety_distance, uav_radius=problem.uav_radius, lower_bound=lb,
         leg_lower_bounds=lb_legs, legs=legs_info, stopped=stopped,
