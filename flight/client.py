@@ -147,6 +147,12 @@ class _Recorder:
             self.origin = GeoPoint(f["latitude"] * 1e-7, f["longitude"] * 1e-7, f["altitude"] * 1e-3)
         elif name == "MISSION_CURRENT":
             self.cur_seq = int(f["seq"])
+            # a lost MISSION_ITEM_REACHED must not leave us waiting: MISSION_STATE_COMPLETE (5)
+            if int(f.get("mission_state", 0) or 0) == 5 and self.ever_armed and self.reached and not self.mission_done:
+                self.mission_done = True
+                self.events["last_waypoint_reached"] = self.rel_t()
+                self.events["mission_complete_from"] = "MISSION_CURRENT"
+                self.reached.setdefault(self.last_wp, self.rel_t())
         elif name == "MISSION_ITEM_REACHED":
             s = int(f["seq"])
             if self.ever_armed:
@@ -188,7 +194,7 @@ def _quiet_mavsdk_logs() -> None:
     """MAVSDK prints every log line to stdout; keep warnings and errors only."""
     try:
         from mavsdk import LogLevel, log_subscribe
-        log_subscribe(lambda level, msg, file, line: level < LogLevel.WARN)
+        log_subscribe(lambda level, msg, file, line: level < LogLevel.WARN or "Bad file descriptor" in msg)
     except Exception:
         pass
 
@@ -230,15 +236,19 @@ async def fly_mission_async(mission: Mission | Callable[[GeoPoint], Mission], ur
         tel = TelemetryAsync(system)
         direct = MavlinkDirectAsync(system)
 
-        async def pump(name: str):
-            async for m in direct.subscribe_message(name):
-                try:
-                    queue.put_nowait((m.message_name, json.loads(m.fields_json)))
-                except ValueError:
-                    pass
+        wanted = set(RAW_MESSAGES)
 
-        for name in RAW_MESSAGES:
-            tasks.append(asyncio.create_task(pump(name)))
+        async def pump():
+            # one subscription to every message keeps the vehicle's order (a MISSION_ITEM_REACHED
+            # is timed by the LOCAL_POSITION_NED before it, which separate subscriptions would lose)
+            async for m in direct.subscribe_message(""):
+                if m.message_name in wanted:
+                    try:
+                        queue.put_nowait((m.message_name, json.loads(m.fields_json)))
+                    except ValueError:
+                        pass
+
+        tasks.append(asyncio.create_task(pump()))
 
         # healthy, with a home position
         async def healthy():

@@ -83,6 +83,11 @@ class MavlinkProxy:
             raise FlightError(f"cannot listen on {self.host}:{self.port} for the vehicle ({url}): {exc}") from exc
         self._gcs_sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
         self._gcs_sock.bind(("127.0.0.1", 0))
+        for sk in (self._vehicle_sock, self._gcs_sock):   # bursts at high speed-up must not be dropped
+            try:
+                sk.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, 4 << 20)
+            except OSError:
+                pass
         probe = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
         probe.bind(("127.0.0.1", 0))
         self.mavsdk_port = probe.getsockname()[1]

@@ -199,3 +199,18 @@ def fly_offline(rec: Recording, noise_level: float = 0.0, seed: int = 0, dt: flo
         if land_t is not None and not v.armed:
             break
     return np.array(ts), np.array(ps), np.array(ss), reached, (land_t if land_t is not None else ts[-1])
+
+
+def fly_through_client(rec: Recording, speedup: float = 20.0, noise: float = 0.0, seed: int = 0, tlog_path=None):
+    """Fly the recording's items on the built-in vehicle *through the MAVSDK client* (the same
+    code that flies PX4), with the cruise speed set as a PX4 parameter as the recordings did.
+    Returns (t, pos, seq, reached, land_t, FlightResult)."""
+    from flight.client import Timeouts, fly_mission
+    from flight.sim import launch_vehicle
+
+    with launch_vehicle(speedup=speedup, noise=noise, seed=seed, home=(rec.home.lat, rec.home.lon, rec.home.alt)) as v:
+        res = fly_mission(rec.items, v.url, params={"MPC_XY_CRUISE": rec.cruise}, tlog_path=tlog_path,
+                          timeouts=Timeouts(connect=15.0, flight=600.0))
+    tr = res.track
+    land_t = tr.meta["events"].get("land_command", float(tr.t[-1]))
+    return tr.t, tr.pos, tr.mission_seq, dict(tr.reached), land_t, res

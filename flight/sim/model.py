@@ -49,8 +49,12 @@ TAKEOFF_LIFT_HEIGHT = 0.2      # metres gained during the ramp (ground effect, t
 LAND_DETECT_S = 3.4
 LAND_CRAWL_ALT = 1.0
 LAND_CRAWL_SPEED = 0.35
-import os as _os
 ACTUATOR_TAU = 0.05
+# The SIH vehicle follows PX4's setpoint about 0.2-0.25 s late (0.3 m behind at 1.3 m/s in
+# zigzag_1p5); this lag is what makes PX4's trajectory generator stretch its time
+# (MPC_XY_ERR_MAX) and cut corners more than its setpoint. Fitted on corner_5p0_stock and
+# dense_curve_2p0 (the flights whose timing is not dominated by noise): 0.25 s.
+TRACKING_DELAY_S = 0.25
 G = 9.80665
 
 # PX4 custom modes (main, sub)
@@ -86,7 +90,7 @@ class Noise:
     wind_ne: tuple[float, float] = (0.0, 0.0)   # steady wind push, m/s^2 equivalent
     tau_s: float = 2.0
     sigma_xy: float = 0.55                      # m/s^2 at level 1
-    sigma_z: float = 0.25
+    sigma_z: float = 0.8
 
 
 @dataclass
@@ -139,6 +143,7 @@ class Multicopter:
         self._ft_version = -1
         self._in_air_reported = False
         self.takeoff_detected = False
+        self._sp_hist: list = []      # recent setpoints: the vehicle follows them TRACKING_DELAY_S late
         self.ground_z = 0.0           # local NED down of the ground under the vehicle while landing / landed
 
     # ---- helpers ------------------------------------------------------------------------------
@@ -245,6 +250,8 @@ class Multicopter:
 
     def set_mode(self, main: int, sub: int) -> bool:
         if main == MODE_AUTO and sub == SUB_MISSION:
+            if self.main_mode == MODE_AUTO and self.sub_mode == SUB_MISSION:
+                return True          # already flying it (a retransmitted command must not restart the item)
             if not self.items:
                 self.say("Mission rejected: no mission", 4)
                 return False
@@ -664,15 +671,21 @@ class Multicopter:
             for i in range(3):
                 s.vel[i] = 0.0
                 s.acc[i] = 0.0
+            self._sp_hist.clear()
             return
+        n_delay = int(round(TRACKING_DELAY_S / dt))
+        self._sp_hist.append((list(self.sp_pos), list(self.sp_vel), list(self.sp_acc), self._z_pos_ctrl))
+        if len(self._sp_hist) > n_delay + 1:
+            del self._sp_hist[: len(self._sp_hist) - n_delay - 1]
+        sp_pos, sp_vel, sp_acc, z_pos_ctrl = self._sp_hist[0]
         kp = (p("MPC_XY_P"), p("MPC_XY_P"), p("MPC_Z_P"))
         kv = (p("MPC_XY_VEL_P_ACC"), p("MPC_XY_VEL_P_ACC"), p("MPC_Z_VEL_P_ACC"))
         a_cmd = [0.0, 0.0, 0.0]
         for i in range(3):
-            v_cmd = self.sp_vel[i]
-            if i < 2 or self._z_pos_ctrl:
-                v_cmd += kp[i] * (self.sp_pos[i] - s.pos[i])
-            a_cmd[i] = self.sp_acc[i] + kv[i] * (v_cmd - s.vel[i])
+            v_cmd = sp_vel[i]
+            if i < 2 or z_pos_ctrl:
+                v_cmd += kp[i] * (sp_pos[i] - s.pos[i])
+            a_cmd[i] = sp_acc[i] + kv[i] * (v_cmd - s.vel[i])
         h = math.hypot(a_cmd[0], a_cmd[1])
         amax = G * math.tan(math.radians(45.0))
         if h > amax:

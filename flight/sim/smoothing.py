@@ -315,7 +315,8 @@ class PositionSmoother:
         z = self.max_z_speed(waypoints)
         k = math.sqrt(xy * xy + z * z)
         v = [c * k for c in u]
-        # clamp the horizontal norm, then the vertical one, scaling the whole vector (PX4 TrajMath)
+        # clamp the horizontal norm, then the vertical one, scaling the whole vector (PX4 TrajMath
+        # clampToXYNorm / clampToZNorm): the setpoint moves along the straight 3-D line
         for max_norm, idx in ((xy, (0, 1)), (z, (2,))):
             nn = math.sqrt(sum(v[i] * v[i] for i in idx))
             if nn > EPS and max_norm < nn:
