@@ -186,3 +186,21 @@ def test_cost_weights_are_checked():
         CostWeights(k=-1)
     with pytest.raises(PlanError, match="b1"):
         CostWeights(b1=float("nan"))
+
+
+def test_safe_radius_never_reaches_a_costly_voxel():
+    """Brute force on a small grid: within sr(v) of voxel v's cube there is no voxel cube whose
+    clearance is below l (the kernel's skipping is exact), and sr is not needlessly small."""
+    from planner.problem import region_field, safe_radius
+
+    m = Map.from_boxes([{"min": [0.9, 0.9, 0.3], "max": [1.1, 1.3, 0.7]}], [[0, 0, 0], [2.0, 1.6, 1.0]], RES)
+    field, _ = region_field(m)
+    l = 0.35
+    sr = safe_radius(field, RES, l)
+    costly = np.argwhere(field.astype(np.float64) - 0.5 * RES < l)
+    cells = np.argwhere(np.ones(field.shape, bool))
+    for v in cells[::7]:
+        gap = RES * np.sqrt((np.maximum(np.abs(costly - v) - 1, 0) ** 2).sum(1)).min()
+        assert sr[tuple(v)] <= gap + 1e-6
+        assert sr[tuple(v)] >= gap - 1e-6 or sr[tuple(v)] == pytest.approx(
+            RES * min(min(v[a], field.shape[a] - 1 - v[a]) for a in range(3)), abs=1e-6)
