@@ -19,7 +19,8 @@ map ``z - floor_z``, and the takeoff climbs to the start point's height above th
 Mission layout: seq 0 ``NAV_TAKEOFF`` (frame 6, at home), seq 1 ``DO_CHANGE_SPEED`` (frame 2),
 seq 2.. one ``NAV_WAYPOINT`` per path waypoint (frame 6; param1 hold: ``takeoff_hold_s`` at the
 start point, ``hold_s`` at the other fixed points; param2 acceptance radius; param4 NaN), last
-``NAV_LAND`` at the end point (or ``NAV_LOITER_UNLIM`` there).
+``NAV_LAND`` at the end point, its ``z`` the floor under the end point relative to home (or
+``NAV_LOITER_UNLIM`` there).
 """
 from __future__ import annotations
 
@@ -353,8 +354,16 @@ def build_mission(plan: Any, profile: Profile | None = None, home: GeoPoint | di
                                deg_to_e7(lon[i]), float(rel_alt[i]), param1=hold, param2=profile.acceptance_radius_m,
                                param4=nan))
     if profile.final_action == "land":
+        # z: the floor under the end point relative to home (PX4 ignores it and lands on its
+        # land detector; a vehicle without terrain data takes it as the ground there)
+        land_z = 0.0
+        if map is not None:
+            try:
+                land_z = floor_below(map, path.end) - floor_z
+            except MissionError:
+                land_z = 0.0
         items.append(make_item(len(items), MAV_CMD_NAV_LAND, MAV_FRAME_GLOBAL_RELATIVE_ALT_INT, deg_to_e7(lat[-1]),
-                               deg_to_e7(lon[-1]), 0.0, param4=nan))
+                               deg_to_e7(lon[-1]), float(land_z), param4=nan))
     else:
         items.append(make_item(len(items), MAV_CMD_NAV_LOITER_UNLIM, MAV_FRAME_GLOBAL_RELATIVE_ALT_INT, deg_to_e7(lat[-1]),
                                deg_to_e7(lon[-1]), float(rel_alt[-1]), param4=nan))

@@ -52,6 +52,9 @@ def test_items_are_shaped_like_px4s(scene1):
     assert all(holds[i] == prof.hold_s for i in plan["fixed_index"][1:])
     assert all(holds[i] == 0.0 for i in range(len(wps)) if i not in plan["fixed_index"])
     assert m.items[-1]["command"] == 21 and (m.items[-1]["x"], m.items[-1]["y"]) == (wps[-1]["x"], wps[-1]["y"])
+    # land altitude: the floor under the end point relative to home (scene 1 descends 3 m)
+    assert m.items[-1]["z"] == pytest.approx(floor_below(scene1.map, scene1.end) - floor_below(scene1.map, scene1.start))
+    assert m.items[-1]["z"] == pytest.approx(-3.0, abs=0.11)
     assert [it["seq"] for it in m.items] == list(range(len(m.items)))
 
 
