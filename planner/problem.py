@@ -199,9 +199,10 @@ def _leg_terms_py(W, sph, a, b, pd, has_pd, nd, has_nd, field, shape, strides, o
                 n = 1
             h0 = L / n
             t = 0.0
-            ux = dx / L if L > 0.0 else 0.0
-            uy = dy / L if L > 0.0 else 0.0
-            uz = dz / L if L > 0.0 else 0.0
+            iL = 1.0 / L if L > 0.0 else 0.0
+            ux = dx * iL
+            uy = dy * iL
+            uz = dz * iL
             gx = (px - origin[0]) * inv_res
             gy = (py - origin[1]) * inv_res
             gz = (pz - origin[2]) * inv_res
@@ -589,7 +590,8 @@ def leg_terms_numpy(leg: LegProblem, W: np.ndarray) -> np.ndarray:
     rep = np.repeat(np.arange(flat_n.size), flat_n)
     i = np.arange(rep.size) - np.repeat(np.cumsum(flat_n) - flat_n, flat_n)
     t = i * h0.ravel()[rep]
-    u = np.divide(seg, L[..., None], out=np.zeros_like(seg), where=L[..., None] > 0).reshape(-1, 3)
+    iL = np.divide(1.0, L, out=np.zeros_like(L), where=L > 0)
+    u = (seg * iL[..., None]).reshape(-1, 3)
     p0 = pts[:, :-1].reshape(-1, 3)[rep]
     x = p0 + t[:, None] * u[rep]
     inv = 1.0 / leg.resolution
