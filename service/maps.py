@@ -114,11 +114,27 @@ class MapRegistry:
         m = self.load(map_id)
         g = m.grid
         idx = g.occupied_indices()
-        step = 1
-        blocks = idx
+
+        def blocks_of(step: int) -> np.ndarray:
+            b = idx // step
+            dims = np.asarray(g.shape) // step + 1
+            key = (b[:, 0] * dims[1] + b[:, 1]) * dims[2] + b[:, 2]  # one int per block: fast unique
+            u = np.unique(key)
+            return np.stack([u // (dims[1] * dims[2]), (u // dims[2]) % dims[1], u % dims[2]], axis=1)
+
+        # smallest step whose block count fits: grow geometrically, then bisect
+        lo, hi, blocks = 0, 1, idx
         while len(blocks) > max_points:
-            step += 1
-            blocks = np.unique(idx // step, axis=0)
+            lo, hi = hi, hi * 2
+            blocks = blocks_of(hi)
+        while hi - lo > 1:
+            mid = (lo + hi) // 2
+            b = blocks_of(mid)
+            if len(b) <= max_points:
+                hi, blocks = mid, b
+            else:
+                lo = mid
+        step = hi
         centres = g.origin + (blocks + 0.5) * step * g.resolution if len(blocks) else np.zeros((0, 3))
         out = {"id": map_id, "total_occupied": int(len(idx)), "count": int(len(blocks)), "step": step,
                "voxel_size": step * g.resolution, "centres": np.round(centres, 4).tolist()}

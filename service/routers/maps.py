@@ -52,7 +52,7 @@ def list_maps(store=Depends(get_store)) -> MapList:
     return MapList(maps=[map_info(r) for r in store.list_maps()])
 
 
-@router.post("", status_code=201, response_model=MapInfo, responses=ERRORS, openapi_extra=_UPLOAD_DOC,
+@router.post("", status_code=201, response_model=MapInfo, responses={**ERRORS, 415: ERRORS[400]}, openapi_extra=_UPLOAD_DOC,
              dependencies=[Depends(require_token)], summary="upload a point cloud (multipart) or send boxes (JSON)")
 async def create_map(request: Request, settings=Depends(get_settings), maps=Depends(get_maps)) -> MapInfo:
     ctype = request.headers.get("content-type", "").split(";")[0].strip().lower()
