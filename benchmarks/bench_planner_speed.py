@@ -36,7 +36,6 @@ def kernel_figures(problem: RouteProblem, population: int) -> None:
     leg = problem.legs[0]
     rng = np.random.default_rng(0)
     S = leg.random_spherical(population, rng)
-    W_random = leg.to_cartesian(S)
     good = get_algorithm("gspsode")(leg, 100, 100, np.random.default_rng(0)).best_w
     W_near = good + rng.normal(0, 0.05, (population, leg.n_waypoints, 3))
     print(f"kernel, leg 0 of {problem.name} (chord {leg.chord:.1f} m, N={leg.n_waypoints}), {population} paths per call:")

@@ -91,7 +91,7 @@ class PlanResult:
         idx = d["fixed_index"]
         if (not isinstance(idx, list) or len(idx) != len(fixed)
                 or not all(isinstance(i, int) and 0 <= i < len(path) for i in idx)):
-            raise PlanError(f"path document: fixed_index must list one index into waypoints per fixed point")
+            raise PlanError("path document: fixed_index must list one index into waypoints per fixed point")
         if not np.allclose(path[idx], fixed, atol=1e-6):
             raise PlanError("path document: waypoints at fixed_index differ from fixed_points")
         bd = d["breakdown"]
