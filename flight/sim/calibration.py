@@ -15,7 +15,8 @@ Figures (``compare``):
   95th percentile, max;
 * ``duration``: arming to the last waypoint reached, ours vs PX4's (relative difference);
 * ``closest_approach``: per waypoint, the 3-D closest approach from arming to the land command,
-  ours vs PX4's (absolute difference).
+  ours vs PX4's (absolute difference); our window ends at most as long after our last waypoint
+  as PX4's land command came after its own (0.04 s), whatever our client's latency.
 """
 from __future__ import annotations
 
@@ -123,6 +124,9 @@ def compare(t, pos, seq, reached: dict[int, float], land_t: float, rec: Recordin
         return {"flight": rec.name, "error": f"our flight never reached the last waypoint (seq {last_wp})"}
     d = track_distances(t, pos, seq, rec, our_end)
     wps = waypoint_positions(rec)
+    # closest approaches until the land command; our client's land command may come later after
+    # the last waypoint than PX4's recorded one (0.04 s; speed-up adds latency), so it is capped there
+    land_t = min(land_t, our_end + max(rec.land_t - rec.last_reached_t, 0.0))
     ca_ours = closest_approaches(t, pos, wps, land_t)
     ca_px4 = closest_approaches(rec.t, rec.pos, wps, rec.land_t)
     ca_diff = {s: abs(ca_ours[s] - ca_px4[s]) for s in wps}

@@ -1,0 +1,89 @@
+"""The built-in vehicle against real PX4 SITL (SIH) flights: each recorded mission's exact items
+(``missions/flights/px4-sih/*/mission_items.json``) flown through the MAVSDK client, noise off,
+compared with PX4's track (definitions in ``flight.sim.calibration``).
+
+Asserted: the track-distance targets of the issue for every flight, and the duration target
+for the flights whose timing PX4's noise does not dominate. In ``zigzag_1p5`` and
+``stairs_1p0`` (0.3 m acceptance radius) PX4's 0.3-0.4 m tracking noise repeatedly throws the
+vehicle more than the radius off the track, and PX4's off-track re-planning then stops the
+setpoint (the recorded legs take 2x the clean time); a noise-free vehicle does not do that, so
+for those two the test only checks that the difference has that sign. The per-waypoint closest
+approach is noise-scattered in PX4 (0.1-0.45 m on clean passes); the test bounds the median
+difference. ``benchmarks/compare_sim_px4.py`` prints every figure.
+"""
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from flight.sim.calibration import (CALIBRATION_FLIGHTS, compare, fly_through_client, limits_for, load_recording)
+
+NOISE_DOMINATED_TIMING = {"zigzag_1p5", "stairs_1p0"}
+
+
+@pytest.fixture(scope="module", params=CALIBRATION_FLIGHTS)
+def flown(request):
+    rec = load_recording(request.param)
+    t, pos, seq, reached, land_t, res = fly_through_client(rec, speedup=20.0)
+    return rec, compare(t, pos, seq, reached, land_t, rec), res
+
+
+def test_track_follows_px4s_track(flown):
+    rec, fig, _ = flown
+    med, p95 = limits_for(rec)
+    assert fig["track_distance_median_m"] <= med, fig
+    assert fig["track_distance_p95_m"] <= p95, fig
+
+
+def test_mission_duration(flown):
+    rec, fig, _ = flown
+    if rec.name in NOISE_DOMINATED_TIMING:
+        # PX4 loses time to noise-driven off-track re-planning; the clean vehicle must be faster, not slower
+        assert fig["duration_s"] < fig["px4_duration_s"], fig
+    else:
+        assert fig["duration_rel_diff"] <= 0.15, fig
+
+
+def test_closest_approach_to_waypoints(flown):
+    rec, fig, _ = flown
+    ours, px4 = fig["closest_approach_ours_m"], fig["closest_approach_px4_m"]
+    diffs = np.array([abs(ours[k] - px4[k]) for k in ours])
+    assert np.median(diffs) <= 0.3, (ours, px4)
+
+
+def test_px4_behaviours_reproduced(flown):
+    """The quirks the recordings show: takeoff accepted ~NAV_MC_ALT_RAD early, risers counted
+    as reached at once from below (inside NAV_MC_ALT_RAD), holds reported at their end."""
+    rec, fig, res = flown
+    tr = res.track
+    # takeoff: the first reached item (PX4 reports seq 1, the speed item, right after takeoff)
+    first = min(res.reached, key=res.reached.get)
+    assert first == 1
+    t_to = res.reached[1]
+    up_at = tr.pos[np.argmin(np.abs(tr.t - t_to)), 2]
+    assert 1.55 <= up_at <= 1.85          # 2.5 m - NAV_MC_ALT_RAD (0.8), like PX4's 1.69-1.72 m
+    # PX4: 7.3-8.2 s from arming (its mission start came 0.01 s after arming; ours comes after the
+    # client's round trip, which speed-up stretches in vehicle time, so count from the mission start)
+    t_exec = next(t for t, _, text in res.statustexts if text.startswith("Executing Mission"))
+    assert 6.5 <= t_to - t_exec <= 8.5
+    if rec.name == "stairs_1p0":
+        from flight.sim.calibration import waypoint_positions
+
+        wps = waypoint_positions(rec)
+        risers = [s for s in wps if s - 1 in wps and np.hypot(*(wps[s] - wps[s - 1])[:2]) < 0.01
+                  and wps[s][2] > wps[s - 1][2]]
+        assert len(risers) == 4
+        for s in risers:
+            # reached within 1 s of the tread end below it, while still >= 0.45 m below (PX4: 0.48-0.79 m)
+            assert s in res.reached and res.reached[s] - res.reached.get(s - 1, res.reached[s]) < 1.0
+            k = np.argmin(np.abs(tr.t - res.reached[s]))
+            assert wps[s][2] - tr.pos[k, 2] >= 0.45
+        # 2 s holds: reported >= 2 s after the vehicle first entered the acceptance circle
+        holds = [it["seq"] for it in rec.items if it["command"] == 16 and it["param1"] > 0]
+        assert len(holds) == 2
+        for s in holds:
+            r = [it["param2"] for it in rec.items if it["seq"] == s][0]
+            inside = np.flatnonzero(np.hypot(*(tr.pos[:, :2] - wps[s][:2]).T) <= r)
+            # (a riser right after a hold is accepted in the same cycle and reported for both)
+            t_rep = res.reached.get(s, res.reached.get(s + 1))
+            assert inside.size and t_rep - tr.t[inside[0]] >= 2.0 - 0.06
