@@ -1,0 +1,100 @@
+"""Compare the built-in vehicle with the real PX4 SITL (SIH) recordings and print the figures.
+
+For every recorded mission but ``zigzag_1p5_repeat`` (the second, noisier run of zigzag_1p5),
+fly its exact items (``mission_items.json``) on the built-in vehicle:
+
+* ``client``: through the MAVSDK client (the code that flies PX4), noise off, speed-up 20;
+* ``offline``: on the model directly (same physics, 50 Hz samples), noise off;
+* ``noisy``: on the model with SIH-like noise (level 1), several seeds (mean, range).
+
+Figures (definitions in ``flight.sim.calibration``): distance of every sample of our track to
+PX4's track (progress-aware; median / p95 / max), mission duration (arming to the last
+waypoint reached) vs PX4's, per-waypoint closest approach vs PX4's (median and max absolute
+difference, and the fraction of waypoints within 0.25 m). Targets: median <= 0.25 m and p95
+<= 0.6 m at <= 2 m/s (0.5 / 1.2 m at 5 m/s), duration within 15 %, closest approach within
+0.25 m.
+
+    .venv/bin/python benchmarks/compare_sim_px4.py [--seeds 3] [--no-client] [--json]
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+
+from flight.sim.calibration import (CALIBRATION_FLIGHTS, compare, fly_offline, fly_through_client, limits_for,  # noqa: E402
+                                    load_recording, passes)
+
+
+def ca_stats(fig: dict) -> dict:
+    o, p = fig["closest_approach_ours_m"], fig["closest_approach_px4_m"]
+    d = np.array([abs(o[k] - p[k]) for k in o])
+    return {"ca_median_diff_m": float(np.median(d)), "ca_max_diff_m": float(d.max()),
+            "ca_within_0p25": float(np.mean(d <= 0.25)), "ca_mean_signed_m": float(np.mean([o[k] - p[k] for k in o]))}
+
+
+def row(name: str, mode: str, fig: dict, rec) -> dict:
+    med, p95 = limits_for(rec)
+    r = {"flight": name, "mode": mode, "median_m": fig["track_distance_median_m"], "p95_m": fig["track_distance_p95_m"],
+         "max_m": fig["track_distance_max_m"], "duration_s": fig["duration_s"], "px4_duration_s": fig["px4_duration_s"],
+         "duration_diff_pct": 100.0 * (fig["duration_s"] - fig["px4_duration_s"]) / fig["px4_duration_s"],
+         "limits": [med, p95], "misses": passes(fig, rec)}
+    r.update(ca_stats(fig))
+    return r
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--seeds", type=int, default=3, help="noisy runs per flight (0: skip)")
+    ap.add_argument("--no-client", action="store_true", help="skip the flights through MAVSDK")
+    ap.add_argument("--speedup", type=float, default=20.0)
+    ap.add_argument("--json", action="store_true")
+    args = ap.parse_args(argv)
+    rows = []
+    for name in CALIBRATION_FLIGHTS:
+        rec = load_recording(name)
+        if not args.no_client:
+            t0 = time.time()
+            t, p, s, r, lt, _ = fly_through_client(rec, speedup=args.speedup)
+            rows.append(row(name, "client", compare(t, p, s, r, lt, rec), rec) | {"wall_s": time.time() - t0})
+        t, p, s, r, lt = fly_offline(rec)
+        rows.append(row(name, "offline", compare(t, p, s, r, lt, rec), rec))
+        noisy = []
+        for seed in range(args.seeds):
+            t, p, s, r, lt = fly_offline(rec, noise_level=1.0, seed=seed)
+            noisy.append(row(name, "noisy", compare(t, p, s, r, lt, rec), rec))
+        if noisy:
+            agg = {k: float(np.mean([n[k] for n in noisy])) for k in noisy[0] if isinstance(noisy[0][k], float)}
+            agg.update({"flight": name, "mode": f"noisy x{len(noisy)}", "limits": noisy[0]["limits"],
+                        "duration_range_s": [min(n["duration_s"] for n in noisy), max(n["duration_s"] for n in noisy)],
+                        "misses": sorted({m.split(" ")[0] for n in noisy for m in n["misses"]})})
+            rows.append(agg)
+    if args.json:
+        print(json.dumps(rows, indent=1))
+        return 0
+    hdr = (f"{'flight':18s} {'mode':10s} {'median':>7s} {'p95':>6s} {'max':>6s} {'limits':>10s} {'dur s':>7s} "
+           f"{'PX4 s':>7s} {'diff':>7s} {'CA med':>7s} {'CA max':>7s} {'CA<=.25':>8s}")
+    print(hdr)
+    print("-" * len(hdr))
+    for r in rows:
+        lim = f"{r['limits'][0]:.2f}/{r['limits'][1]:.1f}"
+        print(f"{r['flight']:18s} {r['mode']:10s} {r['median_m']:7.3f} {r['p95_m']:6.3f} {r['max_m']:6.2f} {lim:>10s} "
+              f"{r['duration_s']:7.1f} {r['px4_duration_s']:7.1f} {r['duration_diff_pct']:+6.1f}% "
+              f"{r['ca_median_diff_m']:7.3f} {r['ca_max_diff_m']:7.3f} {100 * r['ca_within_0p25']:7.0f}%")
+    print()
+    print("median/p95/max: distance (m) of our samples to PX4's track; dur: arming -> last waypoint reached;")
+    print("CA: |our closest approach - PX4's| per waypoint (m). Targets: median/p95 <= limits, |diff| <= 15 %, CA <= 0.25 m.")
+    for r in rows:
+        if r["mode"] == "client" and r["misses"]:
+            print(f"  {r['flight']} (client) misses: " + "; ".join(r["misses"]))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
