@@ -77,7 +77,7 @@ def serve_cmd(args: argparse.Namespace) -> int:
         f"               curl -s {base}/plans/<id>\n")
     sys.stdout.flush()
     config = uvicorn.Config(app, log_level=args.log_level, access_log=args.log_level == "debug",
-                            timeout_graceful_shutdown=10)
+                            timeout_graceful_shutdown=3)
     server = uvicorn.Server(config)
     try:
         server.run(sockets=[sock])

@@ -72,11 +72,12 @@ class JobManager:
                 ev.set()
         for _ in self._drivers:
             self._queue.put(None)
-        for t in self._drivers:
-            t.join(timeout=5)
-        self._flights.shutdown(wait=False, cancel_futures=True)
         if self.backend is not None:
-            self.backend.shutdown()
+            self.backend.shutdown()  # kills running tasks at once: no waiting for a leg to finish
+        end = time.time() + 3.0
+        for t in self._drivers:
+            t.join(timeout=max(end - time.time(), 0.0))
+        self._flights.shutdown(wait=False, cancel_futures=True)
 
     # -- plans -----------------------------------------------------------------------------
     def submit_plan(self, plan_id: str) -> None:
@@ -140,35 +141,12 @@ class JobManager:
                               should_stop=should_stop, deadline=deadline, map_obj=self.maps.load(spec["map_id"]))
             if ev.is_set():
                 raise JobCancelled("cancelled")
-            if time.time() > deadline and result is None:
-                raise JobTimeout("time limit exceeded")
-        except JobCancelled:
-            if self._stopping.is_set() and not self.store.get_plan_status(pid)["cancel_requested"]:
-                self.store.update_plan(pid, status="queued", progress=0.0, best_cost=None, started=None)
-            else:
-                self.store.update_plan(pid, status="cancelled", finished=time.time(), error="cancelled by request")
-            return
-        except JobTimeout:
-            lim = spec.get("time_limit_s") or self.settings.plan_time_limit_s
-            self.store.update_plan(pid, status="failed", finished=time.time(),
-                                   error=f"time limit exceeded: the plan ran longer than {lim:g} s and was stopped")
-            return
-        except WorkerCrashed as exc:
-            self.store.update_plan(pid, status="failed", finished=time.time(), error=str(exc))
-            return
         except Exception as exc:
-            from mapping import MapError
-
-            try:
-                from planner import PlanError
-            except ImportError:  # pragma: no cover
-                PlanError = MapError  # type: ignore[misc]
-            if isinstance(exc, (PlanError, MapError)):
-                msg = str(exc)
-            else:
-                log.error("plan %s failed:\n%s", pid, traceback.format_exc())
-                msg = f"internal error in the planner: {type(exc).__name__}: {exc}"
-            self.store.update_plan(pid, status="failed", finished=time.time(), error=msg)
+            if self._stopping.is_set() and not self.store.get_plan_status(pid)["cancel_requested"]:
+                # the server is stopping: the plan runs again at the next start
+                self.store.update_plan(pid, status="queued", progress=0.0, best_cost=None, started=None)
+                return
+            self._fail(pid, spec, exc)
             return
         finally:
             with self._lock:
@@ -177,6 +155,28 @@ class JobManager:
                                    best_cost=result.get("cost"))
         if not n:  # pragma: no cover
             log.error("plan %s: could not store the result", pid)
+
+    def _fail(self, pid: str, spec: dict, exc: Exception) -> None:
+        if isinstance(exc, JobCancelled):
+            self.store.update_plan(pid, status="cancelled", finished=time.time(), error="cancelled by request")
+            return
+        if isinstance(exc, JobTimeout):
+            lim = spec.get("time_limit_s") or self.settings.plan_time_limit_s
+            self.store.update_plan(pid, status="failed", finished=time.time(),
+                                   error=f"time limit exceeded: the plan ran longer than {lim:g} s and was stopped")
+            return
+        if isinstance(exc, WorkerCrashed):
+            self.store.update_plan(pid, status="failed", finished=time.time(), error=str(exc))
+            return
+        from mapping import MapError
+        from planner import PlanError
+
+        if isinstance(exc, (PlanError, MapError)):
+            msg = str(exc)
+        else:
+            log.error("plan %s failed: %s", pid, "".join(traceback.format_exception(exc)))
+            msg = f"internal error in the planner: {type(exc).__name__}: {exc}"
+        self.store.update_plan(pid, status="failed", finished=time.time(), error=msg)
 
     # -- flights ---------------------------------------------------------------------------
     def vehicle_busy(self, name: str) -> bool:

@@ -2,6 +2,7 @@
 service tests and the load benchmark talk to (over HTTP, like any client)."""
 from __future__ import annotations
 
+import ctypes
 import os
 import signal
 import socket
@@ -12,6 +13,19 @@ import time
 from pathlib import Path
 
 import httpx
+
+
+try:
+    _LIBC = ctypes.CDLL("libc.so.6", use_errno=True)
+except OSError:  # pragma: no cover - not Linux
+    _LIBC = None
+
+
+def _die_with_parent() -> None:
+    """preexec_fn (runs between fork and exec, so nothing but a syscall): the server gets
+    SIGKILL when the test process that started it dies, even if that one is SIGKILLed."""
+    if _LIBC is not None:
+        _LIBC.prctl(1, int(signal.SIGKILL))  # PR_SET_PDEATHSIG
 
 
 def free_port() -> int:
@@ -43,10 +57,12 @@ class ServerProcess:
                "--workers", str(self.workers), "--backend", self.backend, "--log-level", "warning", *self.extra_args]
         self._log = open(self.log_path, "ab")
         self.proc = subprocess.Popen(cmd, stdout=self._log, stderr=subprocess.STDOUT, env=self.env,
-                                     cwd=Path(__file__).resolve().parent.parent, start_new_session=True)
+                                     cwd=Path(__file__).resolve().parent.parent, start_new_session=True,
+                                     preexec_fn=_die_with_parent)
         t0 = time.time()
         while time.time() - t0 < timeout:
             if self.proc.poll() is not None:
+                self.stop()
                 raise RuntimeError(f"server exited with {self.proc.returncode}:\n{self.log()}")
             try:
                 if httpx.get(self.base + "/health", timeout=2).status_code == 200:
@@ -69,22 +85,29 @@ class ServerProcess:
             os.killpg(self.proc.pid, signal.SIGKILL)
             self.proc.wait(10)
 
-    def stop(self) -> None:
-        if self.proc and self.proc.poll() is None:
-            self.proc.send_signal(signal.SIGINT)
-            try:
-                self.proc.wait(20)
-            except subprocess.TimeoutExpired:
-                os.killpg(self.proc.pid, signal.SIGKILL)
-                self.proc.wait(10)
-        if self.proc and self.proc.poll() is None:
+    def stop(self, timeout: float = 15.0) -> None:
+        """SIGTERM (what a process manager sends), then SIGKILL for the whole process group
+        whatever happened, so no server or worker outlives its test."""
+        if self.proc is None:
             return
-        try:  # leftover workers of a stopped server
-            os.killpg(self.proc.pid, signal.SIGKILL)
-        except (ProcessLookupError, PermissionError, AttributeError, TypeError):
-            pass
-        if getattr(self, "_log", None):
-            self._log.close()
+        try:
+            if self.proc.poll() is None:
+                self.proc.send_signal(signal.SIGTERM)
+                try:
+                    self.proc.wait(timeout)
+                except subprocess.TimeoutExpired:
+                    pass
+        finally:
+            try:
+                os.killpg(self.proc.pid, signal.SIGKILL)
+            except (ProcessLookupError, PermissionError):
+                pass
+            try:
+                self.proc.wait(10)
+            except subprocess.TimeoutExpired:  # pragma: no cover
+                pass
+            if getattr(self, "_log", None):
+                self._log.close()
 
     def __enter__(self) -> "ServerProcess":
         return self.start()

@@ -53,8 +53,26 @@ class WorkerCrashed(Exception):
 _MAPS: OrderedDict[str, Any] = OrderedDict()
 
 
+def die_with_parent() -> None:
+    """Exit when the parent (the server) is gone, so a killed server never leaves workers (or a
+    Manager) behind computing for nobody. A watcher thread polls ``getppid`` once a second:
+    ``PR_SET_PDEATHSIG`` is no use here, it fires when the *thread* that started the process
+    exits, and pebble starts workers from short-lived threads."""
+
+    parent = os.getppid()
+
+    def watch() -> None:
+        while True:
+            time.sleep(1.0)
+            if os.getppid() != parent:
+                os._exit(1)
+
+    threading.Thread(target=watch, name="parent-watch", daemon=True).start()
+
+
 def init_worker(nice: int) -> None:
     """Runs once in every local worker process."""
+    die_with_parent()
     for k in THREAD_ENV:
         os.environ.setdefault(k, "1")
     if nice:
@@ -140,7 +158,10 @@ class LocalBackend:
         self.workers = int(workers)
         self.pool = pebble.ProcessPool(max_workers=self.workers, context=ctx, initializer=init_worker,
                                        initargs=(nice,))
-        self._manager = ctx.Manager()
+        from multiprocessing.managers import SyncManager
+
+        self._manager = SyncManager(ctx=ctx)
+        self._manager.start(die_with_parent)
         self.channel = self._manager.Queue()
         self.flags = self._manager.dict()
         self._listeners: dict[str, Callable[[int, float, float], None]] = {}
@@ -226,9 +247,11 @@ class LocalBackend:
                     f.cancel()  # pebble: stops the worker running it
 
     def shutdown(self) -> None:
+        """Stop now: running tasks are killed with their workers (their jobs are re-queued by
+        the job manager, which is shutting down too)."""
         self._closing = True
         self.pool.stop()
-        self.pool.join(timeout=10)
+        self.pool.join(timeout=3)
         try:
             self._manager.shutdown()
         except Exception:
