@@ -18,7 +18,8 @@ map ``z - floor_z``, and the takeoff climbs to the start point's height above th
 
 Mission layout: seq 0 ``NAV_TAKEOFF`` (frame 6, at home), seq 1 ``DO_CHANGE_SPEED`` (frame 2),
 seq 2.. one ``NAV_WAYPOINT`` per path waypoint (frame 6; param1 hold: ``takeoff_hold_s`` at the
-start point, ``hold_s`` at the other fixed points; param2 acceptance radius; param4 NaN), last
+start point, ``hold_s`` at the other fixed points; param2 acceptance radius, smaller at
+waypoints the map says are tight (see ``Profile.min_acceptance_radius_m``); param4 NaN), last
 ``NAV_LAND`` at the end point, its ``z`` the floor under the end point relative to home (or
 ``NAV_LOITER_UNLIM`` there).
 """
@@ -340,6 +341,12 @@ def build_mission(plan: Any, profile: Profile | None = None, home: GeoPoint | di
                 f"({float(exp_lat):.7f}, {float(exp_lon):.7f}, {float(exp_alt):.2f} m); tolerance {anchor_tolerance_m} m. "
                 "Move the vehicle to the start point or fly without the fixed georeference.")
     rel_alt = path.waypoints[:, 2] - floor_z
+    radii = np.full(len(path.waypoints), profile.acceptance_radius_m)
+    if map is not None and profile.min_acceptance_radius_m is not None:
+        # tight places: the corner may be cut by up to the radius, so keep radius <= clearance - UAV radius
+        uav_r = float(path.meta.get("uav_radius") or 0.25)
+        clear = np.asarray(map.clearance(path.waypoints, method="linear"), dtype=np.float64)
+        radii = np.clip(clear - uav_r, profile.min_acceptance_radius_m, profile.acceptance_radius_m)
 
     nan = float("nan")
     items = [make_item(0, MAV_CMD_NAV_TAKEOFF, MAV_FRAME_GLOBAL_RELATIVE_ALT_INT, deg_to_e7(home.lat), deg_to_e7(home.lon),
@@ -351,7 +358,7 @@ def build_mission(plan: Any, profile: Profile | None = None, home: GeoPoint | di
         hold = profile.takeoff_hold_s if kind == "start" else (profile.hold_s if kind in ("inspection", "end") else 0.0)
         seqs.append(len(items))
         items.append(make_item(len(items), MAV_CMD_NAV_WAYPOINT, MAV_FRAME_GLOBAL_RELATIVE_ALT_INT, deg_to_e7(lat[i]),
-                               deg_to_e7(lon[i]), float(rel_alt[i]), param1=hold, param2=profile.acceptance_radius_m,
+                               deg_to_e7(lon[i]), float(rel_alt[i]), param1=hold, param2=round(float(radii[i]), 3),
                                param4=nan))
     if profile.final_action == "land":
         # z: the floor under the end point relative to home (PX4 ignores it and lands on its

@@ -19,7 +19,10 @@ PX4 SITL recordings in ``missions/flights/px4-sih/``:
   of the waypoints, so 0.5 m leaves margin), and a slow cruise (1 m/s) so a corner is entered
   at low speed; ``MPC_XY_ERR_MAX`` 1 m keeps the setpoint close to the vehicle.
 * Corner cutting grows with speed and radius (``corner_5p0_stock``: 1.7 m at 5 m/s, 2 m radius).
-  -> 1 m/s cruise, ``MPC_ACC_HOR`` 2 m/s^2.
+  -> 1 m/s cruise, ``MPC_ACC_HOR`` 2 m/s^2, and, where the map says a waypoint is tight
+  (clearance < UAV radius + acceptance radius), a smaller radius there (clearance - UAV radius,
+  at least ``min_acceptance_radius_m`` 0.3 m), so that cutting that corner by up to the radius
+  keeps the UAV off the wall.
 """
 from __future__ import annotations
 
@@ -56,6 +59,10 @@ class Profile(BaseModel):
 
     cruise_speed_m_s: float = Field(1.0, gt=0.0, le=15.0, description="horizontal cruise speed (DO_CHANGE_SPEED, MPC_XY_CRUISE)")
     acceptance_radius_m: float = Field(0.5, ge=0.1, le=10.0, description="horizontal acceptance radius of every waypoint (param2)")
+    min_acceptance_radius_m: float | None = Field(
+        0.3, ge=0.1, le=10.0,
+        description="with a map: a waypoint closer to obstacles than UAV radius + acceptance radius gets a smaller "
+                    "radius (clearance - UAV radius), down to this; None: the same radius everywhere")
     altitude_acceptance_m: float = Field(0.2, ge=0.05, le=5.0, description="vertical acceptance (NAV_MC_ALT_RAD)")
     hold_s: float = Field(2.0, ge=0.0, le=600.0, description="hold time at inspection points (param1)")
     takeoff_hold_s: float = Field(2.0, ge=0.0, le=600.0, description="hold at the start point right after takeoff")
@@ -78,6 +85,9 @@ class Profile(BaseModel):
             lo_hi = PX4_PARAM_RANGES.get(name)
             if lo_hi and not lo_hi[0] <= float(value) <= lo_hi[1]:
                 raise ValueError(f"extra_params: {name}={value} is outside PX4's range [{lo_hi[0]}, {lo_hi[1]}]")
+        if self.min_acceptance_radius_m is not None and self.min_acceptance_radius_m > self.acceptance_radius_m:
+            raise ValueError(f"min_acceptance_radius_m {self.min_acceptance_radius_m} exceeds acceptance_radius_m "
+                             f"{self.acceptance_radius_m}")
         if self.cruise_speed_m_s > self.px4_params().get("MPC_XY_VEL_MAX", 12.0):
             raise ValueError(f"cruise_speed_m_s {self.cruise_speed_m_s} exceeds MPC_XY_VEL_MAX")
         return self

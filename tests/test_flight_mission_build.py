@@ -45,8 +45,14 @@ def test_items_are_shaped_like_px4s(scene1):
     assert (speed["param1"], speed["param2"], speed["param3"]) == (1.0, prof.cruise_speed_m_s, -1.0)
     wps = m.items[2:-1]
     assert len(wps) == len(plan["waypoints"]) and [w["seq"] for w in wps] == m.waypoint_seq
-    assert all(w["command"] == 16 and w["frame"] == 6 and w["param2"] == prof.acceptance_radius_m and math.isnan(w["param4"])
-               for w in wps)
+    assert all(w["command"] == 16 and w["frame"] == 6 and math.isnan(w["param4"]) for w in wps)
+    # acceptance radius: the profile's, smaller where the map says the waypoint is tight
+    clear = scene1.map.clearance(np.asarray(plan["waypoints"]), method="linear")
+    expected = np.clip(clear - scene1.uav_radius, prof.min_acceptance_radius_m, prof.acceptance_radius_m)
+    assert [w["param2"] for w in wps] == pytest.approx(expected, abs=1e-3)
+    assert max(w["param2"] for w in wps) == prof.acceptance_radius_m
+    flat = build_mission(plan, Profile(min_acceptance_radius_m=None), HOME, map=scene1.map)
+    assert {w["param2"] for w in flat.items[2:-1]} == {prof.acceptance_radius_m}
     holds = [w["param1"] for w in wps]
     assert holds[0] == prof.takeoff_hold_s
     assert all(holds[i] == prof.hold_s for i in plan["fixed_index"][1:])

@@ -175,7 +175,9 @@ def test_replay_takes_the_flown_items_from_the_flight_folder(scene, tmp_path):
     export_items_json(flown, tmp_path / "mission_items.json")
     res = replay_tlog(tmp_path / "flight.tlog", tmp_path / "path.json")
     assert "items from mission_items.json" in res.notes
-    assert {w["acceptance_radius_m"] for w in res.report["waypoints"]} == {0.8}
+    flown_radii = [it["param2"] for it in flown.items if it["command"] == 16]
+    assert [w["acceptance_radius_m"] for w in res.report["waypoints"]] == flown_radii
+    assert max(flown_radii) == 0.8  # not the default profile's 0.5
 
 
 def test_global_position_only_tlog(tmp_path):
