@@ -114,7 +114,23 @@ class Map:
         if occ.any():
             i = int(np.flatnonzero(occ)[0])
             raise MapError(f"point {i} {seeds[i].round(3).tolist()} lies in an occupied voxel")
-        return Map(self.grid, name=self.name, georef=self.georef, reachable=self.free_space(seeds))
+        labels = self._free_labels
+        idx = self.grid.world_to_index(seeds)
+        keep = tuple(sorted(set(int(v) for v in labels[tuple(idx.T)]) - {0}))
+        cache = self.__dict__.setdefault("_restricted", {})
+        if keep not in cache:  # the same components -> the same map (and its distance field)
+            cache[keep] = Map(self.grid, name=self.name, georef=self.georef,
+                              reachable=np.isin(labels, np.asarray(keep, dtype=labels.dtype)))
+        return cache[keep]
+
+    @cached_property
+    def _free_labels(self) -> np.ndarray:
+        """Face-connected components of the free space (0 = not free), computed once."""
+        from scipy import ndimage
+
+        free = ~self.grid.occupied if self.reachable is None else self.reachable
+        return ndimage.label(free)[0]
+
     @cached_property
     def octree(self):
         return build_octree(self.grid)
@@ -145,9 +161,7 @@ class Map:
         free = ~self.grid.occupied if self.reachable is None else self.reachable
         if seeds is None:
             return free
-        from scipy import ndimage
-
-        labels, _ = ndimage.label(free)
+        labels = self._free_labels
         seeds = np.asarray(seeds, dtype=np.float64).reshape(-1, 3)
         idx = self.grid.world_to_index(seeds[self.grid.contains(seeds)])
         keep = np.unique(labels[tuple(idx.T)])

@@ -94,7 +94,8 @@ def test_path_through_a_wall_is_infeasible_with_a_finite_ranked_penalty():
     # voxels from the wall is 0.1 d - 0.05. Samples every 0.05 m from x = 1.025, never on a
     # voxel face. F2 / k = 0.8 * 0.5 + 2 * 0.1 * (0.45 + 0.35 + 0.25 + 0.15 + 0.05) = 0.65.
     # With r = 0.2: violation V = 0.8 * 0.2 + 2 * 0.1 * (0.15 + 0.05) = 0.2 (metres x metres).
-    m = Map.from_boxes([{"min": [4.6, 0, 0], "max": [5.4, 4, 4]}], [[0, 0, 0], [10.5, 4, 4]], RES)
+    # (the wall leaves a 0.6 m gap under the ceiling, so both sides are one connected free space)
+    m = Map.from_boxes([{"min": [4.6, 0, 0], "max": [5.4, 4, 3.4]}], [[0, 0, 0], [10.5, 4, 4]], RES)
     a, b = [1.025, 2, 2], [9.025, 2, 2]
     leg = leg_of(m, a, b, 7, safety_distance=0.5, uav_radius=0.2)
     w = on_chord(a, b, 7)
@@ -107,7 +108,7 @@ def test_path_through_a_wall_is_infeasible_with_a_finite_ranked_penalty():
     assert bd["cost"] == pytest.approx(expected, rel=1e-5)
     assert leg.evaluate(w) == pytest.approx(expected, rel=1e-3)
     # a thicker wall is ranked as more infeasible; every infeasible path costs more than a feasible one
-    m2 = Map.from_boxes([{"min": [4.6, 0, 0], "max": [6.2, 4, 4]}], [[0, 0, 0], [10.5, 4, 4]], RES)
+    m2 = Map.from_boxes([{"min": [4.6, 0, 0], "max": [6.2, 4, 3.4]}], [[0, 0, 0], [10.5, 4, 4]], RES)
     thick = leg_of(m2, a, b, 7, safety_distance=0.5, uav_radius=0.2).evaluate(w)
     assert thick > leg.evaluate(w) > wt.infeasible_base
 

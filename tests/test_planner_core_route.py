@@ -137,3 +137,40 @@ def test_corridor_plan_errors_are_one_line(tmp_path, capsys):
     assert "obstacle" in capsys.readouterr().err
     assert main(["plan", str(mf), "--end", "11,1,1.5"]) == 2
     assert "needs --start" in capsys.readouterr().err
+
+
+def _walled_map():
+    """Two rooms split by a solid wall at 4.5 <= x <= 5.5, and a sealed cavity (free voxels
+    with walls all round, like the void behind a scanned corridor wall) in the left room."""
+    boxes = [{"min": [4.5, 0, 0], "max": [5.5, 4, 3]}]
+    lo, hi, t = np.array([1.0, 2.2, 0.5]), np.array([3.0, 3.8, 2.5]), 0.2  # cavity shell
+    for ax in range(3):
+        for side in (0, 1):
+            a, b = lo.copy(), hi.copy()
+            if side == 0:
+                b[ax] = lo[ax] + t
+            else:
+                a[ax] = hi[ax] - t
+            boxes.append({"min": a.tolist(), "max": b.tolist()})
+    return Map.from_boxes(boxes, [[0, 0, 0], [10, 4, 3]], 0.1, name="walled")
+
+
+def test_unreachable_free_space_counts_as_obstacle():
+    m = _walled_map()
+    inside_cavity = np.array([[2.0, 3.0, 1.5]])
+    assert m.clearance(inside_cavity)[0] > 0.5  # as scanned: the cavity looks free
+    rp = RouteProblem(m, [[0.5, 0.5, 1.5], [3.5, 1.0, 1.5]], n_waypoints=4, safety_distance=0.3)
+    assert rp.map.clearance(inside_cavity)[0] == 0.0  # for the planner it is not
+    assert rp.map.clearance(np.array([[0.5, 0.5, 1.5]]))[0] == pytest.approx(m.clearance(np.array([[0.5, 0.5, 1.5]]))[0])
+    leg = rp.legs[0]
+    c = leg.clearance(inside_cavity[None])  # the leg's own field agrees
+    assert float(np.min(c)) == 0.0
+    # the same components give the same restricted map (its distance field is computed once)
+    assert RouteProblem(m, [[0.6, 0.5, 1.5], [3.4, 1.0, 1.5]], n_waypoints=4, safety_distance=0.3).map is rp.map
+
+
+def test_points_in_unconnected_free_space_are_a_clear_error():
+    with pytest.raises(PlanError, match="start .* and end .* are not connected through free space"):
+        RouteProblem(_walled_map(), [[1, 1, 1.5], [8, 2, 1.5]], n_waypoints=4, safety_distance=0.3)
+    with pytest.raises(PlanError, match="inspection point 1 .* lies in an occupied voxel"):
+        RouteProblem(_walled_map(), [[1, 1, 1.5], [5, 2, 1.5], [8, 2, 1.5]], n_waypoints=4, safety_distance=0.3)
