@@ -63,6 +63,22 @@ def flight_timeout(mission: Mission, profile: Profile) -> float:
     return 120.0 + 4.0 * length / max(profile.cruise_speed_m_s, 0.1) + 2.0 * holds + 10.0 * mission.takeoff_alt
 
 
+def _recorded_track(tlog: Path, mission: Mission, live):
+    """The track the report is built from: the one in the flight's own ``.tlog`` (every
+    position message in stream order, each with the MISSION_CURRENT before it), so that
+    ``corridor fly`` and ``corridor replay`` of the same flight give the same report. The
+    live MAVSDK track is the fallback when the log cannot be read or holds fewer samples."""
+    from flight.tlog import read_tlog
+
+    try:
+        logged = read_tlog(tlog, items=mission.items).track
+    except (FlightError, OSError, ValueError) as exc:
+        return live, f"live telemetry (tlog unreadable: {exc})"
+    if len(logged) < len(live):
+        return live, f"live telemetry (the tlog has {len(logged)} samples, the link {len(live)})"
+    return logged, "tlog"
+
+
 def fly_plan(plan: dict, url: str | None, profile: Profile | None, out_dir: str | Path,
              progress: Callable[[dict], None] | None = None, map=None, *, speedup: float = 1.0,
              noise: float = 0.0, seed: int = 0, timeouts: Timeouts | None = None,
@@ -112,7 +128,7 @@ def fly_plan(plan: dict, url: str | None, profile: Profile | None, out_dir: str 
         if handle is not None:
             handle.stop()
     mission: Mission = holder["mission"]
-    track = res.track
+    track, track_source = _recorded_track(tlog, mission, res.track)
     track.to_csv(out / "track.csv")
     export_plan(mission, out / "mission.plan")
     (out / "mission_items.json").write_text(json.dumps({"items": items_to_json(mission.items)}, indent=1))
@@ -128,7 +144,7 @@ def fly_plan(plan: dict, url: str | None, profile: Profile | None, out_dir: str 
     }
     rep["targets"]["all_met"] = bool(rep["targets"]["inspection_points_reached"] and rep["targets"]["max_xte_ok"]
                                      and rep["targets"]["clearance_ok"] is not False)
-    rep["flight"] = {"url": url, "builtin_vehicle": handle is not None, "speedup": speedup if handle else None,
+    rep["flight"] = {"url": url, "track_source": track_source, "live_samples": len(res.track), "builtin_vehicle": handle is not None, "speedup": speedup if handle else None,
                      "noise": noise if handle else None, "home": mission.home.as_dict(),
                      "params_set": res.params_set, "download_matches_upload": res.download_matches,
                      "wall_s": round(res.wall_s, 2), "vehicle_s": round(res.vehicle_s, 2),
