@@ -1,4 +1,6 @@
-"""Request dependencies: the app's shared objects and the API token check."""
+"""Request dependencies: the app's shared objects and the API token check. They are ``async``
+because they do not block: FastAPI runs a plain ``def`` dependency in its thread pool, a
+thread hop per dependency per request."""
 from __future__ import annotations
 
 import secrets
@@ -11,23 +13,23 @@ from service.settings import Settings
 _bearer = HTTPBearer(auto_error=False, description="the server's API token (CORRIDOR_API_TOKEN)")
 
 
-def get_settings(request: Request) -> Settings:
+async def get_settings(request: Request) -> Settings:
     return request.app.state.settings
 
 
-def get_store(request: Request):
+async def get_store(request: Request):
     return request.app.state.store
 
 
-def get_maps(request: Request):
+async def get_maps(request: Request):
     return request.app.state.maps
 
 
-def get_jobs(request: Request):
+async def get_jobs(request: Request):
     return request.app.state.jobs
 
 
-def require_token(request: Request, cred: HTTPAuthorizationCredentials | None = Depends(_bearer)) -> None:
+async def require_token(request: Request, cred: HTTPAuthorizationCredentials | None = Depends(_bearer)) -> None:
     """Every request that changes state or commands a vehicle carries ``Authorization: Bearer <token>``."""
     token = request.app.state.settings.api_token
     if cred is None or cred.scheme.lower() != "bearer":

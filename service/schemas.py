@@ -101,7 +101,7 @@ class PlanRequest(Strict):
     algorithm: Algorithm = "gspsode"  # type: ignore[valid-type]
     population: int = Field(40, ge=2, le=2000)
     iterations: int = Field(40, ge=1, le=10_000)
-    waypoints: int = Field(20, ge=1, le=500, description="free waypoints of the path (the planner's n_waypoints)")
+    waypoints: int = Field(25, ge=1, le=500, description="free waypoints per leg (the planner's n_waypoints; the paper's N = 25)")
     weights: dict[str, Finite] | None = Field(None, description="cost weights (planner.CostWeights fields)")
     seed: int = Field(0, ge=0, le=2**32 - 1)
     safety_distance: Finite | None = Field(None, ge=0, le=10)

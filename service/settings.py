@@ -41,7 +41,7 @@ class Settings(BaseSettings):
     # limits
     max_upload_bytes: int = Field(64 * 1024 * 1024, ge=1024)
     max_voxels: int = Field(20_000_000, ge=1000)
-    max_budget: int = Field(200 * 200 * 40, ge=1)  # population x iterations x waypoints
+    max_budget: int = Field(500 * 500 * 50, ge=1)  # population x iterations x waypoints (the paper: 500 x 500 x 25)
     max_inspection_points: int = Field(50, ge=0)
     plan_time_limit_s: float = Field(900.0, gt=0)
     flight_time_limit_s: float = Field(1800.0, gt=0)

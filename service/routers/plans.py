@@ -8,7 +8,7 @@ import math
 from typing import Annotated
 
 import numpy as np
-from fastapi import APIRouter, Depends, HTTPException, Query, Request
+from fastapi import APIRouter, Depends, HTTPException, Query, Request, Response
 
 from service.dependencies import get_jobs, get_maps, get_settings, get_store, require_token
 from service.schemas import ERRORS, PlanAccepted, PlanList, PlanOut, PlanRequest
@@ -108,8 +108,43 @@ def _get(store, plan_id: str) -> dict:
 
 
 @router.get("/{plan_id}", response_model=PlanOut, responses=ERRORS, summary="status, progress, result")
-def get_plan(plan_id: str, store=Depends(get_store)) -> PlanOut:
-    return plan_out(_get(store, plan_id))
+async def get_plan(plan_id: str, request: Request, store=Depends(get_store)) -> Response:
+    """The most polled call (UIs, SITL tests and CI poll it while every worker plans), so it
+    stays in the event loop: one indexed SQLite read (WAL: readers never wait for the job
+    threads' writes), serialised once by pydantic; a finished plan never changes, so its bytes
+    are kept (a small LRU) and served as they are."""
+    cache = request.app.state.__dict__.setdefault("plan_docs", _DocCache())
+    body = cache.get(plan_id)
+    if body is None:
+        row = _get(store, plan_id)
+        body = plan_out(row).model_dump_json().encode()
+        if row["status"] in TERMINAL:
+            cache.put(plan_id, body)
+    return Response(body, media_type="application/json")
+
+
+class _DocCache:
+    """Finished plans' response bodies, least recently used out first."""
+
+    def __init__(self, max_bytes: int = 64 * 1024 * 1024) -> None:
+        from collections import OrderedDict
+
+        self._d: OrderedDict[str, bytes] = OrderedDict()
+        self._bytes, self.max_bytes = 0, max_bytes
+
+    def get(self, key: str) -> bytes | None:
+        v = self._d.get(key)
+        if v is not None:
+            self._d.move_to_end(key)
+        return v
+
+    def put(self, key: str, body: bytes) -> None:
+        if key in self._d:
+            return
+        self._d[key] = body
+        self._bytes += len(body)
+        while self._bytes > self.max_bytes and len(self._d) > 1:
+            self._bytes -= len(self._d.popitem(last=False)[1])
 
 
 @router.delete("/{plan_id}", response_model=PlanOut, responses=ERRORS, dependencies=[Depends(require_token)],
