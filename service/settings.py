@@ -49,6 +49,11 @@ class Settings(BaseSettings):
     # SQLite: NORMAL is durable against a killed process in WAL mode; FULL also against power loss
     sqlite_synchronous: Literal["NORMAL", "FULL"] = "FULL"
     worker_nice: int = Field(10, ge=0, le=19)
+    # the built-in SITL vehicle (vehicles of kind "sim"): simulated seconds per wall second,
+    # disturbance level (0 off, 1 SIH-like) and seed
+    sim_speedup: float = Field(1.0, gt=0.0, le=100.0)
+    sim_noise: float = Field(0.0, ge=0.0, le=5.0)
+    sim_seed: int = Field(0, ge=0)
 
     @field_validator("data_dir")
     @classmethod
