@@ -8,7 +8,7 @@ from __future__ import annotations
 import json
 import math
 from pathlib import Path
-from typing import Any, Callable
+from typing import Callable
 
 from flight.client import Timeouts, fly_mission
 from flight.errors import FlightError
@@ -16,29 +16,10 @@ from flight.files import export_plan
 from flight.mission import Mission, PlannedPath, build_mission, items_to_json
 from flight.profile import Profile
 from flight.report import analyse, save_report_png
+from planner.result import json_safe
 
 #: the issue's targets for a corridor flight (noise off)
 TARGET_MAX_XTE_M = 0.5
-
-
-def _jsonable(o: Any):
-    import numpy as np
-
-    if isinstance(o, dict):
-        return {str(k): _jsonable(v) for k, v in o.items()}
-    if isinstance(o, (list, tuple)):
-        return [_jsonable(v) for v in o]
-    if isinstance(o, np.ndarray):
-        return _jsonable(o.tolist())
-    if isinstance(o, (np.floating, float)):
-        return None if not math.isfinite(float(o)) else float(o)
-    if isinstance(o, (np.integer,)):
-        return int(o)
-    if isinstance(o, (np.bool_,)):
-        return bool(o)
-    if isinstance(o, Path):
-        return str(o)
-    return o
 
 
 def _load_map(plan: dict):
@@ -152,6 +133,6 @@ def fly_plan(plan: dict, url: str | None, profile: Profile | None, out_dir: str 
     rep["files"] = {"report": str(out / "report.json"), "track": str(out / "track.csv"), "tlog": str(tlog),
                     "mission_plan": str(out / "mission.plan"), "mission_items": str(out / "mission_items.json"),
                     "png": str(png)}
-    rep = _jsonable(rep)
+    rep = json_safe(rep)
     (out / "report.json").write_text(json.dumps(rep, indent=1))
     return rep

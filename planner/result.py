@@ -14,7 +14,7 @@ from __future__ import annotations
 import json
 import math
 from dataclasses import dataclass, field
-from pathlib import Path
+from pathlib import Path, PurePath
 
 import numpy as np
 
@@ -67,12 +67,12 @@ class PlanResult:
                 "fixed_points": np.asarray(self.fixed_points, float).tolist(),
                 "fixed_index": [int(i) for i in self.fixed_index],
                 "waypoints": np.asarray(self.path, float).tolist(), "cost": float(self.cost),
-                "breakdown": _plain(self.breakdown), "lower_bound": self.lower_bound,
+                "breakdown": json_safe(self.breakdown), "lower_bound": self.lower_bound,
                 "leg_lower_bounds": self.leg_lower_bounds,
                 "safety_distance": self.safety_distance, "uav_radius": self.uav_radius,
                 "curve": [float(c) for c in self.curve], "evaluations": int(self.evaluations),
-                "wall_s": float(self.wall_s), "legs": _plain(self.legs), "stopped": self.stopped,
-                "settings": _plain(self.settings)}
+                "wall_s": float(self.wall_s), "legs": json_safe(self.legs), "stopped": self.stopped,
+                "settings": json_safe(self.settings)}
 
     @classmethod
     def from_json(cls, d: dict) -> "PlanResult":
@@ -131,18 +131,21 @@ def _points(v, name: str) -> np.ndarray:
     return a
 
 
-def _plain(o):
-    """numpy scalars/arrays -> JSON types; non-finite floats -> None (JSON has no NaN)."""
+def json_safe(o):
+    """numpy scalars/arrays -> JSON types, paths -> str, non-finite floats -> None (JSON has no
+    NaN): the one converter every JSON document of the project goes through."""
     if isinstance(o, dict):
-        return {str(k): _plain(v) for k, v in o.items()}
+        return {str(k): json_safe(v) for k, v in o.items()}
     if isinstance(o, (list, tuple)):
-        return [_plain(v) for v in o]
+        return [json_safe(v) for v in o]
     if isinstance(o, np.ndarray):
-        return _plain(o.tolist())
+        return json_safe(o.tolist())
     if isinstance(o, (bool, np.bool_)):
         return bool(o)
     if isinstance(o, (int, np.integer)):
         return int(o)
     if isinstance(o, (float, np.floating)):
         return float(o) if math.isfinite(o) else None
+    if isinstance(o, PurePath):
+        return str(o)
     return o

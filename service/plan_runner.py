@@ -14,6 +14,7 @@ from pathlib import Path
 
 import numpy as np
 
+from planner.result import json_safe as clean_json  # the service's name for it
 from service.workers import JobCancelled, JobTimeout, lower_bound_task
 
 
@@ -85,19 +86,3 @@ def run_plan(plan_id: str, spec: dict, map_path: Path, backend, *, progress, sho
     return clean_json(doc)
 
 
-def clean_json(o):
-    """JSON-safe: numpy scalars/arrays to Python, non-finite floats to None."""
-    if isinstance(o, dict):
-        return {str(k): clean_json(v) for k, v in o.items()}
-    if isinstance(o, (list, tuple)):
-        return [clean_json(v) for v in o]
-    if isinstance(o, np.ndarray):
-        return clean_json(o.tolist())
-    if isinstance(o, (np.floating, float)):
-        f = float(o)
-        return f if math.isfinite(f) else None
-    if isinstance(o, np.integer):
-        return int(o)
-    if isinstance(o, np.bool_):
-        return bool(o)
-    return o
