@@ -13,7 +13,7 @@ SCENE_FLIGHTS = sorted(p for p in FLIGHTS.glob("scene*") if (p / "flight.tlog").
 
 
 def test_scene_flights_are_committed():
-    assert [p.name for p in SCENE_FLIGHTS][:1] == ["scene1"]
+    assert [p.name for p in SCENE_FLIGHTS] == ["scene1", "scene2", "scene3"]
 
 
 @pytest.mark.parametrize("folder", SCENE_FLIGHTS, ids=lambda p: p.name)
