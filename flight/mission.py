@@ -296,6 +296,74 @@ def _accept(item: dict, profile: Profile) -> float:
     return float(profile.acceptance_radius_m)
 
 
+def acceptance_radii(path: "PlannedPath", profile: Profile, map=None) -> np.ndarray:
+    """Acceptance radius (param2) of every waypoint.
+
+    PX4 switches to the next item as soon as the vehicle is inside the circle (several at once
+    when they are closer together than the radius), so near a waypoint it flies roughly the
+    chord from the point ``radius`` before it to the point ``radius`` after it; and when the
+    vehicle misses a circle (tracking noise) it turns back for it, a multi-metre excursion
+    (``zigzag_1p5_repeat``). So the fixed points (start, inspection points, end: they carry holds
+    and must be reached) get ``acceptance_radius_m``, and the planner's intermediate waypoints,
+    dense and gently turning, the largest radius up to ``pass_radius_m`` whose chord keeps the
+    UAV radius off every obstacle and stays within ``max_corner_cut_m`` of the planned path.
+    ``min_acceptance_radius_m`` is the floor (also for tight fixed points). Without a map, or
+    with ``min_acceptance_radius_m`` None, every waypoint gets ``acceptance_radius_m``."""
+    n = len(path.waypoints)
+    acc = profile.acceptance_radius_m
+    radii = np.full(n, acc)
+    if map is None or profile.min_acceptance_radius_m is None:
+        return radii
+    w = path.waypoints
+    uav_r = float(path.meta.get("uav_radius") or 0.25)
+    lo = profile.min_acceptance_radius_m
+    fixed = sorted(int(i) for i in path.fixed_index)
+    room = np.asarray(map.clearance(w, method="linear"), dtype=np.float64) - uav_r
+    radii[fixed] = np.clip(room[fixed], lo, acc)
+    hi = max(profile.pass_radius_m if profile.pass_radius_m is not None else acc, acc)
+    if hi <= lo or n < 3:
+        return radii
+    seg = np.linalg.norm(np.diff(w, axis=0), axis=1)
+    s_w = np.concatenate([[0.0], np.cumsum(seg)])
+    candidates = np.unique(np.clip(np.linspace(hi, lo, 8), lo, hi))[::-1]
+    for i in range(n):
+        if i in fixed:
+            continue
+        k = int(np.searchsorted(fixed, i))
+        s_lo, s_hi = s_w[fixed[k - 1]], s_w[fixed[k]]  # the chord never reaches past a fixed point
+        radii[i] = lo
+        for r in candidates:
+            a_s, b_s = max(s_w[i] - r, s_lo), min(s_w[i] + r, s_hi)
+            a, b = _point_at(w, s_w, a_s), _point_at(w, s_w, b_s)
+            m = max(int(np.ceil(np.linalg.norm(b - a) / 0.05)), 1)
+            chord = a + (b - a) * (np.arange(m + 1) / m)[:, None]
+            if np.min(map.clearance(chord, method="linear")) < uav_r:
+                continue
+            j0, j1 = int(np.searchsorted(s_w, a_s, "right")) - 1, int(np.searchsorted(s_w, b_s, "left"))
+            if _max_distance_to_polyline(chord, w[max(j0, 0):min(j1, n - 1) + 1]) > profile.max_corner_cut_m:
+                continue
+            radii[i] = r
+            break
+    return radii
+
+
+def _point_at(w: np.ndarray, s_w: np.ndarray, s: float) -> np.ndarray:
+    j = int(np.clip(np.searchsorted(s_w, s, "right") - 1, 0, len(w) - 2))
+    L = s_w[j + 1] - s_w[j]
+    t = 0.0 if L <= 0 else (s - s_w[j]) / L
+    return w[j] + (w[j + 1] - w[j]) * float(np.clip(t, 0.0, 1.0))
+
+
+def _max_distance_to_polyline(p: np.ndarray, poly: np.ndarray) -> float:
+    if len(poly) < 2:
+        return float(np.min(np.linalg.norm(p - poly[0], axis=1))) if len(poly) else 0.0
+    a, b = poly[:-1], poly[1:]
+    ab = b - a
+    t = np.einsum("pkj,kj->pk", p[:, None, :] - a[None], ab) / np.maximum(np.einsum("kj,kj->k", ab, ab), 1e-12)
+    q = a[None] + np.clip(t, 0.0, 1.0)[..., None] * ab[None]
+    return float(np.max(np.min(np.linalg.norm(p[:, None, :] - q, axis=2), axis=1)))
+
+
 def build_mission(plan: Any, profile: Profile | None = None, home: GeoPoint | dict | None = None, *,
                   map=None, ground_z: float | None = None, georeference: GeoPoint | dict | None = None,
                   anchor_tolerance_m: float = 1.0) -> Mission:
@@ -341,12 +409,7 @@ def build_mission(plan: Any, profile: Profile | None = None, home: GeoPoint | di
                 f"({float(exp_lat):.7f}, {float(exp_lon):.7f}, {float(exp_alt):.2f} m); tolerance {anchor_tolerance_m} m. "
                 "Move the vehicle to the start point or fly without the fixed georeference.")
     rel_alt = path.waypoints[:, 2] - floor_z
-    radii = np.full(len(path.waypoints), profile.acceptance_radius_m)
-    if map is not None and profile.min_acceptance_radius_m is not None:
-        # tight places: the corner may be cut by up to the radius, so keep radius <= clearance - UAV radius
-        uav_r = float(path.meta.get("uav_radius") or 0.25)
-        clear = np.asarray(map.clearance(path.waypoints, method="linear"), dtype=np.float64)
-        radii = np.clip(clear - uav_r, profile.min_acceptance_radius_m, profile.acceptance_radius_m)
+    radii = acceptance_radii(path, profile, map)
 
     nan = float("nan")
     items = [make_item(0, MAV_CMD_NAV_TAKEOFF, MAV_FRAME_GLOBAL_RELATIVE_ALT_INT, deg_to_e7(home.lat), deg_to_e7(home.lon),

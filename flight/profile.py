@@ -63,6 +63,16 @@ class Profile(BaseModel):
         0.3, ge=0.1, le=10.0,
         description="with a map: a waypoint closer to obstacles than UAV radius + acceptance radius gets a smaller "
                     "radius (clearance - UAV radius), down to this; None: the same radius everywhere")
+    pass_radius_m: float | None = Field(
+        0.5, ge=0.1, le=10.0,
+        description="with a map: the largest acceptance radius of the planner's intermediate waypoints (gentle "
+                    "turns, no hold), so that tracking noise does not make the vehicle miss a circle and turn back; "
+                    "limited so that the chord through the circle keeps the UAV radius off obstacles and stays "
+                    "within max_corner_cut_m of the path. None: acceptance_radius_m")
+    max_corner_cut_m: float = Field(
+        0.2, ge=0.0, le=5.0,
+        description="with a map: how far the chord PX4 flies through an intermediate waypoint's circle may stray "
+                    "from the planned path (bounds pass_radius_m on curves)")
     altitude_acceptance_m: float = Field(0.2, ge=0.05, le=5.0, description="vertical acceptance (NAV_MC_ALT_RAD)")
     hold_s: float = Field(2.0, ge=0.0, le=600.0, description="hold time at inspection points (param1)")
     takeoff_hold_s: float = Field(2.0, ge=0.0, le=600.0, description="hold at the start point right after takeoff")

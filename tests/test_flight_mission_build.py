@@ -46,10 +46,11 @@ def test_items_are_shaped_like_px4s(scene1):
     wps = m.items[2:-1]
     assert len(wps) == len(plan["waypoints"]) and [w["seq"] for w in wps] == m.waypoint_seq
     assert all(w["command"] == 16 and w["frame"] == 6 and math.isnan(w["param4"]) for w in wps)
-    # acceptance radius: the profile's, smaller where the map says the waypoint is tight
+    # acceptance radius: the profile's at the fixed points, smaller where the map says they are tight
     clear = scene1.map.clearance(np.asarray(plan["waypoints"]), method="linear")
-    expected = np.clip(clear - scene1.uav_radius, prof.min_acceptance_radius_m, prof.acceptance_radius_m)
-    assert [w["param2"] for w in wps] == pytest.approx(expected, abs=1e-3)
+    fixed = plan["fixed_index"]
+    expected = np.clip(clear[fixed] - scene1.uav_radius, prof.min_acceptance_radius_m, prof.acceptance_radius_m)
+    assert [wps[i]["param2"] for i in fixed] == pytest.approx(expected, abs=1e-3)
     assert max(w["param2"] for w in wps) == prof.acceptance_radius_m
     flat = build_mission(plan, Profile(min_acceptance_radius_m=None), HOME, map=scene1.map)
     assert {w["param2"] for w in flat.items[2:-1]} == {prof.acceptance_radius_m}
@@ -183,3 +184,36 @@ def test_item_positions_rejects_local_frames():
         item_positions(normalize_items(items), HOME)
     with pytest.raises(MissionError, match="numbered"):
         normalize_items([dict(items[0], seq=3)])
+
+
+def test_acceptance_radius_keeps_the_cut_corner_off_the_walls():
+    """Intermediate waypoints: the largest radius (<= pass_radius_m) whose chord through the
+    circle keeps the UAV off obstacles and within max_corner_cut_m of the path; fixed points:
+    the profile's radius (less when tight, not below min_acceptance_radius_m)."""
+    from mapping import Map
+    from flight.mission import acceptance_radii
+
+    m = Map.from_boxes([{"min": [0, 0, 0], "max": [20, 20, 0.5]}], [[0, 0, 0], [20, 20, 6]], 0.1)  # a floor
+    # along x at 3 m, a 90 degree corner at (10, 5), then along y; all 2.5 m above the floor
+    w = [[2, 5, 3], [4, 5, 3], [6, 5, 3], [8, 5, 3], [10, 5, 3], [10, 7, 3], [10, 9, 3]]
+    plan = {"format": "corridor-path/1", "frame": "ENU", "waypoints": w, "fixed_index": [0, 3, 6], "uav_radius": 0.25}
+    path = PlannedPath.from_json(plan)
+    prof = Profile(pass_radius_m=1.5, max_corner_cut_m=0.2)
+    r = acceptance_radii(path, prof, m)
+    assert r[[0, 3, 6]].tolist() == [0.5, 0.5, 0.5]     # fixed points: the profile's radius
+    assert r[[1, 2, 5]].tolist() == [1.5, 1.5, 1.5]     # straight through: the pass radius
+    # the 90 degree corner: the chord from R before to R after strays R / 2 from the path
+    assert r[4] <= 2 * 0.2 and r[4] == pytest.approx(0.3)
+    assert acceptance_radii(path, Profile(pass_radius_m=1.5, max_corner_cut_m=0.5), m)[4] > 0.8
+    # 0.4 m above the floor: the fixed points are tight (room 0.15 m), the floor radius applies
+    low = Map.from_boxes([{"min": [0, 0, 0], "max": [20, 20, 2.6]}], [[0, 0, 0], [20, 20, 6]], 0.1)
+    r = acceptance_radii(path, prof, low)
+    assert r[0] == pytest.approx(0.3) and r[1] == pytest.approx(1.5)
+    # a pillar inside the corner: cutting it would hit the pillar, so the radius shrinks
+    pillar = Map.from_boxes([{"min": [0, 0, 0], "max": [20, 20, 0.5]}, {"min": [9.2, 5.3, 0], "max": [9.7, 5.8, 6]}],
+                            [[0, 0, 0], [20, 20, 6]], 0.1)
+    r_wide = acceptance_radii(path, Profile(pass_radius_m=1.5, max_corner_cut_m=5.0), m)[4]
+    r_pillar = acceptance_radii(path, Profile(pass_radius_m=1.5, max_corner_cut_m=5.0), pillar)[4]
+    assert r_wide == pytest.approx(1.5) and r_pillar < r_wide
+    assert set(acceptance_radii(path, Profile(min_acceptance_radius_m=None), low)) == {0.5}
+    assert set(acceptance_radii(path, prof, None)) == {0.5}
