@@ -4,13 +4,16 @@ plans, and plans finished per minute.
 A real ``corridor serve`` runs in a subprocess (``service.testing.ServerProcess``, local process
 pool). The benchmark keeps the plan queue non-empty (so every worker is busy all the time) with
 scene-1 plans, and runs ``--clients`` concurrent clients in this process (asyncio + httpx, one
-connection each) that poll ``GET /plans/{id}`` of random plans (queued, running and done ones)
-back to back, sleeping ``--think`` seconds between requests. Latency is measured on the client,
-from sending the request to having parsed the JSON body, so it includes the client's own
-overhead on this machine's 2 cores.
+connection each) that poll ``GET /plans/{id}`` of random plans (queued, running and done ones),
+each waiting ``--think`` seconds (default 0.1: every client polls at up to 10 Hz, faster than an
+operator UI or a CI job needs) between a response and its next request. ``--think 0`` is the
+saturation test: clients send back to back and the figure that matters is the throughput.
+Latency is measured on the client, from sending the request to having parsed the JSON body, so
+it includes the client's own overhead on this machine's 2 cores (which it shares with the
+server and its busy workers).
 
-    .venv/bin/python benchmarks/bench_service_load.py                     # 20 clients, 60 s
-    .venv/bin/python benchmarks/bench_service_load.py --clients 20 --think 0 --duration 60
+    .venv/bin/python benchmarks/bench_service_load.py                     # 20 clients at 10 Hz, 60 s
+    .venv/bin/python benchmarks/bench_service_load.py --think 0           # saturation
 """
 from __future__ import annotations
 
@@ -85,8 +88,7 @@ async def _run(srv: ServerProcess, args) -> dict:
         await asyncio.to_thread(srv.wait_plan, pid, 600)
     warm_stop = time.perf_counter() + 1e9
     finished: list[tuple[float, str]] = []
-    feeder_ids: list[str] = []
-    feed = asyncio.create_task(_feeder(srv, body, feeder_ids, args.backlog, warm_stop, finished))
+    feed = asyncio.create_task(_feeder(srv, body, ids, args.backlog, warm_stop, finished))  # appends to ids
     # wait until every worker is busy
     async with httpx.AsyncClient(base_url=srv.base, timeout=30) as c:
         for _ in range(600):
@@ -100,7 +102,7 @@ async def _run(srv: ServerProcess, args) -> dict:
     lat: list[float] = []
     errors: list[str] = []
     rng = random.Random(1)
-    pollers = [asyncio.create_task(_poller(srv.base, ids + feeder_ids, stop_at, args.think, lat, errors,
+    pollers = [asyncio.create_task(_poller(srv.base, ids, stop_at, args.think, lat, errors,
                                            random.Random(rng.random()))) for _ in range(args.clients)]
     samples = []
     async with httpx.AsyncClient(base_url=srv.base, timeout=30) as c:
@@ -128,7 +130,7 @@ async def _run(srv: ServerProcess, args) -> dict:
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--clients", type=int, default=20)
-    ap.add_argument("--think", type=float, default=0.0, help="seconds each client waits between requests")
+    ap.add_argument("--think", type=float, default=0.1, help="seconds each client waits between requests")
     ap.add_argument("--duration", type=float, default=60.0)
     ap.add_argument("--workers", type=int, default=os.cpu_count() or 2)
     ap.add_argument("--scene", default="scene1")
