@@ -13,7 +13,9 @@ What is modelled (each point was checked against the PX4 SITL recordings):
   finished, loitering", land and RTL commands, landing at ``MPC_LAND_SPEED`` with crawl near
   the ground, land detection and auto-disarm (``COM_DISARM_LAND``), preflight auto-disarm;
 * flight task: PX4 FlightTaskAuto's internal waypoints (target behind / previous in front /
-  off track, relative to the acceptance radius) and the jerk-limited ``PositionSmoother``;
+  off track, relative to the acceptance radius; the off-track test is 3-D against the target
+  altitude, as in the recorded PX4 build, so a riser or the climb after takeoff is flown
+  vertically first) and the jerk-limited ``PositionSmoother``;
 * takeoff as PX4's: spool-up, takeoff ramp, then a climb whose speed is limited by the
   distance left (fitted to the recordings: ``TAKEOFF_*`` constants below);
 * position control with PX4's default gains and a short actuator lag; optional wind gusts and
@@ -53,7 +55,8 @@ ACTUATOR_TAU = 0.05
 # The SIH vehicle follows PX4's setpoint about 0.2-0.25 s late (0.3 m behind at 1.3 m/s in
 # zigzag_1p5); this lag is what makes PX4's trajectory generator stretch its time
 # (MPC_XY_ERR_MAX) and cut corners more than its setpoint. Fitted on corner_5p0_stock and
-# dense_curve_2p0 (the flights whose timing is not dominated by noise): 0.25 s.
+# dense_curve_2p0 (the flights whose timing is not dominated by noise, see
+# ``flight.sim.calibration``): 0.25 s.
 TRACKING_DELAY_S = 0.25
 G = 9.80665
 
@@ -540,7 +543,17 @@ class Multicopter:
                 state = "target_behind"
             elif s < 0.0 and math.hypot(ppx, ppy) > tr.accept:
                 state = "previous_infront"
-            elif math.hypot(pos[0] - closest[0], pos[1] - closest[1]) > tr.accept:
+            elif math.hypot(pos[0] - closest[0], pos[1] - closest[1], pos[2] - closest[2]) > tr.accept:
+                # 3-D, against the point on the track at the *target altitude* (``_closest_pt`` has
+                # z = target z). For a while PX4 main carried
+                # ``(_position - _closest_pt).longerThan(_target_acceptance_radius)`` in
+                # FlightTaskAuto::_getCurrentState() instead of the 2-D
+                # ``Vector2f(_position - _closest_pt)`` (listed as a regression: 33be5d8356, fixed
+                # in 2c62caeb7d; that PX4 revision itself was not read here). The recorded build
+                # (5b6e441, 2025-02) behaves so: at every stairs_1p0 riser and after every takeoff
+                # the setpoint climbs on the spot (0.02-0.08 m/s horizontally) until
+                # hypot(cross-track, altitude error) drops below the acceptance radius, then flies
+                # the leg (offtrack re-plans every cycle, target = that point on the track).
                 state = "offtrack"
         if tr.version != self._ft_version or state != self._ft_state or state == "offtrack" or self._internal is None:
             here = (pos[0], pos[1], pos[2])
