@@ -19,8 +19,8 @@ What is modelled (each point was checked against the PX4 SITL recordings):
 * takeoff as PX4's: spool-up, takeoff ramp, then a climb whose speed is limited by the
   distance left (fitted to the recordings: ``TAKEOFF_*`` constants below);
 * position control with PX4's default gains and a short actuator lag; optional wind gusts and
-  estimator-like noise (an Ornstein-Uhlenbeck acceleration disturbance, sized so that the
-  vehicle tracks its setpoint with the 0.3-0.4 m RMS seen in SIH).
+  estimator-like noise (an Ornstein-Uhlenbeck acceleration disturbance per axis; level 1 is
+  calibrated on the recordings' vehicle-vs-setpoint statistics, see ``Noise``).
 """
 from __future__ import annotations
 
@@ -86,14 +86,35 @@ class Event:
 
 @dataclass
 class Noise:
-    """Disturbance model: ``level`` 1.0 is SIH-like (0.3-0.4 m RMS vs setpoint), 0 is off."""
+    """Disturbance model: ``level`` 1.0 is SIH-like, 0 is off.
+
+    An Ornstein-Uhlenbeck acceleration disturbance per axis (standard deviation ``sigma_*``,
+    correlation time ``tau_*``), scaled by ``level``. Level 1 is calibrated on what the PX4 SIH
+    recordings show for the vehicle (EKF position) against PX4's own setpoint, waypoint legs
+    (16 seeds per flight, offline; PX4 figures in brackets):
+
+    * horizontal RMS 0.32-0.33 m (0.31-0.43), per axis 0.22-0.24 m (0.22-0.31), max 0.65-0.78 m
+      (0.75-0.95); error correlation time 2.8-3.2 s (2.6-3.4 s);
+    * vertical RMS 0.14-0.16 m (0.14-0.16), max 0.26-0.38 m (0.29-0.41); correlation time
+      3.8-4.4 s (3.0-6.0 s);
+    * deviation from the planned path (3-D RMS / max): stairs_1p0 0.30 / 0.74 m (0.28 / 0.67),
+      zigzag_1p5 0.38 / 1.30 m (0.37 / 1.02; one seed in 16 misses a 0.3 m circle and makes
+      an excursion, as PX4 did in zigzag_1p5_repeat).
+
+    The slow wander (seconds, not a fast jitter) is what PX4's 0.3 m acceptance circles and its
+    3-D off-track re-planning react to; it sets the mission durations of zigzag_1p5 and
+    stairs_1p0 (see ``flight.sim.calibration``). Before this calibration level 1 was
+    ``tau_s`` 2, ``sigma_xy`` 0.55, ``sigma_z`` 0.8 (correlation 2.2-2.6 s, stairs deviation
+    0.33 / 0.84 m).
+    """
 
     level: float = 0.0
     seed: int = 0
     wind_ne: tuple[float, float] = (0.0, 0.0)   # steady wind push, m/s^2 equivalent
-    tau_s: float = 2.0
-    sigma_xy: float = 0.55                      # m/s^2 at level 1
-    sigma_z: float = 0.8
+    tau_s: float = 3.0                          # horizontal correlation time
+    sigma_xy: float = 0.47                      # m/s^2 at level 1
+    sigma_z: float = 0.7
+    tau_z_s: float | None = 5.0                 # vertical correlation time (None: tau_s)
 
 
 @dataclass
@@ -706,11 +727,12 @@ class Multicopter:
             a_cmd[1] *= amax / h
         lvl = self.noise.level
         if lvl > 0.0:
-            a = math.exp(-dt / self.noise.tau_s)
-            b = math.sqrt(1.0 - a * a)
-            sig = (self.noise.sigma_xy * lvl, self.noise.sigma_xy * lvl, self.noise.sigma_z * lvl)
+            nz = self.noise
+            sig = (nz.sigma_xy * lvl, nz.sigma_xy * lvl, nz.sigma_z * lvl)
+            taus = (nz.tau_s, nz.tau_s, nz.tau_z_s if nz.tau_z_s else nz.tau_s)
             for i in range(3):
-                self._dist[i] = a * self._dist[i] + b * sig[i] * self._rng.gauss(0.0, 1.0)
+                a = math.exp(-dt / taus[i])
+                self._dist[i] = a * self._dist[i] + math.sqrt(1.0 - a * a) * sig[i] * self._rng.gauss(0.0, 1.0)
         k = min(dt / ACTUATOR_TAU, 1.0)  # first-order lag of the achieved acceleration
         wind = (self.noise.wind_ne[0], self.noise.wind_ne[1], 0.0)
         for i in range(3):
