@@ -93,13 +93,16 @@ class Noise:
     recordings show for the vehicle (EKF position) against PX4's own setpoint, waypoint legs
     (16 seeds per flight, offline; PX4 figures in brackets):
 
-    * horizontal RMS 0.32-0.33 m (0.31-0.43), per axis 0.22-0.24 m (0.22-0.31), max 0.65-0.78 m
-      (0.75-0.95); error correlation time 2.8-3.2 s (2.6-3.4 s);
+    * horizontal RMS 0.32-0.33 m (0.31-0.43), per axis 0.22-0.24 m (0.22-0.31), max 0.63-0.78 m
+      (0.75-1.05); error correlation time 2.8-3.2 s (2.6-3.4 s) in the slow flights;
     * vertical RMS 0.14-0.16 m (0.14-0.16), max 0.26-0.38 m (0.29-0.41); correlation time
       3.8-4.4 s (3.0-6.0 s);
-    * deviation from the planned path (3-D RMS / max): stairs_1p0 0.30 / 0.74 m (0.28 / 0.67),
-      zigzag_1p5 0.38 / 1.30 m (0.37 / 1.02; one seed in 16 misses a 0.3 m circle and makes
-      an excursion, as PX4 did in zigzag_1p5_repeat).
+    * deviation from the planned path (3-D RMS / max): stairs_1p0 0.30 / 0.74 m (0.29 / 0.68),
+      zigzag_1p5 0.38 / 1.30 m (0.37 / 1.02; median max 0.88 m: seed 10 of 16 misses a 0.3 m
+      circle and makes a 6.4 m excursion, as PX4 did, 5.1 m, in zigzag_1p5_repeat);
+    * a 1 m/s corridor flight (scene 1, default profile, 8 seeds): 3-D cross-track RMS 0.29 m,
+      max 0.70 m (worst 0.93 m), like stairs_1p0's 0.29 / 0.68 m (before: 0.32 / 0.82, worst
+      1.11 m).
 
     The slow wander (seconds, not a fast jitter) is what PX4's 0.3 m acceptance circles and its
     3-D off-track re-planning react to; it sets the mission durations of zigzag_1p5 and
