@@ -5,7 +5,9 @@ fly its exact items (``mission_items.json``) on the built-in vehicle:
 
 * ``client``: through the MAVSDK client (the code that flies PX4), noise off, speed-up 20;
 * ``offline``: on the model directly (same physics, 50 Hz samples), noise off;
-* ``noisy``: on the model with SIH-like noise (level 1), several seeds (mean, range).
+* ``noisy``: on the model with SIH-like noise (level 1), seeds 0.. (mean; the duration range
+  is printed below the table). zigzag_1p5 and stairs_1p0 (0.3 m acceptance radius) have their
+  duration target on this row: their timing is set by PX4's noise (``flight.sim.calibration``).
 
 Figures (definitions in ``flight.sim.calibration``): distance of every sample of our track to
 PX4's track (progress-aware; median / p95 / max), mission duration (arming to the last
@@ -14,7 +16,7 @@ difference, and the fraction of waypoints within 0.25 m). Targets: median <= 0.2
 <= 0.6 m at <= 2 m/s (0.5 / 1.2 m at 5 m/s), duration within 15 %, closest approach within
 0.25 m.
 
-    .venv/bin/python benchmarks/compare_sim_px4.py [--seeds 3] [--no-client] [--json]
+    .venv/bin/python benchmarks/compare_sim_px4.py [--seeds 8] [--no-client] [--json]
 """
 from __future__ import annotations
 
@@ -28,8 +30,8 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from flight.sim.calibration import (CALIBRATION_FLIGHTS, compare, fly_offline, fly_through_client, limits_for,  # noqa: E402
-                                    load_recording, passes)
+from flight.sim.calibration import (CALIBRATION_FLIGHTS, NOISY_SEEDS, compare, fly_offline,  # noqa: E402
+                                    fly_through_client, limits_for, load_recording, passes)
 
 
 def ca_stats(fig: dict) -> dict:
@@ -51,7 +53,7 @@ def row(name: str, mode: str, fig: dict, rec) -> dict:
 
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--seeds", type=int, default=3, help="noisy runs per flight (0: skip)")
+    ap.add_argument("--seeds", type=int, default=len(NOISY_SEEDS), help="noisy runs per flight (0: skip)")
     ap.add_argument("--no-client", action="store_true", help="skip the flights through MAVSDK")
     ap.add_argument("--speedup", type=float, default=20.0)
     ap.add_argument("--json", action="store_true")
@@ -93,6 +95,12 @@ def main(argv=None) -> int:
     for r in rows:
         if r["mode"] == "client" and r["misses"]:
             print(f"  {r['flight']} (client) misses: " + "; ".join(r["misses"]))
+    for r in rows:
+        if r["mode"].startswith("noisy"):
+            lo, hi = r["duration_range_s"]
+            ok = abs(r["duration_diff_pct"]) <= 15.0
+            print(f"  {r['flight']} noisy mean duration {r['duration_s']:.1f} s vs PX4 {r['px4_duration_s']:.1f} s "
+                  f"({r['duration_diff_pct']:+.1f} %, {'within' if ok else 'NOT within'} 15 %), range {lo:.1f}-{hi:.1f} s")
     return 0
 
 

@@ -2,21 +2,24 @@
 (``missions/flights/px4-sih/*/mission_items.json``) flown through the MAVSDK client, noise off,
 compared with PX4's track (definitions in ``flight.sim.calibration``).
 
-Asserted: the track-distance targets of the issue for every flight, and the duration target
-for the flights whose timing PX4's noise does not dominate. In ``zigzag_1p5`` and
-``stairs_1p0`` (0.3 m acceptance radius) PX4's 0.3-0.4 m tracking noise repeatedly throws the
-vehicle more than the radius off the track, and PX4's off-track re-planning then stops the
-setpoint (the recorded legs take 2x the clean time); a noise-free vehicle does not do that, so
-for those two the test only checks that the difference has that sign. The per-waypoint closest
-approach is noise-scattered in PX4 (0.1-0.45 m on clean passes); the test bounds the median
-difference. ``benchmarks/compare_sim_px4.py`` prints every figure.
+Asserted: the track-distance targets of the issue for every flight; the duration target noise
+off for the flights whose timing PX4's noise does not dominate, and for every flight with the
+noisy vehicle (``Noise`` level 1, seeds ``NOISY_SEEDS``, mean duration). In ``zigzag_1p5`` and
+``stairs_1p0`` (0.3 m acceptance radius) PX4's ~0.3 m, ~3 s tracking wander keeps its vehicle
+off track (> 0.3 m, 3-D) for 41-47 % of the legs, and PX4 re-plans towards the track there;
+legs without an excursion take what the noise-free vehicle takes, and a second PX4 run of the
+same zigzag took 59 % longer. So noise off those two must only be faster than PX4; the evidence
+is in ``flight.sim.calibration``'s docstring. The per-waypoint closest approach is
+noise-scattered in PX4 (0.1-0.45 m on clean passes); the test bounds the median difference.
+``benchmarks/compare_sim_px4.py`` prints every figure.
 """
 from __future__ import annotations
 
 import numpy as np
 import pytest
 
-from flight.sim.calibration import (CALIBRATION_FLIGHTS, compare, fly_through_client, limits_for, load_recording)
+from flight.sim.calibration import (CALIBRATION_FLIGHTS, NOISY_SEEDS, compare, fly_through_client, limits_for,
+                                    load_recording, noisy_durations, waypoint_positions)
 
 NOISE_DOMINATED_TIMING = {"zigzag_1p5", "stairs_1p0"}
 
@@ -44,6 +47,15 @@ def test_mission_duration(flown):
         assert fig["duration_rel_diff"] <= 0.15, fig
 
 
+@pytest.mark.parametrize("name", CALIBRATION_FLIGHTS)
+def test_noisy_mission_duration(name):
+    """The SIH-like vehicle (level 1, fixed seeds) takes PX4's time, within 15 % on the mean."""
+    rec = load_recording(name)
+    d = noisy_durations(rec, NOISY_SEEDS)
+    assert np.all(d < 400.0), d                      # every noisy flight finished its mission
+    assert abs(d.mean() - rec.last_reached_t) / rec.last_reached_t <= 0.15, (d, rec.last_reached_t)
+
+
 def test_closest_approach_to_waypoints(flown):
     rec, fig, _ = flown
     ours, px4 = fig["closest_approach_ours_m"], fig["closest_approach_px4_m"]
@@ -53,7 +65,8 @@ def test_closest_approach_to_waypoints(flown):
 
 def test_px4_behaviours_reproduced(flown):
     """The quirks the recordings show: takeoff accepted ~NAV_MC_ALT_RAD early, risers counted
-    as reached at once from below (inside NAV_MC_ALT_RAD), holds reported at their end."""
+    as reached at once from below (inside NAV_MC_ALT_RAD) and then climbed on the spot before
+    the tread is flown (3-D off-track test), holds reported at their end."""
     rec, fig, res = flown
     tr = res.track
     # takeoff: the first reached item (PX4 reports seq 1, the speed item, right after takeoff)
@@ -67,17 +80,25 @@ def test_px4_behaviours_reproduced(flown):
     t_exec = next(t for t, _, text in res.statustexts if text.startswith("Executing Mission"))
     assert 6.5 <= t_to - t_exec <= 8.5
     if rec.name == "stairs_1p0":
-        from flight.sim.calibration import waypoint_positions
-
         wps = waypoint_positions(rec)
-        risers = [s for s in wps if s - 1 in wps and np.hypot(*(wps[s] - wps[s - 1])[:2]) < 0.01
-                  and wps[s][2] > wps[s - 1][2]]
-        assert len(risers) == 4
+        risers = [s for s in wps if s - 1 in wps and np.hypot(*(wps[s] - wps[s - 1])[:2]) < 0.01]
+        assert len(risers) == 8
         for s in risers:
-            # reached within 1 s of the tread end below it, while still >= 0.45 m below (PX4: 0.48-0.79 m)
-            assert s in res.reached and res.reached[s] - res.reached.get(s - 1, res.reached[s]) < 1.0
-            k = np.argmin(np.abs(tr.t - res.reached[s]))
-            assert wps[s][2] - tr.pos[k, 2] >= 0.45
+            # reached within 1 s of the tread end before it (PX4: 0.6-0.7 s), from >= 0.45 m away
+            # in altitude (PX4: 0.48-0.79 m)
+            t_s = res.reached.get(s, res.reached.get(s + 1))
+            assert s in res.reached and t_s - res.reached.get(s - 1, t_s) < 1.0
+            k = np.argmin(np.abs(tr.t - t_s))
+            assert abs(wps[s][2] - tr.pos[k, 2]) >= 0.45
+            # vertical first: 0.3 m into the next tread the altitude is within 0.3 m of the riser
+            # top (PX4: 0.01-0.18 m; a diagonal climb would be 0.35-0.55 m off)
+            u = (wps[s + 1] - wps[s])[:2]
+            u = u / np.linalg.norm(u)
+            after = np.flatnonzero(tr.t >= t_s)
+            along = (tr.pos[after, :2] - wps[s][:2]) @ u
+            assert along.max() >= 0.3
+            k = after[np.argmax(along >= 0.3)]
+            assert abs(tr.pos[k, 2] - wps[s][2]) <= 0.3, (s, tr.pos[k], wps[s])
         # 2 s holds: reported >= 2 s after the vehicle first entered the acceptance circle
         holds = [it["seq"] for it in rec.items if it["command"] == 16 and it["param1"] > 0]
         assert len(holds) == 2

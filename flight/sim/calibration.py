@@ -17,6 +17,31 @@ Figures (``compare``):
 * ``closest_approach``: per waypoint, the 3-D closest approach from arming to the land command,
   ours vs PX4's (absolute difference); our window ends at most as long after our last waypoint
   as PX4's land command came after its own (0.04 s), whatever our client's latency.
+
+Why PX4 takes 1.6-2x the clean time on ``zigzag_1p5`` and ``stairs_1p0`` (0.3 m acceptance
+radius), found leg by leg from ``track.csv`` (vehicle vs ``sp_*``, MISSION_ITEM_REACHED) against
+``fly_offline``:
+
+* one deterministic mechanism, now modelled: PX4's off-track test in this build is 3-D against
+  the target altitude (see ``Multicopter._flight_task_waypoints``). After a riser is accepted
+  from below (inside ``NAV_MC_ALT_RAD``) and after the takeoff is accepted 0.8 m low, the
+  vehicle is "off track" by its altitude error, so the setpoint climbs on the spot (0.02-0.08
+  m/s horizontally) and the leg starts only when hypot(cross-track, altitude error) < 0.3 m
+  (at every one of the 8 risers of stairs_1p0; 1.8-2.6 s each). Noise-off durations: stairs
+  55.4 -> 71.0 s, zigzag 50.9 -> 52.8 s, dense_curve and corner unchanged (-8 %, -1 %);
+* the rest is noise. PX4's vehicle wanders 0.27-0.31 m RMS per axis around its setpoint with a
+  ~3 s correlation time (the EKF estimate the controller steers; SIH's accelerometer noise
+  is 0.5-1.7 m/s^2). With a 0.3 m circle that wander decides the timing: PX4's vehicle is off
+  track (3-D, > 0.3 m) for 47 % (zigzag) / 41 % (stairs) of the waypoint legs and circles a
+  waypoint it passed outside the circle for another 9-10 %, and PX4 re-plans towards the track
+  (setpoint stalled or pulled back) in those phases; the noise-free vehicle is on track except
+  on the risers. Legs PX4 flew without an excursion take what the model takes (zigzag legs to
+  seq 5 and 9: 5.45 / 5.93 s vs 5.36 / 5.46 s), the others 8-21 s for 4-6 m. The same mission in
+  a second PX4 run (``zigzag_1p5_repeat``) took 138 s instead of 87 s (+59 %): the duration of a
+  0.3 m-radius mission is a random variable of the noise, not a property a noise-free vehicle
+  can reproduce. The noisy vehicle (``Noise`` level 1, calibrated on the recordings'
+  vehicle-vs-setpoint statistics, not on durations) reproduces it: mean over seeds 0-7 79 s
+  (-9 %) and 104 s (-6 %), range 60-116 s and 81-128 s over 16 seeds.
 """
 from __future__ import annotations
 
@@ -203,6 +228,21 @@ def fly_offline(rec: Recording, noise_level: float = 0.0, seed: int = 0, dt: flo
         if land_t is not None and not v.armed:
             break
     return np.array(ts), np.array(ps), np.array(ss), reached, (land_t if land_t is not None else ts[-1])
+
+
+#: seeds of the noisy-vehicle figures (test and benchmark)
+NOISY_SEEDS = tuple(range(8))
+
+
+def noisy_durations(rec: Recording, seeds=NOISY_SEEDS, noise_level: float = 1.0) -> np.ndarray:
+    """Mission durations (arming -> last waypoint reached) of the noisy vehicle, one per seed
+    (offline; a flight that never reaches its last waypoint counts as ``max_s`` = 400 s)."""
+    last_wp = max(waypoint_positions(rec))
+    out = []
+    for seed in seeds:
+        _, _, _, reached, _ = fly_offline(rec, noise_level=noise_level, seed=seed)
+        out.append(reached.get(last_wp, 400.0))
+    return np.array(out)
 
 
 def fly_through_client(rec: Recording, speedup: float = 20.0, noise: float = 0.0, seed: int = 0, tlog_path=None):
