@@ -64,7 +64,7 @@ class Profile(BaseModel):
         description="with a map: a waypoint closer to obstacles than UAV radius + acceptance radius gets a smaller "
                     "radius (clearance - UAV radius), down to this; None: the same radius everywhere")
     pass_radius_m: float | None = Field(
-        0.5, ge=0.1, le=10.0,
+        1.0, ge=0.1, le=10.0,
         description="with a map: the largest acceptance radius of the planner's intermediate waypoints (gentle "
                     "turns, no hold), so that tracking noise does not make the vehicle miss a circle and turn back; "
                     "limited so that the chord through the circle keeps the UAV radius off obstacles and stays "

@@ -51,7 +51,8 @@ def test_items_are_shaped_like_px4s(scene1):
     fixed = plan["fixed_index"]
     expected = np.clip(clear[fixed] - scene1.uav_radius, prof.min_acceptance_radius_m, prof.acceptance_radius_m)
     assert [wps[i]["param2"] for i in fixed] == pytest.approx(expected, abs=1e-3)
-    assert max(w["param2"] for w in wps) == prof.acceptance_radius_m
+    assert max(wps[i]["param2"] for i in fixed) == prof.acceptance_radius_m
+    assert max(w["param2"] for w in wps) <= prof.pass_radius_m
     flat = build_mission(plan, Profile(min_acceptance_radius_m=None), HOME, map=scene1.map)
     assert {w["param2"] for w in flat.items[2:-1]} == {prof.acceptance_radius_m}
     holds = [w["param1"] for w in wps]

@@ -169,7 +169,7 @@ def test_replay_takes_the_flown_items_from_the_flight_folder(scene, tmp_path):
     from flight.files import export_items_json
 
     sc, plan = scene
-    flown = build_mission(plan, Profile(acceptance_radius_m=0.8), HOME, map=sc.map)
+    flown = build_mission(plan, Profile(acceptance_radius_m=0.8, pass_radius_m=None), HOME, map=sc.map)
     write_flight(tmp_path / "flight.tlog", flown, upload=False)
     (tmp_path / "path.json").write_text(json.dumps(plan))
     export_items_json(flown, tmp_path / "mission_items.json")
