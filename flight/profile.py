@@ -7,12 +7,16 @@ PX4 SITL recordings in ``missions/flights/px4-sih/``:
 
 * Takeoff accepted 0.8 m early (at takeoff alt - ``NAV_MC_ALT_RAD``) while still climbing, then
   an overshoot of up to 1.5 m (``dense_curve_2p0``: high vertical speed allowed at WP 1).
-  -> ``NAV_MC_ALT_RAD`` 0.2 m, slower climb (``MPC_TKO_SPEED``, ``MPC_Z_V_AUTO_UP`` 1 m/s) and a
+  -> ``NAV_MC_ALT_RAD`` 0.35 m, slower climb (``MPC_TKO_SPEED``, ``MPC_Z_V_AUTO_UP`` 1 m/s) and a
   hold waypoint at the start point right after takeoff (``takeoff_hold_s``) so the vehicle
   settles above home before it enters the corridor.
 * Vertical risers skipped: a waypoint directly above the previous one within ``NAV_MC_ALT_RAD``
-  counts as reached at once (``stairs_1p0``). -> ``NAV_MC_ALT_RAD`` 0.2 m, so altitude changes
-  of a planned path are flown, not skipped.
+  counts as reached at once (``stairs_1p0``). -> ``NAV_MC_ALT_RAD`` 0.35 m, so altitude changes
+  of a planned path are flown, not skipped; not smaller, because PX4's vertical tracking noise
+  (0.15 m RMS, peaks 0.3-0.4 m) then makes waypoints accepted late or passed outside their
+  cylinder, and a passed waypoint sends the setpoint back (built-in vehicle, noise level 1,
+  seeds 0-2: scene 1 flights 124-133 s with 0.35 m against 127-152 s with 0.2 m, scene 3
+  131-153 s against 147-182 s, cross-track maxima alike).
 * A multi-metre excursion after just missing a 0.3 m acceptance circle (``zigzag_1p5_repeat``:
   passed at 0.32 m, 5 m excursion). PX4 tracks its setpoint with 0.3-0.4 m RMS noise, so a 0.3 m
   circle can be missed. -> acceptance radius 0.5 m (the recorded passes came within 0.07-0.33 m
@@ -73,7 +77,7 @@ class Profile(BaseModel):
         0.2, ge=0.0, le=5.0,
         description="with a map: how far the chord PX4 flies through an intermediate waypoint's circle may stray "
                     "from the planned path (bounds pass_radius_m on curves)")
-    altitude_acceptance_m: float = Field(0.2, ge=0.05, le=5.0, description="vertical acceptance (NAV_MC_ALT_RAD)")
+    altitude_acceptance_m: float = Field(0.35, ge=0.05, le=5.0, description="vertical acceptance (NAV_MC_ALT_RAD)")
     hold_s: float = Field(2.0, ge=0.0, le=600.0, description="hold time at inspection points (param1)")
     takeoff_hold_s: float = Field(2.0, ge=0.0, le=600.0, description="hold at the start point right after takeoff")
     takeoff_alt_m: float | None = Field(None, gt=0.3, le=100.0,
