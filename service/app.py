@@ -43,6 +43,20 @@ def _error_classes():
     return out
 
 
+def _warm_planner() -> None:
+    """Load (or compile) the planner's numba kernel before the first request: the job threads
+    score joined paths in this process, and a first-time compile there holds the GIL for a
+    third of a second, a pause every request would feel."""
+    import numpy as np
+
+    from mapping import Map
+    from planner import RouteProblem
+
+    m = Map.from_boxes([{"min": [1.8, 0.0, 0.0], "max": [2.2, 1.0, 2.0]}], [[0, 0, 0], [4, 2, 2]], 0.1, name="warm-up")
+    rp = RouteProblem(m, [[0.5, 1.0, 1.0], [3.5, 1.0, 1.0]], n_waypoints=3, safety_distance=0.3)
+    rp.breakdown(np.array([[0.5, 1.0, 1.0], [1.5, 1.5, 1.0], [2.0, 1.6, 1.0], [2.5, 1.5, 1.0], [3.5, 1.0, 1.0]]))
+
+
 def create_app(settings: Settings | None = None, *, start_jobs: bool = True) -> FastAPI:
     settings = settings or Settings()
 
@@ -58,6 +72,7 @@ def create_app(settings: Settings | None = None, *, start_jobs: bool = True) -> 
         new = maps.register_scenes(settings.scenes)
         if new:
             log.info("registered scene maps %s", new)
+        _warm_planner()
         jobs = JobManager(settings, store, maps)
         app.state.settings, app.state.store, app.state.maps, app.state.jobs = settings, store, maps, jobs
         if start_jobs:
