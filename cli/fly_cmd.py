@@ -85,7 +85,8 @@ def fly_cmd(args: argparse.Namespace) -> int:
         if args.json:
             return
         if ev.get("event") == "reached":
-            sys.stderr.write(f"  t={ev['t']:6.1f} s  reached item {ev['seq']} of {ev['of']}\n")
+            what = "the landing item" if ev["seq"] > ev["of"] else f"item {ev['seq']} of {ev['of']}"
+            sys.stderr.write(f"  t={ev['t']:6.1f} s  reached {what}\n")
         elif ev.get("event") == "vehicle":
             sys.stderr.write(f"  built-in vehicle on {ev['url']} (speed-up {ev['speedup']}, noise {ev['noise']})\n")
 
