@@ -34,9 +34,9 @@ sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 from service.testing import ServerProcess  # noqa: E402
 
 
-async def _poller(base: str, ids: list[str], stop_at: float, think: float, lat: list[float], errors: list[str],
-                  rng: random.Random) -> None:
-    async with httpx.AsyncClient(base_url=base, timeout=30, limits=httpx.Limits(max_connections=1)) as c:
+async def _poller(c: httpx.AsyncClient, ids: list[str], stop_at: float, think: float, lat: list[float],
+                  errors: list[str], rng: random.Random) -> None:
+    try:
         while time.perf_counter() < stop_at:
             pid = rng.choice(ids)
             t0 = time.perf_counter()
@@ -52,6 +52,8 @@ async def _poller(base: str, ids: list[str], stop_at: float, think: float, lat: 
                 errors.append(type(exc).__name__)
             if think:
                 await asyncio.sleep(think)
+    finally:
+        await c.aclose()
 
 
 async def _feeder(srv: ServerProcess, body: dict, ids: list[str], backlog: int, stop_at: float,
@@ -97,13 +99,18 @@ async def _run(srv: ServerProcess, args) -> dict:
                 break
             await asyncio.sleep(0.2)
     health_before = h
+    # the clients exist (and have connected once) before the clock starts: creating an httpx
+    # client builds an SSL context, ~25 ms of this process's time each
+    clients = [httpx.AsyncClient(base_url=srv.base, timeout=30, limits=httpx.Limits(max_connections=1))
+               for _ in range(args.clients)]
+    await asyncio.gather(*(c.get("/health") for c in clients))
     t_start = time.perf_counter()
     stop_at = t_start + args.duration
     lat: list[float] = []
     errors: list[str] = []
     rng = random.Random(1)
-    pollers = [asyncio.create_task(_poller(srv.base, ids, stop_at, args.think, lat, errors,
-                                           random.Random(rng.random()))) for _ in range(args.clients)]
+    pollers = [asyncio.create_task(_poller(c, ids, stop_at, args.think, lat, errors, random.Random(rng.random())))
+               for c in clients]
     samples = []
     async with httpx.AsyncClient(base_url=srv.base, timeout=30) as c:
         while time.perf_counter() < stop_at:
