@@ -308,6 +308,7 @@ class RayBackend:
         ray = self.ray
         from ray import exceptions as rex
 
+        finished = False
         try:
             for ref in refs:
                 while True:
@@ -325,12 +326,18 @@ class RayBackend:
                     raise (inner if isinstance(inner, BaseException) else exc.as_instanceof_cause()) from None
                 except (rex.WorkerCrashedError, rex.NodeDiedError, rex.ObjectLostError) as exc:
                     raise WorkerCrashed(f"Ray worker died while running this job ({type(exc).__name__})") from None
+            finished = True
         finally:
-            for r in refs:
-                try:
-                    ray.cancel(r, force=True)
-                except Exception:  # finished tasks cannot be cancelled
-                    pass
+            if not finished:
+                # stop what still runs; never cancel a finished task: Ray 2.61 aborts the whole
+                # process ("Tried to complete task that was not pending") when a cancel races
+                # with a task's completion
+                done, pending = ray.wait(refs, num_returns=len(refs), timeout=0)
+                for r in pending:
+                    try:
+                        ray.cancel(r, force=True)
+                    except Exception:  # finished meanwhile
+                        pass
 
     def shutdown(self) -> None:
         try:

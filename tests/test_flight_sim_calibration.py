@@ -107,4 +107,6 @@ def test_px4_behaviours_reproduced(flown):
             inside = np.flatnonzero(np.hypot(*(tr.pos[:, :2] - wps[s][:2]).T) <= r)
             # (a riser right after a hold is accepted in the same cycle and reported for both)
             t_rep = res.reached.get(s, res.reached.get(s + 1))
-            assert inside.size and t_rep - tr.t[inside[0]] >= 2.0 - 0.06
+            # tolerance: two telemetry sample intervals (20 Hz) of quantisation between the
+            # first sample inside and the reached message's own time stamp
+            assert inside.size and t_rep - tr.t[inside[0]] >= 2.0 - 0.1
