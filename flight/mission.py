@@ -18,8 +18,9 @@ map ``z - floor_z``, and the takeoff climbs to the start point's height above th
 
 Mission layout: seq 0 ``NAV_TAKEOFF`` (frame 6, at home), seq 1 ``DO_CHANGE_SPEED`` (frame 2),
 seq 2.. one ``NAV_WAYPOINT`` per path waypoint (frame 6; param1 hold: ``takeoff_hold_s`` at the
-start point, ``hold_s`` at the other fixed points; param2 acceptance radius, smaller at
-waypoints the map says are tight (see ``Profile.min_acceptance_radius_m``); param4 NaN), last
+start point, ``hold_s`` at the other fixed points; param2 acceptance radius from
+``acceptance_radii``: the profile's at the fixed points, up to ``Profile.pass_radius_m`` at the
+planner's intermediate waypoints where the map leaves room; param4 NaN), last
 ``NAV_LAND`` at the end point, its ``z`` the floor under the end point relative to home (or
 ``NAV_LOITER_UNLIM`` there).
 """
@@ -309,6 +310,8 @@ def acceptance_radii(path: "PlannedPath", profile: Profile, map=None) -> np.ndar
     UAV radius off every obstacle and stays within ``max_corner_cut_m`` of the planned path.
     ``min_acceptance_radius_m`` is the floor (also for tight fixed points). Without a map, or
     with ``min_acceptance_radius_m`` None, every waypoint gets ``acceptance_radius_m``."""
+    from flight.report import segment_distances  # (report imports this module)
+
     n = len(path.waypoints)
     acc = profile.acceptance_radius_m
     radii = np.full(n, acc)
@@ -340,7 +343,8 @@ def acceptance_radii(path: "PlannedPath", profile: Profile, map=None) -> np.ndar
             if np.min(map.clearance(chord, method="linear")) < uav_r:
                 continue
             j0, j1 = int(np.searchsorted(s_w, a_s, "right")) - 1, int(np.searchsorted(s_w, b_s, "left"))
-            if _max_distance_to_polyline(chord, w[max(j0, 0):min(j1, n - 1) + 1]) > profile.max_corner_cut_m:
+            poly = w[max(j0, 0):min(j1, n - 1) + 1]
+            if segment_distances(chord, poly[:-1], poly[1:]).min(axis=1).max() > profile.max_corner_cut_m:
                 continue
             radii[i] = r
             break
@@ -352,16 +356,6 @@ def _point_at(w: np.ndarray, s_w: np.ndarray, s: float) -> np.ndarray:
     L = s_w[j + 1] - s_w[j]
     t = 0.0 if L <= 0 else (s - s_w[j]) / L
     return w[j] + (w[j + 1] - w[j]) * float(np.clip(t, 0.0, 1.0))
-
-
-def _max_distance_to_polyline(p: np.ndarray, poly: np.ndarray) -> float:
-    if len(poly) < 2:
-        return float(np.min(np.linalg.norm(p - poly[0], axis=1))) if len(poly) else 0.0
-    a, b = poly[:-1], poly[1:]
-    ab = b - a
-    t = np.einsum("pkj,kj->pk", p[:, None, :] - a[None], ab) / np.maximum(np.einsum("kj,kj->k", ab, ab), 1e-12)
-    q = a[None] + np.clip(t, 0.0, 1.0)[..., None] * ab[None]
-    return float(np.max(np.min(np.linalg.norm(p[:, None, :] - q, axis=2), axis=1)))
 
 
 def build_mission(plan: Any, profile: Profile | None = None, home: GeoPoint | dict | None = None, *,
