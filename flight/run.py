@@ -63,8 +63,10 @@ def _recorded_track(tlog: Path, mission: Mission, live):
 def fly_plan(plan: dict, url: str | None, profile: Profile | None, out_dir: str | Path,
              progress: Callable[[dict], None] | None = None, map=None, *, speedup: float = 1.0,
              noise: float = 0.0, seed: int = 0, timeouts: Timeouts | None = None,
-             vehicle_options: dict | None = None) -> dict:
-    """Fly ``plan`` and return the tracking report (a dict; also written to ``out_dir``)."""
+             vehicle_options: dict | None = None, max_flight_s: float | None = None) -> dict:
+    """Fly ``plan`` and return the tracking report (a dict; also written to ``out_dir``).
+    ``max_flight_s`` caps the generous vehicle-time limit ``flight_timeout`` gives (when
+    ``timeouts`` is not given)."""
     profile = profile or Profile()
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
@@ -96,7 +98,8 @@ def fly_plan(plan: dict, url: str | None, profile: Profile | None, out_dir: str 
         from flight.geo import GeoPoint
 
         est = build_mission(path, profile, GeoPoint(0.0, 0.0, 0.0), map=map)
-        to = timeouts or Timeouts(flight=flight_timeout(est, profile))
+        limit = flight_timeout(est, profile)
+        to = timeouts or Timeouts(flight=limit if max_flight_s is None else min(limit, float(max_flight_s)))
         try:
             res = fly_mission(make_mission, url, params=profile.px4_params(), tlog_path=tlog, timeouts=to,
                               progress=note)

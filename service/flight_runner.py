@@ -20,17 +20,6 @@ def report_dict(rep) -> dict:
     return clean_json(rep)
 
 
-def _timeouts(plan: dict, profile, m, settings):
-    """fly_plan's generous estimate of the flight (vehicle seconds), capped by the server's limit."""
-    from flight.client import Timeouts
-    from flight.geo import GeoPoint
-    from flight.mission import build_mission
-    from flight.run import flight_timeout
-
-    est = flight_timeout(build_mission(plan, profile, GeoPoint(0.0, 0.0, 0.0), map=m), profile)
-    return Timeouts(flight=min(est, settings.flight_time_limit_s))
-
-
 def run_flight(jobs, fid: str) -> None:
     from flight.errors import FlightError
     from flight.profile import Profile
@@ -63,7 +52,7 @@ def run_flight(jobs, fid: str) -> None:
     try:
         rep = fly_plan(plan["result"], None if vehicle.kind == "sim" else vehicle.url, profile, out,
                        progress=progress, map=m, speedup=settings.sim_speedup, noise=settings.sim_noise,
-                       seed=settings.sim_seed, timeouts=_timeouts(plan["result"], profile, m, settings))
+                       seed=settings.sim_seed, max_flight_s=settings.flight_time_limit_s)
     except FlightError as exc:
         store.update_flight(fid, status="failed", finished=time.time(), error=str(exc))
         return
