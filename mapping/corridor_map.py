@@ -123,6 +123,15 @@ class Map:
                               reachable=np.isin(labels, np.asarray(keep, dtype=labels.dtype)))
         return cache[keep]
 
+    def for_mission(self, seeds: np.ndarray) -> "Map":
+        """The map a mission through ``seeds`` is planned on: this one if it is already
+        restricted (scenes are), else ``restricted_to(seeds)``."""
+        return self if self.reachable is not None else self.restricted_to(seeds)
+
+    def components(self, points: np.ndarray) -> np.ndarray:
+        """Label of the free-space component each point is in (0: an occupied voxel)."""
+        return self._free_labels[tuple(self.grid.world_to_index(np.asarray(points, dtype=np.float64).reshape(-1, 3)).T)]
+
     @cached_property
     def _free_labels(self) -> np.ndarray:
         """Face-connected components of the free space (0 = not free), computed once."""

@@ -331,9 +331,8 @@ def leg_reference_paths(map, fixed_points, safety_distance: float, uav_radius: f
     outside = np.flatnonzero(~map.contains(fixed))
     if len(outside):
         raise PlanError(f"fixed point {int(outside[0])} {fixed[outside[0]].tolist()} lies outside the map")
-    if getattr(map, "reachable", False) is None and hasattr(map, "restricted_to") \
-            and not map.grid.is_occupied(fixed).any():
-        map = map.restricted_to(fixed)  # no short cut through the void behind a scanned wall (as RouteProblem)
+    if hasattr(map, "for_mission") and not map.grid.is_occupied(fixed).any():
+        map = map.for_mission(fixed)  # no short cut through the void behind a scanned wall (as RouteProblem)
     f = int(coarsen) if coarsen else auto_coarsen(map.grid.shape)
     if f < 1:
         raise PlanError(f"coarsen must be a positive integer, got {coarsen}")

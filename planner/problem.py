@@ -654,18 +654,18 @@ class RouteProblem:
         for i in np.flatnonzero(~inside):
             raise PlanError(f"{names[i]} {fp[i].round(3).tolist()} is outside the map "
                             f"(bounds {np.round(map.bounds, 3).tolist()})")
-        if getattr(map, "reachable", False) is None and hasattr(map, "restricted_to"):
+        if getattr(map, "reachable", False) is None and hasattr(map, "for_mission"):
             # A scan leaves the void behind the walls "free"; only the free space the mission
             # points are in counts as free (mapping.Map.restricted_to), and every leg's ends
             # must lie in one connected piece of it.
-            comp = map._free_labels[tuple(map.grid.world_to_index(fp).T)]
+            comp = map.components(fp)
             for i in np.flatnonzero(comp == 0):
                 raise PlanError(f"{names[i]} {fp[i].round(3).tolist()} lies in an occupied voxel (inside or touching an obstacle)")
             for i in range(len(fp) - 1):
                 if comp[i] != comp[i + 1]:
                     raise PlanError(f"{names[i]} {fp[i].round(3).tolist()} and {names[i + 1]} {fp[i + 1].round(3).tolist()} "
                                     "are not connected through free space (the map has no way between them)")
-            map = map.restricted_to(fp)
+            map = map.for_mission(fp)
             self.map = map
         clear = map.clearance(fp)
         for i in np.flatnonzero(clear < r):
