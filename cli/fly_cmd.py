@@ -1,13 +1,18 @@
-"""``corridor fly SCENE|PATH.json [--vehicle URL] [--speed ...]``: plan (for a scene), build the
-mission, fly it on a MAVLink vehicle (the built-in one unless ``--vehicle`` is given; for PX4
-SITL use ``--vehicle udpin://0.0.0.0:14540``), print the tracking report and write
+"""``corridor fly SCENE|PATH.json [--vehicle builtin|px4-sitl|URL] [--speed ...]``: plan (for a
+scene), build the mission, fly it on a MAVLink vehicle (the built-in one by default;
+``px4-sitl`` starts a fresh PX4 SITL SIH from ``$CORRIDOR_PX4_SITL``; a URL such as
+``udpin://0.0.0.0:14540`` flies a vehicle started by hand), print the tracking report and write
 ``report.json``, ``track.csv``, ``flight.tlog``, ``mission.plan`` and ``report.png`` to
-``--out``. Exit 0 when the targets are met, 1 when not (with ``--strict``), 2 on errors."""
+``--out``. Ctrl-C lands the vehicle where it is and reports the partial flight (a second Ctrl-C
+quits at once). Exit 0 when the targets are met, 1 when not (with ``--strict``), 2 on errors."""
 from __future__ import annotations
 
 import argparse
+import contextlib
 import json
+import signal
 import sys
+import threading
 from pathlib import Path
 
 from cli.common import add_common, emit, out_dir
@@ -16,8 +21,12 @@ from cli.common import add_common, emit, out_dir
 def register(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser("fly", help="fly a planned path (or plan a scene and fly it) on a MAVLink vehicle")
     p.add_argument("source", help="a scene name (scene1, scene2, scene3: planned first) or a path.json")
-    p.add_argument("--vehicle", metavar="URL", default=None,
-                   help="MAVLink connection URL (PX4 SITL: udpin://0.0.0.0:14540); default: start the built-in vehicle")
+    p.add_argument("--vehicle", metavar="builtin|px4-sitl|URL", default=None,
+                   help="builtin (default): the built-in vehicle; px4-sitl: a fresh PX4 SITL SIH from $CORRIDOR_PX4_SITL; "
+                        "or a MAVLink URL of a running vehicle (PX4 SITL started by hand: udpin://0.0.0.0:14540)")
+    p.add_argument("--flat-ground", action="store_true",
+                   help="the URL vehicle is a simulator whose ground is flat at home altitude (PX4 SIH started by hand): "
+                        "anchor home on the lowest floor under the route")
     p.add_argument("--speed", type=float, default=None, help="cruise speed m/s (profile default 1.0)")
     p.add_argument("--acceptance-radius", type=float, default=None, help="waypoint acceptance radius m (default 0.5)")
     p.add_argument("--hold", type=float, default=None, help="hold at inspection points, s (default 2)")
@@ -88,23 +97,53 @@ def fly_cmd(args: argparse.Namespace) -> int:
             what = "the landing item" if ev["seq"] > ev["of"] else f"item {ev['seq']} of {ev['of']}"
             sys.stderr.write(f"  t={ev['t']:6.1f} s  reached {what}\n")
         elif ev.get("event") == "vehicle":
-            sys.stderr.write(f"  built-in vehicle on {ev['url']} (speed-up {ev['speedup']}, noise {ev['noise']})\n")
+            sys.stderr.write(f"  {ev['description']} on {ev['url']}\n")
+        elif ev.get("event") in ("stopping", "stalled"):
+            sys.stderr.write(f"  t={ev['t']:6.1f} s  {ev['why']}\n")
 
-    rep = fly_plan(plan, args.vehicle, profile, out, progress=progress, speedup=args.speedup, noise=args.noise,
-                   seed=args.seed)
+    stop = threading.Event()
+    with _ctrl_c_stops(stop):
+        try:
+            rep = fly_plan(plan, args.vehicle, profile, out, progress=progress, speedup=args.speedup,
+                           noise=args.noise, seed=args.seed, stop_event=stop,
+                           flat_ground=True if args.flat_ground else None)
+        except FlightError as exc:
+            if getattr(exc, "report", None) is not None and not args.json:
+                sys.stderr.write(human(exc.report) + "\n")
+            raise
     emit(args, rep, human)
     return 1 if args.strict and not rep["targets"]["all_met"] else 0
+
+
+@contextlib.contextmanager
+def _ctrl_c_stops(stop: threading.Event):
+    """The first Ctrl-C asks the flight to land and end (its partial report follows); the
+    second one interrupts at once."""
+    def on_sigint(signum, frame):
+        if stop.is_set():
+            signal.signal(signal.SIGINT, previous)
+            raise KeyboardInterrupt
+        sys.stderr.write("\n  Ctrl-C: landing where the vehicle is; Ctrl-C again to quit at once\n")
+        stop.set()
+
+    previous = signal.signal(signal.SIGINT, on_sigint)
+    try:
+        yield
+    finally:
+        signal.signal(signal.SIGINT, previous)
 
 
 def human(r: dict) -> str:
     ct, tg, fl = r["cross_track"], r["targets"], r["flight"]
     cl = r.get("clearance") or {}
-    lines = [f"flew {r['plan']} on {fl['url']}{' (built-in vehicle)' if fl['builtin_vehicle'] else ''}: "
+    lines = [f"flew {r['plan']} on {fl['url']} ({fl.get('vehicle_description') or fl.get('vehicle')}): "
              f"{r['mission_time_s']:.1f} s mission, {r['flown_length_m']:.1f} m flown of {r['planned_length_m']:.1f} m planned",
+             f"  end: {r.get('end', 'mission complete')}",
+             f"  anchor: {(r.get('anchor') or {}).get('note', 'home is the floor under the start point')}",
              f"  cross-track 3-D max {ct['max_m']:.2f} m, RMS {ct['rms_m']:.2f} m, p95 {ct['p95_m']:.2f} m",
              f"  inspection points reached: {'all' if tg['inspection_points_reached'] else 'MISSED ' + str(r['inspection_points_missed'])}",
              (f"  min clearance {cl['min_m']:.2f} m (UAV radius {cl['uav_radius_m']})" if cl else "  clearance: no map"),
-             f"  targets {'met' if tg['all_met'] else 'MISSED'} (max XTE < {tg['max_xte_limit_m']} m, every point reached, "
-             f"clearance > UAV radius)",
+             f"  targets {'met' if tg['all_met'] else 'MISSED'} (max XTE <= {tg['max_xte_limit_m']} m, RMS <= "
+             f"{tg['rms_xte_limit_m']} m, every point reached, clearance > UAV radius)",
              f"  files in {Path(r['files']['report']).parent}"]
     return "\n".join(lines)

@@ -63,3 +63,21 @@ class LinkLost(FlightError):
     def __init__(self, message: str, track: Any = None):
         super().__init__(message)
         self.track = track
+
+
+class MissionStartRefused(FlightError):
+    """The vehicle kept refusing mission mode (``result``: its last answer); the message carries
+    the vehicle's own reason when it gave one."""
+
+    def __init__(self, message: str, result: Any = None):
+        super().__init__(message)
+        self.result = result
+
+
+class FlightStalled(FlightError):
+    """No progress towards the active mission item for too long; the vehicle was landed there
+    and ``track`` holds the flight until then."""
+
+    def __init__(self, message: str, track: Any = None):
+        super().__init__(message)
+        self.track = track

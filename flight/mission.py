@@ -220,6 +220,7 @@ class Mission:
     takeoff_alt: float
     profile: Profile = field(default_factory=Profile)
     georeference: GeoPoint | None = None
+    anchor: dict = field(default_factory=dict)
 
     def __post_init__(self) -> None:
         self.home_map = np.asarray(self.home_map, dtype=np.float64).reshape(3)
@@ -276,6 +277,7 @@ class Mission:
                 "home_map": self.home_map.tolist(), "waypoint_seq": list(self.waypoint_seq),
                 "takeoff_alt": self.takeoff_alt, "profile": self.profile.to_json(),
                 "georeference": self.georeference.as_dict() if self.georeference else None,
+                "anchor": self.anchor,
                 "plan": {"waypoints": self.plan.waypoints.tolist(), "fixed_index": self.plan.fixed_index,
                          "name": self.plan.name, "meta": self.plan.meta}}
 
@@ -286,7 +288,8 @@ class Mission:
                                d["plan"].get("meta", {}))
             return cls(normalize_items(d["items"]), GeoPoint.from_dict(d["home"]), plan, d["home_map"],
                        list(d["waypoint_seq"]), float(d["takeoff_alt"]), Profile.from_json(d.get("profile")),
-                       GeoPoint.from_dict(d["georeference"]) if d.get("georeference") else None)
+                       GeoPoint.from_dict(d["georeference"]) if d.get("georeference") else None,
+                       dict(d.get("anchor") or {}))
         except (KeyError, TypeError) as exc:
             raise MissionError(f"not a corridor mission document: missing {exc}") from exc
 
@@ -360,33 +363,42 @@ def _point_at(w: np.ndarray, s_w: np.ndarray, s: float) -> np.ndarray:
 
 def build_mission(plan: Any, profile: Profile | None = None, home: GeoPoint | dict | None = None, *,
                   map=None, ground_z: float | None = None, georeference: GeoPoint | dict | None = None,
-                  anchor_tolerance_m: float = 1.0) -> Mission:
+                  anchor_tolerance_m: float = 1.0, flat_ground: bool = False) -> Mission:
     """Planned path (``path.json`` dict, ``PlanResult`` or ``PlannedPath``) -> ``Mission``.
 
     ``home``: the vehicle's reported home (lat, lon, alt AMSL). ``map`` (a ``mapping.Map``) gives
     the floor under the start; else ``ground_z`` (map z of the floor); else the floor is taken
     ``profile.takeoff_alt_m`` below the start. ``georeference``: lat/lon/alt of the map origin, to
     fly the map's own georeference (home must then be within ``anchor_tolerance_m`` of the floor
-    under the start point, horizontally and vertically)."""
+    under the start point, horizontally and vertically).
+
+    ``flat_ground``: the vehicle's ground is a plane at its home altitude (PX4 SIH, the built-in
+    vehicle): home is then anchored on the lowest floor under the route (see ``anchor_floor``),
+    so that no item lies below the vehicle's ground. ``profile.simplify_tolerance_m`` drops
+    waypoints where the path is straight (``flight.simplify``)."""
     profile = profile or Profile()
     path = plan if isinstance(plan, PlannedPath) else PlannedPath.from_json(plan)
+    path = simplified_path(path, profile, map)
     if home is None:
         raise MissionError("no home position: the vehicle must report one before the mission can be anchored")
     home = home if isinstance(home, GeoPoint) else GeoPoint.from_dict(home)
     geo = None if georeference is None else (georeference if isinstance(georeference, GeoPoint) else GeoPoint.from_dict(georeference))
     start = path.start
     if ground_z is not None:
-        floor_z = float(ground_z)
+        start_floor_z = float(ground_z)
     elif map is not None:
-        floor_z = floor_below(map, start)
+        start_floor_z = floor_below(map, start)
     elif profile.takeoff_alt_m is not None:
-        floor_z = float(start[2] - profile.takeoff_alt_m)
+        start_floor_z = float(start[2] - profile.takeoff_alt_m)
     else:
         raise MissionError("cannot tell where the floor under the start point is: give the map, ground_z or profile.takeoff_alt_m")
-    start_height = float(start[2] - floor_z)
-    takeoff_alt = float(profile.takeoff_alt_m) if profile.takeoff_alt_m is not None else start_height
+    start_height = float(start[2] - start_floor_z)
     if start_height < 0.3:
-        raise MissionError(f"the start point is {start_height:.2f} m above the floor (z {floor_z:.2f}); need at least 0.3 m to take off")
+        raise MissionError(f"the start point is {start_height:.2f} m above the floor (z {start_floor_z:.2f}); need at least 0.3 m to take off")
+    floor_z, anchor = anchor_floor(path, start_floor_z, map, flat_ground)
+    takeoff_alt = float(start[2] - floor_z)
+    if profile.takeoff_alt_m is not None and floor_z == start_floor_z:
+        takeoff_alt = float(profile.takeoff_alt_m)
     home_map = np.array([start[0], start[1], floor_z])
 
     if geo is None:
@@ -403,6 +415,10 @@ def build_mission(plan: Any, profile: Profile | None = None, home: GeoPoint | di
                 f"({float(exp_lat):.7f}, {float(exp_lon):.7f}, {float(exp_alt):.2f} m); tolerance {anchor_tolerance_m} m. "
                 "Move the vehicle to the start point or fly without the fixed georeference.")
     rel_alt = path.waypoints[:, 2] - floor_z
+    if flat_ground and float(rel_alt.min()) < MIN_HEIGHT_ABOVE_FLAT_GROUND_M:
+        i = int(np.argmin(rel_alt))
+        raise MissionError(f"waypoint {i} ({path.waypoints[i].round(2).tolist()}) is {rel_alt[i]:.2f} m above the "
+                           f"simulator's flat ground at home altitude; it needs {MIN_HEIGHT_ABOVE_FLAT_GROUND_M} m")
     radii = acceptance_radii(path, profile, map)
 
     nan = float("nan")
@@ -431,7 +447,59 @@ def build_mission(plan: Any, profile: Profile | None = None, home: GeoPoint | di
     else:
         items.append(make_item(len(items), MAV_CMD_NAV_LOITER_UNLIM, MAV_FRAME_GLOBAL_RELATIVE_ALT_INT, deg_to_e7(lat[-1]),
                                deg_to_e7(lon[-1]), float(rel_alt[-1]), param4=nan))
-    return Mission(items, home, path, home_map, seqs, takeoff_alt, profile, geo)
+    return Mission(items, home, path, home_map, seqs, takeoff_alt, profile, geo, anchor)
+
+
+#: a flat-ground simulator's vehicle sits on its ground below this height: no item may be lower
+MIN_HEIGHT_ABOVE_FLAT_GROUND_M = 0.3
+
+
+def anchor_floor(path: PlannedPath, start_floor_z: float, map, flat_ground: bool) -> tuple[float, dict]:
+    """The map height of the vehicle's home and a record of why (the report shows it).
+
+    A real vehicle stands on the floor under the start point, and so does its home. A simulator
+    whose ground is a flat plane at the home altitude (PX4 SIH, the built-in vehicle) cannot fly
+    below that plane: scene 1's corridor descends 3 m below its start, and a vehicle anchored on
+    the start's floor sits on its "ground" there and never reaches the item. So for such a
+    vehicle home goes on the lowest floor under the route, and the takeoff climbs from there to
+    the start point; the part of that climb below the start's own floor passes through what the
+    map says is the floor slab (virtual, and left out of the clearance check)."""
+    record = {"mode": "start-floor", "start_floor_z": float(start_floor_z), "home_z": float(start_floor_z),
+              "note": "home is the floor under the start point"}
+    if not flat_ground:
+        return float(start_floor_z), record
+    floors = [start_floor_z]
+    if map is not None:
+        for w in path.waypoints:
+            try:
+                floors.append(floor_below(map, w))
+            except MissionError:
+                pass
+    lowest = float(min(floors))
+    if lowest >= start_floor_z - 1e-6:
+        record["note"] += " (also the lowest floor under the route)"
+        return float(start_floor_z), record
+    record.update(mode="lowest-floor", home_z=lowest,
+                  note=f"the vehicle's ground is flat at its home altitude (simulator without terrain): home is "
+                       f"on the lowest floor under the route (z {lowest:.2f}), {start_floor_z - lowest:.2f} m below "
+                       f"the start's floor (z {start_floor_z:.2f}); the takeoff climbs {path.start[2] - lowest:.2f} m "
+                       "to the start point, and clearance is counted once the climb is above the start's floor")
+    return lowest, record
+
+
+def simplified_path(path: PlannedPath, profile: Profile, map=None) -> PlannedPath:
+    """``path`` with the waypoints dropped where it is straight (``profile.simplify_tolerance_m``;
+    None keeps every waypoint); ``meta["simplified"]`` says how many and by how much."""
+    tol = profile.simplify_tolerance_m
+    if tol is None or len(path.waypoints) < 3 or path.meta.get("simplified"):
+        return path
+    from flight.simplify import simplify_waypoints
+
+    safety = float(path.meta.get("safety_distance") or 0.5)
+    w, fixed, kept = simplify_waypoints(path.waypoints, path.fixed_index, tol, map=map, safety_distance=safety)
+    meta = {**path.meta, "simplified": {"tolerance_m": tol, "waypoints_before": len(path.waypoints),
+                                        "waypoints_after": len(w), "kept_index": kept}}
+    return PlannedPath(w, fixed, name=path.name, meta=meta)
 
 
 # ---- inverse: items -> local points ----------------------------------------------------------

@@ -30,13 +30,17 @@ PX4 SITL recordings in ``missions/flights/px4-sih/``:
 """
 from __future__ import annotations
 
+import math
 from typing import Literal
 
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, model_validator
 
 from flight.errors import ProfileError
 
-#: PX4 parameter -> (min, max) accepted in ``extra_params`` (PX4's own documented ranges).
+#: The only PX4 parameters ``extra_params`` may set, each within (min, max) of PX4's documented
+#: range: how the vehicle flies the path (acceptance, speeds, accelerations, position-control
+#: gains). Anything else (failsafes such as ``NAV_DLL_ACT`` / ``COM_*_ACT``, ``SYS_AUTOSTART``,
+#: geofence, estimator, arming checks) is refused: no flight profile may switch off a safety.
 PX4_PARAM_RANGES: dict[str, tuple[float, float]] = {
     "NAV_MC_ALT_RAD": (0.05, 200.0),
     "NAV_ACC_RAD": (0.05, 200.0),
@@ -52,7 +56,28 @@ PX4_PARAM_RANGES: dict[str, tuple[float, float]] = {
     "MPC_LAND_SPEED": (0.6, 4.0),
     "MPC_YAW_MODE": (0, 4),
     "MIS_TAKEOFF_ALT": (0.0, 200.0),
-    "COM_DISARM_LAND": (-1.0, 20.0),
+    "MPC_XY_P": (0.0, 2.0),
+    "MPC_XY_VEL_P_ACC": (1.2, 5.0),
+    "MPC_XY_VEL_I_ACC": (0.0, 60.0),
+    "MPC_XY_VEL_D_ACC": (0.1, 2.0),
+    "MPC_Z_P": (0.0, 1.5),
+    "MPC_Z_VEL_P_ACC": (2.0, 15.0),
+    "MPC_Z_VEL_I_ACC": (0.2, 3.0),
+    "MPC_TKO_RAMP_T": (0.0, 5.0),
+    "MPC_LAND_ALT1": (0.0, 122.0),
+    "MPC_LAND_ALT2": (0.0, 122.0),
+}
+
+
+#: PX4 position-control gains for ``tracking="tight"``. With PX4's stock gains (MPC_XY_P 0.95,
+#: MPC_XY_VEL_P_ACC 1.8) the SIH vehicle's reported position wanders 0.23 m (std) across the
+#: corridor around its own trajectory setpoint, which is the whole error budget of a 1.2 m gap;
+#: scene 2 on PX4 SIH, same plan, one flight each: stock 0.71 m max / 0.29 m RMS cross-track,
+#: MPC_XY_P 1.8 + VEL_P 3.0 0.52 / 0.20, these 0.42 / 0.15 (ULog: estimate-minus-setpoint std
+#: 0.23 -> 0.18 -> lower). They stay inside PX4's documented ranges.
+TIGHT_TRACKING_GAINS: dict[str, float] = {
+    "MPC_XY_P": 2.0, "MPC_XY_VEL_P_ACC": 4.0, "MPC_XY_VEL_I_ACC": 1.0, "MPC_XY_VEL_D_ACC": 0.3,
+    "MPC_Z_P": 1.5, "MPC_Z_VEL_P_ACC": 8.0,
 }
 
 
@@ -89,15 +114,26 @@ class Profile(BaseModel):
     jerk_m_s3: float = Field(4.0, ge=1.0, le=80.0, description="MPC_JERK_AUTO")
     max_position_error_m: float = Field(1.0, ge=0.1, le=10.0, description="MPC_XY_ERR_MAX")
     final_action: Literal["land", "loiter"] = Field("land", description="after the last waypoint: land there or loiter")
+    tracking: Literal["tight", "stock"] = Field(
+        "tight", description="PX4 position-control gains: 'tight' (TIGHT_TRACKING_GAINS, for narrow corridors) or "
+                             "PX4's stock gains")
+    simplify_tolerance_m: float | None = Field(
+        0.1, ge=0.0, le=1.0,
+        description="drop waypoints where the planned path is straight, keeping the flown polyline within this "
+                    "distance of the plan and its clearance (flight.simplify); None keeps every waypoint")
+    stall_s: float = Field(30.0, ge=5.0, le=600.0,
+                           description="end the flight (land) when it makes no progress towards the active mission "
+                                       "item for this long (plus the item's hold)")
     extra_params: dict[str, float] = Field(default_factory=dict, description="further PX4 parameters to set before flight")
 
     @model_validator(mode="after")
     def _check(self) -> "Profile":
         for name, value in self.extra_params.items():
-            if not name or len(name) > 16 or not name.replace("_", "").isalnum() or name.upper() != name:
-                raise ValueError(f"extra_params: {name!r} is not a PX4 parameter name (upper case, at most 16 characters)")
             lo_hi = PX4_PARAM_RANGES.get(name)
-            if lo_hi and not lo_hi[0] <= float(value) <= lo_hi[1]:
+            if lo_hi is None:
+                raise ValueError(f"extra_params: {name!r} is not a parameter a flight profile may set; allowed: "
+                                 + ", ".join(sorted(PX4_PARAM_RANGES)))
+            if not math.isfinite(float(value)) or not lo_hi[0] <= float(value) <= lo_hi[1]:
                 raise ValueError(f"extra_params: {name}={value} is outside PX4's range [{lo_hi[0]}, {lo_hi[1]}]")
         if self.min_acceptance_radius_m is not None and self.min_acceptance_radius_m > self.acceptance_radius_m:
             raise ValueError(f"min_acceptance_radius_m {self.min_acceptance_radius_m} exceeds acceptance_radius_m "
@@ -143,6 +179,8 @@ class Profile(BaseModel):
             "MPC_Z_V_AUTO_DN": self.descent_speed_m_s,
             "MPC_YAW_MODE": 0,
         }
+        if self.tracking == "tight":
+            p.update(TIGHT_TRACKING_GAINS)
         p.update({k: float(v) for k, v in self.extra_params.items()})
         if "MPC_YAW_MODE" in self.extra_params:
             p["MPC_YAW_MODE"] = int(self.extra_params["MPC_YAW_MODE"])

@@ -135,11 +135,11 @@ def load_mission_for_replay(plan: str | Path | dict, flight: TlogFlight, *, map=
         if m is None and prof.takeoff_alt_m is None:
             raise FlightError(f"{name}: the plan's map ({doc.get('scene') or doc.get('map')!r}) is not available; "
                               "give --map SCENE|FILE so the floor under the start point is known")
-        mission = build_mission(doc, prof, home_rec, map=m)
         logged, source = flight.items, "the tlog's mission upload"
         if not logged and sibling is not None and sibling.is_file():
             # a flight folder written by `corridor fly` keeps the uploaded items next to path.json
             logged, source = normalize_items(_load_json(sibling), sibling.name), sibling.name
+        mission = _mission_as_flown(doc, prof, home_rec, m, logged)
         if logged:
             _check_same_mission(mission, logged, home_rec)
             mission.items = logged
@@ -148,6 +148,32 @@ def load_mission_for_replay(plan: str | Path | dict, flight: TlogFlight, *, map=
             notes.append("items rebuilt from the plan with the given (or default) profile")
         return mission, m, notes
     raise FlightFileError(f"{name}: not a plan this tool knows (path.json, mission_items.json, mission.json, .plan)")
+
+
+def _mission_as_flown(doc: dict, prof: Profile, home: GeoPoint, m, logged: list[dict] | None) -> Mission:
+    """The plan's mission as it was built for the flight: the flight may have been anchored for a
+    flat-ground simulator and flown with or without the straight-path simplification, so the
+    variant whose items match the logged upload is the one flown (the profile's own first)."""
+    variants = [(prof, False), (prof, True)]
+    toggled = None if prof.simplify_tolerance_m is not None else Profile().simplify_tolerance_m
+    other = prof.model_copy(update={"simplify_tolerance_m": toggled})
+    variants += [(other, False), (other, True)]
+    built = []
+    for p, flat in variants:
+        try:
+            mission = build_mission(doc, p, home, map=m, flat_ground=flat)
+        except MissionError:
+            continue
+        if not logged:
+            return mission
+        try:
+            _check_same_mission(mission, logged, home)
+            return mission
+        except MissionError:
+            built.append(mission)
+    # none matches: the closest one (same item count) makes the mismatch error say where
+    same_count = [b for b in built if logged and len(b.items) == len(logged)]
+    return (same_count or built or [build_mission(doc, prof, home, map=m)])[0]
 
 
 def _check_same_mission(mission: Mission, logged: list[dict], home: GeoPoint, tol_m: float = 0.5) -> None:

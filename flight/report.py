@@ -178,8 +178,11 @@ def analyse(track: Track, mission: Mission, *, map=None, uav_radius: float | Non
     if mode == "progress":
         allowed = _seq_window(t, track.mission_seq[win], vertex_seq, len(A), lag_s)
         seg = monotone_match(np.where(allowed, d3, np.inf))
-        xte = d3[np.arange(len(P)), seg]
-        xte_h = dh[np.arange(len(P)), seg]
+        # the distance is to the nearest segment the sample may belong to, not to the matched one:
+        # the monotone match decides the leg, but where it switches segments a little late its
+        # own segment's distance would jump (0.6 m in one sample on scene 3)
+        xte = np.where(allowed, d3, np.inf).min(axis=1)
+        xte_h = np.where(allowed, dh, np.inf).min(axis=1)
     else:
         seg = np.argmin(d3, axis=1)
         xte = d3.min(axis=1)
@@ -251,7 +254,7 @@ def analyse(track: Track, mission: Mission, *, map=None, uav_radius: float | Non
     # to the land command (on the floor, before and after, the distance to it is ~0 by nature)
     clearance = None
     if map is not None:
-        up_ok = np.flatnonzero(air & (track.pos[:, 2] >= 0.5 * mission.takeoff_alt))
+        up_ok = np.flatnonzero(air & (track.pos[:, 2] >= clearance_start_height(mission)))
         cw = track.mask("takeoff", "mission", "loiter")
         if up_ok.size:
             cw[: up_ok[0]] = False
@@ -263,7 +266,7 @@ def analyse(track: Track, mission: Mission, *, map=None, uav_radius: float | Non
         k = int(np.argmin(cl))
         r = uav_radius if uav_radius is not None else mission.plan.meta.get("uav_radius")
         clearance = {"min_m": float(cl[k]), "t_s": float(track.t[cw][k]), "position_map": cw_pts[k].round(3).tolist(),
-                     "window": "climb past half the takeoff altitude to the land command",
+                     "window": "climb past half the start point's height above its floor to the land command",
                      "samples_outside_map": int((~inside_map).sum()),
                      "uav_radius_m": None if r is None else float(r),
                      "margin_m": None if r is None else float(cl[k] - float(r)),
@@ -305,6 +308,18 @@ def analyse(track: Track, mission: Mission, *, map=None, uav_radius: float | Non
     }
     return TrackingAnalysis(rep, t, xte, xte_h, leg, flown_map, V_map, wps_map, list(mission.plan.fixed_index),
                             px4_t, px4_d)
+
+
+def clearance_start_height(mission: Mission) -> float:
+    """Height above home from which the flown track's clearance counts: half way up from the
+    start point's own floor to the start point. On the floor the distance to it is ~0 by
+    nature; with home anchored on a lower floor (``Mission.anchor``, flat-ground simulators) the
+    climb below the start's floor is virtual (it passes through the slab)."""
+    start_floor = mission.anchor.get("start_floor_z") if mission.anchor else None
+    if start_floor is None:
+        return 0.5 * mission.takeoff_alt
+    floor_local = float(start_floor) - float(mission.home_map[2])
+    return floor_local + 0.5 * (float(mission.plan.start[2]) - float(start_floor))
 
 
 def _leg_names(mission: Mission, fixed_v: list[int], vertex_of: list[int]) -> list[str]:

@@ -55,7 +55,30 @@ def _geo_from_msg(msg) -> GeoPoint:
     return GeoPoint(msg.latitude / 1e7, msg.longitude / 1e7, msg.altitude / 1e3)
 
 
-def read_tlog(path: str | Path, *, system: int = 1, component: int = 1,
+def vehicle_id(path: str | Path) -> tuple[int, int]:
+    """(system, component) of the first autopilot heartbeat in a tlog: PX4 SITL instance i is
+    system i + 1, so the id cannot be assumed. (1, 1) when no autopilot heartbeat is found."""
+    from pymavlink import mavutil
+
+    conn = mavutil.mavlink_connection(str(path), robust_parsing=True)
+    try:
+        while True:
+            msg = conn.recv_match(type="HEARTBEAT")
+            if msg is None:
+                return 1, 1
+            if msg.autopilot != mavutil.mavlink.MAV_AUTOPILOT_INVALID and msg.type not in NOT_A_VEHICLE:
+                return msg.get_srcSystem(), msg.get_srcComponent()
+    except Exception:
+        return 1, 1
+    finally:
+        conn.close()
+
+
+#: heartbeat types of peers that are not the vehicle (GCS, onboard controller, gimbal, ADSB)
+NOT_A_VEHICLE = (6, 18, 26, 27)
+
+
+def read_tlog(path: str | Path, *, system: int | None = None, component: int | None = None,
               items: list[dict] | None = None) -> TlogFlight:
     """Parse ``path``. ``items``: the mission flown, when known from elsewhere (the plan); the
     tlog's own MISSION_ITEM_INT exchange wins. The mission tells which MISSION_ITEM_REACHED ends
@@ -67,6 +90,9 @@ def read_tlog(path: str | Path, *, system: int = 1, component: int = 1,
         raise TlogError(f"{p}: no such tlog file")
     if p.stat().st_size < 16:
         raise TlogError(f"{p}: file is empty or too short to be a tlog")
+    if system is None or component is None:
+        auto = vehicle_id(p)
+        system, component = system or auto[0], component or auto[1]
     try:
         from pymavlink import mavutil
         conn = mavutil.mavlink_connection(str(p), robust_parsing=True)
@@ -106,7 +132,7 @@ def read_tlog(path: str | Path, *, system: int = 1, component: int = 1,
             if boot_ms is None:
                 continue
             if typ == "HEARTBEAT":
-                if msg.type in (6, 18, 26, 27):  # GCS, onboard controller, ... : not the vehicle
+                if msg.type in NOT_A_VEHICLE:
                     continue
                 hb.append((boot_ms, bool(msg.base_mode & MAV_MODE_FLAG_SAFETY_ARMED), int(msg.custom_mode)))
             elif typ == "STATUSTEXT":

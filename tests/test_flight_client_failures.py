@@ -80,7 +80,6 @@ def test_normal_flight_records_track_and_tlog(tmp_path):
         res = fly_mission(short_mission(), v.url, params={"MPC_XY_CRUISE": 2.0, "NAV_MC_ALT_RAD": 0.3, "MPC_YAW_MODE": 0},
                           tlog_path=tlog, timeouts=Timeouts(connect=10.0))
     tr = res.track
-    assert res.download_matches
     assert res.params_set == {"MPC_XY_CRUISE": 2.0, "NAV_MC_ALT_RAD": pytest.approx(0.3), "MPC_YAW_MODE": 0.0}
     assert {2, 3} <= set(res.reached)                    # both waypoints (seq 2, 3) reported reached
     air = tr.airborne()

@@ -32,7 +32,7 @@ def scene_plan(sc):
 
 def test_items_are_shaped_like_px4s(scene1):
     plan = scene_plan(scene1)
-    prof = Profile()
+    prof = Profile(simplify_tolerance_m=None)   # one item per planned waypoint
     m = build_mission(plan, prof, HOME, map=scene1.map)
     px4 = json.loads((FLIGHTS / "zigzag_1p5" / "mission_items.json").read_text())["items"]
     assert all(list(it) == list(ITEM_KEYS) == list(px4[0]) for it in m.items)
@@ -71,7 +71,7 @@ def test_home_is_the_floor_under_the_start(scene1):
     floor = floor_below(scene1.map, scene1.start)
     # scene floors are a slab whose top is at z 0.0-0.1 in the scene files
     assert -0.05 <= floor <= 0.15
-    m = build_mission(plan, Profile(), HOME, map=scene1.map)
+    m = build_mission(plan, Profile(simplify_tolerance_m=None), HOME, map=scene1.map)
     assert m.takeoff_alt == pytest.approx(scene1.start[2] - floor)
     assert m.items[0]["z"] == pytest.approx(m.takeoff_alt)
     rel = [w["z"] for w in m.items[2:-1]]
@@ -94,7 +94,7 @@ def test_fixed_georeference_accepts_home_at_start_and_rejects_elsewhere(scene1):
     floor = floor_below(scene1.map, scene1.start)
     lat, lon, alt = enu_to_geodetic(origin, [scene1.start[0], scene1.start[1], floor])
     good_home = GeoPoint(float(lat), float(lon), float(alt))
-    m = build_mission(plan, Profile(), good_home, map=scene1.map, georeference=origin)
+    m = build_mission(plan, Profile(simplify_tolerance_m=None), good_home, map=scene1.map, georeference=origin)
     wp_lat, wp_lon, _ = enu_to_geodetic(origin, np.array(plan["waypoints"]))
     assert [w["x"] for w in m.items[2:-1]] == list(np.rint(wp_lat * 1e7).astype(int))
     assert np.abs(m.local_to_map(m.planned_local()) - np.array(plan["waypoints"])).max() < 0.01
@@ -172,8 +172,14 @@ def test_profile_validation_and_px4_params():
         Profile.create(final_action="crash")
     with pytest.raises(ProfileError, match="NAV_MC_ALT_RAD=0.0 is outside"):
         Profile.create(extra_params={"NAV_MC_ALT_RAD": 0.0})
-    with pytest.raises(ProfileError, match="not a PX4 parameter name"):
+    with pytest.raises(ProfileError, match="not a parameter a flight profile may set"):
         Profile.create(extra_params={"bad name": 1})
+    # no profile can switch off a failsafe or change the airframe
+    for name, value in (("NAV_DLL_ACT", 0), ("COM_RC_LOSS_T", 100), ("SYS_AUTOSTART", 4001), ("GF_ACTION", 0)):
+        with pytest.raises(ProfileError, match=f"{name}.*not a parameter a flight profile may set"):
+            Profile.create(extra_params={name: value})
+    with pytest.raises(ProfileError, match="outside"):
+        Profile.create(extra_params={"MPC_XY_P": float("nan")})
     with pytest.raises(ProfileError, match="unknown_field|Extra inputs"):
         Profile.create(unknown_field=1)
 

@@ -76,10 +76,12 @@ def test_waypoint_figures_match_summary(flights, name):
 def test_progress_aware_report_of_the_excursion(flights):
     fl, mission, summary = flights["zigzag_1p5_repeat"]
     rep = analyse(fl.track, mission).report
-    # the vehicle missed WP5 (seq 6) and flew west while still flying towards it: matched to
-    # the leg into WP5, not to the earlier legs it happened to pass near
+    # the vehicle missed WP5 (seq 6) and flew west while still flying towards it: the sample is
+    # attributed to the leg into WP5, and its distance is to the nearest segment around the
+    # active item, which here is the recording's own point-to-polyline figure (no matching jump)
     assert rep["worst"]["leg_name"] == "WP4 -> WP5" and rep["worst"]["mission_seq"] == 6
-    assert rep["cross_track"]["max_m"] > summary["deviation_from_planned_path"]["mission_window"]["3d_max_m"]
+    assert rep["cross_track"]["max_m"] == pytest.approx(
+        summary["deviation_from_planned_path"]["mission_window"]["3d_max_m"], abs=0.05)
     assert rep["flown_length_mission_m"] > 1.8 * rep["planned_length_m"]
 
 
@@ -88,7 +90,7 @@ def test_replay_of_the_excursion_fails_and_says_where():
     res = replay_tlog(d / "flight.tlog", d / "mission_items.json", max_xte=1.0)
     assert not res.passed and len(res.failures) == 1
     msg = res.failures[0]
-    assert "exceeds 1.0 m" in msg and "WP4 -> WP5" in msg and "t=61" in msg and "position (" in msg
+    assert "exceeds 1.0 m" in msg and "WP4 -> WP5" in msg and "t=57" in msg and "position (" in msg
 
 
 @pytest.mark.parametrize("name", [n for n in NAMES if n != "zigzag_1p5_repeat"])

@@ -130,7 +130,7 @@ def test_replay_refuses_a_plan_that_was_not_flown(scene, tmp_path):
     write_flight(tmp_path / "f.tlog", mission)
     other = dict(plan, waypoints=[list(plan["waypoints"][0])] + [[x, y + 0.8, z] for x, y, z in plan["waypoints"][1:]])
     (tmp_path / "other.json").write_text(json.dumps(other))
-    with pytest.raises(MissionError, match="not where the plan puts it"):
+    with pytest.raises(MissionError, match="not where the plan puts it|is this the plan that was flown"):
         replay_tlog(tmp_path / "f.tlog", tmp_path / "other.json")
 
 

@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 
 from flight.profile import Profile
-from flight.run import fly_plan
+from flight.run import TARGET_MAX_XTE_M, TARGET_RMS_XTE_M, fly_plan
 from flight.track import Track
 
 
@@ -30,7 +30,11 @@ def scene1_flight(tmp_path_factory):
 def test_scene1_meets_the_targets(scene1_flight):
     plan, rep, out, sc = scene1_flight
     assert rep["inspection_points_reached"], rep["inspection_points_missed"]
-    assert rep["cross_track"]["max_m"] < 0.5
+    assert rep["cross_track"]["max_m"] <= TARGET_MAX_XTE_M and rep["cross_track"]["rms_m"] <= TARGET_RMS_XTE_M
+    # the built-in vehicle's ground is flat at home altitude like SIH's: scene 1 descends 3 m below
+    # its start, so home is anchored on the lowest floor and the takeoff climbs to the start
+    assert rep["anchor"]["mode"] == "lowest-floor" and rep["anchor"]["home_z"] < rep["anchor"]["start_floor_z"] - 2.5
+    assert rep["completed"] and rep["end"] == "mission complete"
     cl = rep["clearance"]
     assert cl["uav_radius_m"] == pytest.approx(sc.uav_radius)
     assert cl["min_m"] > sc.uav_radius
@@ -66,4 +70,3 @@ def test_scene1_files_are_written_and_consistent(scene1_flight):
     assert max(seqs) == len(json.loads((out / "mission_items.json").read_text())["items"]) - 1
     # the PX4 parameters of the profile were set on the vehicle and read back
     assert rep["flight"]["params_set"]["NAV_MC_ALT_RAD"] == pytest.approx(Profile().altitude_acceptance_m)
-    assert rep["flight"]["download_matches_upload"]

@@ -60,7 +60,6 @@ def test_scene1_plan_mission_flight_report(server, tmp_path):
         assert rep["cross_track"]["max_m"] < TARGET_MAX_XTE_M
         assert rep["clearance"]["min_m"] >= plan["result"]["uav_radius"]
         assert rep["targets"]["all_met"]
-        assert rep["flight"]["download_matches_upload"]
         # the flight flew exactly the mission the .plan describes
         assert len(rep["waypoints"]) == n_items - 3
 

@@ -321,8 +321,6 @@ class VehicleServer:
         elif mid == M.MAVLINK_MSG_ID_AUTOPILOT_VERSION:
             self.send(M.MAVLink_autopilot_version_message(CAPABILITIES, (1 << 24) | (16 << 16), 0, 0, 0,
                                                           list(b"corridor"), [0] * 8, [0] * 8, 0, 0, self.uid))
-        elif mid == M.MAVLINK_MSG_ID_PROTOCOL_VERSION:
-            return False
         else:
             return False
         return True

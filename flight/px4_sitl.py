@@ -1,0 +1,207 @@
+"""Start and stop a real PX4 SITL in SIH mode (PX4's own physics, quadrotor X, airframe 10040)
+for one flight, from a PX4 build folder named by the setting ``CORRIDOR_PX4_SITL``.
+
+The folder is laid out like PX4's ``build/px4_sitl_default`` (``bin/px4`` and ``etc/`` with the
+init scripts); a ``modules.txt`` beside ``bin/`` (one ``px4-<module>`` name a line) is honoured
+when the build ships its module links that way. Every launch is fresh: a new working folder
+with its own copy of the binary and an empty ``rootfs/``, so no parameter (``parameters.bson``)
+or mission (``dataman``) survives from an earlier flight.
+
+Several flights can run at once: each launch takes the lowest free *instance* ``i`` (an
+exclusive ``flock`` on a lock file per instance, released when the process ends), and PX4
+instance ``i`` uses its own ports (API link: PX4 sends to 127.0.0.1:14540+i, which is the URL
+MAVSDK listens on; GCS link 18570+i -> 14550; see PX4's ``px4-rc.mavlink``).
+
+After the flight ``collect_logs`` copies PX4's console (``px4.log``) and the flight's ULog into
+the flight folder: they are the first things to read when a flight looks wrong.
+"""
+from __future__ import annotations
+
+import fcntl
+import os
+import shutil
+import signal
+import subprocess
+import tempfile
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+
+from flight.errors import FlightError
+
+#: the environment variable (and service setting) naming the PX4 build folder
+PX4_SITL_ENV = "CORRIDOR_PX4_SITL"
+#: SIH quadrotor X, as PX4's ``make px4_sitl sihsim_quadx`` starts it
+SIH_ENV = {"PX4_SYS_AUTOSTART": "10040", "PX4_SIM_MODEL": "sihsim_quadx", "PX4_SIMULATOR": "sihsim"}
+API_PORT_BASE = 14540
+MAX_INSTANCES = 10
+READY_LINE = "Ready for takeoff"
+
+
+class Px4SitlError(FlightError):
+    """PX4 SITL could not be found or started."""
+
+
+def px4_sitl_dir(setting: str | os.PathLike | None = None) -> Path | None:
+    """The configured PX4 build folder (``setting``, else ``$CORRIDOR_PX4_SITL``), or None."""
+    value = setting if setting is not None else os.environ.get(PX4_SITL_ENV)
+    return Path(value).expanduser().resolve() if value else None
+
+
+def check_build(build: Path) -> Path:
+    """``build`` if it holds ``bin/px4`` and ``etc/``, else a ``Px4SitlError`` saying what is missing."""
+    if not (build / "bin" / "px4").is_file():
+        raise Px4SitlError(f"{PX4_SITL_ENV}={build}: no bin/px4 there (expected a folder laid out like PX4's "
+                           "build/px4_sitl_default)")
+    if not (build / "etc" / "init.d-posix").is_dir():
+        raise Px4SitlError(f"{PX4_SITL_ENV}={build}: no etc/init.d-posix there (PX4's ROMFS)")
+    return build
+
+
+def _module_links(build: Path) -> list[str]:
+    listed = build / "modules.txt"
+    if listed.is_file():
+        return [ln.strip() for ln in listed.read_text().splitlines() if ln.strip()]
+    return sorted(p.name for p in (build / "bin").glob("px4-*") if p.name != "px4-alias.sh")
+
+
+def _take_instance(lock_dir: Path) -> tuple[int, int]:
+    """Lowest free instance number and the open lock file descriptor that holds it."""
+    lock_dir.mkdir(parents=True, exist_ok=True)
+    for i in range(MAX_INSTANCES):
+        fd = os.open(lock_dir / f"instance-{i}.lock", os.O_CREAT | os.O_RDWR, 0o644)
+        try:
+            fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+            return i, fd
+        except BlockingIOError:
+            os.close(fd)
+    raise Px4SitlError(f"all {MAX_INSTANCES} PX4 SITL instances are in use")
+
+
+@dataclass
+class Px4Sitl:
+    """A running PX4 SITL SIH. ``url`` is what MAVSDK connects with; ``flat_ground``: SIH's
+    ground is a plane at the home altitude (no terrain), which mission anchoring must respect."""
+
+    process: subprocess.Popen
+    instance: int
+    workdir: Path
+    lock_fd: int
+    keep_workdir: bool = False
+    flat_ground: bool = True
+    kind: str = "px4-sitl"
+    options: dict = field(default_factory=dict)
+
+    @property
+    def url(self) -> str:
+        return f"udpin://0.0.0.0:{API_PORT_BASE + self.instance}"
+
+    @property
+    def console_log(self) -> Path:
+        return self.workdir / "px4.log"
+
+    def alive(self) -> bool:
+        return self.process.poll() is None
+
+    def ulogs(self) -> list[Path]:
+        return sorted((self.workdir / "rootfs" / "log").glob("*/*.ulg"))
+
+    def collect_logs(self, out_dir: str | os.PathLike) -> dict[str, str]:
+        """Copy PX4's console log and the newest ULog into ``out_dir``; name -> path."""
+        out = Path(out_dir)
+        out.mkdir(parents=True, exist_ok=True)
+        files = {}
+        if self.console_log.exists():
+            shutil.copyfile(self.console_log, out / "px4.log")
+            files["px4_log"] = str(out / "px4.log")
+        logs = self.ulogs()
+        if logs:
+            shutil.copyfile(logs[-1], out / "px4.ulg")
+            files["ulog"] = str(out / "px4.ulg")
+        return files
+
+    def stop(self, timeout: float = 10.0) -> None:
+        """End PX4 (SIGTERM to its process group, then SIGKILL), free the instance, remove the
+        working folder unless ``keep_workdir``."""
+        if self.process.poll() is None:
+            try:
+                os.killpg(self.process.pid, signal.SIGTERM)
+                self.process.wait(timeout)
+            except (ProcessLookupError, subprocess.TimeoutExpired):
+                try:
+                    os.killpg(self.process.pid, signal.SIGKILL)
+                except ProcessLookupError:
+                    pass
+                self.process.wait(timeout)
+        if self.lock_fd >= 0:
+            os.close(self.lock_fd)
+            self.lock_fd = -1
+        if not self.keep_workdir:
+            shutil.rmtree(self.workdir, ignore_errors=True)
+
+    def __enter__(self) -> "Px4Sitl":
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.stop()
+
+
+def _prepare_workdir(build: Path, workdir: Path) -> None:
+    (workdir / "bin").mkdir(parents=True, exist_ok=True)
+    shutil.rmtree(workdir / "rootfs", ignore_errors=True)
+    (workdir / "rootfs").mkdir()
+    # PX4 finds its module commands (px4-<module> links) beside the binary it runs as, so the
+    # binary is copied into a folder of our own rather than run from a read-only build folder
+    shutil.copy2(build / "bin" / "px4", workdir / "bin" / "px4")
+    alias = build / "bin" / "px4-alias.sh"
+    if alias.is_file():
+        shutil.copy2(alias, workdir / "bin" / "px4-alias.sh")
+    for name in _module_links(build):
+        link = workdir / "bin" / name
+        if not link.exists():
+            link.symlink_to("px4")
+
+
+def _wait_ready(proc: subprocess.Popen, log: Path, timeout_s: float) -> None:
+    deadline = time.monotonic() + timeout_s
+    while time.monotonic() < deadline:
+        if proc.poll() is not None:
+            tail = log.read_text(errors="replace").strip().splitlines()[-5:] if log.exists() else []
+            raise Px4SitlError(f"PX4 SITL exited during start-up (code {proc.returncode}): " + " | ".join(tail))
+        if log.exists() and READY_LINE in log.read_text(errors="replace"):
+            return
+        time.sleep(0.1)
+    raise Px4SitlError(f"PX4 SITL not ready within {timeout_s:.0f} s (no '{READY_LINE}' in {log})")
+
+
+def launch_px4_sitl(build: str | os.PathLike | None = None, *, workdir: str | os.PathLike | None = None,
+                    keep_workdir: bool = False, timeout_s: float = 60.0,
+                    lock_dir: str | os.PathLike | None = None) -> Px4Sitl:
+    """Start a fresh PX4 SITL SIH from ``build`` (default ``$CORRIDOR_PX4_SITL``) on the lowest
+    free instance and wait for "Ready for takeoff" (about 5 s)."""
+    b = px4_sitl_dir(build)
+    if b is None:
+        raise Px4SitlError(f"no PX4 SITL configured: set {PX4_SITL_ENV} to a PX4 build folder "
+                           "(bin/px4 and etc/, like PX4's build/px4_sitl_default)")
+    check_build(b)
+    instance, fd = _take_instance(Path(lock_dir or Path(tempfile.gettempdir()) / "corridor-px4-sitl"))
+    try:
+        wd = Path(workdir) if workdir else Path(tempfile.mkdtemp(prefix=f"px4sitl-{instance}-"))
+        _prepare_workdir(b, wd)
+        log = wd / "px4.log"
+        env = {**os.environ, **SIH_ENV}
+        with open(log, "wb") as out:
+            proc = subprocess.Popen([str(wd / "bin" / "px4"), "-d", "-i", str(instance), "-w", str(wd / "rootfs"),
+                                     str(b / "etc")], cwd=wd / "rootfs", stdout=out, stderr=subprocess.STDOUT,
+                                    stdin=subprocess.DEVNULL, env=env, start_new_session=True)
+        sitl = Px4Sitl(proc, instance, wd, fd, keep_workdir=keep_workdir, options={"build": str(b)})
+    except BaseException:
+        os.close(fd)
+        raise
+    try:
+        _wait_ready(proc, log, timeout_s)
+    except BaseException:
+        sitl.keep_workdir = True  # keep px4.log for the error's reader
+        sitl.stop()
+        raise
+    return sitl

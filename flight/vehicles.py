@@ -1,0 +1,77 @@
+"""Which vehicle a flight flies on: the built-in simulator, a PX4 SITL SIH this process starts
+from the configured build folder, or any MAVLink vehicle already running at a URL.
+
+``open_vehicle(spec, ...)`` is a context manager yielding a ``Vehicle``: its connection ``url``,
+whether its ground is a flat plane at the home altitude (both simulators; a real vehicle or a
+simulator with terrain stands on the real floor), and, for the vehicles started here, their logs.
+
+Spec strings (CLI ``--vehicle``, service vehicle kinds):
+``builtin`` (or None) the built-in vehicle; ``px4-sitl`` a fresh PX4 SITL SIH per flight from
+``$CORRIDOR_PX4_SITL``; anything with ``://`` (``udpin://0.0.0.0:14540``, ``tcp://...``,
+``serial:///dev/ttyACM0:57600``) a vehicle somebody else started.
+"""
+from __future__ import annotations
+
+import contextlib
+from dataclasses import dataclass, field
+from typing import Callable, Iterator
+
+BUILTIN = "builtin"
+PX4_SITL = "px4-sitl"
+
+
+@dataclass
+class Vehicle:
+    """A vehicle ready to be flown."""
+
+    kind: str                       # builtin | px4-sitl | url
+    url: str
+    flat_ground: bool               # ground = plane at home altitude (SITL without terrain)
+    description: str
+    collect_logs: Callable[[str], dict] = field(default=lambda out_dir: {})
+    options: dict = field(default_factory=dict)
+
+
+def vehicle_kind(spec: str | None) -> str:
+    """``builtin``, ``px4-sitl`` or ``url`` for a spec string (see module doc)."""
+    if spec in (None, "", BUILTIN, "sim"):
+        return BUILTIN
+    if spec == PX4_SITL:
+        return PX4_SITL
+    if "://" in spec:
+        return "url"
+    from flight.errors import FlightError
+
+    raise FlightError(f"vehicle {spec!r}: give 'builtin', 'px4-sitl' or a MAVLink URL such as udpin://0.0.0.0:14540")
+
+
+@contextlib.contextmanager
+def open_vehicle(spec: str | None, *, speedup: float = 1.0, noise: float = 0.0, seed: int = 0,
+                 vehicle_options: dict | None = None, px4_sitl: str | None = None,
+                 flat_ground: bool | None = None) -> Iterator[Vehicle]:
+    """Start (or just name) the vehicle of ``spec`` for one flight and stop it afterwards.
+    ``flat_ground`` overrides the default for a URL vehicle (False: it stands on the real
+    floor; True for a simulator such as a hand-started PX4 SIH)."""
+    kind = vehicle_kind(spec)
+    if kind == BUILTIN:
+        from flight.sim import launch_vehicle
+
+        handle = launch_vehicle(speedup=speedup, noise=noise, seed=seed, **(vehicle_options or {}))
+        try:
+            yield Vehicle(BUILTIN, handle.url, True if flat_ground is None else flat_ground,
+                          f"built-in vehicle (speed-up {speedup}, noise {noise})",
+                          options={"speedup": speedup, "noise": noise, "seed": seed})
+        finally:
+            handle.stop()
+    elif kind == PX4_SITL:
+        from flight.px4_sitl import launch_px4_sitl
+
+        sitl = launch_px4_sitl(px4_sitl)
+        try:
+            yield Vehicle(PX4_SITL, sitl.url, True if flat_ground is None else flat_ground,
+                          f"PX4 SITL SIH instance {sitl.instance} ({sitl.options['build']})",
+                          collect_logs=sitl.collect_logs, options={"instance": sitl.instance})
+        finally:
+            sitl.stop()
+    else:
+        yield Vehicle("url", str(spec), bool(flat_ground), f"MAVLink vehicle at {spec}")
