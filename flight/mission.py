@@ -310,7 +310,8 @@ def acceptance_radii(path: "PlannedPath", profile: Profile, map=None) -> np.ndar
     (``zigzag_1p5_repeat``). So the fixed points (start, inspection points, end: they carry holds
     and must be reached) get ``acceptance_radius_m``, and the planner's intermediate waypoints,
     dense and gently turning, the largest radius up to ``pass_radius_m`` whose chord keeps the
-    UAV radius off every obstacle and stays within ``max_corner_cut_m`` of the planned path.
+    UAV radius plus ``clearance_margin_m`` off every obstacle (or as much as the plan had there)
+    and stays within ``max_corner_cut_m`` of the planned path.
     ``min_acceptance_radius_m`` is the floor (also for tight fixed points). Without a map, or
     with ``min_acceptance_radius_m`` None, every waypoint gets ``acceptance_radius_m``."""
     from flight.report import segment_distances  # (report imports this module)
@@ -343,15 +344,47 @@ def acceptance_radii(path: "PlannedPath", profile: Profile, map=None) -> np.ndar
             a, b = _point_at(w, s_w, a_s), _point_at(w, s_w, b_s)
             m = max(int(np.ceil(np.linalg.norm(b - a) / 0.05)), 1)
             chord = a + (b - a) * (np.arange(m + 1) / m)[:, None]
-            if np.min(map.clearance(chord, method="linear")) < uav_r:
-                continue
             j0, j1 = int(np.searchsorted(s_w, a_s, "right")) - 1, int(np.searchsorted(s_w, b_s, "left"))
             poly = w[max(j0, 0):min(j1, n - 1) + 1]
+            span = np.concatenate([a[None], poly, b[None]])
+            if np.min(map.clearance(chord, method="linear")) < _clearance_to_keep(map, span, uav_r, profile):
+                continue
             if segment_distances(chord, poly[:-1], poly[1:]).min(axis=1).max() > profile.max_corner_cut_m:
                 continue
             radii[i] = r
             break
     return radii
+
+
+def segment_speeds(path: "PlannedPath", profile: Profile, map=None) -> np.ndarray:
+    """Cruise speed of every segment (waypoint i to i + 1): ``profile.tight_speed_m_s`` where the
+    planned segment passes closer to obstacles than the UAV radius + ``tight_clearance_m``, the
+    cruise speed elsewhere. PX4 SIH's worst tracking errors come where it brakes into a hold or
+    turns; in scene 3's 1.2 m gaps at 1 m/s the flown track came 0.11 m from a wall (0.29 m at
+    0.5 m/s, same plan), while straight open sections track as well at cruise speed."""
+    n = len(path.waypoints) - 1
+    speeds = np.full(max(n, 0), profile.cruise_speed_m_s)
+    if map is None or profile.tight_speed_m_s is None or n < 1:
+        return speeds
+    from flight.simplify import _polyline_samples
+
+    uav_r = float(path.meta.get("uav_radius") or 0.25)
+    for i in range(n):
+        c = float(np.min(map.clearance(_polyline_samples(path.waypoints[i:i + 2]), method="linear")))
+        if c < uav_r + profile.tight_clearance_m:
+            speeds[i] = min(profile.tight_speed_m_s, profile.cruise_speed_m_s)
+    return speeds
+
+
+def _clearance_to_keep(map, span: np.ndarray, uav_r: float, profile: Profile) -> float:
+    """The clearance a chord PX4 flies instead of the planned ``span`` must keep: the UAV radius
+    plus ``profile.clearance_margin_m`` (PX4's tracking error comes on top of the chord), but
+    never more than the plan itself had along the span (a chord cannot be asked to do better
+    than the path it replaces)."""
+    from flight.simplify import _polyline_samples
+
+    planned = float(np.min(map.clearance(_polyline_samples(span), method="linear")))
+    return max(uav_r, min(planned, uav_r + profile.clearance_margin_m)) - 1e-3
 
 
 def _point_at(w: np.ndarray, s_w: np.ndarray, s: float) -> np.ndarray:
@@ -426,6 +459,8 @@ def build_mission(plan: Any, profile: Profile | None = None, home: GeoPoint | di
                        takeoff_alt, param4=nan, current=1),
              make_item(1, MAV_CMD_DO_CHANGE_SPEED, MAV_FRAME_MISSION, param1=1.0, param2=profile.cruise_speed_m_s, param3=-1.0)]
     seqs = []
+    speeds = segment_speeds(path, profile, map)
+    current_speed = profile.cruise_speed_m_s
     for i in range(len(path.waypoints)):
         kind = path.kind(i)
         hold = profile.takeoff_hold_s if kind == "start" else (profile.hold_s if kind in ("inspection", "end") else 0.0)
@@ -433,6 +468,10 @@ def build_mission(plan: Any, profile: Profile | None = None, home: GeoPoint | di
         items.append(make_item(len(items), MAV_CMD_NAV_WAYPOINT, MAV_FRAME_GLOBAL_RELATIVE_ALT_INT, deg_to_e7(lat[i]),
                                deg_to_e7(lon[i]), float(rel_alt[i]), param1=hold, param2=round(float(radii[i]), 3),
                                param4=nan))
+        if i < len(speeds) and speeds[i] != current_speed:   # applies from this waypoint to the next
+            current_speed = float(speeds[i])
+            items.append(make_item(len(items), MAV_CMD_DO_CHANGE_SPEED, MAV_FRAME_MISSION, param1=1.0,
+                                   param2=current_speed, param3=-1.0))
     if profile.final_action == "land":
         # z: the floor under the end point relative to home (PX4 ignores it and lands on its
         # land detector; a vehicle without terrain data takes it as the ground there)

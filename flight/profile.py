@@ -102,6 +102,16 @@ class Profile(BaseModel):
         0.2, ge=0.0, le=5.0,
         description="with a map: how far the chord PX4 flies through an intermediate waypoint's circle may stray "
                     "from the planned path (bounds pass_radius_m on curves)")
+    clearance_margin_m: float = Field(
+        0.25, ge=0.0, le=2.0,
+        description="with a map: the chord PX4 flies through an intermediate waypoint's circle keeps the UAV radius "
+                    "plus this margin off obstacles (or the plan's own clearance there, if smaller); PX4 SIH's "
+                    "tracking error (0.15-0.2 m RMS with tight gains) comes on top of the chord")
+    tight_speed_m_s: float | None = Field(
+        0.5, gt=0.0, le=15.0,
+        description="with a map: cruise speed on segments closer to obstacles than the UAV radius + tight_clearance_m "
+                    "(DO_CHANGE_SPEED items); None: cruise speed everywhere")
+    tight_clearance_m: float = Field(0.45, ge=0.0, le=5.0, description="see tight_speed_m_s")
     altitude_acceptance_m: float = Field(0.35, ge=0.05, le=5.0, description="vertical acceptance (NAV_MC_ALT_RAD)")
     hold_s: float = Field(2.0, ge=0.0, le=600.0, description="hold time at inspection points (param1)")
     takeoff_hold_s: float = Field(2.0, ge=0.0, le=600.0, description="hold at the start point right after takeoff")

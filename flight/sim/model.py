@@ -449,23 +449,10 @@ class Multicopter:
             self._begin_land((target[0], target[1]), mission=True)
 
     def landing_ground(self, xy) -> float:
-        """Local NED down of the ground where the vehicle lands. The vehicle has no terrain model:
-        a NAV_LAND item's altitude is the ground at its position, home's at home; elsewhere the
-        ground is taken 0.5 m below the lowest mission position (never above where it is now)."""
-        z_now = self.s.pos[2]
-        cands = []
-        for it in self.items:
-            if it["command"] == NAV_LAND:
-                n, e, d = self.item_local(it)
-                if math.hypot(n - xy[0], e - xy[1]) < 2.0 and d >= z_now:
-                    cands.append(d)
-        hl = self.home_local
-        if math.hypot(hl[0] - xy[0], hl[1] - xy[1]) < 2.0 and hl[2] >= z_now:
-            cands.append(hl[2])
-        if cands:
-            return min(cands)
-        lows = [self.item_local(it)[2] for it in self.items if it["command"] in POSITION_CMDS and it["command"] != NAV_LAND]
-        return max(max(lows + [hl[2]]) + 0.5, z_now + 0.5)
+        """Local NED down of the ground where the vehicle lands: like PX4 SIH, the vehicle has no
+        terrain, its ground is a flat plane at the home altitude everywhere (a NAV_LAND item's
+        altitude is ignored, as PX4 lands on its land detector)."""
+        return self.home_local[2]
 
     def _begin_land(self, xy, mission: bool = False) -> None:
         self.ground_z = self.landing_ground(xy)
@@ -744,7 +731,7 @@ class Multicopter:
             s.vel[i] += acc * dt
             s.pos[i] += s.vel[i] * dt
         ground = self.ground_z
-        if (self._land is not None or self.landed) and s.pos[2] > ground:
+        if s.pos[2] > ground:    # the flat ground stops a descent below home altitude (SIH's ground)
             s.pos[2] = ground
             if s.vel[2] > 0:
                 s.vel[2] = 0.0

@@ -29,6 +29,9 @@ from dataclasses import dataclass, field
 from pymavlink.dialects.v20 import common as mavlink
 
 from flight.geo import GeoPoint
+
+#: seconds after an accepted upload before mission mode is available (PX4 SITL: ~1.2 s)
+MISSION_VALIDATION_S = 1.2
 from flight.sim.model import (MODE_AUTO, SUB_LAND, SUB_LOITER, SUB_MISSION, SUB_RTL, SUB_TAKEOFF, SUPPORTED_CMDS,
                               GLOBAL_FRAMES, Multicopter, Noise)
 from flight.sim.params import ParamStore
@@ -137,6 +140,7 @@ class VehicleServer:
         self.log = log
         self.uid = 0x1234_5678_9ABC
         self.gcs = (255, 190)
+        self._mission_valid_t = 0.0   # vehicle time from which a new upload may be flown
 
     @property
     def port(self) -> int:
@@ -477,6 +481,7 @@ class VehicleServer:
             self.statustext("Mission rejected (fault injection)", M.MAV_SEVERITY_ERROR)
         if result == M.MAV_MISSION_ACCEPTED:
             self.model.set_mission(u.items)
+            self._mission_valid_t = self.model.s.t + MISSION_VALIDATION_S
         self._ack(mtype, result)
 
     def _on_mission_item(self, msg) -> None:
@@ -544,6 +549,14 @@ class VehicleServer:
     def _on_command_int(self, msg) -> None:
         self._command(msg.command, [msg.param1, msg.param2, msg.param3, msg.param4, msg.x * 1e-7, msg.y * 1e-7, msg.z])
 
+    def _mission_not_validated(self, cmd: int, p: list) -> bool:
+        """PX4's navigator checks a new upload (feasibility) before commander offers mission mode:
+        about 1.2 s after the upload's MISSION_ACK a switch to mission is refused with
+        TEMPORARILY_REJECTED ("Switching to Mission is currently not available"). A client that
+        arms and starts at once hit this in 7 of 14 PX4 starts; so does it here."""
+        to_mission = cmd == M.MAV_CMD_MISSION_START or (int(p[1]) == MODE_AUTO and int(p[2]) == SUB_MISSION)
+        return to_mission and self.model.s.t < self._mission_valid_t
+
     def _command(self, cmd: int, p: list, confirmation: int = 0) -> None:
         m = self.model
         R = M
@@ -564,6 +577,9 @@ class VehicleServer:
                 self.statustext(why, R.MAV_SEVERITY_CRITICAL)
             self._flush_events()
             self._cmd_ack(cmd, R.MAV_RESULT_ACCEPTED if ok else R.MAV_RESULT_TEMPORARILY_REJECTED)
+        elif cmd in (R.MAV_CMD_DO_SET_MODE, R.MAV_CMD_MISSION_START) and self._mission_not_validated(cmd, p):
+            self.statustext("Switching to Mission is currently not available", R.MAV_SEVERITY_CRITICAL)
+            self._cmd_ack(cmd, R.MAV_RESULT_TEMPORARILY_REJECTED)
         elif cmd == R.MAV_CMD_DO_SET_MODE:
             ok = m.set_mode(int(p[1]), int(p[2])) if int(p[0]) & R.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED else False
             self._flush_events()
