@@ -13,10 +13,12 @@ from pydantic_settings import BaseSettings, SettingsConfigDict
 
 class VehicleConfig(BaseModel):
     """A vehicle the server may fly. ``kind="sim"`` is the built-in MAVLink vehicle, started on
-    demand for each flight; ``kind="mavlink"`` is an external vehicle reached at ``url``."""
+    demand for each flight; ``kind="px4-sitl"`` a fresh PX4 SITL SIH per flight from the
+    ``px4_sitl`` build folder (its own instance and ports, so flights on two such vehicles run
+    side by side); ``kind="mavlink"`` is an external vehicle reached at ``url``."""
 
     name: str = Field(pattern=r"^[A-Za-z0-9_.-]{1,40}$")
-    kind: Literal["sim", "mavlink"] = "sim"
+    kind: Literal["sim", "px4-sitl", "mavlink"] = "sim"
     url: str = "udp://127.0.0.1:14540"
     description: str = ""
 
@@ -54,6 +56,15 @@ class Settings(BaseSettings):
     sim_speedup: float = Field(1.0, gt=0.0, le=100.0)
     sim_noise: float = Field(0.0, ge=0.0, le=5.0)
     sim_seed: int = Field(0, ge=0)
+    # a PX4 build folder (bin/px4 + etc/, like PX4's build/px4_sitl_default): CORRIDOR_PX4_SITL.
+    # When set, a vehicle "px4-sitl" of that kind is offered besides the configured ones.
+    px4_sitl: Path | None = None
+
+    def model_post_init(self, __context) -> None:
+        if self.px4_sitl is not None and not any(v.kind == "px4-sitl" for v in self.vehicles):
+            self.vehicles = [*self.vehicles, VehicleConfig(
+                name="px4-sitl", kind="px4-sitl", url="udpin://0.0.0.0:14540",
+                description=f"PX4 SITL SIH (quadrotor X), a fresh instance per flight from {self.px4_sitl}")]
 
     @field_validator("data_dir")
     @classmethod
