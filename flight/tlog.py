@@ -90,6 +90,8 @@ def read_tlog(path: str | Path, *, system: int | None = None, component: int | N
         raise TlogError(f"{p}: no such tlog file")
     if p.stat().st_size < 16:
         raise TlogError(f"{p}: file is empty or too short to be a tlog")
+    if p.suffix == ".gz":
+        return _read_gzipped(p, system=system, component=component, items=items)
     if system is None or component is None:
         auto = vehicle_id(p)
         system, component = system or auto[0], component or auto[1]
@@ -158,6 +160,22 @@ def read_tlog(path: str | Path, *, system: int | None = None, component: int | N
                origin=origin, current=current, reached=reached, landed=landed, counts=counts,
                mission_sets=mission_sets, acks=acks)
     return _build(raw, items)
+
+
+def _read_gzipped(p: Path, **kw) -> "TlogFlight":
+    """A gzipped tlog (how the recorded flights are kept): pymavlink reads plain files only."""
+    import gzip
+    import shutil
+    import tempfile
+
+    with tempfile.TemporaryDirectory() as d:
+        plain = Path(d) / p.with_suffix("").name
+        try:
+            with gzip.open(p, "rb") as src, open(plain, "wb") as dst:
+                shutil.copyfileobj(src, dst)
+        except (OSError, EOFError) as exc:
+            raise TlogError(f"{p}: not a readable gzip file: {exc}") from exc
+        return read_tlog(plain, **kw)
 
 
 def _build(raw: dict, items: list[dict] | None) -> "TlogFlight":
