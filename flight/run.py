@@ -132,8 +132,23 @@ def fly_plan(plan: dict, url: str | None, profile: Profile | None, out_dir: str 
     rep = _write_report(out, mission, res, failure, map, plan, vehicle, logs, speedup, noise)
     if failure is not None:
         failure.report = rep
+        hint = _flat_ground_hint(mission, vehicle, failure)
+        if hint:
+            failure.args = (f"{failure}; {hint}",)
         raise failure
     return rep
+
+
+def _flat_ground_hint(mission: Mission, vehicle: Vehicle, failure: FlightError) -> str | None:
+    """A stall below the start's floor on a vehicle taken to stand on the real floor is what a
+    flat-ground simulator (PX4 SIH started by hand) does: say how to fly it."""
+    from flight.errors import FlightStalled
+
+    below = float(mission.plan.waypoints[:, 2].min()) < mission.anchor.get("start_floor_z", np.inf)
+    if isinstance(failure, FlightStalled) and vehicle.kind == "url" and not vehicle.flat_ground and below:
+        return ("the route goes below the start's floor: if this vehicle is a simulator whose ground is flat at "
+                "home altitude (PX4 SIH), fly it with --flat-ground (the service's px4-sitl vehicle does so)")
+    return None
 
 
 def _write_report(out: Path, mission: Mission, res: FlightResult | None, failure: FlightError | None, map,
