@@ -35,6 +35,9 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--iterations", type=int, default=None, help="iterations I (overrides the preset)")
     p.add_argument("--waypoints", type=int, default=None, help="free waypoints N per leg (overrides the preset)")
     p.add_argument("--seed", type=int, default=0, help="seed of run 1; run r uses seed + r - 1 (default 0)")
+    p.add_argument("--init", choices=["random", "seeded"], default="random",
+                   help="initial populations: random (default, the paper's Table 3 protocol) or seeded with the "
+                        "grid reference path (what `corridor plan` does)")
     p.add_argument("--quiet", action="store_true", help="no per-run progress lines on stderr")
     add_common(p)
     p.set_defaults(func=bench_cmd)
@@ -45,7 +48,7 @@ def bench_cmd(args: argparse.Namespace) -> int:
 
     cfg = make_config("paper" if args.paper else "default", scenes=_names(args.scenes),
                       algorithms=_names(args.algorithms), runs=args.runs, population=args.population,
-                      iterations=args.iterations, waypoints=args.waypoints, seed=args.seed)
+                      iterations=args.iterations, waypoints=args.waypoints, seed=args.seed, init=args.init)
     out = out_dir(args, f"out/bench-{cfg.preset}")  # after the options are validated
 
     def log(line: str) -> None:

@@ -16,7 +16,14 @@ def register(sub: argparse._SubParsersAction) -> None:
                        description="Plan start -> inspection points -> end on a scene (scene1, missions/scenes/...) "
                                    "or a map/point-cloud file (then give --start, --points, --end).")
     p.add_argument("source", help="scene name or folder, or a .npz map / point-cloud file")
-    p.add_argument("--algorithm", default="gspsode", choices=list(ALGORITHMS), help="optimiser (default gspsode)")
+    p.add_argument("--algorithm", default="gspsode", choices=list(ALGORITHMS),
+                   help="optimiser (default gspsode); 'grid' is the grid reference path itself")
+    p.add_argument("--init", default="seeded", choices=["seeded", "random"],
+                   help="seeded (default): start from the grid reference path and the clear straight chords, "
+                        "never end worse than them; random: the paper's random initial populations")
+    p.add_argument("--stall", type=int, default=None,
+                   help="end a leg after this many iterations without improvement (default: 20 when seeded, "
+                        "0 = always the whole budget)")
     p.add_argument("--population", type=int, default=100, help="population size P (default 100)")
     p.add_argument("--iterations", type=int, default=100, help="iterations I (default 100); budget P x I per leg")
     p.add_argument("--waypoints", type=int, default=25, help="free waypoints N per leg (default 25, the paper's)")
@@ -108,7 +115,8 @@ def plan_cmd(args: argparse.Namespace) -> int:
             bar.set_postfix_str(f"cost {best:.2f}", refresh=False)
 
     kw = dict(algorithm=args.algorithm, population=args.population, iterations=args.iterations,
-              seed=args.seed, progress=progress, lower_bound=not args.no_lower_bound)
+              seed=args.seed, progress=progress, lower_bound=not args.no_lower_bound, init=args.init,
+              stall="auto" if args.stall is None else (args.stall or None))
     try:
         if args.workers > 1:
             from concurrent.futures import ProcessPoolExecutor
@@ -124,7 +132,8 @@ def plan_cmd(args: argparse.Namespace) -> int:
     path_file = result.save(out / "path.json")
     png = save_plan_png(result, m, out / "path.png")
     summary = result.summary()
-    summary.update({"algorithm": result.algorithm, "map": result.map, "scene": result.scene, "seed": result.seed,
+    summary.update({"algorithm": result.algorithm, "init": result.settings.get("init"), "map": result.map,
+                    "scene": result.scene, "seed": result.seed,
                     "safety_distance": result.safety_distance, "uav_radius": result.uav_radius,
                     "legs": result.legs, "leg_lower_bounds": result.leg_lower_bounds,
                     "path_json": str(path_file), "png": str(png)})
@@ -135,8 +144,8 @@ def plan_cmd(args: argparse.Namespace) -> int:
 def human(s: dict) -> str:
     b = s["breakdown"]
     lb = s["lower_bound"]
-    lines = [f"{s['algorithm']} on {s['map']}: {'FEASIBLE' if s['feasible'] else 'INFEASIBLE'}, "
-             f"cost {s['cost']:.3f} ({s['evaluations']:,} evaluations, {s['wall_s']:.2f} s)",
+    lines = [f"{s['algorithm']} ({s.get('init')} init) on {s['map']}: {'FEASIBLE' if s['feasible'] else 'INFEASIBLE'}, "
+             f"cost {s['cost']:.3f} of the joined path ({s['evaluations']:,} evaluations, {s['wall_s']:.2f} s planning)",
              f"  F1 length {b['F1']:.2f} m   F2 safety {b['F2']:.3f}   F3 smoothness {b['F3']:.3f} "
              f"(turn {b['turn_rad']:.2f} rad, climb change {b['climb_change_rad']:.2f} rad)",
              f"  min clearance {b['min_clearance']:.3f} m (safety distance {s['safety_distance']} m, "

@@ -5,7 +5,8 @@ for all, through ``planner.plan_route`` (exactly what ``corridor plan`` runs).
 Run r of every algorithm uses seed ``seed + r``, so the comparison is paired: on a scene all
 algorithms see the same seeds, and a rerun reproduces every number but the timings.
 
-Per run it records the route cost (the sum of the legs' objectives, Table 3's "fitness"),
+Per run it records the route cost (F of the joined path; ``cost_legs``: the sum of the legs'
+objectives, what the algorithms minimise, Table 3's "fitness"),
 feasibility and minimum clearance as the cost function measures them (samples every half voxel)
 and, independently, the exact minimum clearance over every voxel each path segment passes
 through (``planner.lower_bound.segment_min_clearance``), the joined path's length, the grid
@@ -44,13 +45,14 @@ class BenchConfig:
     waypoints: int
     seed: int = 0
     preset: str = "default"
+    init: str = "random"  # the paper's protocol: random initial populations (Table 3)
 
     def as_dict(self) -> dict:
         return dict(self.__dict__)
 
 
 def make_config(preset: str = "default", scenes=None, algorithms=None, runs=None, population=None,
-                iterations=None, waypoints=None, seed: int = 0) -> BenchConfig:
+                iterations=None, waypoints=None, seed: int = 0, init: str = "random") -> BenchConfig:
     """A preset with overrides; PlanError for unknown presets, scenes or algorithms."""
     from planner.algorithms import ALGORITHMS
 
@@ -66,7 +68,9 @@ def make_config(preset: str = "default", scenes=None, algorithms=None, runs=None
                       population=int(base["population"] if population is None else population),
                       iterations=int(base["iterations"] if iterations is None else iterations),
                       waypoints=int(base["waypoints"] if waypoints is None else waypoints),
-                      seed=int(seed), preset=preset)
+                      seed=int(seed), preset=preset, init=str(init))
+    if cfg.init not in ("random", "seeded"):
+        raise PlanError(f"init must be 'random' (the paper's protocol) or 'seeded', got {init!r}")
     for name in ("runs", "population", "iterations", "waypoints"):
         if getattr(cfg, name) < 1:
             raise PlanError(f"{name} must be >= 1, got {getattr(cfg, name)}")
@@ -113,13 +117,14 @@ def run_benchmark(cfg: BenchConfig, out_dir: str | Path | None = None,
             for run in range(cfg.runs):
                 seed = cfg.seed + run
                 res = plan_route(problem, algorithm=alg, population=cfg.population,
-                                 iterations=cfg.iterations, seed=seed)
+                                 iterations=cfg.iterations, seed=seed, init=cfg.init)
                 path = np.asarray(res.path)
                 exact = float(segment_min_clearance(sc.map, path[:-1], path[1:]).min())
                 inside = bool(sc.map.contains(path).all())
                 bd = res.breakdown
                 rec = {"algorithm": alg, "scene": sc.name, "run": run, "seed": seed,
-                       "cost": float(res.cost), "feasible": bool(res.feasible),
+                       "cost": float(res.cost), "cost_legs": float(res.cost_legs), "init": cfg.init,
+                       "feasible": bool(res.feasible),
                        "length": float(res.length), "lower_bound": res.lower_bound,
                        "min_clearance": float(bd["min_clearance"]), "min_clearance_exact": exact,
                        "feasible_exact": bool(inside and exact >= sc.uav_radius),
@@ -191,8 +196,11 @@ def markdown_table(result: dict) -> str:
     cfg = result["config"]
     lines = [f"Preset `{cfg['preset']}`: P = {cfg['population']}, N = {cfg['waypoints']}, "
              f"I = {cfg['iterations']}, {cfg['runs']} runs per algorithm and scene (seeds "
-             f"{cfg['seed']}..{cfg['seed'] + cfg['runs'] - 1}); cost = sum of the legs' F "
-             f"(Eq. 7); runtime = mean wall time per run."]
+             f"{cfg['seed']}..{cfg['seed'] + cfg['runs'] - 1}); initialisation: "
+             + ("random (the paper's protocol)" if cfg.get("init", "random") == "random" else
+                "seeded with the grid reference path and the clear chords")
+             + "; cost = F (Eq. 7) of the joined path, each turn at an inspection point counted once; "
+               "runtime = mean wall time per run."]
     for s, info in result["summary"].items():
         sc = result["scenes"].get(s, {})
         lb = sc.get("lower_bound")

@@ -38,6 +38,9 @@ from scipy.sparse.csgraph import dijkstra
 
 #: Coarsen until the grid has at most this many cells (keeps the graph ~1 M nodes).
 MAX_COARSE_CELLS = 1_500_000
+#: the same cap for one leg's cropped region (the search the product's plan runs every time):
+#: a 30 m leg of a 3.5 m corridor is then searched at 0.2 m cells in 0.2 s instead of 0.9 s
+MAX_LEG_CELLS = 250_000
 
 # 13 "forward" offsets of the 26-neighbourhood (the other 13 are their negatives).
 _OFFSETS = np.array([(dx, dy, dz) for dx in (-1, 0, 1) for dy in (-1, 0, 1) for dz in (-1, 0, 1)
@@ -338,7 +341,14 @@ def leg_reference_paths(map, fixed_points, safety_distance: float, uav_radius: f
         raise PlanError(f"coarsen must be a positive integer, got {coarsen}")
     n_legs = len(fixed) - 1
     l, r = float(safety_distance), float(uav_radius)
-    res = _solve_legs(map, fixed, list(range(n_legs)), l, f)
+    res = {}
+    for k in range(n_legs):
+        ref = _chord_or_cropped(map, fixed, k, l, coarsen)
+        if ref is not None:
+            res[k] = ref
+    rest = [k for k in range(n_legs) if k not in res]
+    if rest:
+        res.update(_solve_legs(map, fixed, rest, l, f))
     failed = [k for k in range(n_legs) if res[k].length is None]
     at_radius = _solve_legs(map, fixed, failed, r, f) if failed and r < l else {}
     for k in failed:
@@ -361,6 +371,29 @@ def leg_reference_paths(map, fixed_points, safety_distance: float, uav_radius: f
         res[k].note = why + (f"; not joined at the safety distance, searched at the UAV radius {r:g} m"
                              if res[k].length is not None else "; no path at the UAV radius either")
     return [res[k] for k in range(n_legs)]
+
+
+def leg_margin(chord: float) -> float:
+    """Margin (metres) of a leg's region around its two ends: the same box the leg's optimiser
+    searches in (``planner.problem.RouteProblem``, ``search_margin="auto"``)."""
+    return max(3.0, 0.25 * float(chord))
+
+
+def _chord_or_cropped(m, fixed: np.ndarray, k: int, thr: float, coarsen: int | None) -> LegReference | None:
+    """Leg ``k``'s reference without the whole map: the straight chord when every voxel it
+    passes through keeps ``thr`` (then it is the shortest path, no search needed), else the
+    search cropped to the leg's own region (the box its optimiser sees). None when the
+    cropped search finds nothing (the caller then searches the whole map)."""
+    a, b = fixed[k], fixed[k + 1]
+    chord = float(np.linalg.norm(b - a))
+    mc = float(segment_min_clearance(m, a[None], b[None])[0])
+    if mc >= thr:
+        return LegReference(chord, np.stack([a, b]), thr, grid_length=chord, coarsen=1,
+                            note="straight chord", min_clearance=mc)
+    box = _crop_box(m, fixed[k:k + 2], margin=leg_margin(chord))
+    f = int(coarsen) if coarsen else auto_coarsen(tuple(int(v) for v in box[1] - box[0]), MAX_LEG_CELLS)
+    ref = _solve_legs(m, fixed, [k], thr, f, box)[k]
+    return ref if ref.length is not None else None
 
 
 def _crop_box(m, pts: np.ndarray, margin: float) -> tuple[np.ndarray, np.ndarray]:

@@ -456,6 +456,14 @@ class LegProblem:
 
         return cartesian_to_spherical(W, self.a)
 
+    def to_spherical_near(self, W: np.ndarray) -> np.ndarray:
+        """``to_spherical`` with every azimuth unwrapped to within pi of the centre of the leg's
+        azimuth bounds (the same direction, the angle the bounds can hold)."""
+        S = np.array(self.to_spherical(W), dtype=np.float64)
+        c = 0.5 * (self.sph_lo[:, 2] + self.sph_hi[:, 2])
+        S[..., 2] = c + np.mod(S[..., 2] - c + np.pi, 2 * np.pi) - np.pi
+        return S
+
     def evaluate_spherical(self, S: np.ndarray) -> np.ndarray:
         """(P, N, 3) spherical (rho, psi, phi) -> (P,) costs (conversion inside the kernel;
         equal to ``evaluate(to_cartesian(S))``)."""

@@ -5,9 +5,12 @@ metres ENU, the map/scene it was planned on, the fixed points and their indices 
 the cost and its breakdown, the reference lower bound and the run's convergence curve. It is
 what ``corridor plan`` writes, ``corridor fly``/``replay`` read and the service stores.
 
-``cost`` is the sum of the legs' costs, the objective the algorithms minimised (so it equals
-``curve[-1]``); ``breakdown`` scores the joined path as one (dense sampling, the true turns at
-the fixed points); ``breakdown["cost"]`` is F of that joined path.
+``cost`` is F of the joined path (``breakdown["cost"]``: dense sampling, the true turn at each
+fixed point counted once). ``cost_legs`` is the sum of the legs' objectives, what the
+algorithms minimised (each leg charges the turn at its ends against the neighbouring chords,
+so a turn at an inspection point appears on both legs); ``curve[-1]`` equals it. Documents
+written before ``cost_legs`` existed carried the sum of the legs in ``cost``; reading one
+gives ``cost_legs = cost``.
 """
 from __future__ import annotations
 
@@ -29,7 +32,7 @@ class PlanResult:
     path: np.ndarray  # (M, 3) metres ENU, start ... end
     fixed_index: list[int]  # index in path of each fixed point
     fixed_points: np.ndarray  # (K + 2, 3)
-    cost: float
+    cost: float  # F of the joined path
     breakdown: dict
     curve: list[float]
     evaluations: int
@@ -44,7 +47,8 @@ class PlanResult:
     leg_lower_bounds: list | None = None
     legs: list[dict] = field(default_factory=list)  # per leg: cost, evaluations, wall_s, feasible
     stopped: bool = False
-    settings: dict = field(default_factory=dict)  # population, iterations, n_waypoints, weights
+    settings: dict = field(default_factory=dict)  # population, iterations, n_waypoints, weights, init
+    cost_legs: float | None = None  # sum of the legs' objectives (what the optimisers minimised)
 
     @property
     def feasible(self) -> bool:
@@ -56,7 +60,7 @@ class PlanResult:
 
     def summary(self) -> dict:
         """The ``corridor plan --json`` summary."""
-        return {"cost": self.cost, "breakdown": self.breakdown, "feasible": self.feasible,
+        return {"cost": self.cost, "cost_legs": self.cost_legs, "breakdown": self.breakdown, "feasible": self.feasible,
                 "length": self.length, "lower_bound": self.lower_bound,
                 "min_clearance": self.breakdown.get("min_clearance"), "evaluations": self.evaluations,
                 "wall_s": self.wall_s}
@@ -67,6 +71,7 @@ class PlanResult:
                 "fixed_points": np.asarray(self.fixed_points, float).tolist(),
                 "fixed_index": [int(i) for i in self.fixed_index],
                 "waypoints": np.asarray(self.path, float).tolist(), "cost": float(self.cost),
+                "cost_legs": None if self.cost_legs is None else float(self.cost_legs),
                 "breakdown": json_safe(self.breakdown), "lower_bound": self.lower_bound,
                 "leg_lower_bounds": self.leg_lower_bounds,
                 "safety_distance": self.safety_distance, "uav_radius": self.uav_radius,
@@ -104,7 +109,8 @@ class PlanResult:
                    scene=d.get("scene"), safety_distance=float(d.get("safety_distance", 0.5)),
                    uav_radius=float(d.get("uav_radius", 0.25)), lower_bound=d.get("lower_bound"),
                    leg_lower_bounds=d.get("leg_lower_bounds"), legs=list(d.get("legs", [])),
-                   stopped=bool(d.get("stopped", False)), settings=dict(d.get("settings", {})))
+                   stopped=bool(d.get("stopped", False)), settings=dict(d.get("settings", {})),
+                   cost_legs=float(d["cost_legs"]) if d.get("cost_legs") is not None else float(d["cost"]))
 
     def save(self, path: str | Path) -> Path:
         path = Path(path)

@@ -12,6 +12,20 @@ called after every iteration of every leg (``best_cost`` is the sum of the finis
 costs plus the running leg's best). Through ``leg_map`` they run as each leg's result arrives
 (the workers cannot call back). A stopped plan has ``stopped=True``; legs that did not run are
 straight chords (scored like any path, usually infeasible).
+
+Initialisation (``init``): ``"seeded"`` (the default, what ``corridor plan`` and the service
+run) computes every leg's grid reference path (``planner.lower_bound``) and gives it, with
+the straight chord where that keeps the UAV radius, to the algorithm as seeds
+(``planner.seeding``): they are scored first and join the initial population, so no leg can
+end worse than its seeds. After the legs, each leg's seeds are tried in place of its result
+in the joined path and kept where they lower the joined cost, so the plan never costs more
+than the grid path. ``"random"`` is the paper's protocol (random initial populations, Table
+3; ``corridor bench``). ``algorithm="grid"`` returns the reference path itself.
+
+Cost: ``PlanResult.cost`` is F of the joined path (``RouteProblem.breakdown``: dense
+sampling, the turn at each inspection point counted once); ``cost_legs`` is the sum of the
+legs' objectives, which count that turn on both legs against the neighbouring chords (the
+quantity the optimisers minimise and ``curve`` follows).
 """
 from __future__ import annotations
 
@@ -38,34 +52,67 @@ class LegTask:
     iterations: int
     seed: np.random.SeedSequence
     params: dict | None = None
+    seeds: np.ndarray | None = None  # (K, N, 3) Cartesian seed paths (init="seeded")
+    stall: int | None = None  # end the leg after this many iterations without improvement
+
+
+INITS = ("seeded", "random")
+#: ``stall="auto"`` (``corridor plan``'s default) ends a seeded leg after this many iterations
+#: without improvement: the seeds are already good (on the benchmark scenes they are the
+#: optimum) and the rest of the budget would be spent confirming it
+SEEDED_STALL = 20
 
 
 def solve_leg(task: LegTask, callback=None) -> AlgorithmResult:
     """Run ``task.algorithm`` on one leg with the leg's own generator."""
     run = get_algorithm(task.algorithm)
     rng = np.random.Generator(np.random.PCG64(task.seed))
-    return run(task.leg, task.population, task.iterations, rng, task.params, callback)
+    if task.seeds is None and task.stall is None:
+        return run(task.leg, task.population, task.iterations, rng, task.params, callback)
+    return run(task.leg, task.population, task.iterations, rng, task.params, callback, seeds=task.seeds,
+               stall=task.stall)
+
+
+def route_seeds(problem: RouteProblem) -> list[np.ndarray]:
+    """Per leg, (K, N, 3) seed paths: the grid reference path resampled, the chord if clear."""
+    from planner.lower_bound import cached_reference_paths
+    from planner.seeding import leg_seeds
+
+    refs = cached_reference_paths(problem.map, problem.fixed_points, problem.safety_distance, problem.uav_radius)
+    return [leg_seeds(leg, ref.path if ref.length is not None else None) for leg, ref in zip(problem.legs, refs)]
 
 
 def plan_route(problem: RouteProblem, algorithm: str = "gspsode", population: int = 100,
                iterations: int = 100, seed: int = 0, progress: Callable[[float, float], None] | None = None,
                should_stop: Callable[[], bool] | None = None, leg_map=None, params: dict | None = None,
-               lower_bound: bool = True) -> PlanResult:
-    """Plan the route: one optimisation per leg, joined. ``lower_bound=False`` skips the grid
-    reference (``planner.lower_bound``; it is cached per map, but costs seconds the first time)."""
+               lower_bound: bool = True, init: str = "seeded", stall: int | None | str = None) -> PlanResult:
+    """Plan the route: one optimisation per leg, joined. ``lower_bound=False`` skips reporting
+    the grid reference length (``planner.lower_bound``); ``init`` see the module docstring
+    (``"seeded"`` computes the reference paths anyway, as seeds). ``stall``: end a leg after
+    this many iterations without improvement (None, the default: the whole budget, which the
+    service's clients ask for explicitly); ``"auto"``: ``SEEDED_STALL`` when seeded, else None
+    (what ``corridor plan`` runs)."""
     if not isinstance(problem, RouteProblem):
         raise PlanError(f"problem must be a RouteProblem, got {type(problem).__name__}")
     run = get_algorithm(algorithm)  # unknown names fail before any work
     algorithm = str(algorithm).lower()
-    min_pop = getattr(__import__(run.__module__, fromlist=["x"]), "MIN_POPULATION", 4)
+    if init not in INITS:
+        raise PlanError(f"init must be one of {', '.join(INITS)}, got {init!r}")
+    if algorithm == "grid":
+        init = "seeded"  # the grid plan is the seed
+    min_pop = min_population(algorithm)
     population, iterations = check_run_args(population, iterations, min_pop)
     if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)) or seed < 0:
         raise PlanError(f"seed must be an integer >= 0, got {seed!r}")
     if params is not None and not isinstance(params, dict):
         raise PlanError(f"params must be a dict of algorithm parameters, got {type(params).__name__}")
     t0 = time.perf_counter()
+    leg_seed_paths = route_seeds(problem) if init == "seeded" else [None] * problem.n_legs
     seeds = np.random.SeedSequence(int(seed)).spawn(problem.n_legs)
-    tasks = [LegTask(leg, algorithm, population, iterations, s, params) for leg, s in zip(problem.legs, seeds)]
+    if stall == "auto":
+        stall = SEEDED_STALL if init == "seeded" else None
+    tasks = [LegTask(leg, algorithm, population, iterations, s, params, sp, stall)
+             for leg, s, sp in zip(problem.legs, seeds, leg_seed_paths)]
     n = len(tasks)
     results: list[AlgorithmResult | None] = [None] * n
     stopped = False
@@ -96,7 +143,6 @@ def plan_route(problem: RouteProblem, algorithm: str = "gspsode", population: in
             if should_stop is not None and should_stop() and k + 1 < n:
                 stopped = True
                 break
-    wall = time.perf_counter() - t0  # the optimisation only (not the lower bound / breakdown)
     leg_w, legs_info = [], []
     for leg, r in zip(problem.legs, results):
         if r is None:
@@ -106,22 +152,67 @@ def plan_route(problem: RouteProblem, algorithm: str = "gspsode", population: in
         else:
             w = r.best_w
             legs_info.append({"cost": r.best_cost, "evaluations": r.evaluations, "wall_s": r.wall_s,
-                              "ran": True, "stopped": r.stopped, "iterations": len(r.curve)})
-        legs_info[-1].update({k: v for k, v in leg.breakdown(w).items() if k in ("feasible", "length", "min_clearance")})
+                              "ran": True, "stopped": r.stopped, "iterations": len(r.curve),
+                              "message": r.message,
+                              "seed_costs": None if r.extra.get("seed_costs") is None else list(r.extra["seed_costs"])})
         leg_w.append(w)
+    if init == "seeded" and algorithm != "grid":
+        leg_w, replaced = _keep_seeds_that_lower_the_joined_cost(problem, leg_w, leg_seed_paths, results)
+        for i in replaced:
+            legs_info[i]["replaced_by_seed"] = True
+            legs_info[i]["cost"] = float(problem.legs[i].evaluate(leg_w[i][None])[0])
+    for leg, w, info in zip(problem.legs, leg_w, legs_info):
+        info.update({k: v for k, v in leg.breakdown(w).items() if k in ("feasible", "length", "min_clearance")})
     path, fixed_index = problem.join(leg_w)
+    breakdown = problem.breakdown(path)
+    wall = time.perf_counter() - t0  # planning: seeds, legs and the joined cost (not the lower bound report)
     curve = _sum_curves([r.curve if r is not None else [legs_info[i]["cost"]] for i, r in enumerate(results)])
     lb_legs = _lower_bounds(problem) if lower_bound else None
     lb = None if not lb_legs or any(v is None for v in lb_legs) else float(sum(lb_legs))
     return PlanResult(
         path=path, fixed_index=fixed_index, fixed_points=problem.fixed_points.copy(),
-        cost=float(sum(li["cost"] for li in legs_info)), breakdown=problem.breakdown(path), curve=curve,
+        cost=float(breakdown["cost"]), cost_legs=float(sum(li["cost"] for li in legs_info)),
+        breakdown=breakdown, curve=curve,
         evaluations=int(sum(li["evaluations"] for li in legs_info)), wall_s=wall,
         algorithm=algorithm, seed=int(seed), map=problem.name, scene=problem.scene,
         safety_distance=problem.safety_distance, uav_radius=problem.uav_radius, lower_bound=lb,
         leg_lower_bounds=lb_legs, legs=legs_info, stopped=stopped,
         settings={"population": population, "iterations": iterations, "n_waypoints": problem.n_waypoints,
-                  "weights": problem.weights.as_dict(), "params": params or {}})
+                  "weights": problem.weights.as_dict(), "params": params or {}, "init": init,
+                  "stall": stall})
+
+
+def min_population(algorithm: str) -> int:
+    """The smallest population ``algorithm`` accepts (its module's ``MIN_POPULATION``, else
+    ``planner.algorithms.base.MIN_POPULATION``)."""
+    import importlib
+
+    from planner.algorithms import ALGORITHMS
+    from planner.algorithms.base import MIN_POPULATION
+
+    module = importlib.import_module(ALGORITHMS[algorithm].split(":")[0])
+    return int(getattr(module, "MIN_POPULATION", MIN_POPULATION))
+
+
+def _keep_seeds_that_lower_the_joined_cost(problem: RouteProblem, leg_w: list[np.ndarray],
+                                           seeds: list[np.ndarray | None], results) -> tuple[list[np.ndarray], list[int]]:
+    """Per leg (in order), try each seed in place of the leg's result and keep it when the
+    joined path's F drops. Each leg already beats its seeds on its own objective; this settles
+    the turns at the fixed points, which the legs see only against the neighbouring chords."""
+    leg_w = [np.asarray(w) for w in leg_w]
+    best = problem.breakdown(problem.join(leg_w)[0])["cost"]
+    replaced = []
+    for i, cand in enumerate(seeds):
+        if cand is None or results[i] is None:
+            continue
+        for w in cand:
+            trial = leg_w[:i] + [w] + leg_w[i + 1:]
+            c = problem.breakdown(problem.join(trial)[0])["cost"]
+            if c < best - 1e-12:
+                best, leg_w = c, trial
+                if i not in replaced:
+                    replaced.append(i)
+    return leg_w, replaced
 
 
 def _sum_curves(curves: list[list[float]]) -> list[float]:

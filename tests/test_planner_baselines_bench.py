@@ -24,7 +24,8 @@ def test_bench_writes_results_and_table(tmp_path, capsys):
     for r in records:
         assert FIELDS <= set(r), FIELDS - set(r)
         assert r["scene"] == "scene1" and r["evaluations"] == 8 * 3 * 6  # P x I per leg, 6 legs
-        assert len(r["curve"]) == 3 and r["curve"][-1] == pytest.approx(r["cost"])
+        assert len(r["curve"]) == 3 and r["curve"][-1] == pytest.approx(r["cost_legs"])
+        assert r["init"] == "random"  # the paper's protocol unless asked
         assert r["lower_bound"] == pytest.approx(71.21, abs=0.05)  # scene 1's grid reference
         assert r["length"] >= r["lower_bound"] - 0.5  # nothing much shorter than the reference
         assert r["min_clearance_exact"] <= r["min_clearance"] + 1e-9  # exact is never looser

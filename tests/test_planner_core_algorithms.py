@@ -80,7 +80,7 @@ def test_distinct_indices_and_mirror():
 
 
 def test_registry_is_lazy_and_rejects_unknown_names():
-    assert set(ALGORITHMS) == {"gspsode", "spso", "de", "pso", "ga", "aco"}
+    assert set(ALGORITHMS) == {"gspsode", "spso", "de", "pso", "ga", "aco", "grid"}
     assert get_algorithm("GSPSODE") is get_algorithm("gspsode")
     with pytest.raises(PlanError, match="unknown algorithm"):
         get_algorithm("simulated-annealing")

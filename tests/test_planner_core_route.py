@@ -27,12 +27,17 @@ def route():
 
 def test_plan_route_joins_legs_and_reports(route):
     seen = []
-    r = plan_route(route, "gspsode", population=24, iterations=30, seed=1, progress=lambda f, c: seen.append((f, c)))
+    r = plan_route(route, "gspsode", population=24, iterations=30, seed=1, progress=lambda f, c: seen.append((f, c)),
+                   init="random")
     assert r.path.shape == (1 + 3 * 7, 3)
     assert r.fixed_index == [0, 7, 14, 21]
     assert np.array_equal(r.path[r.fixed_index], np.asarray(FIXED, float))
     assert r.evaluations == 3 * 24 * 30 and len(r.curve) == 30
-    assert r.cost == pytest.approx(sum(leg["cost"] for leg in r.legs)) == pytest.approx(r.curve[-1])
+    # the plan's cost is F of the joined path (each turn at a fixed point once); the legs'
+    # objectives (each charging that turn against the neighbouring chord) sum to cost_legs
+    assert r.cost == pytest.approx(r.breakdown["cost"])
+    assert r.cost_legs == pytest.approx(sum(leg["cost"] for leg in r.legs)) == pytest.approx(r.curve[-1])
+    assert r.settings["init"] == "random"
     assert r.feasible and r.breakdown["min_clearance"] >= 0.25
     fracs = [f for f, _ in seen]
     assert fracs == sorted(fracs) and fracs[-1] == pytest.approx(1.0)
@@ -42,14 +47,19 @@ def test_plan_route_joins_legs_and_reports(route):
 
 
 def test_seeded_runs_are_identical_serially_and_in_a_process_pool(route):
-    a = plan_route(route, "gspsode", 16, 10, seed=7, lower_bound=False)
-    b = plan_route(route, "gspsode", 16, 10, seed=7, lower_bound=False)
+    # random initialisation: a different seed gives a different path (seeded plans start from
+    # the same reference path and may well end on it whatever the seed)
+    a = plan_route(route, "gspsode", 16, 10, seed=7, lower_bound=False, init="random")
+    b = plan_route(route, "gspsode", 16, 10, seed=7, lower_bound=False, init="random")
     with ProcessPoolExecutor(2) as ex:
-        c = plan_route(route, "gspsode", 16, 10, seed=7, lower_bound=False, leg_map=ex.map)
+        c = plan_route(route, "gspsode", 16, 10, seed=7, lower_bound=False, leg_map=ex.map, init="random")
+        e = plan_route(route, "gspsode", 16, 10, seed=7, lower_bound=False, leg_map=ex.map)
     assert np.array_equal(a.path, b.path) and np.array_equal(a.path, c.path)
     assert a.curve == c.curve and a.cost == c.cost
-    d = plan_route(route, "gspsode", 16, 10, seed=8, lower_bound=False)
+    d = plan_route(route, "gspsode", 16, 10, seed=8, lower_bound=False, init="random")
     assert not np.array_equal(a.path, d.path)
+    f = plan_route(route, "gspsode", 16, 10, seed=7, lower_bound=False)  # seeded, serially and pooled
+    assert np.array_equal(e.path, f.path) and e.cost == f.cost
 
 
 def test_should_stop_ends_the_plan_early(route):
@@ -119,7 +129,7 @@ def test_corridor_plan_on_a_map_file(tmp_path, capsys):
     out = tmp_path / "out"
     code = main(["plan", str(mf), "--start", "1,1,1.5", "--points", "4,3.2,1.5;8,3.2,1.2", "--end", "11,1,1.5",
                  "--safety-distance", "0.4", "--population", "16", "--iterations", "8", "--waypoints", "5",
-                 "--out", str(out), "--json", "--no-lower-bound"])
+                 "--out", str(out), "--json", "--no-lower-bound", "--init", "random"])
     assert code == 0
     s = json.loads(capsys.readouterr().out)
     for key in ("cost", "breakdown", "feasible", "length", "lower_bound", "min_clearance", "evaluations", "wall_s"):

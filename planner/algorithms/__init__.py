@@ -16,6 +16,7 @@ ALGORITHMS: dict[str, str] = {
     "pso": "planner.algorithms.pso:run",
     "ga": "planner.algorithms.ga:run",
     "aco": "planner.algorithms.aco:run",
+    "grid": "planner.algorithms.grid:run",
 }
 
 

@@ -48,18 +48,22 @@ DEFAULTS = {"alpha": 10.0, "beta": 1.0, "q": 0.5, "xi": 0.5, "archive": 50, "ini
 
 
 def run(problem, population: int, iterations: int, rng: np.random.Generator,
-        params: dict | None = None, callback=None) -> AlgorithmResult:
+        params: dict | None = None, callback=None, seeds: np.ndarray | None = None,
+        stall: int | None = None) -> AlgorithmResult:
+    """``seeds``: (K, N, 3) Cartesian seed paths, scored first and put in the initial population."""
     population, iterations = check_run_args(population, iterations)
     p = merge_params(DEFAULTS, params, "aco")
     k = min(population, int(p["archive"])) if p["archive"] is not None else population
     if k < 2:
         raise PlanError(f"aco: archive must hold at least 2 paths, got {p['archive']}")
-    tr = Tracker(problem, population, iterations, callback, "aco")
+    tr = Tracker(problem, population, iterations, callback, "aco", seeds=seeds, stall=stall)
     N = problem.n_waypoints
     xi = float(p["xi"])
     lo = np.tile(problem.box[0], N)
     hi = np.tile(problem.box[1], N)
     x = initial_paths(problem, population, rng, p["init"])
+    if seeds is not None and len(seeds):
+        x[:min(len(seeds), len(x))] = seeds[:len(x)]
     cost = tr.evaluate(x)
     order = np.argsort(cost, kind="stable")[:k]
     arch, arch_cost = x.reshape(population, -1)[order], cost[order]

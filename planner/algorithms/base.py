@@ -44,6 +44,7 @@ class AlgorithmResult:
     stopped: bool = False  # True if the callback stopped the run early
     algorithm: str = ""
     extra: dict = field(default_factory=dict)
+    message: str = ""  # why the run ended: budget used, no improvement (``stall``), stopped by request
 
 
 def check_run_args(population, iterations, min_population: int = MIN_POPULATION) -> tuple[int, int]:
@@ -68,10 +69,19 @@ class Tracker:
     """Counts evaluations against the budget, keeps the best path, the curve and the clock."""
 
     def __init__(self, problem, population: int, iterations: int, callback: Callback | None = None,
-                 algorithm: str = "") -> None:
+                 algorithm: str = "", seeds: np.ndarray | None = None, stall: int | None = None) -> None:
+        """``seeds``: (K, N, 3) Cartesian seed paths (``planner.seeding``), scored first, on top
+        of the P x I budget, so the run's best can never cost more than its best seed.
+        ``stall``: end the run when ``stall`` iterations in a row did not lower the best cost
+        (None: always use the whole budget, the paper's protocol)."""
+        if stall is not None and (isinstance(stall, bool) or not isinstance(stall, (int, np.integer)) or stall < 1):
+            raise PlanError(f"stall must be an integer >= 1 or None, got {stall!r}")
+        self.stall = stall
+        self.message = ""
         self.problem = problem
         self.population, self.iterations = population, iterations
-        self.budget = population * iterations
+        n_seeds = 0 if seeds is None else len(seeds)
+        self.budget = population * iterations + n_seeds
         self.callback = callback
         self.algorithm = algorithm
         self.evaluations = 0
@@ -81,6 +91,9 @@ class Tracker:
         self.curve: list[float] = []
         self.stopped = False
         self.t0 = time.perf_counter()
+        self.seed_cost = None
+        if n_seeds:
+            self.seed_cost = self.evaluate(np.asarray(seeds, dtype=np.float64))
 
     def evaluate(self, W: np.ndarray) -> np.ndarray:
         """Score Cartesian waypoint sets (P, N, 3), counting them and updating the best."""
@@ -114,13 +127,60 @@ class Tracker:
         self.curve.append(self.best_cost)
         if self.callback is not None and self.callback(self.iteration, self.best_cost):
             self.stopped = self.iteration < self.iterations
+            self.message = "stopped by request" if self.stopped else self._budget_message()
             return True
-        return self.iteration >= self.iterations
+        if self.iteration >= self.iterations:
+            self.message = self._budget_message()
+            return True
+        s = self.stall
+        if s is not None and len(self.curve) > s and self.curve[-1 - s] - self.curve[-1] <= 1e-9 * max(1.0, abs(self.curve[-1])):
+            self.message = f"no improvement in {s} iterations (iteration {self.iteration} of {self.iterations})"
+            return True
+        return False
+
+    def _budget_message(self) -> str:
+        return f"evaluation budget used ({self.population} x {self.iterations})"
 
     def result(self, **extra) -> AlgorithmResult:
+        if self.seed_cost is not None:
+            extra.setdefault("seed_costs", [float(c) for c in self.seed_cost])
         return AlgorithmResult(best_w=self.best_w, best_cost=float(self.best_cost), curve=list(self.curve),
                                evaluations=self.evaluations, wall_s=time.perf_counter() - self.t0,
-                               stopped=self.stopped, algorithm=self.algorithm, extra=extra)
+                               stopped=self.stopped, algorithm=self.algorithm, extra=extra,
+                               message=self.message)
+
+
+#: parameters of a seeded initial population (algorithms that take ``init``)
+SEED_DEFAULTS = {"seed_frac": 0.5, "seed_sigma": 0.01}
+
+
+def seeded_spherical(problem, seeds: np.ndarray | None, n: int, rng: np.random.Generator,
+                     frac: float = SEED_DEFAULTS["seed_frac"], sigma: float = SEED_DEFAULTS["seed_sigma"],
+                     ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Initial spherical population of ``n`` members and its bounds (x, lo, hi).
+
+    Without seeds: ``problem.random_spherical(n, rng)`` in the leg's bounds (the paper's
+    random initialisation; the generator is used exactly as before). With (K, N, 3) Cartesian
+    seeds: the same random draw, then members 0..K-1 are the seeds themselves and the next
+    ``frac * n`` are seeds with Gaussian noise on every segment vector (standard deviation
+    ``sigma`` times each variable's range, scaled down by up to 20x per member so some stay
+    very close), the rest stay random. The bounds are widened just enough to hold the seeds
+    (a reference path can turn more than the bounds centred on the chord allow)."""
+    lo, hi = problem.sph_lo, problem.sph_hi
+    x = problem.random_spherical(n, rng)
+    if seeds is None or len(seeds) == 0:
+        return x, lo, hi
+    S = problem.to_spherical_near(seeds)
+    lo, hi = np.minimum(lo, S.min(axis=0)), np.maximum(hi, S.max(axis=0))
+    k = min(len(S), n)
+    x[:k] = S[:k]
+    m = min(n - k, int(round(frac * n)))
+    if m > 0:
+        base = S[np.arange(m) % len(S)]
+        scale = sigma * 20.0 ** -rng.uniform(0.0, 1.0, size=(m, 1, 1))
+        noisy = base + rng.normal(0.0, 1.0, base.shape) * scale * (hi - lo)
+        x[k:k + m] = mirror(noisy, lo, hi)
+    return x, lo, hi
 
 
 def mirror(x: np.ndarray, lo: np.ndarray, hi: np.ndarray, v: np.ndarray | None = None):

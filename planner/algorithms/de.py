@@ -14,11 +14,12 @@ from __future__ import annotations
 
 import numpy as np
 
-from planner.algorithms.base import AlgorithmResult, Tracker, check_run_args, merge_params
+from planner.algorithms.base import (SEED_DEFAULTS, AlgorithmResult, Tracker, check_run_args, merge_params,
+                                     seeded_spherical)
 from planner.encoding import _jit
 from planner.errors import PlanError
 
-DEFAULTS = {"CR": 0.9, "F": 0.5, "encoding": "spherical"}
+DEFAULTS = {"CR": 0.9, "F": 0.5, "encoding": "spherical", **SEED_DEFAULTS}
 
 
 def distinct_indices(n: int, k: int, rng: np.random.Generator) -> np.ndarray:
@@ -82,18 +83,23 @@ def de_trial(x, r, base, use_base, F, ucross, CR, jrand, lo, hi, out):
 class DEPlayer:
     """One DE population; ``step`` is one generation (n evaluations). Used by DE and GSPSODE."""
 
-    def __init__(self, problem, tracker: Tracker, n: int, rng: np.random.Generator, params: dict) -> None:
+    def __init__(self, problem, tracker: Tracker, n: int, rng: np.random.Generator, params: dict,
+                 seeds: np.ndarray | None = None) -> None:
+        """``seeds``: (K, N, 3) Cartesian seed paths for the initial population."""
         self.problem, self.tracker, self.n, self.rng, self.p = problem, tracker, n, rng, params
         self.spherical = params["encoding"] == "spherical"
         if params["encoding"] not in ("spherical", "cartesian"):
             raise PlanError(f"de: encoding must be 'spherical' or 'cartesian', got {params['encoding']!r}")
         N = problem.n_waypoints
         if self.spherical:
-            self.lo, self.hi = problem.sph_lo, problem.sph_hi
-            self.x = problem.random_spherical(n, rng)
+            self.x, self.lo, self.hi = seeded_spherical(problem, seeds, n, rng, params.get("seed_frac", 0.5),
+                                                        params.get("seed_sigma", 0.01))
         else:
             self.lo, self.hi = problem.xl.reshape(N, 3), problem.xu.reshape(N, 3)
             self.x = problem.random_cartesian(n, rng)
+            if seeds is not None and len(seeds):
+                k = min(len(seeds), n)
+                self.x[:k] = seeds[:k]
         self.cost = self._evaluate(self.x)
         i = int(np.argmin(self.cost))
         self.last_best = (self.x[i].copy(), float(self.cost[i]))
@@ -123,11 +129,13 @@ class DEPlayer:
 
 
 def run(problem, population: int, iterations: int, rng: np.random.Generator,
-        params: dict | None = None, callback=None) -> AlgorithmResult:
+        params: dict | None = None, callback=None, seeds: np.ndarray | None = None,
+        stall: int | None = None) -> AlgorithmResult:
+    """``seeds``: (K, N, 3) Cartesian seed paths (None: the paper's random initialisation)."""
     population, iterations = check_run_args(population, iterations)
     p = merge_params(DEFAULTS, params, "de")
-    tr = Tracker(problem, population, iterations, callback, "de")
-    pop = DEPlayer(problem, tr, population, rng, p)
+    tr = Tracker(problem, population, iterations, callback, "de", seeds=seeds, stall=stall)
+    pop = DEPlayer(problem, tr, population, rng, p, seeds)
     if not tr.end_iteration():
         while True:
             pop.step()

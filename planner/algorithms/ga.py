@@ -60,10 +60,12 @@ def sbx(p1: np.ndarray, p2: np.ndarray, eta: float, rng: np.random.Generator) ->
 
 
 def run(problem, population: int, iterations: int, rng: np.random.Generator,
-        params: dict | None = None, callback=None) -> AlgorithmResult:
+        params: dict | None = None, callback=None, seeds: np.ndarray | None = None,
+        stall: int | None = None) -> AlgorithmResult:
+    """``seeds``: (K, N, 3) Cartesian seed paths, scored first and put in the initial population."""
     population, iterations = check_run_args(population, iterations)
     p = merge_params(DEFAULTS, params, "ga")
-    tr = Tracker(problem, population, iterations, callback, "ga")
+    tr = Tracker(problem, population, iterations, callback, "ga", seeds=seeds, stall=stall)
     lo, hi = box_bounds(problem)
     if p["sigma_unit"] == "box":
         span = hi - lo
@@ -73,6 +75,8 @@ def run(problem, population: int, iterations: int, rng: np.random.Generator,
         raise PlanError(f"ga: sigma_unit must be 'box' or 'spacing', got {p['sigma_unit']!r}")
     P = population
     x = initial_paths(problem, P, rng, p["init"])
+    if seeds is not None and len(seeds):
+        x[:min(len(seeds), len(x))] = seeds[:len(x)]
     cost = tr.evaluate(x)
     if tr.end_iteration():
         return tr.result()

@@ -58,7 +58,7 @@ from planner.algorithms.base import AlgorithmResult, Tracker, check_run_args, me
 from planner.errors import PlanError
 
 DEFAULTS = {**spso_mod.DEFAULTS, "CR": de_mod.DEFAULTS["CR"], "F": de_mod.DEFAULTS["F"],
-            "n_round": 10, "base_scope": "first"}
+            "n_round": 10, "base_scope": "first"}  # spso's DEFAULTS carry seed_frac, seed_sigma
 
 #: smallest population: the DE player needs P - P//2 >= 4
 MIN_POPULATION = 8
@@ -85,7 +85,10 @@ def nash_bargain(c1: np.ndarray, c2: np.ndarray, v1: float, v2: float) -> tuple[
 
 
 def run(problem, population: int, iterations: int, rng: np.random.Generator,
-        params: dict | None = None, callback=None) -> AlgorithmResult:
+        params: dict | None = None, callback=None, seeds: np.ndarray | None = None,
+        stall: int | None = None) -> AlgorithmResult:
+    """``seeds``: (K, N, 3) Cartesian seed paths for both players (None: the paper's random
+    initialisation). Seeds are scored first, so the result never costs more than the best."""
     population, iterations = check_run_args(population, iterations, MIN_POPULATION)
     p = merge_params(DEFAULTS, params, "gspsode")
     n_round = p["n_round"]
@@ -93,10 +96,12 @@ def run(problem, population: int, iterations: int, rng: np.random.Generator,
         raise PlanError(f"gspsode: n_round must be an integer >= 1, got {n_round!r}")
     if p["base_scope"] not in ("round", "first"):
         raise PlanError(f"gspsode: base_scope must be 'round' or 'first', got {p['base_scope']!r}")
-    tr = Tracker(problem, population, iterations, callback, "gspsode")
+    tr = Tracker(problem, population, iterations, callback, "gspsode", seeds=seeds, stall=stall)
     n1 = population // 2
-    swarm = spso_mod.SPSOPlayer(problem, tr, n1, rng, p)
-    dep = de_mod.DEPlayer(problem, tr, population - n1, rng, {"CR": p["CR"], "F": p["F"], "encoding": "spherical"})
+    swarm = spso_mod.SPSOPlayer(problem, tr, n1, rng, p, seeds)
+    dep = de_mod.DEPlayer(problem, tr, population - n1, rng,
+                          {"CR": p["CR"], "F": p["F"], "encoding": "spherical", "seed_frac": p["seed_frac"],
+                           "seed_sigma": p["seed_sigma"]}, seeds)
     # step II: first disagreement point = the better initial best, for both players
     v = min(swarm.last_best, dep.last_best, key=lambda s: s[1])
     v1 = v2 = v

@@ -55,13 +55,17 @@ def initial_paths(problem, population: int, rng: np.random.Generator, init: str)
 
 
 def run(problem, population: int, iterations: int, rng: np.random.Generator,
-        params: dict | None = None, callback=None) -> AlgorithmResult:
+        params: dict | None = None, callback=None, seeds: np.ndarray | None = None,
+        stall: int | None = None) -> AlgorithmResult:
+    """``seeds``: (K, N, 3) Cartesian seed paths, scored first and put in the initial population."""
     population, iterations = check_run_args(population, iterations)
     p = merge_params(DEFAULTS, params, "pso")
-    tr = Tracker(problem, population, iterations, callback, "pso")
+    tr = Tracker(problem, population, iterations, callback, "pso", seeds=seeds, stall=stall)
     lo, hi = box_bounds(problem)
     vmax = p["vmax_frac"] * (hi - lo)
     x = initial_paths(problem, population, rng, p["init"])
+    if seeds is not None and len(seeds):
+        x[:min(len(seeds), len(x))] = seeds[:len(x)]
     v = np.zeros_like(x)
     cost = tr.evaluate(x)
     pbest, pbest_cost = x.copy(), cost.copy()

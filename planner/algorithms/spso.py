@@ -17,10 +17,11 @@ from __future__ import annotations
 
 import numpy as np
 
-from planner.algorithms.base import AlgorithmResult, Tracker, check_run_args, merge_params
+from planner.algorithms.base import (SEED_DEFAULTS, AlgorithmResult, Tracker, check_run_args, merge_params,
+                                     seeded_spherical)
 from planner.encoding import _jit
 
-DEFAULTS = {"w": 1.0, "w_damp": 0.98, "eta1": 1.5, "eta2": 1.5, "vmax_frac": 0.2}
+DEFAULTS = {"w": 1.0, "w_damp": 0.98, "eta1": 1.5, "eta2": 1.5, "vmax_frac": 0.2, **SEED_DEFAULTS}
 
 
 @_jit
@@ -60,12 +61,14 @@ def spso_move(x, v, pbest, lead, r1, r2, w, eta1, eta2, vmax, lo, hi):
 class SPSOPlayer:
     """One swarm; ``step`` is one iteration (n evaluations). Used by SPSO and GSPSODE."""
 
-    def __init__(self, problem, tracker: Tracker, n: int, rng: np.random.Generator, params: dict) -> None:
+    def __init__(self, problem, tracker: Tracker, n: int, rng: np.random.Generator, params: dict,
+                 seeds: np.ndarray | None = None) -> None:
+        """``seeds``: (K, N, 3) Cartesian seed paths for the initial swarm (``base.seeded_spherical``)."""
         self.problem, self.tracker, self.n, self.rng, self.p = problem, tracker, n, rng, params
-        self.lo, self.hi = problem.sph_lo, problem.sph_hi
-        self.vmax = params["vmax_frac"] * (self.hi - self.lo)
+        self.x, self.lo, self.hi = seeded_spherical(problem, seeds, n, rng, params.get("seed_frac", 0.5),
+                                                    params.get("seed_sigma", 0.01))
+        self.vmax = params["vmax_frac"] * (problem.sph_hi - problem.sph_lo)
         self.w = float(params["w"])
-        self.x = problem.random_spherical(n, rng)
         self.v = np.zeros_like(self.x)
         cost = tracker.evaluate_spherical(self.x)
         self.pbest, self.pbest_cost = self.x.copy(), cost.copy()
@@ -94,11 +97,13 @@ class SPSOPlayer:
 
 
 def run(problem, population: int, iterations: int, rng: np.random.Generator,
-        params: dict | None = None, callback=None) -> AlgorithmResult:
+        params: dict | None = None, callback=None, seeds: np.ndarray | None = None,
+        stall: int | None = None) -> AlgorithmResult:
+    """``seeds``: (K, N, 3) Cartesian seed paths (None: the paper's random initialisation)."""
     population, iterations = check_run_args(population, iterations)
     p = merge_params(DEFAULTS, params, "spso")
-    tr = Tracker(problem, population, iterations, callback, "spso")
-    swarm = SPSOPlayer(problem, tr, population, rng, p)
+    tr = Tracker(problem, population, iterations, callback, "spso", seeds=seeds, stall=stall)
+    swarm = SPSOPlayer(problem, tr, population, rng, p, seeds)
     if not tr.end_iteration():
         while True:
             swarm.step()

@@ -1,0 +1,25 @@
+"""``grid``: the leg's grid reference path (``planner.lower_bound``) as the plan, not optimised.
+
+It runs on the seeds ``plan_route`` hands every algorithm when ``init="seeded"`` (the first
+seed is the reference path resampled to N waypoints, ``planner.seeding``): one evaluation,
+a deterministic answer, and the yardstick the optimisers must not lose to. A leg without a
+reference path (no way at either clearance) gets the straight chord.
+"""
+from __future__ import annotations
+
+import numpy as np
+
+from planner.algorithms.base import AlgorithmResult, Tracker
+
+#: the grid path ignores the population; any size is accepted
+MIN_POPULATION = 1
+
+
+def run(problem, population: int, iterations: int, rng: np.random.Generator,
+        params: dict | None = None, callback=None, seeds: np.ndarray | None = None,
+        stall: int | None = None) -> AlgorithmResult:
+    """The first seed (the reference path), or the chord without seeds."""
+    w = problem.straight_line()[None] if seeds is None or not len(seeds) else np.asarray(seeds[:1], dtype=np.float64)
+    tr = Tracker(problem, 1, 1, callback, "grid", seeds=w)
+    tr.end_iteration()
+    return tr.result(source="reference path" if seeds is not None and len(seeds) else "straight chord")
