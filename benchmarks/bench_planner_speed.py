@@ -73,7 +73,7 @@ def main() -> int:
     for name in a.algorithms.split(","):
         for k in range(a.repeat):
             w, c = time.perf_counter(), time.process_time()
-            r = plan_route(problem, name, a.population, a.iterations, seed=a.seed + k, lower_bound=False)
+            r = plan_route(problem, name, a.population, a.iterations, seed=a.seed + k, lower_bound=False, init="random")
             wall, cpu = time.perf_counter() - w, time.process_time() - c
             print(f"  {name:<8} seed {a.seed + k}: wall {wall:6.2f} s  CPU {cpu:6.2f} s  "
                   f"{r.evaluations:,} evaluations = {r.evaluations / cpu:,.0f}/s CPU  "

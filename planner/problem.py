@@ -255,6 +255,10 @@ def _leg_terms_py(W, sph, a, b, pd, has_pd, nd, has_nd, field, shape, strides, o
                             by = py + t * uy
                             bz = pz + t * uz
                             step = max(step, R)
+                        elif sr < 0.0:
+                            # inside solid: every point within -sr has c = 0, so each metre adds
+                            # exactly l to F2 and r to V; one sample stands for the whole stretch
+                            step = max(step, -sr)
                     else:
                         step = max(step, dout)  # outside: coarse steps, the violation only ranks the path
                 w = min(step, L - t)
@@ -373,7 +377,12 @@ class LegProblem:
         if self._kern_flat is None or (self.skip and not self._kern_sr):
             k = np.empty((self._field.size, 2), dtype=np.float32)
             k[:, 0] = self._field
-            k[:, 1] = safe_radius(self._field3, self.resolution, self.safety_distance).ravel() if self.skip else 0.0
+            if self.skip:
+                sr = safe_radius(self._field3, self.resolution, self.safety_distance)
+                rock = solid_radius(self._field3, self.resolution)
+                k[:, 1] = np.where(rock > 0, -rock, sr).ravel()
+            else:
+                k[:, 1] = 0.0
             self._kern_flat, self._kern_sr = k.ravel(), self.skip
         return self._kern_flat
 
@@ -530,6 +539,29 @@ def safe_radius(field: np.ndarray, resolution: float, safety_distance: float) ->
         sh[ax] = n
         sr = np.minimum(sr, (np.minimum(k, n - 1 - k) * res).reshape(sh))
     return sr.astype(np.float32)
+
+
+def solid_radius(field: np.ndarray, resolution: float) -> np.ndarray:
+    """Per voxel, metres: for a voxel whose clearance is 0 (inside or touching an obstacle),
+    the gap from its cube to the nearest voxel cube with clearance > 0 (or the grid's border);
+    0 elsewhere. Every point within that distance has clearance 0, so the kernel can step
+    through solid rock in one stride and still add exactly what uniform samples would (F2 and
+    the violation grow linearly there). Computed like ``safe_radius``."""
+    from scipy import ndimage
+
+    res = float(resolution)
+    solid = (field.astype(np.float64) - 0.5 * res) <= 0.0
+    if not solid.any():
+        return np.zeros(field.shape, np.float32)
+    near = ndimage.binary_dilation(~solid, structure=np.ones((3, 3, 3), bool))
+    rr = ndimage.distance_transform_edt(~near, sampling=res) if not near.all() else np.zeros(field.shape)
+    for ax in range(3):
+        n = field.shape[ax]
+        k = np.arange(n)
+        sh = [1, 1, 1]
+        sh[ax] = n
+        rr = np.minimum(rr, (np.minimum(k, n - 1 - k) * res).reshape(sh))
+    return np.where(solid, rr, 0.0).astype(np.float32)
 
 
 def region_field(m, lo=None, hi=None) -> tuple[np.ndarray, np.ndarray]:
