@@ -38,6 +38,12 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--init", choices=["random", "seeded"], default="random",
                    help="initial populations: random (default, the paper's Table 3 protocol) or seeded with the "
                         "grid reference path (what `corridor plan` does)")
+    p.add_argument("--peers", action="store_true",
+                   help="instead of Table 3: the product's default plan beside the grid path, OMPL BIT*, CMA-ES and "
+                        "scipy DE on the same legs, cost F of the joined path, equal CPU time per leg "
+                        "(needs the peers extra: pip install -e '.[peers]')")
+    p.add_argument("--peer-cpu", type=float, default=0.5, help="--peers: CPU seconds per leg for each peer (default 0.5)")
+    p.add_argument("--peer-methods", nargs="+", metavar="NAME", help="--peers: methods (default plan grid bitstar cma de)")
     p.add_argument("--quiet", action="store_true", help="no per-run progress lines on stderr")
     add_common(p)
     p.set_defaults(func=bench_cmd)
@@ -45,6 +51,9 @@ def register(sub: argparse._SubParsersAction) -> None:
 
 def bench_cmd(args: argparse.Namespace) -> int:
     from planner.bench import make_config, markdown_table, run_benchmark
+
+    if args.peers:
+        return peers_cmd(args)
 
     cfg = make_config("paper" if args.paper else "default", scenes=_names(args.scenes),
                       algorithms=_names(args.algorithms), runs=args.runs, population=args.population,
@@ -63,4 +72,53 @@ def bench_cmd(args: argparse.Namespace) -> int:
                + [str(out / f"convergence-{s}.png") for s in result["scenes"]]}
     emit(args, summary, lambda s: markdown_table(result) + f"\n\nwrote {out}/ (results.json, table.md, "
                                                           f"convergence-*.png) in {s['wall_s']:.0f} s")
+    return 0
+
+
+def peers_cmd(args: argparse.Namespace) -> int:
+    """``corridor bench --peers``: one table per scene (``planner.peers``)."""
+    import json
+
+    from mapping import load_scene
+    from planner import RouteProblem
+    from planner.bench import SCENES
+    from planner.errors import PlanError
+    from planner.lower_bound import cached_reference_paths
+    from planner.peers import METHODS, peers_table, reference_seconds, run_peers
+    from planner.result import json_safe
+
+    if not (args.peer_cpu > 0):
+        raise PlanError(f"--peer-cpu must be > 0 seconds, got {args.peer_cpu}")
+    runs = 5 if args.runs is None else args.runs
+    if runs < 1:
+        raise PlanError(f"--runs must be >= 1, got {runs}")
+    methods = _names(args.peer_methods) or list(METHODS)
+    for n in methods:
+        if n not in METHODS:
+            raise PlanError(f"unknown peer {n!r} (choose from {', '.join(METHODS)})")
+    out = out_dir(args, "out/bench-peers")
+    pop = 100 if args.population is None else args.population
+    its = 100 if args.iterations is None else args.iterations
+    n_wp = 25 if args.waypoints is None else args.waypoints
+    scenes = _names(args.scenes) or SCENES
+    log = (lambda line: None) if args.quiet else (lambda line: (sys.stderr.write(line + "\n"), sys.stderr.flush()))
+    tables, records, info = [], [], {}
+    for name in scenes:
+        sc = load_scene(name)
+        problem = RouteProblem.from_scene(sc, n_waypoints=n_wp)
+        ref_s = reference_seconds(problem)
+        recs = run_peers(problem, methods, runs=runs, cpu_per_leg=args.peer_cpu, seed=args.seed,
+                         population=pop, iterations=its, log=log)
+        refs = cached_reference_paths(problem.map, problem.fixed_points, problem.safety_distance, problem.uav_radius)
+        ref_len = None if any(r.length is None for r in refs) else float(sum(r.length for r in refs))
+        info[sc.name] = {"legs": problem.n_legs, "reference_length": ref_len, "reference_cpu_s": ref_s}
+        records += recs
+        tables.append(f"### {sc.name}\n\n{problem.n_legs} legs, N = {n_wp}, {runs} runs, {args.peer_cpu:g} s CPU "
+                      f"per leg for bitstar, cma, de; plan = `corridor plan` (GSPSODE P = {pop}, I = {its}, seeded, "
+                      f"stall 20). Grid reference paths: {ref_s:.2f} s CPU (shared by plan, grid, cma, de; not in "
+                      f"their CPU column).\n\n" + peers_table(recs, ref_len))
+    text = "\n\n".join(tables)
+    (out / "peers.md").write_text(text + "\n")
+    (out / "peers.json").write_text(json.dumps(json_safe({"scenes": info, "records": records}), indent=1))
+    emit(args, {"scenes": info, "records": records, "out": str(out)}, lambda s: text + f"\n\nwrote {out}/peers.md, peers.json")
     return 0

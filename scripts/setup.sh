@@ -1,6 +1,6 @@
 #!/usr/bin/env bash
 # One-step set-up on a fresh Debian 12 / Python 3.11 machine: system libraries open3d needs,
-# a virtual environment in .venv, and the project with its test extras. Safe to run again.
+# a virtual environment in .venv, and the project with its test and peers extras. Safe to run again.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 
@@ -22,5 +22,5 @@ command -v "$PY" >/dev/null || PY=python3
 "$PY" -c 'import sys; assert sys.version_info[:2] == (3, 11), f"Python 3.11 needed, found {sys.version}"'
 [ -x .venv/bin/python ] || "$PY" -m venv .venv
 .venv/bin/python -m pip install -q --upgrade pip
-.venv/bin/python -m pip install -q -e ".[test]"
+.venv/bin/python -m pip install -q -e ".[test,peers]"  # the tests also run the peers (corridor bench --peers)
 echo "setup: done (.venv ready; run .venv/bin/corridor --help)"

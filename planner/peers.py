@@ -1,0 +1,193 @@
+"""Peers side by side with the product's plan: the same legs, the same cost F of the joined
+path, the same CPU time per leg (``corridor bench --peers``).
+
+Methods (each gets ``cpu_per_leg`` seconds of CPU time, ``time.process_time``, per leg):
+
+- ``plan``: the product's default plan (``corridor plan``: GSPSODE seeded with the grid
+  reference path, P = I = 100, stall 20); it stops early, so it uses less than its share.
+- ``grid``: the grid reference path itself (``--algorithm grid``).
+- ``bitstar``: OMPL's BIT* (``ompl`` package) in the leg's region box, a state valid when its
+  clearance (``Map.clearance``) is >= the safety distance l, path length as the objective,
+  motions checked every half voxel; its path is resampled to N waypoints (``planner.seeding``)
+  and scored by F like every other.
+- ``cma``: CMA-ES (``cma`` package) on the tube encoding around the reference path
+  (``planner.thirdparty.TubeEncoding``), started at the reference (x = 0), sigma0 = ``sigma``,
+  bounds [-1, 1], the objective called on whole populations.
+- ``de``: ``scipy.optimize.differential_evolution(vectorized=True)`` on the same encoding with
+  x0 = the reference, stopped by its callback when the time is used.
+
+These packages are the ``peers`` extra (``pip install -e ".[peers]"``); only this module
+imports them.
+"""
+from __future__ import annotations
+
+import time
+
+import numpy as np
+
+from planner.errors import PlanError
+
+METHODS = ("plan", "grid", "bitstar", "cma", "de")
+
+
+def _cma_leg(enc, cpu: float, seed: int, sigma: float = 0.3) -> np.ndarray:
+    import cma
+
+    es = cma.CMAEvolutionStrategy(np.zeros(enc.dim), sigma, {"bounds": [-1, 1], "verbose": -9, "seed": seed + 1})
+    t0 = time.process_time()
+    best_x, best_f = np.zeros(enc.dim), enc.objective(np.zeros(enc.dim))
+    while time.process_time() - t0 < cpu and not es.stop():
+        X = np.asarray(es.ask())
+        f = enc.objective(X)
+        es.tell(list(X), f.tolist())
+        i = int(np.argmin(f))
+        if f[i] < best_f:
+            best_x, best_f = X[i].copy(), float(f[i])
+    return enc.decode(best_x)
+
+
+def _de_leg(enc, cpu: float, seed: int) -> np.ndarray:
+    from scipy.optimize import differential_evolution
+
+    t0 = time.process_time()
+    res = differential_evolution(enc.scipy_objective, enc.scipy_bounds, vectorized=True, updating="deferred",
+                                 maxiter=100_000, popsize=4, tol=0, seed=seed, x0=np.zeros(enc.dim), polish=False,
+                                 callback=lambda *a, **k: time.process_time() - t0 >= cpu)
+    return enc.decode(res.x)
+
+
+def _bitstar_leg(m, leg, cpu: float, seed: int) -> np.ndarray:
+    """BIT* from a to b in the leg's region; clearance >= l is valid. The chord when it finds
+    nothing in time (scored like any path: usually infeasible)."""
+    from ompl import base as ob
+    from ompl import geometric as og
+    from ompl import util as ou
+
+    from planner.seeding import resample_polyline
+
+    ou.setLogLevel(ou.LOG_NONE)
+    ou.RNG.setSeed(int(seed) + 1)
+    lo, hi = leg.box
+    space = ob.RealVectorStateSpace(3)
+    bounds = ob.RealVectorBounds(3)
+    for i in range(3):
+        bounds.setLow(i, float(lo[i]))
+        bounds.setHigh(i, float(hi[i]))
+    space.setBounds(bounds)
+    si = ob.SpaceInformation(space)
+    l = leg.safety_distance
+
+    def valid(s) -> bool:
+        return bool(m.clearance(np.array([[s[0], s[1], s[2]]]))[0] >= l)
+
+    si.setStateValidityChecker(valid)
+    si.setStateValidityCheckingResolution(0.5 * leg.resolution / float(np.max(hi - lo)))
+    si.setup()
+    start, goal = space.allocState(), space.allocState()
+    for i in range(3):
+        start[i], goal[i] = float(leg.a[i]), float(leg.b[i])
+    pdef = ob.ProblemDefinition(si)
+    pdef.setStartAndGoalStates(start, goal)
+    pdef.setOptimizationObjective(ob.PathLengthOptimizationObjective(si))
+    planner = og.BITstar(si)
+    planner.setProblemDefinition(pdef)
+    planner.setup()
+    t0 = time.process_time()
+    while time.process_time() - t0 < cpu:
+        planner.solve(max(0.02, cpu - (time.process_time() - t0)))
+    poly = None
+    if pdef.hasExactSolution():
+        path = pdef.getSolutionPath()
+        poly = np.array([[path.getState(i)[k] for k in range(3)] for i in range(path.getStateCount())])
+    planner.clear()
+    return leg.straight_line() if poly is None else resample_polyline(poly, leg.n_waypoints)
+
+
+def _warm_up(problem, methods) -> None:
+    """Imports, the numba kernels, every leg's kernel grid and the reference paths before any
+    clock starts: what is left is each method's own work (the reference paths, which ``plan``,
+    ``grid``, ``cma`` and ``de`` share, are timed by ``reference_seconds``)."""
+    from planner.route import plan_route
+
+    if "cma" in methods:
+        import cma  # noqa: F401
+    if "de" in methods:
+        import scipy.optimize  # noqa: F401
+    if "bitstar" in methods:
+        from ompl import base, geometric  # noqa: F401
+    plan_route(problem, "gspsode", 8, 1, lower_bound=False)
+
+
+def reference_seconds(problem) -> float:
+    """CPU seconds of the grid reference paths of ``problem`` computed afresh."""
+    from planner.lower_bound import leg_reference_paths
+
+    c0 = time.process_time()
+    leg_reference_paths(problem.map, problem.fixed_points, problem.safety_distance, problem.uav_radius)
+    return time.process_time() - c0
+
+
+def run_peers(problem, methods=METHODS, runs: int = 5, cpu_per_leg: float = 0.5, seed: int = 0,
+              population: int = 100, iterations: int = 100, log=None) -> list[dict]:
+    """Every method on ``problem`` (a ``RouteProblem``), ``runs`` times (seeds seed..), one
+    record per run: cost (F of the joined path), feasible, length, min clearance, CPU seconds."""
+    from planner.lower_bound import cached_reference_paths
+    from planner.route import plan_route
+    from planner.thirdparty import TubeEncoding
+
+    for name in methods:
+        if name not in METHODS:
+            raise PlanError(f"unknown peer {name!r} (choose from {', '.join(METHODS)})")
+    m = problem.map
+    _warm_up(problem, methods)
+    refs = cached_reference_paths(m, problem.fixed_points, problem.safety_distance, problem.uav_radius)
+    encs = [TubeEncoding.around_reference(leg, r.path if r.length is not None else None)
+            for leg, r in zip(problem.legs, refs)]
+    records = []
+    for name in methods:
+        for run in range(1 if name == "grid" else runs):
+            s = seed + run
+            c0 = time.process_time()
+            if name in ("plan", "grid"):
+                res = plan_route(problem, "gspsode" if name == "plan" else "grid", population, iterations, seed=s,
+                                 lower_bound=False, stall="auto")
+                path = res.path
+            else:
+                legs = []
+                for leg, enc in zip(problem.legs, encs):
+                    if name == "cma":
+                        legs.append(_cma_leg(enc, cpu_per_leg, s))
+                    elif name == "de":
+                        legs.append(_de_leg(enc, cpu_per_leg, s))
+                    else:
+                        legs.append(_bitstar_leg(m, leg, cpu_per_leg, s))
+                path = problem.join(legs)[0]
+            cpu = time.process_time() - c0
+            bd = problem.breakdown(path)
+            rec = {"method": name, "scene": problem.scene or problem.name, "run": run, "seed": s,
+                   "cost": float(bd["cost"]), "feasible": bool(bd["feasible"]), "length": float(bd["length"]),
+                   "min_clearance": float(bd["min_clearance"]), "cpu_s": cpu, "cpu_per_leg": cpu_per_leg}
+            records.append(rec)
+            if log is not None:
+                log(f"{rec['scene']} {name:8s} run {run + 1}  cost {rec['cost']:10.2f}  "
+                    f"{'feasible' if rec['feasible'] else 'INFEASIBLE'}  length {rec['length']:.2f} m  CPU {cpu:.2f} s")
+    return records
+
+
+def peers_table(records: list[dict], reference_length: float | None) -> str:
+    """Markdown table of one scene: mean and best cost, feasible runs, length / reference, CPU."""
+    lines = ["| method | mean cost | best | feasible | min clearance (m) | length (m) / reference | CPU per plan (s) |",
+             "|---|---:|---:|---:|---:|---:|---:|"]
+    names = list(dict.fromkeys(r["method"] for r in records))
+    means = {n: float(np.mean([r["cost"] for r in records if r["method"] == n])) for n in names}
+    low = min(means, key=means.get) if means else None
+    for n in names:
+        rs = [r for r in records if r["method"] == n]
+        c = np.array([r["cost"] for r in rs])
+        length = float(np.mean([r["length"] for r in rs]))
+        ratio = f" ({length / reference_length:.3f})" if reference_length else ""
+        mean = f"**{means[n]:.2f}**" if n == low else f"{means[n]:.2f}"
+        lines.append(f"| {n} | {mean} | {c.min():.2f} | {sum(r['feasible'] for r in rs)}/{len(rs)} | "
+                     f"{min(r['min_clearance'] for r in rs):.3f} | {length:.2f}{ratio} | "
+                     f"{np.mean([r['cpu_s'] for r in rs]):.2f} |")
+    return "\n".join(lines)
