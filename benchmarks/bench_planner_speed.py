@@ -2,6 +2,7 @@
 
     .venv/bin/python benchmarks/bench_planner_speed.py                 # kernel + GSPSODE scene1 P=500 N=25 I=500
     .venv/bin/python benchmarks/bench_planner_speed.py --algorithms gspsode,spso,de --iterations 100
+    .venv/bin/python benchmarks/bench_planner_speed.py --default-plan            # corridor plan's default, 3 scenes
 
 Prints wall time and CPU time (``time.process_time``: the machine is shared, CPU time is the
 fairer figure of what one core spends) and path evaluations per second. The issue's target is
@@ -52,6 +53,29 @@ def kernel_figures(problem: RouteProblem, population: int) -> None:
     print(f"  {'paths near a converged one':<44} numpy ref     {population / cpu:>11,.0f} paths/s CPU")
 
 
+def default_plan_figures(scenes: list[str], repeat: int) -> None:
+    """``corridor plan``'s default (GSPSODE P = I = 100 seeded with the grid reference path,
+    stall 20) per scene: the reference paths computed afresh plus the plan, wall and CPU, after
+    the numba kernels are loaded (a one-off ~2 s per process, not planning)."""
+    from planner import lower_bound
+
+    print("default plan (corridor plan SCENE): reference paths + seeded GSPSODE P=100 I=100 stall 20, one core")
+    for name in scenes:
+        sc = load_scene(name)
+        problem = RouteProblem.from_scene(sc)
+        plan_route(problem, "gspsode", 8, 1, lower_bound=False, init="random")  # kernels loaded
+        grid = None
+        for k in range(repeat):
+            lower_bound._CACHE.clear()  # the reference paths from scratch, as in a new process
+            w, c = time.perf_counter(), time.process_time()
+            r = plan_route(problem, "gspsode", 100, 100, seed=k, lower_bound=False, stall="auto")
+            wall, cpu = time.perf_counter() - w, time.process_time() - c
+            grid = grid or plan_route(problem, "grid", lower_bound=False)
+            print(f"  {name} seed {k}: wall {wall:5.2f} s  CPU {cpu:5.2f} s  cost {r.cost:.2f} (grid path {grid.cost:.2f})  "
+                  f"length {r.length:.2f} m  feasible {r.feasible}  min clearance {r.breakdown['min_clearance']:.3f} m  "
+                  f"evaluations {r.evaluations:,}")
+
+
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--scene", default="scene1")
@@ -62,7 +86,11 @@ def main() -> int:
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--repeat", type=int, default=1, help="runs per algorithm (different seeds)")
     ap.add_argument("--no-kernel", action="store_true")
+    ap.add_argument("--default-plan", action="store_true", help="only corridor plan's default on scene1-3")
     a = ap.parse_args()
+    if a.default_plan:
+        default_plan_figures(["scene1", "scene2", "scene3"], a.repeat)
+        return 0
     sc = load_scene(a.scene)
     problem = RouteProblem.from_scene(sc, n_waypoints=a.waypoints)
     print(f"machine: {os.cpu_count()} cores, load average {os.getloadavg()[0]:.2f} (other work on the machine slows wall time)")
