@@ -153,7 +153,7 @@ def plan_route(problem: RouteProblem, algorithm: str = "gspsode", population: in
             w = r.best_w
             legs_info.append({"cost": r.best_cost, "evaluations": r.evaluations, "wall_s": r.wall_s,
                               "ran": True, "stopped": r.stopped, "iterations": len(r.curve),
-                              "message": r.message,
+                              "message": r.message, "seed_evaluations": int(r.extra.get("seed_evaluations", 0)),
                               "seed_costs": None if r.extra.get("seed_costs") is None else list(r.extra["seed_costs"])})
         leg_w.append(w)
     if init == "seeded" and algorithm != "grid":

@@ -10,7 +10,8 @@ import yaml
 
 
 def test_three_scenes_ship():
-    assert scene_names() == ["scene1", "scene2", "scene3"]
+    # the three benchmark corridors, and the two 1 km corridors of benchmarks/bench_corridor_scale.py
+    assert scene_names() == ["corridor1km", "corridor1km_straight", "scene1", "scene2", "scene3"]
 
 
 @pytest.mark.parametrize("name", ["scene1", "scene2", "scene3"])

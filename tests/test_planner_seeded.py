@@ -66,7 +66,7 @@ def test_every_algorithm_ends_no_worse_than_its_seeds(route, name):
     seed_cost = leg.evaluate(seeds).min()
     r = get_algorithm(name)(leg, 16, 4, np.random.default_rng(0), seeds=seeds)
     assert r.best_cost <= seed_cost
-    assert r.evaluations == 16 * 4 + len(seeds)  # the seeds are scored on top of the budget
+    assert r.evaluations == 16 * 4 and r.extra["seed_evaluations"] == len(seeds)  # seeds: outside the budget
     assert r.extra["seed_costs"] == pytest.approx(leg.evaluate(seeds).tolist())
     # without seeds a tiny budget lands far above the reference (what seeding buys)
     plain = get_algorithm(name)(leg, 16, 4, np.random.default_rng(0))

@@ -70,8 +70,9 @@ class Tracker:
 
     def __init__(self, problem, population: int, iterations: int, callback: Callback | None = None,
                  algorithm: str = "", seeds: np.ndarray | None = None, stall: int | None = None) -> None:
-        """``seeds``: (K, N, 3) Cartesian seed paths (``planner.seeding``), scored first, on top
-        of the P x I budget, so the run's best can never cost more than its best seed.
+        """``seeds``: (K, N, 3) Cartesian seed paths (``planner.seeding``), scored first, outside
+        the P x I budget (counted as ``seed_evaluations``, not in ``evaluations``), so the run's
+        best can never cost more than its best seed.
         ``stall``: end the run when ``stall`` iterations in a row did not lower the best cost
         (None: always use the whole budget, the paper's protocol)."""
         if stall is not None and (isinstance(stall, bool) or not isinstance(stall, (int, np.integer)) or stall < 1):
@@ -81,7 +82,7 @@ class Tracker:
         self.problem = problem
         self.population, self.iterations = population, iterations
         n_seeds = 0 if seeds is None else len(seeds)
-        self.budget = population * iterations + n_seeds
+        self.budget = population * iterations
         self.callback = callback
         self.algorithm = algorithm
         self.evaluations = 0
@@ -92,8 +93,18 @@ class Tracker:
         self.stopped = False
         self.t0 = time.perf_counter()
         self.seed_cost = None
+        self.seed_evaluations = 0
         if n_seeds:
-            self.seed_cost = self.evaluate(np.asarray(seeds, dtype=np.float64))
+            self.seed_cost = self._score_seeds(np.asarray(seeds, dtype=np.float64))
+
+    def _score_seeds(self, W: np.ndarray) -> np.ndarray:
+        costs = self.problem.evaluate(W)
+        self.seed_evaluations += len(W)
+        i = int(np.argmin(costs))
+        if costs[i] < self.best_cost:
+            self.best_cost = float(costs[i])
+            self.best_w = np.array(W[i], dtype=np.float64)
+        return costs
 
     def evaluate(self, W: np.ndarray) -> np.ndarray:
         """Score Cartesian waypoint sets (P, N, 3), counting them and updating the best."""
@@ -144,6 +155,7 @@ class Tracker:
     def result(self, **extra) -> AlgorithmResult:
         if self.seed_cost is not None:
             extra.setdefault("seed_costs", [float(c) for c in self.seed_cost])
+            extra.setdefault("seed_evaluations", self.seed_evaluations)
         return AlgorithmResult(best_w=self.best_w, best_cost=float(self.best_cost), curve=list(self.curve),
                                evaluations=self.evaluations, wall_s=time.perf_counter() - self.t0,
                                stopped=self.stopped, algorithm=self.algorithm, extra=extra,

@@ -2,7 +2,8 @@
 
 It runs on the seeds ``plan_route`` hands every algorithm when ``init="seeded"`` (the first
 seed is the reference path resampled to N waypoints, ``planner.seeding``): one evaluation,
-a deterministic answer, and the yardstick the optimisers must not lose to. A leg without a
+a deterministic answer, and the yardstick the optimisers must not lose to. Its one scoring is
+a seed's (``seed_evaluations`` = 1, ``evaluations`` = 0: no optimisation budget used). A leg without a
 reference path (no way at either clearance) gets the straight chord.
 """
 from __future__ import annotations
