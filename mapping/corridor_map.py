@@ -119,7 +119,7 @@ class Map:
         keep = tuple(sorted(set(int(v) for v in labels[tuple(idx.T)]) - {0}))
         cache = self.__dict__.setdefault("_restricted", {})
         if keep not in cache:  # the same components -> the same map (and its distance field)
-            cache[keep] = Map(self.grid, name=self.name, georef=self.georef,
+            cache[keep] = Map(self.grid, name=self.name, georef=self.georef,  # type: ignore[arg-type]
                               reachable=np.isin(labels, np.asarray(keep, dtype=labels.dtype)))
         return cache[keep]
 
@@ -215,7 +215,7 @@ class Map:
             arrays["distance"] = self.distance.centre_distance
         if self.reachable is not None:
             arrays["reachable_bits"] = np.packbits(self.reachable.ravel())
-        np.savez_compressed(path, **arrays)
+        np.savez_compressed(path, **arrays)  # type: ignore[arg-type]
         return path if path.suffix == ".npz" else path.with_name(path.name + ".npz")
 
     @classmethod
@@ -242,7 +242,7 @@ class Map:
         """open3d's own octree file (JSON; large: about 400 bytes per occupied voxel)."""
         import open3d as o3d
 
-        if not o3d.io.write_octree(str(path), self.octree):
+        if not o3d.io.write_octree(str(path), self.octree):  # type: ignore[arg-type]
             raise MapError(f"{path}: open3d could not write the octree")
         return Path(path)
 

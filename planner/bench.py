@@ -107,7 +107,8 @@ def run_benchmark(cfg: BenchConfig, out_dir: str | Path | None = None,
         t0 = time.perf_counter()
         refs = cached_reference_paths(sc.map, sc.fixed_points, sc.safety_distance, sc.uav_radius)
         lb_s = time.perf_counter() - t0
-        lb = None if any(r.length is None for r in refs) else float(sum(r.length for r in refs))
+        lengths = [r.length for r in refs]
+        lb = None if any(v is None for v in lengths) else float(sum(v for v in lengths if v is not None))
         scenes_info[sc.name] = {
             "safety_distance": sc.safety_distance, "uav_radius": sc.uav_radius, "legs": problem.n_legs,
             "lower_bound": lb, "lower_bound_s": round(lb_s, 3),

@@ -27,7 +27,7 @@ import numpy as np
 try:
     import numba
 except ImportError:  # pragma: no cover
-    numba = None
+    numba = None  # type: ignore[assignment]
 
 #: half-width of the azimuth bounds around the chord's azimuth (radians): a T junction leg
 #: needs segments up to ~90 degrees off its chord

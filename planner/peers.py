@@ -180,7 +180,7 @@ def peers_table(records: list[dict], reference_length: float | None) -> str:
              "|---|---:|---:|---:|---:|---:|---:|"]
     names = list(dict.fromkeys(r["method"] for r in records))
     means = {n: float(np.mean([r["cost"] for r in records if r["method"] == n])) for n in names}
-    low = min(means, key=means.get) if means else None
+    low = min(means, key=lambda n: means[n]) if means else None
     for n in names:
         rs = [r for r in records if r["method"] == n]
         c = np.array([r["cost"] for r in rs])

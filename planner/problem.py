@@ -56,7 +56,7 @@ from planner.errors import PlanError
 try:  # numba is a dependency; the numpy reference still works without it
     import numba
 except ImportError:  # pragma: no cover
-    numba = None
+    numba = None  # type: ignore[assignment]
 
 #: Cost given to a path with a non-finite coordinate (NaN/inf from a broken update).
 NONFINITE_COST = 1e15
@@ -367,7 +367,7 @@ class LegProblem:
 
     def _init_views(self) -> None:
         self._field = self._field3.ravel()  # centre distance per voxel, flat (a view)
-        self._kern_flat = None  # (centre distance, safe radius) interleaved, built on first use
+        self._kern_flat: np.ndarray | None = None  # (centre distance, safe radius) interleaved, built on first use
         self._kern_sr = False
 
     def _kernel_field(self) -> np.ndarray:
@@ -607,7 +607,7 @@ def leg_terms_numpy(leg: LegProblem, W: np.ndarray) -> np.ndarray:
     pts = np.concatenate([np.broadcast_to(leg.a, (P, 1, 3)), W, np.broadcast_to(leg.b, (P, 1, 3))], axis=1)
     seg = np.diff(pts, axis=1)  # (P, N+1, 3)
     out = np.zeros((P, N_TERMS))
-    finite = np.isfinite(seg).all(axis=(1, 2))
+    finite = np.asarray(np.isfinite(seg).all(axis=(1, 2)))
     seg = np.where(finite[:, None, None], seg, 0.0)
     pts = np.where(finite[:, None, None], pts, 0.0)
     L = np.sqrt((seg[..., :2] ** 2).sum(-1) + seg[..., 2] ** 2)
@@ -661,7 +661,7 @@ class RouteProblem:
     def __init__(self, map, fixed_points, n_waypoints: int = 25, weights: CostWeights | None = None,
                  safety_distance: float = 0.5, uav_radius: float = 0.25, *, name: str | None = None,
                  scene: str | None = None, sample_spacing: float | None = None,
-                 search_margin: float | None = "auto", skip: bool = True) -> None:
+                 search_margin: float | str | None = "auto", skip: bool = True) -> None:
         self.map = map
         self.name = name or getattr(map, "name", "map")
         self.scene = scene
@@ -691,16 +691,16 @@ class RouteProblem:
         self.sample_spacing = sample_spacing
         names = _point_names(len(fp))
         inside = map.contains(fp)
-        for i in np.flatnonzero(~inside):
-            raise PlanError(f"{names[i]} {fp[i].round(3).tolist()} is outside the map "
+        for k in np.flatnonzero(~inside):
+            raise PlanError(f"{names[k]} {fp[k].round(3).tolist()} is outside the map "
                             f"(bounds {np.round(map.bounds, 3).tolist()})")
         if getattr(map, "reachable", False) is None and hasattr(map, "for_mission"):
             # A scan leaves the void behind the walls "free"; only the free space the mission
             # points are in counts as free (mapping.Map.restricted_to), and every leg's ends
             # must lie in one connected piece of it.
             comp = map.components(fp)
-            for i in np.flatnonzero(comp == 0):
-                raise PlanError(f"{names[i]} {fp[i].round(3).tolist()} lies in an occupied voxel (inside or touching an obstacle)")
+            for k in np.flatnonzero(comp == 0):
+                raise PlanError(f"{names[k]} {fp[k].round(3).tolist()} lies in an occupied voxel (inside or touching an obstacle)")
             for i in range(len(fp) - 1):
                 if comp[i] != comp[i + 1]:
                     raise PlanError(f"{names[i]} {fp[i].round(3).tolist()} and {names[i + 1]} {fp[i + 1].round(3).tolist()} "
@@ -708,8 +708,8 @@ class RouteProblem:
             map = map.for_mission(fp)
             self.map = map
         clear = map.clearance(fp)
-        for i in np.flatnonzero(clear < r):
-            raise PlanError(f"{names[i]} {fp[i].round(3).tolist()} is {clear[i]:.2f} m from an obstacle, "
+        for k in np.flatnonzero(clear < r):
+            raise PlanError(f"{names[k]} {fp[k].round(3).tolist()} is {clear[k]:.2f} m from an obstacle, "
                             f"closer than the UAV radius {r} m (inside or touching an obstacle)")
         for i in range(len(fp) - 1):
             if np.linalg.norm(fp[i + 1] - fp[i]) < 1e-6:
@@ -730,7 +730,7 @@ class RouteProblem:
                 prev_dir=(fp[i] - fp[i - 1]) if i > 0 else None,
                 next_dir=(fp[i + 2] - fp[i + 1]) if i + 2 < len(fp) else None,
                 sample_spacing=sample_spacing, index=i, skip=skip))
-        self._whole = None
+        self._whole: tuple[np.ndarray, np.ndarray] | None = None
 
     @property
     def n_legs(self) -> int:

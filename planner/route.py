@@ -107,11 +107,10 @@ def plan_route(problem: RouteProblem, algorithm: str = "gspsode", population: in
     if params is not None and not isinstance(params, dict):
         raise PlanError(f"params must be a dict of algorithm parameters, got {type(params).__name__}")
     t0 = time.perf_counter()
-    leg_seed_paths = route_seeds(problem) if init == "seeded" else [None] * problem.n_legs
+    leg_seed_paths: list[np.ndarray | None] = list(route_seeds(problem)) if init == "seeded" else [None] * problem.n_legs
     seeds = np.random.SeedSequence(int(seed)).spawn(problem.n_legs)
-    if stall == "auto":
-        stall = SEEDED_STALL if init == "seeded" else None
-    tasks = [LegTask(leg, algorithm, population, iterations, s, params, sp, stall)
+    stall_n: int | None = (SEEDED_STALL if init == "seeded" else None) if stall == "auto" else stall  # type: ignore[assignment]
+    tasks = [LegTask(leg, algorithm, population, iterations, s, params, sp, stall_n)
              for leg, s, sp in zip(problem.legs, seeds, leg_seed_paths)]
     n = len(tasks)
     results: list[AlgorithmResult | None] = [None] * n
@@ -128,22 +127,23 @@ def plan_route(problem: RouteProblem, algorithm: str = "gspsode", population: in
                     progress((k + it / iterations) / n, base + best)
                 return bool(should_stop()) if should_stop is not None else False
 
-            results[k] = r = solve_leg(task, cb)
-            done_cost += r.best_cost
-            if r.stopped:
+            results[k] = res = solve_leg(task, cb)
+            done_cost += res.best_cost
+            if res.stopped:
                 stopped = True
                 break
     else:
         done_cost = 0.0
-        for k, r in enumerate(leg_map(solve_leg, tasks)):
-            results[k] = r
-            done_cost += r.best_cost
+        for k, lr in enumerate(leg_map(solve_leg, tasks)):
+            results[k] = lr
+            done_cost += lr.best_cost
             if progress is not None:
                 progress((k + 1) / n, done_cost)
             if should_stop is not None and should_stop() and k + 1 < n:
                 stopped = True
                 break
-    leg_w, legs_info = [], []
+    leg_w: list[np.ndarray] = []
+    legs_info: list[dict] = []
     for leg, r in zip(problem.legs, results):
         if r is None:
             w = leg.straight_line()
@@ -171,15 +171,15 @@ def plan_route(problem: RouteProblem, algorithm: str = "gspsode", population: in
     lb = None if not lb_legs or any(v is None for v in lb_legs) else float(sum(lb_legs))
     return PlanResult(
         path=path, fixed_index=fixed_index, fixed_points=problem.fixed_points.copy(),
-        cost=float(breakdown["cost"]), cost_legs=float(sum(li["cost"] for li in legs_info)),
+        cost=float(breakdown["cost"]), cost_legs=float(sum(float(li["cost"]) for li in legs_info)),
         breakdown=breakdown, curve=curve,
-        evaluations=int(sum(li["evaluations"] for li in legs_info)), wall_s=wall,
-        algorithm=algorithm, seed=int(seed), map=problem.name, scene=problem.scene,
+        evaluations=int(sum(int(li["evaluations"]) for li in legs_info)), wall_s=wall,
+        algorithm=algorithm, seed=int(seed), map=str(problem.name), scene=problem.scene,
         safety_distance=problem.safety_distance, uav_radius=problem.uav_radius, lower_bound=lb,
         leg_lower_bounds=lb_legs, legs=legs_info, stopped=stopped,
         settings={"population": population, "iterations": iterations, "n_waypoints": problem.n_waypoints,
                   "weights": problem.weights.as_dict(), "params": params or {}, "init": init,
-                  "stall": stall})
+                  "stall": stall_n})
 
 
 def min_population(algorithm: str) -> int:

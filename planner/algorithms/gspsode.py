@@ -118,7 +118,7 @@ def run(problem, population: int, iterations: int, rng: np.random.Generator,
             done = tr.end_iteration()
             if done:
                 break
-        i, j = nash_bargain([m[1] for m in M1], [m[1] for m in M2], v1[1], v2[1])
+        i, j = nash_bargain(np.array([m[1] for m in M1]), np.array([m[1] for m in M2]), v1[1], v2[1])
         x1 = v1 if i < 0 else M1[i]
         x2 = v2 if j < 0 else M2[j]
         base, leader = x1[0], x2[0]  # Eqs. 19, 20
