@@ -98,9 +98,16 @@ def _bitstar_leg(m, leg, cpu: float, seed: int) -> np.ndarray:
     poly = None
     if pdef.hasExactSolution():
         path = pdef.getSolutionPath()
+        og.PathSimplifier(si).reduceVertices(path)  # drop vertices whose neighbours see each other
         poly = np.array([[path.getState(i)[k] for k in range(3)] for i in range(path.getStateCount())])
     planner.clear()
-    return leg.straight_line() if poly is None else resample_polyline(poly, leg.n_waypoints)
+    if poly is None:
+        _bitstar_leg.unsolved += 1  # type: ignore[attr-defined]
+        return leg.straight_line()
+    return resample_polyline(poly, leg.n_waypoints)
+
+
+_bitstar_leg.unsolved = 0  # type: ignore[attr-defined]  # legs without an exact solution in time
 
 
 def _warm_up(problem, methods) -> None:
@@ -154,6 +161,7 @@ def run_peers(problem, methods=METHODS, runs: int = 5, cpu_per_leg: float = 0.5,
                 path = res.path
             else:
                 legs = []
+                _bitstar_leg.unsolved = 0  # type: ignore[attr-defined]
                 for leg, enc in zip(problem.legs, encs):
                     if name == "cma":
                         legs.append(_cma_leg(enc, cpu_per_leg, s))
@@ -167,6 +175,8 @@ def run_peers(problem, methods=METHODS, runs: int = 5, cpu_per_leg: float = 0.5,
             rec = {"method": name, "scene": problem.scene or problem.name, "run": run, "seed": s,
                    "cost": float(bd["cost"]), "feasible": bool(bd["feasible"]), "length": float(bd["length"]),
                    "min_clearance": float(bd["min_clearance"]), "cpu_s": cpu, "cpu_per_leg": cpu_per_leg}
+            if name == "bitstar":
+                rec["unsolved_legs"] = int(_bitstar_leg.unsolved)  # type: ignore[attr-defined]  # chord used instead
             records.append(rec)
             if log is not None:
                 log(f"{rec['scene']} {name:8s} run {run + 1}  cost {rec['cost']:10.2f}  "
@@ -180,14 +190,20 @@ def peers_table(records: list[dict], reference_length: float | None) -> str:
              "|---|---:|---:|---:|---:|---:|---:|"]
     names = list(dict.fromkeys(r["method"] for r in records))
     means = {n: float(np.mean([r["cost"] for r in records if r["method"] == n])) for n in names}
-    low = min(means, key=lambda n: means[n]) if means else None
+    low = min(means.values()) if means else None
     for n in names:
         rs = [r for r in records if r["method"] == n]
         c = np.array([r["cost"] for r in rs])
         length = float(np.mean([r["length"] for r in rs]))
         ratio = f" ({length / reference_length:.3f})" if reference_length else ""
-        mean = f"**{means[n]:.2f}**" if n == low else f"{means[n]:.2f}"
-        lines.append(f"| {n} | {mean} | {c.min():.2f} | {sum(r['feasible'] for r in rs)}/{len(rs)} | "
+        tie = low is not None and means[n] <= low + 1e-9 * max(1.0, abs(low))  # equal costs: all bold
+        mean = f"**{means[n]:.2f}**" if tie else f"{means[n]:.2f}"
+        unsolved = sum(r.get("unsolved_legs", 0) for r in rs)
+        if unsolved:
+            n_label = f"{n} ({unsolved} legs unsolved in time: chord)"
+        else:
+            n_label = n
+        lines.append(f"| {n_label} | {mean} | {c.min():.2f} | {sum(r['feasible'] for r in rs)}/{len(rs)} | "
                      f"{min(r['min_clearance'] for r in rs):.3f} | {length:.2f}{ratio} | "
                      f"{np.mean([r['cpu_s'] for r in rs]):.2f} |")
     return "\n".join(lines)

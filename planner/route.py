@@ -208,7 +208,7 @@ def _keep_seeds_that_lower_the_joined_cost(problem: RouteProblem, leg_w: list[np
         for w in cand:
             trial = leg_w[:i] + [w] + leg_w[i + 1:]
             c = problem.breakdown(problem.join(trial)[0])["cost"]
-            if c < best - 1e-12:
+            if c <= best:  # a tie goes to the seed: the plan is then the grid path exactly
                 best, leg_w = c, trial
                 if i not in replaced:
                     replaced.append(i)
