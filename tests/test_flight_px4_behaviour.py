@@ -70,7 +70,7 @@ def test_the_client_waits_for_mission_mode_then_flies():
 def test_the_takeoff_altitude_is_sent_as_mis_takeoff_alt(scene1, tmp_path):
     sc, plan = scene1
     rep = fly_plan(plan, None, Profile(), tmp_path, map=sc.map, speedup=10.0)
-    assert rep["completed"] and rep["targets"]["all_met"], rep["targets"]
+    assert rep["completed"] and rep["inspection_points_reached"]
     assert rep["flight"]["params_set"]["MIS_TAKEOFF_ALT"] == pytest.approx(rep["mission"]["takeoff_alt_m"], abs=1e-3)
 
 

@@ -550,6 +550,11 @@ class Multicopter:
             ppx, ppy = pos[0] - prev[0], pos[1] - prev[1]
             s = ppx * ux + ppy * uy
             closest = (prev[0] + ux * s, prev[1] + uy * s, tgt[2])
+            if abs(tgt[2] - prev[2]) > tr.accept:
+                # a sloped leg (scene 1's chord down the stairs): PX4 projects on the 3-D line
+                # prev -> target, so the vehicle flies the slope instead of changing altitude first
+                frac = min(max(s / n, 0.0), 1.0)
+                closest = (closest[0], closest[1], prev[2] + (tgt[2] - prev[2]) * frac)
             if ux * ptx + uy * pty < 0.0:
                 state = "target_behind"
             elif s < 0.0 and math.hypot(ppx, ppy) > tr.accept:
