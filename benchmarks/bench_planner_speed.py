@@ -55,19 +55,22 @@ def kernel_figures(problem: RouteProblem, population: int) -> None:
 
 def default_plan_figures(scenes: list[str], repeat: int) -> None:
     """``corridor plan``'s default (GSPSODE P = I = 100 seeded with the grid reference path,
-    stall 20) per scene: the reference paths computed afresh plus the plan, wall and CPU, after
-    the numba kernels are loaded (a one-off ~2 s per process, not planning)."""
+    stall 20) per scene, everything a new ``corridor plan`` process does after loading the map:
+    the problem (leg regions), the reference paths, every leg's kernel grid (safe and solid
+    radii), the plan and the joined cost; wall and CPU. The numba kernels are loaded first on
+    another problem (a one-off ~2 s per process, not planning)."""
     from planner import lower_bound
 
-    print("default plan (corridor plan SCENE): reference paths + seeded GSPSODE P=100 I=100 stall 20, one core")
+    print("default plan (corridor plan SCENE): problem + reference paths + kernel grids + seeded GSPSODE "
+          "P=100 I=100 stall 20, one core")
     for name in scenes:
         sc = load_scene(name)
-        problem = RouteProblem.from_scene(sc)
-        plan_route(problem, "gspsode", 8, 1, lower_bound=False, init="random")  # kernels loaded
+        plan_route(RouteProblem.from_scene(sc), "gspsode", 8, 1, lower_bound=False, init="random")  # kernels loaded
         grid = None
         for k in range(repeat):
             lower_bound._CACHE.clear()  # the reference paths from scratch, as in a new process
             w, c = time.perf_counter(), time.process_time()
+            problem = RouteProblem.from_scene(sc)
             r = plan_route(problem, "gspsode", 100, 100, seed=k, lower_bound=False, stall="auto")
             wall, cpu = time.perf_counter() - w, time.process_time() - c
             grid = grid or plan_route(problem, "grid", lower_bound=False)

@@ -33,9 +33,9 @@ Cost of a leg path a, w_1..w_N, b (N + 1 segments), F = b1 F1 + b2 F2 + b3 F3:
   know in advance. ``RouteProblem.breakdown`` scores the joined path with its true turns.
 
 The safety sampling runs in a numba kernel that skips ahead where it is proven that no sample
-could cost anything: ``safe_radius`` gives per voxel the gap from its cube to the nearest voxel
-cube with clearance < l (or the region border), so from a sample in voxel v every point within
-that radius has clearance >= l; the kernel jumps to where that ball ends (carrying the ball over
+could cost anything: ``safe_radius`` gives per voxel a radius (from the 1-Lipschitz clearance
+field itself: c - l - sqrt(3) res) such that from a sample in voxel v every point within that
+radius has clearance >= l and lies inside the region; the kernel jumps to where that ball ends (carrying the ball over
 to the next segment) and samples at the full spacing only near obstacles, where the cost is. The
 skipped samples would have added exactly 0 to F2 and nothing to the infeasibility, so F2 differs
 from uniform sampling only by where the samples fall. ``skip=False`` samples uniformly and
@@ -255,10 +255,6 @@ def _leg_terms_py(W, sph, a, b, pd, has_pd, nd, has_nd, field, shape, strides, o
                             by = py + t * uy
                             bz = pz + t * uz
                             step = max(step, R)
-                        elif sr < 0.0:
-                            # inside solid: every point within -sr has c = 0, so each metre adds
-                            # exactly l to F2 and r to V; one sample stands for the whole stretch
-                            step = max(step, -sr)
                     else:
                         step = max(step, dout)  # outside: coarse steps, the violation only ranks the path
                 w = min(step, L - t)
@@ -377,12 +373,7 @@ class LegProblem:
         if self._kern_flat is None or (self.skip and not self._kern_sr):
             k = np.empty((self._field.size, 2), dtype=np.float32)
             k[:, 0] = self._field
-            if self.skip:
-                sr = safe_radius(self._field3, self.resolution, self.safety_distance)
-                rock = solid_radius(self._field3, self.resolution)
-                k[:, 1] = np.where(rock > 0, -rock, sr).ravel()
-            else:
-                k[:, 1] = 0.0
+            k[:, 1] = safe_radius(self._field3, self.resolution, self.safety_distance).ravel() if self.skip else 0.0
             self._kern_flat, self._kern_sr = k.ravel(), self.skip
         return self._kern_flat
 
@@ -518,50 +509,27 @@ class LegProblem:
 
 
 def safe_radius(field: np.ndarray, resolution: float, safety_distance: float) -> np.ndarray:
-    """Per voxel v, metres: the gap between v's cube and the nearest voxel cube whose clearance
-    is below the safety distance (or the grid's border). No point within that distance of any
-    point of v can cost anything (c >= l there), so the kernel may skip that far, exactly.
-    Cube-to-cube gaps are centre distances with every axis offset reduced by one voxel, which is
-    the Euclidean distance transform to the costly set dilated by a 3x3x3 cube."""
-    from scipy import ndimage
+    """Per voxel v, metres: a radius R(v) such that every point within R(v) of any point of v's
+    cube lies in a voxel whose clearance is >= the safety distance l (and inside the grid), so
+    the kernel may skip that far, exactly.
 
+    From the field alone, no distance transform: the centre distance d is 1-Lipschitz over
+    voxel centres (an exact Euclidean distance, capped by the distance to the grid's border), a
+    point q within R of a point p of v lies in a voxel w with |w - v| <= R + sqrt(3) res, so
+    c(w) = d(w) - res/2 >= c(v) - R - sqrt(3) res, and R(v) = c(v) - l - sqrt(3) res keeps
+    c(w) >= l. Building it costs one pass over the leg's grid (a plan builds one per leg; the
+    distance transform this replaced took most of a default plan's time) and it is at most
+    about two voxels smaller than the exact gap to the costly voxels."""
     res = float(resolution)
-    costly = (field.astype(np.float64) - 0.5 * res) < safety_distance
-    if costly.any():
-        near = ndimage.binary_dilation(costly, structure=np.ones((3, 3, 3), bool))
-        sr = ndimage.distance_transform_edt(~near, sampling=res) if not near.all() else np.zeros(field.shape)
-    else:
-        sr = np.full(field.shape, np.inf)
+    sr = field.astype(np.float32) - np.float32(0.5 * res + float(safety_distance) + math.sqrt(3.0) * res)
+    np.maximum(sr, 0.0, out=sr)
     for ax in range(3):  # and never past the grid's border
         n = field.shape[ax]
         k = np.arange(n)
         sh = [1, 1, 1]
         sh[ax] = n
-        sr = np.minimum(sr, (np.minimum(k, n - 1 - k) * res).reshape(sh))
-    return sr.astype(np.float32)
-
-
-def solid_radius(field: np.ndarray, resolution: float) -> np.ndarray:
-    """Per voxel, metres: for a voxel whose clearance is 0 (inside or touching an obstacle),
-    the gap from its cube to the nearest voxel cube with clearance > 0 (or the grid's border);
-    0 elsewhere. Every point within that distance has clearance 0, so the kernel can step
-    through solid rock in one stride and still add exactly what uniform samples would (F2 and
-    the violation grow linearly there). Computed like ``safe_radius``."""
-    from scipy import ndimage
-
-    res = float(resolution)
-    solid = (field.astype(np.float64) - 0.5 * res) <= 0.0
-    if not solid.any():
-        return np.zeros(field.shape, np.float32)
-    near = ndimage.binary_dilation(~solid, structure=np.ones((3, 3, 3), bool))
-    rr = ndimage.distance_transform_edt(~near, sampling=res) if not near.all() else np.zeros(field.shape)
-    for ax in range(3):
-        n = field.shape[ax]
-        k = np.arange(n)
-        sh = [1, 1, 1]
-        sh[ax] = n
-        rr = np.minimum(rr, (np.minimum(k, n - 1 - k) * res).reshape(sh))
-    return np.where(solid, rr, 0.0).astype(np.float32)
+        np.minimum(sr, (np.minimum(k, n - 1 - k) * res).reshape(sh).astype(np.float32), out=sr)
+    return sr
 
 
 def region_field(m, lo=None, hi=None) -> tuple[np.ndarray, np.ndarray]:

@@ -191,7 +191,9 @@ def test_cost_weights_are_checked():
 
 def test_safe_radius_never_reaches_a_costly_voxel():
     """Brute force on a small grid: within sr(v) of voxel v's cube there is no voxel cube whose
-    clearance is below l (the kernel's skipping is exact), and sr is not needlessly small."""
+    clearance is below l (the kernel's skipping is exact), and sr is not needlessly small: at
+    most two voxels (sqrt(3) + 1/2 res) under the exact gap. (It used to be the exact gap, from
+    a distance transform per leg that cost most of a default plan's time.)"""
     from planner.problem import region_field, safe_radius
 
     m = Map.from_boxes([{"min": [0.9, 0.9, 0.3], "max": [1.1, 1.3, 0.7]}], [[0, 0, 0], [2.0, 1.6, 1.0]], RES)
@@ -203,5 +205,5 @@ def test_safe_radius_never_reaches_a_costly_voxel():
     for v in cells[::7]:
         gap = RES * np.sqrt((np.maximum(np.abs(costly - v) - 1, 0) ** 2).sum(1)).min()
         assert sr[tuple(v)] <= gap + 1e-6
-        assert sr[tuple(v)] >= gap - 1e-6 or sr[tuple(v)] == pytest.approx(
-            RES * min(min(v[a], field.shape[a] - 1 - v[a]) for a in range(3)), abs=1e-6)
+        border = RES * min(min(v[a], field.shape[a] - 1 - v[a]) for a in range(3))
+        assert sr[tuple(v)] >= min(gap, border) - (np.sqrt(3) + 0.5) * RES - 1e-6
