@@ -45,11 +45,14 @@ def register(sub: argparse._SubParsersAction) -> None:
 
 
 def _plan_scene(name: str, args) -> dict:
+    """Plan a scene for flying: with the flight safety distance (``flight_safety_distance``)."""
+    from flight.profile import flight_safety_distance
     from mapping import load_scene
     from planner import RouteProblem, plan_route
 
     sc = load_scene(name)
-    problem = RouteProblem(sc.map, sc.fixed_points, n_waypoints=args.waypoints, safety_distance=sc.safety_distance,
+    problem = RouteProblem(sc.map, sc.fixed_points, n_waypoints=args.waypoints,
+                           safety_distance=flight_safety_distance(sc.safety_distance, sc.uav_radius),
                            uav_radius=sc.uav_radius, name=sc.name, scene=sc.name)
     res = plan_route(problem, population=args.population, iterations=args.iterations, seed=args.seed, lower_bound=False)
     return res.to_json()
@@ -145,5 +148,6 @@ def human(r: dict) -> str:
              (f"  min clearance {cl['min_m']:.2f} m (UAV radius {cl['uav_radius_m']})" if cl else "  clearance: no map"),
              f"  targets {'met' if tg['all_met'] else 'MISSED'} (max XTE <= {tg['max_xte_limit_m']} m, RMS <= "
              f"{tg['rms_xte_limit_m']} m, every point reached, clearance > UAV radius)",
+             *[f"  warning: {w}" for w in r.get("warnings") or []],
              f"  files in {Path(r['files']['report']).parent}"]
     return "\n".join(lines)

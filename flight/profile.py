@@ -81,6 +81,21 @@ TIGHT_TRACKING_GAINS: dict[str, float] = {
 }
 
 
+#: PX4 SIH's cross-track error with TIGHT_TRACKING_GAINS: 0.15-0.2 m RMS, 0.3-0.46 m max on the
+#: scenes (benchmarks/fly_px4_scenes.py). A plan that keeps less than UAV radius + this margin from
+#: obstacles will be flown closer than the UAV radius somewhere.
+PX4_TRACKING_MARGIN_M = 0.25
+
+
+def flight_safety_distance(safety_distance: float, uav_radius: float,
+                           margin: float = PX4_TRACKING_MARGIN_M) -> float:
+    """The safety distance to plan a path that will be flown with: at least the UAV radius plus
+    PX4's tracking margin. Scene 3's own l = 0.4 m gave paths 0.41 m from the T junction's corner
+    and PX4 flew them 0.21 m from it (UAV radius 0.25 m); planned with 0.5 m the path keeps
+    0.43 m in the 1.2 m gaps and more elsewhere."""
+    return max(float(safety_distance), float(uav_radius) + margin)
+
+
 class Profile(BaseModel):
     """How to fly a planned path. Field names are the service's query parameters."""
 
@@ -103,7 +118,7 @@ class Profile(BaseModel):
         description="with a map: how far the chord PX4 flies through an intermediate waypoint's circle may stray "
                     "from the planned path (bounds pass_radius_m on curves)")
     clearance_margin_m: float = Field(
-        0.25, ge=0.0, le=2.0,
+        PX4_TRACKING_MARGIN_M, ge=0.0, le=2.0,
         description="with a map: the chord PX4 flies through an intermediate waypoint's circle keeps the UAV radius "
                     "plus this margin off obstacles (or the plan's own clearance there, if smaller); PX4 SIH's "
                     "tracking error (0.15-0.2 m RMS with tight gains) comes on top of the chord")

@@ -85,6 +85,27 @@ def targets(rep: dict) -> dict:
     return t
 
 
+def plan_warnings(mission: Mission, map, uav_radius: float | None) -> list[str]:
+    """What in the plan itself makes a clearance miss likely: a planned path closer to obstacles
+    than the UAV radius plus PX4's tracking margin (the vehicle tracks it within 0.15-0.2 m RMS)."""
+    if map is None:
+        return []
+    from flight.profile import PX4_TRACKING_MARGIN_M
+    from flight.simplify import _polyline_samples
+
+    r = float(uav_radius if uav_radius is not None else mission.plan.meta.get("uav_radius") or 0.25)
+    pts = _polyline_samples(mission.plan.waypoints)
+    c = np.asarray(map.clearance(pts, method="linear"))
+    need = r + PX4_TRACKING_MARGIN_M
+    if float(c.min()) >= need:
+        return []
+    k = int(np.argmin(c))
+    return [f"the planned path comes {c[k]:.2f} m from an obstacle at {np.round(pts[k], 2).tolist()} "
+            f"({0.05 * int((c < need).sum()):.1f} m of it closer than UAV radius + tracking margin = {need:.2f} m): "
+            f"PX4 tracks within 0.15-0.2 m RMS, so the flown track may come within the UAV radius; plan with "
+            f"safety_distance >= {need:.2f} m"]
+
+
 def fly_plan(plan: dict, url: str | None, profile: Profile | None, out_dir: str | Path,
              progress: Callable[[dict], None] | None = None, map=None, *, speedup: float = 1.0,
              noise: float = 0.0, seed: int = 0, timeouts: Timeouts | None = None,
@@ -169,6 +190,7 @@ def _write_report(out: Path, mission: Mission, res: FlightResult | None, failure
     rep["end"] = ("stopped by request: landed where it was" if aborted else
                   f"{type(failure).__name__}: {failure}" if failure is not None else "mission complete")
     rep["targets"] = targets(rep)
+    rep["warnings"] = plan_warnings(mission, map, uav_radius)
     rep["anchor"] = mission.anchor
     rep["mission"] = {"items": len(mission.items), "waypoints": len(mission.plan.waypoints),
                       "simplified": mission.plan.meta.get("simplified"), "takeoff_alt_m": mission.takeoff_alt}
