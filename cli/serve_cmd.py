@@ -71,13 +71,15 @@ def serve_cmd(args: argparse.Namespace) -> int:
     sys.stdout.write(
         f"corridor serve: {base}  (backend {settings.backend}, {settings.workers} worker(s), data {settings.data_dir})\n"
         f"  API docs     {base}/docs   (OpenAPI {base}/openapi.json)\n"
-        f"  API token    {tok}" + ("   (generated; set CORRIDOR_API_TOKEN to keep one)" if generated else "") + "\n"
-        f"  try          curl -s -X POST {base}/plans -H 'Authorization: Bearer {tok}' "
+        + (f"  API token    {tok}   (generated; set CORRIDOR_API_TOKEN to keep one)\n" if generated
+           else "  API token    from CORRIDOR_API_TOKEN (not printed)\n") +
+        f"  try          curl -s -X POST {base}/plans -H \"Authorization: Bearer {tok if generated else '$CORRIDOR_API_TOKEN'}\" "
         f"-H 'Content-Type: application/json' -d '{{\"map_id\": \"scene1\"}}'\n"
-        f"               curl -s {base}/plans/<id>\n")
+        f"               curl -s -H 'Authorization: Bearer ...' {base}/plans/<id>\n")
     sys.stdout.flush()
-    config = uvicorn.Config(app, log_level=args.log_level, access_log=args.log_level == "debug",
-                            timeout_graceful_shutdown=3)
+    from service.server import uvicorn_config
+
+    config = uvicorn_config(app, settings, log_level=args.log_level, access_log=args.log_level == "debug")
     server = uvicorn.Server(config)
     try:
         server.run(sockets=[sock])

@@ -5,13 +5,10 @@ backend, then recover what a previous run left (re-queue plans, fail interrupted
 from __future__ import annotations
 
 import logging
-import math
 from contextlib import asynccontextmanager
 
-from fastapi import FastAPI, Request
-from fastapi.encoders import jsonable_encoder
+from fastapi import FastAPI
 from fastapi.exceptions import RequestValidationError
-from fastapi.responses import JSONResponse
 
 from mapping import MapError
 from service import __version__
@@ -21,26 +18,21 @@ log = logging.getLogger("corridor.service")
 
 DESCRIPTION = """Plan UAV inspection flights through pipe corridors and fly them on MAVLink vehicles.
 
-Reads are open; every request that changes state or commands a vehicle needs
-`Authorization: Bearer <token>` (the token `corridor serve` printed, or `CORRIDOR_API_TOKEN`).
-Errors are `{"detail": ...}` saying what is wrong and where."""
+Every request but `/health` and the docs needs `Authorization: Bearer <token>` (the token
+`corridor serve` printed, or `CORRIDOR_API_TOKEN`); `CORRIDOR_PUBLIC_READS=true` opens the
+reads for a demo. Errors are RFC 9457 problem details (`application/problem+json`): `title`,
+`status`, `detail` saying what is wrong and where, `errors` per bad field."""
 
 
 def _error_classes():
-    out = [(MapError, 400)]
-    try:
-        from planner.errors import PlanError
+    from flight import errors as fe
+    from planner.errors import PlanError
 
-        out.append((PlanError, 400))
-    except ImportError:  # pragma: no cover
-        pass
-    try:
-        from flight import errors as fe
+    from service.maps import TooManyCells
+    from service.workers import WorkerCrashed
 
-        out += [(fe.NoVehicle, 409), (fe.FlightError, 400)]
-    except ImportError:  # pragma: no cover
-        pass
-    return out
+    return [(MapError, 400), (TooManyCells, 413), (PlanError, 400), (fe.NoVehicle, 409), (fe.FlightError, 400),
+            (WorkerCrashed, 503), (TimeoutError, 503)]
 
 
 def _warm_planner() -> None:
@@ -85,38 +77,57 @@ def create_app(settings: Settings | None = None, *, start_jobs: bool = True) -> 
     app = FastAPI(title="corridor-planner", version=__version__, description=DESCRIPTION, lifespan=lifespan)
     app.state.settings = settings
 
-    for cls, code in _error_classes():
-        app.add_exception_handler(cls, _handler(code))
-    app.add_exception_handler(RequestValidationError, _validation_handler)
+    from starlette.exceptions import HTTPException as StarletteHTTPException
 
+    from service import problems
+
+    for cls, code in _error_classes():
+        app.add_exception_handler(cls, problems.domain_handler(code))
+    app.add_exception_handler(RequestValidationError, problems.validation_handler)
+    app.add_exception_handler(StarletteHTTPException, problems.http_handler)
+    app.add_exception_handler(Exception, problems.unexpected_handler)
+
+    from service.dependencies import AUTH
     from service.routers import flights, health, maps, plans, replays, vehicles
 
-    for r in (health, maps, plans, vehicles, flights, replays):
+    for r in (health, maps, plans, flights, replays):
         app.include_router(r.router)
+    app.include_router(vehicles.router, dependencies=AUTH)
+    _add_guards(app, settings)
+    app.openapi = lambda: _openapi(app)
     return app
 
 
-def _json_safe(o):
-    """Validation errors echo the input; NaN/inf (which Python's JSON parser accepts) cannot go
-    back out as JSON, so they are returned as strings."""
-    if isinstance(o, float) and not math.isfinite(o):
-        return str(o)
-    if isinstance(o, dict):
-        return {k: _json_safe(v) for k, v in o.items()}
-    if isinstance(o, (list, tuple)):
-        return [_json_safe(v) for v in o]
-    return o
+def _add_guards(app: FastAPI, settings: Settings) -> None:
+    """Auth and body limits before anything reads the body; CORS outside them so a browser's
+    preflight (OPTIONS, no token) is answered."""
+    from starlette.middleware.cors import CORSMiddleware
+
+    from service.middleware import GuardMiddleware
+
+    app.add_middleware(GuardMiddleware, settings=settings)
+    if settings.cors_origins:
+        app.add_middleware(CORSMiddleware, allow_origins=settings.cors_origins, allow_credentials=False,
+                           allow_methods=["GET", "POST", "DELETE", "OPTIONS"],
+                           allow_headers=["Authorization", "Content-Type"], expose_headers=["Retry-After"],
+                           max_age=600)
 
 
-async def _validation_handler(request: Request, exc: RequestValidationError) -> JSONResponse:
-    errors = jsonable_encoder(exc.errors(), custom_encoder={bytes: lambda b: b.decode("utf-8", "replace")[:200]})
-    for e in errors:
-        e.pop("url", None)
-    return JSONResponse({"detail": _json_safe(errors)}, status_code=422)
+def _openapi(app: FastAPI) -> dict:
+    """The generated schema, with error responses as problem+json only (FastAPI also lists
+    ``application/json`` for a response model)."""
+    if app.openapi_schema:
+        return app.openapi_schema
+    from fastapi.openapi.utils import get_openapi
 
+    from service.problems import MEDIA_TYPE
 
-def _handler(code: int):
-    async def handle(request: Request, exc: Exception) -> JSONResponse:
-        return JSONResponse({"detail": str(exc)}, status_code=code)
-
-    return handle
+    spec = get_openapi(title=app.title, version=app.version, description=app.description, routes=app.routes)
+    for ops in spec.get("paths", {}).values():
+        for op in ops.values():
+            for code, resp in (op.get("responses") or {}).items():
+                content = resp.get("content") or {}
+                if code[:1] in "45" and MEDIA_TYPE in content:
+                    content.pop("application/json", None)
+    app.openapi_schema = spec
+    return spec

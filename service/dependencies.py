@@ -1,14 +1,21 @@
-"""Request dependencies: the app's shared objects and the API token check. They are ``async``
-because they do not block: FastAPI runs a plain ``def`` dependency in its thread pool, a
-thread hop per dependency per request."""
+"""Request dependencies, typed (``Annotated[..., Depends()]``): the app's shared objects.
+
+Auth is not a dependency: ``service.middleware.GuardMiddleware`` checks the token before any
+body byte is read (a dependency runs only after FastAPI has read and parsed the body).
+``require_token`` is kept as the OpenAPI security declaration of the protected operations.
+They are ``async`` because they do not block: FastAPI runs a plain ``def`` dependency in its
+thread pool, a thread hop per dependency per request."""
 from __future__ import annotations
 
-import secrets
+from typing import Annotated
 
-from fastapi import Depends, HTTPException, Request
+from fastapi import Depends, Request
 from fastapi.security import HTTPAuthorizationCredentials, HTTPBearer
 
+from service.jobs import JobManager
+from service.maps import MapRegistry
 from service.settings import Settings
+from service.store import Store
 
 _bearer = HTTPBearer(auto_error=False, description="the server's API token (CORRIDOR_API_TOKEN)")
 
@@ -17,24 +24,24 @@ async def get_settings(request: Request) -> Settings:
     return request.app.state.settings
 
 
-async def get_store(request: Request):
+async def get_store(request: Request) -> Store:
     return request.app.state.store
 
 
-async def get_maps(request: Request):
+async def get_maps(request: Request) -> MapRegistry:
     return request.app.state.maps
 
 
-async def get_jobs(request: Request):
+async def get_jobs(request: Request) -> JobManager:
     return request.app.state.jobs
 
 
-async def require_token(request: Request, cred: HTTPAuthorizationCredentials | None = Depends(_bearer)) -> None:
-    """Every request that changes state or commands a vehicle carries ``Authorization: Bearer <token>``."""
-    token = request.app.state.settings.api_token
-    if cred is None or cred.scheme.lower() != "bearer":
-        raise HTTPException(401, "missing API token: send the header 'Authorization: Bearer <token>' "
-                                 "(the token corridor serve printed, or CORRIDOR_API_TOKEN)",
-                            headers={"WWW-Authenticate": "Bearer"})
-    if not token or not secrets.compare_digest(cred.credentials.encode(), token.encode()):
-        raise HTTPException(401, "wrong API token in the Authorization header", headers={"WWW-Authenticate": "Bearer"})
+async def require_token(cred: HTTPAuthorizationCredentials | None = Depends(_bearer)) -> None:
+    """Declares the bearer scheme in OpenAPI; the check itself ran in the guard middleware."""
+
+
+SettingsDep = Annotated[Settings, Depends(get_settings)]
+StoreDep = Annotated[Store, Depends(get_store)]
+MapsDep = Annotated[MapRegistry, Depends(get_maps)]
+JobsDep = Annotated[JobManager, Depends(get_jobs)]
+AUTH = [Depends(require_token)]

@@ -49,12 +49,24 @@ def run_flight(jobs, fid: str) -> None:
         m = jobs.maps.load(plan["map_id"])
     except KeyError:
         m = None
+    stop = jobs.flight_stop_event(fid)
+    extra = {"stop_event": stop} if stop is not None and _accepts(fly_plan, "stop_event") else {}
     try:
         rep = fly_plan(plan["result"], None if vehicle.kind == "sim" else vehicle.url, profile, out,
                        progress=progress, map=m, speedup=settings.sim_speedup, noise=settings.sim_noise,
-                       seed=settings.sim_seed, max_flight_s=settings.flight_time_limit_s)
+                       seed=settings.sim_seed, max_flight_s=settings.flight_time_limit_s, **extra)
     except FlightError as exc:
         store.update_flight(fid, status="failed", finished=time.time(), error=str(exc))
         return
-    store.update_flight(fid, status="done", finished=time.time(), report=report_dict(rep),
-                        progress={"phase": "done"})
+    rep = report_dict(rep)
+    if rep.get("aborted"):  # DELETE /flights/{id}: the vehicle returned and landed
+        store.update_flight(fid, status="cancelled", finished=time.time(), report=rep,
+                            error="stopped by request: the vehicle returned and landed", progress={"phase": "stopped"})
+        return
+    store.update_flight(fid, status="done", finished=time.time(), report=rep, progress={"phase": "done"})
+
+
+def _accepts(fn, name: str) -> bool:
+    import inspect
+
+    return name in inspect.signature(fn).parameters

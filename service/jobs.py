@@ -18,6 +18,7 @@ import queue
 import threading
 import time
 import traceback
+import concurrent.futures as cf
 from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 
@@ -43,6 +44,10 @@ class JobManager:
         self._drivers: list[threading.Thread] = []
         self._flights = ThreadPoolExecutor(max_workers=max(len(settings.vehicles), 1), thread_name_prefix="flight")
         self._busy_vehicles: set[str] = set()
+        self._flight_stops: dict[str, threading.Event] = {}
+        self._backend_lock = threading.Lock()
+        self.backend_error: str | None = None  # set while the pool is broken and could not be rebuilt
+        self._monitor: threading.Thread | None = None
 
     @property
     def worker_count(self) -> int:
@@ -55,7 +60,9 @@ class JobManager:
             log.warning("re-queued %d plan(s) from the previous run: %s", len(requeue), requeue)
         if interrupted:
             log.warning("marked %d interrupted flight(s) failed: %s", len(interrupted), interrupted)
-        self.backend = make_backend(self.settings)
+        self.backend = self._new_backend()
+        self._monitor = threading.Thread(target=self._watch_backend, name="backend-watch", daemon=True)
+        self._monitor.start()
         for i in range(self.worker_count):
             t = threading.Thread(target=self._drive, name=f"plan-driver-{i}", daemon=True)
             t.start()
@@ -78,6 +85,83 @@ class JobManager:
         for t in self._drivers:
             t.join(timeout=max(end - time.time(), 0.0))
         self._flights.shutdown(wait=False, cancel_futures=True)
+
+    # -- the worker backend: watched and rebuilt ---------------------------------------------
+    def _new_backend(self):
+        b = make_backend(self.settings)
+        if hasattr(b, "on_worker"):
+            b.on_worker = self._record_workers
+        return b
+
+    def _record_workers(self, plan_id: str, pids: list[int]) -> None:
+        self.store.update_plan(plan_id, durable=False, workers=pids)
+
+    def backend_healthy(self) -> tuple[bool, str]:
+        b = self.backend
+        if b is None:
+            return False, "not started"
+        try:
+            return b.healthy()
+        except Exception as exc:  # pragma: no cover - a check must not raise
+            return False, f"{type(exc).__name__}: {exc}"
+
+    def heal(self) -> bool:
+        """Replace a broken backend with a new one (the old one's running tasks fail and their
+        plans are re-run by their drivers). Returns whether the backend is healthy after."""
+        with self._backend_lock:
+            ok, why = self.backend_healthy()
+            if ok or self._stopping.is_set():
+                return ok
+            log.error("worker backend broken (%s): starting a new one", why)
+            old = self.backend
+            try:
+                self.backend = self._new_backend()
+            except Exception as exc:
+                self.backend_error = f"{why}; a new worker pool could not be started: {type(exc).__name__}: {exc}"
+                log.error("%s", self.backend_error)
+                return False
+            self.backend_error = None
+        threading.Thread(target=_shutdown_quietly, args=(old,), name="old-backend-stop", daemon=True).start()
+        return True
+
+    def _watch_backend(self) -> None:
+        while not self._stopping.wait(1.0):
+            ok, why = self.backend_healthy()
+            if not ok:
+                if not self.heal() and self.backend_error is None:
+                    self.backend_error = why
+            self._purge_expired()
+
+    def run_task(self, fn, *args, timeout_s: float = 600.0):
+        """One task on the worker pool, waited for (map building, octree statistics, voxels:
+        CPU work the API process must not do). The task's own errors (MapError, ...) pass
+        through; a broken pool is rebuilt and the call retried once."""
+        for attempt in (1, 2):
+            backend = self.backend
+            try:
+                return backend.call(fn, *args, deadline=time.time() + timeout_s)
+            except JobTimeout:
+                raise TimeoutError(f"the task ran longer than {timeout_s:g} s") from None
+            except WorkerCrashed:
+                raise
+            except Exception as exc:
+                if attempt == 2 or not self._pool_broke(backend, exc):
+                    raise
+                self.heal()
+
+    _last_purge = 0.0
+
+    def _purge_expired(self) -> None:
+        days = float(getattr(self.settings, "retention_days", 0) or 0)
+        if days <= 0 or time.time() - self._last_purge < 60:
+            return
+        self._last_purge = time.time()
+        try:
+            from service.retention import purge_expired
+
+            purge_expired(self, time.time() - days * 86400)
+        except Exception:
+            log.exception("retention: purge failed")
 
     # -- plans -----------------------------------------------------------------------------
     def submit_plan(self, plan_id: str) -> None:
@@ -137,7 +221,8 @@ class JobManager:
         try:
             from service.plan_runner import run_plan
 
-            result = run_plan(pid, spec, self.maps.path(spec["map_id"]), self.backend, progress=progress,
+            backend = self.backend
+            result = run_plan(pid, spec, self.maps.path(spec["map_id"]), backend, progress=progress,
                               should_stop=should_stop, deadline=deadline, map_obj=self.maps.load(spec["map_id"]))
             if ev.is_set():
                 raise JobCancelled("cancelled")
@@ -145,6 +230,20 @@ class JobManager:
             if self._stopping.is_set() and not self.store.get_plan_status(pid)["cancel_requested"]:
                 # the server is stopping: the plan runs again at the next start
                 self.store.update_plan(pid, status="queued", progress=0.0, best_cost=None, started=None)
+                return
+            if self._pool_broke(backend, exc) and not ev.is_set():
+                attempts = (row["attempts"] or 0) + 1
+                why = f"{type(exc).__name__}: {exc}"
+                if self.heal() and attempts < 2:
+                    log.warning("plan %s: the worker pool broke under it (%s); re-running it", pid, why)
+                    self.store.update_plan(pid, status="queued", progress=0.0, best_cost=None, started=None,
+                                           only_if_active=True)
+                    self.submit_plan(pid)
+                    return
+                self.store.update_plan(pid, status="failed", finished=time.time(),
+                                       error=f"the worker pool broke while running this plan ({why})"
+                                             + (" and could not be restarted" if self.backend_error else
+                                                f"; it was run {attempts} times"))
                 return
             self._fail(pid, spec, exc)
             return
@@ -155,6 +254,18 @@ class JobManager:
                                    best_cost=result.get("cost"))
         if not n:  # pragma: no cover
             log.error("plan %s: could not store the result", pid)
+
+    def _pool_broke(self, backend, exc: Exception) -> bool:
+        """The plan failed because the pool under it broke (not because of the plan)."""
+        if isinstance(exc, (JobCancelled, JobTimeout, WorkerCrashed)):
+            return False
+        if backend is not self.backend:  # replaced while the plan ran
+            return True
+        try:
+            ok, _ = backend.healthy()
+        except Exception:
+            ok = False
+        return not ok or isinstance(exc, (ConnectionError, EOFError, BrokenPipeError, cf.CancelledError))
 
     def _fail(self, pid: str, spec: dict, exc: Exception) -> None:
         if isinstance(exc, JobCancelled):
@@ -195,7 +306,25 @@ class JobManager:
             self._busy_vehicles.discard(name)
 
     def submit_flight(self, flight_id: str) -> None:
+        with self._lock:
+            self._flight_stops[flight_id] = threading.Event()
         self._flights.submit(self._run_flight_safe, flight_id)
+
+    def flight_stop_event(self, flight_id: str) -> threading.Event | None:
+        with self._lock:
+            return self._flight_stops.get(flight_id)
+
+    def stop_flight(self, flight_id: str) -> str:
+        """Cancel a queued flight at once; ask a running one to return and land (``fly_plan``'s
+        ``stop_event``). Returns the flight's status after the request."""
+        n = self.store.cancel_queued_flight(flight_id)
+        ev = self.flight_stop_event(flight_id)
+        if ev is not None:
+            ev.set()
+        if n:
+            return "cancelled"
+        self.store.update_flight(flight_id, stop_requested=1)
+        return (self.store.get_flight(flight_id) or {}).get("status", "unknown")
 
     def _run_flight_safe(self, fid: str) -> None:
         row = self.store.get_flight(fid)
@@ -208,6 +337,8 @@ class JobManager:
             self.store.update_flight(fid, status="failed", finished=time.time(),
                                      error=f"internal error: {type(exc).__name__}: {exc}")
         finally:
+            with self._lock:
+                self._flight_stops.pop(fid, None)
             if row is not None:
                 self.release_vehicle(row["vehicle"])
 
@@ -215,3 +346,10 @@ class JobManager:
         d = Path(self.settings.data_dir) / "flights" / fid
         d.mkdir(parents=True, exist_ok=True)
         return d
+
+
+def _shutdown_quietly(backend) -> None:
+    try:
+        backend.shutdown()
+    except Exception:  # it was broken already
+        pass

@@ -88,12 +88,25 @@ class MapRegistry:
             self._trim()
         return m
 
+    def forget(self, map_id: str) -> None:
+        with self._lock:
+            self._cache.pop(map_id, None)
+            for k in [k for k in self._voxels if k[0] == map_id]:
+                self._voxels.pop(k, None)
+
     def _trim(self) -> None:
         while len(self._cache) > MAX_CACHED_MAPS:
             self._cache.popitem(last=False)
 
-    def octree(self, map_id: str) -> dict:
-        """Octree statistics, computed once (about a second for a scene) and stored."""
+    def add_file(self, map_id: str, path: Path, name: str, kind: str, summary: dict) -> dict:
+        """Register a map file a worker built (``build_points_map``) without loading it here."""
+        self.store.add_map(map_id, name, kind, str(path), summary)
+        return self.store.get_map(map_id)  # type: ignore[return-value]
+
+    def octree(self, map_id: str, run=None) -> dict:
+        """Octree statistics, computed once and stored. ``run(fn, *args)`` runs the work (the
+        worker pool: a 20 M-cell map takes about a minute of CPU, which the API process must
+        not spend); without it, here."""
         row = self.store.get_map(map_id)
         if row and row.get("octree"):
             return row["octree"]
@@ -101,47 +114,112 @@ class MapRegistry:
             row = self.store.get_map(map_id)
             if row and row.get("octree"):
                 return row["octree"]
-            st = self.load(map_id).octree_stats().as_dict()
+            st = run(octree_stats, row["path"]) if run is not None else octree_stats(row["path"])
             self.store.set_map_octree(map_id, st)
             return st
 
-    def voxels(self, map_id: str, max_points: int) -> dict:
-        """Occupied-voxel centres decimated to at most ``max_points``: one centre per occupied
-        ``step^3`` block, the smallest step that fits (for viewers)."""
+    def voxels(self, map_id: str, max_points: int, run=None) -> dict:
+        """Occupied-voxel centres decimated to at most ``max_points`` (for viewers), computed by
+        ``run`` (the worker pool) and kept."""
         key = (map_id, max_points)
         if key in self._voxels:
             return self._voxels[key]
-        m = self.load(map_id)
-        g = m.grid
-        idx = g.occupied_indices()
-
-        def blocks_of(step: int) -> np.ndarray:
-            b = idx // step
-            dims = np.asarray(g.shape) // step + 1
-            key = (b[:, 0] * dims[1] + b[:, 1]) * dims[2] + b[:, 2]  # one int per block: fast unique
-            u = np.unique(key)
-            return np.stack([u // (dims[1] * dims[2]), (u // dims[2]) % dims[1], u % dims[2]], axis=1)
-
-        # smallest step whose block count fits: grow geometrically, then bisect
-        lo, hi, blocks = 0, 1, idx
-        while len(blocks) > max_points:
-            lo, hi = hi, hi * 2
-            blocks = blocks_of(hi)
-        while hi - lo > 1:
-            mid = (lo + hi) // 2
-            b = blocks_of(mid)
-            if len(b) <= max_points:
-                hi, blocks = mid, b
-            else:
-                lo = mid
-        step = hi
-        centres = g.origin + (blocks + 0.5) * step * g.resolution if len(blocks) else np.zeros((0, 3))
-        out = {"id": map_id, "total_occupied": int(len(idx)), "count": int(len(blocks)), "step": step,
-               "voxel_size": step * g.resolution, "centres": np.round(centres, 4).tolist()}
+        row = self.store.get_map(map_id)
+        out = run(decimated_voxels, row["path"], max_points) if run is not None else decimated_voxels(row["path"], max_points)
+        out = {"id": map_id, **out}
         if len(self._voxels) > 32:
             self._voxels.clear()
         self._voxels[key] = out
         return out
+
+
+def _map_at(path: str) -> Map:
+    from service.workers import worker_map
+
+    return worker_map(str(path))
+
+
+def octree_stats(path: str) -> dict:
+    """(worker task) the octree statistics of the map file at ``path``."""
+    return _map_at(path).octree_stats().as_dict()
+
+
+def decimated_voxels(path: str, max_points: int) -> dict:
+    """(worker task) one centre per occupied ``step^3`` block, the smallest step that fits."""
+    g = _map_at(path).grid
+    idx = g.occupied_indices()
+
+    def blocks_of(step: int) -> np.ndarray:
+        b = idx // step
+        dims = np.asarray(g.shape) // step + 1
+        key = (b[:, 0] * dims[1] + b[:, 1]) * dims[2] + b[:, 2]  # one int per block: fast unique
+        u = np.unique(key)
+        return np.stack([u // (dims[1] * dims[2]), (u // dims[2]) % dims[1], u % dims[2]], axis=1)
+
+    # smallest step whose block count fits: grow geometrically, then bisect
+    lo, hi, blocks = 0, 1, idx
+    while len(blocks) > max_points:
+        lo, hi = hi, hi * 2
+        blocks = blocks_of(hi)
+    while hi - lo > 1:
+        mid = (lo + hi) // 2
+        b = blocks_of(mid)
+        if len(b) <= max_points:
+            hi, blocks = mid, b
+        else:
+            lo = mid
+    step = hi
+    centres = g.origin + (blocks + 0.5) * step * g.resolution if len(blocks) else np.zeros((0, 3))
+    return {"total_occupied": int(len(idx)), "count": int(len(blocks)), "step": step,
+            "voxel_size": step * g.resolution, "centres": np.round(centres, 4).tolist()}
+
+
+def build_points_map(tmp: str, fname: str, fmt: str | None, name: str, resolution: float, max_cells: int,
+                     out_path: str) -> dict:
+    """(worker task) a point-cloud upload -> map file with its distance field at ``out_path``;
+    returns the store summary. Errors name the upload, never the server's temporary path."""
+    from mapping.loaders import load_points
+
+    tmp_p = Path(tmp)
+    try:
+        pts = load_points(tmp_p, fmt)
+    except MapError as exc:
+        raise MapError(str(exc).replace(str(tmp_p), fname).replace(tmp_p.name, fname)) from None
+    check_cells(pts.min(axis=0) - resolution, pts.max(axis=0) + resolution, resolution, max_cells, f"file {fname!r}")
+    m = Map.from_points(pts, resolution, name=name, max_cells=max_cells)
+    out = Path(out_path)
+    part = out.with_name(out.stem + ".tmp.npz")
+    m.save(part, with_distance=True)
+    part.replace(out)
+    return map_row_summary(m)
+
+
+def build_boxes_map(boxes: list[dict], bounds, resolution: float, name: str, max_cells: int, out_path: str) -> dict:
+    """(worker task) a box map -> map file with its distance field; returns the store summary."""
+    b = np.asarray(bounds, float)
+    if np.any(b[1] <= b[0]):
+        raise MapError(f"bounds: max must be > min on every axis, got {b.tolist()}")
+    check_cells(b[0], b[1], resolution, max_cells, "boxes map")
+    m = Map.from_boxes(boxes, b, resolution, name=name, max_cells=max_cells)
+    out = Path(out_path)
+    part = out.with_name(out.stem + ".tmp.npz")
+    m.save(part, with_distance=True)
+    part.replace(out)
+    return map_row_summary(m)
+
+
+class TooManyCells(MapError):
+    """The map would need more voxels than the server allows (413)."""
+
+
+def check_cells(lo: np.ndarray, hi: np.ndarray, res: float, limit: int, what: str) -> None:
+    with np.errstate(over="ignore", invalid="ignore"):
+        shape = np.maximum(np.ceil((hi - np.floor(lo / res) * res) / res - 1e-9), 1)
+        cells = float(np.prod(shape))
+    if not np.isfinite(cells) or cells > limit:
+        raise TooManyCells(f"{what}: {np.round(hi - lo, 2).tolist()} m at {res} m resolution needs "
+                           f"{cells:,.0f} voxels, over the server's limit of {limit:,}; use a coarser "
+                           "resolution or crop the cloud")
 
 
 def check_points_in_free_space(m: Map, points: dict[str, np.ndarray], radius: float) -> None:

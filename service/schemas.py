@@ -4,12 +4,16 @@ from __future__ import annotations
 
 from typing import Annotated, Any, Literal
 
-from pydantic import BaseModel, ConfigDict, Field
+from pydantic import BaseModel, ConfigDict, Field, ValidationInfo, field_validator
+
+from service.store import Status
 
 Finite = Annotated[float, Field(allow_inf_nan=False)]
-Point = Annotated[list[Finite], Field(min_length=3, max_length=3, description="[x, y, z] metres, map frame (ENU)")]
-PlanStatus = Literal["queued", "running", "done", "failed", "cancelled"]
-FlightStatus = Literal["queued", "running", "done", "failed"]
+MAX_COORD_M = 1e6  # a coordinate beyond 1000 km is a typo (and 1e308 overflows the voxel count)
+Coord = Annotated[float, Field(allow_inf_nan=False, ge=-MAX_COORD_M, le=MAX_COORD_M)]
+Point = Annotated[list[Coord], Field(min_length=3, max_length=3, description="[x, y, z] metres, map frame (ENU)")]
+PlanStatus = Status
+FlightStatus = Status
 
 
 def _algorithms() -> tuple[str, ...]:
@@ -99,7 +103,7 @@ class PlanRequest(Strict):
     inspection_points: Annotated[list[Point], Field(max_length=200)] | None = None
     end: Point | None = None
     algorithm: Algorithm = "gspsode"  # type: ignore[valid-type]
-    population: int = Field(40, ge=2, le=2000)
+    population: int = Field(40, ge=2, le=2000, description="at least the algorithm's minimum (gspsode: 8)")
     iterations: int = Field(40, ge=1, le=10_000)
     waypoints: int = Field(25, ge=1, le=500, description="free waypoints per leg (the planner's n_waypoints; the paper's N = 25)")
     weights: dict[str, Finite] | None = Field(None, description="cost weights (planner.CostWeights fields)")
@@ -107,6 +111,30 @@ class PlanRequest(Strict):
     safety_distance: Finite | None = Field(None, ge=0, le=10)
     uav_radius: Finite | None = Field(None, ge=0, le=5)
     time_limit_s: Finite | None = Field(None, gt=0, description="fail the job after this long (capped by the server)")
+
+    @field_validator("population")
+    @classmethod
+    def _population_fits_the_algorithm(cls, v: int, info: ValidationInfo) -> int:
+        """The algorithm's own minimum, so a plan it cannot run is refused here, not in a worker."""
+        algo = info.data.get("algorithm")
+        need = min_population(algo) if algo else None
+        if need is not None and v < need:
+            raise ValueError(f"{algo} needs a population of at least {need}")
+        return v
+
+
+def min_population(algorithm: str) -> int | None:
+    """The smallest population ``algorithm`` runs with (its module's ``MIN_POPULATION``)."""
+    import sys
+
+    try:
+        from planner import get_algorithm
+
+        fn = get_algorithm(algorithm)
+    except Exception:
+        return None
+    v = getattr(fn, "min_population", None) or getattr(sys.modules.get(fn.__module__), "MIN_POPULATION", None)
+    return int(v) if v is not None else None
 
 
 class PlanAccepted(BaseModel):
@@ -142,10 +170,13 @@ class PlanOut(BaseModel):
     finished: float | None = None
     request: dict[str, Any] | None = None
     result: PlanResultOut | None = None
+    workers: list[int] | None = Field(None, description="process ids of the workers that ran its legs")
 
 
 class PlanList(BaseModel):
     plans: list[PlanOut]
+    limit: int = 50
+    offset: int = 0
 
 
 # -- vehicles and flights ------------------------------------------------------------------
@@ -192,8 +223,25 @@ class ReplayOut(BaseModel):
     report: dict[str, Any]
 
 
+class FlightList(BaseModel):
+    flights: list[FlightOut]
+    limit: int
+    offset: int
+
+
+class ReplayInfo(BaseModel):
+    id: str
+    plan_id: str
+    created: float
+
+
+class ReplayList(BaseModel):
+    replays: list[ReplayInfo]
+
+
 class Health(BaseModel):
-    status: Literal["ok"]
+    status: Literal["ok", "degraded"]
+    problem: str | None = Field(None, description="why the service is degraded (the worker pool is broken)")
     backend: Literal["local", "ray"]
     workers: int
     queue_depth: int = Field(description="plans queued, not yet running")
@@ -202,11 +250,10 @@ class Health(BaseModel):
     version: str
 
 
-class ErrorOut(BaseModel):
-    detail: Any
+from service.problems import Problem, responses  # noqa: E402
 
-
-ERRORS = {c: {"model": ErrorOut} for c in (400, 401, 404, 409, 413)}
+ErrorOut = Problem
+ERRORS = responses(400, 401, 404, 408, 409, 413, 422)
 
 
 

@@ -46,6 +46,19 @@ class Settings(BaseSettings):
     plan_time_limit_s: float = Field(900.0, gt=0)
     flight_time_limit_s: float = Field(1800.0, gt=0)
     max_queued_jobs: int = Field(1000, ge=1)
+    max_json_bytes: int = Field(4 * 1024 * 1024, ge=1024, description="largest JSON request body")
+    # access: reads need the token too unless opened (a demo on a trusted network)
+    public_reads: bool = False
+    cors_origins: list[str] = Field(default_factory=list, description="origins a browser page may call from")
+    # retention: finished plans, flights and replays older than this many days are deleted (0: keep)
+    retention_days: float = Field(0.0, ge=0.0)
+    # slow clients (uvicorn): whole request headers within header_timeout_s, no body gap longer
+    # than body_timeout_s, idle keep-alive connections closed after keep_alive_s, at most
+    # limit_concurrency connections (503 beyond)
+    header_timeout_s: float = Field(10.0, gt=0)
+    body_timeout_s: float = Field(20.0, gt=0)
+    keep_alive_s: int = Field(5, ge=1)
+    limit_concurrency: int = Field(200, ge=4)
     # SQLite: NORMAL is durable against a killed process in WAL mode; FULL also against power loss
     sqlite_synchronous: Literal["NORMAL", "FULL"] = "FULL"
     worker_nice: int = Field(10, ge=0, le=19)

@@ -21,6 +21,7 @@ import sqlite3
 import threading
 import time
 import uuid
+from enum import Enum
 from pathlib import Path
 from typing import Any, Iterable
 
@@ -47,8 +48,25 @@ CREATE TABLE IF NOT EXISTS replays (
 );
 """
 
-JSON_COLUMNS = {"summary", "scene", "octree", "request", "result", "progress", "report"}
-ACTIVE = ("queued", "running")
+JSON_COLUMNS = {"summary", "scene", "octree", "request", "result", "progress", "report", "workers"}
+
+
+class Status(str, Enum):
+    """A plan's or flight's state: queued -> running -> done | failed | cancelled."""
+
+    queued = "queued"
+    running = "running"
+    done = "done"
+    failed = "failed"
+    cancelled = "cancelled"
+
+
+ACTIVE = (Status.queued.value, Status.running.value)
+TERMINAL = (Status.done.value, Status.failed.value, Status.cancelled.value)
+
+
+class QueueFull(Exception):
+    """The queue holds ``max_queued_jobs`` plans already."""
 
 
 def new_id(prefix: str) -> str:
@@ -65,6 +83,23 @@ def _row(r: sqlite3.Row | None) -> dict | None:
     return d
 
 
+def _filters(**kw) -> tuple[str, list]:
+    """``WHERE`` clause and parameters for the given column filters (None: no filter; a list
+    or tuple: IN)."""
+    conds, params = [], []
+    for col, v in kw.items():
+        if v is None or (isinstance(v, (list, tuple, set)) and not v):
+            continue
+        if isinstance(v, (list, tuple, set)):
+            v = [x.value if isinstance(x, Enum) else x for x in v]
+            conds.append(f"{col} IN ({','.join('?' * len(v))})")
+            params += list(v)
+        else:
+            conds.append(f"{col} = ?")
+            params.append(v.value if isinstance(v, Enum) else v)
+    return ("WHERE " + " AND ".join(conds)) if conds else "", params
+
+
 def _enc(v: Any) -> Any:
     return json.dumps(v, allow_nan=False) if isinstance(v, (dict, list)) else v
 
@@ -79,6 +114,12 @@ class Store:
         with self._write_lock:
             c = self._conn()
             c.executescript(SCHEMA)
+            cols = {r[1] for r in c.execute("PRAGMA table_info(plans)").fetchall()}
+            if "workers" not in cols:  # added later: the worker processes that ran the plan's legs
+                c.execute("ALTER TABLE plans ADD COLUMN workers TEXT")
+            fcols = {r[1] for r in c.execute("PRAGMA table_info(flights)").fetchall()}
+            if "stop_requested" not in fcols:  # added later: DELETE /flights/{id} on a running flight
+                c.execute("ALTER TABLE flights ADD COLUMN stop_requested INTEGER NOT NULL DEFAULT 0")
 
     # -- connections ----------------------------------------------------------------------
     def _conn(self) -> sqlite3.Connection:
@@ -145,9 +186,21 @@ class Store:
         self._update("maps", id_, {"octree": octree})
 
     # -- plans ----------------------------------------------------------------------------
-    def add_plan(self, id_: str, map_id: str, request: dict) -> dict:
+    def add_plan(self, id_: str, map_id: str, request: dict, max_queued: int | None = None) -> dict:
+        """Insert a queued plan; with ``max_queued``, only if fewer plans are queued (the count
+        and the insert in one ``BEGIN IMMEDIATE`` transaction, so concurrent requests cannot
+        all see room). Raises QueueFull."""
         now = time.time()
-        self._insert("plans", dict(id=id_, map_id=map_id, status="queued", request=request, created=now, updated=now))
+        fields = dict(id=id_, map_id=map_id, status="queued", request=request, created=now, updated=now)
+        cols, qs = ", ".join(fields), ", ".join("?" for _ in fields)
+        params = [_enc(v) for v in fields.values()]
+        if max_queued is None:
+            self._write(f"INSERT INTO plans ({cols}) VALUES ({qs})", params)
+        else:
+            n = self._write(f"INSERT INTO plans ({cols}) SELECT {qs} WHERE "
+                            "(SELECT COUNT(*) FROM plans WHERE status = 'queued') < ?", params + [int(max_queued)])
+            if n == 0:
+                raise QueueFull(max_queued)
         return self.get_plan(id_)  # type: ignore[return-value]
 
     def get_plan(self, id_: str) -> dict | None:
@@ -158,13 +211,15 @@ class Store:
         return self._one("SELECT id, map_id, status, progress, best_cost, error, cancel_requested, attempts, "
                          "created, started, finished, updated FROM plans WHERE id = ?", (id_,))
 
-    def list_plans(self, status: Iterable[str] | None = None, limit: int = 100) -> list[dict]:
+    def list_plans(self, status: Iterable[str] | None = None, limit: int = 100, offset: int = 0,
+                   map_id: str | None = None, oldest_first: bool | None = None) -> list[dict]:
+        """Plans without their documents; newest first unless filtered by status only (the
+        recovery order: oldest first)."""
         cols = "id, map_id, status, progress, best_cost, error, created, started, finished, updated"
-        if status:
-            st = list(status)
-            return self._all(f"SELECT {cols} FROM plans WHERE status IN ({','.join('?' * len(st))}) "
-                             "ORDER BY created LIMIT ?", st + [limit])
-        return self._all(f"SELECT {cols} FROM plans ORDER BY created DESC LIMIT ?", (limit,))
+        where, params = _filters(status=status, map_id=map_id)
+        asc = oldest_first if oldest_first is not None else bool(status) and map_id is None
+        return self._all(f"SELECT {cols} FROM plans {where} ORDER BY created {'ASC' if asc else 'DESC'}, id "
+                         "LIMIT ? OFFSET ?", params + [limit, offset])
 
     def update_plan(self, id_: str, durable: bool = True, only_if_active: bool = False, **fields) -> int:
         where = "AND status IN ('queued', 'running')" if only_if_active else ""
@@ -192,12 +247,19 @@ class Store:
     def get_flight(self, id_: str) -> dict | None:
         return self._one("SELECT * FROM flights WHERE id = ?", (id_,))
 
-    def list_flights(self, status: Iterable[str] | None = None, limit: int = 100) -> list[dict]:
-        if status:
-            st = list(status)
-            return self._all(f"SELECT * FROM flights WHERE status IN ({','.join('?' * len(st))}) ORDER BY created "
-                             "LIMIT ?", st + [limit])
-        return self._all("SELECT * FROM flights ORDER BY created DESC LIMIT ?", (limit,))
+    def list_flights(self, status: Iterable[str] | None = None, limit: int = 100, offset: int = 0,
+                     plan_id: str | None = None, vehicle: str | None = None,
+                     oldest_first: bool | None = None) -> list[dict]:
+        where, params = _filters(status=status, plan_id=plan_id, vehicle=vehicle)
+        asc = oldest_first if oldest_first is not None else bool(status) and not (plan_id or vehicle)
+        return self._all(f"SELECT * FROM flights {where} ORDER BY created {'ASC' if asc else 'DESC'}, id "
+                         "LIMIT ? OFFSET ?", params + [limit, offset])
+
+    def cancel_queued_flight(self, id_: str) -> int:
+        now = time.time()
+        return self._write("UPDATE flights SET status = 'cancelled', stop_requested = 1, finished = ?, updated = ?, "
+                           "error = 'cancelled by request before take-off' WHERE id = ? AND status = 'queued'",
+                           (now, now, id_))
 
     def update_flight(self, id_: str, durable: bool = True, **fields) -> int:
         return self._update("flights", id_, fields, durable)
@@ -206,19 +268,47 @@ class Store:
         return int(self._conn().execute("SELECT COUNT(*) FROM flights WHERE status = ?", (status,)).fetchone()[0])
 
     # -- replays --------------------------------------------------------------------------
+    def list_replays(self, limit: int = 100, offset: int = 0, plan_id: str | None = None) -> list[dict]:
+        where, params = _filters(plan_id=plan_id)
+        return self._all(f"SELECT id, plan_id, out_dir, created FROM replays {where} ORDER BY created DESC, id "
+                         "LIMIT ? OFFSET ?", params + [limit, offset])
+
     def add_replay(self, id_: str, plan_id: str, report: dict, out_dir: str | None) -> None:
         self._insert("replays", dict(id=id_, plan_id=plan_id, report=report, out_dir=out_dir, created=time.time()))
 
     def get_replay(self, id_: str) -> dict | None:
         return self._one("SELECT * FROM replays WHERE id = ?", (id_,))
 
+    # -- deletion and retention -----------------------------------------------------------
+    def delete(self, table: str, id_: str) -> int:
+        assert table in ("maps", "plans", "flights", "replays")
+        return self._write(f"DELETE FROM {table} WHERE id = ?", (id_,))
+
+    def count_refs(self, table: str, column: str, id_: str, active_only: bool = False) -> int:
+        assert (table, column) in (("plans", "map_id"), ("flights", "plan_id"))
+        extra = " AND status IN ('queued', 'running')" if active_only else ""
+        return int(self._conn().execute(f"SELECT COUNT(*) FROM {table} WHERE {column} = ?{extra}",
+                                        (id_,)).fetchone()[0])
+
+    def expired(self, before: float) -> dict[str, list[dict]]:
+        """Finished plans, flights and replays created before ``before`` (retention)."""
+        return {"plans": self._all("SELECT id FROM plans WHERE status IN ('done', 'failed', 'cancelled') AND "
+                                   "created < ?", (before,)),
+                "flights": self._all("SELECT id, out_dir FROM flights WHERE status IN ('done', 'failed', "
+                                     "'cancelled') AND created < ?", (before,)),
+                "replays": self._all("SELECT id, out_dir FROM replays WHERE created < ?", (before,))}
+
     # -- recovery -------------------------------------------------------------------------
     def recover(self) -> tuple[list[str], list[str]]:
         """After a restart: plans that were queued or running go back to the queue (in the
         order they were accepted); flights that were running are failed ``interrupted``.
         Returns (requeued plan ids, interrupted flight ids)."""
-        plans = [p["id"] for p in self.list_plans(ACTIVE, limit=1_000_000)]
         now = time.time()
+        # a cancel that was asked for is honoured, even if the server died before the worker
+        # stopped: those plans end cancelled, not back in the queue
+        self._write("UPDATE plans SET status = 'cancelled', finished = ?, updated = ?, error = 'cancelled by request' "
+                    "WHERE status IN ('queued', 'running') AND cancel_requested = 1", (now, now))
+        plans = [p["id"] for p in self.list_plans(ACTIVE, limit=1_000_000)]
         self._write("UPDATE plans SET status = 'queued', progress = 0, best_cost = NULL, started = NULL, "
                     "updated = ? WHERE status = 'running'", (now,))
         flights = [f["id"] for f in self.list_flights(ACTIVE, limit=1_000_000)]

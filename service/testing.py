@@ -117,6 +117,12 @@ class ServerProcess:
 
     # small client helpers -------------------------------------------------------------------
     def client(self, **kw) -> httpx.Client:
+        """A client sending the token (every route but /health needs it)."""
+        kw.setdefault("headers", self.auth)
+        return httpx.Client(base_url=self.base, timeout=kw.pop("timeout", 30), **kw)
+
+    def anon_client(self, **kw) -> httpx.Client:
+        """A client without the token."""
         return httpx.Client(base_url=self.base, timeout=kw.pop("timeout", 30), **kw)
 
     def wait_plan(self, plan_id: str, timeout: float = 120.0, until=("done", "failed", "cancelled")) -> dict:

@@ -109,8 +109,8 @@ def run_leg(fn: Callable, task, plan_id: str, index: int, map_path: str | None, 
             return False
         last[0] = now
         try:
-            if channel is not None:
-                channel.put((plan_id, index, it / iterations, float(best)))
+            if channel is not None:  # the pid: which worker runs which leg (tests, diagnostics)
+                channel.put((plan_id, index, it / iterations, float(best), os.getpid()))
             return bool(flags is not None and flags.get(plan_id))
         except Exception:  # the API process went away: finish quietly
             return True
@@ -165,6 +165,8 @@ class LocalBackend:
         self.channel = self._manager.Queue()
         self.flags = self._manager.dict()
         self._listeners: dict[str, Callable[[int, float, float], None]] = {}
+        self.on_worker: Callable[[str, list[int]], None] | None = None  # (plan id, its worker pids)
+        self._pids: dict[str, list[int]] = {}
         self._lock = threading.Lock()
         self._reader = threading.Thread(target=self._read_progress, name="progress-reader", daemon=True)
         self._closing = False
@@ -175,7 +177,11 @@ class LocalBackend:
         with self._lock:
             if fn is None:
                 self._listeners.pop(plan_id, None)
-                self.flags.pop(plan_id, None)
+                self._pids.pop(plan_id, None)
+                try:
+                    self.flags.pop(plan_id, None)
+                except Exception:  # the Manager is gone: the pool is being rebuilt
+                    pass
             else:
                 self._listeners[plan_id] = fn
 
@@ -184,13 +190,22 @@ class LocalBackend:
 
         while not self._closing:
             try:
-                plan_id, index, frac, best = self.channel.get(timeout=0.5)
+                plan_id, index, frac, best, pid = self.channel.get(timeout=0.5)
             except _q.Empty:
                 continue
-            except (EOFError, OSError, BrokenPipeError):
+            except Exception:  # the Manager died (EOFError, ConnectionRefusedError, ...)
                 return
             with self._lock:
                 fn = self._listeners.get(plan_id)
+                pids = self._pids.setdefault(plan_id, [])
+                new_pid = fn is not None and pid not in pids
+                if new_pid:
+                    pids.append(pid)
+            if new_pid and self.on_worker is not None:
+                try:
+                    self.on_worker(plan_id, list(pids))
+                except Exception:
+                    pass
             if fn is not None:
                 try:
                     fn(index, frac, best)
@@ -234,7 +249,10 @@ class LocalBackend:
                     if stopping and stop_at is None:
                         if plan_id is None:
                             raise _stop_exc(deadline)
-                        self.flags[plan_id] = True  # the legs stop at their next iteration
+                        try:
+                            self.flags[plan_id] = True  # the legs stop at their next iteration
+                        except Exception:  # no Manager: stop them by force
+                            raise _stop_exc(deadline) from None
                         stop_at = now + STOP_GRACE_S
                     if stop_at is not None and now > stop_at:
                         raise _stop_exc(deadline)  # did not stop in time: stopped by force below
@@ -245,6 +263,21 @@ class LocalBackend:
             for f in futs:
                 if not f.done():
                     f.cancel()  # pebble: stops the worker running it
+
+    def healthy(self) -> tuple[bool, str]:
+        """Whether the pool can run tasks: pebble's pool breaks as a whole when a worker dies
+        between tasks ("Unexpected error within the Pool"), and without the Manager progress
+        and stop flags are gone."""
+        if self._closing:
+            return False, "shut down"
+        if not self.pool.active:
+            return False, "the worker pool broke (a worker process died between tasks)"
+        proc = getattr(self._manager, "_process", None)
+        if proc is not None and not proc.is_alive():
+            return False, "the progress/stop-flag manager process died"
+        if not self._reader.is_alive():
+            return False, "the progress reader stopped (manager connection lost)"
+        return True, ""
 
     def shutdown(self) -> None:
         """Stop now: running tasks are killed with their workers (their jobs are re-queued by
@@ -288,6 +321,9 @@ class RayBackend:
 
     def listen(self, plan_id: str, fn) -> None:  # progress comes per finished leg
         return None
+
+    def healthy(self) -> tuple[bool, str]:
+        return (True, "") if self.ray.is_initialized() else (False, "Ray is not initialised")
 
     def submit(self, fn: Callable, *args):
         return self._remote.remote(fn, args, self._nice)

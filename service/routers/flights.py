@@ -1,17 +1,19 @@
 """``/flights``: fly a finished plan on a configured vehicle (202, runs in a flight thread),
-its status and progress, and its files: track (CSV), telemetry log, report picture."""
+list them, stop one (``POST /flights/{id}/abort``: the vehicle returns and lands; a queued
+flight is cancelled), delete a finished one with its files, and its files: track (CSV),
+telemetry log, report picture."""
 from __future__ import annotations
 
 from pathlib import Path
 
-from fastapi import APIRouter, Depends, HTTPException
+from fastapi import APIRouter, HTTPException, Query, Response
 from fastapi.responses import FileResponse
 
-from service.dependencies import get_jobs, get_settings, get_store, require_token
-from service.schemas import ERRORS, FlightAccepted, FlightOut, FlightRequest
-from service.store import new_id
+from service.dependencies import AUTH, JobsDep, SettingsDep, StoreDep
+from service.schemas import ERRORS, FlightAccepted, FlightList, FlightOut, FlightRequest
+from service.store import ACTIVE, Status, new_id
 
-router = APIRouter(prefix="/flights", tags=["flights"])
+router = APIRouter(prefix="/flights", tags=["flights"], dependencies=AUTH)
 
 
 def flight_out(row: dict) -> FlightOut:
@@ -19,9 +21,8 @@ def flight_out(row: dict) -> FlightOut:
 
 
 @router.post("", status_code=202, response_model=FlightAccepted, responses=ERRORS,
-             dependencies=[Depends(require_token)], summary="fly a done plan on a configured vehicle")
-def create_flight(req: FlightRequest, settings=Depends(get_settings), store=Depends(get_store),
-                  jobs=Depends(get_jobs)) -> FlightAccepted:
+             summary="fly a done plan on a configured vehicle")
+def create_flight(req: FlightRequest, settings: SettingsDep, store: StoreDep, jobs: JobsDep) -> FlightAccepted:
     from flight import Profile
 
     vehicle = settings.vehicle(req.vehicle)
@@ -44,7 +45,18 @@ def create_flight(req: FlightRequest, settings=Depends(get_settings), store=Depe
         jobs.release_vehicle(vehicle.name)
         raise
     jobs.submit_flight(fid)
-    return FlightAccepted(id=fid, status="queued")
+    return FlightAccepted(id=fid, status=Status.queued)
+
+
+@router.get("", response_model=FlightList, responses=ERRORS, summary="flights, newest first (paged, filtered)")
+def list_flights(store: StoreDep, limit: int = Query(50, ge=1, le=500), offset: int = Query(0, ge=0, le=10**9),
+                 status: Status | None = Query(None, description="only flights in this state"),
+                 plan_id: str | None = Query(None, max_length=80, description="only flights of this plan"),
+                 vehicle: str | None = Query(None, max_length=40, description="only flights on this vehicle")
+                 ) -> FlightList:
+    rows = store.list_flights(status=status, limit=limit, offset=offset, plan_id=plan_id, vehicle=vehicle,
+                              oldest_first=False)
+    return FlightList(flights=[flight_out({**r, "report": None}) for r in rows], limit=limit, offset=offset)
 
 
 def _get(store, flight_id: str) -> dict:
@@ -55,8 +67,31 @@ def _get(store, flight_id: str) -> dict:
 
 
 @router.get("/{flight_id}", response_model=FlightOut, responses=ERRORS, summary="status, progress, tracking report")
-def get_flight(flight_id: str, store=Depends(get_store)) -> FlightOut:
+def get_flight(flight_id: str, store: StoreDep) -> FlightOut:
     return flight_out(_get(store, flight_id))
+
+
+@router.post("/{flight_id}/abort", response_model=FlightOut, responses=ERRORS,
+             summary="stop a flight: a queued one is cancelled, one in the air returns and lands")
+def abort_flight(flight_id: str, store: StoreDep, jobs: JobsDep) -> FlightOut:
+    row = _get(store, flight_id)
+    if row["status"] not in ACTIVE:
+        raise HTTPException(409, f"flight {flight_id!r} is already {row['status']}; nothing to stop")
+    jobs.stop_flight(flight_id)
+    return flight_out(_get(store, flight_id))
+
+
+@router.delete("/{flight_id}", status_code=204, responses=ERRORS,
+               summary="stop a queued or running flight, or delete a finished one and its files")
+def delete_flight(flight_id: str, store: StoreDep, settings: SettingsDep, jobs: JobsDep) -> Response:
+    row = _get(store, flight_id)
+    if row["status"] in ACTIVE:
+        jobs.stop_flight(flight_id)
+        return Response(status_code=204)
+    from service.retention import delete_flight as purge
+
+    purge(store, Path(settings.data_dir), flight_id)
+    return Response(status_code=204)
 
 
 def _file(store, flight_id: str, names: tuple[str, ...], what: str) -> Path:
@@ -65,26 +100,26 @@ def _file(store, flight_id: str, names: tuple[str, ...], what: str) -> Path:
     for n in names:
         if d is not None and (d / n).is_file():
             return d / n
-    raise HTTPException(404 if row["status"] in ("done", "failed") else 409,
-                        f"flight {flight_id!r} ({row['status']}) has no {what}"
-                        + ("" if row["status"] in ("done", "failed") else " yet"))
+    finished = row["status"] not in ACTIVE
+    raise HTTPException(404 if finished else 409,
+                        f"flight {flight_id!r} ({row['status']}) has no {what}" + ("" if finished else " yet"))
 
 
 @router.get("/{flight_id}/track", responses={**ERRORS, 200: {"content": {"text/csv": {}}}},
             summary="the flown track (CSV, ENU metres relative to home)")
-def get_track(flight_id: str, store=Depends(get_store)):
+def get_track(flight_id: str, store: StoreDep):
     return FileResponse(_file(store, flight_id, ("track.csv",), "track"), media_type="text/csv",
                         filename=f"{flight_id}-track.csv")
 
 
 @router.get("/{flight_id}/tlog", responses={**ERRORS, 200: {"content": {"application/octet-stream": {}}}},
             summary="the MAVLink telemetry log (.tlog)")
-def get_tlog(flight_id: str, store=Depends(get_store)):
+def get_tlog(flight_id: str, store: StoreDep):
     return FileResponse(_file(store, flight_id, ("flight.tlog",), "telemetry log"),
                         media_type="application/octet-stream", filename=f"{flight_id}.tlog")
 
 
 @router.get("/{flight_id}/report.png", responses={**ERRORS, 200: {"content": {"image/png": {}}}},
             summary="the tracking report picture")
-def get_report_png(flight_id: str, store=Depends(get_store)):
+def get_report_png(flight_id: str, store: StoreDep):
     return FileResponse(_file(store, flight_id, ("report.png",), "report picture"), media_type="image/png")

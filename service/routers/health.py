@@ -1,18 +1,23 @@
-"""``/health``: liveness plus queue depth and worker count (cheap: two COUNTs)."""
+"""``/health``: liveness plus queue depth and worker count (cheap: two COUNTs). ``degraded``
+(still 200, so a load balancer keeps the reads) when the worker pool is broken and could not be
+rebuilt: plans are accepted but will not run until it is."""
 from __future__ import annotations
 
-from fastapi import APIRouter, Depends
+from fastapi import APIRouter
 
-from service.dependencies import get_jobs, get_settings, get_store
+from service.dependencies import JobsDep, SettingsDep, StoreDep
 from service.schemas import Health
 
 router = APIRouter(tags=["health"])
 
 
 @router.get("/health", response_model=Health, summary="liveness, queue depth, workers")
-def health(settings=Depends(get_settings), store=Depends(get_store), jobs=Depends(get_jobs)) -> Health:
+def health(settings: SettingsDep, store: StoreDep, jobs: JobsDep) -> Health:
     from service import __version__
 
-    return Health(status="ok", backend=settings.backend, workers=jobs.worker_count,
-                  queue_depth=store.count_plans("queued"), running_plans=store.count_plans("running"),
-                  running_flights=store.count_flights("running"), version=__version__)
+    ok, why = jobs.backend_healthy()
+    problem = jobs.backend_error or (None if ok else why)
+    return Health(status="ok" if problem is None else "degraded", problem=problem, backend=settings.backend,
+                  workers=jobs.worker_count, queue_depth=store.count_plans("queued"),
+                  running_plans=store.count_plans("running"), running_flights=store.count_flights("running"),
+                  version=__version__)

@@ -1,0 +1,154 @@
+"""Every error the API sends is one shape: RFC 9457 problem details
+(``application/problem+json``): ``type``, ``title``, ``status``, ``detail`` (a sentence saying
+what is wrong and where) and, for validation errors, ``errors`` (one entry per bad field).
+
+The handlers here turn HTTPException, request validation errors and the domain errors
+(MapError, PlanError, flight errors) into that shape; the ASGI guard (``service.middleware``)
+uses ``problem_body`` for what it refuses before the app runs. Non-finite numbers a client sent
+(Python's JSON parser accepts ``NaN``/``Infinity``) are echoed as strings so the body can always
+be encoded."""
+from __future__ import annotations
+
+import json
+import logging
+import math
+import re
+from http import HTTPStatus
+from typing import Any
+
+from fastapi import Request
+from fastapi.encoders import jsonable_encoder
+from fastapi.exceptions import RequestValidationError
+from fastapi.responses import JSONResponse
+from pydantic import BaseModel, Field
+from starlette.exceptions import HTTPException as StarletteHTTPException
+
+MEDIA_TYPE = "application/problem+json"
+
+
+class FieldError(BaseModel):
+    loc: list[str | int] = Field(description="where: body/query/path, then the field path")
+    msg: str
+    type: str
+
+
+class Problem(BaseModel):
+    """RFC 9457 problem details."""
+
+    type: str = Field("about:blank", description="a URI naming the kind of problem")
+    title: str = Field(description="the HTTP status phrase")
+    status: int
+    detail: str = Field(description="what is wrong and where")
+    instance: str | None = Field(None, description="the request path")
+    errors: list[FieldError] | None = Field(None, description="validation errors, one per bad field")
+
+
+def problem_body(status: int, detail: str, instance: str | None = None, errors: list | None = None) -> dict:
+    try:
+        title = HTTPStatus(status).phrase
+    except ValueError:
+        title = "Error"
+    body: dict[str, Any] = {"type": "about:blank", "title": title, "status": status, "detail": detail}
+    if instance:
+        body["instance"] = instance
+    if errors is not None:
+        body["errors"] = errors
+    return body
+
+
+_SERVER_PATH = re.compile(r"(?<![\w.])/(?:tmp|home|root|work|var|usr|opt|data|srv|mnt|app|private)(?:/[\w.\-+]+)*"
+                          r"/([\w.\-+]+)")
+
+
+def scrub(detail: str) -> str:
+    """A message for a client names files by their base name, never the server's folders."""
+    return _SERVER_PATH.sub(r"\1", detail)
+
+
+def problem(status: int, detail: str, request: Request | None = None, errors: list | None = None,
+            headers: dict | None = None) -> JSONResponse:
+    body = problem_body(status, scrub(str(detail)), request.url.path if request is not None else None, errors)
+    return JSONResponse(json_safe(body), status_code=status, media_type=MEDIA_TYPE, headers=headers)
+
+
+def json_safe(o):
+    """Non-finite floats as strings (they cannot be encoded as JSON)."""
+    if isinstance(o, float) and not math.isfinite(o):
+        return str(o)
+    if isinstance(o, dict):
+        return {k: json_safe(v) for k, v in o.items()}
+    if isinstance(o, (list, tuple)):
+        return [json_safe(v) for v in o]
+    return o
+
+
+def field_errors(raw: list[dict]) -> list[dict]:
+    """pydantic's error list -> ``FieldError`` dicts (no input echo: it may be huge or non-finite)."""
+    out = []
+    for e in raw:
+        out.append({"loc": [x if isinstance(x, (int, str)) else str(x) for x in e.get("loc", ())],
+                    "msg": str(e.get("msg", "invalid")), "type": str(e.get("type", "value_error"))})
+    return out
+
+
+def summary(errors: list[dict]) -> str:
+    parts = [f"{'.'.join(str(x) for x in e['loc'])}: {e['msg']}" for e in errors[:5]]
+    more = f" (and {len(errors) - 5} more)" if len(errors) > 5 else ""
+    return "; ".join(parts) + more if parts else "invalid request"
+
+
+async def validation_handler(request: Request, exc: RequestValidationError) -> JSONResponse:
+    errs = field_errors(jsonable_encoder(exc.errors(), custom_encoder={bytes: lambda b: b[:80].decode("utf-8", "replace")}))
+    return problem(422, summary(errs), request, errs)
+
+
+async def http_handler(request: Request, exc: StarletteHTTPException) -> JSONResponse:
+    detail = exc.detail
+    errors = None
+    if isinstance(detail, list):  # a hand-made validation error list
+        errors = field_errors(detail)
+        detail = summary(errors)
+    elif not isinstance(detail, str):
+        detail = json.dumps(json_safe(detail))
+    headers = dict(getattr(exc, "headers", None) or {})
+    if exc.status_code == 405:
+        headers["Allow"] = ", ".join(allowed_methods(request))
+        detail = f"{request.method} is not allowed on {request.url.path}; allowed: {headers['Allow']}"
+    return problem(exc.status_code, detail, request, errors, headers=headers or None)
+
+
+def allowed_methods(request: Request) -> list[str]:
+    """Every method some route serves at this path (Starlette's 405 lists only the first
+    matching route's): each method is tried against the app's routes."""
+    from starlette.routing import Match
+
+    out = []
+    for m in ("GET", "HEAD", "POST", "PUT", "PATCH", "DELETE"):
+        scope = {**request.scope, "method": m}
+        if any(r.matches(scope)[0] == Match.FULL for r in request.app.routes):
+            out.append(m)
+    return out
+
+
+async def unexpected_handler(request: Request, exc: Exception) -> JSONResponse:
+    logging.getLogger("corridor.service").error("unhandled error on %s %s", request.method, request.url.path,
+                                                exc_info=exc)
+    return problem(500, f"internal error ({type(exc).__name__}); the server log has the details", request)
+
+
+def domain_handler(code: int):
+    async def handle(request: Request, exc: Exception) -> JSONResponse:
+        return problem(code, str(exc), request)
+
+    return handle
+
+
+def _schema() -> dict:
+    s = Problem.model_json_schema(ref_template="#/components/schemas/{model}")
+    return s
+
+
+def responses(*codes: int) -> dict:
+    """OpenAPI ``responses`` for the error codes of an operation, all problem+json."""
+    return {c: {"description": HTTPStatus(c).phrase, "model": Problem,
+                "content": {MEDIA_TYPE: {"schema": {"$ref": "#/components/schemas/Problem"}}}} for c in codes}
