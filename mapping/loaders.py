@@ -20,7 +20,7 @@ def check_points(points: np.ndarray, where: str = "point cloud") -> np.ndarray:
     pts = np.asarray(points)
     if pts.ndim != 2 or pts.shape[1] != 3:
         raise MapError(f"{where}: expected an N x 3 array of x, y, z, got shape {pts.shape}")
-    if not np.issubdtype(pts.dtype, np.number):
+    if not np.issubdtype(pts.dtype, np.number) or np.iscomplexobj(pts):
         raise MapError(f"{where}: coordinates must be numbers, got dtype {pts.dtype}")
     if len(pts) == 0:
         raise MapError(f"{where}: the point cloud is empty (0 points)")
@@ -54,6 +54,7 @@ def load_points(path: str | Path, file_format: str | None = None) -> np.ndarray:
         return check_points(arr, path.name)
     if fmt in ("xyz", "pts"):
         return check_points(_load_text_xyz(path, fmt), path.name)
+    expected = check_ply_size(path) if fmt == "ply" else None
     import open3d as o3d
 
     try:
@@ -64,33 +65,122 @@ def load_points(path: str | Path, file_format: str | None = None) -> np.ndarray:
     if len(pts) == 0:
         raise MapError(f"{path.name}: no points could be read as {fmt} "
                        "(empty, truncated or not a point cloud)")
+    if expected is not None and len(pts) != expected:
+        raise MapError(f"{path.name}: the header says {expected} vertices, {len(pts)} could be read (truncated?)")
     return check_points(pts, path.name)
+
+
+_PLY_SIZES = {"char": 1, "uchar": 1, "int8": 1, "uint8": 1, "short": 2, "ushort": 2, "int16": 2, "uint16": 2,
+              "int": 4, "uint": 4, "int32": 4, "uint32": 4, "float": 4, "float32": 4, "double": 8, "float64": 8}
+
+
+def check_ply_size(path: Path) -> int | None:
+    """The vertex count a PLY header declares, after checking the body can hold it: open3d
+    reads a truncated binary PLY without complaint and returns the vertices it got, so a cut
+    upload would become a map with half its obstacles. Returns None if the header cannot be
+    read (open3d then reports the file)."""
+    with open(path, "rb") as fh:
+        head = fh.read(65536)
+    end = head.find(b"end_header")
+    if not head.startswith(b"ply") or end < 0:
+        return None
+    nl = head.find(b"\n", end)
+    body_start = nl + 1 if nl >= 0 else len(head)
+    lines = head[:end].decode("ascii", "replace").splitlines()
+    fmt, elements, fixed = "", [], True
+    for ln in lines:
+        f = ln.split()
+        if not f:
+            continue
+        if f[0] == "format" and len(f) > 1:
+            fmt = f[1]
+        elif f[0] == "element" and len(f) == 3 and f[2].isdigit():
+            elements.append([f[1], int(f[2]), 0])
+        elif f[0] == "property" and elements:
+            if len(f) > 1 and f[1] == "list":
+                fixed = False
+            elif len(f) > 1 and f[1] in _PLY_SIZES:
+                elements[-1][2] += _PLY_SIZES[f[1]]
+    vertices = next((n for name, n, _ in elements if name == "vertex"), None)
+    if vertices is None:
+        return None
+    body = path.stat().st_size - body_start
+    if fmt.startswith("binary") and fixed:
+        need = sum(n * size for _, n, size in elements)
+        if body < need:
+            raise MapError(f"{path.name}: truncated: the header declares {vertices} vertices "
+                           f"({need:,} bytes of data), the file holds {max(body, 0):,} bytes")
+    elif fmt == "ascii":
+        with open(path, "rb") as fh:
+            fh.seek(body_start)
+            rows = sum(1 for line in fh if line.strip())
+        total = sum(n for _, n, _ in elements)
+        if rows < total:
+            raise MapError(f"{path.name}: truncated: the header declares {total} data lines "
+                           f"({vertices} vertices), the file has {rows}")
+    return vertices
+
+
+XYZ_CHUNK_LINES = 200_000
 
 
 def _load_text_xyz(path: Path, fmt: str) -> np.ndarray:
     """XYZ/PTS text: open3d reads these too, but it silently skips bad lines, which would hide
-    a corrupt scan; numpy tells us the line. PTS files may start with a point count line."""
+    a corrupt scan; numpy tells us the line. Read in chunks of lines parsed by ``np.loadtxt``
+    (a float64 array per chunk, not a Python tuple per line: a 63 MB file stays ~100 MB), with
+    a line-by-line pass over a chunk numpy refuses, to name the bad line. PTS files may start
+    with a point count line."""
+    chunks: list[np.ndarray] = []
+    first_data = [True]
     try:
         with open(path, "r", encoding="utf-8", errors="strict") as fh:
-            lines = fh.read().splitlines()
+            lineno = 0
+            while True:
+                lines = fh.readlines(XYZ_CHUNK_LINES * 40)
+                if not lines:
+                    break
+                chunks.append(_parse_xyz_chunk(lines, lineno, fmt, path.name, first_data))
+                lineno += len(lines)
     except (OSError, UnicodeDecodeError) as exc:
         raise MapError(f"{path.name}: not a readable text point cloud ({exc})") from exc
-    rows = []
-    for lineno, line in enumerate(lines, start=1):
-        fields = line.replace(",", " ").split()
+    pts = np.concatenate(chunks) if chunks else np.zeros((0, 3))
+    if not len(pts):
+        raise MapError(f"{path.name}: the point cloud is empty (0 points)")
+    return pts
+
+
+def _parse_xyz_chunk(lines: list[str], offset: int, fmt: str, name: str, first_data: list[bool]) -> np.ndarray:
+    text = [ln.replace(",", " ") for ln in lines]
+    if fmt == "pts" and first_data[0]:  # the optional point-count header: the first data line, one field
+        for i, ln in enumerate(text):
+            f = ln.split()
+            if f and not f[0].startswith("#"):
+                if len(f) == 1:
+                    text[i] = ""
+                break
+    if any(ln.split() and not ln.lstrip().startswith("#") for ln in text):
+        first_data[0] = False
+    try:
+        import warnings
+
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")  # "empty input" for a chunk of comments
+            arr = np.loadtxt(text, dtype=np.float64, comments="#", usecols=(0, 1, 2), ndmin=2)
+        return arr.reshape(-1, 3)
+    except ValueError:
+        pass
+    rows = []  # numpy refused the chunk: find the line, and accept lines of >= 3 fields
+    for i, line in enumerate(text, start=offset + 1):
+        fields = line.split()
         if not fields or fields[0].startswith("#"):
             continue
-        if fmt == "pts" and len(fields) == 1 and not rows:
-            continue  # the optional point-count header
         if len(fields) < 3:
-            raise MapError(f"{path.name}: line {lineno} has {len(fields)} value(s), needs x y z")
+            raise MapError(f"{name}: line {i} has {len(fields)} value(s), needs x y z")
         try:
             rows.append((float(fields[0]), float(fields[1]), float(fields[2])))
         except ValueError as exc:
-            raise MapError(f"{path.name}: line {lineno}: {exc}") from exc
-    if not rows:
-        raise MapError(f"{path.name}: the point cloud is empty (0 points)")
-    return np.asarray(rows, dtype=np.float64)
+            raise MapError(f"{name}: line {i}: {exc}") from exc
+    return np.asarray(rows, dtype=np.float64).reshape(-1, 3)
 
 
 def save_points(path: str | Path, points: np.ndarray) -> Path:

@@ -69,6 +69,19 @@ class JobManager:
             self._drivers.append(t)
         for pid in requeue:
             self.submit_plan(pid)
+        threading.Thread(target=self._warm_octrees, name="octree-warm-up", daemon=True).start()
+
+    def _warm_octrees(self) -> None:
+        """Octree statistics of the maps that lack them (the scenes at first start), computed
+        on the workers in the background so the first ``GET /maps/{id}`` need not wait."""
+        for row in self.store.list_maps():
+            if self._stopping.is_set():
+                return
+            if not row.get("octree"):
+                try:
+                    self.maps.octree(row["id"], run=self.run_task)
+                except Exception as exc:  # a reference figure: computed again on demand
+                    log.warning("octree of map %s: %s", row["id"], exc)
 
     def stop(self) -> None:
         """Stop accepting work; running plans are stopped and left ``queued`` in the store so
@@ -153,7 +166,7 @@ class JobManager:
 
     def _purge_expired(self) -> None:
         days = float(getattr(self.settings, "retention_days", 0) or 0)
-        if days <= 0 or time.time() - self._last_purge < 60:
+        if days <= 0 or time.time() - self._last_purge < self.settings.retention_check_s:
             return
         self._last_purge = time.time()
         try:

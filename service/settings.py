@@ -52,6 +52,7 @@ class Settings(BaseSettings):
     cors_origins: list[str] = Field(default_factory=list, description="origins a browser page may call from")
     # retention: finished plans, flights and replays older than this many days are deleted (0: keep)
     retention_days: float = Field(0.0, ge=0.0)
+    retention_check_s: float = Field(60.0, gt=0.0, description="how often expired jobs are looked for")
     # slow clients (uvicorn): whole request headers within header_timeout_s, no body gap longer
     # than body_timeout_s, idle keep-alive connections closed after keep_alive_s, at most
     # limit_concurrency connections (503 beyond)

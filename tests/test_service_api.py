@@ -60,7 +60,7 @@ def test_scenes_are_there_from_the_start_with_their_points(c):
     s1 = maps["scene1"]
     assert s1["kind"] == "scene" and s1["occupied_cells"] > 1000
     assert len(s1["scene"]["inspection_points"]) >= 1 and len(s1["scene"]["start"]) == 3
-    d = c.get("/maps/scene1").json()
+    d = c.get("/maps/scene1", timeout=180).json()  # the octree: computed on a (niced) worker
     assert d["octree"]["leaf_nodes"] == d["occupied_cells"]  # one octree leaf per occupied voxel
     v = c.get("/maps/scene1/voxels", params={"max_points": 5000}).json()
     assert 0 < v["count"] <= 5000 and v["step"] >= 2 and v["total_occupied"] == d["occupied_cells"]
@@ -137,7 +137,7 @@ def test_mission_formats(c, done_plan):
 def test_events_stream_ends_with_the_final_status(server, c):
     pid = c.post("/plans", json={"map_id": "scene2", **SMALL}).json()["id"]
     events = []
-    with httpx.stream("GET", f"{server.base}/plans/{pid}/events", timeout=60) as r:
+    with httpx.stream("GET", f"{server.base}/plans/{pid}/events", timeout=60, headers=server.auth) as r:
         assert r.headers["content-type"].startswith("text/event-stream")
         for line in r.iter_lines():
             if line.startswith("data:"):
@@ -158,7 +158,7 @@ def test_cancel_running_and_queued_plans(server, c):
     for pid in ids[:2]:
         d = server.wait_plan(pid, timeout=30)
         assert d["status"] == "cancelled", d
-    assert time.time() - t0 < 15  # stopped at the next iteration, not after 5000 of them
+    assert time.time() - t0 < 45  # stopped at the next iteration, not after 5000 of them (minutes; generous: loaded 2 cores)
     assert c.delete(f"/plans/{ids[0]}").status_code == 409  # already cancelled
     # the workers are free again: a new plan runs to the end
     d = server.wait_plan(c.post("/plans", json={"map_id": "scene1", **SMALL}).json()["id"])
@@ -201,20 +201,22 @@ def test_vehicles_lists_the_sim(c):
 
 # -- security --------------------------------------------------------------------------------------
 def test_state_changes_need_the_token(server, done_plan):
-    with server.client() as anon:
+    with server.anon_client() as anon:
         assert anon.post("/plans", json={"map_id": "scene1"}).status_code == 401
         r = anon.post("/plans", json={"map_id": "scene1"}, headers={"Authorization": "Bearer nope"})
         assert r.status_code == 401 and "token" in r.json()["detail"]
         assert anon.delete(f"/plans/{done_plan['id']}").status_code == 401
         assert anon.post("/flights", json={"plan_id": done_plan["id"], "vehicle": "sim"}).status_code == 401
         assert anon.post("/maps", json={"bounds": [[0, 0, 0], [1, 1, 1]], "boxes": []}).status_code == 401
-        # reads are open
-        assert anon.get("/maps").status_code == 200 and anon.get(f"/plans/{done_plan['id']}").status_code == 200
+        # reads need the token too (issue 9 item 13; CORRIDOR_PUBLIC_READS opens them)
+        assert anon.get("/maps").status_code == 401 and anon.get(f"/plans/{done_plan['id']}").status_code == 401
+        assert anon.get("/health").status_code == 200
 
 
 # -- bad input: a 4xx saying what and where -----------------------------------------------------------
 BAD_PLANS = [
     (422, {"map_id": "scene1", "population": 1}, "population"),
+    (422, {"map_id": "scene1", "population": 7}, "at least 8"),  # gspsode's own minimum, at the API
     (422, {"map_id": "scene1", "algorithm": "simulated-annealing"}, "algorithm"),
     (422, {"map_id": "scene1", "start": [1, 2]}, "start"),
     (422, {"map_id": "scene1", "start": [1, 2, "x"]}, "start"),

@@ -1,12 +1,11 @@
 """Nothing accepted is lost: SIGKILL the server (and its workers) mid-plan, start it again on
 the same data folder, and every finished result is there while queued/running plans run
-again; a flight that was in the air is failed ``interrupted``. A worker process that dies
-fails only the job it was running."""
+again; a flight that was in the air is failed ``interrupted``; a plan whose cancel was asked
+for before the kill ends cancelled (worker deaths: test_service_worker_faults.py)."""
 from __future__ import annotations
 
 import time
 
-import psutil
 import pytest
 
 from service.store import Store
@@ -50,29 +49,3 @@ def test_sigkill_mid_plan_then_restart_loses_nothing(tmp_path):
                 assert d["result"]["breakdown"]["length"] > 0
     finally:
         b.stop()
-
-
-def _busiest_worker(server_pid: int) -> psutil.Process:
-    """The child process using the most CPU right now: a planning worker (not the Manager)."""
-    kids = psutil.Process(server_pid).children(recursive=True)
-    before = {p.pid: sum(p.cpu_times()[:2]) for p in kids}
-    time.sleep(1.0)
-    return max(kids, key=lambda p: sum(p.cpu_times()[:2]) - before.get(p.pid, 0))
-
-
-def test_a_worker_that_dies_fails_only_its_job(tmp_path):
-    with ServerProcess(tmp_path / "data", workers=2, env=ENV) as s, s.client(headers=s.auth) as c:
-        # one long plan with one leg (start -> end) so exactly one worker is busy with it
-        body = {"map_id": "scene1", "start": [2, 1.5, 1.5], "inspection_points": [], "end": [30, 1.5, 1.5],
-                "population": 100, "iterations": 10000, "waypoints": 20}
-        pid = c.post("/plans", json=body).json()["id"]
-        s.wait_plan(pid, until=("running",), timeout=30)
-        time.sleep(2.0)  # the grid lower bound (the other task) is done, the leg is still running
-        _busiest_worker(s.proc.pid).kill()
-        d = s.wait_plan(pid, timeout=30)
-        assert d["status"] == "failed" and "worker process died" in d["error"], d
-        assert "signal 9" in d["error"]
-        # the pool replaced the worker: the next plans run as usual
-        ids = [c.post("/plans", json={"map_id": m, **SMALL}).json()["id"] for m in ("scene1", "scene2")]
-        for i in ids:
-            assert s.wait_plan(i, timeout=60)["status"] == "done"

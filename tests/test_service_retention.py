@@ -1,0 +1,67 @@
+"""Issue 9 item 15: what the service keeps can be deleted (maps, plans, flights and replays by
+``DELETE``; tests of flights and replays are in test_service_replays.py) and expires by age
+(``CORRIDOR_RETENTION_DAYS``): finished jobs older than that are purged, running ones never;
+nothing in use is pulled from under a job (409). Also: the octree statistics of a map are
+computed on the workers, not in the API process (item 14)."""
+from __future__ import annotations
+
+import time
+
+import psutil
+
+from service.testing import ServerProcess
+
+SMALL = {"population": 16, "iterations": 6, "waypoints": 6}
+BOXES = {"name": "pillar", "resolution": 0.25, "bounds": [[0, 0, 0], [10, 4, 3]],
+         "boxes": [{"min": [4, 0, 0], "max": [5, 2.5, 3]}]}
+MISSION = {"start": [1, 2, 1.5], "inspection_points": [], "end": [9, 2, 1.5]}
+
+
+def test_delete_maps_and_plans(tmp_path):
+    with ServerProcess(tmp_path / "data", workers=1) as s, s.client() as c:
+        m = c.post("/maps", json=BOXES).json()
+        f = s.data_dir / "maps" / f"{m['id']}.npz"
+        assert f.is_file()
+        plan = s.wait_plan(c.post("/plans", json={"map_id": m["id"], **MISSION, **SMALL}).json()["id"])
+        assert plan["status"] == "done"
+        long = c.post("/plans", json={"map_id": m["id"], **MISSION, "population": 40, "iterations": 5000}).json()["id"]
+        s.wait_plan(long, until=("running",))
+        r = c.delete(f"/maps/{m['id']}")
+        assert r.status_code == 409 and "running" in r.json()["detail"]  # in use
+        assert c.delete(f"/plans/{long}", params={"purge": True}).status_code == 409  # cancel it first
+        c.delete(f"/plans/{long}")
+        assert s.wait_plan(long)["status"] == "cancelled"
+        assert c.delete(f"/maps/{m['id']}").status_code == 204
+        assert not f.exists() and c.get(f"/maps/{m['id']}").status_code == 404
+        assert c.delete("/maps/scene1").status_code == 409  # the scenes are configuration
+        # the finished plan outlives its map (its result is self-contained) and can be deleted
+        assert c.get(f"/plans/{plan['id']}").json()["status"] == "done"
+        assert c.delete(f"/plans/{plan['id']}", params={"purge": True}).status_code == 204
+        assert c.get(f"/plans/{plan['id']}").status_code == 404
+
+
+def test_retention_purges_old_finished_jobs_only(tmp_path):
+    env = {"CORRIDOR_RETENTION_DAYS": str(3 / 86400), "CORRIDOR_RETENTION_CHECK_S": "0.5",
+           "CORRIDOR_MAX_BUDGET": str(50_000_000)}
+    with ServerProcess(tmp_path / "data", workers=1, env=env) as s, s.client() as c:
+        done = s.wait_plan(c.post("/plans", json={"map_id": "scene2", **SMALL}).json()["id"])["id"]
+        running = c.post("/plans", json={"map_id": "scene2", "population": 60, "iterations": 5000}).json()["id"]
+        s.wait_plan(running, until=("running",))
+        t0 = time.time()
+        while c.get(f"/plans/{done}").status_code != 404:
+            assert time.time() - t0 < 60, "the finished plan was not purged"
+            time.sleep(0.5)
+        assert c.get(f"/plans/{running}").json()["status"] == "running"  # never a running one
+        c.delete(f"/plans/{running}")
+
+
+def test_octree_statistics_are_computed_on_the_workers(tmp_path):
+    with ServerProcess(tmp_path / "data", workers=1) as s, s.client() as c:
+        api = psutil.Process(s.proc.pid)
+        before = sum(api.cpu_times()[:2])
+        kids = {p.pid: sum(p.cpu_times()[:2]) for p in api.children(recursive=True)}
+        d = c.get("/maps/scene3").json()  # 9.9 M cells: seconds of CPU
+        assert d["octree"]["leaf_nodes"] == d["occupied_cells"]
+        api_cpu = sum(api.cpu_times()[:2]) - before
+        workers_cpu = sum(sum(p.cpu_times()[:2]) - kids.get(p.pid, 0) for p in api.children(recursive=True))
+        assert workers_cpu > 2 * api_cpu, (api_cpu, workers_cpu)

@@ -1,0 +1,104 @@
+"""Issue 9 item 1 and the flaky worker test: the worker backend heals itself. A worker killed
+between tasks used to break pebble's pool for good ("Unexpected error within the Pool" for
+every later plan) and killing the Manager failed every plan, while ``/health`` said ok. Now a
+new pool is started, the plan that was running is re-run, and ``/health`` says ``degraded``
+while it cannot. The job reports the pids of the workers that ran its legs, so a test kills
+exactly the right process (no "busiest process" guess)."""
+from __future__ import annotations
+
+import time
+
+import psutil
+import pytest
+
+from service.testing import ServerProcess
+
+SMALL = {"population": 16, "iterations": 10, "waypoints": 8}
+ENV = {"CORRIDOR_MAX_BUDGET": str(50_000_000)}
+ONE_LONG_LEG = {"map_id": "scene1", "start": [2, 1.5, 1.5], "inspection_points": [], "end": [30, 1.5, 1.5],
+                "population": 100, "iterations": 10000, "waypoints": 20}
+
+
+@pytest.fixture()
+def server(tmp_path):
+    with ServerProcess(tmp_path / "data", workers=2, env=ENV) as s:
+        yield s
+
+
+def _children(s: ServerProcess) -> list[psutil.Process]:
+    return psutil.Process(s.proc.pid).children(recursive=True)
+
+
+def _manager(s: ServerProcess) -> psutil.Process:
+    """The multiprocessing Manager (progress queue, stop flags): the one child listening on a
+    ``listener-*`` unix socket."""
+    for p in _children(s):
+        try:
+            if any("listener-" in (c.laddr or "") for c in p.net_connections(kind="unix")):
+                return p
+        except psutil.Error:
+            continue
+    raise AssertionError("no Manager process found")
+
+
+def _plans_run(s: ServerProcess, c, n: int = 2) -> None:
+    ids = [c.post("/plans", json={"map_id": m, **SMALL}).json()["id"] for m in ("scene1", "scene2")[:n]]
+    for i in ids:
+        d = s.wait_plan(i, timeout=120)
+        assert d["status"] == "done", d
+
+
+def _health_ok(s: ServerProcess, c, timeout: float = 60) -> dict:
+    t0 = time.time()
+    while time.time() - t0 < timeout:
+        h = c.get("/health").json()
+        if h["status"] == "ok":
+            return h
+        time.sleep(0.3)
+    raise AssertionError(f"/health still {h}")
+
+
+def test_a_worker_that_dies_fails_only_its_job(server):
+    s = server
+    with s.client() as c:
+        pid = c.post("/plans", json=ONE_LONG_LEG).json()["id"]
+        t0 = time.time()
+        while True:  # the plan says which worker runs its one leg
+            d = c.get(f"/plans/{pid}").json()
+            if d["workers"]:
+                break
+            assert time.time() - t0 < 60, d
+            time.sleep(0.2)
+        psutil.Process(d["workers"][0]).kill()
+        d = s.wait_plan(pid, timeout=60)
+        assert d["status"] == "failed" and "worker process died" in d["error"], d
+        assert "signal 9" in d["error"]
+        _plans_run(s, c)  # the pool replaced the worker: the next plans run as usual
+        assert c.get("/health").json()["status"] == "ok"
+
+
+def test_an_idle_worker_killed_does_not_break_the_pool(server):
+    s = server
+    with s.client() as c:
+        d = s.wait_plan(c.post("/plans", json={"map_id": "scene2", **SMALL}).json()["id"])
+        assert d["status"] == "done" and d["workers"]
+        psutil.Process(d["workers"][0]).kill()  # idle now: between tasks
+        _plans_run(s, c)
+        _health_ok(s, c)
+
+
+def test_a_dead_manager_is_replaced_and_the_running_plan_re_run(server):
+    s = server
+    with s.client() as c:
+        d = s.wait_plan(c.post("/plans", json={"map_id": "scene2", **SMALL}).json()["id"])
+        manager = _manager(s)
+        assert manager.pid not in d["workers"]
+        long = {**ONE_LONG_LEG, "iterations": 150}
+        pid = c.post("/plans", json=long).json()["id"]
+        s.wait_plan(pid, until=("running",), timeout=60)
+        manager.kill()
+        d = s.wait_plan(pid, timeout=180)
+        assert d["status"] == "done", d
+        assert d["attempts"] == 2  # re-run on the new pool
+        _plans_run(s, c)
+        _health_ok(s, c)
