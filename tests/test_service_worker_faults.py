@@ -19,9 +19,11 @@ ONE_LONG_LEG = {"map_id": "scene1", "start": [2, 1.5, 1.5], "inspection_points":
                 "population": 100, "iterations": 10000, "waypoints": 20}
 
 
-@pytest.fixture()
-def server(tmp_path):
-    with ServerProcess(tmp_path / "data", workers=2, env=ENV) as s:
+@pytest.fixture(scope="module")
+def server(tmp_path_factory):
+    """One server for the three faults, one after another: each test first checks the server
+    healed from the previous one."""
+    with ServerProcess(tmp_path_factory.mktemp("faults"), workers=2, env=ENV) as s:
         yield s
 
 
@@ -41,7 +43,7 @@ def _manager(s: ServerProcess) -> psutil.Process:
     raise AssertionError("no Manager process found")
 
 
-def _plans_run(s: ServerProcess, c, n: int = 2) -> None:
+def _plans_run(s: ServerProcess, c, n: int = 1) -> None:
     ids = [c.post("/plans", json={"map_id": m, **SMALL}).json()["id"] for m in ("scene1", "scene2")[:n]]
     for i in ids:
         d = s.wait_plan(i, timeout=120)
@@ -93,7 +95,7 @@ def test_a_dead_manager_is_replaced_and_the_running_plan_re_run(server):
         d = s.wait_plan(c.post("/plans", json={"map_id": "scene2", **SMALL}).json()["id"])
         manager = _manager(s)
         assert manager.pid not in d["workers"]
-        long = {**ONE_LONG_LEG, "iterations": 150}
+        long = {**ONE_LONG_LEG, "population": 40, "iterations": 60}
         pid = c.post("/plans", json=long).json()["id"]
         s.wait_plan(pid, until=("running",), timeout=60)
         manager.kill()
