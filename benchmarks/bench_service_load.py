@@ -92,7 +92,7 @@ async def _run(srv: ServerProcess, args) -> dict:
     finished: list[tuple[float, str]] = []
     feed = asyncio.create_task(_feeder(srv, body, ids, args.backlog, warm_stop, finished))  # appends to ids
     # wait until every worker is busy
-    async with httpx.AsyncClient(base_url=srv.base, timeout=30) as c:
+    async with httpx.AsyncClient(base_url=srv.base, timeout=30, headers=srv.auth) as c:
         for _ in range(600):
             h = (await c.get("/health")).json()
             if h["running_plans"] >= 1 and h["queue_depth"] >= 1:  # legs of running plans fill the pool
@@ -101,7 +101,7 @@ async def _run(srv: ServerProcess, args) -> dict:
     health_before = h
     # the clients exist (and have connected once) before the clock starts: creating an httpx
     # client builds an SSL context, ~25 ms of this process's time each
-    clients = [httpx.AsyncClient(base_url=srv.base, timeout=30, limits=httpx.Limits(max_connections=1))
+    clients = [httpx.AsyncClient(base_url=srv.base, timeout=30, headers=srv.auth, limits=httpx.Limits(max_connections=1))
                for _ in range(args.clients)]
     await asyncio.gather(*(c.get("/health") for c in clients))
     t_start = time.perf_counter()
@@ -112,7 +112,7 @@ async def _run(srv: ServerProcess, args) -> dict:
     pollers = [asyncio.create_task(_poller(c, ids, stop_at, args.think, lat, errors, random.Random(rng.random())))
                for c in clients]
     samples = []
-    async with httpx.AsyncClient(base_url=srv.base, timeout=30) as c:
+    async with httpx.AsyncClient(base_url=srv.base, timeout=30, headers=srv.auth) as c:
         while time.perf_counter() < stop_at:
             samples.append((await c.get("/health")).json())
             await asyncio.sleep(2.0)

@@ -2,8 +2,8 @@
 uses ``uvicorn_config``).
 
 uvicorn times out only idle keep-alive connections; a client that opens a connection and
-sends half its request headers is held for ever (the slowloris attack). ``GuardedH11Protocol``
-closes a connection whose request headers are not complete within ``header_timeout_s`` of the
+sends half its request headers is held for ever (the slowloris attack). ``GuardedProtocol`` closes
+a connection whose request headers are not complete within ``header_timeout_s`` of the
 connection opening (or of the previous response); stalled bodies are the ASGI guard's
 (``service.middleware``). ``limit_concurrency`` answers 503 beyond that many connections."""
 from __future__ import annotations
@@ -11,9 +11,17 @@ from __future__ import annotations
 import uvicorn
 from uvicorn.protocols.http.h11_impl import H11Protocol
 
+try:  # uvicorn's fast parser (the "auto" choice when installed)
+    from uvicorn.protocols.http.httptools_impl import HttpToolsProtocol as _Base
+except ImportError:  # pragma: no cover
+    _Base = H11Protocol
+
 
 def guarded_protocol(header_timeout_s: float) -> type:
-    class GuardedH11Protocol(H11Protocol):
+    """httptools' protocol (or h11's) with a timer on the request headers; both keep the
+    current request in ``self.cycle`` and call ``on_response_complete`` after each response."""
+
+    class GuardedProtocol(_Base):  # type: ignore[misc, valid-type]
         def connection_made(self, transport) -> None:  # type: ignore[override]
             super().connection_made(transport)
             self._arm_header_timer()
@@ -41,7 +49,7 @@ def guarded_protocol(header_timeout_s: float) -> type:
                 t.cancel()
             super().connection_lost(exc)
 
-    return GuardedH11Protocol
+    return GuardedProtocol
 
 
 def uvicorn_config(app, settings, **kw) -> uvicorn.Config:

@@ -280,9 +280,13 @@ class Store:
         return self._one("SELECT * FROM replays WHERE id = ?", (id_,))
 
     # -- deletion and retention -----------------------------------------------------------
+    deletions = 0  # bumped by every delete: caches of finished documents drop what they hold
+
     def delete(self, table: str, id_: str) -> int:
         assert table in ("maps", "plans", "flights", "replays")
-        return self._write(f"DELETE FROM {table} WHERE id = ?", (id_,))
+        n = self._write(f"DELETE FROM {table} WHERE id = ?", (id_,))
+        self.deletions += 1
+        return n
 
     def count_refs(self, table: str, column: str, id_: str, active_only: bool = False) -> int:
         assert (table, column) in (("plans", "map_id"), ("flights", "plan_id"))

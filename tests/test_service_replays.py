@@ -12,7 +12,8 @@ import pytest
 from service.testing import ServerProcess
 
 BOX_MAP = {"name": "short", "resolution": 0.2, "bounds": [[0, 0, 0], [12, 4, 3]],
-           "boxes": [{"min": [5.5, 0, 0], "max": [6.5, 1.6, 3]}]}
+           "boxes": [{"min": [0, 0, 0], "max": [12, 4, 0.2]},  # the floor (take-off and landing)
+                     {"min": [5.5, 0, 0], "max": [6.5, 1.6, 3]}]}
 MISSION = {"start": [1, 2, 1.2], "inspection_points": [], "end": [11, 2, 1.2],
            "population": 16, "iterations": 15, "waypoints": 6}
 

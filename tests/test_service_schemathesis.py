@@ -1,6 +1,8 @@
 """Property-based API test: schemathesis generates requests from ``/openapi.json`` of a real
 server (with the token, so state-changing operations are exercised too) and checks every
-response: no 5xx, status code documented, content type and body match the schema.
+response with all of schemathesis' checks: no 5xx, status code and headers documented, content
+type and body match the schema, the token is enforced (ignored_auth), bad data refused
+(negative_data_rejection), valid data accepted, 405 with ``Allow`` for other methods...
 
 No operation is skipped. Half the examples get the id of an existing plan or map, so the
 handlers past the 404 are fuzzed too (mission rendering with random profiles, plan requests on
@@ -18,13 +20,12 @@ import pytest
 schemathesis = pytest.importorskip("schemathesis")
 from hypothesis import HealthCheck, given, settings  # noqa: E402
 from hypothesis import strategies as st  # noqa: E402
-from schemathesis.checks import (content_type_conformance, not_a_server_error,  # noqa: E402
-                                 response_schema_conformance, status_code_conformance)
+from schemathesis.checks import CHECKS as REGISTRY  # noqa: E402
 
 from service.testing import ServerProcess  # noqa: E402
 
 MAX_EXAMPLES = 25
-CHECKS = [not_a_server_error, status_code_conformance, content_type_conformance, response_schema_conformance]
+CHECKS = REGISTRY.get_all()  # every check schemathesis has (issue 9: "--checks all")
 
 
 def _operation_labels() -> list[str]:
@@ -61,7 +62,8 @@ def test_operation_conforms_to_its_schema(label, api_schema, fuzz_server):
     @settings(max_examples=MAX_EXAMPLES, deadline=None, derandomize=True, database=None,
               suppress_health_check=list(HealthCheck))
     def run(case, real):
-        if real:  # half the examples name objects that exist
+        purge = label == "DELETE /plans/{plan_id}" and (case.query or {}).get("purge") not in (None, False, "false")
+        if real and not purge:  # half the examples name objects that exist (never purge the shared plan)
             params = case.path_parameters or {}
             if "plan_id" in params:
                 params["plan_id"] = fuzz_server.done_plan

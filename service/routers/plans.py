@@ -64,6 +64,8 @@ async def get_plan(plan_id: str, request: Request, store: StoreDep) -> Response:
     threads' writes), serialised once by pydantic; a finished plan never changes, so its bytes
     are kept (a small LRU) and served as they are."""
     cache = docs_cache(request)
+    if cache.generation != store.deletions:  # something was deleted (DELETE or retention)
+        cache.clear(store.deletions)
     body = cache.get(plan_id)
     if body is None:
         row = _get(store, plan_id)
@@ -85,6 +87,11 @@ class _DocCache:
 
         self._d: OrderedDict[str, bytes] = OrderedDict()
         self._bytes, self.max_bytes = 0, max_bytes
+        self.generation = 0
+
+    def clear(self, generation: int) -> None:
+        self._d.clear()
+        self._bytes, self.generation = 0, generation
 
     def get(self, key: str) -> bytes | None:
         v = self._d.get(key)
