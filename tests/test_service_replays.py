@@ -97,3 +97,29 @@ def test_a_finished_flight_cannot_be_stopped_and_is_deleted_with_its_files(serve
         r = c.delete(f"/flights/{fid}")
         assert r.status_code == 204
         assert not folder.exists() and c.get(f"/flights/{fid}").status_code == 404
+
+
+def _fly_plan_can_stop() -> bool:
+    import inspect
+
+    from flight.run import fly_plan
+
+    return "stop_event" in inspect.signature(fly_plan).parameters
+
+
+@pytest.mark.skipif(not _fly_plan_can_stop(), reason="needs flight.run.fly_plan(stop_event=...) from the lead's "
+                                                     "flight change (issue 9 item 10); the service side is wired")
+def test_a_running_flight_is_stopped_and_lands(server, flown):
+    plan, _, _ = flown
+    with server.client() as c:
+        fid = c.post("/flights", json={"plan_id": plan["id"], "vehicle": "sim"}).json()["id"]
+        t0 = time.time()
+        while c.get(f"/flights/{fid}").json()["status"] != "running":
+            assert time.time() - t0 < 60
+            time.sleep(0.1)
+        r = c.post(f"/flights/{fid}/abort")
+        assert r.status_code == 200
+        f = wait_flight(server, fid)
+        assert f["status"] == "cancelled" and "landed" in f["error"], f
+        assert f["report"]["aborted"] is True
+        assert [v for v in c.get("/vehicles").json()["vehicles"] if v["name"] == "sim"][0]["busy"] is False
