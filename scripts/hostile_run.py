@@ -101,7 +101,7 @@ def schemathesis_run(s: ServerProcess, t: Tally, examples: int) -> dict:
                 t.notes.append(f"{resp.status_code} on {label}")
             try:
                 case.validate_response(resp, checks=CHECKS.get_all(), headers=s.auth)
-            except Exception as exc:
+            except (Exception, BaseExceptionGroup) as exc:  # schemathesis' FailureGroup
                 failures[label] = failures.get(label, 0) + 1
                 if failures[label] == 1:
                     t.notes.append(f"schemathesis {label}: {str(exc).splitlines()[0][:160]}")
