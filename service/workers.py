@@ -43,6 +43,10 @@ class JobTimeout(Exception):
     """The job ran past its time limit."""
 
 
+class PoolBroken(RuntimeError):
+    """The pool the job's tasks were on broke or was replaced (the job can run again)."""
+
+
 class WorkerCrashed(Exception):
     """The worker process (or Ray worker) running the job's task died."""
 
@@ -244,6 +248,8 @@ class LocalBackend:
                         break
                     except cf.TimeoutError:
                         pass
+                    if self._closing or not self.pool.active:  # replaced or broken: its futures never end
+                        raise PoolBroken("the worker pool stopped under this job")
                     now = time.time()
                     stopping = (should_stop is not None and should_stop()) or (deadline is not None and now > deadline)
                     if stopping and stop_at is None:
