@@ -24,6 +24,7 @@ from pathlib import Path
 
 import httpx
 import psutil
+import requests
 
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 from service.testing import ServerProcess  # noqa: E402
@@ -60,7 +61,7 @@ class Tally:
             return None
 
 
-def schemathesis_run(s: ServerProcess, t: Tally, examples: int) -> dict:
+def schemathesis_run(s: ServerProcess, t: Tally, examples: int, only: str | None = None) -> dict:
     """Every operation, every check (the same driver as tests/test_service_schemathesis.py)."""
     import schemathesis
     from hypothesis import HealthCheck, given, settings
@@ -75,6 +76,8 @@ def schemathesis_run(s: ServerProcess, t: Tally, examples: int) -> dict:
     for result in schema.get_all_operations():
         op = result.ok()
         label = op.label
+        if only and label != only:
+            continue
 
         @given(case=op.as_strategy(), real=st.booleans())
         @settings(max_examples=examples, deadline=None, derandomize=True, database=None,
@@ -89,22 +92,20 @@ def schemathesis_run(s: ServerProcess, t: Tally, examples: int) -> dict:
                     params["map_id"] = "scene1"
                 if isinstance(case.body, dict) and "map_id" in case.body:
                     case.body["map_id"] = "scene1"
-            try:
-                resp = case.call(base_url=s.base, headers=s.auth, timeout=60)
-            except Exception as exc:  # a timeout: a hang
+            t.requests += 1
+            try:  # call_and_validate: the checks that re-send the request (ignored_auth, ...) need its transport
+                resp = case.call_and_validate(base_url=s.base, headers=s.auth, checks=CHECKS.get_all(), timeout=60)
+                if resp.status_code >= 500 and resp.status_code != 503:
+                    t.server_errors += 1
+                    t.notes.append(f"{resp.status_code} on {label}")
+            except (requests.Timeout, requests.ConnectionError) as exc:  # no answer: a hang
                 t.hangs += 1
                 t.notes.append(f"{label}: {type(exc).__name__}")
-                return
-            t.requests += 1
-            if resp.status_code >= 500 and resp.status_code != 503:
-                t.server_errors += 1
-                t.notes.append(f"{resp.status_code} on {label}")
-            try:
-                case.validate_response(resp, checks=CHECKS.get_all(), headers=s.auth)
             except (Exception, BaseExceptionGroup) as exc:  # schemathesis' FailureGroup
                 failures[label] = failures.get(label, 0) + 1
                 if failures[label] == 1:
-                    t.notes.append(f"schemathesis {label}: {str(exc).splitlines()[0][:160]}")
+                    msg = " | ".join(ln.strip() for ln in str(exc).splitlines() if ln.strip())[:700]
+                    t.notes.append(f"schemathesis {label}: {msg}")
 
         run()
     return failures
@@ -185,9 +186,14 @@ def probe_slow_clients(s: ServerProcess, t: Tally, n: int = 300) -> None:
 
 
 def probe_queue(s: ServerProcess, t: Tally) -> list[str]:
-    with s.client() as c:
-        first = c.post("/plans", json=LONG).json()["id"]
-        s.wait_plan(first, until=("running",), timeout=60)
+    with s.client() as c:  # every driver busy with a long plan, the queue empty: room for exactly 10
+        for p in c.get("/plans", params={"limit": 500}).json()["plans"]:
+            if p["status"] in ("queued", "running"):
+                c.delete(f"/plans/{p['id']}")
+        busy = [c.post("/plans", json={**LONG, "seed": 1000 + i}).json()["id"] for i in range(s.workers)]
+        for pid in busy:
+            s.wait_plan(pid, until=("running",), timeout=120)
+        first = busy[0]
 
     def post(i):
         with s.client() as cc:
@@ -203,9 +209,9 @@ def probe_queue(s: ServerProcess, t: Tally) -> list[str]:
         t.notes.append("QUEUE LIMIT BROKEN")
         t.lost += len(ok) - 10
     with s.client() as c:
-        for pid in ok + [first]:
+        for pid in ok + busy:
             t.send(c, "DELETE", f"/plans/{pid}")
-    return ok + [first]
+    return ok + busy
 
 
 def probe_worker_faults(s: ServerProcess, t: Tally) -> list[str]:
@@ -279,11 +285,15 @@ def growth(s: ServerProcess, t: Tally) -> None:
 def main() -> int:
     ap = argparse.ArgumentParser()
     ap.add_argument("--examples", type=int, default=25, help="schemathesis examples per operation")
+    ap.add_argument("--only", default=None, help="schemathesis on this operation only (e.g. 'POST /maps'), no probes")
     args = ap.parse_args()
     t = Tally()
     s = ServerProcess(Path(tempfile.mkdtemp(prefix="hostile-")), workers=2, env=ENV).start()
     try:
-        fails = schemathesis_run(s, t, args.examples)
+        fails = schemathesis_run(s, t, args.examples, args.only)
+        if args.only:
+            print("\n".join(t.notes), fails)
+            return 1 if fails else 0
         probe_auth(s, t)
         probe_limits_and_input(s, t)
         probe_slow_clients(s, t)

@@ -22,7 +22,7 @@ import concurrent.futures as cf
 from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 
-from service.store import Store
+from service.store import Status, Store
 from service.workers import JobCancelled, JobTimeout, WorkerCrashed, make_backend
 
 log = logging.getLogger("corridor.jobs")
@@ -205,14 +205,14 @@ class JobManager:
 
     def _run_plan(self, pid: str) -> None:
         row = self.store.get_plan(pid)
-        if row is None or row["status"] != "queued" or row["cancel_requested"]:
+        if row is None or row["status"] != Status.queued or row["cancel_requested"]:
             return
         spec = row["request"]
         ev = threading.Event()
         with self._lock:
             self._cancel[pid] = ev
         started = time.time()
-        self.store.update_plan(pid, status="running", started=started, progress=0.0, best_cost=None, error=None,
+        self.store.update_plan(pid, status=Status.running.value, started=started, progress=0.0, best_cost=None, error=None,
                                attempts=(row["attempts"] or 0) + 1)
         deadline = started + float(spec.get("time_limit_s") or self.settings.plan_time_limit_s)
         last = [0.0]
@@ -242,18 +242,18 @@ class JobManager:
         except Exception as exc:
             if self._stopping.is_set() and not self.store.get_plan_status(pid)["cancel_requested"]:
                 # the server is stopping: the plan runs again at the next start
-                self.store.update_plan(pid, status="queued", progress=0.0, best_cost=None, started=None)
+                self.store.update_plan(pid, status=Status.queued.value, progress=0.0, best_cost=None, started=None)
                 return
             if self._pool_broke(backend, exc) and not ev.is_set():
                 attempts = (row["attempts"] or 0) + 1
                 why = f"{type(exc).__name__}: {exc}"
                 if self.heal() and attempts < 2:
                     log.warning("plan %s: the worker pool broke under it (%s); re-running it", pid, why)
-                    self.store.update_plan(pid, status="queued", progress=0.0, best_cost=None, started=None,
+                    self.store.update_plan(pid, status=Status.queued.value, progress=0.0, best_cost=None, started=None,
                                            only_if_active=True)
                     self.submit_plan(pid)
                     return
-                self.store.update_plan(pid, status="failed", finished=time.time(),
+                self.store.update_plan(pid, status=Status.failed.value, finished=time.time(),
                                        error=f"the worker pool broke while running this plan ({why})"
                                              + (" and could not be restarted" if self.backend_error else
                                                 f"; it was run {attempts} times"))
@@ -263,7 +263,7 @@ class JobManager:
         finally:
             with self._lock:
                 self._cancel.pop(pid, None)
-        n = self.store.update_plan(pid, status="done", finished=time.time(), progress=1.0, result=result,
+        n = self.store.update_plan(pid, status=Status.done.value, finished=time.time(), progress=1.0, result=result,
                                    best_cost=result.get("cost"))
         if not n:  # pragma: no cover
             log.error("plan %s: could not store the result", pid)
@@ -282,15 +282,15 @@ class JobManager:
 
     def _fail(self, pid: str, spec: dict, exc: Exception) -> None:
         if isinstance(exc, JobCancelled):
-            self.store.update_plan(pid, status="cancelled", finished=time.time(), error="cancelled by request")
+            self.store.update_plan(pid, status=Status.cancelled.value, finished=time.time(), error="cancelled by request")
             return
         if isinstance(exc, JobTimeout):
             lim = spec.get("time_limit_s") or self.settings.plan_time_limit_s
-            self.store.update_plan(pid, status="failed", finished=time.time(),
+            self.store.update_plan(pid, status=Status.failed.value, finished=time.time(),
                                    error=f"time limit exceeded: the plan ran longer than {lim:g} s and was stopped")
             return
         if isinstance(exc, WorkerCrashed):
-            self.store.update_plan(pid, status="failed", finished=time.time(), error=str(exc))
+            self.store.update_plan(pid, status=Status.failed.value, finished=time.time(), error=str(exc))
             return
         from mapping import MapError
         from planner import PlanError
@@ -300,7 +300,7 @@ class JobManager:
         else:
             log.error("plan %s failed: %s", pid, "".join(traceback.format_exception(exc)))
             msg = f"internal error in the planner: {type(exc).__name__}: {exc}"
-        self.store.update_plan(pid, status="failed", finished=time.time(), error=msg)
+        self.store.update_plan(pid, status=Status.failed.value, finished=time.time(), error=msg)
 
     # -- flights ---------------------------------------------------------------------------
     def vehicle_busy(self, name: str) -> bool:
@@ -335,7 +335,7 @@ class JobManager:
         if ev is not None:
             ev.set()
         if n:
-            return "cancelled"
+            return Status.cancelled.value
         self.store.update_flight(flight_id, stop_requested=1)
         return (self.store.get_flight(flight_id) or {}).get("status", "unknown")
 
@@ -347,7 +347,7 @@ class JobManager:
             run_flight(self, fid)
         except Exception as exc:
             log.error("flight %s failed:\n%s", fid, traceback.format_exc())
-            self.store.update_flight(fid, status="failed", finished=time.time(),
+            self.store.update_flight(fid, status=Status.failed.value, finished=time.time(),
                                      error=f"internal error: {type(exc).__name__}: {exc}")
         finally:
             with self._lock:

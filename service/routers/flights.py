@@ -32,7 +32,7 @@ def create_flight(req: FlightRequest, settings: SettingsDep, store: StoreDep, jo
     plan = store.get_plan(req.plan_id)
     if plan is None:
         raise HTTPException(404, f"plan_id: plan {req.plan_id!r} not found")
-    if plan["status"] != "done":
+    if plan["status"] != Status.done:
         raise HTTPException(409, f"plan_id: plan {req.plan_id!r} is {plan['status']}, not done: nothing to fly yet")
     profile = Profile.from_json(req.profile)  # ProfileError -> 400 naming the field
     if not jobs.reserve_vehicle(vehicle.name):

@@ -7,6 +7,7 @@ from fastapi import APIRouter
 
 from service.dependencies import JobsDep, SettingsDep, StoreDep
 from service.schemas import Health
+from service.store import Status
 
 router = APIRouter(tags=["health"])
 
@@ -18,6 +19,6 @@ def health(settings: SettingsDep, store: StoreDep, jobs: JobsDep) -> Health:
     ok, why = jobs.backend_healthy()
     problem = jobs.backend_error or (None if ok else why)
     return Health(status="ok" if problem is None else "degraded", problem=problem, backend=settings.backend,
-                  workers=jobs.worker_count, queue_depth=store.count_plans("queued"),
-                  running_plans=store.count_plans("running"), running_flights=store.count_flights("running"),
+                  workers=jobs.worker_count, queue_depth=store.count_plans(Status.queued),
+                  running_plans=store.count_plans(Status.running), running_flights=store.count_flights(Status.running),
                   version=__version__)

@@ -21,7 +21,7 @@ _UPLOAD_DOC = {
         "required": True,
         "content": {
             "multipart/form-data": {"schema": {
-                "type": "object", "required": ["file"],
+                "type": "object", "required": ["file"], "additionalProperties": False,
                 "properties": {
                     "file": {"type": "string", "format": "binary", "description": "point cloud: PLY, PCD, XYZ, PTS or NPY"},
                     "resolution": {"type": "number", "exclusiveMinimum": 0, "maximum": 10, "default": 0.1,

@@ -159,7 +159,7 @@ async def plan_events(plan_id: str, request: Request, store: StoreDep):
 
 def done_plan(store, plan_id: str) -> dict:
     row = _get(store, plan_id)
-    if row["status"] != "done":
+    if row["status"] != Status.done:
         raise HTTPException(409, f"plan {plan_id!r} is {row['status']}, not done: no path yet"
                                  + (f" ({row['error']})" if row.get("error") else ""))
     return row

@@ -11,7 +11,7 @@ from fastapi.concurrency import run_in_threadpool
 
 from service.dependencies import AUTH, MapsDep, SettingsDep, StoreDep
 from service.schemas import ERRORS, ReplayInfo, ReplayList, ReplayOut
-from service.store import new_id
+from service.store import Status, new_id
 
 router = APIRouter(prefix="/replays", tags=["replays"], dependencies=AUTH)
 
@@ -24,7 +24,7 @@ async def create_replay(settings: SettingsDep, store: StoreDep, maps: MapsDep,
     plan = store.get_plan(plan_id)
     if plan is None:
         raise HTTPException(404, f"plan_id: plan {plan_id!r} not found")
-    if plan["status"] != "done":
+    if plan["status"] != Status.done:
         raise HTTPException(409, f"plan_id: plan {plan_id!r} is {plan['status']}, not done")
     rid = new_id("replay")
     out = settings.data_dir / "replays" / rid
