@@ -34,7 +34,7 @@ def main() -> int:
     a = ap.parse_args()
     with tempfile.TemporaryDirectory() as d:
         f = Path(d) / "scan.xyz"
-        n = int(a.mb * 1e6 / 25)  # "12.345 6.789 1.234\n"-like lines
+        n = int(a.mb * 1e6 / 20.7)  # "12.345 67.891 1.234\n": 20.7 bytes a line on average
         rng = np.random.default_rng(0)
         np.savetxt(f, rng.uniform(0, 100, (n, 3)), fmt="%.3f")
         size = f.stat().st_size / 1e6

@@ -203,8 +203,10 @@ def probe_queue(s: ServerProcess, t: Tally) -> list[str]:
         rs = list(ex.map(post, range(50)))
     ok = [r.json()["id"] for r in rs if r is not None and r.status_code == 202]
     full = [r for r in rs if r is not None and r.status_code == 429]
+    other = sorted(str(r.status_code) if r is not None else "no answer" for r in rs
+                   if r is None or r.status_code not in (202, 429))
     t.notes.append(f"queue limit 10, 50 concurrent POST /plans: {len(ok)} accepted, {len(full)} x 429 "
-                   f"(Retry-After {full[0].headers.get('retry-after') if full else None})")
+                   f"(Retry-After {full[0].headers.get('retry-after') if full else None}), other: {other or 'none'}")
     if len(ok) > 10:
         t.notes.append("QUEUE LIMIT BROKEN")
         t.lost += len(ok) - 10
