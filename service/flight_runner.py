@@ -49,24 +49,20 @@ def run_flight(jobs, fid: str) -> None:
         m = jobs.maps.load(plan["map_id"])
     except KeyError:
         m = None
-    stop = jobs.flight_stop_event(fid)
-    extra = {"stop_event": stop} if stop is not None and _accepts(fly_plan, "stop_event") else {}
+    target = {"sim": None, "px4-sitl": "px4-sitl"}.get(vehicle.kind, vehicle.url)
     try:
-        rep = fly_plan(plan["result"], None if vehicle.kind == "sim" else vehicle.url, profile, out,
-                       progress=progress, map=m, speedup=settings.sim_speedup, noise=settings.sim_noise,
-                       seed=settings.sim_seed, max_flight_s=settings.flight_time_limit_s, **extra)
+        rep = fly_plan(plan["result"], target, profile, out, progress=progress, map=m, speedup=settings.sim_speedup,
+                       noise=settings.sim_noise, seed=settings.sim_seed, max_flight_s=settings.flight_time_limit_s,
+                       stop_event=jobs.flight_stop_event(fid),
+                       px4_sitl=str(settings.px4_sitl) if settings.px4_sitl else None)
     except FlightError as exc:
-        store.update_flight(fid, status="failed", finished=time.time(), error=str(exc))
+        partial = getattr(exc, "report", None)   # a stall or a lost link still reports what was flown
+        store.update_flight(fid, status="failed", finished=time.time(), error=str(exc),
+                            **({"report": report_dict(partial)} if partial is not None else {}))
         return
     rep = report_dict(rep)
-    if rep.get("aborted"):  # DELETE /flights/{id}: the vehicle returned and landed
+    if rep.get("aborted"):  # DELETE /flights/{id}: the vehicle landed where it was
         store.update_flight(fid, status="cancelled", finished=time.time(), report=rep,
-                            error="stopped by request: the vehicle returned and landed", progress={"phase": "stopped"})
+                            error="stopped by request: the vehicle landed where it was", progress={"phase": "stopped"})
         return
     store.update_flight(fid, status="done", finished=time.time(), report=rep, progress={"phase": "done"})
-
-
-def _accepts(fn, name: str) -> bool:
-    import inspect
-
-    return name in inspect.signature(fn).parameters
