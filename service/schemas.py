@@ -182,7 +182,7 @@ class PlanList(BaseModel):
 # -- vehicles and flights ------------------------------------------------------------------
 class VehicleOut(BaseModel):
     name: str
-    kind: Literal["sim", "mavlink"]
+    kind: Literal["sim", "px4-sitl", "mavlink"]
     url: str
     description: str = ""
     busy: bool = Field(description="a flight is running on it")

@@ -60,7 +60,7 @@ def test_octree_statistics_are_computed_on_the_workers(tmp_path):
         api = psutil.Process(s.proc.pid)
         before = sum(api.cpu_times()[:2])
         kids = {p.pid: sum(p.cpu_times()[:2]) for p in api.children(recursive=True)}
-        d = c.get("/maps/scene3").json()  # 9.9 M cells: seconds of CPU
+        d = c.get("/maps/scene3", timeout=300).json()  # 9.9 M cells: seconds of CPU on a niced worker
         assert d["octree"]["leaf_nodes"] == d["occupied_cells"]
         api_cpu = sum(api.cpu_times()[:2]) - before
         workers_cpu = sum(sum(p.cpu_times()[:2]) - kids.get(p.pid, 0) for p in api.children(recursive=True))
