@@ -2,6 +2,7 @@
 
     .venv/bin/python benchmarks/bench_planner_speed.py                 # kernel + GSPSODE scene1 P=500 N=25 I=500
     .venv/bin/python benchmarks/bench_planner_speed.py --algorithms gspsode,spso,de --iterations 100
+    .venv/bin/python benchmarks/bench_planner_speed.py --default-plan            # corridor plan's default, 3 scenes
 
 Prints wall time and CPU time (``time.process_time``: the machine is shared, CPU time is the
 fairer figure of what one core spends) and path evaluations per second. The issue's target is
@@ -52,6 +53,32 @@ def kernel_figures(problem: RouteProblem, population: int) -> None:
     print(f"  {'paths near a converged one':<44} numpy ref     {population / cpu:>11,.0f} paths/s CPU")
 
 
+def default_plan_figures(scenes: list[str], repeat: int) -> None:
+    """``corridor plan``'s default (GSPSODE P = I = 100 seeded with the grid reference path,
+    stall 20) per scene, everything a new ``corridor plan`` process does after loading the map:
+    the problem (leg regions), the reference paths, every leg's kernel grid (safe and solid
+    radii), the plan and the joined cost; wall and CPU. The numba kernels are loaded first on
+    another problem (a one-off ~2 s per process, not planning)."""
+    from planner import lower_bound
+
+    print("default plan (corridor plan SCENE): problem + reference paths + kernel grids + seeded GSPSODE "
+          "P=100 I=100 stall 20, one core")
+    for name in scenes:
+        sc = load_scene(name)
+        plan_route(RouteProblem.from_scene(sc), "gspsode", 8, 1, lower_bound=False, init="random")  # kernels loaded
+        grid = None
+        for k in range(repeat):
+            lower_bound._CACHE.clear()  # the reference paths from scratch, as in a new process
+            w, c = time.perf_counter(), time.process_time()
+            problem = RouteProblem.from_scene(sc)
+            r = plan_route(problem, "gspsode", 100, 100, seed=k, lower_bound=False, stall="auto")
+            wall, cpu = time.perf_counter() - w, time.process_time() - c
+            grid = grid or plan_route(problem, "grid", lower_bound=False)
+            print(f"  {name} seed {k}: wall {wall:5.2f} s  CPU {cpu:5.2f} s  cost {r.cost:.2f} (grid path {grid.cost:.2f})  "
+                  f"length {r.length:.2f} m  feasible {r.feasible}  min clearance {r.breakdown['min_clearance']:.3f} m  "
+                  f"evaluations {r.evaluations:,}")
+
+
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--scene", default="scene1")
@@ -62,7 +89,11 @@ def main() -> int:
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--repeat", type=int, default=1, help="runs per algorithm (different seeds)")
     ap.add_argument("--no-kernel", action="store_true")
+    ap.add_argument("--default-plan", action="store_true", help="only corridor plan's default on scene1-3")
     a = ap.parse_args()
+    if a.default_plan:
+        default_plan_figures(["scene1", "scene2", "scene3"], a.repeat)
+        return 0
     sc = load_scene(a.scene)
     problem = RouteProblem.from_scene(sc, n_waypoints=a.waypoints)
     print(f"machine: {os.cpu_count()} cores, load average {os.getloadavg()[0]:.2f} (other work on the machine slows wall time)")
@@ -73,7 +104,7 @@ def main() -> int:
     for name in a.algorithms.split(","):
         for k in range(a.repeat):
             w, c = time.perf_counter(), time.process_time()
-            r = plan_route(problem, name, a.population, a.iterations, seed=a.seed + k, lower_bound=False)
+            r = plan_route(problem, name, a.population, a.iterations, seed=a.seed + k, lower_bound=False, init="random")
             wall, cpu = time.perf_counter() - w, time.process_time() - c
             print(f"  {name:<8} seed {a.seed + k}: wall {wall:6.2f} s  CPU {cpu:6.2f} s  "
                   f"{r.evaluations:,} evaluations = {r.evaluations / cpu:,.0f}/s CPU  "

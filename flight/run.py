@@ -85,6 +85,27 @@ def targets(rep: dict) -> dict:
     return t
 
 
+def plan_warnings(mission: Mission, map, uav_radius: float | None) -> list[str]:
+    """What in the plan itself makes a clearance miss likely: a planned path closer to obstacles
+    than the UAV radius plus PX4's tracking margin (the vehicle tracks it within 0.15-0.2 m RMS)."""
+    if map is None:
+        return []
+    from flight.profile import PX4_TRACKING_MARGIN_M
+    from flight.simplify import _polyline_samples
+
+    r = float(uav_radius if uav_radius is not None else mission.plan.meta.get("uav_radius") or 0.25)
+    pts = _polyline_samples(mission.plan.waypoints)
+    c = np.asarray(map.clearance(pts, method="linear"))
+    need = r + PX4_TRACKING_MARGIN_M
+    if float(c.min()) >= need:
+        return []
+    k = int(np.argmin(c))
+    return [f"the planned path comes {c[k]:.2f} m from an obstacle at {np.round(pts[k], 2).tolist()} "
+            f"({0.05 * int((c < need).sum()):.1f} m of it closer than UAV radius + tracking margin = {need:.2f} m): "
+            f"PX4 tracks within 0.15-0.2 m RMS, so the flown track may come within the UAV radius; plan with "
+            f"safety_distance >= {need:.2f} m"]
+
+
 def fly_plan(plan: dict, url: str | None, profile: Profile | None, out_dir: str | Path,
              progress: Callable[[dict], None] | None = None, map=None, *, speedup: float = 1.0,
              noise: float = 0.0, seed: int = 0, timeouts: Timeouts | None = None,
@@ -132,8 +153,23 @@ def fly_plan(plan: dict, url: str | None, profile: Profile | None, out_dir: str 
     rep = _write_report(out, mission, res, failure, map, plan, vehicle, logs, speedup, noise)
     if failure is not None:
         failure.report = rep
+        hint = _flat_ground_hint(mission, vehicle, failure)
+        if hint:
+            failure.args = (f"{failure}; {hint}",)
         raise failure
     return rep
+
+
+def _flat_ground_hint(mission: Mission, vehicle: Vehicle, failure: FlightError) -> str | None:
+    """A stall below the start's floor on a vehicle taken to stand on the real floor is what a
+    flat-ground simulator (PX4 SIH started by hand) does: say how to fly it."""
+    from flight.errors import FlightStalled
+
+    below = float(mission.plan.waypoints[:, 2].min()) < mission.anchor.get("start_floor_z", np.inf)
+    if isinstance(failure, FlightStalled) and vehicle.kind == "url" and not vehicle.flat_ground and below:
+        return ("the route goes below the start's floor: if this vehicle is a simulator whose ground is flat at "
+                "home altitude (PX4 SIH), fly it with --flat-ground (the service's px4-sitl vehicle does so)")
+    return None
 
 
 def _write_report(out: Path, mission: Mission, res: FlightResult | None, failure: FlightError | None, map,
@@ -154,6 +190,7 @@ def _write_report(out: Path, mission: Mission, res: FlightResult | None, failure
     rep["end"] = ("stopped by request: landed where it was" if aborted else
                   f"{type(failure).__name__}: {failure}" if failure is not None else "mission complete")
     rep["targets"] = targets(rep)
+    rep["warnings"] = plan_warnings(mission, map, uav_radius)
     rep["anchor"] = mission.anchor
     rep["mission"] = {"items": len(mission.items), "waypoints": len(mission.plan.waypoints),
                       "simplified": mission.plan.meta.get("simplified"), "takeoff_alt_m": mission.takeoff_alt}

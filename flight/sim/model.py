@@ -449,23 +449,10 @@ class Multicopter:
             self._begin_land((target[0], target[1]), mission=True)
 
     def landing_ground(self, xy) -> float:
-        """Local NED down of the ground where the vehicle lands. The vehicle has no terrain model:
-        a NAV_LAND item's altitude is the ground at its position, home's at home; elsewhere the
-        ground is taken 0.5 m below the lowest mission position (never above where it is now)."""
-        z_now = self.s.pos[2]
-        cands = []
-        for it in self.items:
-            if it["command"] == NAV_LAND:
-                n, e, d = self.item_local(it)
-                if math.hypot(n - xy[0], e - xy[1]) < 2.0 and d >= z_now:
-                    cands.append(d)
-        hl = self.home_local
-        if math.hypot(hl[0] - xy[0], hl[1] - xy[1]) < 2.0 and hl[2] >= z_now:
-            cands.append(hl[2])
-        if cands:
-            return min(cands)
-        lows = [self.item_local(it)[2] for it in self.items if it["command"] in POSITION_CMDS and it["command"] != NAV_LAND]
-        return max(max(lows + [hl[2]]) + 0.5, z_now + 0.5)
+        """Local NED down of the ground where the vehicle lands: like PX4 SIH, the vehicle has no
+        terrain, its ground is a flat plane at the home altitude everywhere (a NAV_LAND item's
+        altitude is ignored, as PX4 lands on its land detector)."""
+        return self.home_local[2]
 
     def _begin_land(self, xy, mission: bool = False) -> None:
         self.ground_z = self.landing_ground(xy)
@@ -563,6 +550,11 @@ class Multicopter:
             ppx, ppy = pos[0] - prev[0], pos[1] - prev[1]
             s = ppx * ux + ppy * uy
             closest = (prev[0] + ux * s, prev[1] + uy * s, tgt[2])
+            if abs(tgt[2] - prev[2]) > tr.accept:
+                # a sloped leg (scene 1's chord down the stairs): PX4 projects on the 3-D line
+                # prev -> target, so the vehicle flies the slope instead of changing altitude first
+                frac = min(max(s / n, 0.0), 1.0)
+                closest = (closest[0], closest[1], prev[2] + (tgt[2] - prev[2]) * frac)
             if ux * ptx + uy * pty < 0.0:
                 state = "target_behind"
             elif s < 0.0 and math.hypot(ppx, ppy) > tr.accept:
@@ -744,7 +736,7 @@ class Multicopter:
             s.vel[i] += acc * dt
             s.pos[i] += s.vel[i] * dt
         ground = self.ground_z
-        if (self._land is not None or self.landed) and s.pos[2] > ground:
+        if s.pos[2] > ground:    # the flat ground stops a descent below home altitude (SIH's ground)
             s.pos[2] = ground
             if s.vel[2] > 0:
                 s.vel[2] = 0.0
