@@ -5,7 +5,8 @@ set -euo pipefail
 cd "$(dirname "$0")/.."
 
 # open3d's wheel links against libusb, libgomp and libGL; a minimal Debian lacks them.
-SYSTEM_PACKAGES=(libusb-1.0-0 libgomp1 libgl1 libglib2.0-0)
+# chromium: the browser tests (Playwright drives Debian's build; its own browser download is not used).
+SYSTEM_PACKAGES=(libusb-1.0-0 libgomp1 libgl1 libglib2.0-0 chromium)
 missing=()
 for pkg in "${SYSTEM_PACKAGES[@]}"; do
   dpkg-query -W -f='${Status}' "$pkg" 2>/dev/null | grep -q "install ok installed" || missing+=("$pkg")

@@ -82,7 +82,8 @@ def create_app(settings: Settings | None = None, *, start_jobs: bool = True) -> 
         finally:
             jobs.stop()
 
-    app = FastAPI(title="corridor-planner", version=__version__, description=DESCRIPTION, lifespan=lifespan)
+    app = FastAPI(title="corridor-planner", version=__version__, description=DESCRIPTION, lifespan=lifespan,
+                  docs_url=None, redoc_url=None)  # offline docs: service/routers/ui.py
     app.state.settings = settings
 
     for cls, code in _error_classes():
@@ -93,6 +94,10 @@ def create_app(settings: Settings | None = None, *, start_jobs: bool = True) -> 
 
     for r in (health, maps, plans, vehicles, flights, replays):
         app.include_router(r.router)
+    from service.routers import ui, views  # operator page, offline docs; views the page draws
+
+    app.include_router(views.router)
+    ui.install(app)
     return app
 
 

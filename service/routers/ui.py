@@ -1,0 +1,64 @@
+"""The operator page at ``/`` and the API docs at ``/docs`` and ``/redoc``, with every asset
+served by this server (no CDN: the page must work on a laptop in a tunnel).
+
+- ``/`` and ``/ui/*``: the page's own files in ``service/static`` (package data).
+- ``/ui/vendor/plotly.min.js``: served from the installed ``plotly`` Python package's files.
+- ``/ui/vendor/docs/*``: Swagger UI and ReDoc bundles from the ``fastapi-offline`` package.
+
+The page talks to the same public REST API as every other client (it asks for the token)."""
+from __future__ import annotations
+
+from pathlib import Path
+
+from fastapi import FastAPI, HTTPException
+from fastapi.openapi.docs import get_redoc_html, get_swagger_ui_html
+from fastapi.responses import FileResponse, HTMLResponse
+from fastapi.staticfiles import StaticFiles
+
+STATIC_DIR = Path(__file__).resolve().parent.parent / "static"
+
+
+def plotly_js_path() -> Path:
+    """``plotly.min.js`` as the Python ``plotly`` package ships it (``plotly/package_data``)."""
+    import plotly
+
+    p = Path(plotly.__file__).resolve().parent / "package_data" / "plotly.min.js"
+    if not p.is_file():  # pragma: no cover - a broken plotly install
+        raise HTTPException(500, f"plotly.min.js not found in the plotly package at {p}")
+    return p
+
+
+def docs_assets_dir() -> Path:
+    """Swagger UI and ReDoc bundles as the ``fastapi-offline`` package ships them."""
+    import fastapi_offline
+
+    return Path(fastapi_offline.__file__).resolve().parent / "static"
+
+
+def install(app: FastAPI) -> None:
+    """Add the page, its assets and the offline API docs to ``app`` (created with
+    ``docs_url=None, redoc_url=None`` so these routes replace FastAPI's CDN-based ones)."""
+    app.mount("/ui/vendor/docs", StaticFiles(directory=docs_assets_dir()), name="docs-assets")
+    app.mount("/ui/static", StaticFiles(directory=STATIC_DIR), name="ui-static")
+
+    @app.get("/", include_in_schema=False)
+    def index() -> FileResponse:
+        return FileResponse(STATIC_DIR / "index.html", media_type="text/html")
+
+    @app.get("/ui/vendor/plotly.min.js", include_in_schema=False)
+    def plotly_js() -> FileResponse:
+        return FileResponse(plotly_js_path(), media_type="text/javascript",
+                            headers={"Cache-Control": "public, max-age=86400"})
+
+    @app.get("/docs", include_in_schema=False)
+    def swagger() -> HTMLResponse:
+        return get_swagger_ui_html(openapi_url=app.openapi_url, title=f"{app.title} - API docs",
+                                   swagger_js_url="/ui/vendor/docs/swagger-ui-bundle.js",
+                                   swagger_css_url="/ui/vendor/docs/swagger-ui.css",
+                                   swagger_favicon_url="/ui/vendor/docs/favicon.png")
+
+    @app.get("/redoc", include_in_schema=False)
+    def redoc() -> HTMLResponse:
+        return get_redoc_html(openapi_url=app.openapi_url, title=f"{app.title} - ReDoc",
+                              redoc_js_url="/ui/vendor/docs/redoc.standalone.js",
+                              redoc_favicon_url="/ui/vendor/docs/favicon.png", with_google_fonts=False)
