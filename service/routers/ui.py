@@ -35,9 +35,43 @@ def docs_assets_dir() -> Path:
     return Path(fastapi_offline.__file__).resolve().parent / "static"
 
 
+def _complete_openapi(app: FastAPI) -> None:
+    """Add the request models that operations reference only through ``openapi_extra`` (e.g.
+    ``POST /maps``'s JSON body, ``BoxesMapRequest``) to ``components.schemas``: FastAPI lists
+    only the models its routes take as parameters, and ReDoc refuses a document with a
+    dangling ``$ref`` (Swagger UI shows it anyway)."""
+    import json
+
+    from pydantic import BaseModel
+    from pydantic.json_schema import models_json_schema
+
+    from service import schemas
+
+    build = app.openapi
+
+    def openapi() -> dict:
+        if app.openapi_schema:
+            return app.openapi_schema
+        doc = build()
+        known = doc.setdefault("components", {}).setdefault("schemas", {})
+        text = json.dumps(doc)
+        missing = [n for n in dir(schemas) if f'"#/components/schemas/{n}"' in text and n not in known
+                   and isinstance(getattr(schemas, n), type) and issubclass(getattr(schemas, n), BaseModel)]
+        if missing:
+            _, defs = models_json_schema([(getattr(schemas, n), "validation") for n in missing],
+                                         ref_template="#/components/schemas/{model}")
+            for name, sch in defs.get("$defs", {}).items():
+                known.setdefault(name, sch)
+        app.openapi_schema = doc
+        return doc
+
+    app.openapi = openapi  # type: ignore[method-assign]
+
+
 def install(app: FastAPI) -> None:
     """Add the page, its assets and the offline API docs to ``app`` (created with
     ``docs_url=None, redoc_url=None`` so these routes replace FastAPI's CDN-based ones)."""
+    _complete_openapi(app)
     app.mount("/ui/vendor/docs", StaticFiles(directory=docs_assets_dir()), name="docs-assets")
     app.mount("/ui/static", StaticFiles(directory=STATIC_DIR), name="ui-static")
 

@@ -329,15 +329,25 @@ async function stopFlight() {
 
 async function pollFlight() {
   const f = state.flight;
-  if (!f) return;
+  if (!f || f.polling) return;
+  f.polling = true;
+  try { await pollOnce(f); } finally { f.polling = false; }
+}
+
+async function pollOnce(f) {
   const d = await api("GET", `/flights/${encodeURIComponent(f.id)}`);
   f.status = d.status;
   const pr = d.progress || {};
   const step = pr.event === "reached" ? `, reached item ${pr.seq} of ${pr.of} at t=${fmt(pr.t, 1)} s` : (pr.phase ? `, ${pr.phase}` : "");
   $("flight-status").textContent = `flight ${f.id}: ${d.status}${step}${d.error ? " - " + d.error : ""}`;
   const terminal = !["queued", "running"].includes(d.status);
-  if (!state.seriesBusy && (terminal || d.status === "running")) {
-    state.seriesBusy = true;
+  const now = Date.now();
+  // the live track is read from the flight's tlog on the server: every 3 s while flying, and
+  // once more (waited for) when the flight has ended, which gives the report's series
+  if (terminal || (d.status === "running" && !state.seriesBusy && now - (state.seriesAt || 0) > 3000)) {
+    if (terminal) { clearInterval(state.flightTimer); state.flightTimer = null; state.flight = null; }
+    while (terminal && state.seriesBusy) await new Promise((res) => setTimeout(res, 200));
+    state.seriesBusy = true; state.seriesAt = now;
     try {
       const s = await api("GET", `/flights/${encodeURIComponent(f.id)}/series?max_points=2000`);
       if (s.flown.length) { state.flown = s.flown; draw3d(); }
@@ -345,7 +355,6 @@ async function pollFlight() {
     } finally { state.seriesBusy = false; }
   }
   if (terminal) {
-    clearInterval(state.flightTimer); state.flightTimer = null;
     $("stop-btn").disabled = true; $("fly-btn").disabled = !state.plan;
     if (d.status === "done") showReport(d); else showMessage(`flight ${f.id} ${d.status}: ${d.error || ""}`);
   }

@@ -1,0 +1,172 @@
+"""The operator page in a real browser (Playwright driving Debian's chromium) against a real
+``corridor serve`` process: load the page, plan scene2, watch the path appear, fly it on the
+built-in vehicle, read the report on the page, start a second flight and stop it midway, and
+save a screenshot (docs/operator-page.png, shown in the README). Every request the page makes
+must go to this server: no CDN.
+
+Needs ``apt-get install chromium`` (scripts/setup.sh does it) and the ``playwright`` package;
+Playwright's own browser download is not used."""
+from __future__ import annotations
+
+import time
+from pathlib import Path
+from urllib.parse import urlparse
+
+import pytest
+
+from service.testing import ServerProcess
+
+CHROMIUM = Path("/usr/bin/chromium")
+SCREENSHOT = Path(__file__).resolve().parent.parent / "docs" / "operator-page.png"
+
+pytestmark = pytest.mark.timeout(300)
+
+
+@pytest.fixture(scope="module")
+def server(tmp_path_factory):
+    with ServerProcess(tmp_path_factory.mktemp("serve-ui"), workers=2, env={"CORRIDOR_SIM_SPEEDUP": "10"}) as s:
+        yield s
+
+
+@pytest.fixture(scope="module")
+def browser():
+    sync_api = pytest.importorskip("playwright.sync_api")
+    if not CHROMIUM.exists():
+        pytest.fail("Debian's chromium is missing: run scripts/setup.sh (apt-get install chromium)")
+    with sync_api.sync_playwright() as p:
+        # swiftshader: WebGL (plotly's 3-D scene) without a GPU
+        b = p.chromium.launch(executable_path=str(CHROMIUM),
+                              args=["--no-sandbox", "--enable-unsafe-swiftshader", "--use-angle=swiftshader"])
+        yield b
+        b.close()
+
+
+@pytest.fixture()
+def page(browser, server):
+    ctx = browser.new_context(viewport={"width": 1500, "height": 1150})
+    pg = ctx.new_page()
+    foreign, errors = [], []
+
+    def only_this_server(route):
+        host = urlparse(route.request.url).hostname
+        if host not in ("127.0.0.1", "localhost"):
+            foreign.append(route.request.url)
+            return route.abort()
+        return route.continue_()
+
+    pg.route("**/*", only_this_server)
+    pg.on("pageerror", lambda e: errors.append(str(e)))
+    pg.foreign, pg.errors = foreign, errors
+    yield pg
+    ctx.close()
+
+
+def _text(pg, sel: str) -> str:
+    return pg.text_content(sel) or ""
+
+
+def _wait_text(pg, sel: str, needle: str, timeout_s: float) -> None:
+    pg.wait_for_function("([s, n]) => (document.querySelector(s).textContent || '').includes(n)",
+                         arg=[sel, needle], timeout=timeout_s * 1000)
+
+
+def _trace_names(pg, div: str) -> list[str]:
+    return pg.evaluate(f"(document.getElementById('{div}').data || []).map(t => t.name)")
+
+
+def test_docs_load_offline(page, server):
+    """/docs and /redoc render from assets this server serves (the route handler aborts and
+    records any request to another host)."""
+    page.goto(server.base + "/docs")
+    page.wait_for_selector(".swagger-ui .info .title", timeout=60_000)
+    assert "corridor-planner" in _text(page, ".swagger-ui .info .title")
+    assert page.locator(".opblock").count() > 10  # the operations are listed
+    page.goto(server.base + "/redoc")
+    page.wait_for_function("document.body.innerText.includes('queue a planning job')", timeout=60_000)
+    assert page.foreign == [], f"the docs asked other hosts for {page.foreign}"
+    assert page.errors == []
+
+
+def test_plan_fly_stop_and_report(page, server):
+    t0 = time.time()
+    page.goto(server.base + "/")
+    page.wait_for_selector("body[data-ready='1']", timeout=60_000)
+    # reads are open, writes need the token: without it the page says so
+    page.select_option("#map-select", "scene2")
+    page.wait_for_function("document.getElementById('scene3d').data && "
+                           "document.getElementById('scene3d').data.some(t => (t.name || '').startsWith('occupied voxels'))",
+                           timeout=60_000)
+    page.click("#plan-btn")
+    _wait_text(page, "#message", "API token", 10)
+    page.fill("#token", server.token)
+
+    # scene2's mission shows in the editable table: start, 3 inspection points, end
+    assert page.locator("#points-table tbody tr").count() == 5
+    assert {"start", "inspection points", "end"} <= set(_trace_names(page, "scene3d"))
+    page.select_option("#algorithm", "gspsode")
+    for sel, v in (("#population", "20"), ("#iterations", "15"), ("#waypoints", "5")):
+        page.fill(sel, v)
+    page.click("#plan-btn")
+    _wait_text(page, "#plan-status", "done", 150)
+    plan_id = _text(page, "#plan-status").split()[1].rstrip(":")
+    plan = server.client().get(f"/plans/{plan_id}").json()
+    assert plan["status"] == "done" and plan["request"]["population"] == 20
+    # live progress reached the convergence plot, then the final curve replaced it
+    page.wait_for_function("document.getElementById('scene3d').data.some(t => t.name === 'grid reference path')",
+                           timeout=60_000)
+    assert {"planned path", "grid reference path"} <= set(_trace_names(page, "scene3d"))
+    curve = page.evaluate("document.getElementById('convergence').data[0].y")
+    assert curve == pytest.approx(plan["result"]["curve"])
+    cost_text = _text(page, "#cost-table")
+    assert f"{plan['result']['cost']:.2f}" in cost_text and "min clearance" in cost_text and "reference" in cost_text
+    for link, fmt in (("#dl-plan", "plan"), ("#dl-wpl", "wpl")):
+        href = page.get_attribute(link, "href")
+        assert href == f"/plans/{plan_id}/mission?format={fmt}"
+        assert server.client().get(href).status_code == 200
+
+    # fly on the built-in vehicle and read the report on the page
+    assert "sim" in page.eval_on_selector_all("#vehicle-select option", "os => os.map(o => o.value)")
+    page.click("#fly-btn")
+    _wait_text(page, "#report-summary", "cross-track", 200)
+    summary = _text(page, "#report-summary")
+    assert "inspection points reached" in summary and "min clearance" in summary
+    legs = page.locator("#legs-table tbody tr")
+    assert legs.count() == 1 + 4  # ground -> start, then the 4 legs between scene2's 5 fixed points
+    assert "flown track" in _trace_names(page, "scene3d")
+    page.wait_for_function("(document.getElementById('xte').data || []).length > 0", timeout=60_000)
+    xte = page.evaluate("({n: document.getElementById('xte').data[0].y.length, "
+                        "shapes: document.getElementById('xte').layout.shapes.length})")
+    assert xte["n"] > 100 and xte["shapes"] >= 1 + 5  # threshold line + start, 3 inspection points, end
+    page.wait_for_timeout(500)
+    SCREENSHOT.parent.mkdir(exist_ok=True)
+    page.screenshot(path=str(SCREENSHOT), full_page=True)
+    _assert_not_blank(SCREENSHOT)
+
+    # a second flight, stopped midway
+    page.click("#fly-btn")
+    _wait_text(page, "#flight-status", "reached item", 120)
+    assert page.is_enabled("#stop-btn")
+    page.click("#stop-btn")
+    spec = server.client().get("/openapi.json").json()
+    if "delete" in spec["paths"].get("/flights/{flight_id}", {}):
+        page.wait_for_function("document.getElementById('stop-btn').disabled", timeout=120_000)
+        status = _text(page, "#flight-status")
+        assert "done" not in status.split(":")[1].split()[0], status
+    else:  # the server cannot stop flights yet: the page must show its answer, not swallow it
+        _wait_text(page, "#message", "Stop failed", 30)
+        assert "405" in _text(page, "#message") or "404" in _text(page, "#message")
+    assert page.foreign == [], f"the page asked other hosts for {page.foreign}"
+    assert page.errors == []
+    print(f"browser test: {time.time() - t0:.1f} s")
+
+
+def _assert_not_blank(png: Path) -> None:
+    from PIL import Image
+
+    im = Image.open(png).convert("RGB")
+    assert im.width >= 1200 and im.height >= 900
+    colours = im.getcolors(maxcolors=1 << 20)
+    assert colours is None or len(colours) > 500, "the screenshot is (nearly) one colour"
+    # the 3-D plot's region is drawn (WebGL worked): many colours there too
+    box = im.crop((450, 80, 1450, 560)).quantize(64)
+    assert len(box.getcolors()) > 8
