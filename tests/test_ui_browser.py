@@ -24,7 +24,7 @@ pytestmark = pytest.mark.timeout(300)
 
 @pytest.fixture(scope="module")
 def server(tmp_path_factory):
-    with ServerProcess(tmp_path_factory.mktemp("serve-ui"), workers=2, env={"CORRIDOR_SIM_SPEEDUP": "10"}) as s:
+    with ServerProcess(tmp_path_factory.mktemp("serve-ui"), workers=2, env={"CORRIDOR_SIM_SPEEDUP": "20"}) as s:
         yield s
 
 
@@ -83,7 +83,10 @@ def test_docs_load_offline(page, server):
     assert page.locator(".opblock").count() > 10  # the operations are listed
     page.goto(server.base + "/redoc")
     page.wait_for_function("document.body.innerText.includes('queue a planning job')", timeout=60_000)
-    assert page.foreign == [], f"the docs asked other hosts for {page.foreign}"
+    # ReDoc's bundle asks for its "API docs by Redocly" badge image and removes it when that
+    # fails (onError in redoc.standalone.js): nothing the docs need comes from another host
+    foreign = [u for u in page.foreign if u != "https://cdn.redoc.ly/redoc/logo-mini.svg"]
+    assert foreign == [], f"the docs asked other hosts for {foreign}"
     assert page.errors == []
 
 
@@ -104,13 +107,15 @@ def test_plan_fly_stop_and_report(page, server):
     assert page.locator("#points-table tbody tr").count() == 5
     assert {"start", "inspection points", "end"} <= set(_trace_names(page, "scene3d"))
     page.select_option("#algorithm", "gspsode")
-    for sel, v in (("#population", "20"), ("#iterations", "15"), ("#waypoints", "5")):
+    for sel, v in (("#population", "40"), ("#iterations", "40"), ("#waypoints", "8")):
         page.fill(sel, v)
     page.click("#plan-btn")
     _wait_text(page, "#plan-status", "done", 150)
+    marks = {"planned": time.time() - t0}
     plan_id = _text(page, "#plan-status").split()[1].rstrip(":")
     plan = server.client().get(f"/plans/{plan_id}").json()
-    assert plan["status"] == "done" and plan["request"]["population"] == 20
+    assert plan["result"]["breakdown"]["feasible"], plan["result"]["breakdown"]  # the screenshot shows a real path
+    assert plan["status"] == "done" and plan["request"]["population"] == 40
     # live progress reached the convergence plot, then the final curve replaced it
     page.wait_for_function("document.getElementById('scene3d').data.some(t => t.name === 'grid reference path')",
                            timeout=60_000)
@@ -137,6 +142,7 @@ def test_plan_fly_stop_and_report(page, server):
     xte = page.evaluate("({n: document.getElementById('xte').data[0].y.length, "
                         "shapes: document.getElementById('xte').layout.shapes.length})")
     assert xte["n"] > 100 and xte["shapes"] >= 1 + 5  # threshold line + start, 3 inspection points, end
+    marks["flown"] = time.time() - t0
     page.wait_for_timeout(500)
     SCREENSHOT.parent.mkdir(exist_ok=True)
     page.screenshot(path=str(SCREENSHOT), full_page=True)
@@ -157,7 +163,8 @@ def test_plan_fly_stop_and_report(page, server):
         assert "405" in _text(page, "#message") or "404" in _text(page, "#message")
     assert page.foreign == [], f"the page asked other hosts for {page.foreign}"
     assert page.errors == []
-    print(f"browser test: {time.time() - t0:.1f} s")
+    marks["stopped"] = time.time() - t0
+    print("browser test, seconds since the page loaded:", {k: round(v, 1) for k, v in marks.items()})
 
 
 def _assert_not_blank(png: Path) -> None:

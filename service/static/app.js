@@ -134,7 +134,7 @@ async function selectMap(id) {
   $("map-info").textContent = `${m.shape.join(" x ")} voxels at ${m.resolution} m, ${m.occupied_cells.toLocaleString()} occupied; ` +
     `bounds ${m.bounds[0].map((v) => v.toFixed(1)).join(", ")} to ${m.bounds[1].map((v) => v.toFixed(1)).join(", ")} m`;
   resetPoints();
-  state.voxels = await api("GET", `/maps/${encodeURIComponent(id)}/voxels?max_points=15000`);
+  state.voxels = await api("GET", `/maps/${encodeURIComponent(id)}/voxels?max_points=8000`);
   draw3d();
 }
 
@@ -342,9 +342,9 @@ async function pollOnce(f) {
   $("flight-status").textContent = `flight ${f.id}: ${d.status}${step}${d.error ? " - " + d.error : ""}`;
   const terminal = !["queued", "running"].includes(d.status);
   const now = Date.now();
-  // the live track is read from the flight's tlog on the server: every 3 s while flying, and
+  // the live track is read from the flight's tlog on the server: every 5 s while flying, and
   // once more (waited for) when the flight has ended, which gives the report's series
-  if (terminal || (d.status === "running" && !state.seriesBusy && now - (state.seriesAt || 0) > 3000)) {
+  if (terminal || (d.status === "running" && !state.seriesBusy && now - (state.seriesAt || 0) > 5000)) {
     if (terminal) { clearInterval(state.flightTimer); state.flightTimer = null; state.flight = null; }
     while (terminal && state.seriesBusy) await new Promise((res) => setTimeout(res, 200));
     state.seriesBusy = true; state.seriesAt = now;
@@ -392,7 +392,7 @@ function drawXte(s) {
     line: { color: "#f9a825", width: 1 } });
   const traces = [{ x: s.t, y: s.xte, mode: "lines", name: "cross-track error", line: { color: "#e65100" } },
     { x: marks.map((p) => p.t_closest_s), y: marks.map((p) => p.closest_3d_m), mode: "markers+text", name: "points",
-      text: marks.map((p) => p.kind === "inspection" ? `P${p.index}` : p.kind), textposition: "top center",
+      text: marks.map((p) => p.kind === "inspection" ? `P${marks.filter((q) => q.kind === "inspection").indexOf(p) + 1}` : p.kind), textposition: "top center",
       marker: { color: "#f9a825", size: 8, symbol: "diamond" } }];
   Plotly.react("xte", traces, { title: { text: `cross-track error over time (target < ${thr} m)`, font: { size: 13 } },
     margin: { l: 55, r: 10, t: 35, b: 45 }, xaxis: { title: "t since arming (s)" }, yaxis: { title: "XTE (m)", rangemode: "tozero" },
