@@ -1,9 +1,11 @@
-# The service, optionally with a Ray cluster and a PX4 SITL vehicle.
-#   docker compose -f docker/compose.yaml up --build                  # service only (built-in sim vehicle)
-#   docker compose -f docker/compose.yaml --profile ray up --build    # planning jobs on a Ray cluster
-#   docker compose -f docker/compose.yaml --profile px4 up --build    # plus a PX4 SITL vehicle "px4"
+# The service, optionally with a Ray cluster and a PX4 SITL vehicle. Exactly one server (`api`)
+# owns the store in every combination of profiles; Ray's containers only read map files.
+#   docker compose -f docker/compose.yaml up --build                                   # service (built-in sim vehicle)
+#   CORRIDOR_BACKEND=ray docker compose -f docker/compose.yaml --profile ray up --build  # plans run on a Ray cluster
+#   docker compose -f docker/compose.yaml --profile px4 up --build                     # plus PX4 SITL (SIH) as vehicle "px4"
 # Set CORRIDOR_API_TOKEN in the environment (or an .env file) first; the service refuses
-# state-changing requests without it. Written carefully but not run here (no Docker engine in CI).
+# state-changing requests without it. Validated against the compose-spec schema
+# (tests/test_deploy_docker.py), not run here: docker/README.md says what was not.
 name: corridor-planner
 
 services:
@@ -15,14 +17,21 @@ services:
     environment:
       CORRIDOR_API_TOKEN: ${CORRIDOR_API_TOKEN:?set CORRIDOR_API_TOKEN}
       CORRIDOR_WORKERS: ${CORRIDOR_WORKERS:-2}
-      # vehicles the API may fly (JSON, pydantic-settings); "px4" listens for the SITL's API link
+      # local worker pool, or "ray" together with --profile ray (the address is used only then)
+      CORRIDOR_BACKEND: ${CORRIDOR_BACKEND:-local}
+      CORRIDOR_RAY_ADDRESS: ray://ray-head:10001
+      # vehicles the API may fly (JSON, pydantic-settings). "px4" listens for the SITL's API
+      # link: the px4-sitl container shares this container's network, so PX4's default
+      # destination (127.0.0.1:14540) is this listener.
       CORRIDOR_VEHICLES: >-
         [{"name": "sim", "kind": "sim", "description": "built-in SITL vehicle"},
-         {"name": "px4", "kind": "mavlink", "url": "udpin://0.0.0.0:14540", "description": "PX4 SITL container"}]
+         {"name": "px4", "kind": "mavlink", "url": "udpin://0.0.0.0:14540", "description": "PX4 SITL (SIH) container"}]
+    depends_on:
+      ray-head: { condition: service_started, required: false }
     restart: unless-stopped
     stop_grace_period: 10s
 
-  # --profile ray: the API submits plans to this cluster (corridor serve --backend ray)
+  # --profile ray: the cluster the api submits plans to when CORRIDOR_BACKEND=ray
   ray-head:
     profiles: ["ray"]
     image: corridor-planner:latest
@@ -30,32 +39,27 @@ services:
                  "--dashboard-host=0.0.0.0", "--num-cpus=${RAY_HEAD_CPUS:-2}"]
     shm_size: 2gb
     ports: ["8265:8265"]
-    volumes: ["corridor-data:/data"]  # the lower-bound task reads the map file by path
+    volumes: ["corridor-data:/data:ro"]  # tasks read the map files by path; only the api writes
   ray-worker:
     profiles: ["ray"]
     image: corridor-planner:latest
     entrypoint: ["ray", "start", "--address=ray-head:6379", "--block"]
     shm_size: 2gb
-    volumes: ["corridor-data:/data"]
+    volumes: ["corridor-data:/data:ro"]
     depends_on: [ray-head]
     deploy: { replicas: 2 }
-  api-ray:
-    profiles: ["ray"]
-    image: corridor-planner:latest
-    command: ["--backend", "ray", "--ray-address", "ray://ray-head:10001"]
-    ports: ["8001:8000"]
-    volumes: ["corridor-data:/data"]
-    environment:
-      CORRIDOR_API_TOKEN: ${CORRIDOR_API_TOKEN:?set CORRIDOR_API_TOKEN}
-    depends_on: [ray-head]
 
-  # --profile px4: headless PX4 SITL (Gazebo) sending its MAVLink API link (14540) to the api
-  # container; the image's argument is the host to send to. Pin the tag you validated against.
+  # --profile px4: the official PX4 SITL image in SIH mode (the simulator inside PX4, no
+  # Gazebo): the model the corridor profile was calibrated on (missions/flights/px4-sih).
   px4-sitl:
     profiles: ["px4"]
-    image: jonasvautherin/px4-gazebo-headless:1.14.3
-    command: ["api"]
+    image: px4io/px4-sitl:latest
+    environment:
+      PX4_SIM_MODEL: sihsim_quadx
+      HEADLESS: "1"
+    network_mode: "service:api"
     depends_on: [api]
+    restart: unless-stopped
 
 volumes:
   corridor-data:

@@ -26,7 +26,20 @@ from mapping.corridor_map import Map
 from mapping.errors import MapError
 from mapping.loaders import load_points, save_points
 
-SCENES_DIR = Path(__file__).resolve().parent.parent / "missions" / "scenes"
+def _scenes_dir() -> Path:
+    """Where the benchmark scenes live: ``$CORRIDOR_SCENES_DIR`` if set; else the copy an
+    installed package carries (``mapping/scene_files``, written by setup.py's build step); else
+    the checkout's ``missions/scenes`` (editable installs and running from the repository)."""
+    env = os.environ.get("CORRIDOR_SCENES_DIR")
+    if env:
+        return Path(env).expanduser()
+    packaged = Path(__file__).resolve().parent / "scene_files"
+    if packaged.is_dir():
+        return packaged
+    return Path(__file__).resolve().parent.parent / "missions" / "scenes"
+
+
+SCENES_DIR = _scenes_dir()
 GENERATOR_VERSION = "2"
 
 

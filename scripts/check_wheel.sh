@@ -1,0 +1,6 @@
+#!/usr/bin/env bash
+# Build the wheel, install it into a fresh python3.11 venv, start `corridor serve` from an empty
+# folder, list scene1-3 and plan one (tests/test_deploy_wheel.py; prints the timings).
+set -euo pipefail
+cd "$(dirname "$0")/.."
+exec .venv/bin/python -m pytest tests/test_deploy_wheel.py -q -s -p no:cacheprovider "$@"
