@@ -21,11 +21,25 @@ COMMANDS = {
     "sim": "cli.sim_cmd",
     "replay": "cli.replay_cmd",
     "serve": "cli.serve_cmd",
+    "mission": "cli.mission_cmd",
 }
+
+
+def _version() -> str:
+    """The installed distribution's version (what pip shows), else the source tree's."""
+    try:
+        from importlib.metadata import PackageNotFoundError, version
+
+        return version("corridor-planner")
+    except PackageNotFoundError:  # running from a checkout that was never installed
+        from service import __version__
+
+        return __version__
 
 
 def build_parser(only: str | None = None) -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="corridor", description="UAV inspection path planning for urban pipe corridors")
+    parser.add_argument("--version", action="version", version=f"corridor {_version()}")
     sub = parser.add_subparsers(dest="command", metavar="COMMAND")
     for name, module in COMMANDS.items():
         if only and name != only:

@@ -35,6 +35,23 @@ def _profile_query_model() -> type[BaseModel]:
 MissionQuery = _profile_query_model()
 
 
+def map_home(m, plan_doc: dict):
+    """(home, georeference) from a map's georeference: home is the floor under the plan's start
+    point, projected from the map origin's lat/lon/alt; the georeference makes the mission
+    fly the map's own projection (``build_mission(georeference=...)``). ``(None, None)`` when
+    the map has none."""
+    if m is None or getattr(m, "georef", None) is None:
+        return None, None
+    from flight import GeoPoint
+    from flight.geo import enu_to_geodetic
+    from flight.mission import PlannedPath, floor_below
+
+    geo = GeoPoint(*m.georef)
+    start = PlannedPath.from_json(plan_doc).start
+    lat, lon, alt = enu_to_geodetic(geo, [float(start[0]), float(start[1]), floor_below(m, start)])
+    return GeoPoint(float(lat), float(lon), float(alt)), geo
+
+
 def _checked_numbers(q: BaseModel) -> dict:
     import math
 
@@ -61,13 +78,15 @@ def build_for_plan(plan_row: dict, q: BaseModel, maps=None):
             m = maps.load(plan_row["map_id"])
         except KeyError:
             m = None
+    geo = None
     if home_q["home_lat"] is not None or home_q["home_lon"] is not None:
         if home_q["home_lat"] is None or home_q["home_lon"] is None:
             raise HTTPException(400, "home_lat and home_lon must be given together")
         home = GeoPoint(home_q["home_lat"], home_q["home_lon"], home_q["home_alt"] or 0.0)
     else:
-        home = GeoPoint(**DEFAULT_HOME)
-    return build_mission(doc, profile, home, map=m), profile
+        home, geo = map_home(m, doc)  # the map's georeference, when it has one
+        home = home or GeoPoint(**DEFAULT_HOME)
+    return build_mission(doc, profile, home, map=m, georeference=geo), profile
 
 
 def mission_response(plan_row: dict, q: BaseModel, maps=None):
