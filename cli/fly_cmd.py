@@ -7,15 +7,16 @@ from __future__ import annotations
 
 import argparse
 import json
-import sys
+import time
 from pathlib import Path
 
+from cli import fly_extras
 from cli.common import add_common, emit, out_dir
 
 
 def register(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser("fly", help="fly a planned path (or plan a scene and fly it) on a MAVLink vehicle")
-    p.add_argument("source", help="a scene name (scene1, scene2, scene3: planned first) or a path.json")
+    p.add_argument("source", help="a scene name (scene1, scene2, scene3: planned first), a path.json, or a QGroundControl .plan")
     p.add_argument("--vehicle", metavar="URL", default=None,
                    help="MAVLink connection URL (PX4 SITL: udpin://0.0.0.0:14540); default: start the built-in vehicle")
     p.add_argument("--speed", type=float, default=None, help="cruise speed m/s (profile default 1.0)")
@@ -31,6 +32,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--iterations", type=int, default=60, help="planner iterations when flying a scene")
     p.add_argument("--waypoints", type=int, default=8, help="planner waypoints per leg when flying a scene")
     p.add_argument("--strict", action="store_true", help="exit 1 when a target (points reached, max XTE, clearance) is missed")
+    fly_extras.add_options(p)
     add_common(p)
     p.set_defaults(func=fly_cmd)
 
@@ -53,7 +55,9 @@ def fly_cmd(args: argparse.Namespace) -> int:
     from mapping.scenes import resolve_scene_path
 
     src = args.source
-    if resolve_scene_path(src):
+    if src.endswith(".plan"):
+        plan, name = None, Path(src).stem  # flown as it is: fly_extras.fly_plan_file
+    elif resolve_scene_path(src):
         plan = _plan_scene(src, args)
         name = src
     else:
@@ -79,20 +83,22 @@ def fly_cmd(args: argparse.Namespace) -> int:
     if args.speedup <= 0:
         raise FlightError(f"--speedup must be > 0, got {args.speedup}")
     out = out_dir(args, f"out/fly-{name}")
-    (out / "path.json").write_text(json.dumps(plan))
-
-    def progress(ev: dict) -> None:
-        if args.json:
-            return
-        if ev.get("event") == "reached":
-            what = "the landing item" if ev["seq"] > ev["of"] else f"item {ev['seq']} of {ev['of']}"
-            sys.stderr.write(f"  t={ev['t']:6.1f} s  reached {what}\n")
-        elif ev.get("event") == "vehicle":
-            sys.stderr.write(f"  built-in vehicle on {ev['url']} (speed-up {ev['speedup']}, noise {ev['noise']})\n")
-
-    rep = fly_plan(plan, args.vehicle, profile, out, progress=progress, speedup=args.speedup, noise=args.noise,
-                   seed=args.seed)
+    progress = fly_extras.progress_printer(args)
+    t0 = time.time()
+    try:
+        if plan is None:
+            rep = fly_extras.fly_plan_file(Path(src), args.vehicle, profile, out, progress, speedup=args.speedup,
+                                           noise=args.noise, seed=args.seed)
+        else:
+            (out / "path.json").write_text(json.dumps(plan))
+            rep = fly_plan(plan, args.vehicle, profile, out, progress=progress, speedup=args.speedup, noise=args.noise,
+                           seed=args.seed)
+    finally:
+        progress.close()
     emit(args, rep, human)
+    if args.junit:
+        fly_extras.write_junit(args.junit, f"corridor fly {name}", fly_extras.junit_cases_fly(rep), time.time() - t0,
+                               fly_extras.report_summary_properties(rep))
     return 1 if args.strict and not rep["targets"]["all_met"] else 0
 
 

@@ -6,6 +6,7 @@ from __future__ import annotations
 import argparse
 import json
 
+from cli import fly_extras
 from cli.common import add_common, emit
 
 
@@ -24,6 +25,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--summary-mode", action="store_true",
                    help="plain nearest-segment distances (summary.json's definition) instead of progress-aware matching")
     p.add_argument("--profile", metavar="FILE.json", help="flight profile the plan was flown with (JSON object)")
+    fly_extras.add_options(p, progress=False)
     add_common(p)
     p.set_defaults(func=replay_cmd)
 
@@ -47,6 +49,9 @@ def replay_cmd(args: argparse.Namespace) -> int:
     rep = dict(res.report)
     rep["files"] = res.files
     emit(args, rep, human)
+    if args.junit:
+        fly_extras.write_junit(args.junit, f"corridor replay {args.tlog}", fly_extras.junit_cases_replay(rep), 0.0,
+                               fly_extras.report_summary_properties(rep))
     return 0 if res.passed else 1
 
 
