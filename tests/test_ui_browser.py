@@ -177,3 +177,33 @@ def _assert_not_blank(png: Path) -> None:
     # the 3-D plot's region is drawn (WebGL worked): many colours there too
     box = im.crop((450, 80, 1450, 560)).quantize(64)
     assert len(box.getcolors()) > 8
+
+
+def test_upload_a_point_cloud(page, server, tmp_path):
+    """Upload from the page: the new map is selected and drawn, with a start and an end to edit."""
+    import numpy as np
+
+    g = np.mgrid[0:10:0.1, 0:3:0.1]
+    floor = np.c_[g[0].ravel(), g[1].ravel(), np.zeros(g[0].size)]
+    ceiling = floor + [0, 0, 3.0]
+    w = np.mgrid[0:10:0.1, 0:3:0.1]
+    wall = np.c_[w[0].ravel(), np.zeros(w[0].size), w[1].ravel()]
+    pts = np.vstack([floor, ceiling, wall, wall + [0, 3.0, 0]])
+    f = tmp_path / "tube.xyz"
+    f.write_text("\n".join(f"{x:.3f} {y:.3f} {z:.3f}" for x, y, z in pts))
+    page.goto(server.base + "/")
+    page.wait_for_selector("body[data-ready='1']", timeout=60_000)
+    page.fill("#token", server.token)
+    page.click("#map-section summary")
+    page.set_input_files("#upload-file", str(f))
+    page.fill("#upload-res", "0.2")
+    page.click("#upload-btn")
+    _wait_text(page, "#message", "created", 60)
+    map_id = page.input_value("#map-select")
+    assert map_id.startswith("map-")
+    info = server.client().get(f"/maps/{map_id}").json()
+    assert info["resolution"] == 0.2 and info["name"] == "tube"
+    page.wait_for_function("document.getElementById('scene3d').data.some(t => (t.name || '').startsWith('occupied voxels'))",
+                           timeout=30_000)
+    assert [r.split()[0] for r in page.locator("#points-table tbody tr").all_inner_texts()] == ["start", "end"]
+    assert page.foreign == [] and page.errors == []
