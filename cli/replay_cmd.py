@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import time
 
 from cli import fly_extras
 from cli.common import add_common, emit
@@ -42,6 +43,7 @@ def replay_cmd(args: argparse.Namespace) -> int:
                 profile = Profile.from_json(json.load(fh))
         except (OSError, json.JSONDecodeError) as exc:
             raise FlightFileError(f"cannot read profile {args.profile}: {exc}") from exc
+    t0 = time.time()
     res = replay_tlog(args.tlog, args.plan, map=args.map, profile=profile, max_xte=args.max_xte,
                       max_xte_rms=args.max_xte_rms, max_xte_horizontal=args.max_xte_horizontal,
                       min_clearance=args.min_clearance, require_reached=not args.allow_missed,
@@ -50,7 +52,7 @@ def replay_cmd(args: argparse.Namespace) -> int:
     rep["files"] = res.files
     emit(args, rep, human)
     if args.junit:
-        fly_extras.write_junit(args.junit, f"corridor replay {args.tlog}", fly_extras.junit_cases_replay(rep), 0.0,
+        fly_extras.write_junit(args.junit, f"corridor replay {args.tlog}", fly_extras.junit_cases_replay(rep), time.time() - t0,
                                fly_extras.report_summary_properties(rep))
     return 0 if res.passed else 1
 
