@@ -1,13 +1,14 @@
 """The operator page in a real browser (Playwright driving Debian's chromium) against a real
 ``corridor serve`` process: load the page, plan scene2, watch the path appear, fly it on the
 built-in vehicle, read the report on the page, start a second flight and stop it midway, and
-save a screenshot (docs/operator-page.png, shown in the README). Every request the page makes
+save a screenshot (docs/operator-page.png, shown in the README; refreshed with CORRIDOR_UPDATE_SCREENSHOT=1). Every request the page makes
 must go to this server: no CDN.
 
 Needs ``apt-get install chromium`` (scripts/setup.sh does it) and the ``playwright`` package;
 Playwright's own browser download is not used."""
 from __future__ import annotations
 
+import os
 import time
 from pathlib import Path
 from urllib.parse import urlparse
@@ -17,7 +18,9 @@ import pytest
 from service.testing import ServerProcess
 
 CHROMIUM = Path("/usr/bin/chromium")
-SCREENSHOT = Path(__file__).resolve().parent.parent / "docs" / "operator-page.png"
+# the README's picture; refreshed when CORRIDOR_UPDATE_SCREENSHOT=1 (else written to a temp folder,
+# so a test run leaves the checkout clean)
+DOCS_SCREENSHOT = Path(__file__).resolve().parent.parent / "docs" / "operator-page.png"
 
 pytestmark = pytest.mark.timeout(300)
 
@@ -90,7 +93,8 @@ def test_docs_load_offline(page, server):
     assert page.errors == []
 
 
-def test_plan_fly_stop_and_report(page, server):
+def test_plan_fly_stop_and_report(page, server, tmp_path):
+    shot = DOCS_SCREENSHOT if os.environ.get("CORRIDOR_UPDATE_SCREENSHOT") == "1" else tmp_path / "operator-page.png"
     t0 = time.time()
     page.goto(server.base + "/")
     page.wait_for_selector("body[data-ready='1']", timeout=60_000)
@@ -144,9 +148,8 @@ def test_plan_fly_stop_and_report(page, server):
     assert xte["n"] > 100 and xte["shapes"] >= 1 + 5  # threshold line + start, 3 inspection points, end
     marks["flown"] = time.time() - t0
     page.wait_for_timeout(500)
-    SCREENSHOT.parent.mkdir(exist_ok=True)
-    page.screenshot(path=str(SCREENSHOT), full_page=True)
-    _assert_not_blank(SCREENSHOT)
+    page.screenshot(path=str(shot), full_page=True)
+    _assert_not_blank(shot)
 
     # a second flight, stopped midway
     page.click("#fly-btn")
