@@ -1,8 +1,14 @@
 """A non-editable install works: build the wheel like a user would, install it into a fresh
 venv (``python3.11 -m venv``, nothing from this checkout on the path), start ``corridor serve``
 from an empty folder, and check that it lists scene1-3, plans one, and serves the operator page
-and the offline docs. Slow (a fresh venv installs every dependency; pip's cache makes it a
-couple of minutes), so marked ``slow``; ``scripts/check_wheel.sh`` runs the same check by hand."""
+and the offline docs.
+
+By default the fresh venv borrows the dependencies already installed in the test's own
+environment (a ``.pth`` line naming its site-packages: ``.pth`` files there, such as the
+editable install's, are not processed, so the project itself comes only from the wheel) and
+the wheel goes in with ``--no-deps``: that checks everything the wheel carries in about a
+minute. ``CORRIDOR_WHEEL_FULL=1`` (``scripts/check_wheel.sh``) installs every dependency from
+the registry into the fresh venv instead: about 11 minutes here."""
 from __future__ import annotations
 
 import os
@@ -47,17 +53,31 @@ def test_wheel_in_a_fresh_venv_serves_the_scenes_and_plans(tmp_path):
     t = time.time()
     py = shutil.which("python3.11") or sys.executable
     venv = tmp_path / "venv"
-    _run([py, "-m", "venv", str(venv)])
-    _run([str(venv / "bin" / "pip"), "install", "-q", str(wheel)], env=_clean_env())
-    figures["fresh venv + pip install wheel"] = time.time() - t
+    full = os.environ.get("CORRIDOR_WHEEL_FULL") == "1"
+    _run([py, "-m", "venv", str(venv)] + ([] if full else ["--without-pip"]))
+    if full:
+        _run([str(venv / "bin" / "pip"), "install", "-q", str(wheel)], env=_clean_env())
+        figures["fresh venv + pip install wheel with every dependency"] = time.time() - t
+    else:
+        import sysconfig
+
+        site = Path(_run([str(venv / "bin" / "python"), "-c", "import sysconfig; print(sysconfig.get_paths()['purelib'])"]
+                         ).stdout.strip())
+        (site / "borrowed-deps.pth").write_text(sysconfig.get_paths()["purelib"] + "\n")
+        _run([sys.executable, "-m", "pip", "--python", str(venv / "bin" / "python"), "install", "-q", "--no-deps",
+              str(wheel)], env=_clean_env())
+        figures["fresh venv + pip install --no-deps wheel (dependencies borrowed)"] = time.time() - t
 
     work = tmp_path / "empty"
     work.mkdir()
-    r = _run([str(venv / "bin" / "python"), "-c", "import mapping.scenes as s, service; "
-              "print(s.SCENES_DIR); print(s.scene_names()); print(service.__file__)"], cwd=work, env=_clean_env())
-    scenes_dir, names, service_file = r.stdout.split("\n")[:3]
-    assert str(venv) in scenes_dir and str(venv) in service_file, r.stdout  # the installed copy, not the checkout
+    r = _run([str(venv / "bin" / "python"), "-c", "import mapping.scenes as s, service, cli.main; "
+              "print(s.SCENES_DIR); print(s.scene_names()); print(service.__file__); print(cli.main.__file__)"],
+             cwd=work, env=_clean_env())
+    scenes_dir, names, *files = r.stdout.split("\n")[:4]
+    assert all(str(venv) in f for f in (scenes_dir, *files)), r.stdout  # the installed copy, not the checkout
     assert names == "['scene1', 'scene2', 'scene3']"
+    version = _run([str(venv / "bin" / "corridor"), "--version"], cwd=work, env=_clean_env()).stdout.strip()
+    assert version.startswith("corridor ")
 
     port = free_port()
     log = open(tmp_path / "server.log", "wb")
