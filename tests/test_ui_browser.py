@@ -22,7 +22,7 @@ CHROMIUM = Path("/usr/bin/chromium")
 # so a test run leaves the checkout clean)
 DOCS_SCREENSHOT = Path(__file__).resolve().parent.parent / "docs" / "operator-page.png"
 
-pytestmark = pytest.mark.timeout(300)
+pytestmark = pytest.mark.timeout(900)  # generous: the machine is shared; ~90 s when it is not
 
 
 @pytest.fixture(scope="module")
@@ -81,11 +81,11 @@ def test_docs_load_offline(page, server):
     """/docs and /redoc render from assets this server serves (the route handler aborts and
     records any request to another host)."""
     page.goto(server.base + "/docs")
-    page.wait_for_selector(".swagger-ui .info .title", timeout=60_000)
+    page.wait_for_selector(".swagger-ui .info .title", timeout=180_000)
     assert "corridor-planner" in _text(page, ".swagger-ui .info .title")
     assert page.locator(".opblock").count() > 10  # the operations are listed
     page.goto(server.base + "/redoc")
-    page.wait_for_function("document.body.innerText.includes('queue a planning job')", timeout=60_000)
+    page.wait_for_function("document.body.innerText.includes('queue a planning job')", timeout=180_000)
     # ReDoc's bundle asks for its "API docs by Redocly" badge image and removes it when that
     # fails (onError in redoc.standalone.js): nothing the docs need comes from another host
     foreign = [u for u in page.foreign if u != "https://cdn.redoc.ly/redoc/logo-mini.svg"]
@@ -97,14 +97,14 @@ def test_plan_fly_stop_and_report(page, server, tmp_path):
     shot = DOCS_SCREENSHOT if os.environ.get("CORRIDOR_UPDATE_SCREENSHOT") == "1" else tmp_path / "operator-page.png"
     t0 = time.time()
     page.goto(server.base + "/")
-    page.wait_for_selector("body[data-ready='1']", timeout=60_000)
+    page.wait_for_selector("body[data-ready='1']", timeout=180_000)
     # reads are open, writes need the token: without it the page says so
     page.select_option("#map-select", "scene2")
     page.wait_for_function("document.getElementById('scene3d').data && "
                            "document.getElementById('scene3d').data.some(t => (t.name || '').startsWith('occupied voxels'))",
-                           timeout=60_000)
+                           timeout=180_000)
     page.click("#plan-btn")
-    _wait_text(page, "#message", "API token", 10)
+    _wait_text(page, "#message", "API token", 60)
     page.fill("#token", server.token)
 
     # scene2's mission shows in the editable table: start, 3 inspection points, end
@@ -114,7 +114,7 @@ def test_plan_fly_stop_and_report(page, server, tmp_path):
     for sel, v in (("#population", "40"), ("#iterations", "40"), ("#waypoints", "8")):
         page.fill(sel, v)
     page.click("#plan-btn")
-    _wait_text(page, "#plan-status", "done", 150)
+    _wait_text(page, "#plan-status", "done", 400)
     marks = {"planned": time.time() - t0}
     plan_id = _text(page, "#plan-status").split()[1].rstrip(":")
     plan = server.client().get(f"/plans/{plan_id}").json()
@@ -122,7 +122,7 @@ def test_plan_fly_stop_and_report(page, server, tmp_path):
     assert plan["status"] == "done" and plan["request"]["population"] == 40
     # live progress reached the convergence plot, then the final curve replaced it
     page.wait_for_function("document.getElementById('scene3d').data.some(t => t.name === 'grid reference path')",
-                           timeout=60_000)
+                           timeout=180_000)
     assert {"planned path", "grid reference path"} <= set(_trace_names(page, "scene3d"))
     curve = page.evaluate("document.getElementById('convergence').data[0].y")
     assert curve == pytest.approx(plan["result"]["curve"])
@@ -136,13 +136,15 @@ def test_plan_fly_stop_and_report(page, server, tmp_path):
     # fly on the built-in vehicle and read the report on the page
     assert "sim" in page.eval_on_selector_all("#vehicle-select option", "os => os.map(o => o.value)")
     page.click("#fly-btn")
-    _wait_text(page, "#report-summary", "cross-track", 200)
+    _wait_text(page, "#report-summary", "cross-track", 400)
     summary = _text(page, "#report-summary")
     assert "inspection points reached" in summary and "min clearance" in summary
     legs = page.locator("#legs-table tbody tr")
     assert legs.count() == 1 + 4  # ground -> start, then the 4 legs between scene2's 5 fixed points
     assert "flown track" in _trace_names(page, "scene3d")
-    page.wait_for_function("(document.getElementById('xte').data || []).length > 0", timeout=60_000)
+    # the track was drawn while the vehicle flew (from GET /flights/{id}/series), not only at the end
+    assert int(page.get_attribute("body", "data-live-track") or 0) >= 1
+    page.wait_for_function("(document.getElementById('xte').data || []).length > 0", timeout=180_000)
     xte = page.evaluate("({n: document.getElementById('xte').data[0].y.length, "
                         "shapes: document.getElementById('xte').layout.shapes.length})")
     assert xte["n"] > 100 and xte["shapes"] >= 1 + 5  # threshold line + start, 3 inspection points, end
@@ -153,7 +155,7 @@ def test_plan_fly_stop_and_report(page, server, tmp_path):
 
     # a second flight, stopped midway
     page.click("#fly-btn")
-    _wait_text(page, "#flight-status", "reached item", 120)
+    _wait_text(page, "#flight-status", "reached item", 240)
     assert page.is_enabled("#stop-btn")
     page.click("#stop-btn")
     spec = server.client().get("/openapi.json").json()
@@ -162,7 +164,7 @@ def test_plan_fly_stop_and_report(page, server, tmp_path):
         status = _text(page, "#flight-status")
         assert "done" not in status.split(":")[1].split()[0], status
     else:  # the server cannot stop flights yet: the page must show its answer, not swallow it
-        _wait_text(page, "#message", "Stop failed", 30)
+        _wait_text(page, "#message", "Stop failed", 120)
         assert "405" in _text(page, "#message") or "404" in _text(page, "#message")
     assert page.foreign == [], f"the page asked other hosts for {page.foreign}"
     assert page.errors == []
@@ -195,18 +197,18 @@ def test_upload_a_point_cloud(page, server, tmp_path):
     f = tmp_path / "tube.xyz"
     f.write_text("\n".join(f"{x:.3f} {y:.3f} {z:.3f}" for x, y, z in pts))
     page.goto(server.base + "/")
-    page.wait_for_selector("body[data-ready='1']", timeout=60_000)
+    page.wait_for_selector("body[data-ready='1']", timeout=180_000)
     page.fill("#token", server.token)
     page.click("#map-section summary")
     page.set_input_files("#upload-file", str(f))
     page.fill("#upload-res", "0.2")
     page.click("#upload-btn")
-    _wait_text(page, "#message", "created", 60)
+    _wait_text(page, "#message", "created", 240)
     map_id = page.input_value("#map-select")
     assert map_id.startswith("map-")
     info = server.client().get(f"/maps/{map_id}").json()
     assert info["resolution"] == 0.2 and info["name"] == "tube"
     page.wait_for_function("document.getElementById('scene3d').data.some(t => (t.name || '').startsWith('occupied voxels'))",
-                           timeout=30_000)
+                           timeout=120_000)
     assert [r.split()[0] for r in page.locator("#points-table tbody tr").all_inner_texts()] == ["start", "end"]
     assert page.foreign == [] and page.errors == []

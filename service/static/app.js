@@ -303,6 +303,8 @@ async function loadVehicles() {
 async function fly() {
   if (!state.plan) throw new Error("plan first: there is no finished plan to fly");
   state.flown = null;
+  document.body.dataset.liveTrack = "0";  // live track updates drawn during this flight
+  draw3d();
   const acc = await api("POST", "/flights", { plan_id: state.plan.id, vehicle: $("vehicle-select").value });
   showMessage("");
   state.flight = { id: acc.id, status: acc.status };
@@ -342,15 +344,18 @@ async function pollOnce(f) {
   $("flight-status").textContent = `flight ${f.id}: ${d.status}${step}${d.error ? " - " + d.error : ""}`;
   const terminal = !["queued", "running"].includes(d.status);
   const now = Date.now();
-  // the live track is read from the flight's tlog on the server: every 5 s while flying, and
+  // the live track is read from the flight's tlog on the server: every 3 s while flying, and
   // once more (waited for) when the flight has ended, which gives the report's series
-  if (terminal || (d.status === "running" && !state.seriesBusy && now - (state.seriesAt || 0) > 5000)) {
+  if (terminal || (d.status === "running" && !state.seriesBusy && now - (state.seriesAt || 0) > 3000)) {
     if (terminal) { clearInterval(state.flightTimer); state.flightTimer = null; state.flight = null; }
     while (terminal && state.seriesBusy) await new Promise((res) => setTimeout(res, 200));
     state.seriesBusy = true; state.seriesAt = now;
     try {
       const s = await api("GET", `/flights/${encodeURIComponent(f.id)}/series?max_points=2000`);
-      if (s.flown.length) { state.flown = s.flown; draw3d(); }
+      if (s.flown.length) {
+        state.flown = s.flown; draw3d();
+        if (!s.complete) document.body.dataset.liveTrack = String((+document.body.dataset.liveTrack || 0) + 1);
+      }
       if (s.complete) drawXte(s);
     } finally { state.seriesBusy = false; }
   }
