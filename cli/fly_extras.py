@@ -30,7 +30,11 @@ def progress_printer(args: argparse.Namespace) -> Callable[[dict], None]:
         if silent:
             return
         if ev.get("event") == "vehicle":
-            sys.stderr.write(f"  built-in vehicle on {ev['url']} (speed-up {ev['speedup']}, noise {ev['noise']})\n")
+            what = ev.get("description") or f"built-in vehicle (speed-up {ev.get('speedup')}, noise {ev.get('noise')})"
+            sys.stderr.write(f"  {what} on {ev['url']}\n")
+        elif ev.get("event") in ("stopping", "stalled"):
+            line = f"  t={ev['t']:6.1f} s  {ev['why']}"
+            (state["bar"].write(line, file=sys.stderr) if state["bar"] is not None else sys.stderr.write(line + "\n"))
         elif ev.get("event") == "reached":
             from tqdm import tqdm
 
@@ -53,13 +57,20 @@ def progress_printer(args: argparse.Namespace) -> Callable[[dict], None]:
 
 # ---- JUnit ------------------------------------------------------------------------------
 def junit_cases_fly(rep: dict) -> list[tuple[str, str | None]]:
-    """(name, failure message or None) per target ``corridor fly --strict`` checks."""
+    """(name, failure message or None) per target ``corridor fly --strict`` checks
+    (``rep["targets"]``, see ``flight.run.targets``)."""
     tg, ct, cl = rep["targets"], rep["cross_track"], rep.get("clearance") or {}
-    w = rep["worst"]
-    cases = [("inspection points reached", None if tg["inspection_points_reached"] else
-              f"missed {rep['inspection_points_missed']}"),
-             (f"max cross-track error < {tg['max_xte_limit_m']} m", None if tg["max_xte_ok"] else
-              f"max cross-track error {ct['max_m']:.2f} m at t={w['t_s']:.1f} s on {w['leg_name']}")]
+    w = rep.get("worst") or {}
+    cases = []
+    if "completed" in tg:
+        cases.append(("mission completed", None if tg["completed"] else rep.get("end") or "not completed"))
+    cases.append(("inspection points reached", None if tg["inspection_points_reached"] else
+                  f"missed {rep['inspection_points_missed']}"))
+    cases.append((f"max cross-track error <= {tg['max_xte_limit_m']} m", None if tg["max_xte_ok"] else
+                  f"max cross-track error {ct['max_m']:.2f} m at t={w.get('t_s', 0):.1f} s on {w.get('leg_name')}"))
+    if "rms_xte_ok" in tg:
+        cases.append((f"RMS cross-track error <= {tg['rms_xte_limit_m']} m", None if tg["rms_xte_ok"] else
+                      f"RMS cross-track error {ct['rms_m']:.2f} m"))
     if tg.get("clearance_ok") is not None:
         cases.append(("clearance above the UAV radius", None if tg["clearance_ok"] else
                       f"flown track came within {cl.get('min_m', 0):.2f} m of an obstacle at t={cl.get('t_s', 0):.1f} s"))
@@ -122,54 +133,57 @@ def report_summary_properties(rep: dict) -> dict:
 
 
 # ---- flying a .plan ---------------------------------------------------------------------
-def fly_plan_file(path: Path, url: str | None, profile, out: Path, progress, *, speedup: float, noise: float,
-                  seed: int) -> dict:
+#: how far a real vehicle's home may be from a .plan's planned home before flying it is refused
+PLAN_HOME_TOLERANCE_M = 50.0
+
+
+def fly_plan_file(path: Path, spec: str | None, profile, out: Path, progress, *, speedup: float, noise: float,
+                  seed: int, stop_event=None) -> dict:
     """Fly a QGroundControl ``.plan`` with its own items (speeds, radii, holds as written) and
-    report against its waypoints. The built-in vehicle starts at the file's planned home; a
-    real vehicle flies the items where the file puts them (absolute lat/lon)."""
-    from flight.client import fly_mission
-    from flight.files import export_plan, import_plan
-    from flight.mission import items_to_json, mission_from_items
-    from flight.report import analyse, save_report_png
-    from flight.run import TARGET_MAX_XTE_M, _recorded_track, flight_timeout
-    from flight.client import Timeouts
-    from flight.errors import FlightFileError
-    from planner.result import json_safe
+    report against its waypoints. The built-in vehicle starts at the file's planned home; any
+    other vehicle must report a home within ``PLAN_HOME_TOLERANCE_M`` of it, because the items'
+    latitudes and longitudes are flown as they are."""
+    from flight.client import Timeouts, fly_mission
+    from flight.errors import FlightError, FlightFileError
+    from flight.files import import_plan
+    from flight.geo import geodetic_to_enu
+    from flight.mission import mission_from_items
+    from flight.run import _write_report, flight_timeout
+    from flight.vehicles import BUILTIN, open_vehicle, vehicle_kind
 
     mf = import_plan(path)
     if mf.home is None:
         raise FlightFileError(f"{path}: no plannedHomePosition: cannot tell where the mission starts")
     mission = mission_from_items(mf.items, mf.home, profile, name=path.stem)
-    handle = None
-    if url is None:
-        from flight.sim import launch_vehicle
+    options = {"home": (mf.home.lat, mf.home.lon, mf.home.alt)} if vehicle_kind(spec) == BUILTIN else None
 
-        handle = launch_vehicle(speedup=speedup, noise=noise, seed=seed, home=(mf.home.lat, mf.home.lon, mf.home.alt))
-        url = handle.url
-        progress({"event": "vehicle", "url": url, "builtin": True, "speedup": speedup, "noise": noise})
-    tlog = out / "flight.tlog"
-    try:
-        res = fly_mission(lambda home: mission, url, params=profile.px4_params(), tlog_path=tlog,
-                          timeouts=Timeouts(flight=flight_timeout(mission, profile)), progress=progress)
-    finally:
-        if handle is not None:
-            handle.stop()
-    track, source = _recorded_track(tlog, mission, res.track)
-    track.to_csv(out / "track.csv")
-    export_plan(mission, out / "mission.plan")
-    (out / "mission_items.json").write_text(json.dumps({"items": items_to_json(mission.items)}, indent=1))
-    analysis = analyse(track, mission)
-    png = save_report_png(analysis, out / "report.png")
-    rep = dict(analysis.report)
-    max_xte = rep["cross_track"]["max_m"]
-    rep["targets"] = {"inspection_points_reached": bool(rep["inspection_points_reached"]), "max_xte_m": max_xte,
-                      "max_xte_limit_m": TARGET_MAX_XTE_M, "max_xte_ok": bool(max_xte < TARGET_MAX_XTE_M),
-                      "clearance_ok": None}
-    rep["targets"]["all_met"] = bool(rep["targets"]["inspection_points_reached"] and rep["targets"]["max_xte_ok"])
-    rep["flight"] = {"url": url, "track_source": source, "builtin_vehicle": handle is not None, "source_file": str(path),
-                     "home": mission.home.as_dict(), "wall_s": round(res.wall_s, 2), "vehicle_s": round(res.vehicle_s, 2)}
-    rep["files"] = {"report": str(out / "report.json"), "track": str(out / "track.csv"), "tlog": str(tlog),
-                    "mission_plan": str(out / "mission.plan"), "png": str(png)}
-    rep = json_safe(rep)
+    def checked(home):
+        d = geodetic_to_enu(mf.home, home.lat, home.lon)
+        off = float((d[0] ** 2 + d[1] ** 2) ** 0.5)
+        if off > PLAN_HOME_TOLERANCE_M:
+            raise FlightError(f"{path}: the vehicle's home ({home.lat:.6f}, {home.lon:.6f}) is {off:.0f} m from the "
+                              f"file's planned home ({mf.home.lat:.6f}, {mf.home.lon:.6f}); refusing to fly its "
+                              f"waypoints from there (limit {PLAN_HOME_TOLERANCE_M:.0f} m)")
+        return mission
+
+    failure, res = None, None
+    with open_vehicle(spec, speedup=speedup, noise=noise, seed=seed, vehicle_options=options) as vehicle:
+        progress({"event": "vehicle", "url": vehicle.url, "kind": vehicle.kind, "speedup": speedup, "noise": noise,
+                  "description": vehicle.description})
+        try:
+            res = fly_mission(checked, vehicle.url, params=profile.px4_params(), tlog_path=out / "flight.tlog",
+                              timeouts=Timeouts(flight=flight_timeout(mission, profile)), progress=progress,
+                              stop_event=stop_event, stall_s=profile.stall_s)
+        except FlightError as exc:
+            if getattr(exc, "track", None) is None or not len(exc.track):
+                raise
+            failure = exc
+        finally:
+            logs = vehicle.collect_logs(str(out))
+    rep = _write_report(out, mission, res, failure, None, {}, vehicle, logs, speedup, noise)
+    rep["flight"]["source_file"] = str(path)
     (out / "report.json").write_text(json.dumps(rep, indent=1))
+    if failure is not None:
+        failure.report = rep
+        raise failure
     return rep

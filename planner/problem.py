@@ -56,7 +56,7 @@ from planner.errors import PlanError
 try:  # numba is a dependency; the numpy reference still works without it
     import numba
 except ImportError:  # pragma: no cover
-    numba = None
+    numba = None  # type: ignore[assignment]
 
 #: Cost given to a path with a non-finite coordinate (NaN/inf from a broken update).
 NONFINITE_COST = 1e15
@@ -255,6 +255,10 @@ def _leg_terms_py(W, sph, a, b, pd, has_pd, nd, has_nd, field, shape, strides, o
                             by = py + t * uy
                             bz = pz + t * uz
                             step = max(step, R)
+                        elif sr < 0.0:
+                            # inside solid: every point within -sr has c = 0, so each metre adds
+                            # exactly l to F2 and r to V; one sample stands for the whole stretch
+                            step = max(step, -sr)
                     else:
                         step = max(step, dout)  # outside: coarse steps, the violation only ranks the path
                 w = min(step, L - t)
@@ -363,7 +367,7 @@ class LegProblem:
 
     def _init_views(self) -> None:
         self._field = self._field3.ravel()  # centre distance per voxel, flat (a view)
-        self._kern_flat = None  # (centre distance, safe radius) interleaved, built on first use
+        self._kern_flat: np.ndarray | None = None  # (centre distance, safe radius) interleaved, built on first use
         self._kern_sr = False
 
     def _kernel_field(self) -> np.ndarray:
@@ -373,7 +377,12 @@ class LegProblem:
         if self._kern_flat is None or (self.skip and not self._kern_sr):
             k = np.empty((self._field.size, 2), dtype=np.float32)
             k[:, 0] = self._field
-            k[:, 1] = safe_radius(self._field3, self.resolution, self.safety_distance).ravel() if self.skip else 0.0
+            if self.skip:
+                sr = safe_radius(self._field3, self.resolution, self.safety_distance)
+                rock = solid_radius(self._field3, self.resolution)
+                k[:, 1] = np.where(rock > 0, -rock, sr).ravel()
+            else:
+                k[:, 1] = 0.0
             self._kern_flat, self._kern_sr = k.ravel(), self.skip
         return self._kern_flat
 
@@ -456,6 +465,14 @@ class LegProblem:
 
         return cartesian_to_spherical(W, self.a)
 
+    def to_spherical_near(self, W: np.ndarray) -> np.ndarray:
+        """``to_spherical`` with every azimuth unwrapped to within pi of the centre of the leg's
+        azimuth bounds (the same direction, the angle the bounds can hold)."""
+        S = np.array(self.to_spherical(W), dtype=np.float64)
+        c = 0.5 * (self.sph_lo[:, 2] + self.sph_hi[:, 2])
+        S[..., 2] = c + np.mod(S[..., 2] - c + np.pi, 2 * np.pi) - np.pi
+        return S
+
     def evaluate_spherical(self, S: np.ndarray) -> np.ndarray:
         """(P, N, 3) spherical (rho, psi, phi) -> (P,) costs (conversion inside the kernel;
         equal to ``evaluate(to_cartesian(S))``)."""
@@ -524,6 +541,29 @@ def safe_radius(field: np.ndarray, resolution: float, safety_distance: float) ->
     return sr.astype(np.float32)
 
 
+def solid_radius(field: np.ndarray, resolution: float) -> np.ndarray:
+    """Per voxel, metres: for a voxel whose clearance is 0 (inside or touching an obstacle),
+    the gap from its cube to the nearest voxel cube with clearance > 0 (or the grid's border);
+    0 elsewhere. Every point within that distance has clearance 0, so the kernel can step
+    through solid rock in one stride and still add exactly what uniform samples would (F2 and
+    the violation grow linearly there). Computed like ``safe_radius``."""
+    from scipy import ndimage
+
+    res = float(resolution)
+    solid = (field.astype(np.float64) - 0.5 * res) <= 0.0
+    if not solid.any():
+        return np.zeros(field.shape, np.float32)
+    near = ndimage.binary_dilation(~solid, structure=np.ones((3, 3, 3), bool))
+    rr = ndimage.distance_transform_edt(~near, sampling=res) if not near.all() else np.zeros(field.shape)
+    for ax in range(3):
+        n = field.shape[ax]
+        k = np.arange(n)
+        sh = [1, 1, 1]
+        sh[ax] = n
+        rr = np.minimum(rr, (np.minimum(k, n - 1 - k) * res).reshape(sh))
+    return np.where(solid, rr, 0.0).astype(np.float32)
+
+
 def region_field(m, lo=None, hi=None) -> tuple[np.ndarray, np.ndarray]:
     """The planner's clearance grid of a region of map ``m`` (whole voxels covering [lo, hi],
     clipped to the map): ``Map.distance.centre_distance`` there, capped by each voxel centre's
@@ -567,7 +607,7 @@ def leg_terms_numpy(leg: LegProblem, W: np.ndarray) -> np.ndarray:
     pts = np.concatenate([np.broadcast_to(leg.a, (P, 1, 3)), W, np.broadcast_to(leg.b, (P, 1, 3))], axis=1)
     seg = np.diff(pts, axis=1)  # (P, N+1, 3)
     out = np.zeros((P, N_TERMS))
-    finite = np.isfinite(seg).all(axis=(1, 2))
+    finite = np.asarray(np.isfinite(seg).all(axis=(1, 2)))
     seg = np.where(finite[:, None, None], seg, 0.0)
     pts = np.where(finite[:, None, None], pts, 0.0)
     L = np.sqrt((seg[..., :2] ** 2).sum(-1) + seg[..., 2] ** 2)
@@ -621,7 +661,7 @@ class RouteProblem:
     def __init__(self, map, fixed_points, n_waypoints: int = 25, weights: CostWeights | None = None,
                  safety_distance: float = 0.5, uav_radius: float = 0.25, *, name: str | None = None,
                  scene: str | None = None, sample_spacing: float | None = None,
-                 search_margin: float | None = "auto", skip: bool = True) -> None:
+                 search_margin: float | str | None = "auto", skip: bool = True) -> None:
         self.map = map
         self.name = name or getattr(map, "name", "map")
         self.scene = scene
@@ -651,16 +691,16 @@ class RouteProblem:
         self.sample_spacing = sample_spacing
         names = _point_names(len(fp))
         inside = map.contains(fp)
-        for i in np.flatnonzero(~inside):
-            raise PlanError(f"{names[i]} {fp[i].round(3).tolist()} is outside the map "
+        for k in np.flatnonzero(~inside):
+            raise PlanError(f"{names[k]} {fp[k].round(3).tolist()} is outside the map "
                             f"(bounds {np.round(map.bounds, 3).tolist()})")
         if getattr(map, "reachable", False) is None and hasattr(map, "for_mission"):
             # A scan leaves the void behind the walls "free"; only the free space the mission
             # points are in counts as free (mapping.Map.restricted_to), and every leg's ends
             # must lie in one connected piece of it.
             comp = map.components(fp)
-            for i in np.flatnonzero(comp == 0):
-                raise PlanError(f"{names[i]} {fp[i].round(3).tolist()} lies in an occupied voxel (inside or touching an obstacle)")
+            for k in np.flatnonzero(comp == 0):
+                raise PlanError(f"{names[k]} {fp[k].round(3).tolist()} lies in an occupied voxel (inside or touching an obstacle)")
             for i in range(len(fp) - 1):
                 if comp[i] != comp[i + 1]:
                     raise PlanError(f"{names[i]} {fp[i].round(3).tolist()} and {names[i + 1]} {fp[i + 1].round(3).tolist()} "
@@ -668,8 +708,8 @@ class RouteProblem:
             map = map.for_mission(fp)
             self.map = map
         clear = map.clearance(fp)
-        for i in np.flatnonzero(clear < r):
-            raise PlanError(f"{names[i]} {fp[i].round(3).tolist()} is {clear[i]:.2f} m from an obstacle, "
+        for k in np.flatnonzero(clear < r):
+            raise PlanError(f"{names[k]} {fp[k].round(3).tolist()} is {clear[k]:.2f} m from an obstacle, "
                             f"closer than the UAV radius {r} m (inside or touching an obstacle)")
         for i in range(len(fp) - 1):
             if np.linalg.norm(fp[i + 1] - fp[i]) < 1e-6:
@@ -690,7 +730,7 @@ class RouteProblem:
                 prev_dir=(fp[i] - fp[i - 1]) if i > 0 else None,
                 next_dir=(fp[i + 2] - fp[i + 1]) if i + 2 < len(fp) else None,
                 sample_spacing=sample_spacing, index=i, skip=skip))
-        self._whole = None
+        self._whole: tuple[np.ndarray, np.ndarray] | None = None
 
     @property
     def n_legs(self) -> int:

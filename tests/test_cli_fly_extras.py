@@ -46,7 +46,7 @@ def test_progress_bar_and_quiet(capsys):
         p({"event": "reached", "seq": seq, "of": 5, "t": 2.5 * seq})
     p.close()
     err = capsys.readouterr().err
-    assert "built-in vehicle on udp://x" in err and "mission: 3/6 items" in err and "t=7.5 s" in err
+    assert "built-in vehicle (speed-up 10, noise 0) on udp://x" in err and "mission: 3/6 items" in err and "t=7.5 s" in err
     A.quiet = True
     q = progress_printer(A())
     q({"event": "reached", "seq": 1, "of": 5, "t": 1.0})
@@ -72,8 +72,11 @@ def test_fly_a_plan_file_quiet_with_junit(tmp_path, capsys):
     assert rep["inspection_points_reached"], rep["inspection_points_missed"]
     assert code == (0 if rep["targets"]["all_met"] else 1)
     suite, cases = _junit(tmp_path / "f.xml")
-    assert set(cases) == {"inspection points reached", "max cross-track error < 0.5 m"}
-    assert int(suite.get("failures")) == sum(1 for m in cases.values() if m) == (0 if rep["targets"]["all_met"] else
-                                                                                 int(suite.get("failures")))
+    tg = rep["targets"]
+    assert set(cases) == {"mission completed", "inspection points reached", f"max cross-track error <= {tg['max_xte_limit_m']} m",
+                          f"RMS cross-track error <= {tg['rms_xte_limit_m']} m"}  # no map: no clearance case
+    assert cases["inspection points reached"] is None and cases["mission completed"] is None
+    n_fail = int(suite.get("failures"))
+    assert n_fail == sum(1 for m in cases.values() if m) and (n_fail == 0) == tg["all_met"]
     for f in ("report.json", "track.csv", "flight.tlog", "report.png"):
         assert (tmp_path / "fly" / f).is_file()
