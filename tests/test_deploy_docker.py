@@ -114,7 +114,7 @@ def test_dockerfile_installs_what_setup_installs():
     assert sorted(pkgs) == sorted(runtime)
     pip = next(r for r in _dockerfile_runs() if "pip install" in r)
     assert re.search(r"pip install (--no-cache-dir )?\.(\s|$)", pip), pip  # the project itself, not editable
-    assert re.search(r'pip install -q -e "\.\[test\]"', SETUP.read_text())  # the same project (+ test extras)
+    assert re.search(r'pip install -q -e "\.\[[a-z,]*\btest\b[a-z,]*\]"', SETUP.read_text())  # the same project (+ extras)
 
 
 def test_dockerfile_copies_what_the_build_needs_and_owns_data():
