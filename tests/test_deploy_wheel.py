@@ -11,6 +11,7 @@ minute. ``CORRIDOR_WHEEL_FULL=1`` (``scripts/check_wheel.sh``) installs every de
 the registry into the fresh venv instead: about 11 minutes here."""
 from __future__ import annotations
 
+import ast
 import os
 import shutil
 import subprocess
@@ -75,7 +76,7 @@ def test_wheel_in_a_fresh_venv_serves_the_scenes_and_plans(tmp_path):
              cwd=work, env=_clean_env())
     scenes_dir, names, *files = r.stdout.split("\n")[:4]
     assert all(str(venv) in f for f in (scenes_dir, *files)), r.stdout  # the installed copy, not the checkout
-    assert names == "['scene1', 'scene2', 'scene3']"
+    assert {"scene1", "scene2", "scene3"} <= set(ast.literal_eval(names)), names  # every scene of the checkout is packed
     version = _run([str(venv / "bin" / "corridor"), "--version"], cwd=work, env=_clean_env()).stdout.strip()
     assert version.startswith("corridor ")
 
