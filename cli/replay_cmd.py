@@ -5,7 +5,9 @@ from __future__ import annotations
 
 import argparse
 import json
+import time
 
+from cli import fly_extras
 from cli.common import add_common, emit
 
 
@@ -24,6 +26,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--summary-mode", action="store_true",
                    help="plain nearest-segment distances (summary.json's definition) instead of progress-aware matching")
     p.add_argument("--profile", metavar="FILE.json", help="flight profile the plan was flown with (JSON object)")
+    fly_extras.add_options(p, progress=False)
     add_common(p)
     p.set_defaults(func=replay_cmd)
 
@@ -40,6 +43,7 @@ def replay_cmd(args: argparse.Namespace) -> int:
                 profile = Profile.from_json(json.load(fh))
         except (OSError, json.JSONDecodeError) as exc:
             raise FlightFileError(f"cannot read profile {args.profile}: {exc}") from exc
+    t0 = time.time()
     res = replay_tlog(args.tlog, args.plan, map=args.map, profile=profile, max_xte=args.max_xte,
                       max_xte_rms=args.max_xte_rms, max_xte_horizontal=args.max_xte_horizontal,
                       min_clearance=args.min_clearance, require_reached=not args.allow_missed,
@@ -47,6 +51,9 @@ def replay_cmd(args: argparse.Namespace) -> int:
     rep = dict(res.report)
     rep["files"] = res.files
     emit(args, rep, human)
+    if args.junit:
+        fly_extras.write_junit(args.junit, f"corridor replay {args.tlog}", fly_extras.junit_cases_replay(rep), time.time() - t0,
+                               fly_extras.report_summary_properties(rep))
     return 0 if res.passed else 1
 
 
