@@ -123,7 +123,8 @@ def test_mission_formats(c, done_plan):
     speed = [it for it in items if it["command"] == 178]
     assert speed and speed[0]["param2"] == 2.0
     nwp = sum(it["command"] == 16 for it in items)
-    assert nwp == len(done_plan["result"]["waypoints"])
+    # every fixed point stays; where the path is straight its waypoints are dropped (flight.simplify)
+    assert len(done_plan["result"]["fixed_index"]) <= nwp <= len(done_plan["result"]["waypoints"])
     r = c.get(f"/plans/{pid}/mission", params={"format": "plan"})
     assert r.status_code == 200 and r.json()["fileType"] == "Plan"
     assert len(r.json()["mission"]["items"]) == len(items)

@@ -44,8 +44,8 @@ def test_scene1_plan_mission_flight_report(server, tmp_path):
         assert qgc.status_code == 200
         doc = qgc.json()
         assert doc["fileType"] == "Plan" and doc["mission"]["version"] == 2
-        n_items = len(doc["mission"]["items"])
-        assert n_items == len(plan["result"]["waypoints"]) + 3  # takeoff, speed, waypoints, land
+        n_wp = sum(it.get("command") == 16 for it in doc["mission"]["items"])
+        assert len(plan["result"]["fixed_index"]) <= n_wp <= len(plan["result"]["waypoints"])
 
         r = c.post("/flights", json={"plan_id": plan["id"], "vehicle": "sim"})
         assert r.status_code == 202, r.text
@@ -61,7 +61,7 @@ def test_scene1_plan_mission_flight_report(server, tmp_path):
         assert rep["clearance"]["min_m"] >= plan["result"]["uav_radius"]
         assert rep["targets"]["all_met"]
         # the flight flew exactly the mission the .plan describes
-        assert len(rep["waypoints"]) == n_items - 3
+        assert len(rep["waypoints"]) == n_wp
 
         track = c.get(f"/flights/{fid}/track")
         assert track.status_code == 200
