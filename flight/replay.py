@@ -152,11 +152,12 @@ def load_mission_for_replay(plan: str | Path | dict, flight: TlogFlight, *, map=
 
 def _mission_as_flown(doc: dict, prof: Profile, home: GeoPoint, m, logged: list[dict] | None) -> Mission:
     """The plan's mission as it was built for the flight: the flight may have been anchored for a
-    flat-ground simulator and flown with or without the straight-path simplification, so the
-    variant whose items match the logged upload is the one flown (the profile's own first)."""
+    flat-ground simulator, and recorded before the straight-path simplification and the slow
+    segments existed, so the variant whose items match the logged upload is the one flown (the
+    profile's own first)."""
     variants = [(prof, False), (prof, True)]
-    toggled = None if prof.simplify_tolerance_m is not None else Profile().simplify_tolerance_m
-    other = prof.model_copy(update={"simplify_tolerance_m": toggled})
+    # the mission layout before simplification and slow segments (flights recorded before them)
+    other = prof.model_copy(update={"simplify_tolerance_m": None, "tight_speed_m_s": None})
     variants += [(other, False), (other, True)]
     built = []
     for p, flat in variants:
@@ -182,9 +183,10 @@ def _check_same_mission(mission: Mission, logged: list[dict], home: GeoPoint, to
                            "is this the plan that was flown?")
     a, b = item_positions(mission.items, home), item_positions(logged, home)
     for s, pa in a.items():
-        if s not in b or np.linalg.norm(pa[:2] - b[s][:2]) > tol_m:
+        # 3-D: a mission anchored on another floor (flat-ground simulators) differs only in height
+        if s not in b or np.linalg.norm(pa - b[s]) > tol_m:
             raise MissionError(f"the tlog's mission item {s} is not where the plan puts it "
-                               f"(off by {np.linalg.norm(pa[:2] - b.get(s, pa + 1e9)[:2]):.2f} m): is this the plan that was flown?")
+                               f"(off by {np.linalg.norm(pa - b.get(s, pa + 1e9)):.2f} m): is this the plan that was flown?")
 
 
 def check_report(rep: dict, *, max_xte: float | None = None, max_xte_rms: float | None = None,

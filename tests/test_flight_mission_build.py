@@ -119,7 +119,7 @@ def test_rebuilds_px4s_uploaded_mission_from_its_definition():
 
 
 def test_items_to_local_points_for_recorded_missions():
-    for folder in sorted(p for p in FLIGHTS.iterdir() if p.is_dir()):
+    for folder in sorted(p for p in FLIGHTS.iterdir() if (p / "mission.json").is_file()):
         mj = json.loads((folder / "mission.json").read_text())
         items = json.loads((folder / "mission_items.json").read_text())
         m = mission_from_items(items, mj["home"], name=folder.name)

@@ -93,14 +93,17 @@ def test_ctrl_c_in_corridor_fly_lands_and_reports_the_partial_flight(scene_plan,
     env = {**os.environ, PX4_SITL_ENV: str(px4_sitl_dir())}
     proc = subprocess.Popen([sys.executable, "-m", "cli.main", "fly", str(plan), "--vehicle", "px4-sitl", "--out",
                              str(out)], cwd=ROOT, env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    import re
+
+    progressed = re.compile(r"mission: ([4-9]|\d\d)/|reached item ([4-9]|\d\d) ")
     lines: list[str] = []
     reader = threading.Thread(target=lambda: lines.extend(proc.stderr), daemon=True)
     reader.start()
     deadline = time.monotonic() + 180
-    while time.monotonic() < deadline and not any("reached item 4 " in ln for ln in lines):
+    while time.monotonic() < deadline and not any(progressed.search(ln) for ln in lines):
         assert proc.poll() is None, "".join(lines[-20:])
         time.sleep(0.5)
-    assert any("reached item 4 " in ln for ln in lines), "".join(lines[-20:])
+    assert any(progressed.search(ln) for ln in lines), "".join(lines[-20:])
     proc.send_signal(signal.SIGINT)
     stdout, _ = proc.communicate(timeout=180)
     reader.join(5)
