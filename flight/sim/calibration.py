@@ -54,6 +54,7 @@ import numpy as np
 
 from flight.geo import GeoPoint, MapProjection
 from flight.mission import item_positions, normalize_items
+from flight.sim.vocabulary import DO_CHANGE_SPEED, MODE_AUTO, NAV_WAYPOINT, SUB_MISSION
 
 RECORDINGS = Path(__file__).resolve().parents[2] / "missions" / "flights" / "px4-sih"
 #: the recorded missions the vehicle is calibrated on (the repeat is a second, noisier run)
@@ -95,7 +96,7 @@ def load_recording(name: str, root: Path = RECORDINGS) -> Recording:
     t = np.array([float(r["t_s"]) for r in rows])
     seq = np.array([int(r["mission_seq"]) if r["mission_seq"] not in ("", None) else -1 for r in rows])
     reached = {int(k): float(v) for k, v in summ["mission_item_reached_t_s"].items()}
-    cruise = next(float(it["param2"]) for it in items if it["command"] == 178)
+    cruise = next(float(it["param2"]) for it in items if it["command"] == DO_CHANGE_SPEED)
     return Recording(name, items, home, t, pos, seq, [r["phase"] for r in rows], reached,
                      float(summ["events_t_s"]["land_ack"]), cruise, summ)
 
@@ -103,7 +104,7 @@ def load_recording(name: str, root: Path = RECORDINGS) -> Recording:
 def waypoint_positions(rec: Recording) -> dict[int, np.ndarray]:
     """seq -> ENU (relative to the projection home) of every NAV_WAYPOINT."""
     pos = item_positions(rec.items, rec.home)
-    return {s: p for s, p in pos.items() if rec.items[s]["command"] == 16}
+    return {s: p for s, p in pos.items() if rec.items[s]["command"] == NAV_WAYPOINT}
 
 
 def _point_to_polyline(p: np.ndarray, line: np.ndarray) -> float:
@@ -204,7 +205,7 @@ def fly_offline(rec: Recording, noise_level: float = 0.0, seed: int = 0, dt: flo
     params = ParamStore({"MPC_XY_CRUISE": rec.cruise})
     v = Multicopter(rec.home, params, dt=dt, noise=Noise(level=noise_level, seed=seed))
     v.set_mission(rec.items)
-    v.set_mode(4, 4)
+    v.set_mode(MODE_AUTO, SUB_MISSION)
     for _ in range(int(0.5 / dt)):
         v.step()
     v.arm()

@@ -32,8 +32,9 @@ from flight.geo import GeoPoint
 
 #: seconds after an accepted upload before mission mode is available (PX4 SITL: ~1.2 s)
 MISSION_VALIDATION_S = 1.2
-from flight.sim.model import (MODE_AUTO, SUB_LAND, SUB_LOITER, SUB_MISSION, SUB_RTL, SUB_TAKEOFF, SUPPORTED_CMDS,
-                              GLOBAL_FRAMES, Multicopter, Noise)
+from flight.sim.model import Multicopter, Noise
+from flight.sim.vocabulary import (FORCE_DISARM_MAGIC, GLOBAL_FRAMES, MODE_AUTO, POSITION_CMDS, SUB_MISSION,
+                                   SUPPORTED_CMDS)
 from flight.sim.params import ParamStore
 
 M = mavlink
@@ -492,7 +493,7 @@ class VehicleServer:
             if it["command"] not in SUPPORTED_CMDS:
                 self.statustext(f"Mission item {it['seq']}: unsupported command {it['command']}", M.MAV_SEVERITY_ERROR)
                 return M.MAV_MISSION_UNSUPPORTED
-            if it["command"] in (16, 17, 19, 21, 22):
+            if it["command"] in POSITION_CMDS:
                 if it["frame"] not in GLOBAL_FRAMES:
                     return M.MAV_MISSION_UNSUPPORTED_FRAME
                 if not -90e7 <= it["x"] <= 90e7:
@@ -572,7 +573,7 @@ class VehicleServer:
                     return
                 ok, why = m.arm()
             else:
-                ok, why = m.disarm(force=abs(p[1] - 21196) < 0.5)
+                ok, why = m.disarm(force=abs(p[1] - FORCE_DISARM_MAGIC) < 0.5)
             if not ok:
                 self.statustext(why, R.MAV_SEVERITY_CRITICAL)
             self._flush_events()

@@ -1,0 +1,206 @@
+"""The built-in vehicle's flight task (PX4's ``FlightTaskAuto`` and its takeoff / land
+behaviour): turns the navigator's triplet into position / velocity / acceleration setpoints.
+
+* waypoints: PX4's internal waypoints (target behind / previous in front / off track, relative
+  to the acceptance radius; the off-track test is 3-D against the target altitude, as in the
+  recorded PX4 build, so a riser or the climb after takeoff is flown vertically first) fed to
+  the jerk-limited ``PositionSmoother``;
+* takeoff as PX4's: spool-up, takeoff ramp, then a climb whose speed is limited by the
+  distance left (fitted to the recordings: ``TAKEOFF_*`` constants below);
+* landing at ``MPC_LAND_SPEED`` (``MPC_LAND_ALT1/2`` slow-down), crawl near the ground.
+"""
+from __future__ import annotations
+
+import math
+from typing import TYPE_CHECKING
+
+from flight.sim.smoothing import PositionSmoother, max_speed_from_distance
+from flight.sim.vocabulary import TAKING_OFF
+
+if TYPE_CHECKING:
+    from flight.sim.model import Multicopter
+
+# Takeoff, fitted to the four recordings (arm -> takeoff accepted in 7.3-8.2 s): the vehicle
+# leaves the ground after spool-up + ramp, accelerates at TAKEOFF_ACCEL and brakes towards
+# the takeoff altitude as if its vertical acceleration were TAKEOFF_BRAKE_FACTOR * the ramp's.
+TAKEOFF_ACCEL = 0.6
+TAKEOFF_CLIMB_FACTOR = 0.4     # climb speed during takeoff = this * MPC_TKO_SPEED
+TAKEOFF_BRAKE_FACTOR = 0.5
+TAKEOFF_LIFT_HEIGHT = 0.2      # metres gained during the ramp (ground effect, thrust ramp)
+LAND_CRAWL_ALT = 1.0
+LAND_CRAWL_SPEED = 0.35
+TOUCHDOWN_SPEED = 0.3          # descent setpoint once on the ground (until the land detector fires)
+
+
+class FlightTask:
+    """Setpoint generation of one vehicle ``v`` (reads ``v.nav``'s triplet and work items)."""
+
+    def __init__(self, v: "Multicopter"):
+        self.v = v
+        self.smoother = PositionSmoother()
+        self.sp_pos = [0.0, 0.0, 0.0]
+        self.sp_vel = [0.0, 0.0, 0.0]
+        self.sp_acc = [0.0, 0.0, 0.0]
+        self.z_pos_ctrl = True          # False: vertical velocity control (landing)
+        self._internal = None           # (prev, target, next) of the flight task
+        self._state = None
+        self._version = -1
+
+    # ---- FlightTaskAuto ---------------------------------------------------------------------------
+    def waypoints(self):
+        """FlightTaskAuto's internal waypoints (prev, target, next) from the triplet."""
+        tr = self.v.nav.trip
+        pos = self.v.s.pos
+        prev, tgt, nxt = tr.prev, tr.cur, tr.next if tr.next is not None else tr.cur
+        ux, uy = tgt[0] - prev[0], tgt[1] - prev[1]
+        n = math.hypot(ux, uy)
+        state = "none"
+        closest = None
+        if n > 1e-6:
+            ux, uy = ux / n, uy / n
+            ptx, pty = tgt[0] - pos[0], tgt[1] - pos[1]
+            ppx, ppy = pos[0] - prev[0], pos[1] - prev[1]
+            s = ppx * ux + ppy * uy
+            closest = (prev[0] + ux * s, prev[1] + uy * s, tgt[2])
+            if ux * ptx + uy * pty < 0.0:
+                state = "target_behind"
+            elif s < 0.0 and math.hypot(ppx, ppy) > tr.accept:
+                state = "previous_infront"
+            elif math.hypot(pos[0] - closest[0], pos[1] - closest[1], pos[2] - closest[2]) > tr.accept:
+                # 3-D, against the point on the track at the *target altitude* (``_closest_pt`` has
+                # z = target z). For a while PX4 main carried
+                # ``(_position - _closest_pt).longerThan(_target_acceptance_radius)`` in
+                # FlightTaskAuto::_getCurrentState() instead of the 2-D
+                # ``Vector2f(_position - _closest_pt)`` (listed as a regression: 33be5d8356, fixed
+                # in 2c62caeb7d; that PX4 revision itself was not read here). The recorded build
+                # (5b6e441, 2025-02) behaves so: at every stairs_1p0 riser and after every takeoff
+                # the setpoint climbs on the spot (0.02-0.08 m/s horizontally) until
+                # hypot(cross-track, altitude error) drops below the acceptance radius, then flies
+                # the leg (offtrack re-plans every cycle, target = that point on the track).
+                state = "offtrack"
+        if tr.version != self._version or state != self._state or state == "offtrack" or self._internal is None:
+            here = (pos[0], pos[1], pos[2])
+            if state == "target_behind":
+                self._internal = (here, tgt, nxt)
+            elif state == "previous_infront":
+                self._internal = (here, prev, tgt)
+            elif state == "offtrack":
+                self._internal = (here, closest, tgt)
+            else:
+                self._internal = (prev, tgt, nxt)
+            self._state = state
+            self._version = tr.version
+        return self._internal
+
+    def _limits(self, up: bool) -> None:
+        p = self.v.p
+        cruise = self.v.nav.cruise if self.v.nav.cruise else p("MPC_XY_CRUISE")
+        cruise = min(cruise, p("MPC_XY_VEL_MAX"))
+        sm = self.smoother
+        sm.cruise_speed = cruise
+        sm.vertical_accept = p("NAV_MC_ALT_RAD")
+        sm.traj_p = p("MPC_XY_TRAJ_P")
+        sm.max_err = p("MPC_XY_ERR_MAX")
+        sm.accept_radius = self.v.nav.trip.accept
+        if up:
+            sm.set_limits(p("MPC_ACC_HOR"), p("MPC_XY_VEL_MAX"), p("MPC_JERK_AUTO"), p("MPC_ACC_UP_MAX"), p("MPC_Z_V_AUTO_UP"))
+        else:
+            sm.set_limits(p("MPC_ACC_HOR"), p("MPC_XY_VEL_MAX"), p("MPC_JERK_AUTO"), p("MPC_ACC_DOWN_MAX"), p("MPC_Z_V_AUTO_DN"))
+
+    def _glue_smoother(self) -> None:
+        s = self.v.s
+        self.smoother.reset(s.acc, s.vel, s.pos)
+
+    def update(self) -> None:
+        """This cycle's setpoints."""
+        v = self.v
+        kind = v.nav.trip.kind
+        s = v.s
+        self.z_pos_ctrl = True
+        if not v.armed or kind == "idle":
+            self.sp_pos, self.sp_vel, self.sp_acc = list(s.pos), [0.0, 0.0, 0.0], [0.0, 0.0, 0.0]
+            self._glue_smoother()
+            return
+        if v.nav.takeoff is not None and kind == "takeoff":
+            self._takeoff_setpoints()
+            return
+        if kind == "land":
+            self._land_setpoints()
+            return
+        wps = self.waypoints()
+        self._limits(up=self.smoother.velocity[2] < 0.0 or wps[1][2] < self.smoother.position[2])
+        self.smoother.step(s.pos, wps, v.dt)
+        self.sp_pos = list(self.smoother.position)
+        self.sp_vel = list(self.smoother.velocity)
+        self.sp_acc = list(self.smoother.acceleration)
+
+    # ---- takeoff ------------------------------------------------------------------------------
+    def _takeoff_setpoints(self) -> None:
+        v = self.v
+        p, s, tk = v.p, v.s, v.nav.takeoff
+        tgt = tk.target
+        since = s.t - tk.t0
+        wait = p("MPC_SPOOLUP_TIME") + p("MPC_TKO_RAMP_T") if not tk.lifted else 0.0
+        if v.arm_t is not None and not tk.lifted:
+            wait -= min(s.t - v.arm_t - since, p("MPC_SPOOLUP_TIME"))
+        ramp_t = max(p("MPC_TKO_RAMP_T"), 0.1)
+        if since < wait:
+            # spool-up and thrust ramp: the vehicle lifts only a little
+            frac = max(0.0, (since - p("MPC_SPOOLUP_TIME") * 0.5) / max(wait, 1e-3))
+            z = v.home_local[2] - TAKEOFF_LIFT_HEIGHT * min(frac, 1.0) ** 2
+            self.sp_pos = [tgt[0], tgt[1], z]
+            self.sp_vel, self.sp_acc = [0.0, 0.0, 0.0], [0.0, 0.0, 0.0]
+            self._glue_smoother()
+            return
+        if not tk.lifted:
+            tk.lifted = True
+            v.landed = False
+            v.landed_state = TAKING_OFF
+            v.emit("landed_state")
+            v.say("Takeoff detected")
+        remaining = max(s.pos[2] - tgt[2], 0.0)
+        brake = max_speed_from_distance(p("MPC_JERK_AUTO"), TAKEOFF_BRAKE_FACTOR * p("MPC_TKO_SPEED") / ramp_t, remaining, 0.0)
+        vmax = min(TAKEOFF_CLIMB_FACTOR * p("MPC_TKO_SPEED"), brake)
+        vz_up = min(tk.vz + TAKEOFF_ACCEL * v.dt, vmax)
+        tk.vz = vz_up
+        self.sp_vel = [0.0, 0.0, -vz_up]
+        self.sp_acc = [0.0, 0.0, 0.0]
+        self.sp_pos = [tgt[0], tgt[1], s.pos[2] - vz_up * v.dt]
+        # the trajectory generator follows the vehicle during takeoff (PX4: forceSetPosition)
+        self.smoother.reset([0.0, 0.0, 0.0], [0.0, 0.0, -vz_up], [tgt[0], tgt[1], s.pos[2]])
+        self.smoother.ax[0].reset(0.0, 0.0, s.pos[0])
+        self.smoother.ax[1].reset(0.0, 0.0, s.pos[1])
+        self.sp_pos[0], self.sp_pos[1] = tgt[0], tgt[1]
+
+    # ---- landing ------------------------------------------------------------------------------
+    def _descent_speed(self, h: float) -> float:
+        """PX4's landing speed profile by height above the ground."""
+        p = self.v.p
+        if h > p("MPC_LAND_ALT1"):
+            return p("MPC_Z_VEL_MAX_DN")
+        if h > p("MPC_LAND_ALT2"):
+            f = (h - p("MPC_LAND_ALT2")) / max(p("MPC_LAND_ALT1") - p("MPC_LAND_ALT2"), 1e-3)
+            return p("MPC_LAND_SPEED") + f * (p("MPC_Z_VEL_MAX_DN") - p("MPC_LAND_SPEED"))
+        if h > LAND_CRAWL_ALT:
+            return p("MPC_LAND_SPEED")
+        return min(LAND_CRAWL_SPEED, p("MPC_LAND_SPEED"))
+
+    def _land_setpoints(self) -> None:
+        v = self.v
+        p, s, ld = v.p, v.s, v.nav.landing
+        vz = self._descent_speed(v.ground_z - s.pos[2])
+        if v.land_detector.touchdown_t is not None:
+            vz = TOUCHDOWN_SPEED
+        dv = max(min(vz - ld.vz, p("MPC_ACC_DOWN_MAX") * v.dt * 0.5), -p("MPC_ACC_DOWN_MAX") * v.dt * 0.5)
+        ld.vz += dv
+        # horizontal: brake to the land position with the trajectory generator
+        xy = ld.xy
+        here = (xy[0], xy[1], s.pos[2])
+        self._limits(up=False)
+        self.smoother.accept_radius = p("NAV_ACC_RAD")
+        self.smoother.ax[2].reset(0.0, ld.vz, s.pos[2])
+        self.smoother.step(s.pos, (here, here, here), v.dt, velocity_override=None)
+        self.sp_pos = [self.smoother.position[0], self.smoother.position[1], s.pos[2]]
+        self.sp_vel = [self.smoother.velocity[0], self.smoother.velocity[1], ld.vz]
+        self.sp_acc = [self.smoother.acceleration[0], self.smoother.acceleration[1], 0.0]
+        self.z_pos_ctrl = False
