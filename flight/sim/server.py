@@ -22,7 +22,6 @@ from __future__ import annotations
 import math
 import select
 import socket
-import struct
 import time
 from dataclasses import dataclass, field
 
@@ -33,44 +32,14 @@ from flight.geo import GeoPoint
 #: seconds after an accepted upload before mission mode is available (PX4 SITL: ~1.2 s)
 MISSION_VALIDATION_S = 1.2
 from flight.sim.model import Multicopter, Noise
-from flight.sim.vocabulary import (FORCE_DISARM_MAGIC, GLOBAL_FRAMES, MODE_AUTO, POSITION_CMDS, SUB_MISSION,
-                                   SUPPORTED_CMDS)
+from flight.sim.vocabulary import GLOBAL_FRAMES, MODE_AUTO, POSITION_CMDS, SUB_MISSION, SUPPORTED_CMDS
 from flight.sim.params import ParamStore
+from flight.sim.commands import COMMAND_HANDLERS
+from flight.sim.telemetry import DEFAULT_STREAMS, MESSAGE_BUILDERS
 
 M = mavlink
 DEFAULT_HOME = GeoPoint(47.397742, 8.545594, 489.4)   # PX4 SITL's default spawn point (Zurich)
 
-SENSORS = (M.MAV_SYS_STATUS_SENSOR_3D_GYRO | M.MAV_SYS_STATUS_SENSOR_3D_ACCEL | M.MAV_SYS_STATUS_SENSOR_3D_MAG
-           | M.MAV_SYS_STATUS_SENSOR_ABSOLUTE_PRESSURE | M.MAV_SYS_STATUS_SENSOR_GPS
-           | M.MAV_SYS_STATUS_SENSOR_ANGULAR_RATE_CONTROL | M.MAV_SYS_STATUS_SENSOR_ATTITUDE_STABILIZATION
-           | M.MAV_SYS_STATUS_SENSOR_YAW_POSITION | M.MAV_SYS_STATUS_SENSOR_Z_ALTITUDE_CONTROL
-           | M.MAV_SYS_STATUS_SENSOR_XY_POSITION_CONTROL | M.MAV_SYS_STATUS_SENSOR_MOTOR_OUTPUTS
-           | M.MAV_SYS_STATUS_AHRS | M.MAV_SYS_STATUS_SENSOR_BATTERY | M.MAV_SYS_STATUS_PREARM_CHECK)
-CAPABILITIES = (M.MAV_PROTOCOL_CAPABILITY_MISSION_FLOAT | M.MAV_PROTOCOL_CAPABILITY_PARAM_FLOAT
-                | M.MAV_PROTOCOL_CAPABILITY_MISSION_INT | M.MAV_PROTOCOL_CAPABILITY_COMMAND_INT
-                | M.MAV_PROTOCOL_CAPABILITY_PARAM_ENCODE_BYTEWISE
-                | M.MAV_PROTOCOL_CAPABILITY_SET_POSITION_TARGET_LOCAL_NED
-                | M.MAV_PROTOCOL_CAPABILITY_SET_POSITION_TARGET_GLOBAL_INT | M.MAV_PROTOCOL_CAPABILITY_MAVLINK2
-                | M.MAV_PROTOCOL_CAPABILITY_MISSION_FENCE | M.MAV_PROTOCOL_CAPABILITY_MISSION_RALLY)
-
-#: default stream intervals (simulated seconds); SET_MESSAGE_INTERVAL changes them
-DEFAULT_STREAMS = {
-    M.MAVLINK_MSG_ID_HEARTBEAT: 1.0,
-    M.MAVLINK_MSG_ID_SYS_STATUS: 1.0,
-    M.MAVLINK_MSG_ID_EXTENDED_SYS_STATE: 0.2,
-    M.MAVLINK_MSG_ID_GPS_RAW_INT: 0.2,
-    M.MAVLINK_MSG_ID_GLOBAL_POSITION_INT: 0.05,
-    M.MAVLINK_MSG_ID_LOCAL_POSITION_NED: 0.05,
-    M.MAVLINK_MSG_ID_ATTITUDE: 0.05,
-    M.MAVLINK_MSG_ID_POSITION_TARGET_LOCAL_NED: 0.1,
-    M.MAVLINK_MSG_ID_HOME_POSITION: 2.0,
-    M.MAVLINK_MSG_ID_GPS_GLOBAL_ORIGIN: 5.0,
-    M.MAVLINK_MSG_ID_MISSION_CURRENT: 1.0,
-    M.MAVLINK_MSG_ID_BATTERY_STATUS: 2.0,
-    M.MAVLINK_MSG_ID_VFR_HUD: 0.25,
-}
-STREAMABLE = set(DEFAULT_STREAMS) | {M.MAVLINK_MSG_ID_ATTITUDE_QUATERNION, M.MAVLINK_MSG_ID_ALTITUDE}
-MAX_RATE_HZ = 50.0
 
 
 def mission_result_code(v) -> int:
@@ -218,7 +187,7 @@ class VehicleServer:
         m = self.model
         m.step()
         self._retry_upload()
-        self._flush_events()
+        self.flush_events()
         if self.faults.link_loss_after_s is not None and self._armed_t is not None and not self._silent:
             if m.s.t - self._armed_t >= self.faults.link_loss_after_s:
                 self._silent = True
@@ -235,105 +204,18 @@ class VehicleServer:
                 self.send_message(mid)
 
     def send_message(self, mid: int) -> bool:
-        m = self.model
-        s = m.s
-        f = self.faults
-        if mid == M.MAVLINK_MSG_ID_HEARTBEAT:
-            base = M.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED
-            if m.armed:
-                base |= M.MAV_MODE_FLAG_SAFETY_ARMED
-            if m.main_mode == MODE_AUTO:
-                base |= M.MAV_MODE_FLAG_AUTO_ENABLED | M.MAV_MODE_FLAG_GUIDED_ENABLED | M.MAV_MODE_FLAG_STABILIZE_ENABLED
-            custom = (m.main_mode << 16) | (m.sub_mode << 24)
-            state = M.MAV_STATE_ACTIVE if m.armed else M.MAV_STATE_STANDBY
-            self.send(M.MAVLink_heartbeat_message(M.MAV_TYPE_QUADROTOR, M.MAV_AUTOPILOT_PX4, base, custom, state, 3))
-        elif mid == M.MAVLINK_MSG_ID_SYS_STATUS:
-            health = SENSORS
-            if f.no_home:
-                health &= ~(M.MAV_SYS_STATUS_SENSOR_GPS | M.MAV_SYS_STATUS_PREARM_CHECK)
-            if f.deny_arming:
-                health &= ~M.MAV_SYS_STATUS_PREARM_CHECK
-            self.send(M.MAVLink_sys_status_message(SENSORS, SENSORS, health, 200, 16200, 500, 90, 0, 0, 0, 0, 0, 0))
-        elif mid == M.MAVLINK_MSG_ID_EXTENDED_SYS_STATE:
-            self.send(M.MAVLink_extended_sys_state_message(M.MAV_VTOL_STATE_UNDEFINED, m.landed_state))
-        elif mid == M.MAVLINK_MSG_ID_GPS_RAW_INT:
-            lat, lon, alt = m.global_position()
-            fix = 0 if f.no_home else 3
-            self.send(M.MAVLink_gps_raw_int_message(int(s.t * 1e6), fix, int(round(lat * 1e7)), int(round(lon * 1e7)),
-                                                    int(alt * 1000), 80, 120, int(math.hypot(s.vel[0], s.vel[1]) * 100),
-                                                    65535, 0 if f.no_home else 12))
-        elif mid == M.MAVLINK_MSG_ID_GLOBAL_POSITION_INT:
-            if f.no_home:
-                return False
-            lat, lon, alt = m.global_position()
-            hdg = int(round(math.degrees(s.yaw) % 360 * 100))
-            self.send(M.MAVLink_global_position_int_message(
-                self.boot_ms, int(round(lat * 1e7)), int(round(lon * 1e7)), int(round(alt * 1000)),
-                int(round(m.alt_rel * 1000)), int(round(s.vel[0] * 100)), int(round(s.vel[1] * 100)),
-                int(round(s.vel[2] * 100)), hdg))
-        elif mid == M.MAVLINK_MSG_ID_LOCAL_POSITION_NED:
-            self.send(M.MAVLink_local_position_ned_message(self.boot_ms, s.pos[0], s.pos[1], s.pos[2],
-                                                           s.vel[0], s.vel[1], s.vel[2]))
-        elif mid in (M.MAVLINK_MSG_ID_ATTITUDE, M.MAVLINK_MSG_ID_ATTITUDE_QUATERNION):
-            # tilt from the achieved acceleration (small-angle multicopter)
-            c, sn = math.cos(s.yaw), math.sin(s.yaw)
-            ax, ay = s.acc[0], s.acc[1]
-            fwd, right = c * ax + sn * ay, -sn * ax + c * ay
-            pitch, roll = -math.atan2(fwd, 9.81), math.atan2(right, 9.81)
-            if mid == M.MAVLINK_MSG_ID_ATTITUDE:
-                self.send(M.MAVLink_attitude_message(self.boot_ms, roll, pitch, s.yaw, 0.0, 0.0, 0.0))
-            else:
-                cr, sr = math.cos(roll / 2), math.sin(roll / 2)
-                cp, sp = math.cos(pitch / 2), math.sin(pitch / 2)
-                cy, sy = math.cos(s.yaw / 2), math.sin(s.yaw / 2)
-                q = (cr * cp * cy + sr * sp * sy, sr * cp * cy - cr * sp * sy, cr * sp * cy + sr * cp * sy,
-                     cr * cp * sy - sr * sp * cy)
-                self.send(M.MAVLink_attitude_quaternion_message(self.boot_ms, *q, 0.0, 0.0, 0.0))
-        elif mid == M.MAVLINK_MSG_ID_POSITION_TARGET_LOCAL_NED:
-            if not m.armed:
-                return False
-            self.send(M.MAVLink_position_target_local_ned_message(
-                self.boot_ms, M.MAV_FRAME_LOCAL_NED, 0, *m.sp_pos, *m.sp_vel, *m.sp_acc, 0.0, 0.0))
-        elif mid == M.MAVLINK_MSG_ID_HOME_POSITION:
-            if f.no_home:
-                return False
-            h, hl = m.home, m.home_local
-            self.send(M.MAVLink_home_position_message(int(round(h.lat * 1e7)), int(round(h.lon * 1e7)),
-                                                      int(round(h.alt * 1000)), hl[0], hl[1], hl[2], [1.0, 0.0, 0.0, 0.0],
-                                                      0.0, 0.0, 0.0, int(s.t * 1e6)))
-        elif mid == M.MAVLINK_MSG_ID_GPS_GLOBAL_ORIGIN:
-            if f.no_home:
-                return False
-            o = m.origin
-            self.send(M.MAVLink_gps_global_origin_message(int(round(o.lat * 1e7)), int(round(o.lon * 1e7)),
-                                                          int(round(o.alt * 1000)), int(s.t * 1e6)))
-        elif mid == M.MAVLINK_MSG_ID_MISSION_CURRENT:
-            n = len(m.items)
-            st = (M.MISSION_STATE_NO_MISSION if n == 0 else
-                  M.MISSION_STATE_COMPLETE if m.mission_finished else
-                  M.MISSION_STATE_ACTIVE if (m.armed and m.sub_mode == SUB_MISSION) else M.MISSION_STATE_NOT_STARTED)
-            self.send(M.MAVLink_mission_current_message(min(m.cur_seq, max(n - 1, 0)), n, st, 0))
-        elif mid == M.MAVLINK_MSG_ID_BATTERY_STATUS:
-            self.send(M.MAVLink_battery_status_message(0, M.MAV_BATTERY_FUNCTION_ALL, M.MAV_BATTERY_TYPE_LIPO, 2500,
-                                                       [4050] * 4 + [65535] * 6, 500, -1, -1, 90))
-        elif mid == M.MAVLINK_MSG_ID_VFR_HUD:
-            gs = math.hypot(s.vel[0], s.vel[1])
-            self.send(M.MAVLink_vfr_hud_message(gs, gs, int(math.degrees(s.yaw) % 360), 50 if m.armed else 0,
-                                                m.global_position()[2], -s.vel[2]))
-        elif mid == M.MAVLINK_MSG_ID_ALTITUDE:
-            a = m.global_position()[2]
-            self.send(M.MAVLink_altitude_message(int(s.t * 1e6), a, a, -s.pos[2], m.alt_rel, m.alt_rel, float("nan")))
-        elif mid == M.MAVLINK_MSG_ID_AUTOPILOT_VERSION:
-            self.send(M.MAVLink_autopilot_version_message(CAPABILITIES, (1 << 24) | (16 << 16), 0, 0, 0,
-                                                          list(b"corridor"), [0] * 8, [0] * 8, 0, 0, self.uid))
-        else:
+        """Send message ``mid`` now (False: not one this vehicle sends, or nothing to say yet)."""
+        build = MESSAGE_BUILDERS.get(mid)
+        msg = build(self) if build is not None else None
+        if msg is None:
             return False
+        self.send(msg)
         return True
 
     def statustext(self, text: str, severity: int = M.MAV_SEVERITY_INFO) -> None:
         self.send(M.MAVLink_statustext_message(severity, text.encode()[:50]))
 
-    def _flush_events(self) -> None:
+    def flush_events(self) -> None:
         m = self.model
         reached = None
         for ev in m.events:
@@ -540,7 +422,7 @@ class VehicleServer:
             self.send_message(M.MAVLINK_MSG_ID_MISSION_CURRENT)
 
     # commands
-    def _cmd_ack(self, cmd: int, result: int) -> None:
+    def command_ack(self, cmd: int, result: int) -> None:
         self.send(M.MAVLink_command_ack_message(cmd, result, 0, 0, *self.gcs))
 
     def _on_command_long(self, msg) -> None:
@@ -559,71 +441,12 @@ class VehicleServer:
         return to_mission and self.model.s.t < self._mission_valid_t
 
     def _command(self, cmd: int, p: list, confirmation: int = 0) -> None:
-        m = self.model
-        R = M
-        if cmd == R.MAV_CMD_COMPONENT_ARM_DISARM:
-            if p[0] >= 0.5:
-                if self.faults.deny_arming:
-                    self.statustext("Arming denied: preflight checks failed (fault injection)", R.MAV_SEVERITY_CRITICAL)
-                    self._cmd_ack(cmd, R.MAV_RESULT_DENIED)
-                    return
-                if self.faults.no_home:
-                    self.statustext("Arming denied: no GPS fix / home position", R.MAV_SEVERITY_CRITICAL)
-                    self._cmd_ack(cmd, R.MAV_RESULT_DENIED)
-                    return
-                ok, why = m.arm()
-            else:
-                ok, why = m.disarm(force=abs(p[1] - FORCE_DISARM_MAGIC) < 0.5)
-            if not ok:
-                self.statustext(why, R.MAV_SEVERITY_CRITICAL)
-            self._flush_events()
-            self._cmd_ack(cmd, R.MAV_RESULT_ACCEPTED if ok else R.MAV_RESULT_TEMPORARILY_REJECTED)
-        elif cmd in (R.MAV_CMD_DO_SET_MODE, R.MAV_CMD_MISSION_START) and self._mission_not_validated(cmd, p):
-            self.statustext("Switching to Mission is currently not available", R.MAV_SEVERITY_CRITICAL)
-            self._cmd_ack(cmd, R.MAV_RESULT_TEMPORARILY_REJECTED)
-        elif cmd == R.MAV_CMD_DO_SET_MODE:
-            ok = m.set_mode(int(p[1]), int(p[2])) if int(p[0]) & R.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED else False
-            self._flush_events()
-            self._cmd_ack(cmd, R.MAV_RESULT_ACCEPTED if ok else R.MAV_RESULT_DENIED)
-        elif cmd == R.MAV_CMD_MISSION_START:
-            first = int(p[0]) if p[0] and p[0] > 0 else None
-            ok = m.start_mission(first)
-            self._flush_events()
-            self._cmd_ack(cmd, R.MAV_RESULT_ACCEPTED if ok else R.MAV_RESULT_DENIED)
-        elif cmd == R.MAV_CMD_NAV_TAKEOFF:
-            alt = p[6] - m.home.alt if math.isfinite(p[6]) else None
-            ok = m.takeoff(alt)
-            self._cmd_ack(cmd, R.MAV_RESULT_ACCEPTED if ok else R.MAV_RESULT_TEMPORARILY_REJECTED)
-        elif cmd == R.MAV_CMD_NAV_LAND:
-            ok = m.land()
-            self._flush_events()
-            self._cmd_ack(cmd, R.MAV_RESULT_ACCEPTED if ok else R.MAV_RESULT_TEMPORARILY_REJECTED)
-        elif cmd == R.MAV_CMD_NAV_RETURN_TO_LAUNCH:
-            ok = m.rtl()
-            self._cmd_ack(cmd, R.MAV_RESULT_ACCEPTED if ok else R.MAV_RESULT_TEMPORARILY_REJECTED)
-        elif cmd == R.MAV_CMD_DO_CHANGE_SPEED:
-            if p[1] > 0:
-                m.cruise = float(p[1])
-            self._cmd_ack(cmd, R.MAV_RESULT_ACCEPTED)
-        elif cmd == R.MAV_CMD_SET_MESSAGE_INTERVAL:
-            mid, us = int(p[0]), p[1]
-            if mid not in STREAMABLE:
-                self._cmd_ack(cmd, R.MAV_RESULT_UNSUPPORTED if mid not in (R.MAVLINK_MSG_ID_AUTOPILOT_VERSION,) else R.MAV_RESULT_ACCEPTED)
-                return
-            if us < 0:
-                self.intervals[mid] = None
-            elif us == 0:
-                self.intervals[mid] = DEFAULT_STREAMS.get(mid, 1.0)
-            else:
-                self.intervals[mid] = max(us * 1e-6, 1.0 / MAX_RATE_HZ)
-            self.next_due[mid] = m.s.t
-            self._cmd_ack(cmd, R.MAV_RESULT_ACCEPTED)
-        elif cmd in (R.MAV_CMD_REQUEST_MESSAGE, R.MAV_CMD_REQUEST_AUTOPILOT_CAPABILITIES):
-            mid = int(p[0]) if cmd == R.MAV_CMD_REQUEST_MESSAGE else R.MAVLINK_MSG_ID_AUTOPILOT_VERSION
-            self._cmd_ack(cmd, R.MAV_RESULT_ACCEPTED if mid in STREAMABLE or mid == R.MAVLINK_MSG_ID_AUTOPILOT_VERSION
-                          else R.MAV_RESULT_UNSUPPORTED)
-            self.send_message(mid)
-        elif cmd == R.MAV_CMD_DO_SET_HOME:
-            self._cmd_ack(cmd, R.MAV_RESULT_DENIED)
-        else:
-            self._cmd_ack(cmd, R.MAV_RESULT_UNSUPPORTED)
+        if cmd in (M.MAV_CMD_DO_SET_MODE, M.MAV_CMD_MISSION_START) and self._mission_not_validated(cmd, p):
+            self.statustext("Switching to Mission is currently not available", M.MAV_SEVERITY_CRITICAL)
+            self.command_ack(cmd, M.MAV_RESULT_TEMPORARILY_REJECTED)
+            return
+        handler = COMMAND_HANDLERS.get(cmd)
+        if handler is None:
+            self.command_ack(cmd, M.MAV_RESULT_UNSUPPORTED)
+            return
+        handler(self, cmd, p)

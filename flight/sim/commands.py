@@ -1,0 +1,115 @@
+"""The built-in vehicle's MAVLink commands (COMMAND_LONG / COMMAND_INT): one small handler per
+command, ``COMMAND_HANDLERS[cmd](server, cmd, params)``, each answering with a COMMAND_ACK the way
+PX4 does (its result codes for a refused arm, mode switch or takeoff)."""
+from __future__ import annotations
+
+import math
+from typing import TYPE_CHECKING
+
+from pymavlink.dialects.v20 import common as mavlink
+
+from flight.sim.telemetry import DEFAULT_STREAMS, MAX_RATE_HZ, STREAMABLE
+from flight.sim.vocabulary import FORCE_DISARM_MAGIC
+
+if TYPE_CHECKING:
+    from flight.sim.server import VehicleServer
+
+M = mavlink
+
+
+def ack(srv: "VehicleServer", cmd: int, ok: bool, refused: int = M.MAV_RESULT_TEMPORARILY_REJECTED) -> None:
+    srv.command_ack(cmd, M.MAV_RESULT_ACCEPTED if ok else refused)
+
+
+def arm_disarm(srv: "VehicleServer", cmd: int, p: list) -> None:
+    m = srv.model
+    if p[0] >= 0.5:
+        if srv.faults.deny_arming:
+            srv.statustext("Arming denied: preflight checks failed (fault injection)", M.MAV_SEVERITY_CRITICAL)
+            srv.command_ack(cmd, M.MAV_RESULT_DENIED)
+            return
+        if srv.faults.no_home:
+            srv.statustext("Arming denied: no GPS fix / home position", M.MAV_SEVERITY_CRITICAL)
+            srv.command_ack(cmd, M.MAV_RESULT_DENIED)
+            return
+        ok, why = m.arm()
+    else:
+        ok, why = m.disarm(force=abs(p[1] - FORCE_DISARM_MAGIC) < 0.5)
+    if not ok:
+        srv.statustext(why, M.MAV_SEVERITY_CRITICAL)
+    srv.flush_events()
+    ack(srv, cmd, ok)
+
+
+def set_mode(srv: "VehicleServer", cmd: int, p: list) -> None:
+    ok = srv.model.set_mode(int(p[1]), int(p[2])) if int(p[0]) & M.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED else False
+    srv.flush_events()
+    ack(srv, cmd, ok, M.MAV_RESULT_DENIED)
+
+
+def mission_start(srv: "VehicleServer", cmd: int, p: list) -> None:
+    ok = srv.model.start_mission(int(p[0]) if p[0] and p[0] > 0 else None)
+    srv.flush_events()
+    ack(srv, cmd, ok, M.MAV_RESULT_DENIED)
+
+
+def takeoff(srv: "VehicleServer", cmd: int, p: list) -> None:
+    m = srv.model
+    ack(srv, cmd, m.takeoff(p[6] - m.home.alt if math.isfinite(p[6]) else None))
+
+
+def land(srv: "VehicleServer", cmd: int, p: list) -> None:
+    ok = srv.model.land()
+    srv.flush_events()
+    ack(srv, cmd, ok)
+
+
+def rtl(srv: "VehicleServer", cmd: int, p: list) -> None:
+    ack(srv, cmd, srv.model.rtl())
+
+
+def change_speed(srv: "VehicleServer", cmd: int, p: list) -> None:
+    if p[1] > 0:
+        srv.model.cruise = float(p[1])
+    srv.command_ack(cmd, M.MAV_RESULT_ACCEPTED)
+
+
+def message_interval(srv: "VehicleServer", cmd: int, p: list) -> None:
+    mid, us = int(p[0]), p[1]
+    if mid not in STREAMABLE:
+        srv.command_ack(cmd, M.MAV_RESULT_UNSUPPORTED if mid not in (M.MAVLINK_MSG_ID_AUTOPILOT_VERSION,) else M.MAV_RESULT_ACCEPTED)
+        return
+    if us < 0:
+        srv.intervals[mid] = None
+    elif us == 0:
+        srv.intervals[mid] = DEFAULT_STREAMS.get(mid, 1.0)
+    else:
+        srv.intervals[mid] = max(us * 1e-6, 1.0 / MAX_RATE_HZ)
+    srv.next_due[mid] = srv.model.s.t
+    srv.command_ack(cmd, M.MAV_RESULT_ACCEPTED)
+
+
+def request_message(srv: "VehicleServer", cmd: int, p: list) -> None:
+    mid = int(p[0]) if cmd == M.MAV_CMD_REQUEST_MESSAGE else M.MAVLINK_MSG_ID_AUTOPILOT_VERSION
+    ack(srv, cmd, mid in STREAMABLE or mid == M.MAVLINK_MSG_ID_AUTOPILOT_VERSION, M.MAV_RESULT_UNSUPPORTED)
+    srv.send_message(mid)
+
+
+def set_home(srv: "VehicleServer", cmd: int, p: list) -> None:
+    srv.command_ack(cmd, M.MAV_RESULT_DENIED)
+
+
+#: MAV_CMD -> handler(server, cmd, params); anything else is answered UNSUPPORTED
+COMMAND_HANDLERS = {
+    M.MAV_CMD_COMPONENT_ARM_DISARM: arm_disarm,
+    M.MAV_CMD_DO_SET_MODE: set_mode,
+    M.MAV_CMD_MISSION_START: mission_start,
+    M.MAV_CMD_NAV_TAKEOFF: takeoff,
+    M.MAV_CMD_NAV_LAND: land,
+    M.MAV_CMD_NAV_RETURN_TO_LAUNCH: rtl,
+    M.MAV_CMD_DO_CHANGE_SPEED: change_speed,
+    M.MAV_CMD_SET_MESSAGE_INTERVAL: message_interval,
+    M.MAV_CMD_REQUEST_MESSAGE: request_message,
+    M.MAV_CMD_REQUEST_AUTOPILOT_CAPABILITIES: request_message,
+    M.MAV_CMD_DO_SET_HOME: set_home,
+}
