@@ -2,11 +2,12 @@
 behaviour): turns the navigator's triplet into position / velocity / acceleration setpoints.
 
 * waypoints: PX4's internal waypoints (target behind / previous in front / off track, relative
-  to the acceptance radius; the off-track test is 3-D against the target altitude, as in the
-  recorded PX4 build, so a riser or the climb after takeoff is flown vertically first) fed to
-  the jerk-limited ``PositionSmoother``;
-* takeoff as PX4's: spool-up, takeoff ramp, then a climb whose speed is limited by the
-  distance left (fitted to the recordings: ``TAKEOFF_*`` constants below);
+  to the acceptance radius; the off-track test is 3-D against the track point at the target
+  altitude, as in the recorded PX4 build, so a riser or the climb after takeoff is flown
+  vertically first; on the slope of a climbing / descending leg) fed to the jerk-limited
+  ``PositionSmoother``;
+* takeoff as PX4's: spool-up, takeoff ramp, then a climb at ``MPC_TKO_SPEED`` reached and
+  braked with the ramp's acceleration (see the constants below);
 * landing at ``MPC_LAND_SPEED`` (``MPC_LAND_ALT1/2`` slow-down), crawl near the ground.
 """
 from __future__ import annotations
@@ -20,12 +21,13 @@ from flight.sim.vocabulary import TAKING_OFF
 if TYPE_CHECKING:
     from flight.sim.model import Multicopter
 
-# Takeoff, fitted to the four recordings (arm -> takeoff accepted in 7.3-8.2 s): the vehicle
-# leaves the ground after spool-up + ramp, accelerates at TAKEOFF_ACCEL and brakes towards
-# the takeoff altitude as if its vertical acceleration were TAKEOFF_BRAKE_FACTOR * the ramp's.
-TAKEOFF_ACCEL = 0.6
-TAKEOFF_CLIMB_FACTOR = 0.4     # climb speed during takeoff = this * MPC_TKO_SPEED
-TAKEOFF_BRAKE_FACTOR = 0.5
+# Takeoff as PX4's trajectory setpoint shows it (the ULog of a corridor flight, scene1 with the
+# tight profile: MPC_TKO_SPEED 1.0, 4.4 m): after spool-up + ramp the climb speed rises at
+# MPC_TKO_SPEED / MPC_TKO_RAMP_T (0.33 m/s^2) to MPC_TKO_SPEED and brakes towards the takeoff
+# altitude with that same acceleration (setpoint 0.77 / 0.66 / 0.50 m/s at 1.0 / 0.7 / 0.4 m
+# left; the model: 0.76 / 0.60 / 0.47). Arming -> takeoff reached: PX4 11.4 s, model 11.5 s;
+# on the four stock-parameter recordings (1.5 m/s, 2.5 m) PX4 7.3-7.5 s, model 7.3 s (the
+# earlier fit, a climb capped at 0.4 * MPC_TKO_SPEED, gave 8.1 s there and 17.6 s on scene1).
 TAKEOFF_LIFT_HEIGHT = 0.2      # metres gained during the ramp (ground effect, thrust ramp)
 LAND_CRAWL_ALT = 1.0
 LAND_CRAWL_SPEED = 0.35
@@ -62,6 +64,10 @@ class FlightTask:
             ppx, ppy = pos[0] - prev[0], pos[1] - prev[1]
             s = ppx * ux + ppy * uy
             closest = (prev[0] + ux * s, prev[1] + uy * s, tgt[2])
+            if abs(tgt[2] - prev[2]) > tr.accept:
+                # a sloped leg: PX4 projects on the 3-D line prev -> target (see below)
+                f = min(max(s / n, 0.0), 1.0)
+                closest = (closest[0], closest[1], prev[2] + f * (tgt[2] - prev[2]))
             if ux * ptx + uy * pty < 0.0:
                 state = "target_behind"
             elif s < 0.0 and math.hypot(ppx, ppy) > tr.accept:
@@ -77,6 +83,13 @@ class FlightTask:
                 # the setpoint climbs on the spot (0.02-0.08 m/s horizontally) until
                 # hypot(cross-track, altitude error) drops below the acceptance radius, then flies
                 # the leg (offtrack re-plans every cycle, target = that point on the track).
+                # On a leg that climbs or descends by more than the acceptance radius the point is
+                # taken on the slope instead: PX4 flew scene1's 1.8 m descent over 12 m (corridor
+                # flight, tight profile) along the slope (2.36 m at 58 % of the leg, slope 2.16 m),
+                # where the target-altitude point would have made it descend on the spot first
+                # (p95 distance to PX4's track 1.26 m that way, 0.34 m on the slope). Level legs
+                # keep the target altitude (equal within millimetres; the test is sensitive to them
+                # near the takeoff overshoot of dense_curve_2p0).
                 state = "offtrack"
         if tr.version != self._version or state != self._state or state == "offtrack" or self._internal is None:
             here = (pos[0], pos[1], pos[2])
@@ -159,9 +172,9 @@ class FlightTask:
             v.emit("landed_state")
             v.say("Takeoff detected")
         remaining = max(s.pos[2] - tgt[2], 0.0)
-        brake = max_speed_from_distance(p("MPC_JERK_AUTO"), TAKEOFF_BRAKE_FACTOR * p("MPC_TKO_SPEED") / ramp_t, remaining, 0.0)
-        vmax = min(TAKEOFF_CLIMB_FACTOR * p("MPC_TKO_SPEED"), brake)
-        vz_up = min(tk.vz + TAKEOFF_ACCEL * v.dt, vmax)
+        acc = p("MPC_TKO_SPEED") / ramp_t      # PX4's takeoff ramp: MPC_TKO_SPEED over MPC_TKO_RAMP_T
+        brake = max_speed_from_distance(p("MPC_JERK_AUTO"), acc, remaining, 0.0)
+        vz_up = min(tk.vz + acc * v.dt, p("MPC_TKO_SPEED"), brake)
         tk.vz = vz_up
         self.sp_vel = [0.0, 0.0, -vz_up]
         self.sp_acc = [0.0, 0.0, 0.0]
