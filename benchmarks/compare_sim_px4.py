@@ -16,7 +16,12 @@ difference, and the fraction of waypoints within 0.25 m). Targets: median <= 0.2
 <= 0.6 m at <= 2 m/s (0.5 / 1.2 m at 5 m/s), duration within 15 %, closest approach within
 0.25 m.
 
-    .venv/bin/python benchmarks/compare_sim_px4.py [--seeds 8] [--no-client] [--json]
+The corridor flights (``missions/flights/px4-sih/corridor/<scene>-seed<k>``: the project's own
+scene missions flown on PX4 SIH with the final profile, ``corridor fly --vehicle px4-sitl``)
+are flown ``client`` and ``offline`` with the parameters the flight set (tight gains,
+``MIS_TAKEOFF_ALT``); also printed: the takeoff altitude and how the mission start went.
+
+    .venv/bin/python benchmarks/compare_sim_px4.py [--seeds 8] [--no-client] [--json] [--only NAME ...]
 """
 from __future__ import annotations
 
@@ -30,8 +35,9 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from flight.sim.calibration import (CALIBRATION_FLIGHTS, NOISY_SEEDS, compare, fly_offline,  # noqa: E402
-                                    fly_through_client, limits_for, load_recording, passes)
+from flight.sim.calibration import (CALIBRATION_FLIGHTS, NOISY_SEEDS, compare, corridor_flights,  # noqa: E402
+                                    fly_offline, fly_through_client, limits_for, load_recording, passes,
+                                    with_start)
 
 
 def ca_stats(fig: dict) -> dict:
@@ -48,6 +54,10 @@ def row(name: str, mode: str, fig: dict, rec) -> dict:
          "duration_diff_pct": 100.0 * (fig["duration_s"] - fig["px4_duration_s"]) / fig["px4_duration_s"],
          "limits": [med, p95], "misses": passes(fig, rec)}
     r.update(ca_stats(fig))
+    for k in ("takeoff_alt_m", "px4_takeoff_alt_m", "start_refusal", "px4_start_refusal", "mission_mode_attempts",
+              "px4_mission_mode_attempts"):
+        if k in fig:
+            r[k] = fig[k]
     return r
 
 
@@ -57,18 +67,21 @@ def main(argv=None) -> int:
     ap.add_argument("--no-client", action="store_true", help="skip the flights through MAVSDK")
     ap.add_argument("--speedup", type=float, default=20.0)
     ap.add_argument("--json", action="store_true")
+    ap.add_argument("--only", nargs="*", help="flights to compare (default: the four missions and every corridor flight)")
     args = ap.parse_args(argv)
     rows = []
-    for name in CALIBRATION_FLIGHTS:
+    for name in args.only or (CALIBRATION_FLIGHTS + corridor_flights()):
         rec = load_recording(name)
         if not args.no_client:
             t0 = time.time()
-            t, p, s, r, lt, _ = fly_through_client(rec, speedup=args.speedup)
-            rows.append(row(name, "client", compare(t, p, s, r, lt, rec), rec) | {"wall_s": time.time() - t0})
+            t, p, s, r, lt, res = fly_through_client(rec, speedup=args.speedup)
+            fig = compare(t, p, s, r, lt, rec)
+            fig = fig if name in CALIBRATION_FLIGHTS else with_start(fig, res, rec)
+            rows.append(row(name, "client", fig, rec) | {"wall_s": time.time() - t0})
         t, p, s, r, lt = fly_offline(rec)
         rows.append(row(name, "offline", compare(t, p, s, r, lt, rec), rec))
         noisy = []
-        for seed in range(args.seeds):
+        for seed in range(args.seeds if name in CALIBRATION_FLIGHTS else 0):
             t, p, s, r, lt = fly_offline(rec, noise_level=1.0, seed=seed)
             noisy.append(row(name, "noisy", compare(t, p, s, r, lt, rec), rec))
         if noisy:
@@ -80,18 +93,27 @@ def main(argv=None) -> int:
     if args.json:
         print(json.dumps(rows, indent=1))
         return 0
-    hdr = (f"{'flight':18s} {'mode':10s} {'median':>7s} {'p95':>6s} {'max':>6s} {'limits':>10s} {'dur s':>7s} "
-           f"{'PX4 s':>7s} {'diff':>7s} {'CA med':>7s} {'CA max':>7s} {'CA<=.25':>8s}")
+    hdr = (f"{'flight':24s} {'mode':10s} {'median':>7s} {'p95':>6s} {'max':>6s} {'limits':>10s} {'dur s':>7s} "
+           f"{'PX4 s':>7s} {'diff':>7s} {'CA med':>7s} {'CA max':>7s} {'CA<=.25':>8s} {'TO m':>5s} {'PX4 TO':>6s}")
     print(hdr)
     print("-" * len(hdr))
     for r in rows:
         lim = f"{r['limits'][0]:.2f}/{r['limits'][1]:.1f}"
-        print(f"{r['flight']:18s} {r['mode']:10s} {r['median_m']:7.3f} {r['p95_m']:6.3f} {r['max_m']:6.2f} {lim:>10s} "
+        to = (f"{r['takeoff_alt_m']:5.2f} {r['px4_takeoff_alt_m']:6.2f}" if "px4_takeoff_alt_m" in r
+              and "takeoff_alt_m" in r else "")
+        print(f"{r['flight']:24s} {r['mode']:10s} {r['median_m']:7.3f} {r['p95_m']:6.3f} {r['max_m']:6.2f} {lim:>10s} "
               f"{r['duration_s']:7.1f} {r['px4_duration_s']:7.1f} {r['duration_diff_pct']:+6.1f}% "
-              f"{r['ca_median_diff_m']:7.3f} {r['ca_max_diff_m']:7.3f} {100 * r['ca_within_0p25']:7.0f}%")
+              f"{r['ca_median_diff_m']:7.3f} {r['ca_max_diff_m']:7.3f} {100 * r['ca_within_0p25']:7.0f}% {to}")
     print()
     print("median/p95/max: distance (m) of our samples to PX4's track; dur: arming -> last waypoint reached;")
     print("CA: |our closest approach - PX4's| per waypoint (m). Targets: median/p95 <= limits, |diff| <= 15 %, CA <= 0.25 m.")
+    print("TO: altitude above home (m) when the takeoff is reported reached, ours / PX4's (target: within 0.2 m).")
+    for r in rows:
+        if r["mode"] == "client" and "px4_start_refusal" in r:
+            same = r["start_refusal"] == r["px4_start_refusal"]
+            print(f"  {r['flight']} start: ours {r['start_refusal'] or 'accepted'} ({r['mission_mode_attempts']} attempt(s)), "
+                  f"PX4 {r['px4_start_refusal'] or 'accepted'} ({r['px4_mission_mode_attempts']} attempt(s)): "
+                  f"{'same' if same else 'DIFFERENT'}")
     for r in rows:
         if r["mode"] == "client" and r["misses"]:
             print(f"  {r['flight']} (client) misses: " + "; ".join(r["misses"]))

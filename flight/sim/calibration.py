@@ -54,7 +54,7 @@ import numpy as np
 
 from flight.geo import GeoPoint, MapProjection
 from flight.mission import item_positions, normalize_items
-from flight.sim.vocabulary import DO_CHANGE_SPEED, MODE_AUTO, NAV_WAYPOINT, SUB_MISSION
+from flight.sim.vocabulary import DO_CHANGE_SPEED, MODE_AUTO, NAV_LAND, NAV_WAYPOINT, SUB_MISSION
 
 RECORDINGS = Path(__file__).resolve().parents[2] / "missions" / "flights" / "px4-sih"
 #: the recorded missions the vehicle is calibrated on (the repeat is a second, noisier run)
@@ -74,14 +74,29 @@ class Recording:
     land_t: float
     cruise: float
     summary: dict = field(repr=False, default_factory=dict)
+    #: PX4 parameters the flight set (the corridor recordings: the profile's, read back)
+    params: dict = field(default_factory=dict)
+    #: what PX4 said (s since arming, text), and its answer to the first mission-mode request
+    statustext: list = field(default_factory=list, repr=False)
+    start_refusal: str | None = None
 
     @property
     def last_reached_t(self) -> float:
         return max(self.reached.values())
 
+    @property
+    def vehicle_params(self) -> dict:
+        """Parameters to give the built-in vehicle to fly this recording."""
+        return self.params or {"MPC_XY_CRUISE": self.cruise}
+
 
 def load_recording(name: str, root: Path = RECORDINGS) -> Recording:
+    """A recording by folder name under ``root``: the hand-flown missions (``track.csv`` +
+    ``summary.json``) or the corridor flights (``corridor/<scene>-seed<k>``: ``flight.tlog.gz`` +
+    ``report.json``, as ``corridor fly --vehicle px4-sitl --out`` writes them)."""
     d = Path(root) / name
+    if (d / "report.json").is_file() and not (d / "summary.json").is_file():
+        return load_tlog_recording(d, name)
     items = normalize_items(json.loads((d / "mission_items.json").read_text())["items"], name)
     summ = json.loads((d / "summary.json").read_text())
     h = summ["frames"]["home_used_for_waypoint_projection"]
@@ -99,6 +114,64 @@ def load_recording(name: str, root: Path = RECORDINGS) -> Recording:
     cruise = next(float(it["param2"]) for it in items if it["command"] == DO_CHANGE_SPEED)
     return Recording(name, items, home, t, pos, seq, [r["phase"] for r in rows], reached,
                      float(summ["events_t_s"]["land_ack"]), cruise, summ)
+
+
+#: the corridor flights: the project's own scenes flown by ``corridor fly SCENE --vehicle px4-sitl``
+CORRIDOR_ROOT = RECORDINGS / "corridor"
+
+
+def corridor_flights(root: Path = CORRIDOR_ROOT) -> tuple[str, ...]:
+    """Names (``corridor/<scene>-seed<k>``) of the recorded corridor flights, sorted."""
+    if not root.is_dir():
+        return ()
+    return tuple(f"corridor/{d.name}" for d in sorted(root.iterdir()) if (d / "mission_items.json").is_file())
+
+
+#: what PX4 says when it refuses mission mode (the start race of issue 8)
+REFUSAL_MARKERS = ("not available", "rejected", "denied", "refused")
+
+
+def first_refusal(texts) -> str | None:
+    """The first refusal STATUSTEXT before arming (``texts``: (t since arming, text))."""
+    return next((txt for t, txt in texts if t <= 0.0 and any(m in txt.lower() for m in REFUSAL_MARKERS)), None)
+
+
+def start_figures(res) -> dict:
+    """How our flight through the client started: the first refusal STATUSTEXT (None: mission
+    mode accepted at once) and the mission-mode attempts the client needed."""
+    texts = [(t, txt) for t, _, txt in res.statustexts]
+    return {"start_refusal": first_refusal(texts),
+            "mission_mode_attempts": res.track.meta.get("events", {}).get("mission_mode_attempts")}
+
+
+def with_start(fig: dict, res, rec: Recording) -> dict:
+    """``fig`` plus the start figures of our flight (``res``) and of PX4's (``rec``)."""
+    ours = start_figures(res)
+    px4 = {"start_refusal": rec.start_refusal,
+           "mission_mode_attempts": rec.summary.get("report", {}).get("flight", {}).get("mission_mode_attempts")}
+    return {**fig, **ours, **{"px4_" + k: v for k, v in px4.items()}}
+
+
+def load_tlog_recording(d: Path, name: str) -> Recording:
+    """A corridor flight recorded by the client (``flight.tlog[.gz]``, ``mission_items.json``,
+    ``report.json``): track relative to the home PX4 flew from, the parameters it set."""
+    from flight.tlog import read_tlog
+
+    items = normalize_items(json.loads((d / "mission_items.json").read_text())["items"], name)
+    report = json.loads((d / "report.json").read_text())
+    tlog = d / "flight.tlog.gz" if (d / "flight.tlog.gz").is_file() else d / "flight.tlog"
+    fl = read_tlog(tlog, items=items)
+    tr = fl.track
+    params = {k: float(v) for k, v in (report.get("flight", {}).get("params_set") or {}).items()}
+    if "MPC_YAW_MODE" in params:
+        params["MPC_YAW_MODE"] = int(params["MPC_YAW_MODE"])
+    cruise = next((float(it["param2"]) for it in items if it["command"] == DO_CHANGE_SPEED and it["param2"] > 0),
+                  params.get("MPC_XY_CRUISE", 1.0))
+    last_wp = max(s for s, it in enumerate(items) if it["command"] == NAV_WAYPOINT)
+    land_t = fl.events.get("land", tr.reached.get(last_wp, float(tr.t[-1])))
+    texts = [(float(t), str(txt)) for t, txt in fl.statustext]
+    return Recording(name, items, tr.home, tr.t, tr.pos, tr.mission_seq, list(tr.phase), dict(tr.reached), float(land_t),
+                     cruise, {"report": report, "events": dict(fl.events)}, params, texts, first_refusal(texts))
 
 
 def waypoint_positions(rec: Recording) -> dict[int, np.ndarray]:
@@ -139,6 +212,29 @@ def closest_approaches(t, pos, wps: dict[int, np.ndarray], t_land: float) -> dic
     return {s: float(np.min(np.linalg.norm(pos[m] - w, axis=1))) for s, w in wps.items()}
 
 
+#: how far from the start the vehicle must be to count as departed horizontally (m)
+DEPARTURE_M = 0.5
+#: takeoff altitude target: within this of PX4's (m)
+TAKEOFF_ALT_TOL_M = 0.2
+
+
+def takeoff_figures(t, pos, reached: dict[int, float]) -> dict:
+    """Altitude above home when the takeoff is reported reached (the first MISSION_ITEM_REACHED)
+    and when the vehicle first leaves the takeoff point horizontally (``DEPARTURE_M``): together
+    they show where PX4 stops the takeoff and how far it climbs on the spot before flying."""
+    t, pos = np.asarray(t, float), np.asarray(pos, float)
+    m = t >= 0.0
+    t, pos = t[m], pos[m]
+    out = {}
+    if reached:
+        t_to = min(reached.values())
+        out["takeoff_alt_m"] = float(pos[min(np.searchsorted(t, t_to), len(t) - 1), 2])
+    away = np.flatnonzero(np.hypot(*(pos[:, :2] - pos[0, :2]).T) > DEPARTURE_M)
+    if away.size:
+        out["departure_alt_m"] = float(pos[away[0], 2])
+    return out
+
+
 def compare(t, pos, seq, reached: dict[int, float], land_t: float, rec: Recording) -> dict:
     """Figures of one flown track against the recording (see module docstring)."""
     t = np.asarray(t, float)
@@ -157,7 +253,9 @@ def compare(t, pos, seq, reached: dict[int, float], land_t: float, rec: Recordin
     ca_px4 = closest_approaches(rec.t, rec.pos, wps, rec.land_t)
     ca_diff = {s: abs(ca_ours[s] - ca_px4[s]) for s in wps}
     px_dur = rec.last_reached_t
+    ours_to, px4_to = takeoff_figures(t, pos, reached), takeoff_figures(rec.t, rec.pos, rec.reached)
     return {
+        **{k: v for k, v in ours_to.items()}, **{"px4_" + k: v for k, v in px4_to.items()},
         "flight": rec.name,
         "cruise_m_s": rec.cruise,
         "samples": int(d.size),
@@ -190,6 +288,11 @@ def passes(fig: dict, rec: Recording) -> list[str]:
         bad.append(f"95th percentile track distance {fig['track_distance_p95_m']:.3f} m > {p95}")
     if fig["duration_rel_diff"] > 0.15:
         bad.append(f"duration {fig['duration_s']:.1f} s vs PX4 {fig['px4_duration_s']:.1f} s (> 15 %)")
+    if "takeoff_alt_m" in fig and "px4_takeoff_alt_m" in fig and \
+            abs(fig["takeoff_alt_m"] - fig["px4_takeoff_alt_m"]) > TAKEOFF_ALT_TOL_M:
+        bad.append(f"takeoff reached at {fig['takeoff_alt_m']:.2f} m vs PX4 {fig['px4_takeoff_alt_m']:.2f} m")
+    if "start_refusal" in fig and fig["start_refusal"] != fig.get("px4_start_refusal"):
+        bad.append(f"start refusal {fig['start_refusal']!r} vs PX4 {fig.get('px4_start_refusal')!r}")
     if fig["closest_approach_max_diff_m"] > 0.25:
         bad.append(f"closest approach differs by up to {fig['closest_approach_max_diff_m']:.3f} m (> 0.25)")
     return bad
@@ -202,7 +305,8 @@ def fly_offline(rec: Recording, noise_level: float = 0.0, seed: int = 0, dt: flo
     from flight.sim.model import Multicopter, Noise
     from flight.sim.params import ParamStore
 
-    params = ParamStore({"MPC_XY_CRUISE": rec.cruise})
+    params = ParamStore(dict(rec.vehicle_params))
+    lands_itself = rec.items[-1]["command"] == NAV_LAND
     v = Multicopter(rec.home, params, dt=dt, noise=Noise(level=noise_level, seed=seed))
     v.set_mission(rec.items)
     v.set_mode(MODE_AUTO, SUB_MISSION)
@@ -224,7 +328,8 @@ def fly_offline(rec: Recording, noise_level: float = 0.0, seed: int = 0, dt: flo
         ps.append((e - v.home_local[1], n - v.home_local[0], -(dd - v.home_local[2])))
         ss.append(v.cur_seq)
         if v.mission_finished and land_t is None:
-            v.land()
+            if not lands_itself:
+                v.land()
             land_t = v.s.t - t0
         if land_t is not None and not v.armed:
             break
@@ -254,7 +359,7 @@ def fly_through_client(rec: Recording, speedup: float = 20.0, noise: float = 0.0
     from flight.sim import launch_vehicle
 
     with launch_vehicle(speedup=speedup, noise=noise, seed=seed, home=(rec.home.lat, rec.home.lon, rec.home.alt)) as v:
-        res = fly_mission(rec.items, v.url, params={"MPC_XY_CRUISE": rec.cruise}, tlog_path=tlog_path,
+        res = fly_mission(rec.items, v.url, params=dict(rec.vehicle_params), tlog_path=tlog_path,
                           timeouts=Timeouts(connect=15.0, flight=600.0))
     tr = res.track
     land_t = tr.meta["events"].get("land_command", float(tr.t[-1]))
