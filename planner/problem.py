@@ -33,9 +33,9 @@ Cost of a leg path a, w_1..w_N, b (N + 1 segments), F = b1 F1 + b2 F2 + b3 F3:
   know in advance. ``RouteProblem.breakdown`` scores the joined path with its true turns.
 
 The safety sampling runs in a numba kernel that skips ahead where it is proven that no sample
-could cost anything: ``safe_radius`` gives per voxel the gap from its cube to the nearest voxel
-cube with clearance < l (or the region border), so from a sample in voxel v every point within
-that radius has clearance >= l; the kernel jumps to where that ball ends (carrying the ball over
+could cost anything: ``safe_radius`` gives per voxel a radius (from the 1-Lipschitz clearance
+field itself: c - l - sqrt(3) res) such that from a sample in voxel v every point within that
+radius has clearance >= l and lies inside the region; the kernel jumps to where that ball ends (carrying the ball over
 to the next segment) and samples at the full spacing only near obstacles, where the cost is. The
 skipped samples would have added exactly 0 to F2 and nothing to the infeasibility, so F2 differs
 from uniform sampling only by where the samples fall. ``skip=False`` samples uniformly and
@@ -56,7 +56,7 @@ from planner.errors import PlanError
 try:  # numba is a dependency; the numpy reference still works without it
     import numba
 except ImportError:  # pragma: no cover
-    numba = None
+    numba = None  # type: ignore[assignment]
 
 #: Cost given to a path with a non-finite coordinate (NaN/inf from a broken update).
 NONFINITE_COST = 1e15
@@ -363,7 +363,7 @@ class LegProblem:
 
     def _init_views(self) -> None:
         self._field = self._field3.ravel()  # centre distance per voxel, flat (a view)
-        self._kern_flat = None  # (centre distance, safe radius) interleaved, built on first use
+        self._kern_flat: np.ndarray | None = None  # (centre distance, safe radius) interleaved, built on first use
         self._kern_sr = False
 
     def _kernel_field(self) -> np.ndarray:
@@ -456,6 +456,14 @@ class LegProblem:
 
         return cartesian_to_spherical(W, self.a)
 
+    def to_spherical_near(self, W: np.ndarray) -> np.ndarray:
+        """``to_spherical`` with every azimuth unwrapped to within pi of the centre of the leg's
+        azimuth bounds (the same direction, the angle the bounds can hold)."""
+        S = np.array(self.to_spherical(W), dtype=np.float64)
+        c = 0.5 * (self.sph_lo[:, 2] + self.sph_hi[:, 2])
+        S[..., 2] = c + np.mod(S[..., 2] - c + np.pi, 2 * np.pi) - np.pi
+        return S
+
     def evaluate_spherical(self, S: np.ndarray) -> np.ndarray:
         """(P, N, 3) spherical (rho, psi, phi) -> (P,) costs (conversion inside the kernel;
         equal to ``evaluate(to_cartesian(S))``)."""
@@ -501,27 +509,27 @@ class LegProblem:
 
 
 def safe_radius(field: np.ndarray, resolution: float, safety_distance: float) -> np.ndarray:
-    """Per voxel v, metres: the gap between v's cube and the nearest voxel cube whose clearance
-    is below the safety distance (or the grid's border). No point within that distance of any
-    point of v can cost anything (c >= l there), so the kernel may skip that far, exactly.
-    Cube-to-cube gaps are centre distances with every axis offset reduced by one voxel, which is
-    the Euclidean distance transform to the costly set dilated by a 3x3x3 cube."""
-    from scipy import ndimage
+    """Per voxel v, metres: a radius R(v) such that every point within R(v) of any point of v's
+    cube lies in a voxel whose clearance is >= the safety distance l (and inside the grid), so
+    the kernel may skip that far, exactly.
 
+    From the field alone, no distance transform: the centre distance d is 1-Lipschitz over
+    voxel centres (an exact Euclidean distance, capped by the distance to the grid's border), a
+    point q within R of a point p of v lies in a voxel w with |w - v| <= R + sqrt(3) res, so
+    c(w) = d(w) - res/2 >= c(v) - R - sqrt(3) res, and R(v) = c(v) - l - sqrt(3) res keeps
+    c(w) >= l. Building it costs one pass over the leg's grid (a plan builds one per leg; the
+    distance transform this replaced took most of a default plan's time) and it is at most
+    about two voxels smaller than the exact gap to the costly voxels."""
     res = float(resolution)
-    costly = (field.astype(np.float64) - 0.5 * res) < safety_distance
-    if costly.any():
-        near = ndimage.binary_dilation(costly, structure=np.ones((3, 3, 3), bool))
-        sr = ndimage.distance_transform_edt(~near, sampling=res) if not near.all() else np.zeros(field.shape)
-    else:
-        sr = np.full(field.shape, np.inf)
+    sr = field.astype(np.float32) - np.float32(0.5 * res + float(safety_distance) + math.sqrt(3.0) * res)
+    np.maximum(sr, 0.0, out=sr)
     for ax in range(3):  # and never past the grid's border
         n = field.shape[ax]
         k = np.arange(n)
         sh = [1, 1, 1]
         sh[ax] = n
-        sr = np.minimum(sr, (np.minimum(k, n - 1 - k) * res).reshape(sh))
-    return sr.astype(np.float32)
+        np.minimum(sr, (np.minimum(k, n - 1 - k) * res).reshape(sh).astype(np.float32), out=sr)
+    return sr
 
 
 def region_field(m, lo=None, hi=None) -> tuple[np.ndarray, np.ndarray]:
@@ -567,7 +575,7 @@ def leg_terms_numpy(leg: LegProblem, W: np.ndarray) -> np.ndarray:
     pts = np.concatenate([np.broadcast_to(leg.a, (P, 1, 3)), W, np.broadcast_to(leg.b, (P, 1, 3))], axis=1)
     seg = np.diff(pts, axis=1)  # (P, N+1, 3)
     out = np.zeros((P, N_TERMS))
-    finite = np.isfinite(seg).all(axis=(1, 2))
+    finite = np.asarray(np.isfinite(seg).all(axis=(1, 2)))
     seg = np.where(finite[:, None, None], seg, 0.0)
     pts = np.where(finite[:, None, None], pts, 0.0)
     L = np.sqrt((seg[..., :2] ** 2).sum(-1) + seg[..., 2] ** 2)
@@ -621,7 +629,7 @@ class RouteProblem:
     def __init__(self, map, fixed_points, n_waypoints: int = 25, weights: CostWeights | None = None,
                  safety_distance: float = 0.5, uav_radius: float = 0.25, *, name: str | None = None,
                  scene: str | None = None, sample_spacing: float | None = None,
-                 search_margin: float | None = "auto", skip: bool = True) -> None:
+                 search_margin: float | str | None = "auto", skip: bool = True) -> None:
         self.map = map
         self.name = name or getattr(map, "name", "map")
         self.scene = scene
@@ -651,16 +659,16 @@ class RouteProblem:
         self.sample_spacing = sample_spacing
         names = _point_names(len(fp))
         inside = map.contains(fp)
-        for i in np.flatnonzero(~inside):
-            raise PlanError(f"{names[i]} {fp[i].round(3).tolist()} is outside the map "
+        for k in np.flatnonzero(~inside):
+            raise PlanError(f"{names[k]} {fp[k].round(3).tolist()} is outside the map "
                             f"(bounds {np.round(map.bounds, 3).tolist()})")
         if getattr(map, "reachable", False) is None and hasattr(map, "for_mission"):
             # A scan leaves the void behind the walls "free"; only the free space the mission
             # points are in counts as free (mapping.Map.restricted_to), and every leg's ends
             # must lie in one connected piece of it.
             comp = map.components(fp)
-            for i in np.flatnonzero(comp == 0):
-                raise PlanError(f"{names[i]} {fp[i].round(3).tolist()} lies in an occupied voxel (inside or touching an obstacle)")
+            for k in np.flatnonzero(comp == 0):
+                raise PlanError(f"{names[k]} {fp[k].round(3).tolist()} lies in an occupied voxel (inside or touching an obstacle)")
             for i in range(len(fp) - 1):
                 if comp[i] != comp[i + 1]:
                     raise PlanError(f"{names[i]} {fp[i].round(3).tolist()} and {names[i + 1]} {fp[i + 1].round(3).tolist()} "
@@ -668,8 +676,8 @@ class RouteProblem:
             map = map.for_mission(fp)
             self.map = map
         clear = map.clearance(fp)
-        for i in np.flatnonzero(clear < r):
-            raise PlanError(f"{names[i]} {fp[i].round(3).tolist()} is {clear[i]:.2f} m from an obstacle, "
+        for k in np.flatnonzero(clear < r):
+            raise PlanError(f"{names[k]} {fp[k].round(3).tolist()} is {clear[k]:.2f} m from an obstacle, "
                             f"closer than the UAV radius {r} m (inside or touching an obstacle)")
         for i in range(len(fp) - 1):
             if np.linalg.norm(fp[i + 1] - fp[i]) < 1e-6:
@@ -690,7 +698,7 @@ class RouteProblem:
                 prev_dir=(fp[i] - fp[i - 1]) if i > 0 else None,
                 next_dir=(fp[i + 2] - fp[i + 1]) if i + 2 < len(fp) else None,
                 sample_spacing=sample_spacing, index=i, skip=skip))
-        self._whole = None
+        self._whole: tuple[np.ndarray, np.ndarray] | None = None
 
     @property
     def n_legs(self) -> int:
