@@ -18,8 +18,9 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from flight.sim.calibration import (CALIBRATION_FLIGHTS, NOISY_SEEDS, compare, fly_through_client, limits_for,
-                                    load_recording, noisy_durations, waypoint_positions)
+from flight.sim.calibration import (CALIBRATION_FLIGHTS, NOISY_SEEDS, TAKEOFF_ALT_TOL_M, compare, corridor_flights,
+                                    fly_offline, fly_through_client, limits_for, load_recording, noisy_durations,
+                                    waypoint_positions, with_start)
 
 NOISE_DOMINATED_TIMING = {"zigzag_1p5", "stairs_1p0"}
 
@@ -75,10 +76,9 @@ def test_px4_behaviours_reproduced(flown):
     t_to = res.reached[1]
     up_at = tr.pos[np.argmin(np.abs(tr.t - t_to)), 2]
     assert 1.55 <= up_at <= 1.85          # 2.5 m - NAV_MC_ALT_RAD (0.8), like PX4's 1.69-1.72 m
-    # PX4: 7.3-8.2 s from arming (its mission start came 0.01 s after arming; ours comes after the
-    # client's round trip, which speed-up stretches in vehicle time, so count from the mission start)
-    t_exec = next(t for t, _, text in res.statustexts if text.startswith("Executing Mission"))
-    assert 6.5 <= t_to - t_exec <= 8.5
+    # PX4: 7.3-7.5 s from arming (the client enters mission mode before arming, so the mission
+    # starts at arming on both; PX4's climb ramps to MPC_TKO_SPEED, ``flight.sim.flight_task``)
+    assert abs(t_to - min(rec.reached.values())) <= 0.8, (t_to, rec.reached)
     if rec.name == "stairs_1p0":
         wps = waypoint_positions(rec)
         risers = [s for s in wps if s - 1 in wps and np.hypot(*(wps[s] - wps[s - 1])[:2]) < 0.01]
@@ -110,3 +110,66 @@ def test_px4_behaviours_reproduced(flown):
             # tolerance: two telemetry sample intervals (20 Hz) of quantisation between the
             # first sample inside and the reached message's own time stamp
             assert inside.size and t_rep - tr.t[inside[0]] >= 2.0 - 0.1
+
+
+# ---- the corridor flights: the project's own scene missions flown on PX4 SIH with the final
+# profile (tight gains, MIS_TAKEOFF_ALT, DO_CHANGE_SPEED on tight segments), 3 scenes x 3 seeds.
+# Their items flown on the model with the parameters the flight set (noise off, offline: the same
+# model the vehicle process runs), and one flight per scene through the MAVSDK client for the
+# start (the mission-validation window of the vehicle process is what refuses a too-early start).
+
+CORRIDOR = corridor_flights()
+
+
+def test_the_corridor_recordings_are_there():
+    scenes = {n.split("/")[1].split("-seed")[0] for n in CORRIDOR}
+    assert len(CORRIDOR) == 9 and scenes == {"scene1", "scene2", "scene3"}, CORRIDOR
+
+
+@pytest.fixture(scope="module", params=CORRIDOR)
+def corridor_offline(request):
+    rec = load_recording(request.param)
+    t, pos, seq, reached, land_t = fly_offline(rec)
+    return rec, compare(t, pos, seq, reached, land_t, rec)
+
+
+def test_corridor_track_follows_px4s_track(corridor_offline):
+    rec, fig = corridor_offline
+    assert "error" not in fig, fig
+    assert fig["track_distance_median_m"] <= 0.25, fig
+    assert fig["track_distance_p95_m"] <= 0.6, fig
+
+
+def test_corridor_mission_duration(corridor_offline):
+    rec, fig = corridor_offline
+    assert fig["duration_rel_diff"] <= 0.15, (fig["duration_s"], fig["px4_duration_s"])
+
+
+def test_corridor_takeoff_altitude(corridor_offline):
+    """PX4 climbs to the mission's takeoff altitude (MIS_TAKEOFF_ALT = the takeoff item, several
+    metres where the start floor is above home) and reports it NAV_MC_ALT_RAD early."""
+    rec, fig = corridor_offline
+    assert abs(fig["takeoff_alt_m"] - fig["px4_takeoff_alt_m"]) <= TAKEOFF_ALT_TOL_M, fig
+    assert abs(fig["departure_alt_m"] - fig["px4_departure_alt_m"]) <= 0.3, fig
+
+
+def _first_per_scene(names):
+    seen, out = set(), []
+    for n in names:
+        scene = n.split("/")[1].split("-seed")[0]
+        if scene not in seen:
+            seen.add(scene)
+            out.append(n)
+    return out
+
+
+@pytest.mark.parametrize("name", _first_per_scene(CORRIDOR))
+def test_corridor_start_and_track_through_the_client(name):
+    """Through the client: the start goes as it went on PX4 (the same refusal, or none), and the
+    flight meets the track and duration targets as the offline one does."""
+    rec = load_recording(name)
+    t, pos, seq, reached, land_t, res = fly_through_client(rec, speedup=20.0)
+    fig = with_start(compare(t, pos, seq, reached, land_t, rec), res, rec)
+    assert fig["start_refusal"] == fig["px4_start_refusal"], fig
+    assert fig["track_distance_median_m"] <= 0.25 and fig["track_distance_p95_m"] <= 0.6, fig
+    assert fig["duration_rel_diff"] <= 0.15, fig
