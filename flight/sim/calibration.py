@@ -18,6 +18,11 @@ Figures (``compare``):
   ours vs PX4's (absolute difference); our window ends at most as long after our last waypoint
   as PX4's land command came after its own (0.04 s), whatever our client's latency.
 
+The corridor flights (``corridor/<scene>-seed<k>``, ``load_tlog_recording``) are read from their
+tlog (``flight.tlog.read_tlog``: track relative to the home PX4 flew from) and ``report.json``
+(the parameters the flight set, flown here too); ``takeoff_figures`` and ``start_figures`` add
+the takeoff altitude and how the mission start went.
+
 Why PX4 takes 1.6-2x the clean time on ``zigzag_1p5`` and ``stairs_1p0`` (0.3 m acceptance
 radius), found leg by leg from ``track.csv`` (vehicle vs ``sp_*``, MISSION_ITEM_REACHED) against
 ``fly_offline``:
