@@ -163,13 +163,21 @@ def _first_per_scene(names):
     return out
 
 
+#: PX4's answer while it validates a new upload (issue 8: 7 of 14 early starts)
+PX4_VALIDATION_REFUSAL = "Switching to Mission is currently not available"
+
+
+@pytest.mark.slow
 @pytest.mark.parametrize("name", _first_per_scene(CORRIDOR))
 def test_corridor_start_and_track_through_the_client(name):
-    """Through the client: the start goes as it went on PX4 (the same refusal, or none), and the
-    flight meets the track and duration targets as the offline one does."""
+    """Through the client: the start is refused for PX4's reason only (none in the nine PX4
+    flights: PX4 answers the upload's download-back in real time, so the client's mission-mode
+    request came after PX4's 1.2 s validation; at speed-up 20 it can come inside the built-in
+    vehicle's window, which then refuses with PX4's text and the client retries), and the flight
+    meets the track and duration targets as the offline one does."""
     rec = load_recording(name)
     t, pos, seq, reached, land_t, res = fly_through_client(rec, speedup=20.0)
     fig = with_start(compare(t, pos, seq, reached, land_t, rec), res, rec)
-    assert fig["start_refusal"] == fig["px4_start_refusal"], fig
+    assert fig["start_refusal"] in (fig["px4_start_refusal"], PX4_VALIDATION_REFUSAL), fig
     assert fig["track_distance_median_m"] <= 0.25 and fig["track_distance_p95_m"] <= 0.6, fig
     assert fig["duration_rel_diff"] <= 0.15, fig
