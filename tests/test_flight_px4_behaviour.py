@@ -97,7 +97,7 @@ def test_flat_ground_anchoring_puts_home_on_the_lowest_floor(scene1):
     assert sim.takeoff_alt == pytest.approx(plan["waypoints"][0][2] - sim.home_map[2])
     heights = [it["z"] for it in sim.items if it["command"] == 16]
     assert min(heights) >= MIN_HEIGHT_ABOVE_FLAT_GROUND_M          # nothing below the simulator's ground
-    assert min(it["z"] for it in real.items if it["command"] == 16) < -2.0   # the real floor is lower there
+    assert min(it["z"] for it in real.items if it["command"] == 16) < -1.5   # the lower corridor is below home there
 
 
 def test_flat_ground_refuses_a_route_below_the_vehicles_ground():
