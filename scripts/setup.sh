@@ -22,5 +22,5 @@ command -v "$PY" >/dev/null || PY=python3
 "$PY" -c 'import sys; assert sys.version_info[:2] == (3, 11), f"Python 3.11 needed, found {sys.version}"'
 [ -x .venv/bin/python ] || "$PY" -m venv .venv
 .venv/bin/python -m pip install -q --upgrade pip
-.venv/bin/python -m pip install -q -e ".[test,peers]"  # the tests also run the peers (corridor bench --peers)
+.venv/bin/python -m pip install -q -e ".[test,peers,ray]"  # the tests also run the peers (corridor bench --peers) and the Ray backend
 echo "setup: done (.venv ready; run .venv/bin/corridor --help)"
