@@ -15,7 +15,7 @@ import numpy as np
 import psutil
 import yaml
 
-from mapping import Map, voxelize
+from mapping import voxelize
 from mapping.distance import DistanceField
 from mapping.octree import build_octree
 from mapping.scenes import _rooms, resolve_scene_path, sample_scene_cloud
@@ -71,7 +71,7 @@ def row(name, pts, res, bounds=None):
 
 
 def main() -> None:
-    print(f"bool grid = 1 byte/cell; distance field = float32, 4 bytes/cell")
+    print("bool grid = 1 byte/cell; distance field = float32, 4 bytes/cell")
     print("| cloud | points | res (m) | grid | occupied | voxelise time / peak mem | distance field time / peak mem "
           "| octree time / RSS growth | 1 M clearance queries nearest / linear |")
     print("|---|---|---|---|---|---|---|---|---|")

@@ -17,7 +17,7 @@ from pathlib import Path
 import numpy as np
 
 from flight.errors import FlightError, FlightFileError, MissionError
-from flight.geo import GeoPoint, geodetic_to_enu
+from flight.geo import GeoPoint
 from flight.mission import (MAV_CMD_DO_CHANGE_SPEED, MAV_CMD_NAV_TAKEOFF, MAV_CMD_NAV_WAYPOINT, Mission,
                             build_mission, item_positions, make_item, mission_from_items, normalize_items)
 from flight.profile import Profile

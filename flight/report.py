@@ -25,7 +25,7 @@ from pathlib import Path
 import numpy as np
 
 from flight.errors import FlightError
-from flight.mission import Mission, POSITION_COMMANDS, item_positions
+from flight.mission import Mission, item_positions
 from flight.track import Track
 
 

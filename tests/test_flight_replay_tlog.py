@@ -36,7 +36,6 @@ def write_flight(path, mission, offset=0.1, upload=True, rate_hz=20):
     w = TlogWriter(path)
     wps = mission.planned_local()
     verts = [np.array([wps[0][0], wps[0][1], 0.0]), np.array([wps[0][0], wps[0][1], mission.takeoff_alt])] + list(wps)
-    t = 0
     hb = lambda ms, armed, mode: w.put(ms, mav.MAVLink_heartbeat_message(  # noqa: E731
         2, 12, (128 if armed else 0) | 1, mode, 4 if armed else 3, 3))
     home = mav.MAVLink_home_position_message(int(HOME.lat * 1e7), int(HOME.lon * 1e7), int(HOME.alt * 1000), 0, 0, 0,
