@@ -34,6 +34,7 @@ import numpy as np
 
 from flight.errors import AnchorMismatch, MissionError
 from flight.geo import GeoPoint, MapProjection, deg_to_e7, e7_to_deg, enu_to_geodetic, geodetic_to_enu
+from flight.geometry import point_at, polyline_samples, segment_distances
 from flight.profile import Profile
 
 # MAVLink constants used here (common.xml).
@@ -314,8 +315,6 @@ def acceptance_radii(path: "PlannedPath", profile: Profile, map=None) -> np.ndar
     and stays within ``max_corner_cut_m`` of the planned path.
     ``min_acceptance_radius_m`` is the floor (also for tight fixed points). Without a map, or
     with ``min_acceptance_radius_m`` None, every waypoint gets ``acceptance_radius_m``."""
-    from flight.report import segment_distances  # (report imports this module)
-
     n = len(path.waypoints)
     acc = profile.acceptance_radius_m
     radii = np.full(n, acc)
@@ -341,7 +340,7 @@ def acceptance_radii(path: "PlannedPath", profile: Profile, map=None) -> np.ndar
         radii[i] = lo
         for r in candidates:
             a_s, b_s = max(s_w[i] - r, s_lo), min(s_w[i] + r, s_hi)
-            a, b = _point_at(w, s_w, a_s), _point_at(w, s_w, b_s)
+            a, b = point_at(w, s_w, a_s), point_at(w, s_w, b_s)
             m = max(int(np.ceil(np.linalg.norm(b - a) / 0.05)), 1)
             chord = a + (b - a) * (np.arange(m + 1) / m)[:, None]
             j0, j1 = int(np.searchsorted(s_w, a_s, "right")) - 1, int(np.searchsorted(s_w, b_s, "left"))
@@ -366,11 +365,9 @@ def segment_speeds(path: "PlannedPath", profile: Profile, map=None) -> np.ndarra
     speeds = np.full(max(n, 0), profile.cruise_speed_m_s)
     if map is None or profile.tight_speed_m_s is None or n < 1:
         return speeds
-    from flight.simplify import _polyline_samples
-
     uav_r = float(path.meta.get("uav_radius") or 0.25)
     for i in range(n):
-        c = float(np.min(map.clearance(_polyline_samples(path.waypoints[i:i + 2]), method="linear")))
+        c = float(np.min(map.clearance(polyline_samples(path.waypoints[i:i + 2]), method="linear")))
         if c < uav_r + profile.tight_clearance_m:
             speeds[i] = min(profile.tight_speed_m_s, profile.cruise_speed_m_s)
     return speeds
@@ -381,17 +378,8 @@ def _clearance_to_keep(map, span: np.ndarray, uav_r: float, profile: Profile) ->
     plus ``profile.clearance_margin_m`` (PX4's tracking error comes on top of the chord), but
     never more than the plan itself had along the span (a chord cannot be asked to do better
     than the path it replaces)."""
-    from flight.simplify import _polyline_samples
-
-    planned = float(np.min(map.clearance(_polyline_samples(span), method="linear")))
+    planned = float(np.min(map.clearance(polyline_samples(span), method="linear")))
     return max(uav_r, min(planned, uav_r + profile.clearance_margin_m)) - 1e-3
-
-
-def _point_at(w: np.ndarray, s_w: np.ndarray, s: float) -> np.ndarray:
-    j = int(np.clip(np.searchsorted(s_w, s, "right") - 1, 0, len(w) - 2))
-    L = s_w[j + 1] - s_w[j]
-    t = 0.0 if L <= 0 else (s - s_w[j]) / L
-    return w[j] + (w[j + 1] - w[j]) * float(np.clip(t, 0.0, 1.0))
 
 
 def build_mission(plan: Any, profile: Profile | None = None, home: GeoPoint | dict | None = None, *,

@@ -25,29 +25,12 @@ from pathlib import Path
 import numpy as np
 
 from flight.errors import FlightError
+from flight.geometry import point_line_distance, segment_distances
 from flight.mission import Mission, item_positions
 from flight.track import Track
 
 
-# ---- geometry -----------------------------------------------------------------------------
-def segment_distances(p: np.ndarray, a: np.ndarray, b: np.ndarray, horizontal: bool = False,
-                      chunk: int = 4096) -> np.ndarray:
-    """(T, S) distance of each point of ``p`` (T, 3) to each segment ``a[s]``-``b[s]``; with
-    ``horizontal`` only x/y count (a vertical segment becomes a point)."""
-    if horizontal:
-        p, a, b = p[:, :2], a[:, :2], b[:, :2]
-    ab = b - a
-    L2 = np.einsum("ij,ij->i", ab, ab)
-    out = np.empty((len(p), len(a)))
-    for s in range(0, len(p), chunk):
-        q = p[s:s + chunk, None, :] - a[None]
-        with np.errstate(invalid="ignore", divide="ignore"):
-            u = np.where(L2 > 1e-12, np.einsum("tsk,sk->ts", q, ab) / np.where(L2 > 1e-12, L2, 1.0), 0.0)
-        u = np.clip(u, 0.0, 1.0)
-        out[s:s + chunk] = np.linalg.norm(q - u[..., None] * ab[None], axis=2)
-    return out
-
-
+# ---- matching the track to the planned segments ---------------------------------------------
 def monotone_match(d: np.ndarray) -> np.ndarray:
     """Segment index per sample, non-decreasing in time, minimising the summed distance."""
     T, S = d.shape
@@ -89,16 +72,6 @@ def _seq_window(t: np.ndarray, active: np.ndarray, vertex_seq: list[int], n_seg:
     j = np.arange(n_seg)[None, :]
     out[known] = (j >= gk[lo][:, None] - 2) & (j <= gk[hi][:, None])
     return out
-
-
-def point_line_distance(p: np.ndarray, a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    """Distance of points to the infinite lines through a-b (to a when a == b), row-wise."""
-    ab = b - a
-    n = np.linalg.norm(ab, axis=1)
-    q = p - a
-    cr = np.linalg.norm(np.cross(q, ab), axis=1)
-    with np.errstate(invalid="ignore", divide="ignore"):
-        return np.where(n > 1e-9, cr / np.where(n > 1e-9, n, 1.0), np.linalg.norm(q, axis=1))
 
 
 def _stats(x: np.ndarray) -> dict:

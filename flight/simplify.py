@@ -15,15 +15,9 @@ from __future__ import annotations
 
 import numpy as np
 
-SAMPLE_STEP_M = 0.05
+from flight.geometry import polyline_samples
 
-
-def _polyline_samples(pts: np.ndarray, step: float = SAMPLE_STEP_M) -> np.ndarray:
-    out = [pts[:1]]
-    for a, b in zip(pts[:-1], pts[1:]):
-        m = max(int(np.ceil(np.linalg.norm(b - a) / step)), 1)
-        out.append(a + (b - a) * (np.arange(1, m + 1) / m)[:, None])
-    return np.concatenate(out)
+_polyline_samples = polyline_samples  # the old private name (flight/run.py, tests)
 
 
 def _distances_to_chord(p: np.ndarray, a: np.ndarray, b: np.ndarray) -> np.ndarray:
@@ -34,8 +28,8 @@ def _distances_to_chord(p: np.ndarray, a: np.ndarray, b: np.ndarray) -> np.ndarr
 
 
 def _chord_keeps_clearance(w: np.ndarray, i: int, j: int, map, safety_distance: float) -> bool:
-    chord = _polyline_samples(w[[i, j]])
-    orig = _polyline_samples(w[i:j + 1])
+    chord = polyline_samples(w[[i, j]])
+    orig = polyline_samples(w[i:j + 1])
     need = min(float(np.min(map.clearance(orig, method="linear"))), safety_distance) - 1e-3
     return float(np.min(map.clearance(chord, method="linear"))) >= need
 
