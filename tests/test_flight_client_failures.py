@@ -39,6 +39,7 @@ def test_no_vehicle_is_a_clear_error_within_the_timeout():
     assert time.monotonic() - t0 < 10.0
 
 
+@pytest.mark.slow
 def test_rejected_upload_reports_the_mavlink_result_code():
     with launch_vehicle(speedup=5.0, home=HOME, reject_upload="MAV_MISSION_NO_SPACE") as v:
         with pytest.raises(UploadRejected, match="MAV_MISSION_NO_SPACE") as ei:
@@ -46,6 +47,7 @@ def test_rejected_upload_reports_the_mavlink_result_code():
     assert ei.value.result == 4   # MAV_MISSION_NO_SPACE
 
 
+@pytest.mark.slow
 def test_unsupported_command_is_rejected_by_the_vehicle_itself():
     items = short_mission()
     items[2]["command"] = 31000   # not a command the vehicle knows
@@ -54,12 +56,14 @@ def test_unsupported_command_is_rejected_by_the_vehicle_itself():
             fly_mission(items, v.url, timeouts=Timeouts(connect=10.0))
 
 
+@pytest.mark.slow
 def test_arming_denied():
     with launch_vehicle(speedup=5.0, home=HOME, deny_arming=True) as v:
         with pytest.raises(ArmingDenied, match=r"vehicle refused to arm.*(DENIED|denied)"):
             fly_mission(short_mission(), v.url, timeouts=Timeouts(connect=10.0))
 
 
+@pytest.mark.slow
 def test_link_lost_mid_flight_keeps_the_partial_track():
     with launch_vehicle(speedup=5.0, home=HOME, link_loss_after_s=9.0) as v:
         with pytest.raises(LinkLost, match="telemetry stopped") as ei:
@@ -72,6 +76,7 @@ def test_link_lost_mid_flight_keeps_the_partial_track():
     assert tr.pos[tr.airborne()][:, 2].max() > 1.0      # it was climbing / flying when the link went
 
 
+@pytest.mark.slow
 def test_normal_flight_records_track_and_tlog(tmp_path):
     from pymavlink import mavutil
 

@@ -193,6 +193,7 @@ def test_item_positions_rejects_local_frames():
         normalize_items([dict(items[0], seq=3)])
 
 
+@pytest.mark.slow
 def test_acceptance_radius_keeps_the_cut_corner_off_the_walls():
     """Intermediate waypoints: the largest radius (<= pass_radius_m) whose chord through the
     circle keeps the UAV off obstacles and within max_corner_cut_m of the path; fixed points:

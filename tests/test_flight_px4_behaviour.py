@@ -51,12 +51,14 @@ async def _start_right_after_upload(url: str) -> None:
         await s.close()
 
 
+@pytest.mark.slow
 def test_mission_mode_right_after_an_upload_is_refused_with_the_vehicles_reason():
     with launch_vehicle(speedup=1.0, home=HOME) as v:
         with pytest.raises(MissionStartRefused, match="Switching to Mission is currently not available"):
             asyncio.run(_start_right_after_upload(v.url))
 
 
+@pytest.mark.slow
 def test_the_client_waits_for_mission_mode_then_flies():
     from flight.client import fly_mission
 
@@ -67,6 +69,7 @@ def test_the_client_waits_for_mission_mode_then_flies():
     assert any("not available" in s for _, _, s in res.statustexts)
 
 
+@pytest.mark.slow
 def test_the_takeoff_altitude_is_sent_as_mis_takeoff_alt(scene1, tmp_path):
     sc, plan = scene1
     rep = fly_plan(plan, None, Profile(), tmp_path, map=sc.map, speedup=10.0)
@@ -74,6 +77,7 @@ def test_the_takeoff_altitude_is_sent_as_mis_takeoff_alt(scene1, tmp_path):
     assert rep["flight"]["params_set"]["MIS_TAKEOFF_ALT"] == pytest.approx(rep["mission"]["takeoff_alt_m"], abs=1e-3)
 
 
+@pytest.mark.slow
 def test_scene1_anchored_on_the_start_floor_stalls_on_a_flat_ground_and_says_so(scene1, tmp_path):
     """What PX4 SIH did with the old anchoring: the vehicle sat on its ground at home altitude
     below the lower corridor and never reached the item; now the stall ends the flight."""
@@ -87,6 +91,7 @@ def test_scene1_anchored_on_the_start_floor_stalls_on_a_flat_ground_and_says_so(
     assert (tmp_path / "report.json").exists() and (tmp_path / "track_partial.csv").exists()
 
 
+@pytest.mark.slow
 def test_flat_ground_anchoring_puts_home_on_the_lowest_floor(scene1):
     sc, plan = scene1
     start_floor = floor_below(sc.map, plan["waypoints"][0])
