@@ -111,6 +111,7 @@ def test_flat_ground_refuses_a_route_below_the_vehicles_ground():
         build_mission(plan, Profile(takeoff_alt_m=2.0), HOME_GEO, flat_ground=True)
 
 
+@pytest.mark.slow
 def test_a_stop_request_lands_where_the_vehicle_is_and_reports_the_partial_flight(scene1, tmp_path):
     sc, plan = scene1
     stop = threading.Event()

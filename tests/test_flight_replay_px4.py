@@ -29,6 +29,7 @@ def flights():
 
 
 @pytest.mark.parametrize("name", NAMES)
+@pytest.mark.slow
 def test_tlog_reader_agrees_with_px4_track_csv(flights, name):
     fl, _, _ = flights[name]
     rows = list(csv.DictReader((FLIGHTS / name / "track.csv").open()))
@@ -85,6 +86,7 @@ def test_progress_aware_report_of_the_excursion(flights):
     assert rep["flown_length_mission_m"] > 1.8 * rep["planned_length_m"]
 
 
+@pytest.mark.slow
 def test_replay_of_the_excursion_fails_and_says_where():
     d = FLIGHTS / "zigzag_1p5_repeat"
     res = replay_tlog(d / "flight.tlog", d / "mission_items.json", max_xte=1.0)
@@ -94,6 +96,7 @@ def test_replay_of_the_excursion_fails_and_says_where():
 
 
 @pytest.mark.parametrize("name", [n for n in NAMES if n != "zigzag_1p5_repeat"])
+@pytest.mark.slow
 def test_other_recordings_pass_reasonable_thresholds(name, tmp_path):
     d = FLIGHTS / name
     res = replay_tlog(d / "flight.tlog", d / "mission.json", max_xte=1.6, max_xte_rms=0.5, out_dir=tmp_path)
@@ -103,6 +106,7 @@ def test_other_recordings_pass_reasonable_thresholds(name, tmp_path):
     assert (tmp_path / "report.png").stat().st_size > 10_000 and (tmp_path / "track.csv").is_file()
 
 
+@pytest.mark.slow
 def test_cli_replay_exit_codes(capsys):
     from cli.main import main
 

@@ -17,6 +17,7 @@ def test_scene_flights_are_committed():
 
 
 @pytest.mark.parametrize("folder", SCENE_FLIGHTS, ids=lambda p: p.name)
+@pytest.mark.slow
 def test_replay_meets_the_targets(folder, tmp_path):
     plan = json.loads((folder / "path.json").read_text())
     res = replay_tlog(folder / "flight.tlog", folder / "path.json", max_xte=0.5, out_dir=tmp_path)

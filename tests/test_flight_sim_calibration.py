@@ -31,6 +31,7 @@ def flown(request):
     return rec, compare(t, pos, seq, reached, land_t, rec), res
 
 
+@pytest.mark.slow
 def test_track_follows_px4s_track(flown):
     rec, fig, _ = flown
     med, p95 = limits_for(rec)
@@ -48,6 +49,7 @@ def test_mission_duration(flown):
 
 
 @pytest.mark.parametrize("name", CALIBRATION_FLIGHTS)
+@pytest.mark.slow
 def test_noisy_mission_duration(name):
     """The SIH-like vehicle (level 1, fixed seeds) takes PX4's time, within 15 % on the mean."""
     rec = load_recording(name)

@@ -27,6 +27,7 @@ def scene1_flight(tmp_path_factory):
     return plan, rep, out, sc
 
 
+@pytest.mark.slow
 def test_scene1_meets_the_targets(scene1_flight):
     plan, rep, out, sc = scene1_flight
     assert rep["inspection_points_reached"], rep["inspection_points_missed"]

@@ -54,6 +54,7 @@ def tunnel_cloud(rng) -> np.ndarray:
 
 
 # -- maps ----------------------------------------------------------------------------------------
+@pytest.mark.slow
 def test_scenes_are_there_from_the_start_with_their_points(c):
     maps = {m["id"]: m for m in c.get("/maps").json()["maps"]}
     assert {"scene1", "scene2", "scene3"} <= set(maps)
@@ -69,6 +70,7 @@ def test_scenes_are_there_from_the_start_with_their_points(c):
     assert np.all(cen >= lo - 1e-6) and np.all(cen <= hi + v["voxel_size"])
 
 
+@pytest.mark.slow
 def test_uploaded_ply_map_is_planned_on(server, c, tmp_path):
     from mapping.loaders import save_points
 
@@ -146,6 +148,7 @@ def test_events_stream_ends_with_the_final_status(server, c):
     assert all(0 <= e["progress"] <= 1 for e in events)
 
 
+@pytest.mark.slow
 def test_cancel_running_and_queued_plans(server, c):
     ids = [c.post("/plans", json=BIG).json()["id"] for _ in range(3)]  # 2 drivers busy, 1 queued
     server.wait_plan(ids[0], until=("running",), timeout=30)
@@ -247,6 +250,7 @@ def test_non_finite_numbers_are_refused(c):
     assert r.status_code == 422 and "safety_distance" in r.text
 
 
+@pytest.mark.slow
 def test_non_scene_map_needs_start_and_end(c):
     m = c.post("/maps", json={"bounds": [[0, 0, 0], [5, 5, 5]], "boxes": [{"min": [2, 2, 0], "max": [3, 3, 5]}],
                               "resolution": 0.5}).json()

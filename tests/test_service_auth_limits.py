@@ -37,6 +37,7 @@ def _rss(pid: int) -> int:
     return psutil.Process(pid).memory_info().rss
 
 
+@pytest.mark.slow
 def test_anonymous_big_body_is_refused_before_it_is_read(server):
     """A chunked 60 MB body without the token: 401 at once, the server does not buffer it."""
     before = _rss(server.proc.pid)
@@ -96,6 +97,7 @@ def test_reads_need_the_token_and_health_does_not(server):
         assert r.status_code == 401 and "wrong" in r.json()["detail"]
 
 
+@pytest.mark.slow
 def test_public_reads_setting_opens_reads_only(tmp_path):
     with ServerProcess(tmp_path / "open", workers=1, env={"CORRIDOR_PUBLIC_READS": "true"}) as s, s.anon_client() as anon:
         assert anon.get("/maps").status_code == 200
@@ -133,6 +135,7 @@ def test_population_below_the_algorithms_minimum_is_refused_at_the_api(server):
         assert r.json()["errors"][0]["loc"] == ["body", "population"]
 
 
+@pytest.mark.slow
 def test_errors_do_not_reveal_server_paths(server):
     with server.client() as c:
         r = c.post("/maps", files={"file": ("scan.npy", b"\x93NUMPY garbage")})

@@ -16,6 +16,7 @@ LONG = {"map_id": "scene2", "population": 60, "iterations": 400, "waypoints": 20
 ENV = {"CORRIDOR_MAX_BUDGET": str(50_000_000)}
 
 
+@pytest.mark.slow
 def test_sigkill_mid_plan_then_restart_loses_nothing(tmp_path):
     data = tmp_path / "data"
     a = ServerProcess(data, workers=2, env=ENV).start()

@@ -32,6 +32,7 @@ def wait_flight(server, fid: str, timeout: float = 400.0) -> dict:
     raise TimeoutError(f"flight {fid} still {d['status']} after {timeout} s")
 
 
+@pytest.mark.slow
 def test_scene1_plan_mission_flight_report(server, tmp_path):
     with server.client(headers=server.auth) as c:
         r = c.post("/plans", json={"map_id": "scene1", "population": 60, "iterations": 60, "seed": 1})

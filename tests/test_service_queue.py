@@ -4,6 +4,7 @@ cancel was asked for before the server was SIGKILLed ends ``cancelled`` after th
 its event stream ends. Also ``GET /plans`` paging and filters."""
 from __future__ import annotations
 
+import pytest
 import json
 import time
 from concurrent.futures import ThreadPoolExecutor
@@ -17,6 +18,7 @@ LONG = {"map_id": "scene2", "population": 60, "iterations": 5000, "waypoints": 2
 ENV = {"CORRIDOR_MAX_BUDGET": str(50_000_000), "CORRIDOR_MAX_QUEUED_JOBS": "10"}
 
 
+@pytest.mark.slow
 def test_queue_limit_is_atomic_and_a_full_queue_is_429(tmp_path):
     with ServerProcess(tmp_path / "data", workers=1, env=ENV) as s, s.client() as c:
         first = c.post("/plans", json=LONG).json()["id"]
@@ -49,6 +51,7 @@ def test_queue_limit_is_atomic_and_a_full_queue_is_429(tmp_path):
         c.delete(f"/plans/{first}")
 
 
+@pytest.mark.slow
 def test_cancel_asked_before_a_sigkill_ends_cancelled_after_restart(tmp_path):
     data = tmp_path / "data"
     a = ServerProcess(data, workers=1, env=ENV).start()

@@ -12,6 +12,7 @@ pytest.importorskip("ray")
 SMALL = {"map_id": "scene2", "population": 16, "iterations": 10, "waypoints": 8, "seed": 5}
 
 
+@pytest.mark.slow
 def test_plan_through_ray(tmp_path):
     with ServerProcess(tmp_path / "data", workers=2, backend="ray",
                        env={"RAY_USAGE_STATS_ENABLED": "0", "CORRIDOR_MAX_BUDGET": "50000000"}) as s, \

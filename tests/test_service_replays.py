@@ -50,6 +50,7 @@ def flown(server):
         return plan, f, tlog.content
 
 
+@pytest.mark.slow
 def test_the_services_own_flight_on_a_box_map_replays(server, flown):
     plan, flight, tlog = flown
     with server.client() as c:
@@ -109,6 +110,7 @@ def _fly_plan_can_stop() -> bool:
 
 @pytest.mark.skipif(not _fly_plan_can_stop(), reason="needs flight.run.fly_plan(stop_event=...) from the lead's "
                                                      "flight change (issue 9 item 10); the service side is wired")
+@pytest.mark.slow
 def test_a_running_flight_is_stopped_and_lands(server, flown):
     plan, _, _ = flown
     with server.client() as c:

@@ -5,6 +5,7 @@ nothing in use is pulled from under a job (409). Also: the octree statistics of 
 computed on the workers, not in the API process (item 14)."""
 from __future__ import annotations
 
+import pytest
 import time
 
 import psutil
@@ -17,6 +18,7 @@ BOXES = {"name": "pillar", "resolution": 0.25, "bounds": [[0, 0, 0], [10, 4, 3]]
 MISSION = {"start": [1, 2, 1.5], "inspection_points": [], "end": [9, 2, 1.5]}
 
 
+@pytest.mark.slow
 def test_delete_maps_and_plans(tmp_path):
     with ServerProcess(tmp_path / "data", workers=1) as s, s.client() as c:
         m = c.post("/maps", json=BOXES).json()
@@ -40,6 +42,7 @@ def test_delete_maps_and_plans(tmp_path):
         assert c.get(f"/plans/{plan['id']}").status_code == 404
 
 
+@pytest.mark.slow
 def test_retention_purges_old_finished_jobs_only(tmp_path):
     env = {"CORRIDOR_RETENTION_DAYS": str(3 / 86400), "CORRIDOR_RETENTION_CHECK_S": "0.5",
            "CORRIDOR_MAX_BUDGET": str(50_000_000)}
@@ -55,6 +58,7 @@ def test_retention_purges_old_finished_jobs_only(tmp_path):
         c.delete(f"/plans/{running}")
 
 
+@pytest.mark.slow
 def test_octree_statistics_are_computed_on_the_workers(tmp_path):
     with ServerProcess(tmp_path / "data", workers=1) as s, s.client() as c:
         api = psutil.Process(s.proc.pid)

@@ -54,6 +54,7 @@ def api_schema(fuzz_server):
 
 
 @pytest.mark.parametrize("label", _operation_labels())
+@pytest.mark.slow
 def test_operation_conforms_to_its_schema(label, api_schema, fuzz_server):
     op = api_schema.find_operation_by_label(label)
     assert op is not None, f"{label} missing from the served /openapi.json"

@@ -25,6 +25,7 @@ def _ply_binary(n_header: int, n_body: int) -> bytes:
     return head + pts.tobytes()
 
 
+@pytest.mark.slow
 def test_truncated_ply_is_refused(c):
     r = c.post("/maps", files={"file": ("cut.ply", _ply_binary(5000, 2500))}, data={"resolution": "0.25"})
     assert r.status_code == 400 and "truncated" in r.json()["detail"] and "5000" in r.json()["detail"], r.text
@@ -36,6 +37,7 @@ def test_truncated_ply_is_refused(c):
     assert r.status_code == 201, r.text
 
 
+@pytest.mark.slow
 def test_xyz_bad_line_is_named_past_the_first_chunk(c):
     from mapping.loaders import XYZ_CHUNK_LINES
 

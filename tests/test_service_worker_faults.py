@@ -60,6 +60,7 @@ def _health_ok(s: ServerProcess, c, timeout: float = 60) -> dict:
     raise AssertionError(f"/health still {h}")
 
 
+@pytest.mark.slow
 def test_a_worker_that_dies_fails_only_its_job(server):
     s = server
     with s.client() as c:
@@ -79,6 +80,7 @@ def test_a_worker_that_dies_fails_only_its_job(server):
         assert c.get("/health").json()["status"] == "ok"
 
 
+@pytest.mark.slow
 def test_an_idle_worker_killed_does_not_break_the_pool(server):
     s = server
     with s.client() as c:
