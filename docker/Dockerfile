@@ -21,7 +21,7 @@ COPY flight ./flight
 COPY service ./service
 COPY cli ./cli
 COPY missions/scenes ./missions/scenes
-RUN pip install --no-cache-dir . \
+RUN pip install --no-cache-dir ".[ray]" \
  && rm -rf /src/build
 # the store lives in /data, owned by the service user (a new named volume takes this ownership)
 RUN mkdir -p /data/cache && chown -R corridor:corridor /data

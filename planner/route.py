@@ -94,7 +94,7 @@ def plan_route(problem: RouteProblem, algorithm: str = "gspsode", population: in
     (what ``corridor plan`` runs)."""
     if not isinstance(problem, RouteProblem):
         raise PlanError(f"problem must be a RouteProblem, got {type(problem).__name__}")
-    run = get_algorithm(algorithm)  # unknown names fail before any work
+    get_algorithm(algorithm)  # unknown names fail before any work
     algorithm = str(algorithm).lower()
     if init not in INITS:
         raise PlanError(f"init must be one of {', '.join(INITS)}, got {init!r}")

@@ -13,7 +13,6 @@ from __future__ import annotations
 
 import argparse
 import json
-import os
 import socket
 import struct
 import sys
@@ -193,7 +192,6 @@ def probe_queue(s: ServerProcess, t: Tally) -> list[str]:
         busy = [c.post("/plans", json={**LONG, "seed": 1000 + i}).json()["id"] for i in range(s.workers)]
         for pid in busy:
             s.wait_plan(pid, until=("running",), timeout=120)
-        first = busy[0]
 
     def post(i):
         with s.client() as cc:

@@ -2,11 +2,8 @@
 built-in SITL vehicle is launched for the flight and stopped after) -> track, tlog, report."""
 from __future__ import annotations
 
-import math
 import time
-from pathlib import Path
 
-import numpy as np
 
 
 def report_dict(rep) -> dict:

@@ -36,7 +36,7 @@ def resolve_request(req: PlanRequest, settings, store, maps) -> dict:
                                  f"{req.waypoints} = {budget:,}, over the server's limit of {settings.max_budget:,}")
     safety = req.safety_distance if req.safety_distance is not None else scene.get("safety_distance", 0.5)
     radius = req.uav_radius if req.uav_radius is not None else scene.get("uav_radius", 0.25)
-    from planner import CostWeights, PlanError, RouteProblem, get_algorithm
+    from planner import CostWeights, RouteProblem, get_algorithm
 
     get_algorithm(req.algorithm)  # PlanError (400) if this build lacks it
 

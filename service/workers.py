@@ -311,7 +311,11 @@ class RayBackend:
     name = "ray"
 
     def __init__(self, workers: int, address: str | None = None, nice: int = 10) -> None:
-        import ray
+        try:
+            import ray
+        except ModuleNotFoundError as exc:
+            raise RuntimeError('the Ray backend needs the ray extra: pip install "corridor-planner[ray]" '
+                               '(or pip install -e ".[ray]"); --backend local needs nothing') from exc
 
         self.ray = ray
         if not ray.is_initialized():

@@ -34,8 +34,8 @@ def imported(tree: ast.AST, here: str, is_package: bool, top_level_only: bool) -
             if top_level_only and isinstance(child, (ast.FunctionDef, ast.AsyncFunctionDef, ast.ClassDef,
                                                      ast.Lambda)):
                 continue
-            if isinstance(child, ast.If) and top_level_only and _is_type_checking(child.test):
-                continue  # `if TYPE_CHECKING:` imports never run
+            if isinstance(child, ast.If) and _is_type_checking(child.test):
+                continue  # `if TYPE_CHECKING:` imports never run (annotations only)
             if isinstance(child, ast.Import):
                 out.update(a.name for a in child.names)
             elif isinstance(child, ast.ImportFrom):

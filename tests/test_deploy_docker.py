@@ -113,7 +113,7 @@ def test_dockerfile_installs_what_setup_installs():
     pkgs = [w for w in apt.split("apt-get install", 1)[1].split("&&")[0].split() if not w.startswith("-")]
     assert sorted(pkgs) == sorted(runtime)
     pip = next(r for r in _dockerfile_runs() if "pip install" in r)
-    assert re.search(r"pip install (--no-cache-dir )?\.(\s|$)", pip), pip  # the project itself, not editable
+    assert re.search(r'pip install (--no-cache-dir )?("\.\[ray\]"|\.)(\s|$)', pip), pip  # the project (+ ray), not editable
     assert re.search(r'pip install -q -e "\.\[[a-z,]*\btest\b[a-z,]*\]"', SETUP.read_text())  # the same project (+ extras)
 
 

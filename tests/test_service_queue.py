@@ -6,7 +6,6 @@ from __future__ import annotations
 
 import pytest
 import json
-import time
 from concurrent.futures import ThreadPoolExecutor
 
 import httpx

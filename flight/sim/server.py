@@ -28,14 +28,14 @@ from dataclasses import dataclass, field
 from pymavlink.dialects.v20 import common as mavlink
 
 from flight.geo import GeoPoint
+from flight.sim.commands import COMMAND_HANDLERS
+from flight.sim.model import Multicopter, Noise
+from flight.sim.params import ParamStore
+from flight.sim.telemetry import DEFAULT_STREAMS, MESSAGE_BUILDERS
+from flight.sim.vocabulary import GLOBAL_FRAMES, MODE_AUTO, POSITION_CMDS, SUB_MISSION, SUPPORTED_CMDS
 
 #: seconds after an accepted upload before mission mode is available (PX4 SITL: ~1.2 s)
 MISSION_VALIDATION_S = 1.2
-from flight.sim.model import Multicopter, Noise
-from flight.sim.vocabulary import GLOBAL_FRAMES, MODE_AUTO, POSITION_CMDS, SUB_MISSION, SUPPORTED_CMDS
-from flight.sim.params import ParamStore
-from flight.sim.commands import COMMAND_HANDLERS
-from flight.sim.telemetry import DEFAULT_STREAMS, MESSAGE_BUILDERS
 
 M = mavlink
 DEFAULT_HOME = GeoPoint(47.397742, 8.545594, 489.4)   # PX4 SITL's default spawn point (Zurich)
