@@ -91,10 +91,10 @@ def plan_warnings(mission: Mission, map, uav_radius: float | None) -> list[str]:
     if map is None:
         return []
     from flight.profile import PX4_TRACKING_MARGIN_M
-    from flight.simplify import _polyline_samples
+    from flight.geometry import polyline_samples
 
     r = float(uav_radius if uav_radius is not None else mission.plan.meta.get("uav_radius") or 0.25)
-    pts = _polyline_samples(mission.plan.waypoints)
+    pts = polyline_samples(mission.plan.waypoints)
     c = np.asarray(map.clearance(pts, method="linear"))
     need = r + PX4_TRACKING_MARGIN_M
     if float(c.min()) >= need:

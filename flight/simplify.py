@@ -17,7 +17,6 @@ import numpy as np
 
 from flight.geometry import polyline_samples
 
-_polyline_samples = polyline_samples  # the old private name (flight/run.py, tests)
 
 
 def _distances_to_chord(p: np.ndarray, a: np.ndarray, b: np.ndarray) -> np.ndarray:

@@ -139,11 +139,11 @@ def test_simplification_keeps_fixed_points_tolerance_and_clearance(scene1):
     assert len(kept_w) < 0.5 * len(w)
     assert [kept[i] for i in kept_fixed] == fixed                 # every fixed point stays, in order
     from flight.report import segment_distances
-    from flight.simplify import _polyline_samples
+    from flight.geometry import polyline_samples
 
     assert segment_distances(w, kept_w[:-1], kept_w[1:]).min(axis=1).max() <= 0.1 + 1e-9
-    before = sc.map.clearance(_polyline_samples(w), method="linear").min()
-    after = sc.map.clearance(_polyline_samples(kept_w), method="linear").min()
+    before = sc.map.clearance(polyline_samples(w), method="linear").min()
+    after = sc.map.clearance(polyline_samples(kept_w), method="linear").min()
     assert after >= min(before, sc.safety_distance) - 2e-3
 
 
