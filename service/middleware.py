@@ -22,7 +22,7 @@ from fastapi import HTTPException
 
 from service.problems import MEDIA_TYPE, problem_body
 
-PUBLIC_PREFIXES = ("/health", "/docs", "/redoc", "/openapi.json", "/static", "/favicon.ico")
+PUBLIC_PREFIXES = ("/health", "/docs", "/redoc", "/openapi.json", "/static", "/ui/", "/favicon.ico")  # /ui/: page assets
 UPLOAD_ROUTES = {("POST", "/maps"), ("POST", "/replays")}
 
 

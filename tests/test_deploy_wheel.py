@@ -88,7 +88,7 @@ def test_wheel_in_a_fresh_venv_serves_the_scenes_and_plans(tmp_path):
                             env={**_clean_env(), "CORRIDOR_API_TOKEN": "wheel-token"}, start_new_session=True)
     base = f"http://127.0.0.1:{port}"
     try:
-        with httpx.Client(base_url=base, timeout=30) as c:
+        with httpx.Client(base_url=base, timeout=30, headers={"Authorization": "Bearer wheel-token"}) as c:
             while True:
                 assert proc.poll() is None, (tmp_path / "server.log").read_text()[-3000:]
                 assert time.time() - t < 600, "server did not answer /health in 600 s"

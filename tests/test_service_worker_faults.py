@@ -97,7 +97,7 @@ def test_a_dead_manager_is_replaced_and_the_running_plan_re_run(server):
         d = s.wait_plan(c.post("/plans", json={"map_id": "scene2", **SMALL}).json()["id"])
         manager = _manager(s)
         assert manager.pid not in d["workers"]
-        long = {**ONE_LONG_LEG, "population": 40, "iterations": 60}
+        long = {**ONE_LONG_LEG, "population": 40, "iterations": 400}  # still running when the manager dies, even unloaded
         pid = c.post("/plans", json=long).json()["id"]
         s.wait_plan(pid, until=("running",), timeout=60)
         manager.kill()

@@ -27,7 +27,9 @@ pytestmark = pytest.mark.timeout(900)  # generous: the machine is shared; ~90 s 
 
 @pytest.fixture(scope="module")
 def server(tmp_path_factory):
-    with ServerProcess(tmp_path_factory.mktemp("serve-ui"), workers=2, env={"CORRIDOR_SIM_SPEEDUP": "20"}) as s:
+    # the demo setting: reads open, writes need the token (what the page test walks through)
+    with ServerProcess(tmp_path_factory.mktemp("serve-ui"), workers=2,
+                       env={"CORRIDOR_SIM_SPEEDUP": "20", "CORRIDOR_PUBLIC_READS": "1"}) as s:
         yield s
 
 
