@@ -97,9 +97,9 @@ def create_app(settings: Settings | None = None, *, start_jobs: bool = True) -> 
     from service.routers import ui, views  # operator page, offline docs; views the page draws
 
     app.include_router(views.router)
+    app.openapi = lambda: _openapi(app)  # before ui.install, which completes this document for ReDoc
     ui.install(app)
     _add_guards(app, settings)
-    app.openapi = lambda: _openapi(app)
     return app
 
 
