@@ -295,11 +295,13 @@ class Store:
                                         (id_,)).fetchone()[0])
 
     def expired(self, before: float) -> dict[str, list[dict]]:
-        """Finished plans, flights and replays created before ``before`` (retention)."""
+        """Finished plans, flights and replays that finished before ``before`` (retention). The
+        age counts from the end of the job, not its creation: a plan that queued or ran longer
+        than the retention period is not deleted the moment it finishes."""
         return {"plans": self._all("SELECT id FROM plans WHERE status IN ('done', 'failed', 'cancelled') AND "
-                                   "created < ?", (before,)),
+                                   "COALESCE(finished, created) < ?", (before,)),
                 "flights": self._all("SELECT id, out_dir FROM flights WHERE status IN ('done', 'failed', "
-                                     "'cancelled') AND created < ?", (before,)),
+                                     "'cancelled') AND COALESCE(finished, created) < ?", (before,)),
                 "replays": self._all("SELECT id, out_dir FROM replays WHERE created < ?", (before,))}
 
     # -- recovery -------------------------------------------------------------------------

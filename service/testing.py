@@ -129,7 +129,10 @@ class ServerProcess:
         t0 = time.time()
         with self.client() as c:
             while time.time() - t0 < timeout:
-                d = c.get(f"/plans/{plan_id}").json()
+                r = c.get(f"/plans/{plan_id}")
+                if r.status_code == 404:
+                    raise LookupError(f"plan {plan_id} is gone (404) while waiting for {until}")
+                d = r.json()
                 if d["status"] in until:
                     return d
                 time.sleep(0.2)

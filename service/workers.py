@@ -116,8 +116,12 @@ def run_leg(fn: Callable, task, plan_id: str, index: int, map_path: str | None, 
             if channel is not None:  # the pid: which worker runs which leg (tests, diagnostics)
                 channel.put((plan_id, index, it / iterations, float(best), os.getpid()))
             return bool(flags is not None and flags.get(plan_id))
-        except Exception:  # the API process went away: finish quietly
-            return True
+        except Exception as exc:
+            # The Manager (progress queue, stop flags) is gone. Stopping quietly here used to
+            # hand back a leg cut short as if it were finished; failing the leg with a
+            # connection error lets the job manager rebuild the pool and run the plan again.
+            # (If the server itself died, die_with_parent ends this process anyway.)
+            raise ConnectionError(f"the progress/stop-flag manager is unreachable ({type(exc).__name__})") from None
 
     return fn(task, callback)
 

@@ -198,9 +198,12 @@ def test_health(c):
     assert h["queue_depth"] >= 0
 
 
-def test_vehicles_lists_the_sim(c):
+def test_vehicles_lists_the_sim_and_px4_only_when_configured(c, server):
+    """The built-in vehicle is always there; ``px4-sitl`` only when the server's own setting
+    (CORRIDOR_PX4_SITL) names a PX4 build, as CI's does."""
     v = c.get("/vehicles").json()["vehicles"]
-    assert [x["name"] for x in v] == ["sim"] and v[0]["kind"] == "sim"
+    expected = ["sim", "px4-sitl"] if server.env.get("CORRIDOR_PX4_SITL") else ["sim"]
+    assert [x["name"] for x in v] == expected and v[0]["kind"] == "sim"
 
 
 # -- security --------------------------------------------------------------------------------------

@@ -15,6 +15,10 @@ from service.testing import ServerProcess
 SMALL = {"population": 16, "iterations": 6, "waypoints": 6}
 BOXES = {"name": "pillar", "resolution": 0.25, "bounds": [[0, 0, 0], [10, 4, 3]],
          "boxes": [{"min": [4, 0, 0], "max": [5, 2.5, 3]}]}
+#: one long leg of a long corridor: minutes of work (a population of 100 for 10 000 iterations takes ~13 s; this is ten times that), still
+#: running when the test ends (it is cancelled then)
+LONG = {"map_id": "scene1", "start": [2, 1.5, 1.5], "inspection_points": [], "end": [30, 1.5, 1.5],
+        "population": 1000, "iterations": 10_000, "waypoints": 20}
 MISSION = {"start": [1, 2, 1.5], "inspection_points": [], "end": [9, 2, 1.5]}
 
 
@@ -44,17 +48,19 @@ def test_delete_maps_and_plans(tmp_path):
 
 @pytest.mark.slow
 def test_retention_purges_old_finished_jobs_only(tmp_path):
-    env = {"CORRIDOR_RETENTION_DAYS": str(3 / 86400), "CORRIDOR_RETENTION_CHECK_S": "0.5",
-           "CORRIDOR_MAX_BUDGET": str(50_000_000)}
+    env = {"CORRIDOR_RETENTION_DAYS": str(5 / 86400),  # 5 s after a job *finished* "CORRIDOR_RETENTION_CHECK_S": "0.5",
+           "CORRIDOR_MAX_BUDGET": str(500_000_000)}
     with ServerProcess(tmp_path / "data", workers=1, env=env) as s, s.client() as c:
         done = s.wait_plan(c.post("/plans", json={"map_id": "scene2", **SMALL}).json()["id"])["id"]
-        running = c.post("/plans", json={"map_id": "scene2", "population": 60, "iterations": 5000}).json()["id"]
+        running = c.post("/plans", json=LONG).json()["id"]
         s.wait_plan(running, until=("running",))
         t0 = time.time()
         while c.get(f"/plans/{done}").status_code != 404:
             assert time.time() - t0 < 60, "the finished plan was not purged"
             time.sleep(0.5)
-        assert c.get(f"/plans/{running}").json()["status"] == "running"  # never a running one
+        time.sleep(1.5)  # a few more retention checks
+        r = c.get(f"/plans/{running}")
+        assert r.status_code == 200 and r.json()["status"] == "running", r.text  # never a running one
         c.delete(f"/plans/{running}")
 
 
