@@ -5,6 +5,7 @@ open3d returns an empty cloud (with a warning on stderr) instead of raising on a
 """
 from __future__ import annotations
 
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
@@ -58,7 +59,7 @@ def load_points(path: str | Path, file_format: str | None = None) -> np.ndarray:
     import open3d as o3d
 
     try:
-        cloud = o3d.io.read_point_cloud(str(path), format=fmt)
+        cloud = o3d.io.read_point_cloud(path, format=fmt)
     except Exception as exc:
         raise MapError(f"{path.name}: open3d could not read it as {fmt} ({exc})") from exc
     pts = np.asarray(cloud.points)
@@ -74,6 +75,15 @@ _PLY_SIZES = {"char": 1, "uchar": 1, "int8": 1, "uint8": 1, "short": 2, "ushort"
               "int": 4, "uint": 4, "int32": 4, "uint32": 4, "float": 4, "float32": 4, "double": 8, "float64": 8}
 
 
+@dataclass
+class _PlyElement:
+    """One ``element`` line of a PLY header and the fixed-size properties after it."""
+
+    name: str
+    count: int
+    row_bytes: int = 0
+
+
 def check_ply_size(path: Path) -> int | None:
     """The vertex count a PLY header declares, after checking the body can hold it: open3d
     reads a truncated binary PLY without complaint and returns the vertices it got, so a cut
@@ -87,7 +97,8 @@ def check_ply_size(path: Path) -> int | None:
     nl = head.find(b"\n", end)
     body_start = nl + 1 if nl >= 0 else len(head)
     lines = head[:end].decode("ascii", "replace").splitlines()
-    fmt, elements, fixed = "", [], True
+    fmt, fixed = "", True
+    elements: list[_PlyElement] = []
     for ln in lines:
         f = ln.split()
         if not f:
@@ -95,18 +106,18 @@ def check_ply_size(path: Path) -> int | None:
         if f[0] == "format" and len(f) > 1:
             fmt = f[1]
         elif f[0] == "element" and len(f) == 3 and f[2].isdigit():
-            elements.append([f[1], int(f[2]), 0])
+            elements.append(_PlyElement(f[1], int(f[2])))
         elif f[0] == "property" and elements:
             if len(f) > 1 and f[1] == "list":
                 fixed = False
             elif len(f) > 1 and f[1] in _PLY_SIZES:
-                elements[-1][2] += _PLY_SIZES[f[1]]
-    vertices = next((n for name, n, _ in elements if name == "vertex"), None)
+                elements[-1].row_bytes += _PLY_SIZES[f[1]]
+    vertices = next((e.count for e in elements if e.name == "vertex"), None)
     if vertices is None:
         return None
     body = path.stat().st_size - body_start
     if fmt.startswith("binary") and fixed:
-        need = sum(n * size for _, n, size in elements)
+        need = sum(e.count * e.row_bytes for e in elements)
         if body < need:
             raise MapError(f"{path.name}: truncated: the header declares {vertices} vertices "
                            f"({need:,} bytes of data), the file holds {max(body, 0):,} bytes")
@@ -114,7 +125,7 @@ def check_ply_size(path: Path) -> int | None:
         with open(path, "rb") as fh:
             fh.seek(body_start)
             rows = sum(1 for line in fh if line.strip())
-        total = sum(n for _, n, _ in elements)
+        total = sum(e.count for e in elements)
         if rows < total:
             raise MapError(f"{path.name}: truncated: the header declares {total} data lines "
                            f"({vertices} vertices), the file has {rows}")
@@ -193,6 +204,6 @@ def save_points(path: str | Path, points: np.ndarray) -> Path:
     import open3d as o3d
 
     cloud = o3d.geometry.PointCloud(o3d.utility.Vector3dVector(pts))
-    if not o3d.io.write_point_cloud(str(path), cloud, write_ascii=path.suffix.lower() != ".ply"):
+    if not o3d.io.write_point_cloud(path, cloud, write_ascii=path.suffix.lower() != ".ply"):
         raise MapError(f"{path}: open3d could not write the point cloud")
     return path

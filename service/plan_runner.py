@@ -62,7 +62,7 @@ def run_plan(plan_id: str, spec: dict, map_path: Path, backend, *, progress, sho
     lb_thread.start()
 
     def leg_map(fn, tasks):
-        return backend.legs(plan_id, fn, list(tasks), map_path=str(map_path), deadline=deadline,
+        return backend.legs(plan_id, fn, list(tasks), deadline=deadline,
                             should_stop=should_stop)
 
     try:

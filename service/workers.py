@@ -21,7 +21,6 @@ and use one thread each for numba/BLAS so N workers use N cores.
 from __future__ import annotations
 
 import concurrent.futures as cf
-import copy
 import multiprocessing
 import os
 import threading
@@ -98,12 +97,10 @@ def worker_map(path: str):
     return m
 
 
-def run_leg(fn: Callable, task, plan_id: str, index: int, map_path: str | None, channel, flags) -> Any:
-    """One leg in a worker: restore the distance field the API process left out of the pickle
-    (the worker loads the map file once), then ``fn(task, callback)``, reporting progress and
-    stopping when the plan's flag is set."""
-    if map_path is not None and getattr(task.leg, "_field", None) is None:
-        task.leg._field = worker_map(map_path).distance.centre_distance.ravel()
+def run_leg(fn: Callable, task, plan_id: str, index: int, channel, flags) -> Any:
+    """One leg in a worker: ``fn(task, callback)``, reporting progress and stopping when the
+    plan's flag is set. The leg arrives whole: its pickle carries the leg region's clearance
+    grid (a few MB at most) and ``LegProblem.__setstate__`` rebuilds the views on it."""
     iterations = max(int(task.iterations), 1)
     last = [0.0]
 
@@ -224,16 +221,9 @@ class LocalBackend:
     def submit(self, fn: Callable, *args) -> cf.Future:
         return self.pool.schedule(_call, args=(fn, args))
 
-    def legs(self, plan_id: str, fn: Callable, tasks: list, *, map_path: str | None, deadline: float | None,
+    def legs(self, plan_id: str, fn: Callable, tasks: list, *, deadline: float | None,
              should_stop: Callable[[], bool]) -> Iterator:
-        futs = []
-        for i, t in enumerate(tasks):
-            light = t
-            if map_path is not None and getattr(t.leg, "_field", None) is not None:
-                light = copy.copy(t)
-                light.leg = copy.copy(t.leg)
-                light.leg._field = None  # the worker reloads it from the map file
-            futs.append(self.submit(run_leg, fn, light, plan_id, i, map_path, self.channel, self.flags))
+        futs = [self.submit(run_leg, fn, t, plan_id, i, self.channel, self.flags) for i, t in enumerate(tasks)]
         return self._iter(plan_id, futs, deadline, should_stop)
 
     def call(self, fn: Callable, *args, deadline: float | None = None,
@@ -342,7 +332,7 @@ class RayBackend:
     def submit(self, fn: Callable, *args):
         return self._remote.remote(fn, args, self._nice)
 
-    def legs(self, plan_id: str, fn: Callable, tasks: list, *, map_path: str | None, deadline: float | None,
+    def legs(self, plan_id: str, fn: Callable, tasks: list, *, deadline: float | None,
              should_stop: Callable[[], bool]) -> Iterator:
         return self._iter([self.submit(fn, t) for t in tasks], deadline, should_stop)
 
