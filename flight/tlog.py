@@ -20,16 +20,21 @@ from pathlib import Path
 
 import numpy as np
 
+from pymavlink.dialects.v20 import common as mavlink
+
 from flight.errors import TlogError
 from flight.geo import GeoPoint, MapProjection, ned_to_enu
 from flight.mission import MAV_CMD_NAV_LAND, MAV_CMD_NAV_WAYPOINT, normalize_items
 from flight.track import Track
 
-MAV_MODE_FLAG_SAFETY_ARMED = 128
-MAV_LANDED_STATE_LANDING = 4
-# PX4 custom_mode: main mode in bits 16..23, sub mode in bits 24..31
+# PX4 custom_mode: main mode in bits 16..23, sub mode in bits 24..31 (PX4's px4_custom_mode.h;
+# pymavlink has no PX4 mode enum)
 PX4_MAIN_AUTO = 4
 PX4_SUB_AUTO_LAND, PX4_SUB_AUTO_RTL = 6, 5
+
+#: heartbeat types of peers that are not the vehicle (GCS, onboard controller, gimbal, ADSB)
+NOT_A_VEHICLE = (mavlink.MAV_TYPE_GCS, mavlink.MAV_TYPE_ONBOARD_CONTROLLER, mavlink.MAV_TYPE_GIMBAL,
+                 mavlink.MAV_TYPE_ADSB)
 
 
 @dataclass
@@ -43,11 +48,12 @@ class TlogFlight:
     statustext: list[tuple[float, str]] = field(default_factory=list)
     counts: dict[str, int] = field(default_factory=dict)
     arm_boot_ms: float = 0.0
-    raw: dict = field(default_factory=dict, repr=False)
+    raw: "TlogStreams | None" = field(default=None, repr=False)
 
     def with_mission(self, items: list[dict]) -> "TlogFlight":
         """The same log re-read knowing the mission flown (phases depend on which seq is the
         last waypoint), without parsing the file again."""
+        assert self.raw is not None
         return _build(self.raw, items)
 
 
@@ -74,8 +80,26 @@ def vehicle_id(path: str | Path) -> tuple[int, int]:
         conn.close()
 
 
-#: heartbeat types of peers that are not the vehicle (GCS, onboard controller, gimbal, ADSB)
-NOT_A_VEHICLE = (6, 18, 26, 27)
+@dataclass
+class TlogStreams:
+    """The vehicle's messages of one tlog, as time-stamped lists (boot time, ms): what the
+    reader scans once and every later step (and ``with_mission``) works from."""
+
+    path: Path
+    system: int
+    component: int
+    lpn: list = field(default_factory=list)  # (boot_ms, x, y, z, vx, vy, vz) LOCAL_POSITION_NED
+    gpi: list = field(default_factory=list)  # (boot_ms, lat, lon, rel_alt, vx, vy, vz) GLOBAL_POSITION_INT
+    heartbeats: list = field(default_factory=list)  # (boot_ms, armed, custom_mode)
+    texts: list = field(default_factory=list)  # (boot_ms, STATUSTEXT)
+    homes: list = field(default_factory=list)  # (boot_ms set, HOME_POSITION message)
+    origin: GeoPoint | None = None  # GPS_GLOBAL_ORIGIN
+    current: list = field(default_factory=list)  # (boot_ms, seq, total) MISSION_CURRENT
+    reached: dict = field(default_factory=dict)  # seq -> first boot_ms MISSION_ITEM_REACHED
+    landed: list = field(default_factory=list)  # (boot_ms, landed_state) EXTENDED_SYS_STATE
+    acks: list = field(default_factory=list)  # (boot_ms, command, result) COMMAND_ACK
+    counts: dict = field(default_factory=dict)  # message type -> count (every source)
+    mission_sets: list = field(default_factory=list)  # {"count", "items", "from_vehicle"}
 
 
 def read_tlog(path: str | Path, *, system: int | None = None, component: int | None = None,
@@ -100,66 +124,64 @@ def read_tlog(path: str | Path, *, system: int | None = None, component: int | N
         conn = mavutil.mavlink_connection(str(p), robust_parsing=True)
     except Exception as exc:  # pymavlink raises plain Exceptions for unreadable files
         raise TlogError(f"{p}: cannot open as a tlog: {exc}") from exc
-
-    boot_ms = None  # latest vehicle boot time seen
-    lpn, gpi = [], []
-    hb = []  # (boot_ms, armed, custom_mode)
-    texts, home_msgs, origin = [], [], None
-    current, reached, landed = [], {}, []
-    counts: dict[str, int] = {}
-    mission_sets: list[dict] = []  # {"count", "items", "from_vehicle"}
-    acks = []
+    streams = TlogStreams(p, system, component)
     try:
-        while True:
-            msg = conn.recv_match()
-            if msg is None:
-                break
-            typ = msg.get_type()
-            counts[typ] = counts.get(typ, 0) + 1
-            if typ == "BAD_DATA" or typ.startswith("UNKNOWN"):
-                continue
-            src = (msg.get_srcSystem(), msg.get_srcComponent())
-            if typ in ("MISSION_COUNT", "MISSION_ITEM_INT"):
-                _collect_mission(mission_sets, typ, msg, src == (system, component))
-                continue
-            if src != (system, component):
-                continue
-            tb = getattr(msg, "time_boot_ms", None)
-            if tb is not None:
-                boot_ms = float(tb)
-            if typ == "LOCAL_POSITION_NED":
-                lpn.append((float(tb), msg.x, msg.y, msg.z, msg.vx, msg.vy, msg.vz))
-            elif typ == "GLOBAL_POSITION_INT":
-                gpi.append((float(tb), msg.lat / 1e7, msg.lon / 1e7, msg.relative_alt / 1e3, msg.vx / 100, msg.vy / 100, msg.vz / 100))
-            if boot_ms is None:
-                continue
-            if typ == "HEARTBEAT":
-                if msg.type in NOT_A_VEHICLE:
-                    continue
-                hb.append((boot_ms, bool(msg.base_mode & MAV_MODE_FLAG_SAFETY_ARMED), int(msg.custom_mode)))
-            elif typ == "STATUSTEXT":
-                texts.append((boot_ms, str(msg.text).strip("\x00").strip()))
-            elif typ == "HOME_POSITION":
-                # when home was set: its own time_usec if plausible, else when it arrived
-                tu = float(getattr(msg, "time_usec", 0) or 0) / 1000.0
-                home_msgs.append((tu if 0 < tu <= boot_ms + 1000 else boot_ms, msg))
-            elif typ == "GPS_GLOBAL_ORIGIN":
-                origin = _geo_from_msg(msg)
-            elif typ == "MISSION_CURRENT":
-                current.append((boot_ms, int(msg.seq), int(getattr(msg, "total", 0) or 0)))
-            elif typ == "MISSION_ITEM_REACHED":
-                reached.setdefault(int(msg.seq), boot_ms)
-            elif typ == "EXTENDED_SYS_STATE":
-                landed.append((boot_ms, int(msg.landed_state)))
-            elif typ == "COMMAND_ACK":
-                acks.append((boot_ms, int(msg.command), int(msg.result)))
+        _scan(conn, streams)
     except Exception as exc:
         raise TlogError(f"{p}: unreadable MAVLink data: {exc}") from exc
+    return _build(streams, items)
 
-    raw = dict(p=p, system=system, component=component, lpn=lpn, gpi=gpi, hb=hb, texts=texts, home_msgs=home_msgs,
-               origin=origin, current=current, reached=reached, landed=landed, counts=counts,
-               mission_sets=mission_sets, acks=acks)
-    return _build(raw, items)
+
+def _scan(conn, s: TlogStreams) -> None:
+    """One pass over the file: the mission transfers of every peer, the vehicle's own messages
+    into ``s``. Untimed messages get the latest boot time seen before them."""
+    boot_ms = None  # latest vehicle boot time seen
+    while True:
+        msg = conn.recv_match()
+        if msg is None:
+            return
+        typ = msg.get_type()
+        s.counts[typ] = s.counts.get(typ, 0) + 1
+        if typ == "BAD_DATA" or typ.startswith("UNKNOWN"):
+            continue
+        src = (msg.get_srcSystem(), msg.get_srcComponent())
+        if typ in ("MISSION_COUNT", "MISSION_ITEM_INT"):
+            _collect_mission(s.mission_sets, typ, msg, src == (s.system, s.component))
+            continue
+        if src != (s.system, s.component):
+            continue
+        tb = getattr(msg, "time_boot_ms", None)
+        if tb is not None:
+            boot_ms = float(tb)
+        if typ == "LOCAL_POSITION_NED":
+            s.lpn.append((float(tb), msg.x, msg.y, msg.z, msg.vx, msg.vy, msg.vz))
+        elif typ == "GLOBAL_POSITION_INT":
+            s.gpi.append((float(tb), msg.lat / 1e7, msg.lon / 1e7, msg.relative_alt / 1e3,
+                          msg.vx / 100, msg.vy / 100, msg.vz / 100))
+        elif boot_ms is not None:
+            _collect_event(s, typ, msg, boot_ms)
+
+
+def _collect_event(s: TlogStreams, typ: str, msg, boot_ms: float) -> None:
+    if typ == "HEARTBEAT":
+        if msg.type not in NOT_A_VEHICLE:
+            s.heartbeats.append((boot_ms, bool(msg.base_mode & mavlink.MAV_MODE_FLAG_SAFETY_ARMED), int(msg.custom_mode)))
+    elif typ == "STATUSTEXT":
+        s.texts.append((boot_ms, str(msg.text).strip("\x00").strip()))
+    elif typ == "HOME_POSITION":
+        # when home was set: its own time_usec if plausible, else when it arrived
+        tu = float(getattr(msg, "time_usec", 0) or 0) / 1000.0
+        s.homes.append((tu if 0 < tu <= boot_ms + 1000 else boot_ms, msg))
+    elif typ == "GPS_GLOBAL_ORIGIN":
+        s.origin = _geo_from_msg(msg)
+    elif typ == "MISSION_CURRENT":
+        s.current.append((boot_ms, int(msg.seq), int(getattr(msg, "total", 0) or 0)))
+    elif typ == "MISSION_ITEM_REACHED":
+        s.reached.setdefault(int(msg.seq), boot_ms)
+    elif typ == "EXTENDED_SYS_STATE":
+        s.landed.append((boot_ms, int(msg.landed_state)))
+    elif typ == "COMMAND_ACK":
+        s.acks.append((boot_ms, int(msg.command), int(msg.result)))
 
 
 def _read_gzipped(p: Path, **kw) -> "TlogFlight":
@@ -178,129 +200,162 @@ def _read_gzipped(p: Path, **kw) -> "TlogFlight":
         return read_tlog(plain, **kw)
 
 
-def _build(raw: dict, items: list[dict] | None) -> "TlogFlight":
-    p, system, component = raw["p"], raw["system"], raw["component"]
-    lpn, gpi, hb, texts, home_msgs = raw["lpn"], raw["gpi"], raw["hb"], raw["texts"], raw["home_msgs"]
-    origin, current, reached, landed = raw["origin"], raw["current"], raw["reached"], raw["landed"]
-    counts, mission_sets, acks = raw["counts"], raw["mission_sets"], raw["acks"]
-    if not lpn and not gpi:
-        raise TlogError(f"{p}: no LOCAL_POSITION_NED or GLOBAL_POSITION_INT from system {system}/{component} "
-                        f"(messages seen: {', '.join(sorted(counts)) or 'none'})")
-    if not hb:
-        raise TlogError(f"{p}: no HEARTBEAT from system {system}/{component}: cannot tell when the vehicle was armed")
+@dataclass
+class _MissionLayout:
+    """Which sequence numbers matter for the phases."""
 
-    # arming / disarming: first armed heartbeat, refined by an earlier "Armed" STATUSTEXT
-    arm = next((t for t, a, _ in hb if a), None)
-    if arm is None:
-        raise TlogError(f"{p}: the vehicle never armed in this log")
-    prev_disarmed = max([t for t, a, _ in hb if not a and t < arm], default=-np.inf)
-    for t, txt in texts:
-        if prev_disarmed < t <= arm and re.search(r"\barmed\b", txt, re.I) and not re.search(r"disarm", txt, re.I):
-            arm = t
-            break
-    for t, cmd, res in acks:  # MAV_CMD_COMPONENT_ARM_DISARM accepted
-        if cmd == 400 and res == 0 and prev_disarmed < t <= arm:
-            arm = t
-            break
-    disarm = next((t for t, a, _ in hb if not a and t > arm), None)
+    logged: list[dict] | None  # the mission transfer found in the log
+    waypoints: list[int]  # seqs of NAV_WAYPOINT items
+    last_waypoint_seq: int | None
+    land_seqs: set[int]
 
-    logged = _pick_mission(mission_sets)
-    mission = logged or (normalize_items(items, "mission") if items else None)
-    wp = [it["seq"] for it in mission or [] if it["command"] == MAV_CMD_NAV_WAYPOINT]
-    last_waypoint_seq = wp[-1] if wp else None
-    if last_waypoint_seq is None:
-        totals = [tot for _, _, tot in current if 0 < tot < 65535]
-        last_waypoint_seq = totals[-1] - 1 if totals else None
-    land_seq = {it["seq"] for it in mission or [] if it["command"] == MAV_CMD_NAV_LAND}
 
-    # home during the flight: the latest HOME_POSITION set between arming and the end of the
-    # mission (PX4 sets it at arming and at takeoff, and again at landing), else the latest before
-    t_last_reached = reached.get(last_waypoint_seq) if last_waypoint_seq is not None else None
-    end = t_last_reached if t_last_reached is not None else (disarm if disarm is not None else np.inf)
-    during = [m for t, m in home_msgs if arm - 50 <= t <= end]
-    before = [m for t, m in home_msgs if t < arm - 50]
-    home_msg = during[-1] if during else (before[-1] if before else None)
+def _build(s: TlogStreams, items: list[dict] | None) -> "TlogFlight":
+    """The flight the streams describe: arming, the mission's phases, home and the track."""
+    _check_usable(s)
+    arm, disarm = _arming_times(s)
+    layout = _mission_layout(s, items)
+    home_msg, home_before = _home_during_flight(s, arm, disarm, layout)
     home = _geo_from_msg(home_msg) if home_msg is not None else None
-    home_before = _geo_from_msg(before[-1]) if before else None
     home_offset = ned_to_enu([home_msg.x, home_msg.y, home_msg.z]) if home_msg is not None else None
-
-    # mission events
-    below = [t for sq, t in reached.items() if t >= arm and (not wp or sq < wp[0])]
+    below = [t for sq, t in s.reached.items() if t >= arm and (not layout.waypoints or sq < layout.waypoints[0])]
     t_takeoff = min(below) if below else None
-    t_last = reached.get(last_waypoint_seq) if last_waypoint_seq is not None else None
-    cands = []
-    after = t_last if t_last is not None else (t_takeoff if t_takeoff is not None else arm)
-    for t, _, mode in hb:
-        main, sub = (mode >> 16) & 0xFF, (mode >> 24) & 0xFF
-        if t >= after and t > arm and main == PX4_MAIN_AUTO and sub in (PX4_SUB_AUTO_LAND, PX4_SUB_AUTO_RTL):
-            cands.append(t)
-            break
-    for t, txt in texts:
-        if t >= after and re.match(r"(landing at|landing$|returning|land)", txt, re.I) and "detected" not in txt.lower():
-            cands.append(t)
-            break
-    for t, st in landed:
-        if t >= after and st == MAV_LANDED_STATE_LANDING:
-            cands.append(t)
-            break
-    for t, seq, _ in current:
-        if t >= after and seq in land_seq:
-            cands.append(t)
-            break
-    t_land = min(cands) if cands and (disarm is None or min(cands) < disarm) else None
+    t_last = s.reached.get(layout.last_waypoint_seq) if layout.last_waypoint_seq is not None else None
+    t_land = _landing_time(s, arm, disarm, t_takeoff, t_last, layout.land_seqs)
 
-    # samples
-    # LOCAL_POSITION_NED unless GLOBAL_POSITION_INT is much denser (a GCS's default streams:
-    # PX4 sends LOCAL_POSITION_NED at 1 Hz and GLOBAL_POSITION_INT at 5 Hz unless asked)
-    use_lpn = bool(lpn) and len(lpn) * 2 >= len(gpi)
-    if use_lpn:
-        a = np.array(lpn)
-        tb_ms = a[:, 0]
-        ned = a[:, 1:4]
-        pos = ned_to_enu(ned) - (home_offset if home_offset is not None else 0.0)
-        vel = ned_to_enu(a[:, 4:7])
-    else:
-        a = np.array(gpi)
-        tb_ms = a[:, 0]
-        ref = home or GeoPoint(a[0, 1], a[0, 2], 0.0)
-        n, e = MapProjection(ref.lat, ref.lon).project(a[:, 1], a[:, 2])
-        pos = np.stack([e, n, a[:, 3]], axis=1)  # relative_alt is already relative to home
-        vel = ned_to_enu(a[:, 4:7])
-        home_offset = None
-        origin = None
-    order = np.argsort(tb_ms, kind="stable")
-    tb_ms, pos, vel = tb_ms[order], pos[order], vel[order]
-    keep = np.concatenate([[True], np.diff(tb_ms) > 0])  # drop repeated boot times
-    tb_ms, pos, vel = tb_ms[keep], pos[keep], vel[keep]
-
-    seq = np.full(tb_ms.size, -1, dtype=np.int64)
-    if current:
-        ct = np.array([c[0] for c in current])
-        cs = np.array([c[1] for c in current])
-        idx = np.searchsorted(ct, tb_ms, side="right") - 1
-        seq[idx >= 0] = cs[idx[idx >= 0]]
-
-    phase = np.empty(tb_ms.size, dtype=object)
-    phase[:] = "pre_arm"
-    phase[tb_ms >= arm] = "takeoff"
-    if t_takeoff is not None:
-        phase[tb_ms >= t_takeoff] = "mission"
-    if t_last is not None:
-        phase[tb_ms >= t_last] = "loiter"
-    if t_land is not None:
-        phase[tb_ms >= t_land] = "land"
-    if disarm is not None:
-        phase[tb_ms >= disarm] = "disarmed"
-
+    tb_ms, pos, vel, home_offset, origin = _samples(s, home, home_offset)
+    seq = _current_seq_at(s, tb_ms)
+    phase = _phases(tb_ms, arm, t_takeoff, t_last, t_land, disarm)
     t = (tb_ms - arm) / 1000.0
     events = {"arm": 0.0}
     for name, v in (("takeoff_reached", t_takeoff), ("last_waypoint_reached", t_last), ("land", t_land), ("disarm", disarm)):
         if v is not None:
             events[name] = (v - arm) / 1000.0
     track = Track(t, pos, vel, seq, list(phase), home, origin, home_offset,
-                  {k: (v - arm) / 1000.0 for k, v in reached.items()},
-                  {"source": str(p), "last_waypoint_seq": last_waypoint_seq, "events": events})
-    return TlogFlight(track, logged, home_before, events, [((tt - arm) / 1000.0, s) for tt, s in texts], counts, arm, raw)
+                  {k: (v - arm) / 1000.0 for k, v in s.reached.items()},
+                  {"source": str(s.path), "last_waypoint_seq": layout.last_waypoint_seq, "events": events})
+    return TlogFlight(track, layout.logged, home_before, events, [((tt - arm) / 1000.0, x) for tt, x in s.texts],
+                      s.counts, arm, s)
+
+
+def _check_usable(s: TlogStreams) -> None:
+    if not s.lpn and not s.gpi:
+        raise TlogError(f"{s.path}: no LOCAL_POSITION_NED or GLOBAL_POSITION_INT from system {s.system}/{s.component} "
+                        f"(messages seen: {', '.join(sorted(s.counts)) or 'none'})")
+    if not s.heartbeats:
+        raise TlogError(f"{s.path}: no HEARTBEAT from system {s.system}/{s.component}: cannot tell when the vehicle was armed")
+
+
+def _arming_times(s: TlogStreams) -> tuple[float, float | None]:
+    """(arm, disarm) boot times: the first armed heartbeat, refined by an earlier "Armed"
+    STATUSTEXT or accepted arm command; the first disarmed heartbeat after it (None: never)."""
+    hb = s.heartbeats
+    arm = next((t for t, a, _ in hb if a), None)
+    if arm is None:
+        raise TlogError(f"{s.path}: the vehicle never armed in this log")
+    prev_disarmed = max([t for t, a, _ in hb if not a and t < arm], default=-np.inf)
+    for t, txt in s.texts:
+        if prev_disarmed < t <= arm and re.search(r"\barmed\b", txt, re.I) and not re.search(r"disarm", txt, re.I):
+            arm = t
+            break
+    for t, cmd, res in s.acks:
+        if cmd == mavlink.MAV_CMD_COMPONENT_ARM_DISARM and res == mavlink.MAV_RESULT_ACCEPTED and prev_disarmed < t <= arm:
+            arm = t
+            break
+    disarm = next((t for t, a, _ in hb if not a and t > arm), None)
+    return arm, disarm
+
+
+def _mission_layout(s: TlogStreams, items: list[dict] | None) -> _MissionLayout:
+    logged = _pick_mission(s.mission_sets)
+    mission = logged or (normalize_items(items, "mission") if items else None)
+    wp = [it["seq"] for it in mission or [] if it["command"] == MAV_CMD_NAV_WAYPOINT]
+    last = wp[-1] if wp else None
+    if last is None:
+        totals = [tot for _, _, tot in s.current if 0 < tot < 65535]
+        last = totals[-1] - 1 if totals else None
+    return _MissionLayout(logged, wp, last, {it["seq"] for it in mission or [] if it["command"] == MAV_CMD_NAV_LAND})
+
+
+def _home_during_flight(s: TlogStreams, arm: float, disarm: float | None, layout: _MissionLayout):
+    """(home message, home before arming): the latest HOME_POSITION set between arming and the
+    end of the mission (PX4 sets it at arming and at takeoff, and again at landing), else the
+    latest before arming."""
+    t_last = s.reached.get(layout.last_waypoint_seq) if layout.last_waypoint_seq is not None else None
+    end = t_last if t_last is not None else (disarm if disarm is not None else np.inf)
+    during = [m for t, m in s.homes if arm - 50 <= t <= end]
+    before = [m for t, m in s.homes if t < arm - 50]
+    home_msg = during[-1] if during else (before[-1] if before else None)
+    return home_msg, (_geo_from_msg(before[-1]) if before else None)
+
+
+def _landing_time(s: TlogStreams, arm: float, disarm: float | None, t_takeoff: float | None,
+                  t_last: float | None, land_seqs: set[int]) -> float | None:
+    """When the landing began: the earliest of a PX4 land/RTL mode, a landing STATUSTEXT, the
+    LANDING landed state and the mission reaching a NAV_LAND item, after the last waypoint (or
+    the takeoff); None if none of them came before the disarm."""
+    after = t_last if t_last is not None else (t_takeoff if t_takeoff is not None else arm)
+    cands = []
+    for t, _, mode in s.heartbeats:
+        main, sub = (mode >> 16) & 0xFF, (mode >> 24) & 0xFF
+        if t >= after and t > arm and main == PX4_MAIN_AUTO and sub in (PX4_SUB_AUTO_LAND, PX4_SUB_AUTO_RTL):
+            cands.append(t)
+            break
+    for t, txt in s.texts:
+        if t >= after and re.match(r"(landing at|landing$|returning|land)", txt, re.I) and "detected" not in txt.lower():
+            cands.append(t)
+            break
+    for t, st in s.landed:
+        if t >= after and st == mavlink.MAV_LANDED_STATE_LANDING:
+            cands.append(t)
+            break
+    for t, seq, _ in s.current:
+        if t >= after and seq in land_seqs:
+            cands.append(t)
+            break
+    return min(cands) if cands and (disarm is None or min(cands) < disarm) else None
+
+
+def _samples(s: TlogStreams, home: GeoPoint | None, home_offset):
+    """(boot_ms, ENU position relative to home, ENU velocity, home offset, origin), sorted by
+    boot time without repeats. LOCAL_POSITION_NED unless GLOBAL_POSITION_INT is much denser (a
+    GCS's default streams: PX4 sends LOCAL_POSITION_NED at 1 Hz and GLOBAL_POSITION_INT at 5 Hz
+    unless asked); from GLOBAL_POSITION_INT there is no local frame (no offset, no origin)."""
+    origin = s.origin
+    if s.lpn and len(s.lpn) * 2 >= len(s.gpi):
+        a = np.array(s.lpn)
+        pos = ned_to_enu(a[:, 1:4]) - (home_offset if home_offset is not None else 0.0)
+    else:
+        a = np.array(s.gpi)
+        ref = home or GeoPoint(a[0, 1], a[0, 2], 0.0)
+        n, e = MapProjection(ref.lat, ref.lon).project(a[:, 1], a[:, 2])
+        pos = np.stack([e, n, a[:, 3]], axis=1)  # relative_alt is already relative to home
+        home_offset, origin = None, None
+    tb_ms, vel = a[:, 0], ned_to_enu(a[:, 4:7])
+    order = np.argsort(tb_ms, kind="stable")
+    tb_ms, pos, vel = tb_ms[order], pos[order], vel[order]
+    keep = np.concatenate([[True], np.diff(tb_ms) > 0])  # drop repeated boot times
+    return tb_ms[keep], pos[keep], vel[keep], home_offset, origin
+
+
+def _current_seq_at(s: TlogStreams, tb_ms: np.ndarray) -> np.ndarray:
+    """The mission's current item at every sample (-1 before the first MISSION_CURRENT)."""
+    seq = np.full(tb_ms.size, -1, dtype=np.int64)
+    if s.current:
+        ct = np.array([c[0] for c in s.current])
+        cs = np.array([c[1] for c in s.current])
+        idx = np.searchsorted(ct, tb_ms, side="right") - 1
+        seq[idx >= 0] = cs[idx[idx >= 0]]
+    return seq
+
+
+def _phases(tb_ms: np.ndarray, arm: float, t_takeoff, t_last, t_land, disarm) -> np.ndarray:
+    phase = np.empty(tb_ms.size, dtype=object)
+    phase[:] = "pre_arm"
+    for name, t in (("takeoff", arm), ("mission", t_takeoff), ("loiter", t_last), ("land", t_land), ("disarmed", disarm)):
+        if t is not None:
+            phase[tb_ms >= t] = name
+    return phase
 
 
 def _collect_mission(sets: list[dict], typ: str, msg, from_vehicle: bool) -> None:

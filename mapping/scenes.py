@@ -56,6 +56,9 @@ class Scene:
     resolution: float
     path: Path | None = None
     extra: dict = field(default_factory=dict)
+    #: the cache file the map was read from (``Map.save`` with its distance field), if any: the
+    #: service copies it instead of compressing the same arrays again at every start
+    map_file: Path | None = None
 
     @property
     def fixed_points(self) -> np.ndarray:
@@ -92,13 +95,15 @@ def load_scene(ref: str | Path, resolution: float | None = None, *, use_cache: b
         raise MapError(f"{path}: invalid YAML ({exc})") from exc
     res = float(resolution or spec.get("resolution", 0.1))
     m = _cached_map(path, spec, res) if use_cache else build_scene_map(spec, res)
+    map_file = _cache_file(path, spec, res) if use_cache else None
     if m.reachable is None:  # restrict even when the cache is bypassed
         m = m.restricted_to(_fixed_points(spec))
     sc = Scene(name=spec["name"], description=spec.get("description", ""), map=m,
                start=np.asarray(spec["start"], float), end=np.asarray(spec["end"], float),
                inspection_points=np.asarray(spec["inspection_points"], float).reshape(-1, 3),
                safety_distance=float(spec["safety_distance"]), uav_radius=float(spec.get("uav_radius", 0.25)),
-               resolution=res, path=path, extra={k: v for k, v in spec.items() if k in ("georef",)})
+               resolution=res, path=path, extra={k: v for k, v in spec.items() if k in ("georef",)},
+               map_file=map_file if map_file is not None and map_file.is_file() else None)
     return sc
 
 
@@ -112,9 +117,14 @@ def _cache_dir() -> Path:
     return d
 
 
-def _cached_map(path: Path, spec: dict, res: float) -> Map:
+def _cache_file(path: Path, spec: dict, res: float) -> Path:
     key = hashlib.sha256(path.read_bytes() + f"|{res}|{GENERATOR_VERSION}".encode()).hexdigest()[:16]
-    f = _cache_dir() / f"{spec['name']}-{key}.npz"
+    return _cache_dir() / f"{spec['name']}-{key}.npz"
+
+
+def _cached_map(path: Path, spec: dict, res: float) -> Map:
+    f = _cache_file(path, spec, res)
+    key = f.stem.rsplit("-", 1)[-1]
     if f.exists():
         try:
             return Map.load(f)

@@ -5,6 +5,7 @@ backend, then recover what a previous run left (re-queue plans, fail interrupted
 from __future__ import annotations
 
 import logging
+import threading
 from contextlib import asynccontextmanager
 
 from fastapi import FastAPI
@@ -64,7 +65,9 @@ def create_app(settings: Settings | None = None, *, start_jobs: bool = True) -> 
         new = maps.register_scenes(settings.scenes)
         if new:
             log.info("registered scene maps %s", new)
-        _warm_planner()
+        # in the background: loading numba's cached kernel takes 1-4 s, and /health should
+        # answer as soon as the store and the maps are there
+        threading.Thread(target=_warm_planner, name="planner-warm-up", daemon=True).start()
         jobs = JobManager(settings, store, maps)
         app.state.settings, app.state.store, app.state.maps, app.state.jobs = settings, store, maps, jobs
         if start_jobs:

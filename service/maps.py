@@ -3,6 +3,7 @@ and box maps. Each map is a ``.npz`` map file (with its distance field) in ``<da
 the store row carries its summary so listing maps never loads a grid."""
 from __future__ import annotations
 
+import shutil
 import threading
 from collections import OrderedDict
 from pathlib import Path
@@ -47,7 +48,12 @@ class MapRegistry:
             if row and Path(row["path"]).is_file():
                 continue
             sc = load_scene(name)
-            sc.map.save(path, with_distance=True)
+            tmp = self.dir / f"{name}.tmp.npz"
+            if sc.map_file is not None:  # the scene cache's file: no second compression
+                shutil.copyfile(sc.map_file, tmp)
+            else:
+                sc.map.save(tmp, with_distance=True)
+            tmp.replace(path)
             scene = {"start": sc.start.tolist(), "inspection_points": sc.inspection_points.tolist(),
                      "end": sc.end.tolist(), "safety_distance": sc.safety_distance, "uav_radius": sc.uav_radius,
                      "description": " ".join(sc.description.split())}
