@@ -25,10 +25,26 @@ from pathlib import Path
 from typing import Callable
 
 import numpy as np
+from mavsdk import LogLevel, log_subscribe
+from mavsdk.asyncio import ComponentType, Configuration, Mavsdk
+from mavsdk.asyncio.plugins.action import ActionAsync, ActionError
+from mavsdk.asyncio.plugins.events import EventsAsync
+from mavsdk.asyncio.plugins.mavlink_direct import MavlinkDirectAsync
+from mavsdk.asyncio.plugins.mission_raw import MissionItem, MissionRawAsync, MissionRawError
+from mavsdk.asyncio.plugins.param import ParamAsync, ParamError, ParamResult
+from mavsdk.asyncio.plugins.telemetry import TelemetryAsync
 from pymavlink.dialects.v20 import common as mavlink
 
-from flight.errors import (ArmingDenied, FlightError, FlightStalled, FlightTimeout, LinkLost, MissionStartRefused,
-                           NoVehicle, UploadRejected)
+from flight.errors import (
+    ArmingDenied,
+    FlightError,
+    FlightStalled,
+    FlightTimeout,
+    LinkLost,
+    MissionStartRefused,
+    NoVehicle,
+    UploadRejected,
+)
 from flight.geo import GeoPoint
 from flight.mavlink_proxy import MavlinkProxy
 from flight.mission import Mission, item_positions, items_equal
@@ -79,7 +95,6 @@ class FlightResult:
 
 class _Recorder:
     """Builds the track from raw messages (vehicle time from ``time_boot_ms``)."""
-
     def __init__(self, items: list[dict]):
         self.items = items
         wps = [it["seq"] for it in items if it["command"] == MAV.MAV_CMD_NAV_WAYPOINT]
@@ -248,7 +263,6 @@ class _StallWatch:
 def _quiet_mavsdk_logs() -> None:
     """MAVSDK prints every log line to stdout; keep warnings and errors only."""
     try:
-        from mavsdk import LogLevel, log_subscribe
         log_subscribe(lambda level, msg, file, line: level < LogLevel.WARN or "Bad file descriptor" in msg)
     except Exception:
         pass
@@ -263,7 +277,6 @@ async def _answer(coro, seconds: float, what: str):
 
 class FlightSession:
     """One flight on one vehicle, as a sequence of named steps (see module doc)."""
-
     def __init__(self, url: str, timeouts: Timeouts, tlog_path: str | Path | None, record_uplink: bool,
                  progress: Callable[[dict], None] | None):
         self.url = url
@@ -282,8 +295,6 @@ class FlightSession:
 
     # ---- steps --------------------------------------------------------------------------------
     async def connect(self) -> None:
-        from mavsdk.asyncio import ComponentType, Configuration, Mavsdk
-
         _quiet_mavsdk_logs()
         self.proxy.start()
         self.mav = Mavsdk(Configuration.create_with_component_type(ComponentType.GROUND_STATION))
@@ -293,10 +304,6 @@ class FlightSession:
             raise NoVehicle(f"no MAVLink vehicle answered on {self.url} within {self.to.connect:.0f} s "
                             f"({self.proxy.stats['from_vehicle']} datagrams received); is the vehicle running and "
                             "sending there?")
-        from mavsdk.asyncio.plugins.action import ActionAsync
-        from mavsdk.asyncio.plugins.mission_raw import MissionRawAsync
-        from mavsdk.asyncio.plugins.param import ParamAsync
-        from mavsdk.asyncio.plugins.telemetry import TelemetryAsync
 
         # one plugin instance each for the whole flight (a new telemetry plugin has no home cached yet)
         self.tel, self.action = TelemetryAsync(self.system), ActionAsync(self.system)
@@ -308,7 +315,6 @@ class FlightSession:
     async def _pump(self) -> None:
         # one subscription to every message keeps the vehicle's order (a MISSION_ITEM_REACHED is
         # timed by the LOCAL_POSITION_NED before it, which separate subscriptions would lose)
-        from mavsdk.asyncio.plugins.mavlink_direct import MavlinkDirectAsync
 
         wanted = set(RAW_MESSAGES)
         async for m in MavlinkDirectAsync(self.system).subscribe_message(""):
@@ -329,7 +335,6 @@ class FlightSession:
     async def _events(self) -> None:
         """PX4 says most of its reasons (mission rejected, mode not available) as events, not
         STATUSTEXT: keep them beside the status texts."""
-        from mavsdk.asyncio.plugins.events import EventsAsync
 
         try:
             async for ev in EventsAsync(self.system).subscribe_events():
@@ -375,8 +380,6 @@ class FlightSession:
             self.params_set[name] = await self._set_param(name, value)
 
     async def _set_param(self, name: str, value: float) -> float:
-        from mavsdk.asyncio.plugins.param import ParamError, ParamResult
-
         p = self.param
         is_int = isinstance(value, int) and not isinstance(value, bool)
         for kind in (("int",) if is_int else ("float", "int")):
@@ -400,8 +403,6 @@ class FlightSession:
 
     async def upload_mission(self, items: list[dict]) -> None:
         """Upload with the mission protocol, then download it back and compare field by field."""
-        from mavsdk.asyncio.plugins.mission_raw import MissionItem, MissionRawError
-
         mr = self.mission_raw
         acks_before, texts_before = len(self.rec.mission_acks), len(self.rec.statustexts)
         mitems = [MissionItem(it["seq"], it["frame"], it["command"], it["current"], it["autocontinue"],
@@ -446,8 +447,6 @@ class FlightSession:
 
     async def start_mission(self, budget_s: float = 5.0) -> int:
         """Mission mode, retried every 0.25 s for ``budget_s``; returns the attempts it took."""
-        from mavsdk.asyncio.plugins.mission_raw import MissionRawError
-
         mr = self.mission_raw
         texts_before = len(self.rec.statustexts)
         deadline = time.monotonic() + budget_s
@@ -470,8 +469,6 @@ class FlightSession:
             await asyncio.sleep(0.25)
 
     async def arm(self) -> None:
-        from mavsdk.asyncio.plugins.action import ActionError
-
         acks_before, texts_before = len(self.rec.command_acks), len(self.rec.statustexts)
         try:
             await asyncio.wait_for(self.action.arm(), 15.0)
@@ -488,7 +485,6 @@ class FlightSession:
     async def land(self, why: str) -> None:
         """Command a landing where the vehicle is (not RTL: in a corridor the straight line home
         crosses walls and floors)."""
-        from mavsdk.asyncio.plugins.action import ActionError
 
         try:
             await asyncio.wait_for(self.action.land(), 10.0)

@@ -19,14 +19,18 @@ from typing import Callable
 import numpy as np
 
 from flight.client import FlightResult, Timeouts, fly_mission
-from flight.errors import FlightError
+from flight.errors import FlightError, FlightStalled
 from flight.files import export_plan
 from flight.geo import GeoPoint
+from flight.geometry import polyline_samples
 from flight.mission import Mission, PlannedPath, build_mission, items_to_json
-from flight.profile import Profile
+from flight.profile import PX4_TRACKING_MARGIN_M, Profile
 from flight.report import analyse, save_report_png
+from flight.tlog import read_tlog
 from flight.track import Track
 from flight.vehicles import Vehicle, open_vehicle
+from mapping import load_scene
+from mapping.scenes import resolve_scene_path
 from planner.result import json_safe
 
 #: the targets of a corridor flight on PX4 SITL (issue figures): max and RMS cross-track
@@ -38,8 +42,6 @@ def _load_map(plan: dict):
     name = plan.get("scene") or plan.get("map")
     if not name:
         return None
-    from mapping import load_scene
-    from mapping.scenes import resolve_scene_path
 
     if not resolve_scene_path(name):
         return None
@@ -59,7 +61,6 @@ def _recorded_track(tlog: Path, mission: Mission, live: Track) -> tuple[Track, s
     position message in stream order, each with the MISSION_CURRENT before it), so that
     ``corridor fly`` and ``corridor replay`` of the same flight give the same report. The
     live MAVSDK track is the fallback when the log cannot be read or holds fewer samples."""
-    from flight.tlog import read_tlog
 
     try:
         logged = read_tlog(tlog, items=mission.items).track
@@ -90,8 +91,6 @@ def plan_warnings(mission: Mission, map, uav_radius: float | None) -> list[str]:
     than the UAV radius plus PX4's tracking margin (the vehicle tracks it within 0.15-0.2 m RMS)."""
     if map is None:
         return []
-    from flight.profile import PX4_TRACKING_MARGIN_M
-    from flight.geometry import polyline_samples
 
     r = float(uav_radius if uav_radius is not None else mission.plan.meta.get("uav_radius") or 0.25)
     pts = polyline_samples(mission.plan.waypoints)
@@ -163,7 +162,6 @@ def fly_plan(plan: dict, url: str | None, profile: Profile | None, out_dir: str 
 def _flat_ground_hint(mission: Mission, vehicle: Vehicle, failure: FlightError) -> str | None:
     """A stall below the start's floor on a vehicle taken to stand on the real floor is what a
     flat-ground simulator (PX4 SIH started by hand) does: say how to fly it."""
-    from flight.errors import FlightStalled
 
     below = float(mission.plan.waypoints[:, 2].min()) < mission.anchor.get("start_floor_z", np.inf)
     if isinstance(failure, FlightStalled) and vehicle.kind == "url" and not vehicle.flat_ground and below:

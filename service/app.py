@@ -8,12 +8,28 @@ import logging
 import threading
 from contextlib import asynccontextmanager
 
+import numpy as np
 from fastapi import FastAPI
 from fastapi.exceptions import RequestValidationError
+from fastapi.openapi.utils import get_openapi
+from starlette.exceptions import HTTPException as StarletteHTTPException
+from starlette.middleware.cors import CORSMiddleware
 
-from mapping import MapError
-from service import __version__
+from flight import errors as fe
+from mapping import Map, MapError
+from planner import RouteProblem
+from planner.errors import PlanError
+from service import __version__, problems
+from service.dependencies import AUTH
+from service.jobs import JobManager
+from service.maps import MapRegistry, TooManyCells
+from service.middleware import GuardMiddleware
+from service.problems import MEDIA_TYPE
+from service.routers import flights, health, plans, replays, ui, vehicles, views
+from service.routers import maps as maps_router
 from service.settings import Settings
+from service.store import Store
+from service.workers import WorkerCrashed
 
 log = logging.getLogger("corridor.service")
 
@@ -26,12 +42,6 @@ reads for a demo. Errors are RFC 9457 problem details (`application/problem+json
 
 
 def _error_classes():
-    from flight import errors as fe
-    from planner.errors import PlanError
-
-    from service.maps import TooManyCells
-    from service.workers import WorkerCrashed
-
     return [(MapError, 400), (TooManyCells, 413), (PlanError, 400), (fe.NoVehicle, 409), (fe.FlightError, 400),
             (WorkerCrashed, 503), (TimeoutError, 503)]
 
@@ -40,11 +50,6 @@ def _warm_planner() -> None:
     """Load (or compile) the planner's numba kernel before the first request: the job threads
     score joined paths in this process, and a first-time compile there holds the GIL for a
     third of a second, a pause every request would feel."""
-    import numpy as np
-
-    from mapping import Map
-    from planner import RouteProblem
-
     m = Map.from_boxes([{"min": [1.8, 0.0, 0.0], "max": [2.2, 1.0, 2.0]}], [[0, 0, 0], [4, 2, 2]], 0.1, name="warm-up")
     rp = RouteProblem(m, [[0.5, 1.0, 1.0], [3.5, 1.0, 1.0]], n_waypoints=3, safety_distance=0.3)
     rp.breakdown(np.array([[0.5, 1.0, 1.0], [1.5, 1.5, 1.0], [2.0, 1.6, 1.0], [2.5, 1.5, 1.0], [3.5, 1.0, 1.0]]))
@@ -55,10 +60,6 @@ def create_app(settings: Settings | None = None, *, start_jobs: bool = True) -> 
 
     @asynccontextmanager
     async def lifespan(app: FastAPI):
-        from service.jobs import JobManager
-        from service.maps import MapRegistry
-        from service.store import Store
-
         settings.data_dir.mkdir(parents=True, exist_ok=True)
         store = Store(settings.db_path, settings.sqlite_synchronous)
         maps = MapRegistry(store, settings.data_dir)
@@ -81,24 +82,14 @@ def create_app(settings: Settings | None = None, *, start_jobs: bool = True) -> 
                   docs_url=None, redoc_url=None)  # offline docs: service/routers/ui.py
     app.state.settings = settings
 
-    from starlette.exceptions import HTTPException as StarletteHTTPException
-
-    from service import problems
-
     for cls, code in _error_classes():
         app.add_exception_handler(cls, problems.domain_handler(code))
     app.add_exception_handler(RequestValidationError, problems.validation_handler)
     app.add_exception_handler(StarletteHTTPException, problems.http_handler)
     app.add_exception_handler(Exception, problems.unexpected_handler)
-
-    from service.dependencies import AUTH
-    from service.routers import flights, health, maps, plans, replays, vehicles
-
-    for r in (health, maps, plans, flights, replays):
+    for r in (health, maps_router, plans, flights, replays):
         app.include_router(r.router)
     app.include_router(vehicles.router, dependencies=AUTH)
-    from service.routers import ui, views  # operator page, offline docs; views the page draws
-
     app.include_router(views.router)
     app.openapi = lambda: _openapi(app)  # before ui.install, which completes this document for ReDoc
     ui.install(app)
@@ -109,10 +100,6 @@ def create_app(settings: Settings | None = None, *, start_jobs: bool = True) -> 
 def _add_guards(app: FastAPI, settings: Settings) -> None:
     """Auth and body limits before anything reads the body; CORS outside them so a browser's
     preflight (OPTIONS, no token) is answered."""
-    from starlette.middleware.cors import CORSMiddleware
-
-    from service.middleware import GuardMiddleware
-
     app.add_middleware(GuardMiddleware, settings=settings)
     if settings.cors_origins:
         app.add_middleware(CORSMiddleware, allow_origins=settings.cors_origins, allow_credentials=False,
@@ -126,10 +113,6 @@ def _openapi(app: FastAPI) -> dict:
     ``application/json`` for a response model)."""
     if app.openapi_schema:
         return app.openapi_schema
-    from fastapi.openapi.utils import get_openapi
-
-    from service.problems import MEDIA_TYPE
-
     spec = get_openapi(title=app.title, version=app.version, description=app.description, routes=app.routes)
     for ops in spec.get("paths", {}).values():
         for op in ops.values():

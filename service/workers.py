@@ -23,10 +23,18 @@ from __future__ import annotations
 import concurrent.futures as cf
 import multiprocessing
 import os
+import queue as _q
 import threading
 import time
 from collections import OrderedDict
+from multiprocessing.managers import SyncManager
 from typing import Any, Callable, Iterator
+
+import pebble
+from pebble import ProcessExpired
+
+from mapping import Map
+from planner.lower_bound import leg_lower_bounds
 
 POLL_S = 0.1
 STOP_GRACE_S = 3.0
@@ -36,20 +44,12 @@ THREAD_ENV = ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS", "NUM
 
 class JobCancelled(Exception):
     """The job was cancelled (by DELETE or by the server shutting down)."""
-
-
 class JobTimeout(Exception):
     """The job ran past its time limit."""
-
-
 class PoolBroken(RuntimeError):
     """The pool the job's tasks were on broke or was replaced (the job can run again)."""
-
-
 class WorkerCrashed(Exception):
     """The worker process (or Ray worker) running the job's task died."""
-
-
 # ---------------------------------------------------------------------------------------------
 # Worker side (runs in the worker processes)
 
@@ -89,7 +89,6 @@ def worker_map(path: str):
     """The map at ``path``, loaded once per worker process (a few kept)."""
     m = _MAPS.get(path)
     if m is None:
-        from mapping import Map
 
         m = _MAPS[path] = Map.load(path)
         while len(_MAPS) > 4:
@@ -124,7 +123,6 @@ def run_leg(fn: Callable, task, plan_id: str, index: int, channel, flags) -> Any
 
 
 def lower_bound_task(map_path: str, fixed_points, safety_distance: float, uav_radius: float):
-    from planner.lower_bound import leg_lower_bounds
 
     return leg_lower_bounds(worker_map(map_path), fixed_points, safety_distance, uav_radius)
 
@@ -155,15 +153,12 @@ class LocalBackend:
     name = "local"
 
     def __init__(self, workers: int, nice: int = 10) -> None:
-        import pebble
-
         for k in THREAD_ENV:  # inherited by the spawned workers
             os.environ.setdefault(k, "1")
         ctx = multiprocessing.get_context("spawn")
         self.workers = int(workers)
         self.pool = pebble.ProcessPool(max_workers=self.workers, context=ctx, initializer=init_worker,
                                        initargs=(nice,))
-        from multiprocessing.managers import SyncManager
 
         self._manager = SyncManager(ctx=ctx)
         self._manager.start(die_with_parent)
@@ -191,8 +186,6 @@ class LocalBackend:
                 self._listeners[plan_id] = fn
 
     def _read_progress(self) -> None:
-        import queue as _q
-
         while not self._closing:
             try:
                 plan_id, index, frac, best, pid = self.channel.get(timeout=0.5)
@@ -231,8 +224,6 @@ class LocalBackend:
         return next(self._iter(None, [self.submit(fn, *args)], deadline, should_stop))
 
     def _iter(self, plan_id, futs: list[cf.Future], deadline, should_stop) -> Iterator:
-        from pebble import ProcessExpired
-
         stop_at = None
         try:
             for f in futs:
@@ -339,7 +330,6 @@ class RayBackend:
     def call(self, fn: Callable, *args, deadline: float | None = None,
              should_stop: Callable[[], bool] | None = None) -> Any:
         if fn is lower_bound_task:  # the map file is local: send the map itself
-            from mapping import Map
 
             fn, args = _ray_lower_bound, (Map.load(args[0]),) + tuple(args[1:])
         return next(self._iter([self.submit(fn, *args)], deadline, should_stop))
@@ -394,7 +384,6 @@ def _ray_task(fn: Callable, args: tuple, nice: int) -> Any:
 
 
 def _ray_lower_bound(m, fixed_points, safety_distance, uav_radius):
-    from planner.lower_bound import leg_lower_bounds
 
     return leg_lower_bounds(m, fixed_points, safety_distance, uav_radius)
 
