@@ -38,13 +38,32 @@ infeasible on the stair legs.
 """
 from __future__ import annotations
 
+from dataclasses import dataclass
+
 import numpy as np
 
-from planner.algorithms.base import AlgorithmResult, Tracker, check_run_args, merge_params, mirror
+from planner.algorithms.base import AlgorithmParams, AlgorithmResult, Tracker, check_run_args, mirror
 from planner.algorithms.pso import initial_paths
 from planner.errors import PlanError
 
-DEFAULTS = {"alpha": 10.0, "beta": 1.0, "q": 0.5, "xi": 0.5, "archive": 50, "init": "spherical"}
+
+@dataclass(frozen=True)
+class ACOParams(AlgorithmParams):
+    """See the module docstring: rank weight locality ``q`` sharpened by ``alpha``, heuristic
+    1 / cost to the power ``beta``, sampling spread ``xi``, an archive of ``archive`` paths
+    (None: the population)."""
+
+    alpha: float = 10.0
+    beta: float = 1.0
+    q: float = 0.5
+    xi: float = 0.5
+    archive: int | None = 50
+    init: str = "spherical"
+
+    CHOICES = {"init": ("spherical", "box")}
+
+
+DEFAULTS = ACOParams().as_dict()
 
 
 def run(problem, population: int, iterations: int, rng: np.random.Generator,
@@ -52,16 +71,16 @@ def run(problem, population: int, iterations: int, rng: np.random.Generator,
         stall: int | None = None) -> AlgorithmResult:
     """``seeds``: (K, N, 3) Cartesian seed paths, scored first and put in the initial population."""
     population, iterations = check_run_args(population, iterations)
-    p = merge_params(DEFAULTS, params, "aco")
-    k = min(population, int(p["archive"])) if p["archive"] is not None else population
+    p = ACOParams.from_dict(params, "aco")
+    k = min(population, int(p.archive)) if p.archive is not None else population
     if k < 2:
-        raise PlanError(f"aco: archive must hold at least 2 paths, got {p['archive']}")
+        raise PlanError(f"aco: archive must hold at least 2 paths, got {p.archive}")
     tr = Tracker(problem, population, iterations, callback, "aco", seeds=seeds, stall=stall)
     N = problem.n_waypoints
-    xi = float(p["xi"])
+    xi = float(p.xi)
     lo = np.tile(problem.box[0], N)
     hi = np.tile(problem.box[1], N)
-    x = initial_paths(problem, population, rng, p["init"])
+    x = initial_paths(problem, population, rng, p.init)
     if seeds is not None and len(seeds):
         x[:min(len(seeds), len(x))] = seeds[:len(x)]
     cost = tr.evaluate(x)
@@ -70,7 +89,7 @@ def run(problem, population: int, iterations: int, rng: np.random.Generator,
     if tr.end_iteration():
         return tr.result()
     while True:
-        prob = guide_probabilities(arch_cost, float(p["alpha"]), float(p["beta"]), float(p["q"]))
+        prob = guide_probabilities(arch_cost, float(p.alpha), float(p.beta), float(p.q))
         guide = rng.choice(k, size=population, p=prob)
         rows, inv = np.unique(guide, return_inverse=True)
         sigma = xi * _spread(arch, rows)[inv]

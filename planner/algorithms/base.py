@@ -5,6 +5,10 @@ Signature (every module in ``planner.algorithms`` exposes it as ``run``)::
     run(problem: LegProblem, population: int, iterations: int, rng: numpy.random.Generator,
         params: dict | None = None, callback=None) -> AlgorithmResult
 
+``params``: a dict of the algorithm's tuning parameters (or its ``AlgorithmParams`` dataclass,
+``SPSOParams``, ``DEParams``...; ``DEFAULTS`` is the dict of their defaults), checked by
+``AlgorithmParams.from_dict``.
+
 Budget rule (the same for all algorithms): a run gets exactly ``population * iterations`` cost
 evaluations, ``population`` per iteration, and the evaluation of the initial population IS
 iteration 1. So an algorithm evaluates its initial population, then does ``iterations - 1``
@@ -19,9 +23,10 @@ evaluations than another.
 """
 from __future__ import annotations
 
+import math
 import time
-from dataclasses import dataclass, field
-from typing import Callable
+from dataclasses import asdict, dataclass, field, fields
+from typing import Any, Callable, ClassVar, Mapping, TypeVar
 
 import numpy as np
 
@@ -54,15 +59,63 @@ def check_run_args(population, iterations, min_population: int = MIN_POPULATION)
     return int(population), int(iterations)
 
 
-def merge_params(defaults: dict, params: dict | None, algorithm: str) -> dict:
-    """``defaults`` updated with ``params``; unknown keys are an error (typos silently ignored
-    would make a benchmark compare the wrong thing)."""
-    out = dict(defaults)
-    for k, v in (params or {}).items():
-        if k not in defaults:
-            raise PlanError(f"{algorithm}: unknown parameter {k!r} (known: {', '.join(sorted(defaults))})")
-        out[k] = v
-    return out
+P = TypeVar("P", bound="AlgorithmParams")
+
+
+@dataclass(frozen=True)
+class AlgorithmParams:
+    """An algorithm's tuning parameters: one frozen dataclass per algorithm (``SPSOParams``,
+    ``DEParams``...), whose defaults are the algorithm's. Users pass a plain dict (CLI, REST,
+    benchmarks); ``from_dict`` turns it into the dataclass and refuses unknown names (a typo
+    silently ignored would make a benchmark compare the wrong thing), values of the wrong type
+    and, through each class's ``CHOICES``, strings outside their options."""
+
+    #: allowed values of the string parameters
+    CHOICES: ClassVar[dict[str, tuple[str, ...]]] = {}
+
+    @classmethod
+    def from_dict(cls: type[P], params: "Mapping[str, Any] | AlgorithmParams | None", algorithm: str) -> P:
+        if isinstance(params, cls):
+            return params
+        if isinstance(params, AlgorithmParams):
+            params = params.as_dict()
+        kinds = {f.name: str(f.type) for f in fields(cls)}
+        values = {}
+        for k, v in (params or {}).items():
+            if k not in kinds:
+                raise PlanError(f"{algorithm}: unknown parameter {k!r} (known: {', '.join(sorted(kinds))})")
+            values[k] = _checked(algorithm, k, v, kinds[k], cls.CHOICES.get(k))
+        return cls(**values)
+
+    def as_dict(self) -> dict[str, Any]:
+        return asdict(self)
+
+
+def _checked(algorithm: str, name: str, value: Any, kind: str, choices) -> Any:
+    """``value`` as the parameter's type (``float``, ``int``, ``str``; ``| None`` allows None)."""
+    if value is None and "None" in kind:
+        return None
+    if kind.startswith("float"):
+        if isinstance(value, bool) or not isinstance(value, (int, float, np.integer, np.floating)) \
+                or not math.isfinite(float(value)):
+            raise PlanError(f"{algorithm}: parameter {name!r} must be a finite number, got {value!r}")
+        return float(value)
+    if kind.startswith("int"):
+        if isinstance(value, bool) or not isinstance(value, (int, np.integer)):
+            raise PlanError(f"{algorithm}: parameter {name!r} must be an integer, got {value!r}")
+        return int(value)
+    if choices is not None and value not in choices:
+        raise PlanError(f"{algorithm}: {name} must be one of {', '.join(map(repr, choices))}, got {value!r}")
+    return value
+
+
+@dataclass(frozen=True)
+class SeedParams(AlgorithmParams):
+    """A seeded initial population (``seeded_spherical``): the share of members that start as
+    noisy copies of the seeds and the noise, as a fraction of each variable's range."""
+
+    seed_frac: float = 0.5
+    seed_sigma: float = 0.01
 
 
 class Tracker:
@@ -162,12 +215,8 @@ class Tracker:
                                message=self.message)
 
 
-#: parameters of a seeded initial population (algorithms that take ``init``)
-SEED_DEFAULTS = {"seed_frac": 0.5, "seed_sigma": 0.01}
-
-
 def seeded_spherical(problem, seeds: np.ndarray | None, n: int, rng: np.random.Generator,
-                     frac: float = SEED_DEFAULTS["seed_frac"], sigma: float = SEED_DEFAULTS["seed_sigma"],
+                     frac: float = SeedParams.seed_frac, sigma: float = SeedParams.seed_sigma,
                      ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Initial spherical population of ``n`` members and its bounds (x, lo, hi).
 

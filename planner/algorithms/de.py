@@ -12,14 +12,28 @@ GSPSODE passes ``base`` (the bargained x1*) to replace X_r1 (Eq. 19).
 """
 from __future__ import annotations
 
+from dataclasses import dataclass
+
 import numpy as np
 
-from planner.algorithms.base import (SEED_DEFAULTS, AlgorithmResult, Tracker, check_run_args, merge_params,
-                                     seeded_spherical)
+from planner.algorithms.base import AlgorithmResult, SeedParams, Tracker, check_run_args, seeded_spherical
 from planner.encoding import _jit
 from planner.errors import PlanError
 
-DEFAULTS = {"CR": 0.9, "F": 0.5, "encoding": "spherical", **SEED_DEFAULTS}
+
+@dataclass(frozen=True)
+class DEParams(SeedParams):
+    """DE/rand/1/bin: crossover rate ``CR``, differential weight ``F``; ``encoding`` spherical
+    (the paper's segment vectors) or cartesian (waypoints in the leg's box)."""
+
+    CR: float = 0.9
+    F: float = 0.5
+    encoding: str = "spherical"
+
+    CHOICES = {"encoding": ("spherical", "cartesian")}
+
+
+DEFAULTS = DEParams().as_dict()
 
 
 def distinct_indices(n: int, k: int, rng: np.random.Generator) -> np.ndarray:
@@ -83,17 +97,17 @@ def de_trial(x, r, base, use_base, F, ucross, CR, jrand, lo, hi, out):
 class DEPlayer:
     """One DE population; ``step`` is one generation (n evaluations). Used by DE and GSPSODE."""
 
-    def __init__(self, problem, tracker: Tracker, n: int, rng: np.random.Generator, params: dict,
+    def __init__(self, problem, tracker: Tracker, n: int, rng: np.random.Generator, params: DEParams,
                  seeds: np.ndarray | None = None) -> None:
         """``seeds``: (K, N, 3) Cartesian seed paths for the initial population."""
         self.problem, self.tracker, self.n, self.rng, self.p = problem, tracker, n, rng, params
-        self.spherical = params["encoding"] == "spherical"
-        if params["encoding"] not in ("spherical", "cartesian"):
-            raise PlanError(f"de: encoding must be 'spherical' or 'cartesian', got {params['encoding']!r}")
+        self.spherical = params.encoding == "spherical"
+        if params.encoding not in ("spherical", "cartesian"):
+            raise PlanError(f"de: encoding must be 'spherical' or 'cartesian', got {params.encoding!r}")
         N = problem.n_waypoints
         if self.spherical:
-            self.x, self.lo, self.hi = seeded_spherical(problem, seeds, n, rng, params.get("seed_frac", 0.5),
-                                                        params.get("seed_sigma", 0.01))
+            self.x, self.lo, self.hi = seeded_spherical(problem, seeds, n, rng, params.seed_frac,
+                                                        params.seed_sigma)
         else:
             self.lo, self.hi = problem.xl.reshape(N, 3), problem.xu.reshape(N, 3)
             self.x = problem.random_cartesian(n, rng)
@@ -118,7 +132,7 @@ class DEPlayer:
         jrand = self.rng.integers(0, D, size=n)
         trial = np.empty_like(self.x)
         de_trial(self.x, r, self.x[0] if base is None else np.ascontiguousarray(base, dtype=np.float64),
-                 base is not None, float(self.p["F"]), ucross, np.float32(self.p["CR"]), jrand, self.lo, self.hi, trial)
+                 base is not None, float(self.p.F), ucross, np.float32(self.p.CR), jrand, self.lo, self.hi, trial)
         tc = self._evaluate(trial)
         keep = tc <= self.cost
         self.x[keep] = trial[keep]
@@ -133,7 +147,7 @@ def run(problem, population: int, iterations: int, rng: np.random.Generator,
         stall: int | None = None) -> AlgorithmResult:
     """``seeds``: (K, N, 3) Cartesian seed paths (None: the paper's random initialisation)."""
     population, iterations = check_run_args(population, iterations)
-    p = merge_params(DEFAULTS, params, "de")
+    p = DEParams.from_dict(params, "de")
     tr = Tracker(problem, population, iterations, callback, "de", seeds=seeds, stall=stall)
     pop = DEPlayer(problem, tr, population, rng, p, seeds)
     if not tr.end_iteration():

@@ -30,15 +30,34 @@ start, ~40 % worse; 0.01 good on scene 1 but never feasible on scene 2, whose le
 """
 from __future__ import annotations
 
+from dataclasses import dataclass
+
 import numpy as np
 
-from planner.algorithms.base import AlgorithmResult, Tracker, check_run_args, merge_params, mirror
+from planner.algorithms.base import AlgorithmParams, AlgorithmResult, Tracker, check_run_args, mirror
+from planner.algorithms.pso import box_bounds, initial_paths
 from planner.errors import PlanError
 
-from planner.algorithms.pso import box_bounds, initial_paths
 
-DEFAULTS = {"Pc": 0.2, "Pm": 0.2, "eta_c": 15.0, "sigma": 0.2, "sigma_end": 0.005, "tournament": 2,
-            "init": "spherical", "sigma_unit": "spacing"}
+@dataclass(frozen=True)
+class GAParams(AlgorithmParams):
+    """Real-coded GA: crossover and mutation probabilities ``Pc``/``Pm``, SBX index ``eta_c``,
+    Gaussian mutation step from ``sigma`` to ``sigma_end`` over the run in units of
+    ``sigma_unit`` (``spacing``: the chord over N + 1; ``box``: the leg's box), tournament size."""
+
+    Pc: float = 0.2
+    Pm: float = 0.2
+    eta_c: float = 15.0
+    sigma: float = 0.2
+    sigma_end: float = 0.005
+    tournament: int = 2
+    init: str = "spherical"
+    sigma_unit: str = "spacing"
+
+    CHOICES = {"init": ("spherical", "box"), "sigma_unit": ("spacing", "box")}
+
+
+DEFAULTS = GAParams().as_dict()
 
 
 def tournament_select(cost: np.ndarray, n: int, size: int, rng: np.random.Generator) -> np.ndarray:
@@ -64,17 +83,17 @@ def run(problem, population: int, iterations: int, rng: np.random.Generator,
         stall: int | None = None) -> AlgorithmResult:
     """``seeds``: (K, N, 3) Cartesian seed paths, scored first and put in the initial population."""
     population, iterations = check_run_args(population, iterations)
-    p = merge_params(DEFAULTS, params, "ga")
+    p = GAParams.from_dict(params, "ga")
     tr = Tracker(problem, population, iterations, callback, "ga", seeds=seeds, stall=stall)
     lo, hi = box_bounds(problem)
-    if p["sigma_unit"] == "box":
+    if p.sigma_unit == "box":
         span = hi - lo
-    elif p["sigma_unit"] == "spacing":
+    elif p.sigma_unit == "spacing":
         span = np.full_like(lo, problem.chord / (problem.n_waypoints + 1))
     else:
-        raise PlanError(f"ga: sigma_unit must be 'box' or 'spacing', got {p['sigma_unit']!r}")
+        raise PlanError(f"ga: sigma_unit must be 'box' or 'spacing', got {p.sigma_unit!r}")
     P = population
-    x = initial_paths(problem, P, rng, p["init"])
+    x = initial_paths(problem, P, rng, p.init)
     if seeds is not None and len(seeds):
         x[:min(len(seeds), len(x))] = seeds[:len(x)]
     cost = tr.evaluate(x)
@@ -83,15 +102,15 @@ def run(problem, population: int, iterations: int, rng: np.random.Generator,
     gen = 1
     while True:
         frac = gen / max(iterations - 1, 1)
-        sigma = p["sigma"] + (p["sigma_end"] - p["sigma"]) * frac
-        sel = tournament_select(cost, P + (P % 2), int(p["tournament"]), rng)
+        sigma = p.sigma + (p.sigma_end - p.sigma) * frac
+        sel = tournament_select(cost, P + (P % 2), int(p.tournament), rng)
         a, b = x[sel[0::2]], x[sel[1::2]]
-        c1, c2 = sbx(a, b, float(p["eta_c"]), rng)
-        do = rng.random(len(a)) < p["Pc"]
+        c1, c2 = sbx(a, b, float(p.eta_c), rng)
+        do = rng.random(len(a)) < p.Pc
         c1 = np.where(do[:, None, None], c1, a)
         c2 = np.where(do[:, None, None], c2, b)
         kids = np.concatenate([c1, c2])[:P]
-        mutate = rng.random(kids.shape) < p["Pm"]
+        mutate = rng.random(kids.shape) < p.Pm
         kids = kids + mutate * rng.normal(0.0, 1.0, kids.shape) * (sigma * span)
         kids = mirror(kids, lo, hi)
         kcost = tr.evaluate(kids)

@@ -50,15 +50,35 @@ Interpretations of the paper's text (it leaves these open):
 """
 from __future__ import annotations
 
+from dataclasses import dataclass
+
 import numpy as np
 
 from planner.algorithms import de as de_mod
 from planner.algorithms import spso as spso_mod
-from planner.algorithms.base import AlgorithmResult, Tracker, check_run_args, merge_params
+from planner.algorithms.base import AlgorithmResult, Tracker, check_run_args
 from planner.errors import PlanError
 
-DEFAULTS = {**spso_mod.DEFAULTS, "CR": de_mod.DEFAULTS["CR"], "F": de_mod.DEFAULTS["F"],
-            "n_round": 10, "base_scope": "first"}  # spso's DEFAULTS carry seed_frac, seed_sigma
+
+@dataclass(frozen=True)
+class GSPSODEParams(spso_mod.SPSOParams):
+    """The SPSO player's parameters (with the seeding's), the DE player's ``CR`` and ``F``, the
+    bargaining period ``n_round`` (iterations per round) and ``base_scope``: whether the DE
+    player's base vector is the bargained leader of the ``first`` round only or of every ``round``."""
+
+    CR: float = de_mod.DEParams.CR
+    F: float = de_mod.DEParams.F
+    n_round: int = 10
+    base_scope: str = "first"
+
+    CHOICES = {"base_scope": ("first", "round")}
+
+    def de_player(self) -> de_mod.DEParams:
+        return de_mod.DEParams(CR=self.CR, F=self.F, encoding="spherical", seed_frac=self.seed_frac,
+                               seed_sigma=self.seed_sigma)
+
+
+DEFAULTS = GSPSODEParams().as_dict()
 
 #: smallest population: the DE player needs P - P//2 >= 4
 MIN_POPULATION = 8
@@ -90,18 +110,17 @@ def run(problem, population: int, iterations: int, rng: np.random.Generator,
     """``seeds``: (K, N, 3) Cartesian seed paths for both players (None: the paper's random
     initialisation). Seeds are scored first, so the result never costs more than the best."""
     population, iterations = check_run_args(population, iterations, MIN_POPULATION)
-    p = merge_params(DEFAULTS, params, "gspsode")
-    n_round = p["n_round"]
+    p = GSPSODEParams.from_dict(params, "gspsode")
+    n_round = p.n_round
     if isinstance(n_round, bool) or not isinstance(n_round, (int, np.integer)) or n_round < 1:
         raise PlanError(f"gspsode: n_round must be an integer >= 1, got {n_round!r}")
-    if p["base_scope"] not in ("round", "first"):
-        raise PlanError(f"gspsode: base_scope must be 'round' or 'first', got {p['base_scope']!r}")
+    if p.base_scope not in ("round", "first"):
+        raise PlanError(f"gspsode: base_scope must be 'round' or 'first', got {p.base_scope!r}")
     tr = Tracker(problem, population, iterations, callback, "gspsode", seeds=seeds, stall=stall)
     n1 = population // 2
     swarm = spso_mod.SPSOPlayer(problem, tr, n1, rng, p, seeds)
     dep = de_mod.DEPlayer(problem, tr, population - n1, rng,
-                          {"CR": p["CR"], "F": p["F"], "encoding": "spherical", "seed_frac": p["seed_frac"],
-                           "seed_sigma": p["seed_sigma"]}, seeds)
+                          p.de_player(), seeds)
     # step II: first disagreement point = the better initial best, for both players
     v = min(swarm.last_best, dep.last_best, key=lambda s: s[1])
     v1 = v2 = v
@@ -112,7 +131,7 @@ def run(problem, population: int, iterations: int, rng: np.random.Generator,
     while not done:
         M1, M2 = [], []
         for it in range(n_round):
-            use = it == 0 or p["base_scope"] == "round"
+            use = it == 0 or p.base_scope == "round"
             M1.append(swarm.step(leader if use else None))
             M2.append(dep.step(base if use else None))
             done = tr.end_iteration()

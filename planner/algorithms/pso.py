@@ -24,16 +24,31 @@ default small budgets the Cartesian methods then often end infeasible.
 """
 from __future__ import annotations
 
+from dataclasses import dataclass
+
 import numpy as np
 
-from planner.algorithms.base import (AlgorithmResult, Tracker, check_run_args, clamp_velocity,
-                                     merge_params, mirror)
-from planner.algorithms.spso import DEFAULTS as SPSO_DEFAULTS
-
+from planner.algorithms.base import AlgorithmParams, AlgorithmResult, Tracker, check_run_args, clamp_velocity, mirror
+from planner.algorithms.spso import SPSOParams
 from planner.errors import PlanError
 
-DEFAULTS = {"w": SPSO_DEFAULTS["w"], "w_damp": SPSO_DEFAULTS["w_damp"], "eta1": SPSO_DEFAULTS["eta1"],
-            "eta2": SPSO_DEFAULTS["eta2"], "vmax_frac": SPSO_DEFAULTS["vmax_frac"], "init": "spherical"}
+
+@dataclass(frozen=True)
+class PSOParams(AlgorithmParams):
+    """Classic PSO on Cartesian waypoints with SPSO's weights; ``init``: ``spherical`` (random
+    spherical paths mapped to Cartesian) or ``box`` (uniform in the leg's box)."""
+
+    w: float = SPSOParams.w
+    w_damp: float = SPSOParams.w_damp
+    eta1: float = SPSOParams.eta1
+    eta2: float = SPSOParams.eta2
+    vmax_frac: float = SPSOParams.vmax_frac
+    init: str = "spherical"
+
+    CHOICES = {"init": ("spherical", "box")}
+
+
+DEFAULTS = PSOParams().as_dict()
 
 INITS = ("spherical", "box")
 
@@ -59,27 +74,27 @@ def run(problem, population: int, iterations: int, rng: np.random.Generator,
         stall: int | None = None) -> AlgorithmResult:
     """``seeds``: (K, N, 3) Cartesian seed paths, scored first and put in the initial population."""
     population, iterations = check_run_args(population, iterations)
-    p = merge_params(DEFAULTS, params, "pso")
+    p = PSOParams.from_dict(params, "pso")
     tr = Tracker(problem, population, iterations, callback, "pso", seeds=seeds, stall=stall)
     lo, hi = box_bounds(problem)
-    vmax = p["vmax_frac"] * (hi - lo)
-    x = initial_paths(problem, population, rng, p["init"])
+    vmax = p.vmax_frac * (hi - lo)
+    x = initial_paths(problem, population, rng, p.init)
     if seeds is not None and len(seeds):
         x[:min(len(seeds), len(x))] = seeds[:len(x)]
     v = np.zeros_like(x)
     cost = tr.evaluate(x)
     pbest, pbest_cost = x.copy(), cost.copy()
-    w = float(p["w"])
+    w = float(p.w)
     if tr.end_iteration():
         return tr.result()
     while True:
         g = int(np.argmin(pbest_cost))
         r1 = rng.random(x.shape)
         r2 = rng.random(x.shape)
-        v = w * v + p["eta1"] * r1 * (pbest - x) + p["eta2"] * r2 * (pbest[g] - x)
+        v = w * v + p.eta1 * r1 * (pbest - x) + p.eta2 * r2 * (pbest[g] - x)
         v = clamp_velocity(v, vmax)
         x, v = mirror(x + v, lo, hi, v)
-        w *= p["w_damp"]
+        w *= p.w_damp
         cost = tr.evaluate(x)
         better = cost < pbest_cost
         pbest[better] = x[better]

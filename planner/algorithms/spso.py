@@ -15,13 +15,27 @@ geometrically: w_k = w * w_damp^k with w_damp = 0.98 (set ``w_damp=1`` for the l
 """
 from __future__ import annotations
 
+from dataclasses import dataclass
+
 import numpy as np
 
-from planner.algorithms.base import (SEED_DEFAULTS, AlgorithmResult, Tracker, check_run_args, merge_params,
-                                     seeded_spherical)
+from planner.algorithms.base import AlgorithmResult, SeedParams, Tracker, check_run_args, seeded_spherical
 from planner.encoding import _jit
 
-DEFAULTS = {"w": 1.0, "w_damp": 0.98, "eta1": 1.5, "eta2": 1.5, "vmax_frac": 0.2, **SEED_DEFAULTS}
+
+@dataclass(frozen=True)
+class SPSOParams(SeedParams):
+    """Eq. 10: inertia ``w`` (multiplied by ``w_damp`` every iteration), cognitive and social
+    weights ``eta1``/``eta2``, velocity limit as a fraction of each spherical variable's range."""
+
+    w: float = 1.0
+    w_damp: float = 0.98
+    eta1: float = 1.5
+    eta2: float = 1.5
+    vmax_frac: float = 0.2
+
+
+DEFAULTS = SPSOParams().as_dict()
 
 
 @_jit
@@ -61,14 +75,14 @@ def spso_move(x, v, pbest, lead, r1, r2, w, eta1, eta2, vmax, lo, hi):
 class SPSOPlayer:
     """One swarm; ``step`` is one iteration (n evaluations). Used by SPSO and GSPSODE."""
 
-    def __init__(self, problem, tracker: Tracker, n: int, rng: np.random.Generator, params: dict,
+    def __init__(self, problem, tracker: Tracker, n: int, rng: np.random.Generator, params: SPSOParams,
                  seeds: np.ndarray | None = None) -> None:
         """``seeds``: (K, N, 3) Cartesian seed paths for the initial swarm (``base.seeded_spherical``)."""
         self.problem, self.tracker, self.n, self.rng, self.p = problem, tracker, n, rng, params
-        self.x, self.lo, self.hi = seeded_spherical(problem, seeds, n, rng, params.get("seed_frac", 0.5),
-                                                    params.get("seed_sigma", 0.01))
-        self.vmax = params["vmax_frac"] * (problem.sph_hi - problem.sph_lo)
-        self.w = float(params["w"])
+        self.x, self.lo, self.hi = seeded_spherical(problem, seeds, n, rng, params.seed_frac,
+                                                    params.seed_sigma)
+        self.vmax = params.vmax_frac * (problem.sph_hi - problem.sph_lo)
+        self.w = float(params.w)
         self.v = np.zeros_like(self.x)
         cost = tracker.evaluate_spherical(self.x)
         self.pbest, self.pbest_cost = self.x.copy(), cost.copy()
@@ -84,8 +98,8 @@ class SPSOPlayer:
         lead = self.gbest if leader is None else leader
         r = self.rng.random((2,) + self.x.shape, dtype=np.float32)
         spso_move(self.x, self.v, self.pbest, np.ascontiguousarray(lead, dtype=np.float64), r[0], r[1],
-                  float(self.w), float(self.p["eta1"]), float(self.p["eta2"]), self.vmax, self.lo, self.hi)
-        self.w *= self.p["w_damp"]
+                  float(self.w), float(self.p.eta1), float(self.p.eta2), self.vmax, self.lo, self.hi)
+        self.w *= self.p.w_damp
         cost = self.tracker.evaluate_spherical(self.x)
         better = cost < self.pbest_cost
         self.pbest[better] = self.x[better]
@@ -101,7 +115,7 @@ def run(problem, population: int, iterations: int, rng: np.random.Generator,
         stall: int | None = None) -> AlgorithmResult:
     """``seeds``: (K, N, 3) Cartesian seed paths (None: the paper's random initialisation)."""
     population, iterations = check_run_args(population, iterations)
-    p = merge_params(DEFAULTS, params, "spso")
+    p = SPSOParams.from_dict(params, "spso")
     tr = Tracker(problem, population, iterations, callback, "spso", seeds=seeds, stall=stall)
     swarm = SPSOPlayer(problem, tr, population, rng, p, seeds)
     if not tr.end_iteration():
