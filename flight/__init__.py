@@ -6,7 +6,8 @@ from flight.errors import (FlightError, MissionError, ProfileError, AnchorMismat
                            NoVehicle, UploadRejected, ArmingDenied, FlightTimeout, LinkLost)
 from flight.geo import GeoPoint, MapProjection, EARTH_RADIUS_M, enu_to_ned, ned_to_enu
 from flight.profile import Profile
-from flight.mission import Mission, PlannedPath, build_mission, mission_from_items, item_positions
+from flight.mission import Mission, PlannedPath, build_mission, mission_from_items
+from flight.mission_items import item_positions
 from flight.track import Track
 
 __all__ = [

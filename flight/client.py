@@ -47,7 +47,8 @@ from flight.errors import (
 )
 from flight.geo import GeoPoint
 from flight.mavlink_proxy import MavlinkProxy
-from flight.mission import Mission, item_positions, items_equal
+from flight.mission import Mission
+from flight.mission_items import item_positions, items_equal
 from flight.track import Track
 
 MAV = mavlink

@@ -16,15 +16,21 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
+from pymavlink.dialects.v20 import common as mavlink
+
 from flight.errors import FlightFileError, MissionError
 from flight.geo import GeoPoint, deg_to_e7, e7_to_deg
-from flight.mission import MAV_CMD_NAV_WAYPOINT, Mission, POSITION_COMMANDS, make_item, normalize_items
+from flight.mission import Mission
+from flight.mission_items import MAV_CMD_NAV_WAYPOINT, POSITION_COMMANDS, make_item, normalize_items
 
-_TO_FILE_FRAME = {6: 3, 5: 0, 11: 10}
-_FROM_FILE_FRAME = {3: 6, 0: 5, 10: 11}
-_INT_FRAMES = {5, 6, 11}
-MAV_AUTOPILOT_PX4 = 12
-MAV_TYPE_QUADROTOR = 2
+#: QGroundControl's .plan and WPL files keep the non-INT twin of each INT frame (degrees, not 1e-7)
+_TO_FILE_FRAME = {mavlink.MAV_FRAME_GLOBAL_RELATIVE_ALT_INT: mavlink.MAV_FRAME_GLOBAL_RELATIVE_ALT,
+                  mavlink.MAV_FRAME_GLOBAL_INT: mavlink.MAV_FRAME_GLOBAL,
+                  mavlink.MAV_FRAME_GLOBAL_TERRAIN_ALT_INT: mavlink.MAV_FRAME_GLOBAL_TERRAIN_ALT}
+_FROM_FILE_FRAME = {v: k for k, v in _TO_FILE_FRAME.items()}
+_INT_FRAMES = set(_TO_FILE_FRAME)
+MAV_AUTOPILOT_PX4 = mavlink.MAV_AUTOPILOT_PX4
+MAV_TYPE_QUADROTOR = mavlink.MAV_TYPE_QUADROTOR
 
 
 @dataclass
@@ -232,7 +238,7 @@ def import_wpl(source: str | Path) -> MissionFile:
 
 def export_items_json(mission: Mission | list[dict], path: str | Path | None = None) -> dict:
     """``mission_items.json`` as in the PX4 recordings (NaN as null)."""
-    from flight.mission import items_to_json
+    from flight.mission_items import items_to_json
 
     items, _ = _items_and_home(mission, None)
     doc = {"items": items_to_json(items)}

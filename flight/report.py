@@ -26,7 +26,8 @@ import numpy as np
 
 from flight.errors import FlightError
 from flight.geometry import point_line_distance, segment_distances
-from flight.mission import Mission, item_positions
+from flight.mission import Mission
+from flight.mission_items import item_positions
 from flight.track import Track
 
 

@@ -23,7 +23,8 @@ from flight.errors import FlightError, FlightStalled
 from flight.files import export_plan
 from flight.geo import GeoPoint
 from flight.geometry import polyline_samples
-from flight.mission import Mission, PlannedPath, build_mission, items_to_json
+from flight.mission import Mission, PlannedPath, build_mission
+from flight.mission_items import items_to_json
 from flight.profile import PX4_TRACKING_MARGIN_M, Profile
 from flight.report import analyse, save_report_png
 from flight.tlog import read_tlog

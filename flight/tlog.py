@@ -19,18 +19,18 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
-
 from pymavlink.dialects.v20 import common as mavlink
 
 from flight.errors import TlogError
 from flight.geo import GeoPoint, MapProjection, ned_to_enu
-from flight.mission import MAV_CMD_NAV_LAND, MAV_CMD_NAV_WAYPOINT, normalize_items
+from flight.mission_items import MAV_CMD_NAV_LAND, MAV_CMD_NAV_WAYPOINT, normalize_items
+from flight.sim.vocabulary import MODE_AUTO, SUB_LAND, SUB_RTL
 from flight.track import Track
 
-# PX4 custom_mode: main mode in bits 16..23, sub mode in bits 24..31 (PX4's px4_custom_mode.h;
-# pymavlink has no PX4 mode enum)
-PX4_MAIN_AUTO = 4
-PX4_SUB_AUTO_LAND, PX4_SUB_AUTO_RTL = 6, 5
+# PX4 custom_mode: main mode in bits 16..23, sub mode in bits 24..31 (PX4's px4_custom_mode.h,
+# kept with the built-in vehicle's vocabulary: pymavlink has no PX4 mode enum)
+PX4_MAIN_AUTO = MODE_AUTO
+PX4_SUB_AUTO_LAND, PX4_SUB_AUTO_RTL = SUB_LAND, SUB_RTL
 
 #: heartbeat types of peers that are not the vehicle (GCS, onboard controller, gimbal, ADSB)
 NOT_A_VEHICLE = (mavlink.MAV_TYPE_GCS, mavlink.MAV_TYPE_ONBOARD_CONTROLLER, mavlink.MAV_TYPE_GIMBAL,

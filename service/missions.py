@@ -91,7 +91,7 @@ def build_for_plan(plan_row: dict, q: BaseModel, maps=None):
 
 def mission_response(plan_row: dict, q: BaseModel, maps=None):
     from flight.files import export_plan, export_wpl
-    from flight.mission import items_to_json
+    from flight.mission_items import items_to_json
 
     mission, _ = build_for_plan(plan_row, q, maps)
     fmt = q.format

@@ -10,7 +10,7 @@ import pytest
 from flight.client import Timeouts, fly_mission
 from flight.errors import ArmingDenied, LinkLost, NoVehicle, UploadRejected
 from flight.geo import deg_to_e7
-from flight.mission import make_item
+from flight.mission_items import make_item
 from flight.sim import free_udp_port, launch_vehicle
 
 HOME = (47.397742, 8.545594, 489.4)

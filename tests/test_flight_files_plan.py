@@ -11,7 +11,7 @@ from flight import GeoPoint, Profile, build_mission, mission_from_items
 from flight.errors import FlightFileError
 from flight.files import (MissionFile, export_items_json, export_plan, export_wpl, import_plan,
                           import_plan_with_mavsdk, import_wpl)
-from flight.mission import items_equal, normalize_items
+from flight.mission_items import items_equal, normalize_items
 
 FLIGHTS = Path(__file__).resolve().parents[1] / "missions" / "flights" / "px4-sih"
 HOME = GeoPoint(47.3977434, 8.5455942, 489.378)

@@ -8,7 +8,8 @@ import pytest
 
 from flight import AnchorMismatch, GeoPoint, MissionError, Profile, ProfileError, build_mission, mission_from_items
 from flight.geo import enu_to_geodetic
-from flight.mission import ITEM_KEYS, PlannedPath, floor_below, item_positions, items_equal, normalize_items
+from flight.mission import PlannedPath, floor_below
+from flight.mission_items import ITEM_KEYS, item_positions, items_equal, normalize_items
 
 FLIGHTS = Path(__file__).resolve().parents[1] / "missions" / "flights" / "px4-sih"
 HOME = GeoPoint(47.3977434, 8.5455942, 489.378)

@@ -57,7 +57,7 @@ def test_scene_flight_meets_the_targets_on_px4(scene_plan, tmp_path):
 def _hop_mission(k: int) -> list[dict]:
     """Takeoff to 1.5 m and one waypoint 2 m away, a different one each time (a new upload)."""
     from flight.geo import MapProjection, deg_to_e7
-    from flight.mission import make_item
+    from flight.mission_items import make_item
 
     lat0, lon0 = 47.397742, 8.545594
     proj = MapProjection(lat0, lon0)

@@ -58,7 +58,7 @@ from pathlib import Path
 import numpy as np
 
 from flight.geo import GeoPoint, MapProjection
-from flight.mission import item_positions, normalize_items
+from flight.mission_items import item_positions, normalize_items
 from flight.sim.vocabulary import DO_CHANGE_SPEED, MODE_AUTO, NAV_LAND, NAV_WAYPOINT, SUB_MISSION
 
 RECORDINGS = Path(__file__).resolve().parents[2] / "missions" / "flights" / "px4-sih"
