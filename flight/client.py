@@ -48,14 +48,11 @@ from flight.errors import (
 from flight.geo import GeoPoint
 from flight.mavlink_proxy import MavlinkProxy
 from flight.mission import Mission
-from flight.mission_items import item_positions, items_equal
+from flight.mission_items import items_equal
+from flight.recorder import RAW_MESSAGES, StallWatch, TrackRecorder
 from flight.track import Track
 
 MAV = mavlink
-#: a landed state of EXTENDED_SYS_STATE that means "landing"
-LANDING = MAV.MAV_LANDED_STATE_LANDING
-#: progress towards the active item smaller than this does not count against a stall
-STALL_PROGRESS_M = 0.1
 
 
 def enum_name(enum: str, value) -> str:
@@ -94,173 +91,6 @@ class FlightResult:
     meta: dict = field(default_factory=dict)
 
 
-class _Recorder:
-    """Builds the track from raw messages (vehicle time from ``time_boot_ms``)."""
-    def __init__(self, items: list[dict]):
-        self.items = items
-        wps = [it["seq"] for it in items if it["command"] == MAV.MAV_CMD_NAV_WAYPOINT]
-        self.last_wp = max(wps) if wps else len(items) - 1
-        self.t: list[float] = []
-        self.pos: list[tuple] = []
-        self.vel: list[tuple] = []
-        self.seq: list[int] = []
-        self.phase: list[str] = []
-        self.home_local = (0.0, 0.0, 0.0)
-        self.home: GeoPoint | None = None
-        self.origin: GeoPoint | None = None
-        self.cur_seq = -1
-        self.armed = False
-        self.ever_armed = False
-        self.arm_boot_s: float | None = None
-        self.last_boot_s = 0.0
-        self.reached: dict[int, float] = {}
-        self.mission_done = False
-        self.land_sent = False
-        self.landed_state = 0
-        self.statustexts: list[tuple[float, int, str]] = []
-        self.last_rx = time.monotonic()
-        self.mission_acks: list[int] = []
-        self.command_acks: list[tuple[int, int]] = []
-        self.disarmed_after_flight = False
-        self.events: dict[str, float] = {}
-
-    def rel_t(self) -> float:
-        return self.last_boot_s - (self.arm_boot_s if self.arm_boot_s is not None else self.last_boot_s)
-
-    def current_phase(self) -> str:
-        if not self.armed:
-            return "disarmed" if self.ever_armed else "pre_arm"
-        if self.land_sent or self.landed_state == LANDING:
-            self.land_sent = True      # sticky until disarm (landing ends ON_GROUND, still armed)
-            self.events.setdefault("land_command", self.rel_t())
-            return "land"
-        if not self.reached:
-            return "takeoff"
-        if self.mission_done:
-            return "loiter"
-        return "mission"
-
-    def on(self, name: str, f: dict) -> None:
-        self.last_rx = time.monotonic()
-        handler = getattr(self, "_on_" + name.lower(), None)
-        if handler is not None:
-            handler(f)
-
-    def _on_local_position_ned(self, f: dict) -> None:
-        self.last_boot_s = f["time_boot_ms"] / 1000.0
-        hx, hy, hz = self.home_local
-        self.t.append(self.rel_t())
-        self.pos.append((f["y"] - hy, f["x"] - hx, -(f["z"] - hz)))
-        self.vel.append((f["vy"], f["vx"], -f["vz"]))
-        self.seq.append(self.cur_seq)
-        self.phase.append(self.current_phase())
-
-    def _on_heartbeat(self, f: dict) -> None:
-        if f.get("autopilot") == MAV.MAV_AUTOPILOT_INVALID or f.get("type") in (MAV.MAV_TYPE_GCS,
-                                                                                 MAV.MAV_TYPE_ONBOARD_CONTROLLER):
-            return  # a GCS / onboard peer, not the vehicle
-        armed = bool(int(f["base_mode"]) & MAV.MAV_MODE_FLAG_SAFETY_ARMED)
-        if armed and not self.armed:
-            self.ever_armed = True
-            if self.arm_boot_s is None:
-                self.arm_boot_s = self.last_boot_s
-        if self.armed and not armed and self.ever_armed:
-            self.disarmed_after_flight = True
-            self.events["disarm"] = self.rel_t()
-        self.armed = armed
-
-    def _on_home_position(self, f: dict) -> None:
-        self.home_local = (f["x"], f["y"], f["z"])
-        self.home = GeoPoint(f["latitude"] * 1e-7, f["longitude"] * 1e-7, f["altitude"] * 1e-3)
-
-    def _on_gps_global_origin(self, f: dict) -> None:
-        self.origin = GeoPoint(f["latitude"] * 1e-7, f["longitude"] * 1e-7, f["altitude"] * 1e-3)
-
-    def _on_mission_current(self, f: dict) -> None:
-        self.cur_seq = int(f["seq"])
-        # a lost MISSION_ITEM_REACHED must not leave us waiting: MISSION_STATE_COMPLETE
-        if (int(f.get("mission_state", 0) or 0) == MAV.MISSION_STATE_COMPLETE and self.ever_armed and self.reached
-                and not self.mission_done):
-            self._mission_complete("MISSION_CURRENT")
-
-    def _on_mission_item_reached(self, f: dict) -> None:
-        s = int(f["seq"])
-        if self.ever_armed:
-            self.reached.setdefault(s, self.rel_t())
-            if s >= self.last_wp and not self.mission_done:
-                self._mission_complete("MISSION_ITEM_REACHED")
-
-    def _mission_complete(self, source: str) -> None:
-        self.mission_done = True
-        self.events["last_waypoint_reached"] = self.rel_t()
-        self.events["mission_complete_from"] = source
-        self.reached.setdefault(self.last_wp, self.rel_t())
-
-    def _on_extended_sys_state(self, f: dict) -> None:
-        self.landed_state = int(f["landed_state"])
-
-    def _on_statustext(self, f: dict) -> None:
-        txt = f.get("text", "")
-        if isinstance(txt, list):
-            txt = "".join(chr(c) for c in txt if c)
-        self.statustexts.append((self.rel_t(), int(f.get("severity", 6)), str(txt).rstrip("\x00").strip()))
-
-    def _on_mission_ack(self, f: dict) -> None:
-        self.mission_acks.append(int(f["type"]))
-
-    def _on_command_ack(self, f: dict) -> None:
-        self.command_acks.append((int(f["command"]), int(f["result"])))
-
-    def warnings_since(self, n: int) -> list[str]:
-        """Warning-or-worse texts (STATUSTEXT and PX4 events) after the first ``n``."""
-        return [s for _, sev, s in self.statustexts[n:] if sev <= MAV.MAV_SEVERITY_WARNING]
-
-    def track(self) -> Track:
-        n = len(self.t)
-        t = np.array(self.t, dtype=float)
-        order = np.argsort(t, kind="stable") if n else np.arange(0)
-        home_offset = None
-        if self.home is not None:
-            hx, hy, hz = self.home_local
-            home_offset = np.array([hy, hx, -hz])
-        return Track(t[order], np.array(self.pos, dtype=float).reshape(n, 3)[order],
-                     np.array(self.vel, dtype=float).reshape(n, 3)[order], np.array(self.seq, dtype=np.int64)[order],
-                     [self.phase[i] for i in order], self.home, self.origin, home_offset, dict(self.reached),
-                     {"source": "mavsdk", "statustexts": self.statustexts[-50:], "events": dict(self.events)})
-
-
-RAW_MESSAGES = ("LOCAL_POSITION_NED", "HEARTBEAT", "HOME_POSITION", "GPS_GLOBAL_ORIGIN", "MISSION_CURRENT",
-                "MISSION_ITEM_REACHED", "EXTENDED_SYS_STATE", "STATUSTEXT", "MISSION_ACK", "COMMAND_ACK")
-
-
-class _StallWatch:
-    """No progress towards the active mission item for ``stall_s`` (plus that item's hold) in
-    vehicle time: the vehicle is stuck (on a simulator's ground below the item, against a wall,
-    circling a missed acceptance circle)."""
-
-    def __init__(self, items: list[dict], home: GeoPoint, stall_s: float):
-        self.targets = item_positions(items, home)
-        self.holds = {it["seq"]: float(it["param1"]) for it in items
-                      if it["command"] == MAV.MAV_CMD_NAV_WAYPOINT and np.isfinite(it["param1"])}
-        self.stall_s = stall_s
-        self.seq = None
-        self.best = np.inf
-        self.since = 0.0
-
-    def stalled(self, seq: int, t: float, pos: np.ndarray) -> str | None:
-        target = self.targets.get(seq)
-        if target is None:
-            return None
-        d = float(np.linalg.norm(pos - target))
-        if seq != self.seq or d < self.best - STALL_PROGRESS_M:
-            self.seq, self.best, self.since = seq, min(d, self.best) if seq == self.seq else d, t
-            return None
-        if t - self.since > self.stall_s + self.holds.get(seq, 0.0):
-            return (f"no progress towards mission item {seq} for {t - self.since:.0f} s (vehicle time {t:.1f} s): "
-                    f"{d:.2f} m from it at local position {np.round(pos, 2).tolist()}")
-        return None
-
-
 def _quiet_mavsdk_logs() -> None:
     """MAVSDK prints every log line to stdout; keep warnings and errors only."""
     try:
@@ -287,7 +117,7 @@ class FlightSession:
         self.proxy = MavlinkProxy(url, tlog_path, record_uplink=record_uplink)
         self.queue: asyncio.Queue = asyncio.Queue()
         self.tasks: list[asyncio.Task] = []
-        self.rec = _Recorder([])
+        self.rec = TrackRecorder([])
         self.wall0 = time.monotonic()
         self.mav = None
         self.system = None
@@ -373,7 +203,7 @@ class FlightSession:
 
     def use_items(self, items: list[dict]) -> None:
         old = self.rec
-        self.rec = _Recorder(items)
+        self.rec = TrackRecorder(items)
         self.rec.home, self.rec.home_local, self.rec.statustexts = old.home, old.home_local, old.statustexts
 
     async def set_params(self, params: dict[str, float]) -> None:
@@ -501,7 +331,7 @@ class FlightSession:
         stall; raises on a stall, a lost link and the time limit (with the partial track)."""
         rec = self.rec
         lands_itself = bool(items) and items[-1]["command"] == MAV.MAV_CMD_NAV_LAND
-        watch = _StallWatch(items, home, stall_s) if stall_s else None
+        watch = StallWatch(items, home, stall_s) if stall_s else None
         stall_msg, land_deadline = None, None
         wall_armed = time.monotonic()
         while not rec.disarmed_after_flight:
