@@ -7,6 +7,7 @@ import sys
 from pathlib import Path
 
 from cli.common import add_common, emit, out_dir
+from mapping.defaults import DEFAULT_SAFETY_DISTANCE_M, DEFAULT_UAV_RADIUS_M
 
 
 def register(sub: argparse._SubParsersAction) -> None:
@@ -32,8 +33,8 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--points", default="", help="map file only: inspection points 'x,y,z;x,y,z;...'")
     p.add_argument("--end", help="map file only: end 'x,y,z'")
     p.add_argument("--safety-distance", type=float, default=None,
-                   help="safety distance l in metres (default: the scene's, else 0.5)")
-    p.add_argument("--uav-radius", type=float, default=None, help="UAV radius in metres (default: the scene's, else 0.25)")
+                   help=f"safety distance l in metres (default: the scene's, else {DEFAULT_SAFETY_DISTANCE_M})")
+    p.add_argument("--uav-radius", type=float, default=None, help=f"UAV radius in metres (default: the scene's, else {DEFAULT_UAV_RADIUS_M})")
     p.add_argument("--resolution", type=float, default=None, help="voxel size for point-cloud files / scenes")
     p.add_argument("--workers", type=int, default=1, help="run legs in this many processes (default 1)")
     p.add_argument("--no-lower-bound", action="store_true", help="skip the grid shortest-path reference")
@@ -87,8 +88,8 @@ def build_problem(args: argparse.Namespace):
         if len(start) != 1 or len(end) != 1:
             raise PlanError("--start and --end take one point 'x,y,z' each")
         fixed = np.array(start + parse_points(args.points, "--points") + end)
-        l = 0.5 if args.safety_distance is None else args.safety_distance
-        r = 0.25 if args.uav_radius is None else args.uav_radius
+        l = DEFAULT_SAFETY_DISTANCE_M if args.safety_distance is None else args.safety_distance
+        r = DEFAULT_UAV_RADIUS_M if args.uav_radius is None else args.uav_radius
         sc, name = None, m.name
     problem = RouteProblem(m, fixed, n_waypoints=args.waypoints, safety_distance=l, uav_radius=r,
                            name=name, scene=sc.name if sc is not None else None)

@@ -34,10 +34,22 @@ import numpy as np
 from flight.errors import AnchorMismatch, MissionError
 from flight.geo import GeoPoint, deg_to_e7, enu_to_geodetic, geodetic_to_enu
 from flight.geometry import point_at, polyline_samples, segment_distances
-from flight.mission_items import (MAV_CMD_DO_CHANGE_SPEED, MAV_CMD_NAV_LAND, MAV_CMD_NAV_LOITER_UNLIM,
-                                  MAV_CMD_NAV_TAKEOFF, MAV_CMD_NAV_WAYPOINT, MAV_FRAME_GLOBAL_RELATIVE_ALT_INT,
-                                  MAV_FRAME_MISSION, item_positions, items_to_json, make_item, normalize_items)
+from flight.mission_items import (
+    MAV_CMD_DO_CHANGE_SPEED,
+    MAV_CMD_NAV_LAND,
+    MAV_CMD_NAV_LOITER_UNLIM,
+    MAV_CMD_NAV_TAKEOFF,
+    MAV_CMD_NAV_WAYPOINT,
+    MAV_FRAME_GLOBAL_RELATIVE_ALT_INT,
+    MAV_FRAME_MISSION,
+    item_positions,
+    items_to_json,
+    make_item,
+    normalize_items,
+)
 from flight.profile import Profile
+from mapping.defaults import DEFAULT_SAFETY_DISTANCE_M, DEFAULT_UAV_RADIUS_M
+
 
 # ---- planned path ----------------------------------------------------------------------------
 @dataclass
@@ -243,7 +255,7 @@ def acceptance_radii(path: "PlannedPath", profile: Profile, map=None) -> np.ndar
     if map is None or profile.min_acceptance_radius_m is None:
         return radii
     w = path.waypoints
-    uav_r = float(path.meta.get("uav_radius") or 0.25)
+    uav_r = float(path.meta.get("uav_radius") or DEFAULT_UAV_RADIUS_M)
     lo = profile.min_acceptance_radius_m
     fixed = sorted(int(i) for i in path.fixed_index)
     room = np.asarray(map.clearance(w, method="linear"), dtype=np.float64) - uav_r
@@ -287,7 +299,7 @@ def segment_speeds(path: "PlannedPath", profile: Profile, map=None) -> np.ndarra
     speeds = np.full(max(n, 0), profile.cruise_speed_m_s)
     if map is None or profile.tight_speed_m_s is None or n < 1:
         return speeds
-    uav_r = float(path.meta.get("uav_radius") or 0.25)
+    uav_r = float(path.meta.get("uav_radius") or DEFAULT_UAV_RADIUS_M)
     for i in range(n):
         c = float(np.min(map.clearance(polyline_samples(path.waypoints[i:i + 2]), method="linear")))
         if c < uav_r + profile.tight_clearance_m:
@@ -444,7 +456,7 @@ def simplified_path(path: PlannedPath, profile: Profile, map=None) -> PlannedPat
         return path
     from flight.simplify import simplify_waypoints
 
-    safety = float(path.meta.get("safety_distance") or 0.5)
+    safety = float(path.meta.get("safety_distance") or DEFAULT_SAFETY_DISTANCE_M)
     w, fixed, kept = simplify_waypoints(path.waypoints, path.fixed_index, tol, map=map, safety_distance=safety)
     meta = {**path.meta, "simplified": {"tolerance_m": tol, "waypoints_before": len(path.waypoints),
                                         "waypoints_after": len(w), "kept_index": kept}}

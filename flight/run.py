@@ -31,6 +31,7 @@ from flight.tlog import read_tlog
 from flight.track import Track
 from flight.vehicles import Vehicle, open_vehicle
 from mapping import load_scene
+from mapping.defaults import DEFAULT_UAV_RADIUS_M
 from mapping.scenes import resolve_scene_path
 from planner.result import json_safe
 
@@ -93,7 +94,7 @@ def plan_warnings(mission: Mission, map, uav_radius: float | None) -> list[str]:
     if map is None:
         return []
 
-    r = float(uav_radius if uav_radius is not None else mission.plan.meta.get("uav_radius") or 0.25)
+    r = float(uav_radius if uav_radius is not None else mission.plan.meta.get("uav_radius") or DEFAULT_UAV_RADIUS_M)
     pts = polyline_samples(mission.plan.waypoints)
     c = np.asarray(map.clearance(pts, method="linear"))
     need = r + PX4_TRACKING_MARGIN_M

@@ -16,7 +16,7 @@ from __future__ import annotations
 import numpy as np
 
 from flight.geometry import polyline_samples
-
+from mapping.defaults import DEFAULT_SAFETY_DISTANCE_M
 
 
 def _distances_to_chord(p: np.ndarray, a: np.ndarray, b: np.ndarray) -> np.ndarray:
@@ -47,7 +47,7 @@ def _simplify_span(w: np.ndarray, i: int, j: int, keep: set[int], tol: float, ma
 
 
 def simplify_waypoints(waypoints: np.ndarray, fixed_index: list[int], tolerance_m: float, *, map=None,
-                       safety_distance: float = 0.5) -> tuple[np.ndarray, list[int], list[int]]:
+                       safety_distance: float = DEFAULT_SAFETY_DISTANCE_M) -> tuple[np.ndarray, list[int], list[int]]:
     """(kept waypoints, their fixed_index, kept indices into ``waypoints``)."""
     w = np.asarray(waypoints, dtype=np.float64)
     fixed = sorted(set(int(i) for i in fixed_index) | {0, len(w) - 1})

@@ -6,6 +6,7 @@ from __future__ import annotations
 import numpy as np
 from fastapi import HTTPException
 
+from mapping.defaults import DEFAULT_SAFETY_DISTANCE_M, DEFAULT_UAV_RADIUS_M
 from service.schemas import PlanRequest
 from service.store import QueueFull, new_id
 
@@ -34,8 +35,8 @@ def resolve_request(req: PlanRequest, settings, store, maps) -> dict:
     if budget > settings.max_budget:
         raise HTTPException(400, f"population x iterations x waypoints = {req.population} x {req.iterations} x "
                                  f"{req.waypoints} = {budget:,}, over the server's limit of {settings.max_budget:,}")
-    safety = req.safety_distance if req.safety_distance is not None else scene.get("safety_distance", 0.5)
-    radius = req.uav_radius if req.uav_radius is not None else scene.get("uav_radius", 0.25)
+    safety = req.safety_distance if req.safety_distance is not None else scene.get("safety_distance", DEFAULT_SAFETY_DISTANCE_M)
+    radius = req.uav_radius if req.uav_radius is not None else scene.get("uav_radius", DEFAULT_UAV_RADIUS_M)
     from planner import CostWeights, RouteProblem, get_algorithm
 
     get_algorithm(req.algorithm)  # PlanError (400) if this build lacks it
