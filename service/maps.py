@@ -3,6 +3,9 @@ and box maps. Each map is a ``.npz`` map file (with its distance field) in ``<da
 the store row carries its summary so listing maps never loads a grid."""
 from __future__ import annotations
 
+import json
+import logging
+import os
 import shutil
 import threading
 from collections import OrderedDict
@@ -14,6 +17,8 @@ from mapping import Map, MapError
 from service.store import Store
 
 MAX_CACHED_MAPS = 6
+
+log = logging.getLogger("corridor.maps")
 
 
 def map_row_summary(m: Map) -> dict:
@@ -34,6 +39,7 @@ class MapRegistry:
         self._lock = threading.Lock()
         self._octree_lock = threading.Lock()
         self._voxels: dict[tuple[str, int], dict] = {}
+        self._scene_files: dict[str, Path] = {}  # scene map id -> its file in the scene cache
 
     # -- registration ---------------------------------------------------------------------
     def register_scenes(self, names: list[str]) -> list[str]:
@@ -49,15 +55,19 @@ class MapRegistry:
                 continue
             sc = load_scene(name)
             tmp = self.dir / f"{name}.tmp.npz"
+            octree = None
             if sc.map_file is not None:  # the scene cache's file: no second compression
                 shutil.copyfile(sc.map_file, tmp)
+                self._scene_files[name] = sc.map_file
+                octree = _read_json(_octree_sidecar(sc.map_file))
             else:
                 sc.map.save(tmp, with_distance=True)
             tmp.replace(path)
             scene = {"start": sc.start.tolist(), "inspection_points": sc.inspection_points.tolist(),
                      "end": sc.end.tolist(), "safety_distance": sc.safety_distance, "uav_radius": sc.uav_radius,
                      "description": " ".join(sc.description.split())}
-            self.store.add_map(name, sc.name, "scene", str(path), map_row_summary(sc.map), scene=scene, replace=True)
+            self.store.add_map(name, sc.name, "scene", str(path), map_row_summary(sc.map), scene=scene, replace=True,
+                               octree=octree)
             with self._lock:
                 self._cache[name] = sc.map
             done.append(name)
@@ -122,6 +132,8 @@ class MapRegistry:
                 return row["octree"]
             st = run(octree_stats, row["path"]) if run is not None else octree_stats(row["path"])
             self.store.set_map_octree(map_id, st)
+            if map_id in self._scene_files:  # the next server with a fresh data folder reuses it
+                _write_json(_octree_sidecar(self._scene_files[map_id]), st)
             return st
 
     def voxels(self, map_id: str, max_points: int, run=None) -> dict:
@@ -137,6 +149,29 @@ class MapRegistry:
             self._voxels.clear()
         self._voxels[key] = out
         return out
+
+
+def _octree_sidecar(scene_file: Path) -> Path:
+    """Where a scene's octree statistics are kept beside its cached map file: the file name
+    carries the scene's content hash, so the statistics can never belong to another map."""
+    return scene_file.with_name(scene_file.name.removesuffix(".npz") + ".octree.json")
+
+
+def _read_json(path: Path) -> dict | None:
+    try:
+        d = json.loads(path.read_text())
+    except (OSError, ValueError):
+        return None
+    return d if isinstance(d, dict) else None
+
+
+def _write_json(path: Path, doc: dict) -> None:
+    try:
+        tmp = path.with_name(path.name + f".{os.getpid()}.tmp")
+        tmp.write_text(json.dumps(doc))
+        tmp.replace(path)
+    except OSError as exc:  # a cache: computed again next time
+        log.warning("could not keep the octree statistics in %s: %s", path, exc)
 
 
 def _map_at(path: str) -> Map:

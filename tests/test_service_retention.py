@@ -64,14 +64,26 @@ def test_retention_purges_old_finished_jobs_only(tmp_path):
         c.delete(f"/plans/{running}")
 
 
+#: a box map of 1.5 M cells, 192 000 of them occupied: a few seconds of octree work (open3d)
+SHELVES = {"name": "shelves", "resolution": 0.05, "bounds": [[0, 0, 0], [12, 4, 4]],
+           "boxes": [{"min": [x, 0, 0], "max": [x + 1, 3, 4]} for x in (3, 8)]}
+
+
 @pytest.mark.slow
 def test_octree_statistics_are_computed_on_the_workers(tmp_path):
+    """An uploaded map's octree statistics (GET /maps/{id}) are computed on a worker, not in
+    the API process. (The scenes' are computed once per scene version and kept beside the
+    scene cache, so a server with a fresh data folder does not compute them again.)"""
     with ServerProcess(tmp_path / "data", workers=1) as s, s.client() as c:
+        r = c.post("/maps", json=SHELVES, timeout=300)
+        assert r.status_code == 201, r.text
+        m = r.json()
         api = psutil.Process(s.proc.pid)
         before = sum(api.cpu_times()[:2])
         kids = {p.pid: sum(p.cpu_times()[:2]) for p in api.children(recursive=True)}
-        d = c.get("/maps/scene3", timeout=300).json()  # 9.9 M cells: seconds of CPU on a niced worker
-        assert d["octree"]["leaf_nodes"] == d["occupied_cells"]
+        d = c.get(f"/maps/{m['id']}", timeout=300).json()
+        assert d["octree"]["leaf_nodes"] == d["occupied_cells"] > 150_000
         api_cpu = sum(api.cpu_times()[:2]) - before
         workers_cpu = sum(sum(p.cpu_times()[:2]) - kids.get(p.pid, 0) for p in api.children(recursive=True))
         assert workers_cpu > 2 * api_cpu, (api_cpu, workers_cpu)
+        assert c.get("/maps/scene1").json()["octree"]["leaf_nodes"] > 0  # the scenes' too
