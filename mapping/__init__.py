@@ -7,9 +7,10 @@ from mapping.loaders import load_points
 from mapping.grid import OccupancyGrid, voxelize, DEFAULT_MAX_CELLS
 from mapping.distance import DistanceField
 from mapping.corridor_map import Map
+from mapping.sparse_map import SparseMap
 from mapping.scenes import Scene, load_scene
 
 __all__ = [
     "MapError", "load_points", "OccupancyGrid", "voxelize", "DEFAULT_MAX_CELLS",
-    "DistanceField", "Map", "Scene", "load_scene",
+    "DistanceField", "Map", "SparseMap", "Scene", "load_scene",
 ]

@@ -223,6 +223,10 @@ class Map:
         path = Path(path)
         try:
             with np.load(path, allow_pickle=False) as z:
+                if "format" in z and str(z["format"]) == "corridor-map-sparse/1":
+                    from mapping.sparse_map import SparseMap
+
+                    return SparseMap.from_npz(z, path)
                 if "format" not in z or str(z["format"]) != FORMAT:
                     raise MapError(f"{path.name}: not a corridor map file (expected format {FORMAT})")
                 shape = tuple(int(s) for s in z["shape"])

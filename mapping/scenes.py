@@ -23,7 +23,9 @@ import numpy as np
 import yaml
 
 from mapping.corridor_map import Map
+from mapping.sparse_map import SparseMap
 from mapping.errors import MapError
+from mapping.grid import DEFAULT_MAX_CELLS
 from mapping.loaders import load_points, save_points
 
 def _scenes_dir() -> Path:
@@ -141,7 +143,17 @@ def build_scene_map(spec: dict, resolution: float, cloud_path: Path | None = Non
     lo = rooms[:, 0].min(axis=0) - 0.5
     hi = rooms[:, 1].max(axis=0) + 0.5
     georef = tuple(spec["georef"]) if spec.get("georef") else None
+    if _box_cells(lo, hi, resolution) > DEFAULT_MAX_CELLS:
+        # a corridor whose bounding box is too large for a dense grid (the 1 km scenes with
+        # bends): stored sparsely, restricted to the free space the mission points are in
+        return SparseMap.from_points(cloud, resolution, seeds=_fixed_points(spec), name=spec["name"],
+                                     bounds=np.stack([lo, hi]), georef=georef)
     return Map.from_points(cloud, resolution, name=spec["name"], bounds=np.stack([lo, hi]), georef=georef)
+
+
+def _box_cells(lo: np.ndarray, hi: np.ndarray, res: float) -> int:
+    origin = np.floor(lo / res) * res
+    return int(np.prod(np.maximum(np.ceil((hi - origin) / res - 1e-9), 1)))
 
 
 def scene_cloud_path(ref: str | Path, resolution: float | None = None) -> Path:

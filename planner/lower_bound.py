@@ -334,6 +334,11 @@ def leg_reference_paths(map, fixed_points, safety_distance: float, uav_radius: f
     outside = np.flatnonzero(~map.contains(fixed))
     if len(outside):
         raise PlanError(f"fixed point {int(outside[0])} {fixed[outside[0]].tolist()} lies outside the map")
+    if getattr(map, "sparse", False):  # no whole-map grid: each leg on its own region
+        from planner.problem import RouteProblem
+
+        legs = RouteProblem(map, fixed, safety_distance=safety_distance, uav_radius=uav_radius).legs
+        return [sparse_leg_reference(leg, safety_distance, uav_radius) for leg in legs]
     if hasattr(map, "for_mission") and not map.grid.is_occupied(fixed).any():
         map = map.for_mission(fixed)  # no short cut through the void behind a scanned wall (as RouteProblem)
     f = int(coarsen) if coarsen else auto_coarsen(map.grid.shape)
@@ -425,9 +430,134 @@ def leg_lower_bounds(map, fixed_points, safety_distance: float, uav_radius: floa
     return [r.length for r in hit[1]]
 
 
+def remember_reference_paths(map, fixed_points, safety_distance: float, uav_radius: float,
+                             refs: list[LegReference]) -> None:
+    """Put reference paths computed elsewhere (a sparse map's, per leg region) into the cache."""
+    fixed = np.asarray(fixed_points, dtype=np.float64)
+    _CACHE[(id(map), fixed.tobytes(), float(safety_distance), float(uav_radius), None)] = (map, list(refs))
+    if len(_CACHE) > 16:
+        _CACHE.pop(next(iter(_CACHE)))
+
+
 def cached_reference_paths(map, fixed_points, safety_distance: float, uav_radius: float = 0.25, *,
                            coarsen: int | None = None) -> list[LegReference]:
     """``leg_reference_paths`` through the same cache as ``leg_lower_bounds``."""
     leg_lower_bounds(map, fixed_points, safety_distance, uav_radius, coarsen=coarsen)
     fixed = np.asarray(fixed_points, dtype=np.float64)
     return _CACHE[(id(map), fixed.tobytes(), float(safety_distance), float(uav_radius), coarsen)][1]
+
+
+# ---------------------------------------------------------------------------------------------
+# Sparse maps: the reference path of a leg on its own bricked region
+
+
+class _LegView:
+    """A leg's region as the map the smoothing helpers read (``grid.origin``, ``resolution``,
+    ``clearance``): clearance is the leg's own field (its region's border is an obstacle)."""
+
+    def __init__(self, leg) -> None:
+        self.leg = leg
+        self.resolution = leg.resolution
+        self.grid = _Origin(leg._origin)
+
+    def clearance(self, points: np.ndarray, method: str = "nearest") -> np.ndarray:
+        return self.leg.clearance(points)
+
+
+@dataclass
+class _Origin:
+    origin: np.ndarray
+
+
+def sparse_leg_reference(leg, safety_distance: float, uav_radius: float, coarsen: int = 2) -> LegReference:
+    """Reference path of one leg of a sparse map (``LegProblem`` with a bricked field), searched
+    on the leg's region only: the chord when every voxel it crosses keeps the safety distance,
+    else Dijkstra over the free ``coarsen``^3 cells of the region's bricks (a cell is free when
+    its minimum clearance is >= the threshold, as ``_block_min_clearance``), string-pulled like
+    the dense search; at the UAV radius when the safety distance does not join the ends."""
+    view = _LegView(leg)
+    a, b = leg.a, leg.b
+    l, r = float(safety_distance), float(uav_radius)
+    mc = float(segment_min_clearance(view, a[None], b[None])[0])
+    if mc >= l:
+        return LegReference(leg.chord, np.stack([a, b]), l, grid_length=leg.chord, coarsen=1,
+                            note="straight chord", min_clearance=mc)
+    notes = []
+    for thr in ([l, r] if r < l else [l]):
+        ref = _solve_bricked(view, leg, thr, int(coarsen))
+        if ref.length is not None:
+            ref.note = "; ".join(notes + ["searched on the leg's region" + ("" if thr == l else
+                                          f", at the UAV radius {r:g} m (not joined at the safety distance)")])
+            return ref
+        notes.append(ref.note)
+    return LegReference(None, np.empty((0, 3)), None, coarsen=int(coarsen), note="; ".join(notes))
+
+
+def _solve_bricked(view: _LegView, leg, thr: float, f: int) -> LegReference:
+    from planner.problem import BRICK
+
+    table, blocks = leg._btab3, leg._bdata
+    step = 0.25 * leg.resolution
+    if BRICK % f:
+        raise ValueError(f"coarsen must divide the brick size {BRICK}")
+    q = BRICK // f
+    K = len(blocks)
+    cmin = blocks.reshape(K, q, f, q, f, q, f).min(axis=(2, 4, 6)) - np.float32(0.5 * leg.resolution)
+    slot, loc = np.nonzero(cmin.reshape(K, -1) >= thr)
+    if not len(slot):
+        return LegReference(None, np.empty((0, 3)), None, coarsen=f, note=f"no cell keeps clearance {thr:g} m")
+    bc = np.zeros((K, 3), dtype=np.int64)
+    used = np.argwhere(table >= 0)
+    bc[table[tuple(used.T)]] = used
+    cells = bc[slot] * q + np.stack(np.unravel_index(loc, (q, q, q)), axis=1)
+    cs = np.asarray(table.shape, dtype=np.int64) * q
+    ids = (cells[:, 0] * cs[1] + cells[:, 1]) * cs[2] + cells[:, 2]
+    order = np.argsort(ids)
+    ids, cells = ids[order], cells[order]
+    h = leg.resolution * f
+    n = len(ids)
+
+    def node(c: np.ndarray) -> np.ndarray:
+        ok = np.all((c >= 0) & (c < cs), axis=1)
+        lin = (c[:, 0] * cs[1] + c[:, 1]) * cs[2] + c[:, 2]
+        pos = np.minimum(np.searchsorted(ids, lin), n - 1)
+        return np.where(ok & (ids[pos] == lin), pos, -1)
+
+    rows, cols, wts = [], [], []
+    for off in _OFFSETS:
+        nb = node(cells + off)
+        sel = nb >= 0
+        rows.append(np.flatnonzero(sel))
+        cols.append(nb[sel])
+        wts.append(np.full(int(sel.sum()), h * float(np.linalg.norm(off))))
+    mat = coo_matrix((np.concatenate(wts), (np.concatenate(rows), np.concatenate(cols))), shape=(n, n)).tocsr()
+
+    def attach(p: np.ndarray, radius: int = 3) -> int:
+        c = np.floor((p - leg._origin) / h).astype(np.int64)
+        rng = np.arange(-radius, radius + 1)
+        cand = c + np.stack(np.meshgrid(rng, rng, rng, indexing="ij"), -1).reshape(-1, 3)
+        nodes = node(cand)
+        cand, nodes = cand[nodes >= 0], nodes[nodes >= 0]
+        if not len(nodes):
+            return -1
+        centres = leg._origin + (cand + 0.5) * h
+        o = np.argsort(np.linalg.norm(centres - p, axis=1), kind="stable")
+        good = np.flatnonzero(segment_min_clearance(view, np.repeat(p[None], len(o), 0), centres[o]) >= thr)
+        return int(nodes[o[good[0]]]) if len(good) else -1
+
+    src, dst = attach(leg.a), attach(leg.b)
+    if src < 0 or dst < 0:
+        return LegReference(None, np.empty((0, 3)), None, coarsen=f, note=f"an end point has no clear cell at clearance {thr:g} m")
+    dist, pred = dijkstra(mat, directed=False, indices=src, return_predecessors=True)
+    if not np.isfinite(dist[dst]):
+        return LegReference(None, np.empty((0, 3)), None, coarsen=f, note=f"end points not connected at clearance {thr:g} m")
+    chain = [dst]
+    while chain[-1] != src:
+        chain.append(int(pred[chain[-1]]))
+    centres = leg._origin + (cells[chain[::-1]] + 0.5) * h
+    poly = np.vstack([leg.a, centres, leg.b])
+    grid_len = float(np.linalg.norm(np.diff(poly, axis=0), axis=1).sum())
+    path = _smooth(view, poly, thr, step)
+    seg_min = segment_min_clearance(view, path[:-1], path[1:])
+    return LegReference(float(np.linalg.norm(np.diff(path, axis=0), axis=1).sum()), path, thr, grid_length=grid_len,
+                        coarsen=f, min_clearance=float(seg_min.min()))

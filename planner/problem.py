@@ -61,6 +61,12 @@ except ImportError:  # pragma: no cover
 #: Cost given to a path with a non-finite coordinate (NaN/inf from a broken update).
 NONFINITE_COST = 1e15
 
+#: edge of a brick of a bricked leg field, voxels (``mapping.sparse_map.BRICK``; the kernel's
+#: lookup shifts by 3 and 9)
+BRICK = 8
+_EMPTY_TABLE = np.zeros(0, dtype=np.int32)
+_EMPTY_STR = np.zeros(2, dtype=np.int64)
+
 # columns of the per-path terms array
 T_F1, T_F2, T_TURN, T_CLIMB, T_VIOL, T_MINC, T_NBAD = range(7)
 N_TERMS = 7
@@ -118,7 +124,7 @@ def fast_atan2(y: float, x: float) -> float:
 
 
 def _leg_terms_py(W, sph, a, b, pd, has_pd, nd, has_nd, field, shape, strides, origin, inv_res, res,
-                  lo, hi, l, r, spacing, skip, out):
+                  lo, hi, l, r, spacing, skip, bricked, btab, bstr, out):
     """Per path of W (P, N, 3): F1, F2 (unweighted by b2, with k), turn sum, climb sum,
     violation V, min clearance, number of infeasible samples. Written for numba. With ``sph``
     W holds spherical vectors (rho, psi, phi), chained from a like ``spherical_to_cartesian``."""
@@ -231,9 +237,22 @@ def _leg_terms_py(W, sph, a, b, pd, has_pd, nd, has_nd, field, shape, strides, o
                 fz = gz + t * guz
                 inside = (fx >= 0.0) & (fx < nx) & (fy >= 0.0) & (fy < ny) & (fz >= 0.0) & (fz < nz)
                 if inside:
-                    lin = 2 * (int(fx) * s0 + int(fy) * s1 + int(fz))
-                    c = max(field[lin] - half, 0.0)
-                    sr = field[lin + 1]
+                    if bricked:  # brick table lookup (sparse maps): a missing brick is all obstacle
+                        ix = int(fx)
+                        iy = int(fy)
+                        iz = int(fz)
+                        slot = btab[(ix >> 3) * bstr[0] + (iy >> 3) * bstr[1] + (iz >> 3)]
+                        if slot < 0:
+                            c = 0.0
+                            sr = 0.0
+                        else:
+                            lin = 2 * ((slot << 9) + ((ix & 7) << 6) + ((iy & 7) << 3) + (iz & 7))
+                            c = max(field[lin] - half, 0.0)
+                            sr = field[lin + 1]
+                    else:
+                        lin = 2 * (int(fx) * s0 + int(fy) * s1 + int(fz))
+                        c = max(field[lin] - half, 0.0)
+                        sr = field[lin + 1]
                     dout = 0.0
                 else:
                     x = px + t * ux
@@ -318,13 +337,16 @@ class LegProblem:
     direction. Picklable (the service runs legs in worker processes).
     """
 
-    def __init__(self, a, b, n_waypoints: int, *, field: np.ndarray, origin, resolution: float,
+    def __init__(self, a, b, n_waypoints: int, *, field: np.ndarray | None = None, origin, resolution: float,
                  weights: CostWeights, safety_distance: float, uav_radius: float, prev_dir=None,
                  next_dir=None, sample_spacing: float | None = None, index: int = 0,
-                 skip: bool = True) -> None:
+                 skip: bool = True, bricks: tuple[np.ndarray, np.ndarray, tuple] | None = None) -> None:
         """``field``: the leg region's clearance grid (``region_field``), (nx, ny, nz) float32
         metres between voxel centres, with the region's border folded in; ``origin`` its
-        minimum corner."""
+        minimum corner. Or ``bricks`` (a sparse map's region, ``sparse_region_field``):
+        (brick table (bx, by, bz) int32 of slots, -1 = all obstacle; (K, 8, 8, 8) float32
+        blocks; the region's shape in voxels): the same values, stored only where there is
+        free space."""
         self.index = int(index)
         self.a = np.asarray(a, dtype=np.float64).reshape(3)
         self.b = np.asarray(b, dtype=np.float64).reshape(3)
@@ -335,11 +357,20 @@ class LegProblem:
         self.uav_radius = float(uav_radius)
         self.prev_dir = None if prev_dir is None else _unit(prev_dir)
         self.next_dir = None if next_dir is None else _unit(next_dir)
-        field = np.asarray(field)
-        if field.ndim != 3:
-            raise PlanError(f"leg {index}: the clearance field must be a 3-D grid, got shape {field.shape}")
-        self._shape = np.asarray(field.shape, dtype=np.int64)
-        self._field3 = np.ascontiguousarray(field, dtype=np.float32)
+        if bricks is not None:
+            table, blocks, shape = bricks
+            self._btab3 = np.ascontiguousarray(table, dtype=np.int32)
+            self._bdata = np.ascontiguousarray(blocks, dtype=np.float32).reshape(-1, BRICK, BRICK, BRICK)
+            self._bstr = np.array([self._btab3.shape[1] * self._btab3.shape[2], self._btab3.shape[2]], dtype=np.int64)
+            self._shape = np.asarray(shape, dtype=np.int64)
+            self._field3 = None
+        else:
+            field = np.asarray(field)
+            if field.ndim != 3:
+                raise PlanError(f"leg {index}: the clearance field must be a 3-D grid, got shape {field.shape}")
+            self._shape = np.asarray(field.shape, dtype=np.int64)
+            self._field3 = np.ascontiguousarray(field, dtype=np.float32)
+            self._btab3 = None
         self._strides = np.array([self._shape[1] * self._shape[2], self._shape[2], 1], dtype=np.int64)
         self._origin = np.asarray(origin, dtype=np.float64).reshape(3)
         self.resolution = float(resolution)
@@ -361,8 +392,13 @@ class LegProblem:
         self.sph_xl = self.sph_lo.ravel()
         self.sph_xu = self.sph_hi.ravel()
 
+    @property
+    def bricked(self) -> bool:
+        return self._field3 is None
+
     def _init_views(self) -> None:
-        self._field = self._field3.ravel()  # centre distance per voxel, flat (a view)
+        # centre distance per voxel, flat (a view); bricked: the blocks, flat
+        self._field = self._bdata.ravel() if self._field3 is None else self._field3.ravel()
         self._kern_flat: np.ndarray | None = None  # (centre distance, safe radius) interleaved, built on first use
         self._kern_sr = False
 
@@ -373,7 +409,12 @@ class LegProblem:
         if self._kern_flat is None or (self.skip and not self._kern_sr):
             k = np.empty((self._field.size, 2), dtype=np.float32)
             k[:, 0] = self._field
-            k[:, 1] = safe_radius(self._field3, self.resolution, self.safety_distance).ravel() if self.skip else 0.0
+            if not self.skip:
+                k[:, 1] = 0.0
+            elif self._field3 is None:
+                k[:, 1] = safe_radius_bricks(self._btab3, self._bdata, self._shape, self.resolution, self.safety_distance).ravel()
+            else:
+                k[:, 1] = safe_radius(self._field3, self.resolution, self.safety_distance).ravel()
             self._kern_flat, self._kern_sr = k.ravel(), self.skip
         return self._kern_flat
 
@@ -403,7 +444,23 @@ class LegProblem:
         _leg_terms_nb(W, bool(spherical), self.a, self.b, pd, self.prev_dir is not None, nd, self.next_dir is not None,
                       self._kernel_field(), self._shape, self._strides, self._origin, 1.0 / self.resolution,
                       self.resolution, self.map_bounds[0], self.map_bounds[1], self.safety_distance,
-                      self.uav_radius, self.sample_spacing, self.skip, out)
+                      self.uav_radius, self.sample_spacing, self.skip, self.bricked,
+                      _EMPTY_TABLE if self._btab3 is None else self._btab3.ravel(),
+                      _EMPTY_STR if self._btab3 is None else self._bstr, out)
+        return out
+
+    def _values(self, fidx: np.ndarray, inside: np.ndarray) -> np.ndarray:
+        """Raw centre distance (float64) at integer-valued grid coordinates (M, 3) of the
+        leg's region (0 where not ``inside``)."""
+        if self._field3 is not None:
+            lin = np.where(inside, fidx.astype(np.int64) @ self._strides, 0) if len(fidx) else np.zeros(0, np.int64)
+            return np.where(inside, self._field[lin].astype(np.float64), 0.0)
+        ix = np.where(inside[:, None], fidx, 0).astype(np.int64)
+        slot = self._btab3[ix[:, 0] >> 3, ix[:, 1] >> 3, ix[:, 2] >> 3] if len(ix) else np.zeros(0, np.int32)
+        ok = inside & (slot >= 0)
+        out = np.zeros(len(ix))
+        r = ix[ok] & 7
+        out[ok] = self._bdata[slot[ok], r[:, 0], r[:, 1], r[:, 2]]
         return out
 
     def _weight_vector(self) -> np.ndarray:
@@ -477,8 +534,7 @@ class LegProblem:
         flat = pts.reshape(-1, 3)
         fidx = np.floor((flat - self._origin) * (1.0 / self.resolution))
         inside = np.all((fidx >= 0) & (fidx < self._shape), axis=1)
-        lin = np.where(inside, fidx.astype(np.int64) @ self._strides, 0) if len(flat) else np.zeros(0, np.int64)
-        c = np.where(inside, np.maximum(self._field[lin].astype(np.float64) - 0.5 * self.resolution, 0.0), 0.0)
+        c = np.where(inside, np.maximum(self._values(fidx, inside) - 0.5 * self.resolution, 0.0), 0.0)
         return c.reshape(pts.shape[:-1])
 
     def straight_line(self) -> np.ndarray:
@@ -530,6 +586,46 @@ def safe_radius(field: np.ndarray, resolution: float, safety_distance: float) ->
         sh[ax] = n
         np.minimum(sr, (np.minimum(k, n - 1 - k) * res).reshape(sh).astype(np.float32), out=sr)
     return sr
+
+
+def safe_radius_bricks(table: np.ndarray, blocks: np.ndarray, shape, resolution: float,
+                       safety_distance: float) -> np.ndarray:
+    """``safe_radius`` of a bricked field: (K, 8, 8, 8) float32, the same values per voxel."""
+    res = float(resolution)
+    sr = blocks.astype(np.float32) - np.float32(0.5 * res + float(safety_distance) + math.sqrt(3.0) * res)
+    np.maximum(sr, 0.0, out=sr)
+    coords = np.zeros((len(blocks), 3), dtype=np.int64)
+    used = np.argwhere(table >= 0)
+    coords[table[tuple(used.T)]] = used
+    for ax in range(3):  # never past the region's border
+        n = int(shape[ax])
+        k = coords[:, ax, None] * BRICK + np.arange(BRICK)[None]
+        sh = [len(blocks), 1, 1, 1]
+        sh[1 + ax] = BRICK
+        np.minimum(sr, (np.minimum(k, n - 1 - k) * res).reshape(sh).astype(np.float32), out=sr)
+    np.maximum(sr, 0.0, out=sr)
+    return sr
+
+
+#: a sparse map's leg region: margin around the two ends is ``max(3, chord / 4)`` as on a dense
+#: map, but at most this many metres (a 90 m leg's region then spans its own stretch of
+#: corridor and 10 m more each way instead of 22.5 m)
+SPARSE_MAX_MARGIN = 10.0
+
+
+def sparse_region_field(m, lo, hi, safety_distance: float) -> tuple[tuple[np.ndarray, np.ndarray, tuple], np.ndarray]:
+    """A sparse map's ``region_field``: the region [lo, hi] snapped outward to whole bricks,
+    clipped to the map, as bricks (``mapping.SparseMap.region_bricks``, clearance cap at
+    least the safety distance + 1 m). Returns ((table, blocks, shape), origin)."""
+    g = m.grid
+    shape = np.asarray(g.shape)
+    i0 = np.clip(np.floor((np.asarray(lo) - g.origin) / g.resolution + 1e-9).astype(np.int64), 0, shape)
+    i0 -= i0 % BRICK
+    i1 = np.clip(np.ceil((np.asarray(hi) - g.origin) / g.resolution - 1e-9).astype(np.int64), 0, shape)
+    i1 = np.maximum(i1, i0 + 1)
+    cap = max(float(m.cap), float(safety_distance) + 1.0)
+    table, blocks = m.region_bricks(i0, i1, cap=cap)
+    return (table, blocks, tuple(int(v) for v in i1 - i0)), g.origin + i0 * g.resolution
 
 
 def region_field(m, lo=None, hi=None) -> tuple[np.ndarray, np.ndarray]:
@@ -605,8 +701,7 @@ def leg_terms_numpy(leg: LegProblem, W: np.ndarray) -> np.ndarray:
     inv = 1.0 / leg.resolution
     fidx = np.floor((p0 - leg._origin) * inv + t[:, None] * (u[rep] * inv))  # the kernel's formula
     inside = np.all((fidx >= 0) & (fidx < leg._shape), axis=1)
-    lin = np.where(inside, fidx.astype(np.int64) @ leg._strides, 0)
-    c = np.where(inside, np.maximum(leg._field[lin].astype(np.float64) - 0.5 * leg.resolution, 0.0), 0.0)
+    c = np.where(inside, np.maximum(leg._values(fidx, inside) - 0.5 * leg.resolution, 0.0), 0.0)
     over = np.maximum(np.maximum(leg.map_bounds[0] - x, x - leg.map_bounds[1]), 0.0)
     depth = leg.uav_radius - c + np.where(inside, 0.0, np.sqrt((over ** 2).sum(1)))
     w = h0.ravel()[rep]
@@ -675,30 +770,55 @@ class RouteProblem:
                                     "are not connected through free space (the map has no way between them)")
             map = map.for_mission(fp)
             self.map = map
-        clear = map.clearance(fp)
-        for k in np.flatnonzero(clear < r):
-            raise PlanError(f"{names[k]} {fp[k].round(3).tolist()} is {clear[k]:.2f} m from an obstacle, "
-                            f"closer than the UAV radius {r} m (inside or touching an obstacle)")
+        if getattr(map, "sparse", False):
+            # a sparse map is restricted, but may hold several pieces of free space
+            comp = map.components(fp)
+            for k in np.flatnonzero(comp == 0):
+                raise PlanError(f"{names[k]} {fp[k].round(3).tolist()} is not in the map's free space "
+                                "(occupied, or outside the space the sparse map was built around)")
+            for i in range(len(fp) - 1):
+                if comp[i] != comp[i + 1]:
+                    raise PlanError(f"{names[i]} {fp[i].round(3).tolist()} and {names[i + 1]} {fp[i + 1].round(3).tolist()} "
+                                    "are not connected through free space (the map has no way between them)")
+        else:
+            self._check_clearance(map.clearance(fp), fp, names, r)
         for i in range(len(fp) - 1):
             if np.linalg.norm(fp[i + 1] - fp[i]) < 1e-6:
                 raise PlanError(f"{names[i]} and {names[i + 1]} are the same point: a leg needs two distinct ends")
         self.legs: list[LegProblem] = []
         self.search_margin = search_margin
+        sparse = bool(getattr(map, "sparse", False))
+        self.sparse = sparse
         for i in range(len(fp) - 1):
             a, b = fp[i], fp[i + 1]
             chord = float(np.linalg.norm(b - a))
-            if search_margin is None:
+            bricks = None
+            fld: np.ndarray | None = None
+            if sparse:
+                margin = (max(3.0, min(0.25 * chord, SPARSE_MAX_MARGIN)) if search_margin == "auto"
+                          else 1e9 if search_margin is None else float(search_margin))
+                bricks, org = sparse_region_field(map, np.minimum(a, b) - margin, np.maximum(a, b) + margin, l)
+            elif search_margin is None:
                 fld, org = region_field(map)
             else:
                 margin = max(3.0, 0.25 * chord) if search_margin == "auto" else float(search_margin)
                 fld, org = region_field(map, np.minimum(a, b) - margin, np.maximum(a, b) + margin)
             self.legs.append(LegProblem(
-                a, b, self.n_waypoints, field=fld, origin=org, resolution=map.resolution,
+                a, b, self.n_waypoints, field=fld, bricks=bricks, origin=org, resolution=map.resolution,
                 weights=self.weights, safety_distance=l, uav_radius=r,
                 prev_dir=(fp[i] - fp[i - 1]) if i > 0 else None,
                 next_dir=(fp[i + 2] - fp[i + 1]) if i + 2 < len(fp) else None,
                 sample_spacing=sample_spacing, index=i, skip=skip))
         self._whole: tuple[np.ndarray, np.ndarray] | None = None
+        if self.sparse:  # the fixed points' clearance from the legs' own fields (no whole-map field)
+            self._check_clearance(np.array([self.legs[0].clearance(fp[0])] + [lg.clearance(lg.b) for lg in self.legs]),
+                                  fp, names, r)
+
+    @staticmethod
+    def _check_clearance(clear: np.ndarray, fp: np.ndarray, names: list[str], r: float) -> None:
+        for k in np.flatnonzero(clear < r):
+            raise PlanError(f"{names[k]} {fp[k].round(3).tolist()} is {clear[k]:.2f} m from an obstacle, "
+                            f"closer than the UAV radius {r} m (inside or touching an obstacle)")
 
     @property
     def n_legs(self) -> int:
@@ -718,6 +838,8 @@ class RouteProblem:
         path = np.asarray(path, dtype=np.float64)
         if path.ndim != 2 or path.shape[1] != 3 or len(path) < 2:
             raise PlanError(f"path must have shape (M, 3) with M >= 2, got {path.shape}")
+        if self.sparse:
+            return self._breakdown_by_leg(path)
         if self._whole is None:
             self._whole = region_field(self.map)
         fld, org = self._whole
@@ -726,6 +848,41 @@ class RouteProblem:
                            safety_distance=self.safety_distance, uav_radius=self.uav_radius,
                            sample_spacing=self.sample_spacing, skip=False)
         return whole.breakdown(path[1:-1]) if len(path) > 2 else whole.breakdown(np.zeros((0, 3)))
+
+    def _breakdown_by_leg(self, path: np.ndarray) -> dict:
+        """``breakdown`` on a sparse map (no whole-map field): the joined path is cut at its fixed
+        points and each piece scored on its leg's region, with the previous piece's last segment
+        as the incoming direction (so each turn at a fixed point is counted once, as on the
+        whole path); the terms are summed (the minimum clearance is the minimum) and combined
+        once. A piece that leaves its leg's region counts as infeasible there."""
+        cuts = self._fixed_positions(path)
+        T = np.zeros((1, N_TERMS))
+        T[0, T_MINC] = np.inf
+        for i, leg in enumerate(self.legs):
+            j0, j1 = cuts[i], cuts[i + 1]
+            piece = LegProblem(path[j0], path[j1], max(j1 - j0 - 1, 1), bricks=(leg._btab3, leg._bdata, tuple(leg._shape)),
+                               origin=leg._origin, resolution=leg.resolution, weights=self.weights,
+                               safety_distance=self.safety_distance, uav_radius=self.uav_radius,
+                               prev_dir=(path[j0] - path[j0 - 1]) if j0 > 0 else None,
+                               sample_spacing=self.sample_spacing, skip=False)
+            w = path[j0 + 1:j1] if j1 - j0 > 1 else 0.5 * (path[j0] + path[j1])[None]
+            t = piece.terms(w[None], backend="numpy")[0]
+            T[0, :] += np.where(np.arange(N_TERMS) == T_MINC, 0.0, t)
+            T[0, T_MINC] = min(T[0, T_MINC], t[T_MINC])
+        return _breakdown(T[0], self.legs[0].cost_from_terms(T)[0], self.weights)
+
+    def _fixed_positions(self, path: np.ndarray) -> list[int]:
+        """Index in ``path`` of each fixed point, in order (the path must be a joined route)."""
+        out, j = [], 0
+        for k, p in enumerate(self.fixed_points):
+            while j < len(path) and not np.allclose(path[j], p, atol=1e-9):
+                j += 1
+            if j == len(path) or (k == 0 and j != 0) or (k == len(self.fixed_points) - 1 and j != len(path) - 1):
+                raise PlanError("on a sparse map a path is scored leg by leg: it must run through the route's "
+                                "fixed points in order, from the start to the end")
+            out.append(j)
+            j += 1
+        return out
 
     def describe(self) -> dict:
         return {"name": self.name, "scene": self.scene, "fixed_points": self.fixed_points.tolist(),

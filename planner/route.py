@@ -78,7 +78,13 @@ def route_seeds(problem: RouteProblem) -> list[np.ndarray]:
     from planner.lower_bound import cached_reference_paths
     from planner.seeding import leg_seeds
 
-    refs = cached_reference_paths(problem.map, problem.fixed_points, problem.safety_distance, problem.uav_radius)
+    if getattr(problem, "sparse", False):  # the legs' own regions (no whole-map grid), cached
+        from planner.lower_bound import remember_reference_paths, sparse_leg_reference
+
+        refs = [sparse_leg_reference(leg, problem.safety_distance, problem.uav_radius) for leg in problem.legs]
+        remember_reference_paths(problem.map, problem.fixed_points, problem.safety_distance, problem.uav_radius, refs)
+    else:
+        refs = cached_reference_paths(problem.map, problem.fixed_points, problem.safety_distance, problem.uav_radius)
     return [leg_seeds(leg, ref.path if ref.length is not None else None) for leg, ref in zip(problem.legs, refs)]
 
 

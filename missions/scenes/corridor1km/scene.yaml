@@ -31,7 +31,8 @@ geometry:
     - {min: [396.0, 0.0, 0.0], max: [404.0, 9.0, 3.5]}     # dog-leg: 6 m jog north
     - {min: [400.0, 6.0, 0.0], max: [600.0, 9.0, 3.5]}     # east, 200 m
     - {min: [597.0, 6.0, 0.0], max: [600.0, 260.0, 3.5]}   # L-bend: north
-    - {min: [600.0, 150.0, 0.0], max: [700.0, 153.0, 3.5]} # T junction: 100 m branch east
+    - {min: [599.0, 150.0, 0.0], max: [700.0, 153.0, 3.5]} # T junction: 100 m branch east (overlaps the
+      # north corridor by 1 m so no wall is sampled across the junction)
     - {min: [597.0, 250.0, -3.0], max: [600.0, 306.0, 0.5]} # lower level after the stairs
   obstacles:
     - {type: stairs, along: y, start: 250.0, end: 260.0, top: 0.0, bottom: -3.0, steps: 10, width: [597.0, 600.0]}
