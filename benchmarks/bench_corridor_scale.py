@@ -4,7 +4,8 @@
     .venv/bin/python benchmarks/bench_corridor_scale.py --scenes corridor1km_straight
 
 Each scene runs in its own child process (peak RSS is per process): load the scene (sample the
-surfaces, voxelise, distance field), then `corridor plan`'s default (GSPSODE P = I = 100
+surfaces, voxelise, distance field; a scene whose bounding box is over the dense limit is
+built as a ``mapping.SparseMap``: reachable space in bricks, distances per leg region), then `corridor plan`'s default (GSPSODE P = I = 100
 seeded with the grid reference path, stall 20). Prints wall and CPU time per stage, the peak
 RSS, and per leg its length, cost, feasibility and min clearance; or the error that stopped it.
 Targets (issue 10): within 2 GB peak and 60 s, every leg feasible.
@@ -36,7 +37,10 @@ def run_one(name: str) -> dict:
     try:
         sc = load_scene(name, use_cache=False)
         out["map"] = {"shape": list(sc.map.grid.shape), "wall_s": time.perf_counter() - t0,
-                      "cpu_s": time.process_time() - c0, "peak_mb": peak_mb()}
+                      "cpu_s": time.process_time() - c0, "peak_mb": peak_mb(),
+                      "sparse": bool(getattr(sc.map, "sparse", False))}
+        if out["map"]["sparse"]:
+            out["map"].update(reachable=sc.map.reachable_count, bricks=int(sc.map.brick_keys.size))
         t1, c1 = time.perf_counter(), time.process_time()
         problem = RouteProblem.from_scene(sc)
         r = plan_route(problem, "gspsode", 100, 100, seed=0, lower_bound=False, stall="auto")
@@ -56,7 +60,10 @@ def show(d: dict) -> None:
     print(f"{d['scene']}: total wall {d['total_wall_s']:.1f} s, CPU {d['total_cpu_s']:.1f} s, peak RSS {d['peak_mb']:.0f} MB")
     if "map" in d:
         m = d["map"]
-        print(f"  map: grid {' x '.join(map(str, m['shape']))}, {m['wall_s']:.1f} s wall, peak {m['peak_mb']:.0f} MB")
+        kind = (f"sparse: {m['reachable']:,} reachable voxels in {m['bricks']:,} bricks of 8^3" if m.get("sparse")
+                else "dense")
+        print(f"  map: grid {' x '.join(map(str, m['shape']))} ({kind}), {m['wall_s']:.1f} s wall / "
+              f"{m['cpu_s']:.1f} s CPU, peak {m['peak_mb']:.0f} MB")
     if "plan" in d:
         p = d["plan"]
         print(f"  plan: {p['wall_s']:.1f} s wall / {p['cpu_s']:.1f} s CPU, cost {p['cost']:.2f}, length {p['length']:.1f} m, "

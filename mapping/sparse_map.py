@@ -48,6 +48,11 @@ from mapping.errors import MapError
 from mapping.grid import DEFAULT_MAX_CELLS, DEFAULT_RESOLUTION, check_resolution
 from mapping.loaders import check_points
 
+try:
+    import edt as _edt
+except ImportError:  # pragma: no cover - a dependency; scipy is the fallback
+    _edt = None
+
 FORMAT = "corridor-map-sparse/1"
 #: edge of a storage brick, voxels (the planner's bricked leg fields use the same size)
 BRICK = 8
@@ -260,14 +265,13 @@ class SparseMap(Map):
         hit = np.flatnonzero(self.brick_keys[pos_c] == keys) if self.brick_keys.size else np.zeros(0, np.int64)
         if not len(hit):
             return out
-        bcoord = np.stack(np.unravel_index(keys[hit], bs), axis=1)
-        for bc, slot in zip(bcoord, pos_c[hit]):
-            g0 = bc * BRICK
-            lo = np.maximum(g0, i0)
-            hi = np.minimum(g0 + BRICK, i1)
-            out[tuple(slice(int(a), int(b)) for a, b in zip(lo - i0, hi - i0))] = \
-                self.brick_comp[slot][tuple(slice(int(a), int(b)) for a, b in zip(lo - g0, hi - g0))] > 0
-        return out
+        bc = np.stack(np.unravel_index(keys[hit], bs), axis=1) - b0
+        nb = b1 - b0
+        full = np.zeros((int(nb[0]), BRICK, int(nb[1]), BRICK, int(nb[2]), BRICK), dtype=bool)
+        full[bc[:, 0], :, bc[:, 1], :, bc[:, 2], :] = self.brick_comp[pos_c[hit]] > 0
+        full = full.reshape(tuple(int(v) for v in nb * BRICK))
+        o = i0 - b0 * BRICK
+        return full[o[0]:o[0] + out.shape[0], o[1]:o[1] + out.shape[1], o[2]:o[2] + out.shape[2]].copy()
 
     def region_bricks(self, i0, i1, cap: float | None = None, border: bool = True) -> tuple[np.ndarray, np.ndarray]:
         """Centre distance (metres, ``min(d, cap)``) of the index box [i0, i1) as bricks: a
@@ -295,6 +299,11 @@ class SparseMap(Map):
                 continue
             a0, a1 = act
             h0, h1 = np.maximum(a0 - halo, 0), np.minimum(a1 + halo, full)
+            # the nearest obstacle of a reachable voxel is face-adjacent to a reachable voxel
+            # nearer to it, so only the reachable bricks' box (+1 voxel) around the chunk matters
+            hb = self._active_box(h0, h1)
+            if hb is not None:
+                h0, h1 = np.maximum(h0, hb[0] - 1), np.minimum(h1, hb[1] + 1)
             mask = self.region_mask(h0, h1)
             d = _capped_edt(mask, res, cap)[tuple(slice(int(a), int(b)) for a, b in zip(a0 - h0, a1 - h0))]
             if border:
@@ -411,10 +420,17 @@ def _check_seeds(grid: SparseGrid, seeds: np.ndarray) -> None:
 
 
 def _capped_edt(mask: np.ndarray, res: float, cap: float) -> np.ndarray:
-    """Distance (metres) from each voxel centre to the nearest False voxel centre, capped."""
+    """Distance (metres) from each voxel centre to the nearest False voxel centre, capped.
+
+    ``edt`` (seung-lab's exact Euclidean distance transform, float32) when installed, else
+    ``scipy.ndimage.distance_transform_edt``: the same distances to float32 rounding."""
     if mask.all():
         return np.full(mask.shape, cap, dtype=np.float32)
-    d = ndimage.distance_transform_edt(mask, sampling=res).astype(np.float32)
+    if _edt is not None:
+        d = _edt.edt(np.ascontiguousarray(mask), anisotropy=(res, res, res), black_border=False, parallel=1)
+        d = np.asarray(d, dtype=np.float32)
+    else:  # pragma: no cover - edt is a dependency
+        d = ndimage.distance_transform_edt(mask, sampling=res).astype(np.float32)
     np.minimum(d, np.float32(cap), out=d)
     return d
 

@@ -207,7 +207,7 @@ def _drop_redundant(m, p: np.ndarray, thr: float, step: float) -> np.ndarray:
     return p[keep]
 
 
-def _smooth(m, poly: np.ndarray, thr: float, step: float, rounds: int = 4) -> np.ndarray:
+def _smooth(m, poly: np.ndarray, thr: float, step: float, rounds: int = 4, sweeps: int = 60) -> np.ndarray:
     """Any-angle path from a grid polyline: string pulling, then rounds of subdivision + elastic
     band so the corners slide to where the taut string wraps the eroded obstacles."""
     p = _string_pull(m, poly, thr, step)
@@ -215,7 +215,7 @@ def _smooth(m, poly: np.ndarray, thr: float, step: float, rounds: int = 4) -> np
         mid = 0.5 * (p[:-1] + p[1:])
         sub = np.empty((len(p) + len(mid), 3))
         sub[0::2], sub[1::2] = p, mid
-        p = _relax_corners(m, sub, thr, step)
+        p = _relax_corners(m, sub, thr, step, sweeps)
     return _drop_redundant(m, p, thr, step)
 
 
@@ -451,6 +451,11 @@ def cached_reference_paths(map, fixed_points, safety_distance: float, uav_radius
 # Sparse maps: the reference path of a leg on its own bricked region
 
 
+#: smoothing of a sparse map's leg reference (``_smooth``'s rounds and elastic-band sweeps)
+SPARSE_SMOOTH_ROUNDS = 2
+SPARSE_SMOOTH_SWEEPS = 20
+
+
 class _LegView:
     """A leg's region as the map the smoothing helpers read (``grid.origin``, ``resolution``,
     ``clearance``): clearance is the leg's own field (its region's border is an obstacle)."""
@@ -557,7 +562,9 @@ def _solve_bricked(view: _LegView, leg, thr: float, f: int) -> LegReference:
     centres = leg._origin + (cells[chain[::-1]] + 0.5) * h
     poly = np.vstack([leg.a, centres, leg.b])
     grid_len = float(np.linalg.norm(np.diff(poly, axis=0), axis=1).sum())
-    path = _smooth(view, poly, thr, step)
+    # fewer smoothing rounds than the dense search: these legs are long (each round queries
+    # every corner's segments) and the path is a seed the optimiser refines
+    path = _smooth(view, poly, thr, step, rounds=SPARSE_SMOOTH_ROUNDS, sweeps=SPARSE_SMOOTH_SWEEPS)
     seg_min = segment_min_clearance(view, path[:-1], path[1:])
     return LegReference(float(np.linalg.norm(np.diff(path, axis=0), axis=1).sum()), path, thr, grid_length=grid_len,
                         coarsen=f, min_clearance=float(seg_min.min()))

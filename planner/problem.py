@@ -455,13 +455,13 @@ class LegProblem:
         if self._field3 is not None:
             lin = np.where(inside, fidx.astype(np.int64) @ self._strides, 0) if len(fidx) else np.zeros(0, np.int64)
             return np.where(inside, self._field[lin].astype(np.float64), 0.0)
-        ix = np.where(inside[:, None], fidx, 0).astype(np.int64)
-        slot = self._btab3[ix[:, 0] >> 3, ix[:, 1] >> 3, ix[:, 2] >> 3] if len(ix) else np.zeros(0, np.int32)
+        ix = fidx.astype(np.int64)
+        ix[~inside] = 0
+        x, y, z = ix[:, 0], ix[:, 1], ix[:, 2]
+        slot = self._btab3.ravel()[(x >> 3) * self._bstr[0] + (y >> 3) * self._bstr[1] + (z >> 3)]
+        lin = (slot.astype(np.int64) << 9) + ((x & 7) << 6) + ((y & 7) << 3) + (z & 7)
         ok = inside & (slot >= 0)
-        out = np.zeros(len(ix))
-        r = ix[ok] & 7
-        out[ok] = self._bdata[slot[ok], r[:, 0], r[:, 1], r[:, 2]]
-        return out
+        return np.where(ok, self._field[np.where(ok, lin, 0)], np.float32(0)).astype(np.float64)
 
     def _weight_vector(self) -> np.ndarray:
         w = self.weights
