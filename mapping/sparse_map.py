@@ -132,10 +132,11 @@ class SparseMap(Map):
     to the free space reachable from the seeds it was built with."""
 
     sparse = True
+    grid: SparseGrid  # type: ignore[assignment]
 
     def __init__(self, grid: SparseGrid, brick_keys: np.ndarray, brick_comp: np.ndarray, name: str = "map",
                  georef: tuple[float, float, float] | None = None, cap: float = DEFAULT_CAP) -> None:
-        self.grid = grid  # type: ignore[assignment]
+        self.grid = grid
         self.name = name
         self.georef = None if georef is None or not np.isfinite(georef).all() else tuple(map(float, georef))
         self.brick_keys = np.asarray(brick_keys, dtype=np.int64)
@@ -358,7 +359,7 @@ class SparseMap(Map):
         keys, inv = np.unique(chunk, axis=0, return_inverse=True)
         inv = inv.reshape(-1)
         for k, ck in enumerate(keys):
-            table, data = self._chunk_field(tuple(int(v) for v in ck))
+            table, data = self._chunk_field((int(ck[0]), int(ck[1]), int(ck[2])))
             sel = np.flatnonzero(inv == k)
             loc = idx[sel] - ck * CHUNK
             slot = table[tuple((loc // BRICK).T)]

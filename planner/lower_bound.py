@@ -487,7 +487,7 @@ def sparse_leg_reference(leg, safety_distance: float, uav_radius: float, coarsen
     if mc >= l:
         return LegReference(leg.chord, np.stack([a, b]), l, grid_length=leg.chord, coarsen=1,
                             note="straight chord", min_clearance=mc)
-    notes = []
+    notes: list[str] = []
     for thr in ([l, r] if r < l else [l]):
         ref = _solve_bricked(view, leg, thr, int(coarsen))
         if ref.length is not None:

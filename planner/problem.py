@@ -357,20 +357,20 @@ class LegProblem:
         self.uav_radius = float(uav_radius)
         self.prev_dir = None if prev_dir is None else _unit(prev_dir)
         self.next_dir = None if next_dir is None else _unit(next_dir)
+        self._btab3: np.ndarray | None = None
+        self._field3: np.ndarray | None = None
         if bricks is not None:
             table, blocks, shape = bricks
             self._btab3 = np.ascontiguousarray(table, dtype=np.int32)
             self._bdata = np.ascontiguousarray(blocks, dtype=np.float32).reshape(-1, BRICK, BRICK, BRICK)
             self._bstr = np.array([self._btab3.shape[1] * self._btab3.shape[2], self._btab3.shape[2]], dtype=np.int64)
             self._shape = np.asarray(shape, dtype=np.int64)
-            self._field3 = None
         else:
             field = np.asarray(field)
             if field.ndim != 3:
                 raise PlanError(f"leg {index}: the clearance field must be a 3-D grid, got shape {field.shape}")
             self._shape = np.asarray(field.shape, dtype=np.int64)
             self._field3 = np.ascontiguousarray(field, dtype=np.float32)
-            self._btab3 = None
         self._strides = np.array([self._shape[1] * self._shape[2], self._shape[2], 1], dtype=np.int64)
         self._origin = np.asarray(origin, dtype=np.float64).reshape(3)
         self.resolution = float(resolution)
@@ -392,6 +392,12 @@ class LegProblem:
         self.sph_xl = self.sph_lo.ravel()
         self.sph_xu = self.sph_hi.ravel()
 
+    def brick_field(self) -> tuple[np.ndarray, np.ndarray, tuple]:
+        """(table, blocks, shape) of a bricked leg (a sparse map's), to build another problem on it."""
+        if self._btab3 is None:
+            raise PlanError(f"leg {self.index}: not a bricked (sparse map) leg")
+        return self._btab3, self._bdata, tuple(int(v) for v in self._shape)
+
     @property
     def bricked(self) -> bool:
         return self._field3 is None
@@ -411,9 +417,9 @@ class LegProblem:
             k[:, 0] = self._field
             if not self.skip:
                 k[:, 1] = 0.0
-            elif self._field3 is None:
+            elif self._btab3 is not None:
                 k[:, 1] = safe_radius_bricks(self._btab3, self._bdata, self._shape, self.resolution, self.safety_distance).ravel()
-            else:
+            elif self._field3 is not None:
                 k[:, 1] = safe_radius(self._field3, self.resolution, self.safety_distance).ravel()
             self._kern_flat, self._kern_sr = k.ravel(), self.skip
         return self._kern_flat
@@ -452,7 +458,7 @@ class LegProblem:
     def _values(self, fidx: np.ndarray, inside: np.ndarray) -> np.ndarray:
         """Raw centre distance (float64) at integer-valued grid coordinates (M, 3) of the
         leg's region (0 where not ``inside``)."""
-        if self._field3 is not None:
+        if self._btab3 is None:
             lin = np.where(inside, fidx.astype(np.int64) @ self._strides, 0) if len(fidx) else np.zeros(0, np.int64)
             return np.where(inside, self._field[lin].astype(np.float64), 0.0)
         ix = fidx.astype(np.int64)
@@ -860,7 +866,7 @@ class RouteProblem:
         T[0, T_MINC] = np.inf
         for i, leg in enumerate(self.legs):
             j0, j1 = cuts[i], cuts[i + 1]
-            piece = LegProblem(path[j0], path[j1], max(j1 - j0 - 1, 1), bricks=(leg._btab3, leg._bdata, tuple(leg._shape)),
+            piece = LegProblem(path[j0], path[j1], max(j1 - j0 - 1, 1), bricks=leg.brick_field(),
                                origin=leg._origin, resolution=leg.resolution, weights=self.weights,
                                safety_distance=self.safety_distance, uav_radius=self.uav_radius,
                                prev_dir=(path[j0] - path[j0 - 1]) if j0 > 0 else None,

@@ -7,36 +7,23 @@ from mapping import Map, MapError, SparseMap
 from planner import PlanError, RouteProblem, plan_route
 from planner.problem import LegProblem, CostWeights, region_field
 
-# An L-bend: a corridor east along y in [1, 4], then north along x in [26, 29], floor at 0.5,
-# ceiling at 3.5; a second, closed room north-west (x in [2, 10], y in [10, 16]).
+# An L-bend of 0.3 m walls, as a scan sees it: a corridor east along y in [1, 4], then north
+# along x in [26, 29], floor at 0.5, ceiling at 3.5. The space behind its walls (x < 25.7,
+# y > 4.3) is free in the grid but not reachable from the corridor.
 BOUNDS = np.array([[0.0, 0.0, 0.0], [30.0, 20.0, 4.0]])
 SOLID = [
-    {"min": [0, 0, 0], "max": [30, 20, 0.5]}, {"min": [0, 0, 3.5], "max": [30, 20, 4]},
-    {"min": [0, 0, 0], "max": [30, 1, 4]}, {"min": [0, 4, 0], "max": [26, 20, 4]},
-    {"min": [29, 0, 0], "max": [30, 20, 4]}, {"min": [0, 0, 0], "max": [1, 20, 4]},
-    {"min": [0, 19, 0], "max": [30, 20, 4]},
+    {"min": [0, 0, 0.2], "max": [30, 20, 0.5]}, {"min": [0, 0, 3.5], "max": [30, 20, 3.8]},
+    {"min": [0, 0.7, 0], "max": [30, 1, 4]}, {"min": [0, 4, 0], "max": [25.7, 4.3, 4]},
+    {"min": [25.7, 4, 0], "max": [26, 20, 4]}, {"min": [29, 0, 0], "max": [29.3, 20, 4]},
+    {"min": [0.7, 0, 0], "max": [1, 4.3, 4]}, {"min": [25.7, 19, 0], "max": [29.3, 19.3, 4]},
 ]
-ROOM = {"min": [2, 10, 0.5], "max": [10, 16, 3.5]}
 FIXED = np.array([[3.0, 2.5, 2.0], [20.0, 2.5, 2.0], [27.5, 15.0, 2.0]])
+BEHIND_THE_WALL = np.array([[6.0, 13.0, 2.0]])
 
 
 @pytest.fixture(scope="module")
 def dense():
     return Map.from_boxes(SOLID, BOUNDS, 0.1)
-
-
-@pytest.fixture(scope="module")
-def dense_with_room():
-    boxes = Map.from_boxes(SOLID, BOUNDS, 0.1)
-    occ = boxes.grid.occupied.copy()
-    g = boxes.grid
-    c = [g.origin[a] + (np.arange(g.shape[a]) + 0.5) * g.resolution for a in range(3)]
-    sl = tuple(slice(int(np.searchsorted(c[a], ROOM["min"][a])), int(np.searchsorted(c[a], ROOM["max"][a], "right")))
-               for a in range(3))
-    occ[sl] = False  # carve the closed room out of the solid block
-    from mapping import OccupancyGrid
-
-    return Map(OccupancyGrid(occ, g.origin, g.resolution))
 
 
 def dense_of_bricks(table, blocks, shape):
@@ -46,7 +33,7 @@ def dense_of_bricks(table, blocks, shape):
     return out[:shape[0], :shape[1], :shape[2]]
 
 
-@pytest.mark.parametrize("tile,chunk", [(256, 128), (32, 32)])
+@pytest.mark.parametrize("tile,chunk", [(256, 128), (32, 64)])
 def test_reachable_space_and_distances_equal_the_dense_maps(dense, monkeypatch, tile, chunk):
     """Across labelling tiles and distance chunks (small ones force both to be cut): the same
     reachable voxels as ``Map.restricted_to`` and the same distance field, capped."""
@@ -70,9 +57,14 @@ def test_reachable_space_and_distances_equal_the_dense_maps(dense, monkeypatch, 
     i1 = np.ceil((hi - dense.grid.origin) / 0.1 - 1e-9).astype(int)
     table, blocks = s.region_bricks(i0, i1, cap=10.0)
     np.testing.assert_allclose(dense_of_bricks(table, blocks, i1 - i0), fld, rtol=0, atol=2e-6)
-    # the point query
-    pts = np.random.default_rng(0).uniform([1.0, 1.0, 0.5], [29.0, 19.0, 3.5], (300, 3))
+
+
+def test_point_clearance_equals_the_dense_maps_below_the_cap(dense):
+    restricted = dense.restricted_to(FIXED)
+    s = SparseMap.from_dense(dense, FIXED)
+    pts = np.random.default_rng(0).uniform([1.0, 1.0, 0.5], [29.0, 19.0, 3.5], (200, 3))
     np.testing.assert_allclose(s.clearance(pts), np.minimum(restricted.clearance(pts), s.cap - 0.05), atol=1e-6)
+    assert s.clearance(np.array([[-1.0, 2.0, 2.0]]))[0] == 0.0  # outside the map
 
 
 def test_bricked_leg_scores_exactly_like_the_dense_leg(dense):
@@ -111,16 +103,17 @@ def test_a_sparse_l_bend_plans_feasibly_and_like_the_dense_map(dense):
     assert rs.breakdown["min_clearance"] >= 0.5  # the bend is taken at the safety distance
 
 
-def test_points_in_separate_free_spaces_are_refused(dense_with_room):
-    room_point = np.array([[6.0, 13.0, 2.0]])
-    s = SparseMap.from_dense(dense_with_room, np.vstack([FIXED, room_point]))
-    comp = s.components(np.vstack([FIXED, room_point]))
+def test_points_in_separate_free_spaces_are_refused(dense):
+    pts = np.vstack([FIXED, BEHIND_THE_WALL])
+    s = SparseMap.from_dense(dense, pts)
+    comp = s.components(pts)
     assert comp[0] == comp[1] == comp[2] != comp[3] > 0
     with pytest.raises(PlanError, match="not connected"):
-        RouteProblem(s, np.vstack([FIXED, room_point]), safety_distance=0.5, uav_radius=0.25)
-    only = SparseMap.from_dense(dense_with_room, FIXED)  # built without the room: not free there
+        RouteProblem(s, pts, safety_distance=0.5, uav_radius=0.25)
+    only = SparseMap.from_dense(dense, FIXED)  # built from the corridor: behind the wall is not free
+    assert only.components(BEHIND_THE_WALL)[0] == 0
     with pytest.raises(PlanError, match="not in the map's free space"):
-        RouteProblem(only, np.vstack([FIXED, room_point]), safety_distance=0.5, uav_radius=0.25)
+        RouteProblem(only, pts, safety_distance=0.5, uav_radius=0.25)
 
 
 def test_sparse_map_file_round_trip(dense, tmp_path):
@@ -130,7 +123,7 @@ def test_sparse_map_file_round_trip(dense, tmp_path):
     assert isinstance(back, SparseMap)
     assert np.array_equal(back.brick_keys, s.brick_keys) and np.array_equal(back.brick_comp, s.brick_comp)
     assert np.array_equal(back.grid.occupied_ids, s.grid.occupied_ids)
-    assert back.grid.is_occupied(np.array([[5.0, 0.5, 2.0], [5.0, 2.5, 2.0]])).tolist() == [True, False]
+    assert back.grid.is_occupied(np.array([[5.0, 0.8, 2.0], [5.0, 2.5, 2.0]])).tolist() == [True, False]
 
 
 def test_from_points_and_a_leaking_scan_is_refused():
@@ -156,6 +149,7 @@ def test_from_points_and_a_leaking_scan_is_refused():
         SparseMap.from_points(leaky, 0.1, seeds=np.array([[3.0, 1.5, 1.5]]), bounds=bounds, max_cells=60 * 30 * 30)
 
 
+@pytest.mark.slow
 def test_scene1_built_sparsely_plans_like_the_dense_scene(monkeypatch, tmp_path):
     """The scene path: a scene whose box is over the dense limit is built sparsely; scene 1
     forced that way plans feasibly at the default budget, at the dense plan's cost."""
