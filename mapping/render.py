@@ -36,11 +36,13 @@ def new_figure(m: Map, rows: int = 2, extra_rows: int = 0, width: float = 14.0):
 def draw_map(ax_top, ax_side, m: Map) -> None:
     g = m.grid
     (x0, y0, z0), (x1, y1, z1) = g.bounds
-    ax_top.imshow(_shade(g.occupied.sum(axis=2)).T, origin="lower", extent=(x0, x1, y0, y1),
+    top, side = ((g.projection(2), g.projection(1)) if hasattr(g, "projection")  # a sparse map's grid
+                 else (g.occupied.sum(axis=2), g.occupied.sum(axis=1)))
+    ax_top.imshow(_shade(top).T, origin="lower", extent=(x0, x1, y0, y1),
                   cmap="Greys", aspect="equal", interpolation="nearest")
     ax_top.set_ylabel("y north (m)")
     ax_top.set_title(f"{m.name}: top view (shade = occupied voxels per column)")
-    ax_side.imshow(_shade(g.occupied.sum(axis=1)).T, origin="lower", extent=(x0, x1, z0, z1),
+    ax_side.imshow(_shade(side).T, origin="lower", extent=(x0, x1, z0, z1),
                    cmap="Greys", aspect="equal", interpolation="nearest")
     ax_side.set_xlabel("x east (m)")
     ax_side.set_ylabel("z up (m)")

@@ -115,6 +115,16 @@ class SparseGrid:
     def occupied_indices(self) -> np.ndarray:
         return np.stack(np.unravel_index(self.occupied_ids, self.shape), axis=1)
 
+    def projection(self, axis: int, max_pixels: int = 2000) -> np.ndarray:
+        """Occupied voxels per column along ``axis`` (a picture's shade), binned so the image
+        has at most ``max_pixels`` per side (a 1 km map would be 7000 x 3000 columns)."""
+        keep = [k for k in range(3) if k != axis]
+        idx = self.occupied_indices()[:, keep]
+        f = max(1, int(np.ceil(max(self.shape[k] for k in keep) / max_pixels)))
+        dims = tuple(-(-self.shape[k] // f) for k in keep)
+        flat = (idx[:, 0] // f) * dims[1] + idx[:, 1] // f
+        return np.bincount(flat, minlength=dims[0] * dims[1]).reshape(dims)
+
     def occupied_centres(self) -> np.ndarray:
         return self.index_to_world(self.occupied_indices())
 

@@ -165,3 +165,12 @@ def test_scene1_built_sparsely_plans_like_the_dense_scene(monkeypatch, tmp_path)
     rd = plan_route(RouteProblem.from_scene(dense_sc), "gspsode", 100, 100, seed=0, lower_bound=False, stall="auto")
     assert rs.feasible
     assert rs.cost == pytest.approx(rd.cost, rel=0.02)
+
+
+def test_a_sparse_map_draws_like_the_dense_map(dense):
+    """The plan picture's shading: occupied voxels per column, the same as the dense grid's."""
+    s = SparseMap.from_dense(dense, FIXED)
+    np.testing.assert_array_equal(s.grid.projection(2), dense.grid.occupied.sum(axis=2))
+    np.testing.assert_array_equal(s.grid.projection(1), dense.grid.occupied.sum(axis=1))
+    coarse = s.grid.projection(2, max_pixels=100)  # binned 3 x 3 columns
+    assert coarse.shape == (100, 67) and coarse.sum() == dense.grid.occupied_count
