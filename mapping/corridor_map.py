@@ -18,6 +18,7 @@ from __future__ import annotations
 
 from functools import cached_property
 from pathlib import Path
+from typing import Callable
 
 import numpy as np
 
@@ -28,6 +29,9 @@ from mapping.loaders import load_points
 from mapping.octree import OctreeStats, build_octree, octree_stats
 
 FORMAT = "corridor-map/1"
+#: readers of other map file formats, by their ``format`` string; ``mapping.sparse_map``
+#: registers ``corridor-map-sparse/1`` (so this module need not import it)
+FORMAT_READERS: dict[str, Callable[..., "Map"]] = {}
 
 
 class Map:
@@ -223,10 +227,8 @@ class Map:
         path = Path(path)
         try:
             with np.load(path, allow_pickle=False) as z:
-                if "format" in z and str(z["format"]) == "corridor-map-sparse/1":
-                    from mapping.sparse_map import SparseMap
-
-                    return SparseMap.from_npz(z, path)
+                if "format" in z and str(z["format"]) in FORMAT_READERS:  # e.g. the sparse format
+                    return FORMAT_READERS[str(z["format"])](z, path)
                 if "format" not in z or str(z["format"]) != FORMAT:
                     raise MapError(f"{path.name}: not a corridor map file (expected format {FORMAT})")
                 shape = tuple(int(s) for s in z["shape"])

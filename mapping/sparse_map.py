@@ -43,7 +43,7 @@ from scipy import ndimage
 from scipy.sparse import coo_matrix
 from scipy.sparse.csgraph import connected_components
 
-from mapping.corridor_map import Map
+from mapping.corridor_map import FORMAT_READERS, Map
 from mapping.errors import MapError
 from mapping.grid import DEFAULT_MAX_CELLS, DEFAULT_RESOLUTION, check_resolution
 from mapping.loaders import check_points
@@ -604,3 +604,6 @@ def _reachable_bricks(grid: SparseGrid, seed_idx: np.ndarray, max_cells: int) ->
     masks = np.concatenate(masks_out)
     o = np.argsort(keys, kind="stable")
     return keys[o], masks[o]
+
+
+FORMAT_READERS[FORMAT] = SparseMap.from_npz

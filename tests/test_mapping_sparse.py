@@ -174,3 +174,15 @@ def test_a_sparse_map_draws_like_the_dense_map(dense):
     np.testing.assert_array_equal(s.grid.projection(1), dense.grid.occupied.sum(axis=1))
     coarse = s.grid.projection(2, max_pixels=100)  # binned 3 x 3 columns
     assert coarse.shape == (100, 67) and coarse.sum() == dense.grid.occupied_count
+
+
+def test_a_bricked_leg_survives_pickling(dense):
+    """The service runs legs in worker processes: a sparse map's leg pickles with its bricks."""
+    import pickle
+
+    problem = RouteProblem(SparseMap.from_dense(dense, FIXED), FIXED, safety_distance=0.5, uav_radius=0.25)
+    leg = problem.legs[1]
+    W = leg.straight_line()[None] + np.random.default_rng(3).normal(0, 0.3, (8, leg.n_waypoints, 3))
+    back = pickle.loads(pickle.dumps(leg))
+    assert back.bricked
+    np.testing.assert_array_equal(back.terms(W), leg.terms(W))
