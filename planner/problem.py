@@ -32,6 +32,13 @@ Cost of a leg path a, w_1..w_N, b (N + 1 segments), F = b1 F1 + b2 F2 + b3 F3:
   at a fixed point is charged on both sides against the neighbour's chord, which both legs
   know in advance. ``RouteProblem.breakdown`` scores the joined path with its true turns.
 
+On a sparse map (``mapping.SparseMap``, a corridor whose bounding box is too large for a dense
+grid) the region's field is computed on demand and stored as 8^3 bricks (``sparse_region_field``;
+values capped at the map's clearance cap, at least l + 1 m, which no cost term reads past); the
+kernel looks voxels up through the brick table, a missing brick being obstacle. The margin is
+max(3 m, min(chord / 4, 10 m)) there, and ``RouteProblem.breakdown`` scores a joined path leg by
+leg on the legs' regions.
+
 The safety sampling runs in a numba kernel that skips ahead where it is proven that no sample
 could cost anything: ``safe_radius`` gives per voxel a radius (from the 1-Lipschitz clearance
 field itself: c - l - sqrt(3) res) such that from a sample in voxel v every point within that
