@@ -40,7 +40,7 @@ def show_cmd(args: argparse.Namespace) -> int:
     out = out_dir(args, f"out/map-{m.name}")
     png = out / f"{m.name}.png"
     if sc is not None:
-        clear = m.clearance(sc.fixed_points, "linear")
+        clear = m.clearance(sc.fixed_points, "nearest" if getattr(m, "sparse", False) else "linear")
         summary["scene"] = sc.as_dict()
         summary["scene"]["fixed_point_clearance_m"] = clear.round(3).tolist()
         save_map_png(m, png, sc.start, sc.inspection_points, sc.end)
@@ -63,6 +63,19 @@ def human(s: dict) -> str:
     (x0, y0, z0), (x1, y1, z1) = s["bounds_m"]
     mem = s["memory_bytes"]
     oc = s.get("octree", {})
+    if s.get("sparse"):  # mapping.SparseMap: no octree, no whole-map distance field
+        lines = [
+            f"map {s['name']} (sparse)",
+            f"  bounds      x {x0:.2f}..{x1:.2f}  y {y0:.2f}..{y1:.2f}  z {z0:.2f}..{z1:.2f} m",
+            f"  resolution  {s['resolution_m']} m   box {' x '.join(map(str, s['shape']))} = {s['cells']:,} cells",
+            f"  occupied    {s['occupied_cells']:,} cells; reachable free space {s['reachable_cells']:,} cells "
+            f"in {s['bricks']:,} bricks",
+            f"  memory      occupied ids {_mb(mem['occupied_ids'])}, bricks {_mb(mem['bricks'])}",
+        ]
+        if "scene" in s:
+            lines.append("  clearance at start / points / end: " + ", ".join(f"{c:.2f}" for c in s["scene"]["fixed_point_clearance_m"]))
+        lines.append(f"  picture     {s['png']}   (built in {s['build_s']} s)")
+        return "\n".join(lines)
     lines = [
         f"map {s['name']}",
         f"  bounds      x {x0:.2f}..{x1:.2f}  y {y0:.2f}..{y1:.2f}  z {z0:.2f}..{z1:.2f} m",
