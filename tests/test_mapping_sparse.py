@@ -186,3 +186,13 @@ def test_a_bricked_leg_survives_pickling(dense):
     back = pickle.loads(pickle.dumps(leg))
     assert back.bricked
     np.testing.assert_array_equal(back.terms(W), leg.terms(W))
+
+
+def test_corridor_map_show_reads_a_sparse_map_file(dense, tmp_path, capsys):
+    from cli.main import main
+
+    path = SparseMap.from_dense(dense, FIXED).save(tmp_path / "l.npz")
+    assert main(["map", "show", str(path), "--out", str(tmp_path / "out")]) == 0
+    out = capsys.readouterr().out
+    assert "(sparse)" in out and f"{int(dense.restricted_to(FIXED).reachable.sum()):,} cells" in out
+    assert (tmp_path / "out" / f"{dense.name}.png").stat().st_size > 0
