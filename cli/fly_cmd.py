@@ -65,8 +65,10 @@ def fly_cmd(args: argparse.Namespace) -> int:
     from flight.errors import FlightError, FlightFileError
     from flight.profile import Profile
     from flight.run import fly_plan
+    from flight.vehicles import vehicle_kind
     from mapping.scenes import resolve_scene_path
 
+    vehicle_kind(args.vehicle)  # a bad --vehicle fails now, not after planning a scene
     src = args.source
     if src.endswith(".plan"):
         plan, name = None, Path(src).stem  # flown as it is: fly_extras.fly_plan_file

@@ -290,9 +290,10 @@ class FlightSession:
         await self.mav.add_any_connection(self.proxy.mavsdk_url)
         self.system = await self.mav.first_autopilot(timeout_s=self.to.connect)
         if self.system is None:
+            link = f"; {self.proxy.link_error}" if self.proxy.link_error else ""
             raise NoVehicle(f"no MAVLink vehicle answered on {self.url} within {self.to.connect:.0f} s "
-                            f"({self.proxy.stats['from_vehicle']} datagrams received); is the vehicle running and "
-                            "sending there?")
+                            f"({self.proxy.stats['from_vehicle']} reads from the vehicle{link}); is the vehicle "
+                            "running and sending there?")
         from mavsdk.asyncio.plugins.action import ActionAsync
         from mavsdk.asyncio.plugins.mission_raw import MissionRawAsync
         from mavsdk.asyncio.plugins.param import ParamAsync

@@ -1,13 +1,17 @@
-"""A UDP relay between a MAVLink vehicle and MAVSDK that records the raw stream as a ``.tlog``.
+"""A relay between a MAVLink vehicle and MAVSDK that records the raw stream as a ``.tlog``.
 
 MAVSDK gives no access to the bytes on the wire, so the relay sits where the user's URL says
-the vehicle talks (``udpin://0.0.0.0:14540``: the relay listens there, as MAVSDK would;
-``udpout://HOST:PORT``: the relay sends to the vehicle there) and MAVSDK connects to the relay
-on a free loopback port (``mavsdk_url``). Every datagram is forwarded unchanged, and every
-MAVLink packet in it from the vehicle (and, optionally, to it) is written to the tlog: an 8-byte
-big-endian timestamp (microseconds since the Unix epoch, lowest 2 bits cleared as QGroundControl
-does) followed by the packet. Datagrams that batch several packets are split, so pymavlink and
-QGroundControl read the log packet by packet.
+the vehicle talks (any form of ``flight.links.LINK_FORMS``: ``udpin://0.0.0.0:14540``, the relay
+listens there, as MAVSDK would; ``udpout://HOST:PORT``, it sends to the vehicle there;
+``tcp://HOST:PORT`` / ``tcpout://``, it connects, e.g. to ArduPilot SITL on 5760; ``tcpin://``,
+it waits for the vehicle to connect; ``serial:///dev/ttyUSB0:57600``, a radio or USB) and MAVSDK
+connects to the relay over UDP on a free loopback port (``mavsdk_url``). UDP datagrams are
+forwarded unchanged; a TCP or serial byte stream is split into packets by pymavlink's parser
+and each packet goes to MAVSDK as one datagram (bytes that are no MAVLink packet, line noise on
+a radio, are dropped as a router would). Every MAVLink packet from the vehicle (and, optionally,
+to it) is written to the tlog: an 8-byte big-endian timestamp (microseconds since the Unix
+epoch, lowest 2 bits cleared as QGroundControl does) followed by the packet. Datagrams that
+batch several packets are split, so pymavlink and QGroundControl read the log packet by packet.
 """
 from __future__ import annotations
 
@@ -17,77 +21,48 @@ import struct
 import threading
 import time
 from pathlib import Path
-from urllib.parse import urlparse
 
 from pymavlink.dialects.v20 import common as mavlink
 
-from flight.errors import FlightError
+from flight.links import LINK_FORMS, LinkSpec, link_filenos, open_link, parse_link_url
 
-
-def parse_udp_url(url: str) -> tuple[str, str, int]:
-    """``udpin://HOST:PORT`` / ``udp://HOST:PORT`` (listen) or ``udpout://HOST:PORT`` (send to)
-    -> (mode, host, port). Anything else is a FlightError saying what is supported."""
-    u = urlparse(url)
-    scheme = u.scheme.lower()
-    if scheme not in ("udpin", "udp", "udpout"):
-        raise FlightError(f"connection URL {url!r}: the tlog relay needs udpin://HOST:PORT or udpout://HOST:PORT")
-    try:
-        port = u.port
-    except ValueError:
-        port = None
-    if not port:
-        raise FlightError(f"connection URL {url!r} has no valid port")
-    host = u.hostname or ("0.0.0.0" if scheme != "udpout" else "127.0.0.1")
-    return ("out" if scheme == "udpout" else "in"), host, int(port)
+__all__ = ["MavlinkProxy", "parse_link_url", "LINK_FORMS", "LinkSpec"]
 
 
 class _Splitter:
-    """Splits datagrams into MAVLink packets (v1 and v2) for the log."""
+    """Splits datagrams or a byte stream into MAVLink packets (v1 and v2; messages outside the
+    common dialect pass as pymavlink's unknown messages with their bytes)."""
 
     def __init__(self):
         self.mav = mavlink.MAVLink(None)
         self.mav.robust_parsing = True
 
-    def packets(self, data: bytes) -> list[bytes]:
-        out = []
+    def packets(self, data: bytes, stream: bool = False) -> list[bytes]:
+        """The packets completed by ``data`` (a stream's packet may span reads: the parser keeps
+        the partial one). A datagram the parser chokes on is logged whole; stream bytes are not
+        (they are no packet)."""
         try:
             msgs = self.mav.parse_buffer(data) or []
         except Exception:
-            return [data]
-        for m in msgs:
-            if m.get_type() == "BAD_DATA":
-                continue
-            out.append(bytes(m.get_msgbuf()))
-        return out
+            return [] if stream else [data]
+        return [bytes(m.get_msgbuf()) for m in msgs if m.get_type() != "BAD_DATA"]
 
 
 class MavlinkProxy:
     """Start with ``start()``; ``mavsdk_url`` is where MAVSDK connects; ``close()`` ends it."""
 
     def __init__(self, url: str, tlog_path: str | Path | None = None, record_uplink: bool = False):
-        self.mode, self.host, self.port = parse_udp_url(url)
+        self.spec = parse_link_url(url)
         self.url = url
         self.tlog_path = Path(tlog_path) if tlog_path else None
         self.record_uplink = record_uplink
-        self._vehicle_sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
-        self._vehicle_sock.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
-        try:
-            if self.mode == "in":
-                self._vehicle_sock.bind((self.host, self.port))
-                self.vehicle_addr = None
-            else:
-                self._vehicle_sock.bind(("0.0.0.0", 0))
-                self.vehicle_addr = (socket.gethostbyname(self.host), self.port)
-        except OSError as exc:
-            self._vehicle_sock.close()
-            raise FlightError(f"cannot listen on {self.host}:{self.port} for the vehicle ({url}): {exc}") from exc
+        self._link = open_link(self.spec)
         self._gcs_sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
         self._gcs_sock.bind(("127.0.0.1", 0))
-        for sk in (self._vehicle_sock, self._gcs_sock):   # bursts at high speed-up must not be dropped
-            try:
-                sk.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, 4 << 20)
-            except OSError:
-                pass
+        try:
+            self._gcs_sock.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, 4 << 20)
+        except OSError:
+            pass
         probe = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
         probe.bind(("127.0.0.1", 0))
         self.mavsdk_port = probe.getsockname()[1]
@@ -106,6 +81,16 @@ class MavlinkProxy:
     def mavsdk_url(self) -> str:
         return f"udpin://127.0.0.1:{self.mavsdk_port}"
 
+    @property
+    def link_error(self) -> str | None:
+        """Why the vehicle link is down (a TCP peer not listening, a serial port gone), if it is."""
+        return getattr(self._link, "error", None)
+
+    @property
+    def vehicle_addr(self):
+        """Where a UDP vehicle was heard from / is sent to (None before it spoke)."""
+        return getattr(self._link, "peer", None)
+
     def start(self) -> "MavlinkProxy":
         if self.tlog_path is not None:
             self.tlog_path.parent.mkdir(parents=True, exist_ok=True)
@@ -123,46 +108,54 @@ class MavlinkProxy:
                 self._file.write(struct.pack(">Q", ts) + p)
             self.stats["logged"] += len(packets)
 
-    def _run(self) -> None:
-        socks = [self._vehicle_sock, self._gcs_sock]
-        while not self._stop.is_set():
+    def _from_vehicle(self, data: bytes) -> None:
+        self.last_vehicle_rx = time.monotonic()
+        self.stats["from_vehicle"] += 1
+        packets = self._down.packets(data, stream=self._link.stream)
+        self._log(packets)
+        for chunk in (packets if self._link.stream else [data]):
             try:
-                r, _, _ = select.select(socks, [], [], 0.1)
+                self._gcs_sock.sendto(chunk, self._mavsdk_addr)
+            except OSError:
+                pass
+
+    def _to_vehicle(self, data: bytes) -> None:
+        if not self._link.connected:
+            return     # the vehicle has not spoken (UDP) or is not connected (TCP): nowhere to send
+        self.stats["to_vehicle"] += 1
+        if self.record_uplink:
+            self._log(self._up.packets(data))
+        self._link.write(data)
+
+    def _run(self) -> None:
+        while not self._stop.is_set():
+            self._link.maintain()
+            vehicle_fds = link_filenos(self._link)
+            try:
+                r, _, _ = select.select([self._gcs_sock.fileno()] + vehicle_fds, [], [], 0.1)
             except (OSError, ValueError):
-                return
-            for s in r:
-                try:
-                    data, addr = s.recvfrom(65535)
-                except OSError:
-                    continue
-                if s is self._vehicle_sock:
-                    if self.mode == "in":
-                        self.vehicle_addr = addr
-                    self.last_vehicle_rx = time.monotonic()
-                    self.stats["from_vehicle"] += 1
-                    self._log(self._down.packets(data))
+                if self._stop.is_set():
+                    return
+                continue     # a descriptor closed under us (a TCP peer went away): select again
+            for fd in r:
+                if fd == self._gcs_sock.fileno():
                     try:
-                        self._gcs_sock.sendto(data, self._mavsdk_addr)
+                        data, _ = self._gcs_sock.recvfrom(65535)
                     except OSError:
-                        pass
+                        continue
+                    self._to_vehicle(data)
                 else:
-                    if self.vehicle_addr is None:
-                        continue     # the vehicle has not spoken yet: nowhere to send
-                    self.stats["to_vehicle"] += 1
-                    if self.record_uplink:
-                        self._log(self._up.packets(data))
-                    try:
-                        self._vehicle_sock.sendto(data, self.vehicle_addr)
-                    except OSError:
-                        pass
+                    data = self._link.read()
+                    if data:
+                        self._from_vehicle(data)
 
     def close(self) -> None:
         self._stop.set()
         if self._thread is not None:
             self._thread.join(2.0)
-        for s in (self._vehicle_sock, self._gcs_sock):
+        for closer in (self._link.close, self._gcs_sock.close):
             try:
-                s.close()
+                closer()
             except OSError:
                 pass
         with self._lock:

@@ -7,8 +7,9 @@ simulator with terrain stands on the real floor), and, for the vehicles started 
 
 Spec strings (CLI ``--vehicle``, service vehicle kinds):
 ``builtin`` (or None) the built-in vehicle; ``px4-sitl`` a fresh PX4 SITL SIH per flight from
-``$CORRIDOR_PX4_SITL``; anything with ``://`` (``udpin://0.0.0.0:14540``, ``tcp://...``,
-``serial:///dev/ttyACM0:57600``) a vehicle somebody else started.
+``$CORRIDOR_PX4_SITL``; a MAVLink URL in one of ``flight.links.LINK_FORMS``
+(``udpin://0.0.0.0:14540``, ``tcp://127.0.0.1:5760``, ``serial:///dev/ttyACM0:57600``) a vehicle
+somebody else started.
 """
 from __future__ import annotations
 
@@ -38,11 +39,13 @@ def vehicle_kind(spec: str | None) -> str:
         return BUILTIN
     if spec == PX4_SITL:
         return PX4_SITL
-    if "://" in spec:
-        return "url"
     from flight.errors import FlightError
+    from flight.links import LINK_FORMS, parse_link_url
 
-    raise FlightError(f"vehicle {spec!r}: give 'builtin', 'px4-sitl' or a MAVLink URL such as udpin://0.0.0.0:14540")
+    if "://" in spec:
+        parse_link_url(spec)     # a bad URL fails here, before any planning, naming the accepted forms
+        return "url"
+    raise FlightError(f"vehicle {spec!r}: give 'builtin', 'px4-sitl' or a MAVLink URL: " + ", ".join(LINK_FORMS))
 
 
 @contextlib.contextmanager

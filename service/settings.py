@@ -22,6 +22,19 @@ class VehicleConfig(BaseModel):
     url: str = "udp://127.0.0.1:14540"
     description: str = ""
 
+    @field_validator("url")
+    @classmethod
+    def _mavlink_url(cls, v: str) -> str:
+        """A vehicle URL the relay cannot open fails at start-up, naming the accepted forms."""
+        from flight.errors import FlightError
+        from flight.links import parse_link_url
+
+        try:
+            parse_link_url(v)
+        except FlightError as exc:
+            raise ValueError(str(exc)) from None
+        return v
+
 
 def _default_workers() -> int:
     return max(os.cpu_count() or 1, 1)

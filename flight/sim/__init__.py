@@ -3,7 +3,8 @@ SITL (see ``flight.sim.server``), flying a PX4-like multicopter model (``flight.
 
 ``launch_vehicle(...)`` starts it as a subprocess and returns a handle with the connection URL a
 client should use (``udpin://127.0.0.1:<port>``: the vehicle sends to that port, as PX4 SITL
-sends to 14540) and ``stop()``. ``corridor sim`` runs it in the foreground.
+sends to 14540; with ``link="tcpin://127.0.0.1:0"`` it listens on TCP like ArduPilot SITL and
+the URL is ``tcp://127.0.0.1:<port>``) and ``stop()``. ``corridor sim`` runs it in the foreground.
 """
 from __future__ import annotations
 
@@ -38,8 +39,15 @@ class VehicleHandle:
     options: dict = field(default_factory=dict)
 
     @property
-    def url(self) -> str:
-        return f"udpin://127.0.0.1:{self.gcs_port}"
+    def url(self) -> str | None:
+        """Where a client connects: UDP by default, the TCP port it listens on with a ``tcpin``
+        link; a serial vehicle's client opens the other end of the cable (None here)."""
+        link = self.options.get("link")
+        if not link:
+            return f"udpin://127.0.0.1:{self.gcs_port}"
+        if link.startswith("tcpin://"):
+            return f"tcp://127.0.0.1:{self.vehicle_port}"
+        return None
 
     def alive(self) -> bool:
         return self.process.poll() is None
@@ -67,9 +75,10 @@ def launch_vehicle(gcs_port: int | None = None, speedup: float = 1.0, noise: flo
                    home: tuple[float, float, float] | None = None, params: dict | None = None,
                    reject_upload: str | int | None = None, deny_arming: bool = False,
                    link_loss_after_s: float | None = None, no_home: bool = False,
-                   gcs_host: str = "127.0.0.1", timeout_s: float = 20.0) -> VehicleHandle:
+                   gcs_host: str = "127.0.0.1", timeout_s: float = 20.0, link: str | None = None) -> VehicleHandle:
     """Start the built-in vehicle in a subprocess that sends to ``gcs_host:gcs_port`` (a free
-    port by default) and wait until it runs. Fault options are for testing clients."""
+    port by default) and wait until it runs. Fault options are for testing clients; ``link`` as
+    ``corridor sim --link`` (a ``tcpin://`` or ``serial://`` URL instead of UDP)."""
     port = gcs_port or free_udp_port(gcs_host)
     cmd = [sys.executable, "-m", "flight.sim", "--gcs-host", gcs_host, "--gcs-port", str(port),
            "--speedup", repr(float(speedup)), "--noise", repr(float(noise)), "--seed", str(int(seed)),
@@ -86,6 +95,8 @@ def launch_vehicle(gcs_port: int | None = None, speedup: float = 1.0, noise: flo
         cmd += ["--link-loss-after", repr(float(link_loss_after_s))]
     if no_home:
         cmd += ["--no-home"]
+    if link:
+        cmd += ["--link", link]
     env = dict(os.environ)
     root = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
     env["PYTHONPATH"] = root + (os.pathsep + env["PYTHONPATH"] if env.get("PYTHONPATH") else "")
@@ -105,7 +116,7 @@ def launch_vehicle(gcs_port: int | None = None, speedup: float = 1.0, noise: flo
     info = dict(kv.split("=", 1) for kv in line.split()[1:])
     return VehicleHandle(proc, port, int(info.get("port", 0)), float(speedup),
                          {"noise": noise, "seed": seed, "reject_upload": reject_upload, "deny_arming": deny_arming,
-                          "link_loss_after_s": link_loss_after_s, "no_home": no_home})
+                          "link_loss_after_s": link_loss_after_s, "no_home": no_home, "link": link})
 
 
 __all__ = ["launch_vehicle", "VehicleHandle", "free_udp_port"]

@@ -13,6 +13,9 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--gcs-port", type=int, default=14540, help="ground station port the vehicle sends to (PX4 SITL: 14540)")
     p.add_argument("--port", type=int, default=0, help="the vehicle's own UDP port (default: any free port; PX4 SITL uses 14580)")
     p.add_argument("--bind", default="127.0.0.1", help="address the vehicle binds to")
+    p.add_argument("--link", default=None, metavar="tcpin://HOST:PORT|serial:///dev/DEVICE[:BAUD]",
+                   help="speak over TCP (listen for the ground station, as ArduPilot SITL does on 5760) or a serial "
+                        "port instead of UDP")
     p.add_argument("--speedup", type=float, default=1.0, help="simulated seconds per wall second")
     p.add_argument("--noise", type=float, default=0.0, help="disturbance level: 0 off, 1 SIH-like (0.3-0.4 m RMS vs setpoint)")
     p.add_argument("--seed", type=int, default=0)
@@ -42,7 +45,8 @@ def run(args: argparse.Namespace) -> int:
                     deny_arming=args.deny_arming, link_loss_after_s=args.link_loss_after, no_home=args.no_home)
     try:
         srv = VehicleServer(bind=(args.bind, args.port), target=(args.gcs_host, args.gcs_port), home=home,
-                            speedup=args.speedup, noise=args.noise, seed=args.seed, params=params, faults=faults)
+                            speedup=args.speedup, noise=args.noise, seed=args.seed, params=params, faults=faults,
+                            link=args.link)
     except (KeyError, ValueError, OSError) as exc:
         sys.stderr.write(f"corridor sim: {exc}\n")
         return 2
@@ -65,7 +69,8 @@ def run(args: argparse.Namespace) -> int:
                 return True
         return stop["flag"]
 
-    print(f"READY port={srv.port} gcs={args.gcs_host}:{args.gcs_port} speedup={args.speedup}", flush=True)
+    where = args.link or f"udp:{args.gcs_host}:{args.gcs_port}"
+    print(f"READY port={srv.port} gcs={where} speedup={args.speedup}", flush=True)
     srv.run(duration_s=args.duration, stop=should_stop)
     return 0
 

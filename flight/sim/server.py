@@ -1,7 +1,10 @@
 """The built-in vehicle's MAVLink 2 endpoint: a UDP socket that speaks to a ground station the
 way PX4 SITL does (system 1, component 1, PX4 autopilot, PX4 custom modes; it sends from its
 own port to the GCS port, 14540 by default, and answers whoever talks to it), serving the
-mission, parameter and command protocols and streaming telemetry in *simulated* time.
+mission, parameter and command protocols and streaming telemetry in *simulated* time. With
+``link`` it speaks over TCP instead (``tcpin://HOST:PORT``: it listens for the ground station,
+as ArduPilot SITL does on 5760) or a serial port (``serial:///dev/DEVICE:BAUD``), through the
+same ``flight.links`` the tlog relay uses.
 
 pymavlink does the encoding (it is the reference MAVLink implementation in Python and lets the
 vehicle send exactly PX4's messages: MAVSDK's server plugins would make MAVSDK the vehicle and
@@ -21,13 +24,14 @@ from __future__ import annotations
 
 import math
 import select
-import socket
 import time
 from dataclasses import dataclass, field
 
 from pymavlink.dialects.v20 import common as mavlink
 
+from flight.errors import FlightError
 from flight.geo import GeoPoint
+from flight.links import UdpLink, link_filenos, open_link, parse_link_url
 from flight.sim.commands import COMMAND_HANDLERS
 from flight.sim.model import Multicopter, Noise
 from flight.sim.params import ParamStore
@@ -87,17 +91,14 @@ class _Sock:
 class VehicleServer:
     def __init__(self, bind: tuple[str, int] = ("127.0.0.1", 0), target: tuple[str, int] = ("127.0.0.1", 14540),
                  home: GeoPoint = DEFAULT_HOME, speedup: float = 1.0, noise: float = 0.0, seed: int = 0,
-                 dt: float = 0.02, params: dict | None = None, faults: Faults | None = None, log=None):
+                 dt: float = 0.02, params: dict | None = None, faults: Faults | None = None, log=None,
+                 link: str | None = None):
         self.model = Multicopter(home, ParamStore(params), dt=dt, noise=Noise(level=noise, seed=seed))
         self.speedup = float(speedup)
         if not self.speedup > 0:
             raise ValueError("speedup must be > 0")
         self.faults = faults or Faults()
-        self.sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
-        self.sock.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
-        self.sock.bind(bind)
-        self.sock.setblocking(False)
-        self.peer = target
+        self.link = self._open_link(link, bind, target)
         self.mav = M.MAVLink(_Sock(self), srcSystem=1, srcComponent=1)
         self.mav.robust_parsing = True
         self.intervals = dict(DEFAULT_STREAMS)
@@ -112,19 +113,36 @@ class VehicleServer:
         self.gcs = (255, 190)
         self._mission_valid_t = 0.0   # vehicle time from which a new upload may be flown
 
+    @staticmethod
+    def _open_link(link: str | None, bind: tuple[str, int], target: tuple[str, int]):
+        """UDP to ``target`` (answering whoever talks) by default; ``link`` a ``tcpin://`` or
+        ``serial://`` URL (ValueError for another form: the vehicle does not dial out)."""
+        if link is None:
+            return UdpLink(bind, target, follow_sender=True)
+        try:
+            spec = parse_link_url(link, any_port=True)
+            if spec.kind not in ("tcpin", "serial"):
+                raise FlightError(f"vehicle link {link!r}: the built-in vehicle listens (tcpin://HOST:PORT) or "
+                                  "uses a serial port (serial:///dev/DEVICE[:BAUD]); UDP is the default")
+            return open_link(spec)
+        except FlightError as exc:
+            raise ValueError(str(exc)) from None
+
     @property
     def port(self) -> int:
-        return self.sock.getsockname()[1]
+        """The vehicle's own UDP port, or the TCP port it listens on (0 on a serial link)."""
+        return int(getattr(self.link, "local_port", 0))
+
+    @property
+    def peer(self):
+        return getattr(self.link, "peer", None)
 
     # ---- I/O --------------------------------------------------------------------------------
     def _send_raw(self, buf: bytes) -> None:
-        if self._silent or self.peer is None:
+        if self._silent or not self.link.connected:
             return
-        try:
-            self.sock.sendto(buf, self.peer)
-            self.stats["tx"] += 1
-        except OSError:
-            pass
+        self.link.write(buf)
+        self.stats["tx"] += 1
 
     def send(self, msg) -> None:
         self.mav.send(msg)
@@ -134,19 +152,20 @@ class VehicleServer:
         return int(round(self.model.s.t * 1000.0))
 
     def _poll(self, timeout: float) -> None:
-        r, _, _ = select.select([self.sock], [], [], max(timeout, 0.0))
+        fds = link_filenos(self.link)
+        if not fds:                      # a serial port that went away: nothing to wait on
+            time.sleep(max(timeout, 0.0))
+            return
+        r, _, _ = select.select(fds, [], [], max(timeout, 0.0))
         if not r:
             return
         while True:
-            try:
-                data, addr = self.sock.recvfrom(65535)
-            except (BlockingIOError, InterruptedError):
-                return
-            except OSError:
+            data = self.link.read()
+            if not data:
                 return
             if self._silent:
                 continue
-            self.peer = addr
+            addr = self.peer
             try:
                 msgs = self.mav.parse_buffer(data) or []
             except Exception:  # a malformed datagram must not stop the vehicle
