@@ -243,6 +243,6 @@ def replay_tlog(tlog: str | Path, plan: str | Path | dict, *, map=None, profile:
         d.mkdir(parents=True, exist_ok=True)
         (d / "report.json").write_text(json.dumps(rep, indent=1))
         flight.track.to_csv(d / "track.csv")
-        save_report_png(analysis, d / "report.png", map=m)
+        save_report_png(analysis, d / "report.png", map=m, threshold_m=max_xte)
         files = {"report": str(d / "report.json"), "track": str(d / "track.csv"), "png": str(d / "report.png")}
     return ReplayResult(rep, not failures, failures, analysis, flight, mission, files, notes)

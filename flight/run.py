@@ -182,7 +182,7 @@ def _write_report(out: Path, mission: Mission, res: FlightResult | None, failure
     (out / "mission_items.json").write_text(json.dumps({"items": items_to_json(mission.items)}, indent=1))
     uav_radius = plan.get("uav_radius") if isinstance(plan, dict) else None
     analysis = analyse(track, mission, map=map, uav_radius=uav_radius)
-    png = save_report_png(analysis, out / "report.png", map=map)
+    png = save_report_png(analysis, out / "report.png", map=map, threshold_m=TARGET_MAX_XTE_M)
     rep = dict(analysis.report)
     aborted = bool(res is not None and res.aborted)
     rep["completed"] = failure is None and not aborted

@@ -207,3 +207,39 @@ def test_lagging_mission_progress_on_a_dense_path():
     lag = int(1.0 / 0.05)
     tr.mission_seq = np.concatenate([np.zeros(lag, dtype=int), tr.mission_seq[:-lag]])
     assert tracking_report(tr, m)["cross_track"]["max_m"] < 0.01
+
+
+def test_report_picture_shows_centimetre_errors_coloured_by_error(tmp_path):
+    """3 cm off on one leg of a 10 m square: the colours are the report's errors (cm), the
+    close-up and the error axis are scaled to the errors, not to the corridor, and the threshold
+    line and the inspection points are on the error plot."""
+    from flight.report import report_figure
+
+    m = square_mission()
+    a = analyse(fly(m, lambda k, p: np.array([0.0, 0.03, 0.0]) if k == 1 and 2.0 < p[0] < 8.0 else 0.0), m)
+    assert a.report["cross_track"]["max_m"] == pytest.approx(0.03, abs=1e-9)
+    fig, ax = report_figure(a, threshold_m=0.05)
+    for name in ("top", "zoom_top", "zoom_side"):
+        coloured = [c for c in ax[name].collections if c.get_array() is not None]
+        assert len(coloured) == 1, name
+        np.testing.assert_allclose(coloured[0].get_array(), 100 * a.xte)      # colour = the error in cm
+        assert coloured[0].get_clim() == (0.0, pytest.approx(3.0))
+    # the close-up spans a few times the worst error around it (cm), not the 10 m square
+    lo, hi = ax["zoom_top"].get_xlim()
+    assert lo == pytest.approx(-9.0) and hi == pytest.approx(9.0)
+    assert ax["top"].get_xlim()[1] - ax["top"].get_xlim()[0] > 10.0           # the overview shows the whole square
+    assert "cm" in ax["colorbar"].get_ylabel()
+    # error over time in cm: the axis covers the max error and the 5 cm threshold line, no more
+    err = ax["err"]
+    lines = {ln.get_label(): ln for ln in err.get_lines()}
+    np.testing.assert_allclose(lines["cross-track 3-D"].get_ydata(), 100 * a.xte)
+    assert list(lines["threshold 5 cm"].get_ydata()) == [5.0, 5.0]
+    assert err.get_ylim() == (0.0, pytest.approx(5.6))
+    marks = {t.get_text() for t in err.texts}
+    assert {"start", "P1", "end"} <= marks                                       # inspection points marked
+    # a far threshold is named, not drawn: the 3 cm curve keeps the axis
+    _, ax2 = report_figure(a, threshold_m=1.0)
+    assert ax2["err"].get_ylim() == (0.0, pytest.approx(3.36))
+    assert any("threshold 100 cm (above this axis)" in t.get_text() for t in ax2["err"].texts)
+    fig.savefig(tmp_path / "r.png")
+    assert (tmp_path / "r.png").stat().st_size > 10_000

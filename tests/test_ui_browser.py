@@ -150,6 +150,17 @@ def test_plan_fly_stop_and_report(page, server, tmp_path):
     xte = page.evaluate("({n: document.getElementById('xte').data[0].y.length, "
                         "shapes: document.getElementById('xte').layout.shapes.length})")
     assert xte["n"] > 100 and xte["shapes"] >= 1 + 5  # threshold line + start, 3 inspection points, end
+    # centimetres made visible: the 3-D track is coloured by the report's errors (cm) and the
+    # error plot's axis is scaled to them (cm), not to metres
+    flight_id = _text(page, "#flight-status").split()[1].rstrip(":")
+    series = server.client().get(f"/flights/{flight_id}/series?max_points=2000").json()
+    cm = [100 * e for e in series["xte"]]
+    drawn = page.evaluate("document.getElementById('scene3d').data.find(t => t.name === 'flown track').line.color")
+    assert drawn == pytest.approx(cm)
+    y_top = page.evaluate("document.getElementById('xte').layout.yaxis.range[1]")
+    thr_cm = 100 * series["threshold_m"]
+    assert y_top == pytest.approx(1.12 * (max(max(cm), thr_cm) if thr_cm <= 2 * max(cm) else max(cm)))
+    assert page.evaluate("document.getElementById('xte').data[0].y") == pytest.approx(cm)
     marks["flown"] = time.time() - t0
     page.wait_for_timeout(500)
     page.screenshot(path=str(shot), full_page=True)
@@ -214,3 +225,48 @@ def test_upload_a_point_cloud(page, server, tmp_path):
                            timeout=120_000)
     assert [r.split()[0] for r in page.locator("#points-table tbody tr").all_inner_texts()] == ["start", "end"]
     assert page.foreign == [] and page.errors == []
+
+
+def test_token_only_server_asks_for_the_token(browser, tmp_path):
+    """A server without public reads (the default): the page says it needs the token, refuses a
+    wrong one with the reason, and with the right one lists the scenes and the plans, opens a
+    plan and downloads its .plan with the token."""
+    import json
+
+    with ServerProcess(tmp_path / "data", workers=1) as srv:
+        assert srv.anon_client().get("/maps").status_code == 401          # reads need the token here
+        with srv.client() as c:
+            plan_id = c.post("/plans", json={"map_id": "scene1", "population": 8, "iterations": 4, "waypoints": 4}).json()["id"]
+        assert srv.wait_plan(plan_id)["status"] == "done"
+        ctx = browser.new_context(viewport={"width": 1400, "height": 1000}, accept_downloads=True)
+        pg = ctx.new_page()
+        errors = []
+        pg.on("pageerror", lambda e: errors.append(str(e)))
+        try:
+            pg.goto(srv.base + "/")
+            pg.wait_for_selector("body[data-token='needed']", timeout=120_000)
+            assert "needs the API token" in _text(pg, "#message")
+            assert pg.locator("#map-select option").count() == 0
+            pg.fill("#token", "not-the-token")
+            pg.press("#token", "Enter")
+            _wait_text(pg, "#message", "refused this API token", 60)
+            pg.fill("#token", srv.token)
+            pg.press("#token", "Enter")
+            pg.wait_for_selector("body[data-ready='1']", timeout=120_000)
+            assert pg.get_attribute("body", "data-token") == "given" and not pg.is_visible("#message")
+            maps = pg.eval_on_selector_all("#map-select option", "os => os.map(o => o.value)")
+            assert {"scene1", "scene2", "scene3"} <= set(maps)
+            pg.wait_for_function("document.getElementById('scene3d').data && document.getElementById('scene3d').data"
+                                 ".some(t => (t.name || '').startsWith('occupied voxels'))", timeout=120_000)
+            assert plan_id in pg.eval_on_selector_all("#plan-select option", "os => os.map(o => o.value)")
+            pg.select_option("#plan-select", plan_id)
+            _wait_text(pg, "#plan-status", "done", 120)
+            pg.wait_for_function("document.getElementById('scene3d').data.some(t => t.name === 'planned path')",
+                                 timeout=60_000)
+            with pg.expect_download(timeout=60_000) as dl:
+                pg.click("#dl-plan")
+            doc = json.loads(Path(dl.value.path()).read_text())
+            assert doc["fileType"] == "Plan" and dl.value.suggested_filename == f"{plan_id}.plan"
+            assert errors == []
+        finally:
+            ctx.close()

@@ -44,6 +44,7 @@ class SeriesOut(BaseModel):
     flown: list[list[float]] = Field(description="airborne track, map frame, decimated to max_points")
     t: list[float] = Field([], description="mission-window sample times, s since arming")
     xte: list[float] = Field([], description="3-D cross-track error per sample, metres")
+    window: list[list[float]] = Field([], description="map-frame position of each xte sample (for colouring the track by error)")
     leg: list[int] = Field([], description="leg index per sample")
     threshold_m: float | None = Field(None, description="the report's max cross-track target")
     inspection: list[dict] = Field([], description="start, inspection and end points: kind, index, t_closest_s, closest_3d_m")
@@ -142,6 +143,7 @@ def _done_series(row: dict, plan: dict, m, d: Path, max_points: int) -> SeriesOu
     return SeriesOut(flight_id=row["id"], status=row["status"], complete=True,
                      flown=np.round(_decimate(a.flown_map, max_points), 3).tolist(),
                      t=np.round(a.t[idx], 3).tolist(), xte=np.round(a.xte[idx], 4).tolist(),
+                     window=np.round(a.window_map[idx], 3).tolist() if a.window_map is not None else [],
                      leg=a.leg[idx].astype(int).tolist(), threshold_m=TARGET_MAX_XTE_M, inspection=insp)
 
 

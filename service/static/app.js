@@ -1,22 +1,26 @@
 // corridor-planner operator page: a client of the public REST API (the same calls as curl or
-// the CLI), drawing with plotly. Reads are open; writes send "Authorization: Bearer <token>".
+// the CLI), drawing with plotly. Every request sends "Authorization: Bearer <token>" once the
+// token is entered: writes always need it, reads too unless the server opens them
+// (CORRIDOR_PUBLIC_READS=1). A server that wants it for reads puts the page in the
+// "token needed" state (body[data-token="needed"]) until a token it accepts is entered.
 "use strict";
 
 const $ = (id) => document.getElementById(id);
 const state = {
   maps: {}, mapId: null, voxels: null, points: [],   // points: [{kind, xyz}]
   plan: null, planSource: null, reference: null,
-  flight: null, flightTimer: null, seriesBusy: false, flown: null,
+  flight: null, flightTimer: null, seriesBusy: false, flown: null, flownErr: null,
 };
 
 // ---------------------------------------------------------------------------------- API
 function token() { return $("token").value.trim(); }
 
+function authHeaders() { return token() ? { Authorization: "Bearer " + token() } : {}; }
+
 async function api(method, path, body, opts = {}) {
-  const headers = {};
-  if (method !== "GET") {
-    if (!token()) throw new Error("enter the API token first (corridor serve printed it; or CORRIDOR_API_TOKEN)");
-    headers["Authorization"] = "Bearer " + token();
+  const headers = authHeaders();
+  if (method !== "GET" && !token()) {
+    throw new Error("enter the API token first (corridor serve printed it; or CORRIDOR_API_TOKEN)");
   }
   let payload = body;
   if (body !== undefined && !(body instanceof FormData)) {
@@ -33,6 +37,53 @@ async function api(method, path, body, opts = {}) {
     throw err;
   }
   return data;
+}
+
+// Server-Sent Events with the token: EventSource cannot send headers, so the stream is read
+// with fetch. onEvent(name, data) per event; onEnd() once when the stream ends or fails.
+function openEvents(path, onEvent, onEnd) {
+  const ctl = new AbortController();
+  let closed = false;
+  const finish = () => { if (!closed) { closed = true; onEnd(); } };
+  (async () => {
+    try {
+      const r = await fetch(path, { headers: { ...authHeaders(), Accept: "text/event-stream" }, signal: ctl.signal });
+      if (!r.ok || !r.body) throw new Error(`HTTP ${r.status}`);
+      const reader = r.body.getReader(), dec = new TextDecoder();
+      let buf = "";
+      for (;;) {
+        const { value, done } = await reader.read();
+        if (done) break;
+        buf += dec.decode(value, { stream: true }).replace(/\r\n/g, "\n");
+        let cut;
+        while ((cut = buf.indexOf("\n\n")) >= 0) {
+          const block = buf.slice(0, cut); buf = buf.slice(cut + 2);
+          let name = "message"; const data = [];
+          for (const line of block.split("\n")) {
+            if (line.startsWith("event:")) name = line.slice(6).trim();
+            else if (line.startsWith("data:")) data.push(line.slice(5).replace(/^ /, ""));
+          }
+          if (data.length && !closed) onEvent(name, data.join("\n"));
+        }
+      }
+    } catch (e) { /* aborted or dropped: the plan is read once more in onEnd */ }
+    finish();
+  })();
+  return { close() { closed = true; ctl.abort(); } };
+}
+
+// A download link whose file needs the token: fetched with it and saved from a blob (a plain
+// link cannot send the header). The href stays the API path (what curl would fetch).
+async function download(ev) {
+  ev.preventDefault();
+  const a = ev.currentTarget;
+  const r = await fetch(a.getAttribute("href"), { headers: authHeaders() });
+  if (!r.ok) throw new Error(`GET ${a.getAttribute("href")}: HTTP ${r.status} ${describe(await r.text())}`);
+  const url = URL.createObjectURL(await r.blob());
+  const tmp = document.createElement("a");
+  tmp.href = url; tmp.download = a.dataset.filename || a.getAttribute("download") || "download";
+  document.body.appendChild(tmp); tmp.click(); tmp.remove();
+  setTimeout(() => URL.revokeObjectURL(url), 60000);
 }
 
 function describe(data) {
@@ -96,7 +147,15 @@ function traces3d() {
   if (state.plan && state.plan.result) {
     out.push(line3d(state.plan.result.waypoints, "planned path", "#1f6feb", 5));
   }
-  if (state.flown && state.flown.length) {
+  if (state.flownErr && state.flownErr.window.length) {
+    // the report's samples, coloured by their cross-track error (cm): centimetres show as colour
+    // where the 3-D view cannot separate the two lines
+    const w = state.flownErr.window, cm = state.flownErr.xte.map((e) => 100 * e);
+    out.push({ type: "scatter3d", mode: "lines", name: "flown track", x: w.map((p) => p[0]), y: w.map((p) => p[1]),
+      z: w.map((p) => p[2]), text: cm.map((c) => `cross-track ${c.toFixed(1)} cm`), hoverinfo: "text",
+      line: { width: 6, color: cm, colorscale: "Plasma", cmin: 0, cmax: Math.max(...cm, 0.5), showscale: true,
+        colorbar: { title: { text: "cross-track<br>error (cm)" }, len: 0.6, thickness: 14 } } });
+  } else if (state.flown && state.flown.length) {
     out.push(line3d(state.flown, "flown track", "#e65100", 4));
   }
   const colour = { start: "#2e7d32", inspection: "#f9a825", end: "#c62828" };
@@ -216,7 +275,7 @@ function drawConvergence(final) {
 
 async function startPlan() {
   const req = planRequest();
-  state.plan = null; state.reference = null; state.flown = null;
+  state.plan = null; state.reference = null; state.flown = null; state.flownErr = null;
   $("cost-table").innerHTML = ""; $("downloads").hidden = true; $("fly-btn").disabled = true;
   convergence = { x: [], y: [] };
   drawConvergence();
@@ -232,10 +291,14 @@ async function startPlan() {
 
 function watchPlan(id) {
   if (state.planSource) state.planSource.close();
-  const es = new EventSource(`/plans/${encodeURIComponent(id)}/events`);
-  state.planSource = es;
-  es.addEventListener("status", (ev) => {
-    const d = JSON.parse(ev.data);
+  let es = null;
+  const ended = () => {
+    // the stream ends when the plan ends (the server closes it): read the plan once then
+    if (state.planSource === es) { state.planSource = null; guard(() => planFinished(id))(); }
+  };
+  es = openEvents(`/plans/${encodeURIComponent(id)}/events`, (name, data) => {
+    if (name !== "status") return;
+    const d = JSON.parse(data);
     $("plan-progress").value = d.progress;
     $("plan-status").textContent = `plan ${id}: ${d.status} ${(100 * d.progress).toFixed(0)} %` +
       (d.best_cost != null ? `, best cost ${d.best_cost.toFixed(2)}` : "") + (d.error ? ` - ${d.error}` : "");
@@ -243,14 +306,10 @@ function watchPlan(id) {
       convergence.x.push(100 * d.progress); convergence.y.push(d.best_cost); drawConvergence();
     }
     if (["done", "failed", "cancelled"].includes(d.status)) {
-      es.close(); state.planSource = null;
-      guard(() => planFinished(id))();
+      es.close(); ended();
     }
-  });
-  es.onerror = () => {
-    // the stream ends when the plan ends (the server closes it): read the plan once then
-    if (state.planSource === es) { es.close(); state.planSource = null; guard(() => planFinished(id))(); }
-  };
+  }, ended);
+  state.planSource = es;
 }
 
 async function planFinished(id) {
@@ -284,8 +343,32 @@ async function planFinished(id) {
   $("fly-btn").disabled = false;
   drawConvergence(r.curve || []);
   draw3d();
+  loadPlans().catch(() => {});   // the list shows this plan's status and cost
   try { state.reference = await api("GET", `/plans/${encodeURIComponent(id)}/reference`); draw3d(); }
   catch (e) { showMessage(`reference path: ${e.message}`); }
+}
+
+async function loadPlans() {
+  const data = await api("GET", "/plans?limit=20");
+  $("plan-select").innerHTML = `<option value="">${data.plans.length ? "open a recent plan ..." : "no plans yet"}</option>` +
+    data.plans.map((p) => `<option value="${p.id}">${p.id} - ${p.map_id}, ${p.status}` +
+      `${p.best_cost != null ? ", cost " + p.best_cost.toFixed(2) : ""}</option>`).join("");
+}
+
+async function openPlan(id) {
+  if (!id) return;
+  const p = await api("GET", `/plans/${encodeURIComponent(id)}`);
+  if (p.map_id !== state.mapId && state.maps[p.map_id]) { $("map-select").value = p.map_id; await selectMap(p.map_id); }
+  const rq = p.request || {};
+  if (rq.start && rq.end) {
+    state.points = [{ kind: "start", xyz: [...rq.start] }, ...(rq.inspection_points || []).map((q) => ({ kind: "inspection", xyz: [...q] })),
+      { kind: "end", xyz: [...rq.end] }];
+    renderPoints();
+  }
+  state.planId = id; state.plan = null; state.reference = null; state.flown = null; state.flownErr = null;
+  if (["queued", "running"].includes(p.status)) {
+    $("cancel-plan-btn").disabled = false; $("plan-btn").disabled = true; watchPlan(id);
+  } else await planFinished(id);
 }
 
 async function cancelPlan() {
@@ -302,7 +385,7 @@ async function loadVehicles() {
 
 async function fly() {
   if (!state.plan) throw new Error("plan first: there is no finished plan to fly");
-  state.flown = null;
+  state.flown = null; state.flownErr = null;
   document.body.dataset.liveTrack = "0";  // live track updates drawn during this flight
   draw3d();
   const acc = await api("POST", "/flights", { plan_id: state.plan.id, vehicle: $("vehicle-select").value });
@@ -353,7 +436,9 @@ async function pollOnce(f) {
     try {
       const s = await api("GET", `/flights/${encodeURIComponent(f.id)}/series?max_points=2000`);
       if (s.flown.length) {
-        state.flown = s.flown; draw3d();
+        state.flown = s.flown;
+        state.flownErr = s.complete && s.window && s.window.length === s.xte.length ? { window: s.window, xte: s.xte } : null;
+        draw3d();
         if (!s.complete) document.body.dataset.liveTrack = String((+document.body.dataset.liveTrack || 0) + 1);
       }
       if (s.complete) drawXte(s);
@@ -383,25 +468,39 @@ function showReport(d) {
     `<tr><td>${l.name}</td><td>${l.samples}</td><td>${fmt(l.max_m)}</td><td>${fmt(l.rms_m)}</td><td>${fmt(l.p95_m)}</td></tr>`).join("");
   const id = encodeURIComponent(d.id);
   $("report-png").href = `/flights/${id}/report.png`; $("track-csv").href = `/flights/${id}/track`; $("tlog").href = `/flights/${id}/tlog`;
+  $("report-png").dataset.filename = `${d.id}-report.png`; $("track-csv").dataset.filename = `${d.id}-track.csv`;
+  $("tlog").dataset.filename = `${d.id}.tlog`;
   $("report-links").hidden = false;
 }
 
+// The error axis' top (cm): scaled to the errors, stretched to the threshold only when it is
+// within twice the largest error (as flight/report.py's picture: error_axis_top_cm)
+function errorAxisTop(maxCm, thrCm) {
+  let top = Math.max(maxCm, 0.5);
+  if (thrCm != null && thrCm <= 2 * top) top = Math.max(top, thrCm);
+  return 1.12 * top;
+}
+
 function drawXte(s) {
-  const thr = s.threshold_m;
+  const thr = s.threshold_m != null ? 100 * s.threshold_m : null;
+  const cm = s.xte.map((e) => 100 * e);
+  const top = errorAxisTop(cm.length ? Math.max(...cm) : 0, thr);
   const tMax = s.t.length ? s.t[s.t.length - 1] : 1;
-  const shapes = [];
-  if (thr != null) shapes.push({ type: "line", xref: "x", yref: "y", x0: s.t[0] || 0, x1: tMax, y0: thr, y1: thr,
+  const shapes = [], notes = [];
+  if (thr != null && thr <= top) shapes.push({ type: "line", xref: "x", yref: "y", x0: s.t[0] || 0, x1: tMax, y0: thr, y1: thr,
     line: { color: "#c62828", dash: "dash" } });
+  else if (thr != null) notes.push({ xref: "paper", yref: "paper", x: 1, y: 1, xanchor: "right", yanchor: "top", showarrow: false,
+    text: `threshold ${thr.toFixed(0)} cm (above this axis)`, font: { color: "#c62828", size: 11 } });
   const marks = s.inspection.filter((p) => p.t_closest_s != null);
   for (const p of marks) shapes.push({ type: "line", xref: "x", yref: "paper", x0: p.t_closest_s, x1: p.t_closest_s, y0: 0, y1: 1,
     line: { color: "#f9a825", width: 1 } });
-  const traces = [{ x: s.t, y: s.xte, mode: "lines", name: "cross-track error", line: { color: "#e65100" } },
-    { x: marks.map((p) => p.t_closest_s), y: marks.map((p) => p.closest_3d_m), mode: "markers+text", name: "points",
+  const traces = [{ x: s.t, y: cm, mode: "lines", name: "cross-track error", line: { color: "#e65100" } },
+    { x: marks.map((p) => p.t_closest_s), y: marks.map((p) => Math.min(100 * p.closest_3d_m, 0.95 * top)), mode: "markers+text", name: "points",
       text: marks.map((p) => p.kind === "inspection" ? `P${marks.filter((q) => q.kind === "inspection").indexOf(p) + 1}` : p.kind), textposition: "top center",
       marker: { color: "#f9a825", size: 8, symbol: "diamond" } }];
-  Plotly.react("xte", traces, { title: { text: `cross-track error over time (target < ${thr} m)`, font: { size: 13 } },
-    margin: { l: 55, r: 10, t: 35, b: 45 }, xaxis: { title: "t since arming (s)" }, yaxis: { title: "XTE (m)", rangemode: "tozero" },
-    shapes, showlegend: false }, { displaylogo: false, responsive: true });
+  Plotly.react("xte", traces, { title: { text: `cross-track error over time (target < ${thr != null ? thr.toFixed(0) : "-"} cm)`, font: { size: 13 } },
+    margin: { l: 55, r: 10, t: 35, b: 45 }, xaxis: { title: "t since arming (s)" }, yaxis: { title: "XTE (cm)", range: [0, top] },
+    shapes, annotations: notes, showlegend: false }, { displaylogo: false, responsive: true });
 }
 
 // ---------------------------------------------------------------------------------- start-up
@@ -413,9 +512,37 @@ async function algorithms() {
   } catch (e) { return ["gspsode"]; }
 }
 
+// Reads the server's data; a 401 means this server wants the token for reads too: the page
+// says so and waits for one (tokenChanged retries).
+async function connect() {
+  try {
+    await Promise.all([loadMaps(), loadVehicles(), loadPlans()]);
+  } catch (e) {
+    if (e.status !== 401) throw e;
+    document.body.dataset.token = "needed";
+    $("token").classList.add("needed");
+    $("token").focus();
+    showMessage(token() ? "The server refused this API token (HTTP 401): check it and enter it again above."
+      : "This server needs the API token to show maps, plans and flights: enter it in the API token field above " +
+        "(corridor serve printed it, or CORRIDOR_API_TOKEN) and press Enter.", "info");
+    return;
+  }
+  if (document.body.dataset.token === "needed") showMessage("");
+  document.body.dataset.token = token() ? "given" : "not needed for reads";
+  $("token").classList.remove("needed");
+  document.body.dataset.ready = "1";
+}
+
+async function tokenChanged() {
+  localStorage.setItem("corridor-token", token());
+  if (document.body.dataset.token === "needed") await connect();
+}
+
 async function init() {
   $("token").value = localStorage.getItem("corridor-token") || "";
-  $("token").addEventListener("change", () => localStorage.setItem("corridor-token", token()));
+  $("token").addEventListener("change", guard(tokenChanged));
+  $("plan-select").addEventListener("change", guard((e) => openPlan(e.target.value)));
+  for (const id of ["dl-plan", "dl-wpl", "report-png", "track-csv", "tlog"]) $(id).addEventListener("click", guard(download));
   $("map-select").addEventListener("change", guard((e) => selectMap(e.target.value)));
   $("upload-btn").addEventListener("click", guard(upload));
   $("add-point-btn").addEventListener("click", () => { addPoint(); });
@@ -429,8 +556,7 @@ async function init() {
   const h = await api("GET", "/health");
   $("server-info").textContent = `server ${h.version}, ${h.backend} backend, ${h.workers} workers`;
   drawConvergence();
-  await Promise.all([loadMaps(), loadVehicles()]);
-  document.body.dataset.ready = "1";
+  await connect();
 }
 
 guard(init)();
