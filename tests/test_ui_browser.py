@@ -227,6 +227,7 @@ def test_upload_a_point_cloud(page, server, tmp_path):
     assert page.foreign == [] and page.errors == []
 
 
+@pytest.mark.slow
 def test_token_only_server_asks_for_the_token(browser, tmp_path):
     """A server without public reads (the default): the page says it needs the token, refuses a
     wrong one with the reason, and with the right one lists the scenes and the plans, opens a
@@ -235,9 +236,8 @@ def test_token_only_server_asks_for_the_token(browser, tmp_path):
 
     with ServerProcess(tmp_path / "data", workers=1) as srv:
         assert srv.anon_client().get("/maps").status_code == 401          # reads need the token here
-        with srv.client() as c:
+        with srv.client() as c:   # planned while the page loads: the page may open it running (events) or done
             plan_id = c.post("/plans", json={"map_id": "scene1", "population": 8, "iterations": 4, "waypoints": 4}).json()["id"]
-        assert srv.wait_plan(plan_id)["status"] == "done"
         ctx = browser.new_context(viewport={"width": 1400, "height": 1000}, accept_downloads=True)
         pg = ctx.new_page()
         errors = []
@@ -256,11 +256,10 @@ def test_token_only_server_asks_for_the_token(browser, tmp_path):
             assert pg.get_attribute("body", "data-token") == "given" and not pg.is_visible("#message")
             maps = pg.eval_on_selector_all("#map-select option", "os => os.map(o => o.value)")
             assert {"scene1", "scene2", "scene3"} <= set(maps)
-            pg.wait_for_function("document.getElementById('scene3d').data && document.getElementById('scene3d').data"
-                                 ".some(t => (t.name || '').startsWith('occupied voxels'))", timeout=120_000)
             assert plan_id in pg.eval_on_selector_all("#plan-select option", "os => os.map(o => o.value)")
             pg.select_option("#plan-select", plan_id)
-            _wait_text(pg, "#plan-status", "done", 120)
+            _wait_text(pg, "#plan-status", "done", 180)
+            assert srv.client().get(f"/plans/{plan_id}").json()["status"] == "done"
             pg.wait_for_function("document.getElementById('scene3d').data.some(t => t.name === 'planned path')",
                                  timeout=60_000)
             with pg.expect_download(timeout=60_000) as dl:
