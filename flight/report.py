@@ -379,8 +379,10 @@ def report_figure(analysis: TrackingAnalysis, map=None, title: str | None = None
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    fl, pl, wp = analysis.flown_map, analysis.planned_map, analysis.waypoints_map
-    win = analysis.window_map if analysis.window_map is not None else fl[: len(analysis.t)]
+    fl, pl = analysis.flown_map, analysis.planned_map
+    if analysis.window_map is None:
+        raise FlightError("the analysis has no positions of its error samples: compute it with analyse()")
+    win = analysis.window_map
     err_cm = 100.0 * np.asarray(analysis.xte)
     vmax = max(float(err_cm.max()), 0.5)
     lo, hi = (map.bounds[0], map.bounds[1]) if map is not None else (np.minimum(fl.min(0), pl.min(0)) - 1,
