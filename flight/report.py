@@ -346,7 +346,7 @@ def summary_figures(track: Track, mission: Mission) -> dict:
 
 # ---- picture -------------------------------------------------------------------------------
 #: colour map of the flown track by cross-track error (perceptually uniform, readable in grey)
-ERROR_CMAP = "plasma"
+ERROR_CMAP = "viridis"
 
 
 def error_axis_top_cm(max_err_cm: float, threshold_cm: float | None) -> float:

@@ -147,9 +147,12 @@ def test_plan_fly_stop_and_report(page, server, tmp_path):
     # the track was drawn while the vehicle flew (from GET /flights/{id}/series), not only at the end
     assert int(page.get_attribute("body", "data-live-track") or 0) >= 1
     page.wait_for_function("(document.getElementById('xte').data || []).length > 0", timeout=180_000)
-    xte = page.evaluate("({n: document.getElementById('xte').data[0].y.length, "
-                        "shapes: document.getElementById('xte').layout.shapes.length})")
-    assert xte["n"] > 100 and xte["shapes"] >= 1 + 5  # threshold line + start, 3 inspection points, end
+    xte = page.evaluate("(() => { const l = document.getElementById('xte').layout; return {"
+                        "n: document.getElementById('xte').data[0].y.length, "
+                        "marks: l.shapes.filter(s => s.yref === 'paper').length, "
+                        "thr: l.shapes.filter(s => s.yref === 'y').map(s => s.y0), "
+                        "notes: (l.annotations || []).map(a => a.text)}; })()")
+    assert xte["n"] > 100 and xte["marks"] >= 5  # start, 3 inspection points, end
     # centimetres made visible: the 3-D track is coloured by the report's errors (cm) and the
     # error plot's axis is scaled to them (cm), not to metres
     flight_id = _text(page, "#flight-status").split()[1].rstrip(":")
@@ -161,6 +164,11 @@ def test_plan_fly_stop_and_report(page, server, tmp_path):
     thr_cm = 100 * series["threshold_m"]
     assert y_top == pytest.approx(1.12 * (max(max(cm), thr_cm) if thr_cm <= 2 * max(cm) else max(cm)))
     assert page.evaluate("document.getElementById('xte').data[0].y") == pytest.approx(cm)
+    # the threshold: a line when the axis reaches it, else named at the top of the plot
+    if thr_cm <= y_top:
+        assert xte["thr"] == [pytest.approx(thr_cm)]
+    else:
+        assert xte["thr"] == [] and f"threshold {thr_cm:.0f} cm (above this axis)" in xte["notes"]
     marks["flown"] = time.time() - t0
     page.wait_for_timeout(500)
     page.screenshot(path=str(shot), full_page=True)

@@ -70,6 +70,8 @@ def run(args: argparse.Namespace) -> int:
         return stop["flag"]
 
     where = args.link or f"udp:{args.gcs_host}:{args.gcs_port}"
+    if where.startswith("tcpin://") and where.endswith(":0"):
+        where = f"{where[:-2]}:{srv.port}"     # the free port it listens on
     print(f"READY port={srv.port} gcs={where} speedup={args.speedup}", flush=True)
     srv.run(duration_s=args.duration, stop=should_stop)
     return 0

@@ -153,7 +153,7 @@ function traces3d() {
     const w = state.flownErr.window, cm = state.flownErr.xte.map((e) => 100 * e);
     out.push({ type: "scatter3d", mode: "lines", name: "flown track", x: w.map((p) => p[0]), y: w.map((p) => p[1]),
       z: w.map((p) => p[2]), text: cm.map((c) => `cross-track ${c.toFixed(1)} cm`), hoverinfo: "text",
-      line: { width: 6, color: cm, colorscale: "Plasma", cmin: 0, cmax: Math.max(...cm, 0.5), showscale: true,
+      line: { width: 6, color: cm, colorscale: "Viridis", cmin: 0, cmax: Math.max(...cm, 0.5), showscale: true,
         colorbar: { title: { text: "cross-track<br>error (cm)" }, len: 0.6, thickness: 14 } } });
   } else if (state.flown && state.flown.length) {
     out.push(line3d(state.flown, "flown track", "#e65100", 4));
