@@ -292,7 +292,7 @@ class SerialLink:
         self.device = device
         self.error: str | None = None
         try:
-            self.port = serial.Serial(device, baud, timeout=0, write_timeout=2.0, rtscts=flow_control,
+            self.port = serial.Serial(device, baud, timeout=0, write_timeout=0.5, rtscts=flow_control,
                                       dsrdtr=False, xonxoff=False)
         except (serial.SerialException, OSError, ValueError) as exc:
             raise OSError(f"cannot open serial device {device} at {baud} baud: {exc}") from exc
