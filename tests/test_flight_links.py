@@ -70,12 +70,17 @@ def test_bad_url_names_what_is_wrong_and_the_accepted_forms(url, why):
     assert all(form in msg for form in LINK_FORMS)
 
 
-def test_fly_with_a_bad_url_fails_before_planning(capsys):
+def test_fly_with_a_bad_url_fails_before_planning(capsys, monkeypatch):
+    import cli.fly_cmd
+
+    def no_planning(*a, **k):
+        raise AssertionError("planned before checking --vehicle")
+
+    monkeypatch.setattr(cli.fly_cmd, "_plan_scene", no_planning)
     code = main(["fly", "missions/scenes/scene1", "--vehicle", "tcp:/127.0.0.1:5760"])
     err = capsys.readouterr().err
-    assert code != 0
+    assert code == 2
     assert "tcp:/127.0.0.1:5760" in err and "tcpout://HOST:PORT" in err and "serial:///dev/DEVICE" in err
-    assert "planning" not in err.lower()
     with pytest.raises(FlightError, match="udpin://HOST:PORT"):
         vehicle_kind("/dev/ttyUSB0")
 
