@@ -442,6 +442,9 @@ async function pollOnce(f) {
         if (!s.complete) document.body.dataset.liveTrack = String((+document.body.dataset.liveTrack || 0) + 1);
       }
       if (s.complete) drawXte(s);
+    } catch (e) {
+      if (!terminal) throw e;
+      showMessage(`the flown track could not be read: ${e.message}`);   // the report below still shows
     } finally { state.seriesBusy = false; }
   }
   if (terminal) {
