@@ -71,8 +71,12 @@ def _text(pg, sel: str) -> str:
 
 
 def _wait_text(pg, sel: str, needle: str, timeout_s: float) -> None:
-    pg.wait_for_function("([s, n]) => (document.querySelector(s).textContent || '').includes(n)",
-                         arg=[sel, needle], timeout=timeout_s * 1000)
+    try:
+        pg.wait_for_function("([s, n]) => (document.querySelector(s).textContent || '').includes(n)",
+                             arg=[sel, needle], timeout=timeout_s * 1000)
+    except Exception as exc:  # say what the page showed instead
+        raise AssertionError(f"{sel} did not show {needle!r} within {timeout_s} s; plan: {_text(pg, '#plan-status')!r}, "
+                             f"flight: {_text(pg, '#flight-status')!r}, message: {_text(pg, '#message')!r}") from exc
 
 
 def _trace_names(pg, div: str) -> list[str]:
