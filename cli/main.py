@@ -45,12 +45,7 @@ def build_parser(only: str | None = None) -> argparse.ArgumentParser:
         if only and name != only:
             sub.add_parser(name, help="(run 'corridor %s --help')" % name)
             continue
-        try:
-            importlib.import_module(module).register(sub)
-        except ModuleNotFoundError as exc:
-            if exc.name != module:
-                raise
-            sub.add_parser(name, help="(not available in this build)")
+        importlib.import_module(module).register(sub)
     return parser
 
 
@@ -62,14 +57,11 @@ def main(argv: list[str] | None = None) -> int:
     if not getattr(args, "func", None):
         parser.print_help()
         return 0 if not argv else 2
+    from flight.errors import FlightError
     from mapping.errors import MapError
+    from planner.errors import PlanError
 
-    errors: tuple[type[BaseException], ...] = (MapError,)
-    for mod, cls in (("planner.errors", "PlanError"), ("flight.errors", "FlightError")):
-        try:
-            errors += (getattr(importlib.import_module(mod), cls),)
-        except (ImportError, AttributeError):
-            pass
+    errors = (MapError, PlanError, FlightError)
     try:
         return int(args.func(args) or 0)
     except errors as exc:
