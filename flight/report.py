@@ -27,7 +27,7 @@ import numpy as np
 from flight.errors import FlightError
 from flight.geometry import point_line_distance, segment_distances
 from flight.mission import Mission
-from flight.mission_items import item_positions
+from flight.mission_items import MAV_CMD_NAV_TAKEOFF, item_positions
 from flight.track import Track
 
 
@@ -106,6 +106,53 @@ def analyse(track: Track, mission: Mission, *, map=None, uav_radius: float | Non
     """Compute the tracking report of ``track`` flown for ``mission`` (see module doc).
     ``lag_s``: in progress mode, a sample may match the legs of the mission items active within
     this many seconds of it."""
+    air = _check_track(track, mode)
+    home = track.home or mission.home
+    use_origin = track.origin is not None and track.home_offset is not None
+    kw = dict(origin=track.origin, home_offset=track.home_offset) if use_origin else {}
+    pos_items = item_positions(mission.items, home, **kw)
+    line = _planned_polyline(mission, pos_items)
+    x = _cross_track(track, line, mode, lag_s)
+
+    def to_map(p):
+        return mission.local_to_map(p, home=track.home)
+
+    P_map, wps_map = to_map(x.P), to_map(line.waypoints)
+    names = _leg_names(mission, line.fixed_v, line.vertex_of)
+    wp_rows = _waypoint_rows(track, mission, line.waypoints, wps_map)
+    missed = [r["index"] for r in wp_rows if r["kind"] in ("start", "inspection", "end") and not r["within_acceptance"]]
+    ev = track.meta.get("events", {}) if isinstance(track.meta, dict) else {}
+    px4_t, px4_d = _px4_metric(track, mission, pos_items)
+    rep = {
+        "format": "corridor-flight-report/1",
+        "mode": mode,
+        "plan": mission.plan.name,
+        "frame": "map ENU" if map is not None or mission.plan.meta.get("from") != "mission items" else "home ENU",
+        "window": {"name": "mission", "definition": "arming to the last waypoint reported reached",
+                   "t_start_s": float(x.t[0]), "t_end_s": float(x.t[-1]), "samples": int(len(x.t)),
+                   "last_waypoint_reached": "last_waypoint_reached" in ev},
+        "cross_track": {**_stats(x.xte), "horizontal": _stats(x.xte_h), "altitude_error": _altitude_stats(x.alt_err)},
+        "worst": _worst_sample(track, x, names, P_map),
+        "legs": _leg_rows(x, names, len(line.fixed_v) - 1),
+        "waypoints": wp_rows,
+        "inspection_points_reached": not missed,
+        "inspection_points_missed": missed,
+        **_times(track, air, x.t, ev),
+        "flown_length_m": track.flown_length(air),
+        "flown_length_mission_m": float(np.linalg.norm(np.diff(x.P, axis=0), axis=1).sum()) if len(x.P) > 1 else 0.0,
+        "planned_length_m": float(np.linalg.norm(np.diff(line.vertices, axis=0), axis=1).sum()),
+        "clearance": _track_clearance(track, mission, map, uav_radius, air) if map is not None else None,
+        "px4_metric": _px4_figures(px4_t, px4_d),
+        "samples": {"total": len(track), "airborne": int(air.sum()),
+                    "rate_hz": float((len(x.t) - 1) / (x.t[-1] - x.t[0])) if len(x.t) > 1 and x.t[-1] > x.t[0] else None},
+        "frame_note": "PX4 local frame (EKF origin)" if use_origin else "projection around home",
+    }
+    return TrackingAnalysis(rep, x.t, x.xte, x.xte_h, x.leg, to_map(track.pos[air]), to_map(line.vertices), wps_map,
+                            list(mission.plan.fixed_index), px4_t, px4_d, window_map=P_map)
+
+
+def _check_track(track: Track, mode: str) -> np.ndarray:
+    """The airborne mask, after refusing what cannot be reported on."""
     if mode not in ("progress", "summary"):
         raise FlightError(f"report mode must be 'progress' or 'summary', not {mode!r}")
     if len(track) == 0:
@@ -113,45 +160,70 @@ def analyse(track: Track, mission: Mission, *, map=None, uav_radius: float | Non
     air = track.airborne()
     if not air.any():
         raise FlightError("the track has no samples between arming and disarm (was the vehicle ever armed?)")
-    home = track.home or mission.home
-    use_origin = track.origin is not None and track.home_offset is not None
-    kw = dict(origin=track.origin, home_offset=track.home_offset) if use_origin else {}
-    pos_items = item_positions(mission.items, home, **kw)
-    wps = np.array([pos_items[s] for s in mission.waypoint_seq])
-    takeoff_seq = next((it["seq"] for it in mission.items if it["command"] == 22), None)
-    takeoff = pos_items[takeoff_seq] if takeoff_seq is not None else wps[0]
-    ground = np.array([takeoff[0], takeoff[1], 0.0])
+    return air
 
-    # polyline vertices; vertex_of[i] = vertex of waypoint i
-    verts, vertex_of = [ground, takeoff], []
+
+@dataclass
+class _Polyline:
+    """The planned polyline as the vehicle places it: ground under the takeoff point, the
+    takeoff point, then every waypoint (coincident points merged)."""
+
+    waypoints: np.ndarray  # (N, 3) the mission's waypoints
+    vertices: np.ndarray  # (V, 3)
+    vertex_of: list[int]  # vertex of waypoint i
+    vertex_seq: list[int]  # mission seq flown towards at each vertex
+    fixed_v: list[int]  # vertices that bound the legs
+    seg_leg: np.ndarray  # leg of every segment
+
+
+def _planned_polyline(mission: Mission, pos_items: dict) -> _Polyline:
+    wps = np.array([pos_items[s] for s in mission.waypoint_seq])
+    takeoff_seq = next((it["seq"] for it in mission.items if it["command"] == MAV_CMD_NAV_TAKEOFF), None)
+    takeoff = pos_items[takeoff_seq] if takeoff_seq is not None else wps[0]
+    verts, vertex_of = [np.array([takeoff[0], takeoff[1], 0.0]), takeoff], []
     for w in wps:
         if np.linalg.norm(w - verts[-1]) > 1e-3:
             verts.append(w)
         vertex_of.append(len(verts) - 1)
     V = np.array(verts)
-    # mission seq flown towards at each vertex (a merged vertex takes the later item's seq)
-    vertex_seq = [takeoff_seq if takeoff_seq is not None else mission.waypoint_seq[0]] * 2
-    vertex_seq += [0] * (len(V) - 2)
+    # a merged vertex takes the later item's seq
+    vertex_seq = [takeoff_seq if takeoff_seq is not None else mission.waypoint_seq[0]] * 2 + [0] * (len(V) - 2)
     for i, v in enumerate(vertex_of):
         vertex_seq[v] = max(vertex_seq[v], mission.waypoint_seq[i]) if v < 2 else mission.waypoint_seq[i]
     if len(V) < 2:
         raise FlightError("the planned path has no extent")
-    A, B = V[:-1], V[1:]
     # legs: between fixed vertices (ground, then the plan's fixed points)
     fixed_v = sorted({0, 1} | {vertex_of[i] for i in mission.plan.fixed_index})
     if fixed_v[-1] != len(V) - 1:
         fixed_v.append(len(V) - 1)
-    seg_leg = np.searchsorted(np.array(fixed_v), np.arange(len(A)), side="right") - 1
+    seg_leg = np.searchsorted(np.array(fixed_v), np.arange(len(V) - 1), side="right") - 1
+    return _Polyline(wps, V, vertex_of, vertex_seq, fixed_v, seg_leg)
 
+
+@dataclass
+class _CrossTrack:
+    """The mission window's samples and their distances to the planned polyline."""
+
+    win: np.ndarray  # mask of the window in the track
+    t: np.ndarray
+    P: np.ndarray  # (T, 3) positions
+    seg: np.ndarray  # matched segment
+    xte: np.ndarray  # 3-D cross-track
+    xte_h: np.ndarray  # horizontal cross-track
+    alt_err: np.ndarray  # height above the matched segment's closest point
+    leg: np.ndarray
+
+
+def _cross_track(track: Track, line: _Polyline, mode: str, lag_s: float) -> _CrossTrack:
+    A, B = line.vertices[:-1], line.vertices[1:]
     win = track.mask("takeoff", "mission")
     if not win.any():
         raise FlightError("the track has no samples in the mission window (arming to the last waypoint)")
-    t = track.t[win]
-    P = track.pos[win]
+    t, P = track.t[win], track.pos[win]
     d3 = segment_distances(P, A, B)
     dh = segment_distances(P, A, B, horizontal=True)
     if mode == "progress":
-        allowed = _seq_window(t, track.mission_seq[win], vertex_seq, len(A), lag_s)
+        allowed = _seq_window(t, track.mission_seq[win], line.vertex_seq, len(A), lag_s)
         seg = monotone_match(np.where(allowed, d3, np.inf))
         # the distance is to the nearest segment the sample may belong to, not to the matched one:
         # the monotone match decides the leg, but where it switches segments a little late its
@@ -160,42 +232,46 @@ def analyse(track: Track, mission: Mission, *, map=None, uav_radius: float | Non
         xte_h = np.where(allowed, dh, np.inf).min(axis=1)
     else:
         seg = np.argmin(d3, axis=1)
-        xte = d3.min(axis=1)
-        xte_h = dh.min(axis=1)
-    # altitude error at the 3-D closest point of the matched segment
-    ab = B[seg] - A[seg]
+        xte, xte_h = d3.min(axis=1), dh.min(axis=1)
+    ab = B[seg] - A[seg]  # altitude error at the 3-D closest point of the matched segment
     L2 = np.einsum("ij,ij->i", ab, ab)
     u = np.clip(np.einsum("ij,ij->i", P - A[seg], ab) / np.where(L2 > 1e-12, L2, 1.0), 0, 1)
     alt_err = P[:, 2] - (A[seg, 2] + u * ab[:, 2])
-    leg = seg_leg[seg]
+    return _CrossTrack(win, t, P, seg, xte, xte_h, alt_err, line.seg_leg[seg])
 
-    to_map = lambda p: mission.local_to_map(p, home=track.home)  # noqa: E731
-    flown_map = to_map(track.pos[air])
-    P_map = to_map(P)
-    wps_map = to_map(wps)
-    V_map = to_map(V)
 
-    i_w = int(np.argmax(xte))
-    names = _leg_names(mission, fixed_v, vertex_of)
-    worst = {"t_s": float(t[i_w]), "xte_m": float(xte[i_w]), "xte_horizontal_m": float(xte_h[i_w]),
-             "leg": int(leg[i_w]), "leg_name": names[int(leg[i_w])], "segment": int(seg[i_w]),
-             "mission_seq": int(track.mission_seq[win][i_w]), "position_map": P_map[i_w].round(3).tolist(),
-             "position_local": P[i_w].round(3).tolist()}
-    legs = []
-    for k in range(len(fixed_v) - 1):
-        m = leg == k
-        st = _stats(xte[m])
-        legs.append({"index": k, "name": names[k], "samples": int(m.sum()),
-                     "t_start_s": float(t[m][0]) if m.any() else None, "t_end_s": float(t[m][-1]) if m.any() else None,
-                     **st, "horizontal_max_m": float(xte_h[m].max()) if m.any() else None})
+def _altitude_stats(alt_err: np.ndarray) -> dict:
+    return {"max_abs_m": float(np.abs(alt_err).max()), "rms_m": float(np.sqrt(np.mean(alt_err ** 2))),
+            "min_m": float(alt_err.min()), "max_m": float(alt_err.max())}
 
-    # waypoints: closest approach from arming to the land command
+
+def _worst_sample(track: Track, x: _CrossTrack, names: list[str], P_map: np.ndarray) -> dict:
+    i = int(np.argmax(x.xte))
+    return {"t_s": float(x.t[i]), "xte_m": float(x.xte[i]), "xte_horizontal_m": float(x.xte_h[i]),
+            "leg": int(x.leg[i]), "leg_name": names[int(x.leg[i])], "segment": int(x.seg[i]),
+            "mission_seq": int(track.mission_seq[x.win][i]), "position_map": P_map[i].round(3).tolist(),
+            "position_local": x.P[i].round(3).tolist()}
+
+
+def _leg_rows(x: _CrossTrack, names: list[str], n_legs: int) -> list[dict]:
+    rows = []
+    for k in range(n_legs):
+        m = x.leg == k
+        rows.append({"index": k, "name": names[k], "samples": int(m.sum()),
+                     "t_start_s": float(x.t[m][0]) if m.any() else None, "t_end_s": float(x.t[m][-1]) if m.any() else None,
+                     **_stats(x.xte[m]), "horizontal_max_m": float(x.xte_h[m].max()) if m.any() else None})
+    return rows
+
+
+def _waypoint_rows(track: Track, mission: Mission, wps: np.ndarray, wps_map: np.ndarray) -> list[dict]:
+    """Per waypoint: the closest approach from arming to the land command, whether the vehicle
+    was inside its acceptance (radius, altitude), when, and whether the vehicle reported it."""
     ca = track.mask("takeoff", "mission", "loiter")
     Pc, tc = track.pos[ca], track.t[ca]
     radii, holds = mission.acceptance_radius(), mission.hold()
     alt_tol = float(mission.profile.altitude_acceptance_m)
     later_reached = sorted(track.reached)
-    wp_rows = []
+    rows = []
     for i, w in enumerate(wps):
         dd = np.linalg.norm(Pc - w, axis=1)
         ddh = np.linalg.norm(Pc[:, :2] - w[:2], axis=1)
@@ -203,7 +279,7 @@ def analyse(track: Track, mission: Mission, *, map=None, uav_radius: float | Non
         j = int(np.argmin(dd)) if len(dd) else None
         inside = (ddh <= radii[i]) & (np.abs(dz) <= alt_tol)
         seq = mission.waypoint_seq[i]
-        wp_rows.append({
+        rows.append({
             "index": i, "seq": int(seq), "kind": mission.plan.kind(i), "planned_map": wps_map[i].round(3).tolist(),
             "acceptance_radius_m": float(radii[i]), "hold_s": float(holds[i]),
             "closest_3d_m": float(dd[j]) if j is not None else None,
@@ -215,74 +291,44 @@ def analyse(track: Track, mission: Mission, *, map=None, uav_radius: float | Non
             "reported_reached_t_s": track.reached.get(int(seq)),
             "passed": bool(any(s >= seq for s in later_reached)),
         })
-    insp = [r for r in wp_rows if r["kind"] in ("start", "inspection", "end")]
-    missed = [r["index"] for r in insp if not r["within_acceptance"]]
+    return rows
 
-    # times and lengths
-    ev = track.meta.get("events", {}) if isinstance(track.meta, dict) else {}
+
+def _times(track: Track, air: np.ndarray, t: np.ndarray, ev: dict) -> dict:
     t_air = track.t[air]
-    flight_time = float(ev.get("disarm", t_air[-1]) - 0.0) if "disarm" in ev else float(t_air[-1] - min(0.0, t_air[0]))
-    mission_time = float(t[-1] - max(0.0, t[0])) if "last_waypoint_reached" not in ev else float(ev["last_waypoint_reached"])
-    planned_len = float(np.linalg.norm(np.diff(V, axis=0), axis=1).sum())
+    flight = float(ev.get("disarm", t_air[-1]) - 0.0) if "disarm" in ev else float(t_air[-1] - min(0.0, t_air[0]))
+    mission = float(t[-1] - max(0.0, t[0])) if "last_waypoint_reached" not in ev else float(ev["last_waypoint_reached"])
+    return {"flight_time_s": flight, "mission_time_s": mission}
 
-    # clearance of the flown track: from the moment the climb passes half the takeoff altitude
-    # to the land command (on the floor, before and after, the distance to it is ~0 by nature)
-    clearance = None
-    if map is not None:
-        up_ok = np.flatnonzero(air & (track.pos[:, 2] >= clearance_start_height(mission)))
-        cw = track.mask("takeoff", "mission", "loiter")
-        if up_ok.size:
-            cw[: up_ok[0]] = False
-        cw_pts = mission.local_to_map(track.pos[cw], home=track.home)
-        if not len(cw_pts):
-            raise FlightError("the track never climbed to half the takeoff altitude: no clearance to report")
-        cl = np.asarray(map.clearance(cw_pts, method="linear"), dtype=np.float64)
-        inside_map = np.asarray(map.contains(cw_pts), dtype=bool)
-        k = int(np.argmin(cl))
-        r = uav_radius if uav_radius is not None else mission.plan.meta.get("uav_radius")
-        clearance = {"min_m": float(cl[k]), "t_s": float(track.t[cw][k]), "position_map": cw_pts[k].round(3).tolist(),
-                     "window": "climb past half the start point's height above its floor to the land command",
-                     "samples_outside_map": int((~inside_map).sum()),
-                     "uav_radius_m": None if r is None else float(r),
-                     "margin_m": None if r is None else float(cl[k] - float(r)),
-                     "ok": None if r is None else bool(cl[k] > float(r))}
 
-    # PX4 test metric: distance to the line prev item -> active item while 0 < current < total
-    px4_t, px4_d = _px4_metric(track, mission, pos_items)
-    px4 = {**_stats(px4_d), "samples": int(px4_d.size),
-           "worst_t_s": float(px4_t[np.argmax(px4_d)]) if px4_d.size else None,
-           "definition": "PX4 test/mavsdk_tests check_tracks_mission: 3-D distance to the line through the "
-                         "previous and the active mission item, while 0 < current < total"}
+def _track_clearance(track: Track, mission: Mission, map, uav_radius: float | None, air: np.ndarray) -> dict:
+    """Clearance of the flown track from the moment the climb passes half the takeoff altitude
+    to the land command (on the floor, before and after, the distance to it is ~0 by nature)."""
+    up_ok = np.flatnonzero(air & (track.pos[:, 2] >= clearance_start_height(mission)))
+    cw = track.mask("takeoff", "mission", "loiter")
+    if up_ok.size:
+        cw[: up_ok[0]] = False
+    cw_pts = mission.local_to_map(track.pos[cw], home=track.home)
+    if not len(cw_pts):
+        raise FlightError("the track never climbed to half the takeoff altitude: no clearance to report")
+    cl = np.asarray(map.clearance(cw_pts, method="linear"), dtype=np.float64)
+    inside_map = np.asarray(map.contains(cw_pts), dtype=bool)
+    k = int(np.argmin(cl))
+    r = uav_radius if uav_radius is not None else mission.plan.meta.get("uav_radius")
+    return {"min_m": float(cl[k]), "t_s": float(track.t[cw][k]), "position_map": cw_pts[k].round(3).tolist(),
+            "window": "climb past half the start point's height above its floor to the land command",
+            "samples_outside_map": int((~inside_map).sum()),
+            "uav_radius_m": None if r is None else float(r),
+            "margin_m": None if r is None else float(cl[k] - float(r)),
+            "ok": None if r is None else bool(cl[k] > float(r))}
 
-    rep = {
-        "format": "corridor-flight-report/1",
-        "mode": mode,
-        "plan": mission.plan.name,
-        "frame": "map ENU" if map is not None or mission.plan.meta.get("from") != "mission items" else "home ENU",
-        "window": {"name": "mission", "definition": "arming to the last waypoint reported reached",
-                   "t_start_s": float(t[0]), "t_end_s": float(t[-1]), "samples": int(len(t)),
-                   "last_waypoint_reached": "last_waypoint_reached" in ev},
-        "cross_track": {**_stats(xte), "horizontal": _stats(xte_h),
-                        "altitude_error": {"max_abs_m": float(np.abs(alt_err).max()), "rms_m": float(np.sqrt(np.mean(alt_err ** 2))),
-                                           "min_m": float(alt_err.min()), "max_m": float(alt_err.max())}},
-        "worst": worst,
-        "legs": legs,
-        "waypoints": wp_rows,
-        "inspection_points_reached": not missed,
-        "inspection_points_missed": missed,
-        "flight_time_s": flight_time,
-        "mission_time_s": mission_time,
-        "flown_length_m": track.flown_length(air),
-        "flown_length_mission_m": float(np.linalg.norm(np.diff(P, axis=0), axis=1).sum()) if len(P) > 1 else 0.0,
-        "planned_length_m": planned_len,
-        "clearance": clearance,
-        "px4_metric": px4,
-        "samples": {"total": len(track), "airborne": int(air.sum()),
-                    "rate_hz": float((len(t) - 1) / (t[-1] - t[0])) if len(t) > 1 and t[-1] > t[0] else None},
-        "frame_note": "PX4 local frame (EKF origin)" if use_origin else "projection around home",
-    }
-    return TrackingAnalysis(rep, t, xte, xte_h, leg, flown_map, V_map, wps_map, list(mission.plan.fixed_index),
-                            px4_t, px4_d, window_map=P_map)
+
+def _px4_figures(px4_t: np.ndarray, px4_d: np.ndarray) -> dict:
+    """PX4's own test metric: distance to the line prev item -> active item while 0 < current < total."""
+    return {**_stats(px4_d), "samples": int(px4_d.size),
+            "worst_t_s": float(px4_t[np.argmax(px4_d)]) if px4_d.size else None,
+            "definition": "PX4 test/mavsdk_tests check_tracks_mission: 3-D distance to the line through the "
+                          "previous and the active mission item, while 0 < current < total"}
 
 
 def clearance_start_height(mission: Mission) -> float:
