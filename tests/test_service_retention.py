@@ -48,8 +48,8 @@ def test_delete_maps_and_plans(tmp_path):
 
 @pytest.mark.slow
 def test_retention_purges_old_finished_jobs_only(tmp_path):
-    env = {"CORRIDOR_RETENTION_DAYS": str(5 / 86400),  # 5 s after a job *finished* "CORRIDOR_RETENTION_CHECK_S": "0.5",
-           "CORRIDOR_MAX_BUDGET": str(500_000_000)}
+    env = {"CORRIDOR_RETENTION_DAYS": str(5 / 86400),  # 5 s after a job *finished*
+           "CORRIDOR_RETENTION_CHECK_S": "0.5", "CORRIDOR_MAX_BUDGET": str(500_000_000)}
     with ServerProcess(tmp_path / "data", workers=1, env=env) as s, s.client() as c:
         done = s.wait_plan(c.post("/plans", json={"map_id": "scene2", **SMALL}).json()["id"])["id"]
         running = c.post("/plans", json=LONG).json()["id"]
