@@ -17,6 +17,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from pool import map_in_processes
 
 from flight.sim.calibration import (CALIBRATION_FLIGHTS, NOISY_SEEDS, TAKEOFF_ALT_TOL_M, compare, corridor_flights,
                                     fly_offline, fly_through_client, limits_for, load_recording, noisy_durations,
@@ -128,11 +129,21 @@ def test_the_corridor_recordings_are_there():
     assert len(CORRIDOR) == 9 and scenes == {"scene1", "scene2", "scene3"}, CORRIDOR
 
 
-@pytest.fixture(scope="module", params=CORRIDOR)
-def corridor_offline(request):
-    rec = load_recording(request.param)
+def _offline_figures(name: str):
+    rec = load_recording(name)
     t, pos, seq, reached, land_t = fly_offline(rec)
     return rec, compare(t, pos, seq, reached, land_t, rec)
+
+
+@pytest.fixture(scope="module")
+def corridor_offline_all():
+    """The nine corridor recordings flown offline, on both cores at once."""
+    return map_in_processes(_offline_figures, CORRIDOR)
+
+
+@pytest.fixture(scope="module", params=CORRIDOR)
+def corridor_offline(request, corridor_offline_all):
+    return corridor_offline_all[request.param]
 
 
 def test_corridor_track_follows_px4s_track(corridor_offline):
