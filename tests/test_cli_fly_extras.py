@@ -11,6 +11,8 @@ import pytest
 from cli.fly_extras import progress_printer
 from cli.main import main
 
+pytestmark = pytest.mark.slow  # the inner loop (-m "not slow") leaves out what starts servers, vehicles or replays flights
+
 PX4 = Path(__file__).resolve().parents[1] / "missions" / "flights" / "px4-sih" / "zigzag_1p5_repeat"
 
 

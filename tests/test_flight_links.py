@@ -181,6 +181,7 @@ class NullModem:
             os.close(fd)
 
 
+@pytest.mark.slow
 @pytest.mark.timeout(120)
 def test_serial_vehicle_through_a_pty_pair(tmp_path):
     cable = NullModem()

@@ -21,6 +21,8 @@ from flight.simplify import simplify_waypoints
 
 from test_flight_client_failures import HOME, short_mission
 
+pytestmark = pytest.mark.slow  # the inner loop (-m "not slow") leaves out what starts servers, vehicles or replays flights
+
 
 def _plan(sc, seed=0):
     from planner import RouteProblem, plan_route

@@ -12,6 +12,8 @@ from flight.replay import replay_tlog
 from flight.report import analyse, summary_figures
 from flight.tlog import read_tlog
 
+pytestmark = pytest.mark.slow  # the inner loop (-m "not slow") leaves out what starts servers, vehicles or replays flights
+
 FLIGHTS = Path(__file__).resolve().parents[1] / "missions" / "flights" / "px4-sih"
 NAMES = ["zigzag_1p5", "stairs_1p0", "dense_curve_2p0", "corner_5p0_stock", "zigzag_1p5_repeat"]
 

@@ -14,6 +14,8 @@ from pool import map_in_processes
 from flight.replay import replay_tlog
 from flight.report import segment_distances
 
+pytestmark = pytest.mark.slow  # the inner loop (-m "not slow") leaves out what starts servers, vehicles or replays flights
+
 CORRIDOR = Path(__file__).resolve().parents[1] / "missions" / "flights" / "px4-sih" / "corridor"
 FLIGHTS = sorted(p.name for p in CORRIDOR.iterdir() if (p / "flight.tlog.gz").is_file())
 

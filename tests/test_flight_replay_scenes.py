@@ -8,6 +8,8 @@ import pytest
 
 from flight.replay import replay_tlog
 
+pytestmark = pytest.mark.slow  # the inner loop (-m "not slow") leaves out what starts servers, vehicles or replays flights
+
 FLIGHTS = Path(__file__).resolve().parents[1] / "missions" / "flights"
 SCENE_FLIGHTS = sorted(p for p in FLIGHTS.glob("scene*") if (p / "flight.tlog").is_file())
 

@@ -100,6 +100,7 @@ def scene():
     return sc, plan
 
 
+@pytest.mark.slow
 def test_replay_of_a_path_json_flight_with_the_upload_in_the_log(scene, tmp_path):
     sc, plan = scene
     mission = build_mission(plan, Profile(), HOME, map=sc.map)

@@ -131,6 +131,7 @@ def test_missed_inspection_point_is_reported_with_closest_approach():
     assert r["waypoints"][1]["kind"] == "waypoint" and r["waypoints"][3]["within_acceptance"]
 
 
+@pytest.mark.slow
 def test_clearance_of_the_flown_track_against_the_map(tmp_path):
     from mapping import Map
 
@@ -151,6 +152,7 @@ def test_clearance_of_the_flown_track_against_the_map(tmp_path):
     assert png.stat().st_size > 10_000
 
 
+@pytest.mark.slow
 def test_report_png_without_map(tmp_path):
     m = square_mission()
     a = analyse(fly(m), m)

@@ -23,6 +23,8 @@ from flight.sim.calibration import (CALIBRATION_FLIGHTS, NOISY_SEEDS, TAKEOFF_AL
                                     fly_offline, fly_through_client, limits_for, load_recording, noisy_durations,
                                     waypoint_positions, with_start)
 
+pytestmark = pytest.mark.slow  # the inner loop (-m "not slow") leaves out what starts servers, vehicles or replays flights
+
 NOISE_DOMINATED_TIMING = {"zigzag_1p5", "stairs_1p0"}
 
 

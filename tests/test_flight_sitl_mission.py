@@ -12,6 +12,8 @@ from flight.profile import Profile
 from flight.run import TARGET_MAX_XTE_M, TARGET_RMS_XTE_M, fly_plan
 from flight.track import Track
 
+pytestmark = pytest.mark.slow  # the inner loop (-m "not slow") leaves out what starts servers, vehicles or replays flights
+
 
 @pytest.fixture(scope="module")
 def scene1_flight(tmp_path_factory):

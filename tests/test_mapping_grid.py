@@ -28,6 +28,7 @@ def test_voxelize_marks_exactly_the_voxels_that_hold_points():
     assert not g.is_occupied(np.array([[2.0, 1.0, 0.6]]))[0]
 
 
+@pytest.mark.slow
 def test_octree_leaves_are_exactly_the_occupied_voxels():
     m = Map.from_points(small_cloud(), 0.1)
     corners = octree_leaves(m.octree)

@@ -33,7 +33,7 @@ def dense_of_bricks(table, blocks, shape):
     return out[:shape[0], :shape[1], :shape[2]]
 
 
-@pytest.mark.parametrize("tile,chunk", [(256, 128), (32, 64)])
+@pytest.mark.parametrize("tile,chunk", [pytest.param(256, 128, marks=pytest.mark.slow), (32, 64)])
 def test_reachable_space_and_distances_equal_the_dense_maps(dense, monkeypatch, tile, chunk):
     """Across labelling tiles and distance chunks (small ones force both to be cut): the same
     reachable voxels as ``Map.restricted_to`` and the same distance field, capped."""

@@ -104,6 +104,7 @@ def test_stall_ends_a_seeded_leg_early_and_says_why(route):
     assert plan_route(route, "gspsode", 16, 25, seed=0, lower_bound=False).legs[0]["iterations"] == 25  # library default: whole budget
 
 
+@pytest.mark.slow
 def test_corridor_plan_on_a_scene_costs_no_more_than_its_grid_path(tmp_path, capsys):
     assert main(["plan", "scene1", "--json", "--out", str(tmp_path / "g"), "--algorithm", "grid"]) == 0
     grid = json.loads(capsys.readouterr().out)

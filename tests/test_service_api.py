@@ -11,6 +11,8 @@ import pytest
 
 from service.testing import ServerProcess
 
+pytestmark = pytest.mark.slow  # the inner loop (-m "not slow") leaves out what starts servers, vehicles or replays flights
+
 SMALL = {"population": 16, "iterations": 10, "waypoints": 8}
 BIG = {"map_id": "scene3", "population": 100, "iterations": 5000, "waypoints": 20}  # minutes of work
 

@@ -14,6 +14,8 @@ import pytest
 
 from service.testing import ServerProcess
 
+pytestmark = pytest.mark.slow  # the inner loop (-m "not slow") leaves out what starts servers, vehicles or replays flights
+
 ENV = {"CORRIDOR_MAX_UPLOAD_BYTES": str(2_000_000), "CORRIDOR_MAX_JSON_BYTES": str(200_000),
        "CORRIDOR_HEADER_TIMEOUT_S": "1.5", "CORRIDOR_BODY_TIMEOUT_S": "1.5",
        "CORRIDOR_CORS_ORIGINS": '["http://ui.example"]'}

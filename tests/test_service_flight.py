@@ -13,6 +13,8 @@ import pytest
 from flight.run import TARGET_MAX_XTE_M
 from service.testing import ServerProcess
 
+pytestmark = pytest.mark.slow  # the inner loop (-m "not slow") leaves out what starts servers, vehicles or replays flights
+
 
 @pytest.fixture(scope="module")
 def server(tmp_path_factory):

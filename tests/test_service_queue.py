@@ -13,6 +13,8 @@ import httpx
 from service.store import Store
 from service.testing import ServerProcess
 
+pytestmark = pytest.mark.slow  # the inner loop (-m "not slow") leaves out what starts servers, vehicles or replays flights
+
 LONG = {"map_id": "scene2", "population": 60, "iterations": 5000, "waypoints": 20}
 ENV = {"CORRIDOR_MAX_BUDGET": str(50_000_000), "CORRIDOR_MAX_QUEUED_JOBS": "10"}
 

@@ -7,6 +7,8 @@ import pytest
 
 from service.testing import ServerProcess
 
+pytestmark = pytest.mark.slow  # the inner loop (-m "not slow") leaves out what starts servers, vehicles or replays flights
+
 pytest.importorskip("ray")
 
 SMALL = {"map_id": "scene2", "population": 16, "iterations": 10, "waypoints": 8, "seed": 5}

@@ -11,6 +11,8 @@ import pytest
 
 from service.testing import ServerProcess
 
+pytestmark = pytest.mark.slow  # the inner loop (-m "not slow") leaves out what starts servers, vehicles or replays flights
+
 BOX_MAP = {"name": "short", "resolution": 0.2, "bounds": [[0, 0, 0], [12, 4, 3]],
            "boxes": [{"min": [0, 0, 0], "max": [12, 4, 0.2]},  # the floor (take-off and landing)
                      {"min": [5.5, 0, 0], "max": [6.5, 1.6, 3]}]}
@@ -67,14 +69,15 @@ def test_the_services_own_flight_on_a_box_map_replays(server, flown):
 
 def test_a_bad_tlog_is_400_and_leaves_nothing(server, flown):
     plan, _, _ = flown
-    before = set((server.data_dir / "replays").iterdir())
+    replays = server.data_dir / "replays"  # made by the first replay (maybe not run yet: -m "not slow")
+    before = set(replays.iterdir()) if replays.is_dir() else set()
     with server.client() as c:
         r = c.post("/replays", files={"tlog": ("x.tlog", b"\xfe\x09garbage" * 100)}, data={"plan_id": plan["id"]})
         assert 400 <= r.status_code < 500, r.text
         assert r.headers["content-type"] == "application/problem+json"
         r = c.post("/replays", files={"tlog": ("x.tlog", b"")}, data={"plan_id": plan["id"]})
         assert r.status_code == 400 and "empty" in r.json()["detail"]
-    assert set((server.data_dir / "replays").iterdir()) == before
+    assert (set(replays.iterdir()) if replays.is_dir() else set()) == before
 
 
 def test_flights_are_listed_and_paged(server, flown):

@@ -12,6 +12,8 @@ import psutil
 
 from service.testing import ServerProcess
 
+pytestmark = pytest.mark.slow  # the inner loop (-m "not slow") leaves out what starts servers, vehicles or replays flights
+
 SMALL = {"population": 16, "iterations": 6, "waypoints": 6}
 BOXES = {"name": "pillar", "resolution": 0.25, "bounds": [[0, 0, 0], [10, 4, 3]],
          "boxes": [{"min": [4, 0, 0], "max": [5, 2.5, 3]}]}

@@ -24,6 +24,8 @@ from schemathesis.checks import CHECKS as REGISTRY  # noqa: E402
 
 from service.testing import ServerProcess  # noqa: E402
 
+pytestmark = pytest.mark.slow  # the inner loop (-m "not slow") leaves out what starts servers, vehicles or replays flights
+
 MAX_EXAMPLES = 25
 CHECKS = REGISTRY.get_all()  # every check schemathesis has (issue 9: "--checks all")
 

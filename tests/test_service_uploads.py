@@ -10,6 +10,8 @@ import pytest
 
 from service.testing import ServerProcess
 
+pytestmark = pytest.mark.slow  # the inner loop (-m "not slow") leaves out what starts servers, vehicles or replays flights
+
 
 @pytest.fixture(scope="module")
 def c(tmp_path_factory):

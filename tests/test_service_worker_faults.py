@@ -13,6 +13,8 @@ import pytest
 
 from service.testing import ServerProcess
 
+pytestmark = pytest.mark.slow  # the inner loop (-m "not slow") leaves out what starts servers, vehicles or replays flights
+
 SMALL = {"population": 16, "iterations": 10, "waypoints": 8}
 ENV = {"CORRIDOR_MAX_BUDGET": str(50_000_000)}
 ONE_LONG_LEG = {"map_id": "scene1", "start": [2, 1.5, 1.5], "inspection_points": [], "end": [30, 1.5, 1.5],

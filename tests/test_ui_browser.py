@@ -22,7 +22,7 @@ CHROMIUM = Path("/usr/bin/chromium")
 # so a test run leaves the checkout clean)
 DOCS_SCREENSHOT = Path(__file__).resolve().parent.parent / "docs" / "operator-page.png"
 
-pytestmark = pytest.mark.timeout(900)  # generous: the machine is shared; ~90 s when it is not
+pytestmark = [pytest.mark.slow, pytest.mark.timeout(900)]  # generous: the machine is shared; ~90 s when it is not
 
 
 @pytest.fixture(scope="module")
