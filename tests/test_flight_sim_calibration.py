@@ -52,12 +52,21 @@ def test_mission_duration(flown):
         assert fig["duration_rel_diff"] <= 0.15, fig
 
 
+def _noisy_durations(name: str) -> np.ndarray:
+    return noisy_durations(load_recording(name), NOISY_SEEDS)
+
+
+@pytest.fixture(scope="module")
+def noisy_all():
+    return map_in_processes(_noisy_durations, CALIBRATION_FLIGHTS)
+
+
 @pytest.mark.parametrize("name", CALIBRATION_FLIGHTS)
 @pytest.mark.slow
-def test_noisy_mission_duration(name):
+def test_noisy_mission_duration(name, noisy_all):
     """The SIH-like vehicle (level 1, fixed seeds) takes PX4's time, within 15 % on the mean."""
     rec = load_recording(name)
-    d = noisy_durations(rec, NOISY_SEEDS)
+    d = noisy_all[name]
     assert np.all(d < 400.0), d                      # every noisy flight finished its mission
     assert abs(d.mean() - rec.last_reached_t) / rec.last_reached_t <= 0.15, (d, rec.last_reached_t)
 
@@ -168,11 +177,13 @@ def test_corridor_takeoff_altitude(corridor_offline):
     assert abs(fig["departure_alt_m"] - fig["px4_departure_alt_m"]) <= 0.3, fig
 
 
-def _first_per_scene(names):
+def _first_per_scene(names, scenes=("scene1", "scene3")):
+    """The first recording of each of ``scenes``: scene 1 (anchored on its lowest floor, a
+    descent) and scene 3 (the junction) through the client; all nine fly offline above."""
     seen, out = set(), []
     for n in names:
         scene = n.split("/")[1].split("-seed")[0]
-        if scene not in seen:
+        if scene in scenes and scene not in seen:
             seen.add(scene)
             out.append(n)
     return out
