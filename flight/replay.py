@@ -21,7 +21,8 @@ from flight.geo import GeoPoint
 from flight.mission import Mission, build_mission, mission_from_items
 from flight.mission_items import MAV_CMD_DO_CHANGE_SPEED, MAV_CMD_NAV_TAKEOFF, MAV_CMD_NAV_WAYPOINT, item_positions, make_item, normalize_items
 from flight.profile import Profile
-from flight.report import analyse, save_report_png, TrackingAnalysis
+from flight.report import TrackingAnalysis, analyse
+from flight.report_picture import save_report_png
 from flight.tlog import TlogFlight, read_tlog
 
 

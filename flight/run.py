@@ -26,7 +26,8 @@ from flight.geometry import polyline_samples
 from flight.mission import Mission, PlannedPath, build_mission
 from flight.mission_items import items_to_json
 from flight.profile import PX4_TRACKING_MARGIN_M, Profile
-from flight.report import analyse, save_report_png
+from flight.report import analyse
+from flight.report_picture import save_report_png
 from flight.tlog import read_tlog
 from flight.track import Track
 from flight.vehicles import Vehicle, open_vehicle

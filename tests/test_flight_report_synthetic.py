@@ -4,7 +4,8 @@ import pytest
 
 from flight import GeoPoint, Profile, Track, build_mission
 from flight.errors import FlightError
-from flight.report import analyse, monotone_match, save_report_png, segment_distances, tracking_report
+from flight.report import analyse, monotone_match, segment_distances, tracking_report
+from flight.report_picture import save_report_png
 
 HOME = GeoPoint(47.3977434, 8.5455942, 489.4)
 PROFILE = Profile(acceptance_radius_m=0.5, takeoff_hold_s=0.0, hold_s=0.0)
@@ -215,7 +216,7 @@ def test_report_picture_shows_centimetre_errors_coloured_by_error(tmp_path):
     """3 cm off on one leg of a 10 m square: the colours are the report's errors (cm), the
     close-up and the error axis are scaled to the errors, not to the corridor, and the threshold
     line and the inspection points are on the error plot."""
-    from flight.report import report_figure
+    from flight.report_picture import report_figure
 
     m = square_mission()
     a = analyse(fly(m, lambda k, p: np.array([0.0, 0.03, 0.0]) if k == 1 and 2.0 < p[0] < 8.0 else 0.0), m)
