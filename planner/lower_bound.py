@@ -26,6 +26,10 @@ smoothing, typically within ~1-2 % of it (the tests check it against hand-comput
 lengths). It is the reference the benchmark prints beside each algorithm's F1; it is a lower
 bound only for paths that keep the full safety distance, and only up to that residual gap, so
 an optimiser that cuts into the safety margin (paying F2) can come out slightly shorter.
+
+Why one module of ~570 lines: the grid search, its any-angle smoothing and the per-leg cache
+are one algorithm with one set of grid conventions (eroded free space, 26-neighbour moves,
+dense and bricked maps), and the lower bound and the seeds both come from it.
 """
 from __future__ import annotations
 

@@ -49,6 +49,12 @@ from uniform sampling only by where the samples fall. ``skip=False`` samples uni
 matches the pure-numpy reference (``leg_terms_numpy``) to rounding; tests compare both.
 Outside the region the samples are spaced by the distance to the region (they only rank an
 infeasible path).
+
+Why one module of ~900 lines: the cost is defined once here, three ways that must agree to
+rounding: the numba kernel the optimisers call, its pure-numpy reference the tests compare it
+with, and ``LegProblem``, which lays out the arrays both read (the leg region's clearance grid,
+the brick table of sparse maps, the skip radii). A change to the cost or to that layout touches
+all three, and the tests that pin them together read this one file.
 """
 from __future__ import annotations
 
