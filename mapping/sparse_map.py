@@ -33,8 +33,8 @@ voxel indices), ``brick_keys`` (sorted int64 linear brick indices over the brick
 component, 1.., or 0 where not reachable; ``components`` reports it, so two mission points in
 different pieces of free space are told apart as on a dense map).
 
-Why one module of ~600 lines: the brick layout (8^3 bricks of occupied voxels and of reachable
-free-space components) is private to this class, and every operation on it (building, the
+Why one module of ~600 lines: the storage layout (occupied voxels as sorted indices, reachable
+free space as 8^3 bricks of component labels) is private to this class, and every operation on it (building, the
 reachable-space labelling across tiles, per-region distance chunks, the file format) depends
 on that layout; splitting them would make it public for no other user.
 """
