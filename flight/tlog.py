@@ -14,11 +14,15 @@ instead, projected around home (heights: its relative altitude).
 """
 from __future__ import annotations
 
+import gzip
 import re
+import shutil
+import tempfile
 from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
+from pymavlink import mavutil
 from pymavlink.dialects.v20 import common as mavlink
 
 from flight.errors import TlogError
@@ -64,7 +68,6 @@ def _geo_from_msg(msg) -> GeoPoint:
 def vehicle_id(path: str | Path) -> tuple[int, int]:
     """(system, component) of the first autopilot heartbeat in a tlog: PX4 SITL instance i is
     system i + 1, so the id cannot be assumed. (1, 1) when no autopilot heartbeat is found."""
-    from pymavlink import mavutil
 
     conn = mavutil.mavlink_connection(str(path), robust_parsing=True)
     try:
@@ -120,7 +123,6 @@ def read_tlog(path: str | Path, *, system: int | None = None, component: int | N
         auto = vehicle_id(p)
         system, component = system or auto[0], component or auto[1]
     try:
-        from pymavlink import mavutil
         conn = mavutil.mavlink_connection(str(p), robust_parsing=True)
     except Exception as exc:  # pymavlink raises plain Exceptions for unreadable files
         raise TlogError(f"{p}: cannot open as a tlog: {exc}") from exc
@@ -186,9 +188,6 @@ def _collect_event(s: TlogStreams, typ: str, msg, boot_ms: float) -> None:
 
 def _read_gzipped(p: Path, **kw) -> "TlogFlight":
     """A gzipped tlog (how the recorded flights are kept): pymavlink reads plain files only."""
-    import gzip
-    import shutil
-    import tempfile
 
     with tempfile.TemporaryDirectory() as d:
         plain = Path(d) / p.with_suffix("").name

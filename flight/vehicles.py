@@ -17,6 +17,11 @@ import contextlib
 from dataclasses import dataclass, field
 from typing import Callable, Iterator
 
+from flight.errors import FlightError
+from flight.links import LINK_FORMS, parse_link_url
+from flight.px4_sitl import launch_px4_sitl
+from flight.sim import launch_vehicle
+
 BUILTIN = "builtin"
 PX4_SITL = "px4-sitl"
 
@@ -39,8 +44,6 @@ def vehicle_kind(spec: str | None) -> str:
         return BUILTIN
     if spec == PX4_SITL:
         return PX4_SITL
-    from flight.errors import FlightError
-    from flight.links import LINK_FORMS, parse_link_url
 
     if "://" in spec:
         parse_link_url(spec)     # a bad URL fails here, before any planning, naming the accepted forms
@@ -57,8 +60,6 @@ def open_vehicle(spec: str | None, *, speedup: float = 1.0, noise: float = 0.0, 
     floor; True for a simulator such as a hand-started PX4 SIH)."""
     kind = vehicle_kind(spec)
     if kind == BUILTIN:
-        from flight.sim import launch_vehicle
-
         handle = launch_vehicle(speedup=speedup, noise=noise, seed=seed, **(vehicle_options or {}))
         try:
             yield Vehicle(BUILTIN, handle.url, True if flat_ground is None else flat_ground,
@@ -67,7 +68,6 @@ def open_vehicle(spec: str | None, *, speedup: float = 1.0, noise: float = 0.0, 
         finally:
             handle.stop()
     elif kind == PX4_SITL:
-        from flight.px4_sitl import launch_px4_sitl
 
         sitl = launch_px4_sitl(px4_sitl)
         try:

@@ -35,11 +35,13 @@ from typing import Callable
 
 import numpy as np
 
-from planner.algorithms import get_algorithm
-from planner.algorithms.base import AlgorithmResult, check_run_args
+from planner.algorithms import ALGORITHMS, get_algorithm
+from planner.algorithms.base import MIN_POPULATION, AlgorithmResult, check_run_args
 from planner.errors import PlanError
+from planner.lower_bound import cached_reference_paths, leg_lower_bounds, remember_reference_paths, sparse_leg_reference
 from planner.problem import LegProblem, RouteProblem
 from planner.result import PlanResult
+from planner.seeding import leg_seeds
 
 
 @dataclass
@@ -75,11 +77,8 @@ def solve_leg(task: LegTask, callback=None) -> AlgorithmResult:
 
 def route_seeds(problem: RouteProblem) -> list[np.ndarray]:
     """Per leg, (K, N, 3) seed paths: the grid reference path resampled, the chord if clear."""
-    from planner.lower_bound import cached_reference_paths
-    from planner.seeding import leg_seeds
 
     if getattr(problem, "sparse", False):  # the legs' own regions (no whole-map grid), cached
-        from planner.lower_bound import remember_reference_paths, sparse_leg_reference
 
         refs = [sparse_leg_reference(leg, problem.safety_distance, problem.uav_radius) for leg in problem.legs]
         remember_reference_paths(problem.map, problem.fixed_points, problem.safety_distance, problem.uav_radius, refs)
@@ -193,9 +192,6 @@ def min_population(algorithm: str) -> int:
     ``planner.algorithms.base.MIN_POPULATION``)."""
     import importlib
 
-    from planner.algorithms import ALGORITHMS
-    from planner.algorithms.base import MIN_POPULATION
-
     module = importlib.import_module(ALGORITHMS[algorithm].split(":")[0])
     return int(getattr(module, "MIN_POPULATION", MIN_POPULATION))
 
@@ -229,8 +225,4 @@ def _sum_curves(curves: list[list[float]]) -> list[float]:
 
 
 def _lower_bounds(problem: RouteProblem):
-    try:
-        from planner.lower_bound import leg_lower_bounds
-    except ImportError:
-        return None
     return leg_lower_bounds(problem.map, problem.fixed_points, problem.safety_distance, problem.uav_radius)

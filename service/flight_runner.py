@@ -4,11 +4,14 @@ from __future__ import annotations
 
 import time
 
+from flight.errors import FlightError
+from flight.profile import Profile
+from flight.run import fly_plan
+from service.plan_runner import clean_json
 
 
 def report_dict(rep) -> dict:
     """A tracking report (object with ``to_json``/``as_dict``, or a dict) as JSON-safe dict."""
-    from service.plan_runner import clean_json
 
     for attr in ("to_json", "as_dict", "summary"):
         if hasattr(rep, attr) and not isinstance(rep, dict):
@@ -18,9 +21,6 @@ def report_dict(rep) -> dict:
 
 
 def run_flight(jobs, fid: str) -> None:
-    from flight.errors import FlightError
-    from flight.profile import Profile
-    from flight.run import fly_plan
 
     store, settings = jobs.store, jobs.settings
     row = store.get_flight(fid)
@@ -37,7 +37,6 @@ def run_flight(jobs, fid: str) -> None:
         now = time.time()
         if now - last[0] >= 0.5:
             last[0] = now
-            from service.plan_runner import clean_json
 
             store.update_flight(fid, durable=False, progress=clean_json(dict(info)))
 

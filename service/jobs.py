@@ -13,15 +13,20 @@ time limits and recovery after a restart.
 """
 from __future__ import annotations
 
+import concurrent.futures as cf
 import logging
 import queue
 import threading
 import time
 import traceback
-import concurrent.futures as cf
 from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 
+from mapping import MapError
+from planner import PlanError
+from service.flight_runner import run_flight
+from service.plan_runner import run_plan
+from service.retention import purge_expired
 from service.store import Status, Store
 from service.workers import JobCancelled, JobTimeout, WorkerCrashed, make_backend
 
@@ -170,8 +175,6 @@ class JobManager:
             return
         self._last_purge = time.time()
         try:
-            from service.retention import purge_expired
-
             purge_expired(self, time.time() - days * 86400)
         except Exception:
             log.exception("retention: purge failed")
@@ -232,8 +235,6 @@ class JobManager:
             return False
 
         try:
-            from service.plan_runner import run_plan
-
             backend = self.backend
             result = run_plan(pid, spec, self.maps.path(spec["map_id"]), backend, progress=progress,
                               should_stop=should_stop, deadline=deadline, map_obj=self.maps.load(spec["map_id"]))
@@ -292,8 +293,6 @@ class JobManager:
         if isinstance(exc, WorkerCrashed):
             self.store.update_plan(pid, status=Status.failed.value, finished=time.time(), error=str(exc))
             return
-        from mapping import MapError
-        from planner import PlanError
 
         if isinstance(exc, (PlanError, MapError)):
             msg = str(exc)
@@ -342,8 +341,6 @@ class JobManager:
     def _run_flight_safe(self, fid: str) -> None:
         row = self.store.get_flight(fid)
         try:
-            from service.flight_runner import run_flight
-
             run_flight(self, fid)
         except Exception as exc:
             log.error("flight %s failed:\n%s", fid, traceback.format_exc())

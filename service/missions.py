@@ -3,13 +3,18 @@
 the source of truth; its nested ``extra_params`` is left to ``POST /flights``)."""
 from __future__ import annotations
 
+import math
 from typing import Annotated, Literal, Optional
 
 from fastapi import HTTPException
 from fastapi.responses import JSONResponse, PlainTextResponse
 from pydantic import BaseModel, ConfigDict, Field, create_model
 
-from flight.profile import Profile
+from flight import GeoPoint, Profile, build_mission
+from flight.files import export_plan, export_wpl
+from flight.geo import enu_to_geodetic
+from flight.mission import PlannedPath, floor_below
+from flight.mission_items import items_to_json
 
 MissionFormat = Literal["mavlink", "plan", "wpl"]
 
@@ -42,9 +47,6 @@ def map_home(m, plan_doc: dict):
     the map has none."""
     if m is None or getattr(m, "georef", None) is None:
         return None, None
-    from flight import GeoPoint
-    from flight.geo import enu_to_geodetic
-    from flight.mission import PlannedPath, floor_below
 
     geo = GeoPoint(*m.georef)
     start = PlannedPath.from_json(plan_doc).start
@@ -53,7 +55,6 @@ def map_home(m, plan_doc: dict):
 
 
 def _checked_numbers(q: BaseModel) -> dict:
-    import math
 
     out = {}
     for k, v in q.model_dump().items():
@@ -65,7 +66,6 @@ def _checked_numbers(q: BaseModel) -> dict:
 
 def build_for_plan(plan_row: dict, q: BaseModel, maps=None):
     """(Mission, profile) for a done plan with the query's profile and home."""
-    from flight import GeoPoint, Profile, build_mission
 
     vals = _checked_numbers(q)
     vals.pop("format", None)
@@ -90,8 +90,6 @@ def build_for_plan(plan_row: dict, q: BaseModel, maps=None):
 
 
 def mission_response(plan_row: dict, q: BaseModel, maps=None):
-    from flight.files import export_plan, export_wpl
-    from flight.mission_items import items_to_json
 
     mission, _ = build_for_plan(plan_row, q, maps)
     fmt = q.format

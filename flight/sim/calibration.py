@@ -57,9 +57,14 @@ from pathlib import Path
 
 import numpy as np
 
+from flight.client import Timeouts, fly_mission
 from flight.geo import GeoPoint, MapProjection
 from flight.mission_items import item_positions, normalize_items
+from flight.sim import launch_vehicle
+from flight.sim.model import Multicopter, Noise
+from flight.sim.params import ParamStore
 from flight.sim.vocabulary import DO_CHANGE_SPEED, MODE_AUTO, NAV_LAND, NAV_WAYPOINT, SUB_MISSION
+from flight.tlog import read_tlog
 
 RECORDINGS = Path(__file__).resolve().parents[2] / "missions" / "flights" / "px4-sih"
 #: the recorded missions the vehicle is calibrated on (the repeat is a second, noisier run)
@@ -160,7 +165,6 @@ def with_start(fig: dict, res, rec: Recording) -> dict:
 def load_tlog_recording(d: Path, name: str) -> Recording:
     """A corridor flight recorded by the client (``flight.tlog[.gz]``, ``mission_items.json``,
     ``report.json``): track relative to the home PX4 flew from, the parameters it set."""
-    from flight.tlog import read_tlog
 
     items = normalize_items(json.loads((d / "mission_items.json").read_text())["items"], name)
     report = json.loads((d / "report.json").read_text())
@@ -307,8 +311,6 @@ def fly_offline(rec: Recording, noise_level: float = 0.0, seed: int = 0, dt: flo
     """Fly the recording's items on the model directly (no MAVLink): the same sequence the
     recorded flights used (arm, mission start, land command once the mission is finished).
     Returns (t, pos ENU rel. home, seq, reached, land_t)."""
-    from flight.sim.model import Multicopter, Noise
-    from flight.sim.params import ParamStore
 
     params = ParamStore(dict(rec.vehicle_params))
     lands_itself = rec.items[-1]["command"] == NAV_LAND
@@ -360,8 +362,6 @@ def fly_through_client(rec: Recording, speedup: float = 20.0, noise: float = 0.0
     """Fly the recording's items on the built-in vehicle *through the MAVSDK client* (the same
     code that flies PX4), with the cruise speed set as a PX4 parameter as the recordings did.
     Returns (t, pos, seq, reached, land_t, FlightResult)."""
-    from flight.client import Timeouts, fly_mission
-    from flight.sim import launch_vehicle
 
     with launch_vehicle(speedup=speedup, noise=noise, seed=seed, home=(rec.home.lat, rec.home.lon, rec.home.alt)) as v:
         res = fly_mission(rec.items, v.url, params=dict(rec.vehicle_params), tlog_path=tlog_path,

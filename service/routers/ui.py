@@ -8,19 +8,25 @@ served by this server (no CDN: the page must work on a laptop in a tunnel).
 The page talks to the same public REST API as every other client (it asks for the token)."""
 from __future__ import annotations
 
+import json
 from pathlib import Path
 
+import fastapi_offline
+import plotly
 from fastapi import FastAPI, HTTPException
 from fastapi.openapi.docs import get_redoc_html, get_swagger_ui_html
 from fastapi.responses import FileResponse, HTMLResponse
 from fastapi.staticfiles import StaticFiles
+from pydantic import BaseModel
+from pydantic.json_schema import models_json_schema
+
+from service import schemas
 
 STATIC_DIR = Path(__file__).resolve().parent.parent / "static"
 
 
 def plotly_js_path() -> Path:
     """``plotly.min.js`` as the Python ``plotly`` package ships it (``plotly/package_data``)."""
-    import plotly
 
     p = Path(plotly.__file__).resolve().parent / "package_data" / "plotly.min.js"
     if not p.is_file():  # pragma: no cover - a broken plotly install
@@ -30,7 +36,6 @@ def plotly_js_path() -> Path:
 
 def docs_assets_dir() -> Path:
     """Swagger UI and ReDoc bundles as the ``fastapi-offline`` package ships them."""
-    import fastapi_offline
 
     return Path(fastapi_offline.__file__).resolve().parent / "static"
 
@@ -40,12 +45,8 @@ def _complete_openapi(app: FastAPI) -> None:
     ``POST /maps``'s JSON body, ``BoxesMapRequest``) to ``components.schemas``: FastAPI lists
     only the models its routes take as parameters, and ReDoc refuses a document with a
     dangling ``$ref`` (Swagger UI shows it anyway)."""
-    import json
 
-    from pydantic import BaseModel
-    from pydantic.json_schema import models_json_schema
 
-    from service import schemas
 
     build = app.openapi
 

@@ -17,7 +17,14 @@ from fastapi import APIRouter, Depends, HTTPException, Query
 from fastapi.concurrency import run_in_threadpool
 from pydantic import BaseModel, Field
 
+from flight.errors import FlightError
+from flight.profile import Profile
+from flight.replay import load_mission_for_replay, replay_tlog
+from flight.run import TARGET_MAX_XTE_M
+from flight.tlog import read_tlog
+from planner.lower_bound import cached_reference_paths
 from service.dependencies import get_maps, get_store
+from service.routers.plans import done_plan
 from service.schemas import ERRORS
 
 router = APIRouter()
@@ -61,14 +68,12 @@ def _decimate(a: np.ndarray, n: int) -> np.ndarray:
 @router.get("/plans/{plan_id}/reference", tags=["plans"], response_model=ReferenceOut, responses=ERRORS,
             summary="the grid reference path of each leg (what the lower bound measures)")
 async def plan_reference(plan_id: str, store=Depends(get_store), maps=Depends(get_maps)) -> ReferenceOut:
-    from service.routers.plans import done_plan
 
     row = done_plan(store, plan_id)
     return await run_in_threadpool(_reference, row, maps)
 
 
 def _reference(row: dict, maps) -> ReferenceOut:
-    from planner.lower_bound import cached_reference_paths
 
     spec = row["request"]
     try:
@@ -117,15 +122,11 @@ def _series(row: dict, store, maps, max_points: int) -> SeriesOut:
 
 
 def _profile(row: dict):
-    from flight.profile import Profile
 
     return Profile.from_json((row.get("request") or {}).get("profile"))
 
 
 def _done_series(row: dict, plan: dict, m, d: Path, max_points: int) -> SeriesOut:
-    from flight.errors import FlightError
-    from flight.replay import replay_tlog
-    from flight.run import TARGET_MAX_XTE_M
 
     try:
         res = replay_tlog(d / "flight.tlog", plan["result"], map=m, profile=_profile(row),
@@ -150,9 +151,6 @@ def _done_series(row: dict, plan: dict, m, d: Path, max_points: int) -> SeriesOu
 def _live_series(row: dict, plan: dict, m, d: Path, max_points: int) -> SeriesOut:
     """The track so far, read from the tlog the flight is writing (a partial last message is
     skipped by pymavlink's robust parsing)."""
-    from flight.errors import FlightError
-    from flight.replay import load_mission_for_replay
-    from flight.tlog import read_tlog
 
     base = dict(flight_id=row["id"], status=row["status"], complete=False)
     try:

@@ -1,0 +1,162 @@
+"""The tracking report as a picture (``report.png``): the flown track coloured by cross-track
+error with a colour bar in cm, close-ups in cm around the worst deviation, and the error over
+time with the threshold line and the inspection points marked. Drawn with matplotlib from a
+``flight.report.TrackingAnalysis``; the numbers are the report's own."""
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+
+from flight.errors import FlightError
+from flight.report import TrackingAnalysis
+
+#: colour map of the flown track by cross-track error (perceptually uniform, readable in grey)
+ERROR_CMAP = "viridis"
+
+
+def error_axis_top_cm(max_err_cm: float, threshold_cm: float | None) -> float:
+    """The error axis' upper end in cm: scaled to the errors (centimetre errors fill the plot),
+    stretched to show the threshold line only when it is within twice the largest error (a
+    1 m threshold over 4 cm of error would flatten the curve to the floor)."""
+    top = max(float(max_err_cm), 0.5)
+    if threshold_cm is not None and threshold_cm <= 2.0 * top:
+        top = max(top, float(threshold_cm))
+    return 1.12 * top
+
+
+def zoom_window(max_err_m: float) -> float:
+    """Half-width (m) of the close-up around the worst deviation: a few times the largest error,
+    at least 5 cm, so the plan and the flown line are visibly apart at centimetre errors."""
+    return max(3.0 * float(max_err_m), 0.05)
+
+
+def _scatter_by_error(ax, xy: np.ndarray, err_cm: np.ndarray, vmax: float, size: float = 4.0):
+    return ax.scatter(xy[:, 0], xy[:, 1], c=err_cm, cmap=ERROR_CMAP, vmin=0.0, vmax=vmax, s=size, lw=0, zorder=4)
+
+
+def report_figure(analysis: TrackingAnalysis, map=None, title: str | None = None, threshold_m: float | None = None):
+    """The report picture as a matplotlib figure and its named axes (``top``, ``side``: the whole
+    corridor, flown track coloured by cross-track error with a colour bar; ``zoom_top``,
+    ``zoom_side``: a close-up in cm around the worst deviation; ``err``: cross-track error over
+    time in cm with the threshold line and the inspection points)."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fl, pl = analysis.flown_map, analysis.planned_map
+    if analysis.window_map is None:
+        raise FlightError("the analysis has no positions of its error samples: compute it with analyse()")
+    win = analysis.window_map
+    err_cm = 100.0 * np.asarray(analysis.xte)
+    vmax = max(float(err_cm.max()), 0.5)
+    lo, hi = (map.bounds[0], map.bounds[1]) if map is not None else (np.minimum(fl.min(0), pl.min(0)) - 1,
+                                                                    np.maximum(fl.max(0), pl.max(0)) + 1)
+    ext = np.maximum(hi - lo, 1e-3)
+    width = 14.0
+    heights = [min(max(ext[1] / ext[0] * width, 1.2), 7.0), min(max(ext[2] / ext[0] * width, 1.2), 4.0), 4.2, 3.4]
+    fig = plt.figure(figsize=(width, sum(heights) + 1.6), layout="constrained")
+    gs = fig.add_gridspec(4, 2, height_ratios=heights)
+    ax = {"top": fig.add_subplot(gs[0, :]), "side": fig.add_subplot(gs[1, :]),
+          "zoom_top": fig.add_subplot(gs[2, 0]), "zoom_side": fig.add_subplot(gs[2, 1]), "err": fig.add_subplot(gs[3, :])}
+    if map is not None:
+        from mapping.render import draw_map
+
+        draw_map(ax["top"], ax["side"], map)
+    else:
+        ax["top"].set_aspect("equal")
+        ax["top"].set_ylabel("y north (m)")
+        ax["side"].set_xlabel("x east (m)")
+        ax["side"].set_ylabel("z up (m)")
+    _draw_overview(ax["top"], ax["side"], analysis, win, err_cm, vmax)
+    sc = _draw_zoom(ax["zoom_top"], ax["zoom_side"], analysis, win, err_cm, vmax)
+    cb = fig.colorbar(sc, ax=[ax["top"], ax["side"], ax["zoom_top"], ax["zoom_side"]], fraction=0.02, pad=0.01)
+    cb.set_label("cross-track error (cm)")
+    ax["colorbar"] = cb.ax
+    _draw_error_over_time(ax["err"], analysis, threshold_m)
+    fig.suptitle(title or f"{analysis.report['plan']}: planned vs flown (colour: cross-track error)")
+    return fig, ax
+
+
+def _draw_overview(top, side, analysis: TrackingAnalysis, win: np.ndarray, err_cm: np.ndarray, vmax: float) -> None:
+    from mapping.render import draw_path
+
+    fl, pl, wp = analysis.flown_map, analysis.planned_map, analysis.waypoints_map
+    draw_path(top, side, pl, "planned", color="tab:blue")
+    top.plot(fl[:, 0], fl[:, 1], "-", color="0.6", lw=0.8)
+    side.plot(fl[:, 0], fl[:, 2], "-", color="0.6", lw=0.8)
+    fx = wp[analysis.fixed_index] if analysis.fixed_index else wp[:0]
+    w = analysis.report["worst"]["position_map"]
+    for a, (i, j) in ((top, (0, 1)), (side, (0, 2))):
+        _scatter_by_error(a, win[:, [i, j]], err_cm, vmax, size=3.0)
+        a.plot(wp[:, i], wp[:, j], ".", color="tab:blue", ms=4)
+        a.plot(fx[:, i], fx[:, j], "D", color="gold", mec="black", ms=6)
+        a.plot(w[i], w[j], "x", color="black", ms=10, mew=2)
+
+
+def _draw_zoom(zt, zs, analysis: TrackingAnalysis, win: np.ndarray, err_cm: np.ndarray, vmax: float):
+    """Top and side close-ups centred on the worst sample, in cm from it: at corridor scale a 3 cm
+    deviation is a fraction of a pixel."""
+    rep = analysis.report
+    c = np.asarray(rep["worst"]["position_map"], dtype=float)
+    half = zoom_window(rep["worst"]["xte_m"])
+    sc = None
+    for a, (i, j), name in ((zt, (0, 1), ("x east", "y north")), (zs, (0, 2), ("x east", "z up"))):
+        d = lambda p: 100.0 * (np.asarray(p)[:, [i, j]] - c[[i, j]])  # noqa: E731
+        a.plot(*d(analysis.planned_map).T, "-", color="tab:blue", lw=2.0, label="planned")
+        a.plot(*d(analysis.flown_map).T, "-", color="0.6", lw=0.8, label="flown (grey: outside the mission window)")
+        sc = _scatter_by_error(a, d(win), err_cm, vmax, size=10.0)
+        a.plot(0, 0, "x", color="black", ms=10, mew=2, label="worst cross-track")
+        a.plot([], [], "D", color="gold", mec="black", ms=6, label="fixed points (overview)")
+        a.set_xlim(-100 * half, 100 * half)
+        a.set_ylim(-100 * half, 100 * half)
+        a.set_aspect("equal")
+        a.grid(True, alpha=0.3)
+        a.set_xlabel(f"{name[0]} from the worst point (cm)")
+        a.set_ylabel(f"{name[1]} (cm)")
+    zt.set_title(f"close-up at the worst cross-track error: {100 * rep['worst']['xte_m']:.1f} cm at "
+                 f"t={rep['worst']['t_s']:.1f} s ({rep['worst']['leg_name']})", fontsize=9)
+    zt.legend(loc="upper left", fontsize=7)
+    return sc
+
+
+def _draw_error_over_time(err, analysis: TrackingAnalysis, threshold_m: float | None) -> None:
+    e3, eh = 100.0 * analysis.xte, 100.0 * analysis.xte_h
+    err.plot(analysis.t, e3, "-", color="tab:red", lw=1, label="cross-track 3-D")
+    err.plot(analysis.t, eh, "-", color="tab:orange", lw=0.8, alpha=0.8, label="cross-track horizontal")
+    if analysis.px4_metric is not None and analysis.px4_metric.size:
+        err.plot(analysis.px4_t, 100.0 * analysis.px4_metric, ":", color="tab:gray", lw=0.8, label="PX4 test metric")
+    thr_cm = None if threshold_m is None else 100.0 * float(threshold_m)
+    top = error_axis_top_cm(float(e3.max()), thr_cm)
+    err.set_ylim(0.0, top)
+    if thr_cm is not None:
+        if thr_cm <= top:
+            err.axhline(thr_cm, color="tab:red", ls="--", lw=1.2, label=f"threshold {thr_cm:.0f} cm")
+        else:
+            err.annotate(f"threshold {thr_cm:.0f} cm (above this axis)", (0.995, 0.97), xycoords="axes fraction",
+                         ha="right", va="top", fontsize=8, color="tab:red")
+    k = 0
+    for r in analysis.report["waypoints"]:
+        if r["kind"] not in ("start", "inspection", "end") or r.get("t_closest_s") is None:
+            continue
+        k += r["kind"] == "inspection"
+        label = f"P{k}" if r["kind"] == "inspection" else r["kind"]
+        err.axvline(r["t_closest_s"], color="goldenrod", lw=0.8, alpha=0.8)
+        err.annotate(label, (r["t_closest_s"], 0.99), xycoords=("data", "axes fraction"), ha="center", va="top",
+                     fontsize=7, color="goldenrod")
+    err.set_xlabel("time since arming (s)")
+    err.set_ylabel("cross-track error (cm)")
+    err.grid(True, alpha=0.3)
+    err.legend(loc="upper left", fontsize=7)
+
+
+def save_report_png(analysis: TrackingAnalysis, path: str | Path, map=None, title: str | None = None,
+                    threshold_m: float | None = None) -> Path:
+    """``report_figure`` written as a PNG."""
+    import matplotlib.pyplot as plt
+
+    fig, _ = report_figure(analysis, map=map, title=title, threshold_m=threshold_m)
+    fig.savefig(path, dpi=100)
+    plt.close(fig)
+    return Path(path)
