@@ -7,7 +7,7 @@ import time
 from flight.errors import FlightError
 from flight.profile import Profile
 from flight.run import fly_plan
-from service.plan_runner import clean_json
+from planner.result import json_safe
 
 
 def report_dict(rep) -> dict:
@@ -17,7 +17,7 @@ def report_dict(rep) -> dict:
         if hasattr(rep, attr) and not isinstance(rep, dict):
             rep = getattr(rep, attr)()
             break
-    return clean_json(rep)
+    return json_safe(rep)
 
 
 def run_flight(jobs, fid: str) -> None:
@@ -38,7 +38,7 @@ def run_flight(jobs, fid: str) -> None:
         if now - last[0] >= 0.5:
             last[0] = now
 
-            store.update_flight(fid, durable=False, progress=clean_json(dict(info)))
+            store.update_flight(fid, durable=False, progress=json_safe(dict(info)))
 
     profile = Profile.from_json(row["request"].get("profile"))
     try:

@@ -14,7 +14,7 @@ from pathlib import Path
 
 import numpy as np
 
-from planner.result import json_safe as clean_json  # the service's name for it
+from planner.result import json_safe
 from service.workers import JobCancelled, JobTimeout, lower_bound_task
 
 
@@ -83,6 +83,6 @@ def run_plan(plan_id: str, spec: dict, map_path: Path, backend, *, progress, sho
         doc["lower_bound_error"] = lb_future["error"]
     doc["map"] = spec["map_id"]
     doc["min_clearance"] = (doc.get("breakdown") or {}).get("min_clearance")
-    return clean_json(doc)
+    return json_safe(doc)
 
 

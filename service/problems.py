@@ -11,7 +11,6 @@ from __future__ import annotations
 
 import json
 import logging
-import math
 import re
 from http import HTTPStatus
 from typing import Any
@@ -22,6 +21,8 @@ from fastapi.exceptions import RequestValidationError
 from fastapi.responses import JSONResponse
 from pydantic import BaseModel, Field
 from starlette.exceptions import HTTPException as StarletteHTTPException
+
+from planner.result import json_safe  # the one numpy/NaN-to-JSON converter
 
 MEDIA_TYPE = "application/problem+json"
 
@@ -69,17 +70,6 @@ def problem(status: int, detail: str, request: Request | None = None, errors: li
             headers: dict | None = None) -> JSONResponse:
     body = problem_body(status, scrub(str(detail)), request.url.path if request is not None else None, errors)
     return JSONResponse(json_safe(body), status_code=status, media_type=MEDIA_TYPE, headers=headers)
-
-
-def json_safe(o):
-    """Non-finite floats as strings (they cannot be encoded as JSON)."""
-    if isinstance(o, float) and not math.isfinite(o):
-        return str(o)
-    if isinstance(o, dict):
-        return {k: json_safe(v) for k, v in o.items()}
-    if isinstance(o, (list, tuple)):
-        return [json_safe(v) for v in o]
-    return o
 
 
 def field_errors(raw: list[dict]) -> list[dict]:
