@@ -81,6 +81,18 @@ TIGHT_TRACKING_GAINS: dict[str, float] = {
 }
 
 
+#: Estimator settings for corridor flights. A downward range finder sees pipes, stairs and
+#: cable trays under the vehicle, not the floor its altitude is planned from, and PX4's
+#: conditional range aiding (EKF2_RNG_CTRL 1) switches the height source on and off as the
+#: vehicle slows and climbs. On PX4 SIH (scene 2, 2026-12-16, ULog estimator_status_flags):
+#: cs_rng_hgt toggled 10 times in one flight, the height estimate sat 0.3-0.7 m under the
+#: simulated truth while it was on, and the trajectory setpoint dipped 0.9 m there (cross-track
+#: max 0.83 m, a target miss); the same plan with EKF2_RNG_CTRL 0: 0.43 m max, 0.17 m RMS.
+#: Height comes from the baro/GPS (or vision) fusion instead. Set by the product, not by a
+#: client: EKF2_* stays out of PX4_PARAM_RANGES.
+CORRIDOR_ESTIMATOR_PARAMS: dict[str, int] = {"EKF2_RNG_CTRL": 0}
+
+
 #: PX4 SIH's cross-track error with TIGHT_TRACKING_GAINS: 0.15-0.2 m RMS, 0.3-0.46 m max on the
 #: scenes (benchmarks/fly_px4_scenes.py). A plan that keeps less than UAV radius + this margin from
 #: obstacles will be flown closer than the UAV radius somewhere.
@@ -206,6 +218,7 @@ class Profile(BaseModel):
         }
         if self.tracking == "tight":
             p.update(TIGHT_TRACKING_GAINS)
+        p.update(CORRIDOR_ESTIMATOR_PARAMS)
         p.update({k: float(v) for k, v in self.extra_params.items()})
         if "MPC_YAW_MODE" in self.extra_params:
             p["MPC_YAW_MODE"] = int(self.extra_params["MPC_YAW_MODE"])

@@ -13,7 +13,7 @@ from pymavlink.dialects.v20 import common as mavlink
 FLOAT = mavlink.MAV_PARAM_TYPE_REAL32
 INT = mavlink.MAV_PARAM_TYPE_INT32
 
-#: name -> (default, type). The model reads every one of these.
+#: name -> (default, type). The model reads every one of these but EKF2_RNG_CTRL.
 DEFAULTS: dict[str, tuple[float, int]] = {
     "NAV_ACC_RAD": (2.0, FLOAT),        # default waypoint acceptance radius (item param2 wins if > 0)
     "NAV_MC_ALT_RAD": (0.8, FLOAT),     # vertical acceptance radius (multicopter)
@@ -38,6 +38,7 @@ DEFAULTS: dict[str, tuple[float, int]] = {
     "MPC_ACC_DOWN_MAX": (3.0, FLOAT),
     "MPC_XY_P": (0.95, FLOAT),
     "MPC_XY_VEL_P_ACC": (1.8, FLOAT),
+    "EKF2_RNG_CTRL": (1, INT),          # served for the client's profile; the model has no estimator
     "MPC_Z_P": (1.0, FLOAT),
     "MPC_Z_VEL_P_ACC": (4.0, FLOAT),
     "MPC_XY_VEL_I_ACC": (0.4, FLOAT),
