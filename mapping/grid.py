@@ -86,6 +86,22 @@ def check_resolution(resolution: float) -> float:
     return float(resolution)
 
 
+def grid_box(pts: np.ndarray, res: float, *, padding: float | None = None,
+             bounds: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """(lo, hi, origin, shape): the box's corners and the grid over checked points ``pts`` at resolution ``res``: the
+    cloud's box grown by ``padding`` (default one voxel), or ``bounds``, snapped to whole voxels."""
+    if bounds is None:
+        pad = res if padding is None else float(padding)
+        lo, hi = pts.min(axis=0) - pad, pts.max(axis=0) + pad
+    else:
+        b = np.asarray(bounds, dtype=np.float64)
+        if b.shape != (2, 3) or not np.isfinite(b).all() or np.any(b[1] <= b[0]):
+            raise MapError(f"bounds must be [[xmin, ymin, zmin], [xmax, ymax, zmax]] with max > min, got {b.tolist()}")
+        lo, hi = b
+    origin = np.floor(lo / res) * res
+    return lo, hi, origin, np.maximum(np.ceil((hi - origin) / res - 1e-9).astype(np.int64), 1)
+
+
 def voxelize(points: np.ndarray, resolution: float = DEFAULT_RESOLUTION, *,
              padding: float | None = None, bounds: np.ndarray | None = None,
              max_cells: int = DEFAULT_MAX_CELLS) -> OccupancyGrid:
@@ -97,17 +113,7 @@ def voxelize(points: np.ndarray, resolution: float = DEFAULT_RESOLUTION, *,
     """
     pts = check_points(points)
     res = check_resolution(resolution)
-    if bounds is None:
-        pad = res if padding is None else float(padding)
-        lo = pts.min(axis=0) - pad
-        hi = pts.max(axis=0) + pad
-    else:
-        b = np.asarray(bounds, dtype=np.float64)
-        if b.shape != (2, 3) or not np.isfinite(b).all() or np.any(b[1] <= b[0]):
-            raise MapError(f"bounds must be [[xmin, ymin, zmin], [xmax, ymax, zmax]] with max > min, got {b.tolist()}")
-        lo, hi = b
-    origin = np.floor(lo / res) * res
-    shape = np.maximum(np.ceil((hi - origin) / res - 1e-9).astype(np.int64), 1)
+    lo, hi, origin, shape = grid_box(pts, res, padding=padding, bounds=bounds)
     cells = int(np.prod(shape))
     if cells > max_cells:
         ext = (hi - lo).round(2).tolist()

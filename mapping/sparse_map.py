@@ -50,7 +50,7 @@ from scipy.sparse.csgraph import connected_components
 
 from mapping.corridor_map import FORMAT_READERS, Map
 from mapping.errors import MapError
-from mapping.grid import DEFAULT_MAX_CELLS, DEFAULT_RESOLUTION, check_resolution
+from mapping.grid import DEFAULT_MAX_CELLS, DEFAULT_RESOLUTION, check_resolution, grid_box
 from mapping.loaders import check_points
 
 try:
@@ -173,16 +173,7 @@ class SparseMap(Map):
         the void around it, and that is refused with a clear error."""
         pts = check_points(points)
         res = check_resolution(resolution)
-        if bounds is None:
-            pad = res if padding is None else float(padding)
-            lo, hi = pts.min(axis=0) - pad, pts.max(axis=0) + pad
-        else:
-            b = np.asarray(bounds, dtype=np.float64)
-            if b.shape != (2, 3) or not np.isfinite(b).all() or np.any(b[1] <= b[0]):
-                raise MapError(f"bounds must be [[xmin, ymin, zmin], [xmax, ymax, zmax]] with max > min, got {b.tolist()}")
-            lo, hi = b
-        origin = np.floor(lo / res) * res
-        shape = np.maximum(np.ceil((hi - origin) / res - 1e-9).astype(np.int64), 1)
+        _, _, origin, shape = grid_box(pts, res, padding=padding, bounds=bounds)
         idx = np.floor((pts - origin) / res).astype(np.int64)
         idx = idx[np.all((idx >= 0) & (idx < shape), axis=1)]
         grid = SparseGrid(shape, origin, res, np.empty(0, np.int64))
