@@ -96,8 +96,8 @@ def load_scene(ref: str | Path, resolution: float | None = None, *, use_cache: b
     except yaml.YAMLError as exc:
         raise MapError(f"{path}: invalid YAML ({exc})") from exc
     res = float(resolution or spec.get("resolution", 0.1))
-    m = _cached_map(path, spec, res) if use_cache else build_scene_map(spec, res)
     map_file = _cache_file(path, spec, res) if use_cache else None
+    m = _cached_map(map_file, spec, res) if map_file is not None else build_scene_map(spec, res)
     if m.reachable is None:  # restrict even when the cache is bypassed
         m = m.restricted_to(_fixed_points(spec))
     sc = Scene(name=spec["name"], description=spec.get("description", ""), map=m,
@@ -124,15 +124,14 @@ def _cache_file(path: Path, spec: dict, res: float) -> Path:
     return _cache_dir() / f"{spec['name']}-{key}.npz"
 
 
-def _cached_map(path: Path, spec: dict, res: float) -> Map:
-    f = _cache_file(path, spec, res)
-    key = f.stem.rsplit("-", 1)[-1]
+def _cached_map(f: Path, spec: dict, res: float) -> Map:
+    """The scene's map from its cache file ``f``, built (and cached, PLY beside it) if missing."""
     if f.exists():
         try:
             return Map.load(f)
         except MapError:
             f.unlink(missing_ok=True)
-    m = build_scene_map(spec, res, cloud_path=_cache_dir() / f"{spec['name']}-{key}.ply")
+    m = build_scene_map(spec, res, cloud_path=f.with_suffix(".ply"))
     m = m.restricted_to(_fixed_points(spec))
     tmp = f.with_suffix(".tmp.npz")
     m.save(tmp, with_distance=True)
@@ -173,8 +172,7 @@ def scene_cloud_path(ref: str | Path, resolution: float | None = None) -> Path:
         raise MapError(f"{ref}: not a scene")
     spec = yaml.safe_load(path.read_text())
     res = float(resolution or spec.get("resolution", 0.1))
-    key = hashlib.sha256(path.read_bytes() + f"|{res}|{GENERATOR_VERSION}".encode()).hexdigest()[:16]
-    ply = _cache_dir() / f"{spec['name']}-{key}.ply"
+    ply = _cache_file(path, spec, res).with_suffix(".ply")
     if not ply.exists():
         save_points(ply, sample_scene_cloud(spec))
     return ply
