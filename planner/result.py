@@ -51,6 +51,9 @@ class PlanResult:
     uav_radius: float = 0.25
     lower_bound: float | None = None
     leg_lower_bounds: list | None = None
+    #: per leg, the grid reference path whose length is its lower bound (``LegReference.as_dict``),
+    #: None when the lower bound was not computed
+    reference: list[dict] | None = None
     legs: list[dict] = field(default_factory=list)  # per leg: cost, evaluations, wall_s, feasible
     stopped: bool = False
     settings: dict = field(default_factory=dict)  # population, iterations, n_waypoints, weights, init
@@ -85,6 +88,8 @@ class PlanResult:
                 "cost_legs": None if self.cost_legs is None else float(self.cost_legs),
                 "breakdown": json_safe(self.breakdown), "lower_bound": self.lower_bound,
                 "leg_lower_bounds": self.leg_lower_bounds,
+                "min_clearance": json_safe(self.breakdown.get("min_clearance")),
+                **({"reference": json_safe(self.reference)} if self.reference is not None else {}),
                 "safety_distance": self.safety_distance, "uav_radius": self.uav_radius,
                 "curve": [float(c) for c in self.curve], "evaluations": int(self.evaluations),
                 "wall_s": float(self.wall_s), "legs": json_safe(self.legs), "stopped": self.stopped,
@@ -121,7 +126,8 @@ class PlanResult:
                    algorithm=str(d.get("algorithm", "")), seed=d.get("seed"), map=str(d.get("map", "map")),
                    scene=d.get("scene"), safety_distance=float(d.get("safety_distance", 0.5)),
                    uav_radius=float(d.get("uav_radius", 0.25)), lower_bound=d.get("lower_bound"),
-                   leg_lower_bounds=d.get("leg_lower_bounds"), legs=list(d.get("legs", [])),
+                   leg_lower_bounds=d.get("leg_lower_bounds"), reference=d.get("reference"),
+                   legs=list(d.get("legs", [])),
                    stopped=bool(d.get("stopped", False)), settings=dict(d.get("settings", {})),
                    cost_legs=float(d["cost_legs"]) if d.get("cost_legs") is not None else float(d["cost"]),
                    required_clearance=_optional_float(d.get("required_clearance"), "required_clearance"),

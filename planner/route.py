@@ -38,7 +38,8 @@ import numpy as np
 from planner.algorithms import ALGORITHMS, get_algorithm
 from planner.algorithms.base import MIN_POPULATION, AlgorithmResult, check_run_args
 from planner.errors import PlanError
-from planner.lower_bound import cached_reference_paths, leg_lower_bounds, remember_reference_paths, sparse_leg_reference
+from planner.lower_bound import (LegReference, cached_reference_paths, remember_reference_paths,
+                                 sparse_leg_reference)
 from planner.problem import LegProblem, RouteProblem
 from planner.refine import refine_leg
 from planner.result import PlanResult
@@ -199,8 +200,10 @@ def plan_route(problem: RouteProblem, algorithm: str = "gspsode", population: in
     places = [] if req is None else low_clearance_places(problem.map, path, req, problem.fixed_points)
     wall = time.perf_counter() - t0  # planning: seeds, legs and the joined cost (not the lower bound report)
     curve = _sum_curves([r.curve if r is not None else [legs_info[i]["cost"]] for i, r in enumerate(results)])
-    lb_legs = _lower_bounds(problem) if lower_bound else None
-    lb = None if not lb_legs or any(v is None for v in lb_legs) else float(sum(lb_legs))
+    refs = _lower_bound_references(problem) if lower_bound else None
+    lb_legs = None if refs is None else [r.length for r in refs]
+    lengths = [v for v in lb_legs or [] if v is not None]
+    lb = float(sum(lengths)) if lb_legs and len(lengths) == len(lb_legs) else None
     return PlanResult(
         path=path, fixed_index=fixed_index, fixed_points=problem.fixed_points.copy(),
         cost=float(breakdown["cost"]), cost_legs=float(sum(float(li["cost"]) for li in legs_info)),
@@ -208,7 +211,8 @@ def plan_route(problem: RouteProblem, algorithm: str = "gspsode", population: in
         evaluations=int(sum(int(li["evaluations"]) for li in legs_info)), wall_s=wall,
         algorithm=algorithm, seed=int(seed), map=str(problem.name), scene=problem.scene,
         safety_distance=problem.safety_distance, uav_radius=problem.uav_radius, lower_bound=lb,
-        leg_lower_bounds=lb_legs, legs=legs_info, stopped=stopped,
+        leg_lower_bounds=lb_legs, reference=None if refs is None else [r.as_dict() for r in refs],
+        legs=legs_info, stopped=stopped,
         settings={"population": population, "iterations": iterations, "n_waypoints": problem.n_waypoints,
                   "weights": problem.weights.as_dict(), "params": params or {}, "init": init,
                   "stall": stall_n, "refine": do_refine}, required_clearance=req, low_clearance=places)
@@ -251,5 +255,8 @@ def _sum_curves(curves: list[list[float]]) -> list[float]:
     return [float(sum(c[min(i, len(c) - 1)] for c in curves)) for i in range(m)]
 
 
-def _lower_bounds(problem: RouteProblem):
-    return leg_lower_bounds(problem.map, problem.fixed_points, problem.safety_distance, problem.uav_radius)
+def _lower_bound_references(problem: RouteProblem) -> list[LegReference]:
+    """The legs' reference paths at the safety distance, whose lengths are the lower bound; the
+    result keeps them (what ``/plans/{id}/reference`` serves). The seeds' search at the same
+    clearance is the same one (``planner.lower_bound``'s cache)."""
+    return cached_reference_paths(problem.map, problem.fixed_points, problem.safety_distance, problem.uav_radius)

@@ -28,6 +28,7 @@ from service.flight_runner import end_flight, run_flight
 from service.plan_runner import run_plan
 from service.diskspace import DiskFull
 from service.retention import purge_expired
+from service.schemas import PlanSpec
 from service.store import Status, Store
 from service.workers import JobCancelled, JobTimeout, WorkerCrashed, make_backend
 
@@ -215,14 +216,14 @@ class JobManager:
         row = self.store.get_plan(pid)
         if row is None or row["status"] != Status.queued or row["cancel_requested"]:
             return
-        spec = row["request"]
+        spec = PlanSpec.model_validate(row["request"])
         ev = threading.Event()
         with self._lock:
             self._cancel[pid] = ev
         started = time.time()
         self.store.update_plan(pid, status=Status.running.value, started=started, progress=0.0, best_cost=None, error=None,
                                attempts=(row["attempts"] or 0) + 1)
-        deadline = started + float(spec.get("time_limit_s") or self.settings.plan_time_limit_s)
+        deadline = started + (spec.time_limit_s or self.settings.plan_time_limit_s)
         last = [0.0]
 
         def progress(fraction: float, best_cost: float) -> None:
@@ -244,8 +245,8 @@ class JobManager:
 
         try:
             backend = self.backend
-            result = run_plan(pid, spec, self.maps.path(spec["map_id"]), backend, progress=progress,
-                              should_stop=should_stop, deadline=deadline, map_obj=self.maps.load(spec["map_id"]))
+            result = run_plan(pid, spec, self.maps.load(spec.map_id), backend, progress=progress,
+                              should_stop=should_stop, deadline=deadline)
             if ev.is_set():
                 raise JobCancelled("cancelled")
         except Exception as exc:
@@ -293,12 +294,12 @@ class JobManager:
             ok = False
         return not ok or isinstance(exc, (ConnectionError, EOFError, BrokenPipeError, cf.CancelledError))
 
-    def _fail(self, pid: str, spec: dict, exc: Exception) -> None:
+    def _fail(self, pid: str, spec: PlanSpec, exc: Exception) -> None:
         if isinstance(exc, JobCancelled):
             self.store.update_plan(pid, status=Status.cancelled.value, finished=time.time(), error="cancelled by request")
             return
         if isinstance(exc, JobTimeout):
-            lim = spec.get("time_limit_s") or self.settings.plan_time_limit_s
+            lim = spec.time_limit_s or self.settings.plan_time_limit_s
             self.store.update_plan(pid, status=Status.failed.value, finished=time.time(),
                                    error=f"time limit exceeded: the plan ran longer than {lim:g} s and was stopped")
             return

@@ -8,15 +8,15 @@ from fastapi import HTTPException
 
 from flight.profile import PX4_TRACKING_MARGIN_M
 from mapping.defaults import DEFAULT_SAFETY_DISTANCE_M, DEFAULT_UAV_RADIUS_M
-from service.schemas import PlanRequest
+from service.schemas import PlanRequest, PlanSpec
 from service.store import QueueFull, new_id
 
 RETRY_AFTER_S = 10
 
 
-def resolve_request(req: PlanRequest, settings, store, maps) -> dict:
+def resolve_request(req: PlanRequest, settings, store, maps) -> PlanSpec:
     """Check a plan request against its map and the server's limits; return the normalised
-    request (fixed points filled in from the scene) that the worker runs. Raises HTTPException
+    request (fixed points filled in from the scene) that the job runs, as a ``PlanSpec``. Raises HTTPException
     or the planner's PlanError (400) naming the bad field."""
     row = store.get_map(req.map_id)
     if row is None:
@@ -57,11 +57,11 @@ def resolve_request(req: PlanRequest, settings, store, maps) -> dict:
     RouteProblem.check(m, fixed, req.waypoints, safety, radius)
     required = _required_clearance(req.required_clearance, float(radius))
     limit = min(req.time_limit_s or settings.plan_time_limit_s, settings.plan_time_limit_s)
-    return {"map_id": req.map_id, "scene": req.map_id if row["kind"] == "scene" else None,
-            "fixed_points": fixed.tolist(), "algorithm": req.algorithm, "population": req.population,
-            "iterations": req.iterations, "waypoints": req.waypoints, "weights": weights.as_dict(),
-            "seed": req.seed, "safety_distance": float(safety), "uav_radius": float(radius), "time_limit_s": limit,
-            "required_clearance": required}
+    return PlanSpec(map_id=req.map_id, scene=req.map_id if row["kind"] == "scene" else None,
+                    fixed_points=fixed.tolist(), algorithm=req.algorithm, population=req.population,
+                    iterations=req.iterations, waypoints=req.waypoints, weights=weights.as_dict(), seed=req.seed,
+                    safety_distance=float(safety), uav_radius=float(radius), time_limit_s=float(limit),
+                    required_clearance=required)
 
 
 def _required_clearance(asked: float | str | None, radius: float) -> float | None:
@@ -83,7 +83,7 @@ def accept_plan(req: PlanRequest, settings, store, maps, jobs) -> str:
     spec = resolve_request(req, settings, store, maps)
     pid = new_id("plan")
     try:
-        store.add_plan(pid, req.map_id, spec, max_queued=settings.max_queued_jobs)
+        store.add_plan(pid, req.map_id, spec.model_dump(mode="json"), max_queued=settings.max_queued_jobs)
     except QueueFull:
         raise HTTPException(429, f"the queue is full ({settings.max_queued_jobs} plans waiting); retry later",
                             headers={"Retry-After": str(RETRY_AFTER_S)}) from None

@@ -3,38 +3,34 @@
 ``plan_route`` drives the route in the job's driver thread and hands the legs to ``leg_map``:
 here the backend, so the legs of one plan run at the same time on different worker processes
 (or Ray workers), reporting progress per iteration (local) or per leg (Ray). The problem is
-built once; the grid reference paths are searched once (the seeds of the legs), and the
-result carries them with the lower bound and the clearance (``/plans/{id}/reference`` serves
-what was stored)."""
+built once, from the stored ``PlanSpec``; the grid reference paths are searched once (the seeds of
+the legs and the lower bound read the same ones), and the result (``PlanResult.to_json``) carries
+them with the lower bound and the clearance: ``/plans/{id}/reference`` serves what was stored."""
 from __future__ import annotations
 
 import math
 import threading
 import time
-from pathlib import Path
 
 import numpy as np
 
+from mapping.interface import CorridorMap
+from planner import CostWeights, RouteProblem, plan_route
 from planner.result import json_safe
-from planner.lower_bound import cached_reference_paths
+from service.schemas import PlanSpec
 from service.workers import JobCancelled, JobTimeout
 
 
-def build_problem(spec: dict, m):
-    from planner import CostWeights, RouteProblem
+def build_problem(spec: PlanSpec, m: CorridorMap) -> RouteProblem:
+    """The route problem of a stored plan (its leg regions: built once, by the job)."""
+    return RouteProblem(m, np.asarray(spec.fixed_points, float), n_waypoints=spec.waypoints,
+                        weights=CostWeights(**spec.weights), safety_distance=spec.safety_distance,
+                        uav_radius=spec.uav_radius, name=spec.map_id, scene=spec.scene,
+                        required_clearance=spec.required_clearance)
 
-    return RouteProblem(m, np.asarray(spec["fixed_points"], float), n_waypoints=int(spec["waypoints"]),
-                        weights=CostWeights(**spec["weights"]), safety_distance=float(spec["safety_distance"]),
-                        uav_radius=float(spec["uav_radius"]), name=spec.get("scene") or spec["map_id"],
-                        scene=spec.get("scene"), required_clearance=spec.get("required_clearance"))
 
-
-def run_plan(plan_id: str, spec: dict, map_path: Path, backend, *, progress, should_stop, deadline: float,
-             map_obj=None) -> dict:
-    from mapping import Map
-    from planner import plan_route
-
-    m = map_obj if map_obj is not None else Map.load(map_path)
+def run_plan(plan_id: str, spec: PlanSpec, m: CorridorMap, backend, *, progress, should_stop,
+             deadline: float) -> dict:
     problem = build_problem(spec, m)
     n = problem.n_legs
     fractions = [0.0] * n
@@ -56,21 +52,14 @@ def run_plan(plan_id: str, spec: dict, map_path: Path, backend, *, progress, sho
                             should_stop=should_stop)
 
     try:
-        # the reference paths are searched once, for the seeds, and the lower bound and
-        # /plans/{id}/reference read the same ones (planner.lower_bound's cache)
-        result = plan_route(problem, algorithm=spec["algorithm"], population=int(spec["population"]),
-                            iterations=int(spec["iterations"]), seed=int(spec["seed"]),
+        result = plan_route(problem, algorithm=spec.algorithm, population=spec.population,
+                            iterations=spec.iterations, seed=spec.seed,
                             progress=lambda f, c: progress(0.99 * f, c), should_stop=should_stop,
                             leg_map=leg_map, lower_bound=True)
         if should_stop() or result.stopped:
             raise JobTimeout("time limit exceeded") if time.time() > deadline else JobCancelled("cancelled")
     finally:
         backend.listen(plan_id, None)
-    refs = cached_reference_paths(problem.map, problem.fixed_points, problem.safety_distance, problem.uav_radius)
-    doc = result.to_json()
-    doc["map"] = spec["map_id"]
-    doc["min_clearance"] = result.breakdown.get("min_clearance")
-    doc["reference"] = [r.as_dict() for r in refs]
-    return json_safe(doc)
+    return json_safe(result.to_json())  # with its lower bound, clearance and reference paths
 
 

@@ -158,6 +158,29 @@ def min_population(algorithm: str) -> int | None:
     return int(v) if v is not None else None
 
 
+class PlanSpec(BaseModel):
+    """A plan request as the server resolved and stored it (``service.plan_requests``): the
+    mission's fixed points filled in from the scene, every default decided. Stored as JSON in
+    the plan's row and read back as this model by the job (``service.jobs``), the views and
+    ``GET /plans/{id}`` (``request``), so a field is named and typed in one place."""
+
+    model_config = ConfigDict(extra="forbid")
+    map_id: str
+    scene: str | None = Field(description="the scene's name when the map is a scene, else null")
+    fixed_points: list[Point] = Field(min_length=2, description="start, inspection points, end")
+    algorithm: str
+    population: int
+    iterations: int
+    waypoints: int
+    weights: dict[str, float]
+    seed: int
+    safety_distance: float
+    uav_radius: float
+    time_limit_s: float
+    required_clearance: float | None = Field(None, description="null: the paper's cost alone (and plans stored "
+                                                               "before the field existed)")
+
+
 class PlanAccepted(BaseModel):
     id: str
     status: PlanStatus
@@ -173,6 +196,8 @@ class PlanResultOut(BaseModel):
     breakdown: dict[str, Any]
     lower_bound: float | None = None
     min_clearance: float | None = None
+    reference: list[dict[str, Any]] | None = Field(None, description="per leg, the grid reference path the job "
+                                                   "searched (GET /plans/{id}/reference serves it)")
     curve: list[float | None] = []
     evaluations: int | None = None
     wall_s: float | None = None
@@ -189,7 +214,7 @@ class PlanOut(BaseModel):
     created: float
     started: float | None = None
     finished: float | None = None
-    request: dict[str, Any] | None = None
+    request: PlanSpec | None = None
     result: PlanResultOut | None = None
     workers: list[int | str] | None = Field(None, description="the workers that ran its legs: process ids (local "
                                             "backend), or \"node id/worker id\" (Ray)")

@@ -12,7 +12,7 @@ from fastapi import APIRouter, HTTPException, Query, Request, Response
 from service.dependencies import AUTH, JobsDep, MapsDep, SettingsDep, StoreDep
 from service.plan_requests import accept_plan
 from service.problems import responses
-from service.schemas import ERRORS, PlanAccepted, PlanList, PlanOut, PlanRequest
+from service.schemas import ERRORS, PlanAccepted, PlanList, PlanOut, PlanRequest, PlanSpec
 from service.store import TERMINAL, Status
 
 router = APIRouter(prefix="/plans", tags=["plans"], dependencies=AUTH)
@@ -23,15 +23,12 @@ def _finite_or_none(v):
 
 
 def plan_out(row: dict, with_request: bool = True) -> PlanOut:
-    res = row.get("result")
-    if res is not None:
-        res = dict(res)
-        res.setdefault("min_clearance", (res.get("breakdown") or {}).get("min_clearance"))
     return PlanOut(id=row["id"], map_id=row["map_id"], status=row["status"],
                    progress=min(max(float(row.get("progress") or 0.0), 0.0), 1.0),
                    best_cost=_finite_or_none(row.get("best_cost")), error=row.get("error"),
                    attempts=row.get("attempts") or 0, created=row["created"], started=row.get("started"),
-                   finished=row.get("finished"), request=row.get("request") if with_request else None, result=res,
+                   finished=row.get("finished"), request=PlanSpec.model_validate(row["request"]) if with_request else None,
+                   result=row.get("result"),
                    workers=row.get("workers"))
 
 

@@ -33,7 +33,7 @@ from flight.tlog import read_tlog
 from planner.lower_bound import cached_reference_paths
 from service.dependencies import get_maps, get_store
 from service.routers.plans import done_plan
-from service.schemas import ERRORS
+from service.schemas import ERRORS, PlanSpec
 
 router = APIRouter()
 
@@ -101,17 +101,17 @@ async def plan_reference(plan_id: str, store=Depends(get_store), maps=Depends(ge
 
 
 def _reference(row: dict, maps) -> ReferenceOut:
-    """The reference paths the plan's job searched (stored with its result); a plan stored
-    before results carried them has them searched now."""
+    """The reference paths the plan's job searched and stored with its result; a plan stored
+    before results carried them has them searched now (on its stored spec)."""
     stored = (row.get("result") or {}).get("reference")
     if stored is None:
-        spec = row["request"]
+        spec = PlanSpec.model_validate(row["request"])
         try:
             m = maps.load(row["map_id"])
         except KeyError:
             raise HTTPException(404, f"map {row['map_id']!r} of plan {row['id']!r} is gone") from None
-        stored = [r.as_dict() for r in cached_reference_paths(m, np.asarray(spec["fixed_points"], float),
-                                                               float(spec["safety_distance"]), float(spec["uav_radius"]))]
+        stored = [r.as_dict() for r in cached_reference_paths(m, np.asarray(spec.fixed_points, float),
+                                                               spec.safety_distance, spec.uav_radius)]
     legs = [LegReferenceOut(index=k, length=r["length"], clearance_used=r["clearance_used"], note=r.get("note") or "",
                             path=np.round(np.asarray(r["path"], float).reshape(-1, 3), 3).tolist())
             for k, r in enumerate(stored)]
