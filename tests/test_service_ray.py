@@ -34,10 +34,11 @@ def test_plan_through_ray(tmp_path):
         from mapping import Map
         from planner import plan_route
         from service.plan_runner import build_problem
+        from service.schemas import PlanSpec
 
-        spec = d["request"]
+        spec = PlanSpec.model_validate(d["request"])
         serial = plan_route(build_problem(spec, Map.load(tmp_path / "data" / "maps" / "scene2.npz")),
-                            algorithm=spec["algorithm"], population=16, iterations=10, seed=5, lower_bound=False)
+                            algorithm=spec.algorithm, population=16, iterations=10, seed=5, lower_bound=False)
         assert res["waypoints"] == serial.to_json()["waypoints"]
         assert d["workers"] and all(len(w.split("/")) == 2 for w in d["workers"]), d["workers"]  # node id/worker id
         # cancelling a running Ray plan stops it

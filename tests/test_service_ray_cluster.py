@@ -134,10 +134,11 @@ def _plan_through_a_node_loss(tmp: Path) -> None:
         from mapping import Map
         from planner import plan_route
         from service.plan_runner import build_problem
+        from service.schemas import PlanSpec
 
-        spec = d["request"]
+        spec = PlanSpec.model_validate(d["request"])
         serial = plan_route(build_problem(spec, Map.load(tmp / "data" / "maps" / "scene2.npz")),
-                            algorithm=spec["algorithm"], population=PLAN["population"],
+                            algorithm=spec.algorithm, population=PLAN["population"],
                             iterations=PLAN["iterations"], seed=PLAN["seed"], lower_bound=False)
         assert d["result"]["waypoints"] == serial.to_json()["waypoints"]
         print("ss -ltn after the node loss:\n" + assert_loopback_only())
