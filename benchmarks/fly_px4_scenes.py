@@ -3,7 +3,8 @@ of the issue's targets: start, inspection points, max / RMS cross-track, flown c
 and how far the report's cross-track trace is from an independent point-to-polyline measurement.
 
     CORRIDOR_PX4_SITL=../shared/px4-sitl .venv/bin/python benchmarks/fly_px4_scenes.py \\
-        [--scenes scene1 scene2 scene3] [--seeds 0 1 2] [--parallel 2] [--out DIR] [--record]
+        [--scenes scene1 scene2 scene3] [--seeds 0 1 2] [--parallel 2] [--out DIR] [--record] \\
+        [--accept none|narrow|all]
 
 Each flight plans the scene as ``corridor fly SCENE`` does (planner seed = the flight's seed),
 then runs ``corridor fly PATH.json --vehicle px4-sitl`` in its own process (a fresh PX4 per
@@ -38,13 +39,28 @@ def plan_scene(scene: str, seed: int) -> dict:
     return _plan_scene(scene, argparse.Namespace(population=60, iterations=60, waypoints=8, seed=seed))
 
 
-def fly(scene: str, seed: int, out: Path) -> dict:
+def fly(scene: str, seed: int, out: Path, accept: str = "none") -> dict:
+    """Plan and fly one scene; ``accept`` is the operator's answer to a clearance refusal (exit 3):
+    ``none`` keeps the refusal, ``narrow`` accepts the places where the corridor has no room for
+    UAV radius + tracking margin, ``all`` accepts every listed place."""
     out.mkdir(parents=True, exist_ok=True)
     (out / "path.json").write_text(json.dumps(plan_scene(scene, seed)))
     t0 = time.monotonic()
-    proc = subprocess.run([sys.executable, "-m", "cli.main", "fly", str(out / "path.json"), "--vehicle", "px4-sitl",
-                           "--out", str(out), "--json"], cwd=ROOT, capture_output=True, text=True)
-    row = {"scene": scene, "seed": seed, "dir": str(out), "wall_s": time.monotonic() - t0, "exit": proc.returncode}
+    cmd = [sys.executable, "-m", "cli.main", "fly", str(out / "path.json"), "--vehicle", "px4-sitl",
+           "--out", str(out), "--json"]
+    proc = subprocess.run(cmd, cwd=ROOT, capture_output=True, text=True)
+    accepted: list[dict] = []
+    if proc.returncode == 3 and accept != "none":
+        places = json.loads(proc.stdout.strip().splitlines()[-1])["places"]
+        accepted = [p for p in places if accept == "all" or p["narrow"]]
+        if accepted:
+            segs = ",".join(str(p["segment"]) for p in accepted)
+            proc = subprocess.run(cmd + ["--accept-places", segs], cwd=ROOT, capture_output=True, text=True)
+    row = {"scene": scene, "seed": seed, "dir": str(out), "wall_s": time.monotonic() - t0, "exit": proc.returncode,
+           "accepted": accepted}
+    if proc.returncode == 3:
+        row["error"] = f"refused by the clearance gate: {json.loads(proc.stdout.strip().splitlines()[-1])['detail']}"
+        return row
     rep_file = out / "report.json"
     if not rep_file.exists():
         row["error"] = (proc.stderr.strip().splitlines() or ["no report"])[-1]
@@ -97,17 +113,45 @@ def _truth_cells(rep: dict) -> str:
             f"{err['max_m']:.2f} / {err['rms_m']:.2f}")
 
 
+UAV_RADIUS = 0.25
+MAX_XTE, RMS_XTE = 0.5, 0.25
+
+
+def issue_targets(rep: dict) -> list[str]:
+    """The safe-flights issue's targets, on the estimated and on the true track: every point
+    reached, max XTE <= 0.5 m, RMS <= 0.25 m, flown clearance >= UAV radius. Returns what missed."""
+    miss = []
+    if not rep.get("completed"):
+        miss.append("not completed")
+    if not rep.get("inspection_points_reached"):
+        miss.append("points missed")
+    tracks = [("est", rep["cross_track"], rep.get("clearance") or {})]
+    t = rep.get("truth") or {}
+    if t.get("available"):
+        tracks.append(("true", t["cross_track"], t.get("clearance") or {}))
+    else:
+        miss.append("no truth")
+    for name, ct, cl in tracks:
+        if ct["max_m"] > MAX_XTE:
+            miss.append(f"{name} max XTE")
+        if ct["rms_m"] > RMS_XTE:
+            miss.append(f"{name} RMS XTE")
+        if cl.get("min_m", 0.0) < UAV_RADIUS:
+            miss.append(f"{name} clearance")
+    return miss
+
+
 def table(rows: list[dict]) -> str:
     head = ("| scene | seed | start | points reached | max XTE (m) | RMS XTE (m) | min clearance (m) | true max XTE (m) "
             "| true RMS XTE (m) | true min clearance (m) | estimator error max / RMS (m) | mission (s) | "
-            "flight (s) | trace vs point-to-polyline (m) | targets |")
-    lines = [head, "|---|---:|---|---|---:|---:|---:|---:|---:|---:|---|---:|---:|---:|---|"]
+            "flight (s) | trace vs point-to-polyline (m) | accepted places | targets |")
+    lines = [head, "|---|---:|---|---|---:|---:|---:|---:|---:|---:|---|---:|---:|---:|---|---|"]
     for r in rows:
         rep = r.get("report")
         if rep is None:
-            lines.append(f"| {r['scene']} | {r['seed']} | FAILED: {r.get('error')} | | | | | | | | | | | | |")
+            lines.append(f"| {r['scene']} | {r['seed']} | FAILED: {r.get('error')} | | | | | | | | | | | | | |")
             continue
-        ct, cl, tg = rep["cross_track"], rep.get("clearance") or {}, rep["targets"]
+        ct, cl = rep["cross_track"], rep.get("clearance") or {}
         start = "ok" if rep["flight"].get("mission_mode_attempts") else "refused"
         pts = "all" if rep["inspection_points_reached"] else f"missed {rep['inspection_points_missed']}"
         lines.append(f"| {r['scene']} | {r['seed']} | {start} ({rep['flight'].get('mission_mode_attempts')} tries, "
@@ -115,15 +159,25 @@ def table(rows: list[dict]) -> str:
                      f"{pts} | {ct['max_m']:.2f} | {ct['rms_m']:.2f} | {cl.get('min_m', float('nan')):.2f} | "
                      f"{_truth_cells(rep)} | "
                      f"{rep['mission_time_s']:.0f} | {rep['flight_time_s']:.0f} | "
-                     f"{r['independent']['max_abs_diff_m']:.3f} | {'met' if tg['all_met'] else 'MISSED'}"
+                     f"{r['independent']['max_abs_diff_m']:.3f} | {_accepted_cell(r)} | "
+                     f"{'met' if not issue_targets(rep) else 'MISSED: ' + ', '.join(issue_targets(rep))}"
                      f"{'' if rep['completed'] else ' (' + rep['end'][:60] + ')'} |")
-    met = sum(1 for r in rows if r.get("report") and r["report"]["targets"]["all_met"])
+    met = sum(1 for r in rows if r.get("report") and not issue_targets(r["report"]))
     started = sum(1 for r in rows if r.get("report") and r["report"]["flight"].get("mission_mode_attempts"))
     lines.append("")
     lines.append(f"{started}/{len(rows)} started, {sum(1 for r in rows if r.get('report', {}).get('completed'))}/"
                  f"{len(rows)} finished, targets met in {met}/{len(rows)} "
-                 "(max XTE <= 0.6 m, RMS <= 0.3 m, every point reached, clearance > UAV radius 0.25 m)")
+                 f"(estimated and true track: max XTE <= {MAX_XTE} m, RMS <= {RMS_XTE} m, flown clearance >= "
+                 f"UAV radius {UAV_RADIUS} m; every point reached)")
     return "\n".join(lines)
+
+
+def _accepted_cell(row: dict) -> str:
+    acc = row.get("accepted") or []
+    if not acc:
+        return "none"
+    return (f"{len(acc)} ({sum(1 for p in acc if p['narrow'])} narrow), "
+            f"min {min(p['clearance_m'] for p in acc):.2f} m")
 
 
 def main(argv=None) -> int:
@@ -132,20 +186,23 @@ def main(argv=None) -> int:
     ap.add_argument("--seeds", nargs="+", type=int, default=[0, 1, 2])
     ap.add_argument("--parallel", type=int, default=2, help="PX4 instances at a time (each about half a core)")
     ap.add_argument("--out", default="out/px4-scenes")
+    ap.add_argument("--accept", choices=("none", "narrow", "all"), default="none",
+                    help="the operator's answer to a clearance refusal: keep it (default), accept the places "
+                         "where the corridor has no room, or every listed place")
     ap.add_argument("--record", action="store_true", help=f"keep the flights under {RECORD_DIR.relative_to(ROOT)}")
     args = ap.parse_args(argv)
     if not os.environ.get("CORRIDOR_PX4_SITL"):
         ap.error("set CORRIDOR_PX4_SITL to a PX4 SITL build folder")
     jobs = [(s, k) for s in args.scenes for k in args.seeds]
     with ThreadPoolExecutor(args.parallel) as pool:
-        rows = list(pool.map(lambda j: fly(j[0], j[1], Path(args.out) / f"{j[0]}-seed{j[1]}"), jobs))
+        rows = list(pool.map(lambda j: fly(j[0], j[1], Path(args.out) / f"{j[0]}-seed{j[1]}", args.accept), jobs))
     if args.record:
         for r in rows:
             if r.get("report"):
                 record(r)
     print(table(rows))
     (Path(args.out) / "table.md").write_text(table(rows) + "\n")
-    return 0 if all(r.get("report") and r["report"]["targets"]["all_met"] for r in rows) else 1
+    return 0 if all(r.get("report") and not issue_targets(r["report"]) for r in rows) else 1
 
 
 if __name__ == "__main__":

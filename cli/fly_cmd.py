@@ -62,15 +62,19 @@ def register(sub: argparse._SubParsersAction) -> None:
 
 
 def _plan_scene(name: str, args) -> dict:
-    """Plan a scene for flying: with the flight safety distance (``flight_safety_distance``)."""
-    from flight.profile import flight_safety_distance
+    """Plan a scene for flying as ``corridor plan`` does: with the flight safety distance
+    (``flight_safety_distance``) and the clearance the vehicle needs (UAV radius + tracking margin)
+    as a hard constraint, so the clearance gate refuses only the places the corridor has no room at."""
+    from flight.clearance_gate import required_clearance
+    from flight.profile import Profile, flight_safety_distance
     from mapping import load_scene
     from planner import RouteProblem, plan_route
 
     sc = load_scene(name)
     problem = RouteProblem(sc.map, sc.fixed_points, n_waypoints=args.waypoints,
                            safety_distance=flight_safety_distance(sc.safety_distance, sc.uav_radius),
-                           uav_radius=sc.uav_radius, name=sc.name, scene=sc.name)
+                           uav_radius=sc.uav_radius, name=sc.name, scene=sc.name,
+                           required_clearance=required_clearance(sc.uav_radius, Profile()))
     res = plan_route(problem, population=args.population, iterations=args.iterations, seed=args.seed, lower_bound=False)
     return res.to_json()
 
