@@ -1,8 +1,8 @@
 """Build hook only (metadata is in pyproject.toml): copy the benchmark scenes
 (``missions/scenes/*/scene.yaml``) into the ``mapping`` package as ``mapping/scene_files`` so a
 non-editable install (a wheel, the docker image) serves scene1-3 like a checkout does."""
-from pathlib import Path
 import shutil
+from pathlib import Path
 
 from setuptools import setup
 from setuptools.command.build_py import build_py

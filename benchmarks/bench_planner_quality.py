@@ -32,8 +32,11 @@ sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 from mapping import Map, load_scene  # noqa: E402
 from mapping.loaders import remove_dust  # noqa: E402
 from mapping.scan_corridors import CORRIDORS, make_scan_corridor  # noqa: E402
-from planner import RouteProblem, plan_route  # noqa: E402
-from planner import lower_bound  # noqa: E402
+from planner import (  # noqa: E402
+    RouteProblem,
+    lower_bound,  # noqa: E402
+    plan_route,
+)
 
 MARGIN = 0.25  # flight.profile.PX4_TRACKING_MARGIN_M (benchmarks may import flight; kept literal to show it)
 

@@ -35,9 +35,18 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from flight.sim.calibration import (CALIBRATION_FLIGHTS, NOISY_SEEDS, compare, corridor_flights,  # noqa: E402
-                                    fly_offline, fly_through_client, limits_for, load_recording, passes,
-                                    with_start)
+from flight.sim.calibration import (  # noqa: E402
+    CALIBRATION_FLIGHTS,
+    NOISY_SEEDS,
+    compare,
+    corridor_flights,
+    fly_offline,
+    fly_through_client,
+    limits_for,
+    load_recording,
+    passes,
+    with_start,
+)
 
 
 def ca_stats(fig: dict) -> dict:

@@ -103,7 +103,7 @@ def peers_cmd(args: argparse.Namespace) -> int:
     its = 100 if args.iterations is None else args.iterations
     n_wp = 25 if args.waypoints is None else args.waypoints
     scenes = _names(args.scenes) or SCENES
-    log = (lambda line: None) if args.quiet else (lambda line: (sys.stderr.write(line + "\n"), sys.stderr.flush()))
+    log = (lambda _line: None) if args.quiet else (lambda line: (sys.stderr.write(line + "\n"), sys.stderr.flush()))
     tables, records, info = [], [], {}
     for name in scenes:
         sc = load_scene(name)
@@ -123,5 +123,5 @@ def peers_cmd(args: argparse.Namespace) -> int:
     text = "\n\n".join(tables)
     (out / "peers.md").write_text(text + "\n")
     (out / "peers.json").write_text(json.dumps(json_safe({"scenes": info, "records": records}), indent=1))
-    emit(args, {"scenes": info, "records": records, "out": str(out)}, lambda s: text + f"\n\nwrote {out}/peers.md, peers.json")
+    emit(args, {"scenes": info, "records": records, "out": str(out)}, lambda _s: text + f"\n\nwrote {out}/peers.md, peers.json")
     return 0

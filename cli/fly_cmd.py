@@ -82,8 +82,8 @@ def _plan_scene(name: str, args) -> dict:
 def fly_cmd(args: argparse.Namespace) -> int:
     from flight.clearance_gate import LowClearanceRefused, parse_accept
     from flight.errors import FlightError, FlightFileError
-    from flight.profile import Profile
     from flight.plan_map import plan_map
+    from flight.profile import Profile
     from flight.run import fly_plan
     from flight.vehicles import vehicle_kind
     from mapping.scenes import resolve_scene_path
@@ -189,7 +189,7 @@ def _odometry_model(spec: str | None):
 def _ctrl_c_stops(stop: threading.Event):
     """The first Ctrl-C asks the flight to land and end (its partial report follows); the
     second one interrupts at once."""
-    def on_sigint(signum, frame):
+    def on_sigint(_signum, _frame):
         if stop.is_set():
             signal.signal(signal.SIGINT, previous)
             raise KeyboardInterrupt

@@ -8,8 +8,8 @@ import json
 import sys
 import time
 import xml.etree.ElementTree as ET
+from collections.abc import Callable
 from pathlib import Path
-from typing import Callable
 
 
 def add_options(p: argparse.ArgumentParser, *, progress: bool = True) -> None:
@@ -157,7 +157,7 @@ def fly_plan_file(path: Path, spec: str | None, profile, out: Path, progress, *,
     mission = mission_from_items(mf.items, mf.home, profile, name=path.stem)
     options = {"home": (mf.home.lat, mf.home.lon, mf.home.alt)} if vehicle_kind(spec) == BUILTIN else None
 
-    def checked(home, identity):
+    def checked(home, identity):  # noqa: ARG001 (fly_plan's anchor-check signature)
         d = geodetic_to_enu(mf.home, home.lat, home.lon)
         off = float((d[0] ** 2 + d[1] ** 2) ** 0.5)
         if off > PLAN_HOME_TOLERANCE_M:

@@ -43,7 +43,7 @@ def build_parser(only: str | None = None) -> argparse.ArgumentParser:
     sub = parser.add_subparsers(dest="command", metavar="COMMAND")
     for name, module in COMMANDS.items():
         if only and name != only:
-            sub.add_parser(name, help="(run 'corridor %s --help')" % name)
+            sub.add_parser(name, help=f"(run 'corridor {name} --help')")
             continue
         importlib.import_module(module).register(sub)
     return parser

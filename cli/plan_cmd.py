@@ -138,9 +138,9 @@ def plan_cmd(args: argparse.Namespace) -> int:
             bar.update(int(frac * 1000) - bar.n)
             bar.set_postfix_str(f"cost {best:.2f}", refresh=False)
 
-    kw = dict(algorithm=args.algorithm, population=args.population, iterations=args.iterations,
-              seed=args.seed, progress=progress, lower_bound=not args.no_lower_bound, init=args.init,
-              stall="auto" if args.stall is None else (args.stall or None))
+    kw = {"algorithm": args.algorithm, "population": args.population, "iterations": args.iterations,
+              "seed": args.seed, "progress": progress, "lower_bound": not args.no_lower_bound, "init": args.init,
+              "stall": "auto" if args.stall is None else (args.stall or None)}
     try:
         if args.workers > 1:
             from concurrent.futures import ProcessPoolExecutor
@@ -191,7 +191,7 @@ def human(s: dict) -> str:
         lines.append(f"  length {s['length']:.2f} m (no grid lower bound)")
     lines.append("  leg  cost      length   lower bound  min clear  feasible")
     lbs = s.get("leg_lower_bounds") or [None] * len(s["legs"])
-    for i, (leg, l) in enumerate(zip(s["legs"], lbs)):
+    for i, (leg, l) in enumerate(zip(s["legs"], lbs, strict=True)):
         lines.append(f"  {i:>3}  {leg['cost']:<9.3f} {leg['length']:<8.2f} {'-' if l is None else f'{l:.2f}':<12} "
                      f"{leg['min_clearance']:<10.3f} {'yes' if leg['feasible'] else 'NO'}")
     lines.append(f"  wrote {s['path_json']} and {s['png']}")

@@ -2,12 +2,23 @@
 MAVLink vehicle (PX4 SITL or the built-in one), record the track, and report how well it
 followed the plan. Imports ``mapping`` (and ``planner`` only for path.json); never the service.
 """
-from flight.errors import (FlightError, MissionError, ProfileError, AnchorMismatch, FlightFileError, TlogError,
-                           NoVehicle, UploadRejected, ArmingDenied, FlightTimeout, LinkLost)
-from flight.geo import GeoPoint, MapProjection, EARTH_RADIUS_M, enu_to_ned, ned_to_enu
-from flight.profile import Profile
+from flight.errors import (
+                           AnchorMismatch,
+                           ArmingDenied,
+                           FlightError,
+                           FlightFileError,
+                           FlightTimeout,
+                           LinkLost,
+                           MissionError,
+                           NoVehicle,
+                           ProfileError,
+                           TlogError,
+                           UploadRejected,
+)
+from flight.geo import EARTH_RADIUS_M, GeoPoint, MapProjection, enu_to_ned, ned_to_enu
 from flight.mission import Mission, PlannedPath, build_mission, mission_from_items
 from flight.mission_items import item_positions
+from flight.profile import Profile
 from flight.track import Track
 
 __all__ = [

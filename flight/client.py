@@ -30,9 +30,9 @@ from __future__ import annotations
 import asyncio
 import json
 import time
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Callable
 
 import numpy as np
 from mavsdk import LogLevel, log_subscribe
@@ -111,7 +111,7 @@ class FlightResult:
 def _quiet_mavsdk_logs() -> None:
     """MAVSDK prints every log line to stdout; keep warnings and errors only."""
     try:
-        log_subscribe(lambda level, msg, file, line: level < LogLevel.WARN or "Bad file descriptor" in msg)
+        log_subscribe(lambda level, msg, _file, _line: level < LogLevel.WARN or "Bad file descriptor" in msg)
     except Exception:
         pass
 
@@ -119,7 +119,7 @@ def _quiet_mavsdk_logs() -> None:
 async def _answer(coro, seconds: float, what: str):
     try:
         return await asyncio.wait_for(coro, seconds)
-    except asyncio.TimeoutError:
+    except TimeoutError:
         raise FlightTimeout(f"{what}: no answer from the vehicle within {seconds:.0f} s") from None
 
 
@@ -135,7 +135,7 @@ class FlightSession:
         self.require_gps = require_gps
         self.to = timeouts
         self.tlog_path = Path(tlog_path) if tlog_path else None
-        self.progress = progress or (lambda ev: None)
+        self.progress = progress or (lambda _ev: None)
         self.proxy = MavlinkProxy(url, tlog_path, record_uplink=record_uplink)
         self.queue: asyncio.Queue = asyncio.Queue()
         self.tasks: list[asyncio.Task] = []
@@ -213,7 +213,7 @@ class FlightSession:
                     return h
         try:
             await asyncio.wait_for(healthy(), self.to.health)
-        except asyncio.TimeoutError:
+        except TimeoutError:
             h = await tel.health()
             raise FlightTimeout(f"vehicle at {self.url} not ready within {self.to.health:.0f} s: global position ok "
                                 f"{h.is_global_position_ok}, local position ok {h.is_local_position_ok}, home "
@@ -246,7 +246,7 @@ class FlightSession:
         """An INT32 parameter, or None when the vehicle has no such parameter or does not answer."""
         try:
             return int(await asyncio.wait_for(self.param.get_param_int(name), min(self.to.param, 5.0)))
-        except (ParamError, asyncio.TimeoutError):
+        except (TimeoutError, ParamError):
             return None
 
     def use_items(self, items: list[dict]) -> None:
@@ -293,7 +293,7 @@ class FlightSession:
                 if exc.result == ParamResult.TIMEOUT:
                     raise ParamTimeout(name) from None
                 raise FlightError(f"vehicle did not accept parameter {name}={value}: {exc.result.name}") from None
-            except asyncio.TimeoutError:
+            except TimeoutError:
                 raise FlightTimeout(f"parameter {name}: no answer within {self.to.param:.0f} s") from None
         raise FlightError(f"vehicle did not accept parameter {name}={value}")
 
@@ -317,7 +317,7 @@ class FlightSession:
                                  f"{f' ({code})' if code is not None else ''}, MAVSDK result {exc.result.name}"
                                  + (f"; vehicle says: {texts[-1]}" if texts else ""),
                                  code if code is not None else exc.result) from None
-        except asyncio.TimeoutError:
+        except TimeoutError:
             raise FlightTimeout("mission upload did not finish in time") from None
         try:
             down = await asyncio.wait_for(mr.download_mission(), budget)
@@ -357,7 +357,7 @@ class FlightSession:
                 return attempts
             except MissionRawError as exc:
                 last = exc.result.name
-            except asyncio.TimeoutError:
+            except TimeoutError:
                 last = "no answer within 10 s"
             await asyncio.sleep(0.05)          # the COMMAND_ACK may still be in the queue
             result = self._last_ack(acks_before, MODE_COMMANDS)
@@ -410,7 +410,7 @@ class FlightSession:
         msg = MavlinkMessage("COMMAND_LONG", 0, 0, self.system_id, 1, json.dumps(fields))
         try:
             await asyncio.wait_for(self.direct.send_message(msg), 2.0)
-        except (asyncio.TimeoutError, MavlinkDirectError):
+        except (TimeoutError, MavlinkDirectError):
             pass
 
     async def _arming_reasons(self, texts_before: int) -> str:
@@ -458,7 +458,7 @@ class FlightSession:
                                    + (f" after {attempts} attempts" if attempts > 1 else "")
                                    + (f"; vehicle says: {'; '.join(dict.fromkeys(texts[-3:]))}" if texts else ""),
                                    exc.result) from None
-            except asyncio.TimeoutError:
+            except TimeoutError:
                 raise ArmingDenied("vehicle did not answer the arm command within 15 s") from None
 
     async def land(self, why: str) -> None:
@@ -470,7 +470,7 @@ class FlightSession:
             try:
                 await asyncio.wait_for(self.action.land(), 10.0)
                 break
-            except (ActionError, asyncio.TimeoutError) as exc:
+            except (TimeoutError, ActionError) as exc:
                 # MAVSDK can miss the ACK on a loaded machine while the vehicle is already landing:
                 # the relay's own record of the ACK counts; a lost command is sent again (landing
                 # twice changes nothing); a refusal fails at once

@@ -226,7 +226,7 @@ def import_wpl(source: str | Path) -> MissionFile:
     if not parsed:
         raise FlightFileError(f"{name}: only a home position, no mission items")
     items = []
-    for k, (seq, cur, frame_f, cmd, p, auto) in enumerate(parsed):
+    for k, (_seq, _cur, frame_f, cmd, p, auto) in enumerate(parsed):
         frame = _FROM_FILE_FRAME.get(frame_f, frame_f)
         if cmd in POSITION_COMMANDS and frame != 2:
             x, y = (deg_to_e7(p[4]), deg_to_e7(p[5])) if frame in _INT_FRAMES else (p[4], p[5])

@@ -8,7 +8,7 @@
 """
 from __future__ import annotations
 
-from dataclasses import dataclass, asdict
+from dataclasses import asdict, dataclass
 
 import numpy as np
 
@@ -39,7 +39,7 @@ class GeoPoint:
         return asdict(self)
 
     @classmethod
-    def from_dict(cls, d: dict) -> "GeoPoint":
+    def from_dict(cls, d: dict) -> GeoPoint:
         """Accept ``{lat, lon, alt}`` or the recordings' ``{lat_deg, lon_deg, abs_alt_m|alt_amsl_m}``."""
         try:
             lat = d["lat"] if "lat" in d else d["lat_deg"]

@@ -17,7 +17,7 @@ def polyline_samples(pts: np.ndarray, step: float = SAMPLE_STEP_M) -> np.ndarray
     """Points along the polyline ``pts`` (N, 3) at most ``step`` apart, its vertices included, so a
     clearance check between waypoints cannot step over a thin wall."""
     out = [pts[:1]]
-    for a, b in zip(pts[:-1], pts[1:]):
+    for a, b in zip(pts[:-1], pts[1:], strict=False):
         m = max(int(np.ceil(np.linalg.norm(b - a) / step)), 1)
         out.append(a + (b - a) * (np.arange(1, m + 1) / m)[:, None])
     return np.concatenate(out)

@@ -95,7 +95,7 @@ class MavlinkProxy:
         """Where a UDP vehicle was heard from / is sent to (None before it spoke)."""
         return getattr(self._link, "peer", None)
 
-    def start(self) -> "MavlinkProxy":
+    def start(self) -> MavlinkProxy:
         if self.tlog_path is not None:
             self.tlog_path.parent.mkdir(parents=True, exist_ok=True)
             self._file = self.tlog_path.open("wb")
@@ -186,7 +186,7 @@ class MavlinkProxy:
                 except OSError as exc:
                     self._stop_recording(exc)
 
-    def __enter__(self) -> "MavlinkProxy":
+    def __enter__(self) -> MavlinkProxy:
         return self.start()
 
     def __exit__(self, *exc) -> None:

@@ -77,12 +77,12 @@ class PlannedPath:
             raise MissionError(f"{self.name}: fixed_index must be a list of integers") from exc
         if any(i < 0 or i >= len(w) for i in fi):
             raise MissionError(f"{self.name}: fixed_index {fi} has entries outside 0..{len(w) - 1}")
-        if any(b <= a for a, b in zip(fi, fi[1:])):
+        if any(b <= a for a, b in zip(fi, fi[1:], strict=False)):
             raise MissionError(f"{self.name}: fixed_index {fi} must be strictly increasing")
         self.fixed_index = fi
 
     @classmethod
-    def from_json(cls, d: Any, name: str = "path.json") -> "PlannedPath":
+    def from_json(cls, d: Any, name: str = "path.json") -> PlannedPath:
         """Read a ``corridor-path/1`` document (dict, or an object with ``to_json()``)."""
         if hasattr(d, "to_json") and not isinstance(d, dict):
             d = d.to_json()
@@ -207,7 +207,7 @@ class Mission:
                          "name": self.plan.name, "meta": self.plan.meta}}
 
     @classmethod
-    def from_json(cls, d: dict) -> "Mission":
+    def from_json(cls, d: dict) -> Mission:
         try:
             plan = PlannedPath(d["plan"]["waypoints"], d["plan"]["fixed_index"], d["plan"].get("name", "path"),
                                d["plan"].get("meta", {}))
@@ -225,7 +225,7 @@ def _accept(item: dict, profile: Profile) -> float:
     return float(profile.acceptance_radius_m)
 
 
-def acceptance_radii(path: "PlannedPath", profile: Profile, map: CorridorMap | None = None) -> np.ndarray:
+def acceptance_radii(path: PlannedPath, profile: Profile, map: CorridorMap | None = None) -> np.ndarray:
     """Acceptance radius (param2) of every waypoint.
 
     PX4 switches to the next item as soon as the vehicle is inside the circle (several at once
@@ -279,7 +279,7 @@ def acceptance_radii(path: "PlannedPath", profile: Profile, map: CorridorMap | N
     return radii
 
 
-def segment_speeds(path: "PlannedPath", profile: Profile, map: CorridorMap | None = None) -> np.ndarray:
+def segment_speeds(path: PlannedPath, profile: Profile, map: CorridorMap | None = None) -> np.ndarray:
     """Cruise speed of every segment (waypoint i to i + 1): ``profile.tight_speed_m_s`` where the
     planned segment passes closer to obstacles than the UAV radius + ``tight_clearance_m``, the
     cruise speed elsewhere. PX4 SIH's worst tracking errors come where it brakes into a hold or

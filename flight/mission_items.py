@@ -78,7 +78,7 @@ def items_equal(a: list[dict], b: list[dict], tol: float = 1e-4) -> list[str]:
     diffs = []
     if len(a) != len(b):
         diffs.append(f"{len(a)} items vs {len(b)}")
-    for ia, ib in zip(a, b):
+    for ia, ib in zip(a, b, strict=False):
         for k in ITEM_KEYS:
             va, vb = ia.get(k, 0), ib.get(k, 0)
             va = float("nan") if va is None else va

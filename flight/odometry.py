@@ -147,7 +147,7 @@ class OdometryFeed:
         self.commands_sent = 0
 
     # ---- life cycle ---------------------------------------------------------------------------
-    def start(self) -> "OdometryFeed":
+    def start(self) -> OdometryFeed:
         self.sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
         self.sock.bind(self.bind_addr)
         self.sock.setblocking(False)
@@ -169,7 +169,7 @@ class OdometryFeed:
         return {**{k: getattr(self, k) for k in self.STATE}, "distance_m": self.errors.distance_m}
 
     @classmethod
-    def from_state(cls, instance: int, model: OdometryErrorModel, send: bool, state: dict) -> "OdometryFeed":
+    def from_state(cls, instance: int, model: OdometryErrorModel, send: bool, state: dict) -> OdometryFeed:
         """A stopped feed holding the record ``state()`` of one that ran elsewhere."""
         feed = cls(instance, model, send=send)
         for k in cls.STATE:
@@ -400,7 +400,7 @@ class OdometryFeed:
         a = self.arrays()
         out = {"gps": "on" if not self.send else "off",
                "source": "simulated LiDAR localisation (flight.odometry)" if self.send else "PX4's GPS/baro EKF",
-               "origin": dict(zip(("lat", "lon", "alt_m"), self.origin)) if self.origin else None,
+               "origin": dict(zip(("lat", "lon", "alt_m"), self.origin, strict=True)) if self.origin else None,
                "origin_confirmed": self.origin_confirmed,
                "ekf_origin_alt_m": ORIGIN_ALT_M if self.send else (self.origin[2] if self.origin else None), "truth_samples": len(self.log.truth_rx),
                "estimate_samples": len(self.log.est_t), "feed_error": self.error}
@@ -445,10 +445,10 @@ class FeedProcess:
 
         self.instance, self.model, self.send = instance, model or OdometryErrorModel(), send
         self._dir = Path(tempfile.mkdtemp(prefix="odometry-feed-"))
-        self.proc: "subprocess.Popen | None" = None
+        self.proc: subprocess.Popen | None = None
         self.feed: OdometryFeed | None = None
 
-    def start(self) -> "FeedProcess":
+    def start(self) -> FeedProcess:
         import sys
 
         cmd = [sys.executable, "-m", "flight.odometry", "--instance", str(self.instance), "--model",

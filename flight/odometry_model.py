@@ -35,7 +35,7 @@ class TimeWindow(BaseModel):
     end_s: float = Field(gt=0.0, le=7200.0)
 
     @model_validator(mode="after")
-    def _ordered(self) -> "TimeWindow":
+    def _ordered(self) -> TimeWindow:
         if self.end_s <= self.start_s:
             raise ValueError(f"dropout window ends ({self.end_s} s) before it starts ({self.start_s} s)")
         return self
@@ -50,8 +50,8 @@ class Region(BaseModel):
     hi: tuple[float, float, float]
 
     @model_validator(mode="after")
-    def _ordered(self) -> "Region":
-        if any(not (math.isfinite(a) and math.isfinite(b)) or b <= a for a, b in zip(self.lo, self.hi)):
+    def _ordered(self) -> Region:
+        if any(not (math.isfinite(a) and math.isfinite(b)) or b <= a for a, b in zip(self.lo, self.hi, strict=True)):
             raise ValueError(f"dropout region: every hi must exceed lo and be finite, got lo {self.lo} hi {self.hi}")
         return self
 
@@ -89,7 +89,7 @@ class OdometryErrorModel(BaseModel):
     seed: int = Field(0, ge=0, le=2**31 - 1)
 
     @classmethod
-    def preset(cls, name: Literal["map", "odometry"], **changes) -> "OdometryErrorModel":
+    def preset(cls, name: Literal["map", "odometry"], **changes) -> OdometryErrorModel:
         """``map``: the defaults; ``odometry``: 1 % drift per 100 m, no bias (see the docs)."""
         base = {"map": {}, "odometry": {"drift_pct": 1.0, "bias_sigma_m": 0.0, "bias_max_m": 0.0}}
         if name not in base:
@@ -97,7 +97,7 @@ class OdometryErrorModel(BaseModel):
         return cls.create(**{**base[name], **changes})
 
     @classmethod
-    def create(cls, **fields) -> "OdometryErrorModel":
+    def create(cls, **fields) -> OdometryErrorModel:
         """Build one, turning pydantic's error into one ``ProfileError`` line naming the field."""
         try:
             return cls(**fields)

@@ -174,7 +174,7 @@ class Profile(BaseModel):
     extra_params: dict[str, float] = Field(default_factory=dict, description="further PX4 parameters to set before flight")
 
     @model_validator(mode="after")
-    def _check(self) -> "Profile":
+    def _check(self) -> Profile:
         for name, value in self.extra_params.items():
             lo_hi = PX4_PARAM_RANGES.get(name)
             if lo_hi is None:
@@ -190,7 +190,7 @@ class Profile(BaseModel):
         return self
 
     @classmethod
-    def create(cls, **fields) -> "Profile":
+    def create(cls, **fields) -> Profile:
         """Build a profile, turning pydantic's validation error into one ``ProfileError`` line."""
         try:
             return cls(**{k: v for k, v in fields.items() if v is not None or k == "takeoff_alt_m"})
@@ -199,7 +199,7 @@ class Profile(BaseModel):
                 f"{'.'.join(str(p) for p in e['loc']) or 'profile'}: {e['msg']}" for e in exc.errors())) from None
 
     @classmethod
-    def from_json(cls, d: dict | None) -> "Profile":
+    def from_json(cls, d: dict | None) -> Profile:
         if d is None:
             return cls()
         if not isinstance(d, dict):
@@ -209,7 +209,7 @@ class Profile(BaseModel):
     def to_json(self) -> dict:
         return self.model_dump()
 
-    def with_changes(self, **changes) -> "Profile":
+    def with_changes(self, **changes) -> Profile:
         return Profile.create(**{**self.model_dump(), **{k: v for k, v in changes.items() if v is not None}})
 
     def px4_params(self) -> dict[str, float]:

@@ -24,9 +24,9 @@ import signal
 import subprocess
 import tempfile
 import time
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Callable
 
 from flight.errors import FlightError
 
@@ -145,7 +145,7 @@ class Px4Sitl:
         if not self.keep_workdir:
             shutil.rmtree(self.workdir, ignore_errors=True)
 
-    def __enter__(self) -> "Px4Sitl":
+    def __enter__(self) -> Px4Sitl:
         return self
 
     def __exit__(self, *exc) -> None:

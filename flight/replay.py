@@ -19,8 +19,15 @@ import numpy as np
 from flight.errors import FlightError, FlightFileError, MissionError
 from flight.geo import GeoPoint
 from flight.mission import Mission, build_mission, mission_from_items
+from flight.mission_items import (
+    MAV_CMD_DO_CHANGE_SPEED,
+    MAV_CMD_NAV_TAKEOFF,
+    MAV_CMD_NAV_WAYPOINT,
+    item_positions,
+    make_item,
+    normalize_items,
+)
 from flight.plan_map import plan_map
-from flight.mission_items import MAV_CMD_DO_CHANGE_SPEED, MAV_CMD_NAV_TAKEOFF, MAV_CMD_NAV_WAYPOINT, item_positions, make_item, normalize_items
 from flight.profile import Profile
 from flight.report import TrackingAnalysis, analyse
 from flight.report_picture import save_report_png

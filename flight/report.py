@@ -168,7 +168,7 @@ def _series_track(track: Track, series: np.ndarray) -> Track:
     return dataclasses.replace(track, pos=series, truth=None, global_pos=None).select(ok)
 
 
-def _truth_figures(track: Track, mission: Mission, map, uav_radius: float | None, line: "_Polyline", mode: str,
+def _truth_figures(track: Track, mission: Mission, map, uav_radius: float | None, line: _Polyline, mode: str,
                    lag_s: float) -> dict:
     """The true track's cross-track and flown clearance beside the estimate's, and the estimator
     error (estimate - truth, ``flight.truth``'s frame) over the airborne samples."""
@@ -426,7 +426,7 @@ def _leg_names(mission: Mission, fixed_v: list[int], vertex_of: list[int]) -> li
     if mission.plan.meta.get("from") == "mission items":
         for i, v in enumerate(vertex_of):
             vname[v] = "takeoff point" if i == 0 else f"WP{i}"
-    return [f"{vname.get(a, f'vertex {a}')} -> {vname.get(b, f'vertex {b}')}" for a, b in zip(fixed_v, fixed_v[1:])]
+    return [f"{vname.get(a, f'vertex {a}')} -> {vname.get(b, f'vertex {b}')}" for a, b in zip(fixed_v, fixed_v[1:], strict=False)]
 
 
 def _px4_metric(track: Track, mission: Mission, pos_items: dict) -> tuple[np.ndarray, np.ndarray]:

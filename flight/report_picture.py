@@ -104,7 +104,7 @@ def _draw_zoom(zt, zs, analysis: TrackingAnalysis, win: np.ndarray, err_cm: np.n
     half = zoom_window(rep["worst"]["xte_m"])
     sc = None
     for a, (i, j), name in ((zt, (0, 1), ("x east", "y north")), (zs, (0, 2), ("x east", "z up"))):
-        d = lambda p: 100.0 * (np.asarray(p)[:, [i, j]] - c[[i, j]])  # noqa: E731
+        d = lambda p, i=i, j=j: 100.0 * (np.asarray(p)[:, [i, j]] - c[[i, j]])  # noqa: E731
         a.plot(*d(analysis.planned_map).T, "-", color="tab:blue", lw=2.0, label="planned")
         a.plot(*d(analysis.flown_map).T, "-", color="0.6", lw=0.8, label="flown (grey: outside the mission window)")
         sc = _scatter_by_error(a, d(win), err_cm, vmax, size=10.0)

@@ -13,8 +13,9 @@ from __future__ import annotations
 
 import json
 import math
+from collections.abc import Callable
 from pathlib import Path
-from typing import Callable, Literal
+from typing import Literal
 
 import numpy as np
 
@@ -127,7 +128,7 @@ def fly_plan(plan: dict, url: str | None, profile: Profile | None, out_dir: str 
     check = clearance_check(path, plan if isinstance(plan, dict) else {}, map, profile, accept_places)
     if check is not None:
         require_accepted(check)
-    note = progress or (lambda ev: None)
+    note = progress or (lambda _ev: None)
     holder: dict = {}
     with open_vehicle(url, speedup=speedup, noise=noise, seed=seed, vehicle_options=vehicle_options,
                       px4_sitl=px4_sitl, flat_ground=flat_ground, gps=gps, odometry=odometry) as vehicle:
@@ -215,7 +216,7 @@ def _true_track_figures(track: Track, arm_boot_s: float | None, feed: FeedProces
         return None
     keep = np.all(np.isfinite(truth), axis=1)
     true = Track(track.t[keep], truth[keep] - home[0], track.vel[keep], track.mission_seq[keep],
-                 [p for p, k in zip(track.phase, keep) if k], track.home, track.origin, track.home_offset,
+                 [p for p, k in zip(track.phase, keep, strict=True) if k], track.home, track.origin, track.home_offset,
                  dict(track.reached), dict(track.meta))
     try:
         r = analyse(true, mission, map=map, uav_radius=uav_radius).report

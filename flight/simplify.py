@@ -52,9 +52,9 @@ def simplify_waypoints(waypoints: np.ndarray, fixed_index: list[int], tolerance_
                        safety_distance: float = DEFAULT_SAFETY_DISTANCE_M) -> tuple[np.ndarray, list[int], list[int]]:
     """(kept waypoints, their fixed_index, kept indices into ``waypoints``)."""
     w = np.asarray(waypoints, dtype=np.float64)
-    fixed = sorted(set(int(i) for i in fixed_index) | {0, len(w) - 1})
+    fixed = sorted({int(i) for i in fixed_index} | {0, len(w) - 1})
     keep = set(fixed)
-    for a, b in zip(fixed[:-1], fixed[1:]):
+    for a, b in zip(fixed[:-1], fixed[1:], strict=False):
         _simplify_span(w, a, b, keep, float(tolerance_m), map, float(safety_distance))
     kept = sorted(keep)
     pos = {old: new for new, old in enumerate(kept)}

@@ -57,9 +57,9 @@ class TlogFlight:
     statustext: list[tuple[float, str]] = field(default_factory=list)
     counts: dict[str, int] = field(default_factory=dict)
     arm_boot_ms: float = 0.0
-    raw: "TlogStreams | None" = field(default=None, repr=False)
+    raw: TlogStreams | None = field(default=None, repr=False)
 
-    def with_mission(self, items: list[dict]) -> "TlogFlight":
+    def with_mission(self, items: list[dict]) -> TlogFlight:
         """The same log re-read knowing the mission flown (phases depend on which seq is the
         last waypoint), without parsing the file again."""
         assert self.raw is not None
@@ -194,7 +194,7 @@ def _collect_event(s: TlogStreams, typ: str, msg, boot_ms: float) -> None:
         s.acks.append((boot_ms, int(msg.command), int(msg.result)))
 
 
-def _read_gzipped(p: Path, **kw) -> "TlogFlight":
+def _read_gzipped(p: Path, **kw) -> TlogFlight:
     """A gzipped tlog (how the recorded flights are kept): pymavlink reads plain files only."""
 
     with tempfile.TemporaryDirectory() as d:
@@ -217,7 +217,7 @@ class _MissionLayout:
     land_seqs: set[int]
 
 
-def _build(s: TlogStreams, items: list[dict] | None) -> "TlogFlight":
+def _build(s: TlogStreams, items: list[dict] | None) -> TlogFlight:
     """The flight the streams describe: arming, the mission's phases, home and the track."""
     _check_usable(s)
     arm, disarm = _arming_times(s)

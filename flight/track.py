@@ -98,7 +98,7 @@ class Track:
         """Bool mask: from arming to disarm (phases takeoff, mission, loiter, land)."""
         return self.mask("takeoff", "mission", "loiter", "land")
 
-    def select(self, m: np.ndarray) -> "Track":
+    def select(self, m: np.ndarray) -> Track:
         idx = np.flatnonzero(m)
         return Track(self.t[idx], self.pos[idx], self.vel[idx], self.mission_seq[idx],
                      [self.phase[i] for i in idx], self.home, self.origin, self.home_offset,
@@ -135,7 +135,7 @@ class Track:
         return text
 
     @classmethod
-    def from_csv(cls, source: str | Path) -> "Track":
+    def from_csv(cls, source: str | Path) -> Track:
         """Read ``to_csv`` output (a path, or the CSV text itself)."""
         name = str(source)[:80]
         try:

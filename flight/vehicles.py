@@ -20,8 +20,9 @@ ground truth beside PX4's estimate, for the estimator-error figures of the repor
 from __future__ import annotations
 
 import contextlib
+from collections.abc import Callable, Iterator
 from dataclasses import dataclass, field
-from typing import Callable, Iterator, Literal
+from typing import Literal
 
 from flight.errors import FlightError
 from flight.links import LINK_FORMS, parse_link_url
@@ -43,7 +44,7 @@ class Vehicle:
     flat_ground: bool | None        # ground = plane at home altitude (SITL without terrain); None: ask the
                                     # vehicle once connected (a URL vehicle: PX4 SIH or not, flight.identity)
     description: str
-    collect_logs: Callable[[str], dict] = field(default=lambda out_dir: {})
+    collect_logs: Callable[[str], dict] = field(default=lambda _out_dir: {})
     options: dict = field(default_factory=dict)
     odometry: FeedProcess | None = None   # px4-sitl: truth recorder, and the position feed without GPS
 

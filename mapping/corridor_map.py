@@ -20,9 +20,9 @@ writes open3d's own octree file for users who want it.
 """
 from __future__ import annotations
 
+from collections.abc import Callable
 from functools import cached_property
 from pathlib import Path
-from typing import Callable
 
 import numpy as np
 
@@ -74,14 +74,14 @@ class Map:
     def from_points(cls, points: np.ndarray, resolution: float = DEFAULT_RESOLUTION, *,
                     name: str = "map", padding: float | None = None,
                     bounds: np.ndarray | None = None, max_cells: int = DEFAULT_MAX_CELLS,
-                    georef: tuple[float, float, float] | None = None) -> "Map":
+                    georef: tuple[float, float, float] | None = None) -> Map:
         return cls(voxelize(points, resolution, padding=padding, bounds=bounds, max_cells=max_cells),
                    name=name, georef=georef)
 
     @classmethod
     def from_scan(cls, points: np.ndarray, resolution: float = DEFAULT_RESOLUTION, *,
                   name: str = "scan", max_cells: int = DEFAULT_MAX_CELLS, dust_filter: bool = True,
-                  georef: tuple[float, float, float] | None = None) -> "Map":
+                  georef: tuple[float, float, float] | None = None) -> Map:
         """A map of a LiDAR scan: without its dust (``mapping.loaders.remove_dust``) unless
         ``dust_filter`` is False, and with the free space outside the scanned surfaces marked
         ``outside`` (``mapping.enclosure``), so that no path leaves the scan through a wall gap,
@@ -111,7 +111,7 @@ class Map:
     @classmethod
     def from_boxes(cls, boxes: list[dict] | np.ndarray, bounds: np.ndarray,
                    resolution: float = DEFAULT_RESOLUTION, *, name: str = "boxes",
-                   max_cells: int = DEFAULT_MAX_CELLS) -> "Map":
+                   max_cells: int = DEFAULT_MAX_CELLS) -> Map:
         """Map from axis-aligned solid boxes: each ``{"min": [x,y,z], "max": [x,y,z]}`` or a
         (B, 2, 3) array, inside ``bounds`` ((2, 3) metres). A voxel is occupied if its centre
         lies in a box."""
@@ -124,7 +124,7 @@ class Map:
         grid.occupied[:] = False
         arr = _boxes_array(boxes)
         centres_axes = [grid.origin[a] + (np.arange(grid.shape[a]) + 0.5) * res for a in range(3)]
-        for i, (lo, hi) in enumerate(arr):
+        for lo, hi in arr:
             sl = []
             for a in range(3):
                 c = centres_axes[a]
@@ -146,7 +146,7 @@ class Map:
             return self.reachable
         return ~self.grid.occupied if self.outside is None else ~self.grid.occupied & ~self.outside
 
-    def restricted_to(self, seeds: np.ndarray) -> "Map":
+    def restricted_to(self, seeds: np.ndarray) -> Map:
         """The same map with only the free space face-connected to ``seeds`` counted as free.
 
         A LiDAR sees surfaces, so the rock behind a corridor wall voxelises as free space with
@@ -171,7 +171,7 @@ class Map:
                                "(behind a wall or beyond an open end of the scan)")
         labels = self._free_labels
         idx = self.grid.world_to_index(seeds)
-        keep = tuple(sorted(set(int(v) for v in labels[tuple(idx.T)]) - {0}))
+        keep = tuple(sorted({int(v) for v in labels[tuple(idx.T)]} - {0}))
         cache = self.__dict__.setdefault("_restricted", {})
         if keep not in cache:  # the same components -> the same map (and its distance field)
             cache[keep] = Map(self.grid, name=self.name, georef=self.georef,  # type: ignore[arg-type]
@@ -179,7 +179,7 @@ class Map:
                               dust_removed=self.dust_removed)
         return cache[keep]
 
-    def for_mission(self, seeds: np.ndarray) -> "Map":
+    def for_mission(self, seeds: np.ndarray) -> Map:
         """The map a mission through ``seeds`` is planned on: this one if it is already
         restricted (scenes are), else ``restricted_to(seeds)``."""
         return self if self.reachable is not None else self.restricted_to(seeds)
@@ -257,7 +257,7 @@ class Map:
     def distance_grid(self) -> np.ndarray:
         return self.distance.centre_distance
 
-    def leg_field(self, lo: np.ndarray, hi: np.ndarray, safety_distance: float = 0.0) -> LegField:
+    def leg_field(self, lo: np.ndarray, hi: np.ndarray, safety_distance: float = 0.0) -> LegField:  # noqa: ARG002 (the interface's signature)
         """The region's ``DistanceField.centre_distance`` (whole voxels covering [lo, hi], clipped
         to the map), capped by each voxel centre's distance to the region's border, so that
         leaving the region is like meeting an obstacle (unknown space is not safe) and the cost
@@ -330,10 +330,10 @@ class Map:
     def save(self, path: str | Path, with_distance: bool = False) -> Path:
         path = Path(path)
         g = self.grid
-        arrays = dict(format=np.array(FORMAT), occupied_bits=np.packbits(g.occupied.ravel()),
-                      shape=np.asarray(g.shape, dtype=np.int64), origin=g.origin,
-                      resolution=np.float64(g.resolution), name=np.array(self.name),
-                      georef=np.asarray(self.georef if self.georef else (np.nan,) * 3, dtype=np.float64))
+        arrays = {"format": np.array(FORMAT), "occupied_bits": np.packbits(g.occupied.ravel()),
+                      "shape": np.asarray(g.shape, dtype=np.int64), "origin": g.origin,
+                      "resolution": np.float64(g.resolution), "name": np.array(self.name),
+                      "georef": np.asarray(self.georef if self.georef else (np.nan,) * 3, dtype=np.float64)}
         if with_distance:
             arrays["distance"] = self.distance.centre_distance
         if self.reachable is not None:

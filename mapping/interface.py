@@ -118,7 +118,7 @@ class CorridorMap(Protocol):
         """Free-space component of each point (0: not in reachable free space)."""
         ...
 
-    def for_mission(self, seeds: np.ndarray) -> "CorridorMap":
+    def for_mission(self, seeds: np.ndarray) -> CorridorMap:
         """The map a mission through ``seeds`` is planned and flown on (restricted to the free
         space the seeds are in). MapError when a seed is outside or in an obstacle."""
         ...
@@ -137,7 +137,7 @@ class CorridorMap(Protocol):
         """(M, 3) int voxel indices of the occupied voxels."""
         ...
 
-    def octree_stats(self) -> "OctreeStats | None":
+    def octree_stats(self) -> OctreeStats | None:
         """The octree's statistics; None for a map not converted to an octree (a sparse map:
         its bounding box is too large)."""
         ...

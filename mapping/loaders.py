@@ -226,12 +226,12 @@ def check_pcd_size(path: Path) -> int | None:
         points = int(h["POINTS"][0]) if h.get("POINTS") else width * height
     except ValueError as exc:
         raise MapError(f"{where}: SIZE, COUNT, WIDTH, HEIGHT and POINTS must be whole numbers ({exc})") from None
-    for t, size in zip(h["TYPE"], sizes):
+    for t, size in zip(h["TYPE"], sizes, strict=True):
         if size not in _PCD_SIZES.get(t.upper(), ()):
             raise MapError(f"{where}: type {t!r} of size {size} is not a PCD type (F 4/8, I or U 1/2/4/8)")
     if min(counts + [width, height, points]) < 0 or points != width * height:
         raise MapError(f"{where}: POINTS {points} must be WIDTH x HEIGHT ({width} x {height})")
-    row = sum(s * c for s, c in zip(sizes, counts))
+    row = sum(s * c for s, c in zip(sizes, counts, strict=True))
     need = points * row
     body = path.stat().st_size - body_start
     data = h["DATA"][0].lower()
@@ -286,7 +286,7 @@ def _load_text_xyz(path: Path, fmt: str) -> np.ndarray:
     chunks: list[np.ndarray] = []
     first_data = [True]
     try:
-        with open(path, "r", encoding="utf-8", errors="strict") as fh:
+        with open(path, encoding="utf-8", errors="strict") as fh:
             lineno = 0
             while True:
                 lines = fh.readlines(XYZ_CHUNK_LINES * 40)

@@ -71,7 +71,7 @@ def octree_stats(tree) -> OctreeStats:
 
     counts = {"internal": 0, "leaf": 0}
 
-    def visit(node, info):
+    def visit(node, _info):
         counts["leaf" if isinstance(node, o3d.geometry.OctreeLeafNode) else "internal"] += 1
         return False
 

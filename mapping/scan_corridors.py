@@ -23,9 +23,9 @@ gaps wider than the UAV: the unscanned space between the legs must never be plan
 """
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Callable
 
 import numpy as np
 

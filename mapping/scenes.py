@@ -23,11 +23,12 @@ import numpy as np
 import yaml
 
 from mapping.corridor_map import Map
-from mapping.interface import CorridorMap
-from mapping.sparse_map import SparseMap
 from mapping.errors import MapError
 from mapping.grid import DEFAULT_MAX_CELLS
+from mapping.interface import CorridorMap
 from mapping.loaders import load_points, save_points
+from mapping.sparse_map import SparseMap
+
 
 def _scenes_dir() -> Path:
     """Where the benchmark scenes live: ``$CORRIDOR_SCENES_DIR`` if set; else the copy an

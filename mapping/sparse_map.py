@@ -50,9 +50,9 @@ from scipy.sparse.csgraph import connected_components
 
 from mapping.corridor_map import FORMAT_READERS, Map
 from mapping.errors import MapError
+from mapping.grid import DEFAULT_MAX_CELLS, DEFAULT_RESOLUTION, check_resolution, grid_box
 from mapping.interface import ClearanceMethod, LegField, check_method, median_floor
 from mapping.interface import checked_georef as _georef
-from mapping.grid import DEFAULT_MAX_CELLS, DEFAULT_RESOLUTION, check_resolution, grid_box
 from mapping.loaders import check_points
 
 try:
@@ -177,7 +177,7 @@ class SparseMap:
     def from_points(cls, points: np.ndarray, resolution: float = DEFAULT_RESOLUTION, *,  # type: ignore[override]
                     seeds: np.ndarray, bounds: np.ndarray | None = None, padding: float | None = None,
                     name: str = "map", georef: tuple[float, float, float] | None = None,
-                    max_cells: int = DEFAULT_MAX_CELLS) -> "SparseMap":
+                    max_cells: int = DEFAULT_MAX_CELLS) -> SparseMap:
         """Voxelise a cloud (as ``mapping.grid.voxelize``: the cloud's box grown by ``padding``,
         or ``bounds``) and keep the free space reachable from ``seeds`` ((K, 3) metres).
         ``max_cells`` limits the reachable voxels (not the box): a scan with a hole leaks into
@@ -192,7 +192,7 @@ class SparseMap:
         return cls.from_occupied(grid, seeds, name=name, georef=georef, max_cells=max_cells)
 
     @classmethod
-    def from_dense(cls, m: Map, seeds: np.ndarray, max_cells: int = DEFAULT_MAX_CELLS) -> "SparseMap":
+    def from_dense(cls, m: Map, seeds: np.ndarray, max_cells: int = DEFAULT_MAX_CELLS) -> SparseMap:
         """The sparse form of a dense map restricted to ``seeds`` (tests compare the two)."""
         g = m.grid
         grid = SparseGrid(g.shape, g.origin, g.resolution, np.flatnonzero(g.occupied.ravel()))
@@ -200,7 +200,7 @@ class SparseMap:
 
     @classmethod
     def from_occupied(cls, grid: SparseGrid, seeds: np.ndarray, *, name: str = "map",
-                      georef=None, max_cells: int = DEFAULT_MAX_CELLS) -> "SparseMap":
+                      georef=None, max_cells: int = DEFAULT_MAX_CELLS) -> SparseMap:
         seeds = np.asarray(seeds, dtype=np.float64).reshape(-1, 3)
         _check_seeds(grid, seeds)
         keys, comp = _reachable_bricks(grid, grid.world_to_index(seeds), max_cells)
@@ -314,7 +314,7 @@ class SparseMap:
             out[hit] = self.brick_comp[pos_c[hit], loc[hit, 0], loc[hit, 1], loc[hit, 2]]
         return out
 
-    def restricted_to(self, seeds: np.ndarray) -> "SparseMap":
+    def restricted_to(self, seeds: np.ndarray) -> SparseMap:
         seeds = np.asarray(seeds, dtype=np.float64).reshape(-1, 3)
         _check_seeds(self.grid, seeds)
         bad = np.flatnonzero(~self.is_reachable(seeds))
@@ -324,7 +324,7 @@ class SparseMap:
                            "was built around (rebuild it with that point among its seeds)")
         return self
 
-    def for_mission(self, seeds: np.ndarray) -> "SparseMap":
+    def for_mission(self, seeds: np.ndarray) -> SparseMap:  # noqa: ARG002 (the interface's signature)
         return self
 
     # -- distances ------------------------------------------------------------------------
@@ -382,7 +382,7 @@ class SparseMap:
             if hb is not None:
                 h0, h1 = np.maximum(h0, hb[0] - 1), np.minimum(h1, hb[1] + 1)
             mask = self.region_mask(h0, h1)
-            d = _capped_edt(mask, res, cap)[tuple(slice(int(a), int(b)) for a, b in zip(a0 - h0, a1 - h0))]
+            d = _capped_edt(mask, res, cap)[tuple(slice(int(a), int(b)) for a, b in zip(a0 - h0, a1 - h0, strict=True))]
             if border:
                 for ax in range(3):
                     k = np.arange(a0[ax], a1[ax]) - i0[ax]
@@ -455,7 +455,7 @@ class SparseMap:
         key = (chunk[:, 0] * nc[1] + chunk[:, 1]) * nc[2] + chunk[:, 2]
         order = np.argsort(key, kind="stable")
         starts = np.flatnonzero(np.r_[True, key[order][1:] != key[order][:-1]])
-        for lo, hi in zip(starts, np.r_[starts[1:], len(order)]):
+        for lo, hi in zip(starts, np.r_[starts[1:], len(order)], strict=False):
             sel = order[lo:hi]
             ck = chunk[sel[0]]
             table, data = self._chunk_field((int(ck[0]), int(ck[1]), int(ck[2])))
@@ -482,7 +482,7 @@ class SparseMap:
         return hit
 
     # -- summary and files -----------------------------------------------------------------
-    def summary(self, with_octree: bool = True, seeds: np.ndarray | None = None) -> dict:
+    def summary(self, with_octree: bool = True, seeds: np.ndarray | None = None) -> dict:  # noqa: ARG002 (the interface's signature)
         g = self.grid
         return {"name": self.name, "sparse": True, "bounds_m": g.bounds.round(4).tolist(), "resolution_m": g.resolution,
                 "shape": list(g.shape), "cells": int(np.prod(g.shape)), "occupied_cells": g.occupied_count,
@@ -490,7 +490,7 @@ class SparseMap:
                 "memory_bytes": {"occupied_ids": g.nbytes, "bricks": int(self.brick_comp.nbytes + self.brick_keys.nbytes)},
                 "georef": list(self.georef) if self.georef else None}
 
-    def save(self, path: str | Path, with_distance: bool = False) -> Path:
+    def save(self, path: str | Path, with_distance: bool = False) -> Path:  # noqa: ARG002 (the interface's signature)
         """Write the sparse file format (``with_distance`` is accepted and ignored: distances are
         computed per region on demand)."""
         path = Path(path)
@@ -503,7 +503,7 @@ class SparseMap:
         return path if path.suffix == ".npz" else path.with_name(path.name + ".npz")
 
     @classmethod
-    def from_npz(cls, z, path: Path) -> "SparseMap":
+    def from_npz(cls, z, path: Path) -> SparseMap:  # noqa: ARG003 (the interface's signature)
         grid = SparseGrid(z["shape"], z["origin"], float(z["resolution"]), z["occupied"])
         return cls(grid, z["brick_keys"], z["brick_comp"], name=str(z["name"]), georef=tuple(z["georef"]))
 
@@ -574,7 +574,7 @@ def _label_tile(grid: SparseGrid, ids: np.ndarray, t0: np.ndarray, t1: np.ndarra
     compact[used] = np.arange(1, len(used) + 1, dtype=np.int32)
     lut = compact[lut]
     lab = np.full(tuple(int(v) for v in shape), lut[outer], dtype=np.int32)
-    lab[tuple(slice(int(a), int(b)) for a, b in zip(b0, b1))] = lut[inner]
+    lab[tuple(slice(int(a), int(b)) for a, b in zip(b0, b1, strict=True))] = lut[inner]
     return lab, len(used)
 
 

@@ -3,9 +3,9 @@ baselines (SPSO, DE, PSO, GA, ACO), a grid lower bound, and the path file.
 
 ``plan_route`` and ``PlanResult`` are imported lazily (they pull in the algorithm registry).
 """
+from planner.algorithms import ALGORITHMS, get_algorithm
 from planner.errors import PlanError
 from planner.problem import CostWeights, LegProblem, RouteProblem
-from planner.algorithms import ALGORITHMS, get_algorithm
 
 __all__ = ["PlanError", "CostWeights", "LegProblem", "RouteProblem", "ALGORITHMS", "get_algorithm",
            "plan_route", "PlanResult"]

@@ -93,7 +93,7 @@ def _block_min_clearance(m, f: int, box: tuple | None = None) -> np.ndarray:
     if cd is None:
         raise ValueError(f"map {m.name} has no whole-map distance grid (search its legs' regions)")
     if box is not None:
-        cd = cd[tuple(slice(int(a), int(b)) for a, b in zip(*box))]
+        cd = cd[tuple(slice(int(a), int(b)) for a, b in zip(*box, strict=True))]
     fine = cd.astype(np.float32) - np.float32(0.5 * m.resolution)
     if f == 1:
         return fine
@@ -147,17 +147,17 @@ def segment_min_clearance(m, a: np.ndarray, b: np.ndarray) -> np.ndarray:
     return out
 
 
-def _segment_min_clearance(m, a: np.ndarray, b: np.ndarray, step: float) -> np.ndarray:
+def _segment_min_clearance(m, a: np.ndarray, b: np.ndarray) -> np.ndarray:
     return segment_min_clearance(m, a, b)
 
 
-def _string_pull(m, poly: np.ndarray, thr: float, step: float, window: int = 600) -> np.ndarray:
+def _string_pull(m, poly: np.ndarray, thr: float, window: int = 600) -> np.ndarray:
     """Greedy farthest-line-of-sight shortcutting of a polyline (keeps the first and last point)."""
     out = [poly[0]]
     i, n = 0, len(poly)
     while i < n - 1:
         js = np.arange(i + 1, min(n, i + 1 + window))
-        ok = _segment_min_clearance(m, np.repeat(poly[i][None], len(js), 0), poly[js], step) >= thr
+        ok = _segment_min_clearance(m, np.repeat(poly[i][None], len(js), 0), poly[js]) >= thr
         # an adjacent grid edge is clear up to samples on a shared block corner; keep it if
         # nothing is visible (the final min_clearance reports any such dip)
         j = int(js[np.flatnonzero(ok)[-1]]) if ok.any() else i + 1
@@ -166,7 +166,7 @@ def _string_pull(m, poly: np.ndarray, thr: float, step: float, window: int = 600
     return np.asarray(out)
 
 
-def _relax_corners(m, path: np.ndarray, thr: float, step: float, sweeps: int = 60) -> np.ndarray:
+def _relax_corners(m, path: np.ndarray, thr: float, sweeps: int = 60) -> np.ndarray:
     """Elastic band: move every corner to the candidate that shortens the path most while both
     adjacent segments stay clear; candidates are steps towards the neighbours' midpoint and
     slides along either adjacent segment (so a corner blocked towards the midpoint can still
@@ -190,8 +190,8 @@ def _relax_corners(m, path: np.ndarray, thr: float, step: float, sweeps: int = 6
             new = np.linalg.norm(cand - prev, axis=2) + np.linalg.norm(nxt - cand, axis=2)
             A, K = new.shape
             flat = cand.reshape(-1, 3)
-            mc1 = _segment_min_clearance(m, np.tile(prev, (A, 1)), flat, step).reshape(A, K)
-            mc2 = _segment_min_clearance(m, flat, np.tile(nxt, (A, 1)), step).reshape(A, K)
+            mc1 = _segment_min_clearance(m, np.tile(prev, (A, 1)), flat).reshape(A, K)
+            mc2 = _segment_min_clearance(m, flat, np.tile(nxt, (A, 1))).reshape(A, K)
             ok = (mc1 >= thr) & (mc2 >= thr) & (new < old - 1e-9)
             has = ok.any(axis=0)
             if has.any():
@@ -204,25 +204,25 @@ def _relax_corners(m, path: np.ndarray, thr: float, step: float, sweeps: int = 6
     return p
 
 
-def _drop_redundant(m, p: np.ndarray, thr: float, step: float) -> np.ndarray:
+def _drop_redundant(m, p: np.ndarray, thr: float) -> np.ndarray:
     keep = [0]
     for k in range(1, len(p) - 1):
-        if _segment_min_clearance(m, p[keep[-1]], p[k + 1], step)[0] < thr:
+        if _segment_min_clearance(m, p[keep[-1]], p[k + 1])[0] < thr:
             keep.append(k)
     keep.append(len(p) - 1)
     return p[keep]
 
 
-def _smooth(m, poly: np.ndarray, thr: float, step: float, rounds: int = 4, sweeps: int = 60) -> np.ndarray:
+def _smooth(m, poly: np.ndarray, thr: float, rounds: int = 4, sweeps: int = 60) -> np.ndarray:
     """Any-angle path from a grid polyline: string pulling, then rounds of subdivision + elastic
     band so the corners slide to where the taut string wraps the eroded obstacles."""
-    p = _string_pull(m, poly, thr, step)
+    p = _string_pull(m, poly, thr)
     for _ in range(rounds):
         mid = 0.5 * (p[:-1] + p[1:])
         sub = np.empty((len(p) + len(mid), 3))
         sub[0::2], sub[1::2] = p, mid
-        p = _relax_corners(m, sub, thr, step, sweeps)
-    return _drop_redundant(m, p, thr, step)
+        p = _relax_corners(m, sub, thr, sweeps)
+    return _drop_redundant(m, p, thr)
 
 
 def _build_graph(m, thr: float, f: int, seed_points: np.ndarray, box: tuple | None = None) -> _Graph:
@@ -246,8 +246,8 @@ def _build_graph(m, thr: float, f: int, seed_points: np.ndarray, box: tuple | No
     rows, cols, wts = [], [], []
     X, Y, Z = shape
     for off in _OFFSETS:
-        src = tuple(slice(max(0, -o), s - max(0, o)) for o, s in zip(off, shape))
-        dst = tuple(slice(max(0, o), s - max(0, -o)) for o, s in zip(off, shape))
+        src = tuple(slice(max(0, -o), s - max(0, o)) for o, s in zip(off, shape, strict=True))
+        dst = tuple(slice(max(0, o), s - max(0, -o)) for o, s in zip(off, shape, strict=True))
         a = node_of[src]
         b = node_of[dst]
         sel = (a >= 0) & (b >= 0)
@@ -265,7 +265,7 @@ def _build_graph(m, thr: float, f: int, seed_points: np.ndarray, box: tuple | No
     return _Graph(f, h, origin, shape, node_of, cells, mat)
 
 
-def _attach(m, g: _Graph, p: np.ndarray, thr: float, step: float, radius: int = 3) -> int:
+def _attach(m, g: _Graph, p: np.ndarray, thr: float, radius: int = 3) -> int:
     """Graph node for a fixed point: its own coarse cell if free, else the nearest free cell within
     ``radius`` cells that the point sees in a straight clear line; -1 if none."""
     c = np.floor((p - g.origin) / g.h).astype(np.int64)
@@ -280,19 +280,18 @@ def _attach(m, g: _Graph, p: np.ndarray, thr: float, step: float, radius: int = 
         return -1
     centres = g.origin + (cand + 0.5) * g.h
     order = np.argsort(np.linalg.norm(centres - p, axis=1), kind="stable")
-    mc = _segment_min_clearance(m, np.repeat(p[None], len(order), 0), centres[order], step)
+    mc = _segment_min_clearance(m, np.repeat(p[None], len(order), 0), centres[order])
     good = np.flatnonzero(mc >= thr)
     return int(nodes[order[good[0]]]) if len(good) else -1
 
 
 def _solve_legs(m, fixed: np.ndarray, legs: list[int], thr: float, f: int,
                 box: tuple | None = None) -> dict[int, LegReference]:
-    step = 0.25 * m.resolution
     pts = np.concatenate([fixed[legs], fixed[np.asarray(legs) + 1]])
     g = _build_graph(m, thr, f, pts, box)
     out: dict[int, LegReference] = {}
-    src = {k: _attach(m, g, fixed[k], thr, step) if g.matrix is not None else -1 for k in legs}
-    dst = {k: _attach(m, g, fixed[k + 1], thr, step) if g.matrix is not None else -1 for k in legs}
+    src = {k: _attach(m, g, fixed[k], thr) if g.matrix is not None else -1 for k in legs}
+    dst = {k: _attach(m, g, fixed[k + 1], thr) if g.matrix is not None else -1 for k in legs}
     run = [k for k in legs if src[k] >= 0 and dst[k] >= 0]
     for k in legs:
         if k not in run:
@@ -313,8 +312,8 @@ def _solve_legs(m, fixed: np.ndarray, legs: list[int], thr: float, f: int,
         centres = g.origin + (g.cells[chain[::-1]] + 0.5) * g.h
         poly = np.vstack([fixed[k], centres, fixed[k + 1]])
         grid_len = float(np.linalg.norm(np.diff(poly, axis=0), axis=1).sum())
-        path = _smooth(m, poly, thr, step)
-        seg_min = _segment_min_clearance(m, path[:-1], path[1:], step) if len(path) > 1 else np.array([np.inf])
+        path = _smooth(m, poly, thr)
+        seg_min = _segment_min_clearance(m, path[:-1], path[1:]) if len(path) > 1 else np.array([np.inf])
         length = float(np.linalg.norm(np.diff(path, axis=0), axis=1).sum())
         out[k] = LegReference(length, path, thr, grid_length=grid_len, coarsen=f,
                               min_clearance=float(seg_min.min()))
@@ -472,7 +471,7 @@ class _LegView:
         self.origin = leg._origin
         self.name = f"leg {leg.index}"
 
-    def clearance(self, points: np.ndarray, method: str = "nearest") -> np.ndarray:
+    def clearance(self, points: np.ndarray, method: str = "nearest") -> np.ndarray:  # noqa: ARG002 (the interface's signature)
         return self.leg.clearance(points)
 
 
@@ -520,7 +519,6 @@ def _solve_bricked(view: _LegView, leg, thr: float, f: int, *, relax: list | Non
     from planner.problem import BRICK
 
     table, blocks = leg._btab3, leg._bdata
-    step = 0.25 * leg.resolution
     if BRICK % f:
         raise ValueError(f"coarsen must divide the brick size {BRICK}")
     q = BRICK // f
@@ -594,7 +592,7 @@ def _solve_bricked(view: _LegView, leg, thr: float, f: int, *, relax: list | Non
     grid_len = float(np.linalg.norm(np.diff(poly, axis=0), axis=1).sum())
     # fewer smoothing rounds than the dense search: these legs are long (each round queries
     # every corner's segments) and the path is a seed the optimiser refines
-    path = _smooth(view, poly, thr, step, rounds=SPARSE_SMOOTH_ROUNDS, sweeps=SPARSE_SMOOTH_SWEEPS)
+    path = _smooth(view, poly, thr, rounds=SPARSE_SMOOTH_ROUNDS, sweeps=SPARSE_SMOOTH_SWEEPS)
     seg_min = segment_min_clearance(view, path[:-1], path[1:])
     return LegReference(float(np.linalg.norm(np.diff(path, axis=0), axis=1).sum()), path, thr, grid_length=grid_len,
                         coarsen=f, min_clearance=float(seg_min.min()))

@@ -60,7 +60,7 @@ def _de_leg(enc, cpu: float, seed: int) -> np.ndarray:
     t0 = time.process_time()
     res = differential_evolution(enc.scipy_objective, enc.scipy_bounds, vectorized=True, updating="deferred",
                                  maxiter=100_000, popsize=4, tol=0, seed=seed, x0=np.zeros(enc.dim), polish=False,
-                                 callback=lambda *a, **k: time.process_time() - t0 >= cpu)
+                                 callback=lambda *_a, **_k: time.process_time() - t0 >= cpu)
     return enc.decode(res.x)
 
 
@@ -196,7 +196,7 @@ def run_peers(problem, methods=METHODS, runs: int = 5, cpu_per_leg: float = 0.5,
     _warm_up(problem, methods)
     refs = cached_reference_paths(m, problem.fixed_points, problem.safety_distance, problem.uav_radius)
     encs = [TubeEncoding.around_reference(leg, r.path if r.length is not None else None)
-            for leg, r in zip(problem.legs, refs)]
+            for leg, r in zip(problem.legs, refs, strict=True)]
     plan_encs = plan_tubes(problem, population, iterations) if "cma-plan" in methods else []
     records = []
     for name in methods:
@@ -210,7 +210,7 @@ def run_peers(problem, methods=METHODS, runs: int = 5, cpu_per_leg: float = 0.5,
             else:
                 legs = []
                 _bitstar_leg.unsolved = 0  # type: ignore[attr-defined]
-                for k, (leg, enc) in enumerate(zip(problem.legs, encs)):
+                for k, (leg, enc) in enumerate(zip(problem.legs, encs, strict=True)):
                     if name == "cma":
                         legs.append(_cma_leg(enc, cpu_per_leg, s))
                     elif name == "cma-plan":

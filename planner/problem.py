@@ -69,8 +69,8 @@ from dataclasses import asdict, dataclass
 
 import numpy as np
 
-from planner.encoding import _jit, sph_step
 from mapping.interface import CorridorMap
+from planner.encoding import _jit, sph_step
 from planner.errors import PlanError
 
 try:  # numba is a dependency; the numpy reference still works without it
@@ -549,7 +549,7 @@ class LegProblem:
 
     @property
     def scipy_bounds(self) -> list[tuple[float, float]]:
-        return list(zip(self.xl.tolist(), self.xu.tolist()))
+        return list(zip(self.xl.tolist(), self.xu.tolist(), strict=True))
 
     def _evaluate(self, x, out, *args, **kwargs) -> None:
         """pymoo ``Problem._evaluate`` signature: x (P, D) -> out["F"] (P, 1)."""
@@ -919,7 +919,7 @@ class RouteProblem:
                 "uav_radius": self.uav_radius, "required_clearance": self.required_clearance, "weights": self.weights.as_dict(), "legs": self.n_legs}
 
     @classmethod
-    def from_scene(cls, scene, **kw) -> "RouteProblem":
+    def from_scene(cls, scene, **kw) -> RouteProblem:
         kw.setdefault("safety_distance", scene.safety_distance)
         kw.setdefault("uav_radius", scene.uav_radius)
         return cls(scene.map, scene.fixed_points, name=scene.name, scene=scene.name, **kw)

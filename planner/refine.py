@@ -222,13 +222,13 @@ def lbfgs(fun, x0: np.ndarray, lo: np.ndarray, hi: np.ndarray, max_iterations: i
     for _ in range(int(max_iterations)):
         q = g.copy()
         alphas = []
-        for s_, y_ in zip(reversed(S), reversed(Y)):
+        for s_, y_ in zip(reversed(S), reversed(Y), strict=False):
             a = float(s_ @ q) / float(y_ @ s_)
             alphas.append(a)
             q -= a * y_
         if S:
             q *= float(S[-1] @ Y[-1]) / float(Y[-1] @ Y[-1])
-        for (s_, y_), a in zip(zip(S, Y), reversed(alphas)):
+        for (s_, y_), a in zip(zip(S, Y, strict=False), reversed(alphas), strict=False):
             q += (a - float(y_ @ q) / float(y_ @ s_)) * s_
         d = -q
         if float(d @ g) >= 0:  # not a descent direction: restart from the gradient

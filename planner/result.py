@@ -93,7 +93,7 @@ class PlanResult:
                 **({"map_file": self.map_file} if self.map_file else {})}
 
     @classmethod
-    def from_json(cls, d: dict) -> "PlanResult":
+    def from_json(cls, d: dict) -> PlanResult:
         """Read a ``path.json`` document; PlanError saying which field is wrong."""
         if not isinstance(d, dict):
             raise PlanError(f"path document must be a JSON object, got {type(d).__name__}")
@@ -134,7 +134,7 @@ class PlanResult:
         return path
 
     @classmethod
-    def load(cls, path: str | Path) -> "PlanResult":
+    def load(cls, path: str | Path) -> PlanResult:
         path = Path(path)
         try:
             d = json.loads(path.read_text())

@@ -30,8 +30,8 @@ quantity the optimisers minimise and ``curve`` follows).
 from __future__ import annotations
 
 import time
+from collections.abc import Callable
 from dataclasses import dataclass
-from typing import Callable
 
 import numpy as np
 
@@ -105,7 +105,7 @@ def route_seeds(problem: RouteProblem) -> list[np.ndarray]:
         remember_reference_paths(problem.map, problem.fixed_points, keep, problem.uav_radius, refs)
     else:
         refs = cached_reference_paths(problem.map, problem.fixed_points, keep, problem.uav_radius)
-    return [leg_seeds(leg, ref.path if ref.length is not None else None) for leg, ref in zip(problem.legs, refs)]
+    return [leg_seeds(leg, ref.path if ref.length is not None else None) for leg, ref in zip(problem.legs, refs, strict=True)]
 
 
 def plan_route(problem: RouteProblem, algorithm: str = "gspsode", population: int = 100,
@@ -141,7 +141,7 @@ def plan_route(problem: RouteProblem, algorithm: str = "gspsode", population: in
     stall_n: int | None = (SEEDED_STALL if init == "seeded" else None) if stall == "auto" else stall  # type: ignore[assignment]
     do_refine = (init == "seeded" and algorithm != "grid") if refine == "auto" else bool(refine)
     tasks = [LegTask(leg, algorithm, population, iterations, s, params, sp, stall_n, do_refine)
-             for leg, s, sp in zip(problem.legs, seeds, leg_seed_paths)]
+             for leg, s, sp in zip(problem.legs, seeds, leg_seed_paths, strict=True)]
     n = len(tasks)
     results: list[AlgorithmResult | None] = [None] * n
     stopped = False
@@ -174,7 +174,7 @@ def plan_route(problem: RouteProblem, algorithm: str = "gspsode", population: in
                 break
     leg_w: list[np.ndarray] = []
     legs_info: list[dict] = []
-    for leg, r in zip(problem.legs, results):
+    for leg, r in zip(problem.legs, results, strict=True):
         if r is None:
             w = leg.straight_line()
             c = float(leg.evaluate(w[None])[0])
@@ -191,7 +191,7 @@ def plan_route(problem: RouteProblem, algorithm: str = "gspsode", population: in
         for i in replaced:
             legs_info[i]["replaced_by_seed"] = True
             legs_info[i]["cost"] = float(problem.legs[i].evaluate(leg_w[i][None])[0])
-    for leg, w, info in zip(problem.legs, leg_w, legs_info):
+    for leg, w, info in zip(problem.legs, leg_w, legs_info, strict=True):
         info.update({k: v for k, v in leg.breakdown(w).items() if k in ("feasible", "length", "min_clearance")})
     path, fixed_index = problem.join(leg_w)
     breakdown = problem.breakdown(path)

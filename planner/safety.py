@@ -60,7 +60,7 @@ class Place:
                 "clearance_m": self.clearance_m, "required_m": self.required_m, "narrow": self.narrow}
 
     @classmethod
-    def from_dict(cls, d: dict) -> "Place":
+    def from_dict(cls, d: dict) -> Place:
         return cls(segment=int(d["segment"]), start=_triple(d["start"]), end=_triple(d["end"]),
                    clearance_m=float(d["clearance_m"]), required_m=float(d["required_m"]), narrow=bool(d["narrow"]))
 
@@ -162,7 +162,7 @@ def _forced_near_fixed_points(m, points: np.ndarray, req: float, fixed_points: n
     fp = np.asarray(fixed_points, dtype=np.float64).reshape(-1, 3)
     cf = clearance(m, fp)
     res = float(m.grid.resolution)
-    for p, c in zip(fp[cf < req], cf[cf < req]):
+    for p, c in zip(fp[cf < req], cf[cf < req], strict=True):
         out |= np.linalg.norm(points - p, axis=1) <= (req - c) + res
     return out
 

@@ -45,7 +45,7 @@ class TubeEncoding:
         self.xu = np.ones(self.dim)
 
     @classmethod
-    def around_reference(cls, leg, reference_path: np.ndarray | None) -> "TubeEncoding":
+    def around_reference(cls, leg, reference_path: np.ndarray | None) -> TubeEncoding:
         """The tube around a reference polyline (``planner.lower_bound``) resampled to N."""
         from planner.seeding import resample_polyline
 

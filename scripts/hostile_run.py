@@ -186,7 +186,7 @@ def probe_slow_clients(s: ServerProcess, t: Tally, n: int = 300) -> None:
         try:
             if k.recv(10) != b"":
                 pass
-        except socket.timeout:
+        except TimeoutError:
             held += 1
         k.close()
     t.requests += len(socks)

@@ -24,9 +24,9 @@ from pathlib import Path
 
 from mapping import MapError
 from planner import PlanError
+from service.diskspace import DiskFull
 from service.flight_runner import end_flight, run_flight
 from service.plan_runner import run_plan
-from service.diskspace import DiskFull
 from service.retention import purge_expired
 from service.store import Status, Store
 from service.workers import JobCancelled, JobTimeout, WorkerCrashed, make_backend

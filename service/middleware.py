@@ -137,7 +137,7 @@ class GuardMiddleware:
                 return await receive()
             try:
                 msg = await asyncio.wait_for(receive(), s.body_timeout_s)
-            except asyncio.TimeoutError:
+            except TimeoutError:
                 raise RequestRefused(408, f"the request body stalled for over {s.body_timeout_s:g} s") from None
             if msg["type"] == "http.request":
                 state["seen"] += len(msg.get("body", b""))

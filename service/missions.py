@@ -4,7 +4,7 @@ the source of truth; its nested ``extra_params`` is left to ``POST /flights``)."
 from __future__ import annotations
 
 import math
-from typing import Annotated, Literal, Optional
+from typing import Annotated, Literal
 
 from fastapi import HTTPException
 from fastapi.responses import JSONResponse, PlainTextResponse
@@ -30,11 +30,11 @@ def _profile_query_model() -> type[BaseModel]:
         if name == "extra_params":
             continue
         ann = Annotated[(f.annotation, *f.metadata)] if f.metadata else f.annotation  # keep gt/le bounds
-        fields[name] = (Optional[ann], Field(None, description=f.description))  # type: ignore[valid-type]
-    fields["home_lat"] = (Optional[float], Field(None, ge=-90, le=90, allow_inf_nan=False,
+        fields[name] = (ann | None, Field(None, description=f.description))  # type: ignore[valid-type]
+    fields["home_lat"] = (float | None, Field(None, ge=-90, le=90, allow_inf_nan=False,
                                                  description="vehicle home latitude, degrees (default: the map's georeference, else PX4 SITL's home)"))
-    fields["home_lon"] = (Optional[float], Field(None, ge=-180, le=180, allow_inf_nan=False, description="home longitude, degrees"))
-    fields["home_alt"] = (Optional[float], Field(None, ge=-1000, le=10000, allow_inf_nan=False, description="home altitude AMSL, metres"))
+    fields["home_lon"] = (float | None, Field(None, ge=-180, le=180, allow_inf_nan=False, description="home longitude, degrees"))
+    fields["home_alt"] = (float | None, Field(None, ge=-1000, le=10000, allow_inf_nan=False, description="home altitude AMSL, metres"))
     return create_model("ProfileQuery", __config__=ConfigDict(extra="forbid"), **fields)
 
 

@@ -15,8 +15,8 @@ from pathlib import Path
 
 import numpy as np
 
-from planner.result import json_safe
 from planner.lower_bound import cached_reference_paths
+from planner.result import json_safe
 from service.workers import JobCancelled, JobTimeout
 
 

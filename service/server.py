@@ -70,7 +70,7 @@ def guarded_protocol(header_timeout_s: float) -> type:
     return GuardedProtocol
 
 
-async def overloaded(scope, receive, send) -> None:
+async def overloaded(scope, receive, send) -> None:  # noqa: ARG001 (an ASGI app's signature)
     """The answer past ``limit_concurrency``: 503 problem+json, try again shortly."""
     from service.problems import MEDIA_TYPE, problem_body
 

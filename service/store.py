@@ -22,9 +22,10 @@ import sqlite3
 import threading
 import time
 import uuid
+from collections.abc import Callable, Iterable
 from enum import Enum
 from pathlib import Path
-from typing import Any, Callable, Iterable
+from typing import Any
 
 from service.diskspace import DiskFull, is_disk_full
 
@@ -56,7 +57,7 @@ CREATE TABLE IF NOT EXISTS replays (
 JSON_COLUMNS = {"summary", "scene", "octree", "request", "result", "progress", "report", "workers"}
 
 
-class Status(str, Enum):
+class Status(str, Enum):  # noqa: UP042 (StrEnum would change str() of a status)
     """A plan's or flight's state: queued -> running -> done | failed | cancelled."""
 
     queued = "queued"
@@ -214,8 +215,8 @@ class Store:
                 octree: dict | None = None, replace: bool = False) -> None:
         if replace:
             self._write("DELETE FROM maps WHERE id = ?", (id_,))
-        self._insert("maps", dict(id=id_, name=name, kind=kind, path=path, summary=summary, scene=scene,
-                                  octree=octree, created=time.time()))
+        self._insert("maps", {"id": id_, "name": name, "kind": kind, "path": path, "summary": summary, "scene": scene,
+                                  "octree": octree, "created": time.time()})
 
     def get_map(self, id_: str) -> dict | None:
         return self._one("SELECT * FROM maps WHERE id = ?", (id_,))
@@ -232,7 +233,7 @@ class Store:
         and the insert in one ``BEGIN IMMEDIATE`` transaction, so concurrent requests cannot
         all see room). Raises QueueFull."""
         now = time.time()
-        fields = dict(id=id_, map_id=map_id, status="queued", request=request, created=now, updated=now)
+        fields = {"id": id_, "map_id": map_id, "status": "queued", "request": request, "created": now, "updated": now}
         cols, qs = ", ".join(fields), ", ".join("?" for _ in fields)
         params = [_enc(v) for v in fields.values()]
         if max_queued is None:
@@ -281,8 +282,8 @@ class Store:
     # -- flights --------------------------------------------------------------------------
     def add_flight(self, id_: str, plan_id: str, vehicle: str, request: dict) -> dict:
         now = time.time()
-        self._insert("flights", dict(id=id_, plan_id=plan_id, vehicle=vehicle, status="queued", request=request,
-                                     created=now, updated=now))
+        self._insert("flights", {"id": id_, "plan_id": plan_id, "vehicle": vehicle, "status": "queued", "request": request,
+                                     "created": now, "updated": now})
         return self.get_flight(id_)  # type: ignore[return-value]
 
     def get_flight(self, id_: str) -> dict | None:
@@ -315,7 +316,7 @@ class Store:
                          "LIMIT ? OFFSET ?", params + [limit, offset])
 
     def add_replay(self, id_: str, plan_id: str, report: dict, out_dir: str | None) -> None:
-        self._insert("replays", dict(id=id_, plan_id=plan_id, report=report, out_dir=out_dir, created=time.time()))
+        self._insert("replays", {"id": id_, "plan_id": plan_id, "report": report, "out_dir": out_dir, "created": time.time()})
 
     def get_replay(self, id_: str) -> dict | None:
         return self._one("SELECT * FROM replays WHERE id = ?", (id_,))

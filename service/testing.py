@@ -14,7 +14,6 @@ from pathlib import Path
 
 import httpx
 
-
 try:
     _LIBC = ctypes.CDLL("libc.so.6", use_errno=True)
 except OSError:  # pragma: no cover - not Linux
@@ -59,7 +58,7 @@ class ServerProcess:
     def auth(self) -> dict:
         return {"Authorization": f"Bearer {self.token}"}
 
-    def start(self, timeout: float = 120.0) -> "ServerProcess":
+    def start(self, timeout: float = 120.0) -> ServerProcess:
         self.data_dir.mkdir(parents=True, exist_ok=True)
         cmd = [sys.executable, "-m", "cli.main", "serve", "--port", str(self.port), "--data-dir", str(self.data_dir),
                "--workers", str(self.workers), "--backend", self.backend, "--log-level", "warning", *self.extra_args]
@@ -117,7 +116,7 @@ class ServerProcess:
             if getattr(self, "_log", None):
                 self._log.close()
 
-    def __enter__(self) -> "ServerProcess":
+    def __enter__(self) -> ServerProcess:
         return self.start()
 
     def __exit__(self, *exc) -> None:

@@ -29,8 +29,9 @@ import queue as _q
 import threading
 import time
 from collections import OrderedDict
+from collections.abc import Callable, Iterator
 from multiprocessing.managers import SyncManager
-from typing import Any, Callable, Iterator
+from typing import Any
 
 import pebble
 from pebble import ProcessExpired
@@ -320,7 +321,7 @@ class RayBackend:
         self.ray = ray
         if not ray.is_initialized():
             kw: dict = {"include_dashboard": False, "log_to_driver": False, "ignore_reinit_error": True,
-                        "runtime_env": {"env_vars": {k: "1" for k in THREAD_ENV}}}
+                        "runtime_env": {"env_vars": dict.fromkeys(THREAD_ENV, "1")}}
             if address:
                 ray.init(address=address, **kw)
             else:  # a Ray for this machine alone: on loopback, not the interface address Ray would pick

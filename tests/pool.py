@@ -8,8 +8,8 @@ function on the same input, in another process), and the parametrised fixture pi
 from __future__ import annotations
 
 import multiprocessing
+from collections.abc import Callable, Iterable
 from concurrent.futures import ProcessPoolExecutor
-from typing import Callable, Iterable
 
 WORKERS = 2
 
@@ -20,4 +20,4 @@ def map_in_processes(fn: Callable, items: Iterable, workers: int = WORKERS) -> d
     items = list(items)
     with ProcessPoolExecutor(max_workers=min(workers, max(len(items), 1)),
                              mp_context=multiprocessing.get_context("fork")) as ex:
-        return dict(zip(items, ex.map(fn, items)))
+        return dict(zip(items, ex.map(fn, items), strict=True))

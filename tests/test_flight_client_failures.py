@@ -34,7 +34,7 @@ def short_mission() -> list[dict]:
 def test_no_vehicle_is_a_clear_error_within_the_timeout():
     port = free_udp_port()
     t0 = time.monotonic()
-    with pytest.raises(NoVehicle, match=r"no MAVLink vehicle answered on udpin://127\.0\.0\.1:%d within 2 s" % port):
+    with pytest.raises(NoVehicle, match=rf"no MAVLink vehicle answered on udpin://127\.0\.0\.1:{port} within 2 s"):
         fly_mission(short_mission(), f"udpin://127.0.0.1:{port}", timeouts=Timeouts(connect=2.0))
     assert time.monotonic() - t0 < 10.0
 

@@ -9,8 +9,15 @@ import pytest
 
 from flight import GeoPoint, Profile, build_mission, mission_from_items
 from flight.errors import FlightFileError
-from flight.files import (MissionFile, export_items_json, export_plan, export_wpl, import_plan,
-                          import_plan_with_mavsdk, import_wpl)
+from flight.files import (
+    MissionFile,
+    export_items_json,
+    export_plan,
+    export_wpl,
+    import_plan,
+    import_plan_with_mavsdk,
+    import_wpl,
+)
 from flight.mission_items import items_equal, normalize_items
 
 FLIGHTS = Path(__file__).resolve().parents[1] / "missions" / "flights" / "px4-sih"
@@ -32,7 +39,7 @@ def same_as_mavsdk(ours: list[dict], theirs: list[dict]) -> list[str]:
     """Differences, allowing MAVSDK's non-INT frame numbers and float32 params/z."""
     out = []
     assert len(ours) == len(theirs)
-    for a, b in zip(ours, theirs):
+    for a, b in zip(ours, theirs, strict=True):
         for k in a:
             va, vb = a[k], b[k]
             if k == "frame":

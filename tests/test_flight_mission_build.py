@@ -25,7 +25,7 @@ def scene1():
 def scene_plan(sc):
     pts = np.vstack([sc.start, sc.inspection_points, sc.end])
     wps = [pts[0]]
-    for a, b in zip(pts[:-1], pts[1:]):  # a midpoint between fixed points, like a planner would add
+    for a, b in zip(pts[:-1], pts[1:], strict=False):  # a midpoint between fixed points, like a planner would add
         wps += [(a + b) / 2, b]
     return {"format": "corridor-path/1", "scene": sc.name, "frame": "ENU", "waypoints": np.array(wps).tolist(),
             "fixed_index": list(range(0, len(wps), 2)), "uav_radius": sc.uav_radius}
@@ -37,7 +37,7 @@ def test_items_are_shaped_like_px4s(scene1):
     m = build_mission(plan, prof, HOME, map=scene1.map)
     px4 = json.loads((FLIGHTS / "zigzag_1p5" / "mission_items.json").read_text())["items"]
     assert all(list(it) == list(ITEM_KEYS) == list(px4[0]) for it in m.items)
-    for it, ref in zip(m.items[:3], px4[:3]):  # takeoff, speed, first waypoint: same frames/commands/constants
+    for it, ref in zip(m.items[:3], px4[:3], strict=True):  # takeoff, speed, first waypoint: same frames/commands/constants
         assert (it["frame"], it["command"], it["autocontinue"], it["mission_type"]) == \
                (ref["frame"], ref["command"], ref["autocontinue"], ref["mission_type"])
     to, speed = m.items[0], m.items[1]
@@ -186,8 +186,8 @@ def test_profile_validation_and_px4_params():
 
 
 def test_item_positions_rejects_local_frames():
-    items = [dict(seq=0, frame=1, command=16, current=0, autocontinue=1, param1=0, param2=0, param3=0, param4=0,
-                  x=0, y=0, z=0, mission_type=0)]
+    items = [{"seq": 0, "frame": 1, "command": 16, "current": 0, "autocontinue": 1, "param1": 0, "param2": 0, "param3": 0, "param4": 0,
+                  "x": 0, "y": 0, "z": 0, "mission_type": 0}]
     with pytest.raises(MissionError, match="frame 1"):
         item_positions(normalize_items(items), HOME)
     with pytest.raises(MissionError, match="numbered"):
@@ -199,8 +199,8 @@ def test_acceptance_radius_keeps_the_cut_corner_off_the_walls():
     """Intermediate waypoints: the largest radius (<= pass_radius_m) whose chord through the
     circle keeps the UAV off obstacles and within max_corner_cut_m of the path; fixed points:
     the profile's radius (less when tight, not below min_acceptance_radius_m)."""
-    from mapping import Map
     from flight.mission import acceptance_radii
+    from mapping import Map
 
     m = Map.from_boxes([{"min": [0, 0, 0], "max": [20, 20, 0.5]}], [[0, 0, 0], [20, 20, 6]], 0.1)  # a floor
     # along x at 3 m, a 90 degree corner at (10, 5), then along y; all 2.5 m above the floor

@@ -6,8 +6,17 @@ import numpy as np
 import pytest
 
 from flight.errors import MissionError
-from flight.geo import (EARTH_RADIUS_M, GeoPoint, MapProjection, deg_to_e7, e7_to_deg, enu_to_geodetic, enu_to_ned,
-                        geodetic_to_enu, ned_to_enu)
+from flight.geo import (
+    EARTH_RADIUS_M,
+    GeoPoint,
+    MapProjection,
+    deg_to_e7,
+    e7_to_deg,
+    enu_to_geodetic,
+    enu_to_ned,
+    geodetic_to_enu,
+    ned_to_enu,
+)
 
 FLIGHTS = Path(__file__).resolve().parents[1] / "missions" / "flights" / "px4-sih"
 HOME = GeoPoint(47.397742, 8.545594, 489.4)
@@ -54,7 +63,7 @@ def test_enu_ned_swap():
     assert np.array_equal(ned_to_enu(enu_to_ned(p)), p)
 
 
-@pytest.mark.parametrize("bad", [dict(lat=91, lon=0), dict(lat=0, lon=181), dict(lat=float("nan"), lon=0)])
+@pytest.mark.parametrize("bad", [{"lat": 91, "lon": 0}, {"lat": 0, "lon": 181}, {"lat": float("nan"), "lon": 0}])
 def test_bad_geopoint_is_a_clear_error(bad):
     with pytest.raises(MissionError, match="latitude|longitude|finite"):
         GeoPoint(**bad)

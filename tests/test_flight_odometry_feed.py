@@ -49,7 +49,7 @@ class FakePx4:
         while True:
             try:
                 data, _ = self.sock.recvfrom(65535)
-            except (BlockingIOError, socket.timeout):
+            except (TimeoutError, BlockingIOError):
                 return
             for m in self.rx.parse_buffer(data) or []:
                 self.got.append((time.monotonic(), m))

@@ -10,6 +10,7 @@ import threading
 
 import numpy as np
 import pytest
+from test_flight_client_failures import HOME, short_mission
 
 from flight.client import FlightSession, Timeouts
 from flight.errors import FlightStalled, MissionError, MissionStartRefused
@@ -18,8 +19,6 @@ from flight.profile import Profile
 from flight.run import fly_plan
 from flight.sim import launch_vehicle
 from flight.simplify import simplify_waypoints
-
-from test_flight_client_failures import HOME, short_mission
 
 pytestmark = pytest.mark.slow  # the inner loop (-m "not slow") leaves out what starts servers, vehicles or replays flights
 
@@ -187,8 +186,8 @@ def test_simplification_keeps_fixed_points_tolerance_and_clearance(scene1):
     kept_w, kept_fixed, kept = simplify_waypoints(w, fixed, 0.1, map=sc.map, safety_distance=sc.safety_distance)
     assert len(kept_w) < 0.5 * len(w)
     assert [kept[i] for i in kept_fixed] == fixed                 # every fixed point stays, in order
-    from flight.report import segment_distances
     from flight.geometry import polyline_samples
+    from flight.report import segment_distances
 
     assert segment_distances(w, kept_w[:-1], kept_w[1:]).min(axis=1).max() <= 0.1 + 1e-9
     before = sc.map.clearance(polyline_samples(w), method="linear").min()

@@ -42,7 +42,7 @@ def test_tlog_reader_agrees_with_px4_track_csv(flights, name):
     ned = np.array([[float(r["north_m"]), float(r["east_m"]), float(r["down_m"])] for r in rows])
     enu_from_origin = np.stack([ned[:, 1], ned[:, 0], -ned[:, 2]], axis=1)
     assert np.abs(tr.pos + tr.home_offset - enu_from_origin).max() < 1e-3
-    mismatched = sum(a != r["phase"] for a, r in zip(tr.phase, rows))
+    mismatched = sum(a != r["phase"] for a, r in zip(tr.phase, rows, strict=True))
     assert mismatched <= 6  # only at the phase boundaries (one or two samples each)
     seq_ref = np.array([int(r["mission_seq"]) if r["mission_seq"] else -1 for r in rows])
     assert np.mean(tr.mission_seq == seq_ref) > 0.99
@@ -65,7 +65,7 @@ def test_waypoint_figures_match_summary(flights, name):
     rep = analyse(fl.track, mission).report
     wps = rep["waypoints"][1:]  # index 0 is the takeoff point
     assert len(wps) == len(summary["waypoints"])
-    for got, ref in zip(wps, summary["waypoints"]):
+    for got, ref in zip(wps, summary["waypoints"], strict=True):
         assert got["seq"] == ref["seq"]
         assert abs(got["closest_3d_m"] - ref["closest_approach_3d_m"]) <= 0.05
         assert abs(got["closest_horizontal_m"] - ref["closest_approach_horizontal_m"]) <= 0.05

@@ -59,7 +59,7 @@ def write_flight(path, mission, offset=0.1, upload=True, rate_hz=20):
     w.put(ms, mav.MAVLink_mission_current_message(0, len(mission.items), 0, 0))
     vertex_seq = [0, 0] + list(mission.waypoint_seq)
     step = 1.0 / rate_hz
-    for k, (a, b) in enumerate(zip(verts[:-1], verts[1:])):
+    for k, (a, b) in enumerate(zip(verts[:-1], verts[1:], strict=False)):
         d = b - a
         L = np.linalg.norm(d)
         n = max(int(L / step), 1)
@@ -93,7 +93,7 @@ def scene():
     sc = load_scene("scene1")
     pts = np.vstack([sc.start, sc.inspection_points, sc.end])
     wps = [pts[0]]
-    for a, b in zip(pts[:-1], pts[1:]):
+    for a, b in zip(pts[:-1], pts[1:], strict=False):
         wps += [(a + b) / 2, b]
     plan = {"format": "corridor-path/1", "scene": "scene1", "frame": "ENU", "waypoints": np.array(wps).tolist(),
             "fixed_index": list(range(0, len(wps), 2)), "uav_radius": sc.uav_radius}

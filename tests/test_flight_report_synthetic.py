@@ -24,7 +24,7 @@ def fly(mission, offsets=None, step=0.05):
         vert_of_wp.append(len(verts) - 1)
     pts, leg = [], []
     t_at_vertex = {0: 0.0}
-    for k, (a, b) in enumerate(zip(verts[:-1], verts[1:])):
+    for k, (a, b) in enumerate(zip(verts[:-1], verts[1:], strict=False)):
         n = max(int(round(np.linalg.norm(b - a) / step)), 1)
         for u in np.arange(n) / n:
             p = a + u * (b - a)
@@ -38,9 +38,9 @@ def fly(mission, offsets=None, step=0.05):
     pts = np.vstack([np.array(pts), np.repeat([verts[-1]], tail, axis=0)])
     t = np.arange(len(pts)) * step
     reached = {0: t_at_vertex[1]}
-    reached.update({s: t_at_vertex[v] for s, v in zip(mission.waypoint_seq, vert_of_wp)})
+    reached.update({s: t_at_vertex[v] for s, v in zip(mission.waypoint_seq, vert_of_wp, strict=True)})
     # active item: takeoff until the takeoff point, then the waypoint each leg flies to
-    seq_of_vertex = {v: s for s, v in zip(mission.waypoint_seq, vert_of_wp)}
+    seq_of_vertex = {v: s for s, v in zip(mission.waypoint_seq, vert_of_wp, strict=True)}
     seq = np.array([0 if k == 0 else seq_of_vertex[k + 1] for k in leg] + [mission.items[-1]["seq"]] * tail)
     phase = ["takeoff" if ti < reached[0] else "mission" if ti < t_last else "land" for ti in t]
     phase[len(pts) - tail - 1] = "mission"

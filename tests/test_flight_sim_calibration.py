@@ -19,9 +19,20 @@ import numpy as np
 import pytest
 from pool import map_in_processes
 
-from flight.sim.calibration import (CALIBRATION_FLIGHTS, NOISY_SEEDS, TAKEOFF_ALT_TOL_M, compare, corridor_flights,
-                                    fly_offline, fly_through_client, limits_for, load_recording, noisy_durations,
-                                    waypoint_positions, with_start)
+from flight.sim.calibration import (
+    CALIBRATION_FLIGHTS,
+    NOISY_SEEDS,
+    TAKEOFF_ALT_TOL_M,
+    compare,
+    corridor_flights,
+    fly_offline,
+    fly_through_client,
+    limits_for,
+    load_recording,
+    noisy_durations,
+    waypoint_positions,
+    with_start,
+)
 
 pytestmark = pytest.mark.slow  # the inner loop (-m "not slow") leaves out what starts servers, vehicles or replays flights
 

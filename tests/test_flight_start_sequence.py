@@ -11,12 +11,11 @@ from __future__ import annotations
 import asyncio
 
 import pytest
+from test_flight_client_failures import HOME, short_mission
 
 from flight.client import FlightSession, Timeouts, fly_mission
 from flight.errors import ArmingDenied
 from flight.sim import launch_vehicle
-
-from test_flight_client_failures import HOME, short_mission
 
 pytestmark = pytest.mark.slow  # starts vehicles
 

@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from test_flight_client_failures import HOME, short_mission
 
 from flight.client import Timeouts, fly_mission
 from flight.mission import mission_from_items
@@ -13,8 +14,6 @@ from flight.sim import launch_vehicle
 from flight.tlog import read_tlog
 from flight.track import Track
 from flight.truth import truth_track
-
-from test_flight_client_failures import HOME, short_mission
 
 ROOT = __import__("pathlib").Path(__file__).resolve().parents[1]
 
@@ -54,7 +53,7 @@ def test_truth_is_relative_to_where_the_vehicle_really_stood_at_arming():
     dlat = 1.0 / 111_195.0                       # ~1 m north
     boot = np.arange(0, 10_000, 50.0)
     north = np.where(boot < 5_000, 0.0, (boot - 5_000) / 1000.0)   # armed at 5 s, then 1 m/s north
-    samples = [(b, lat0 + n * dlat, lon0, 490.0 + 0.1 * (b >= 5_000)) for b, n in zip(boot, north)]
+    samples = [(b, lat0 + n * dlat, lon0, 490.0 + 0.1 * (b >= 5_000)) for b, n in zip(boot, north, strict=True)]
     at = np.array([4_000.0, 5_000.0, 7_500.0, 20_000.0])
     tr = truth_track(samples, at, arm_boot_ms=5_000.0)
     assert tr[1] == pytest.approx([0.0, 0.0, 0.0], abs=0.01)       # the truth at arming is the origin

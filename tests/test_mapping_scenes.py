@@ -2,11 +2,10 @@
 lie in free space with the scene's safety clearance."""
 import numpy as np
 import pytest
+import yaml
 
 from mapping import MapError, load_scene
 from mapping.scenes import obstacle_boxes, sample_scene_cloud, scene_names
-
-import yaml
 
 
 def test_three_scenes_ship():
@@ -21,7 +20,7 @@ def test_inspection_points_are_in_free_space_with_safety_clearance(name):
     assert sc.map.contains(pts).all()
     assert not sc.map.grid.is_occupied(pts).any()
     clear = sc.map.clearance(pts, "linear")
-    assert (clear >= sc.safety_distance).all(), dict(zip(range(len(pts)), clear.round(3)))
+    assert (clear >= sc.safety_distance).all(), dict(zip(range(len(pts)), clear.round(3), strict=True))
     # corridors as the paper describes: 60-150 m long, a few metres wide and high
     ext = sc.map.bounds[1] - sc.map.bounds[0]
     assert 60 <= ext.max() <= 151

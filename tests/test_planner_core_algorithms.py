@@ -94,7 +94,7 @@ def test_budget_curve_and_reproducibility(detour_leg, name):
     r = run(detour_leg, 16, 12, np.random.default_rng(3), callback=lambda it, c: calls.append((it, c)))
     assert r.evaluations == 16 * 12 == detour_leg.n_evaluated - before
     assert len(r.curve) == 12 and [c[0] for c in calls] == list(range(1, 13))
-    assert all(b <= a for a, b in zip(r.curve, r.curve[1:]))  # best so far never rises
+    assert all(b <= a for a, b in zip(r.curve, r.curve[1:], strict=False))  # best so far never rises
     assert r.curve[-1] == r.best_cost == pytest.approx(detour_leg.evaluate(r.best_w))
     assert r.best_w.shape == (8, 3) and not r.stopped
     again = run(detour_leg, 16, 12, np.random.default_rng(3))

@@ -50,7 +50,7 @@ def test_resampling_keeps_every_corner_and_stays_on_the_polyline():
 
 def test_seeds_are_the_reference_path_and_the_clear_chord(route):
     refs = cached_reference_paths(route.map, route.fixed_points, route.safety_distance, route.uav_radius)
-    for leg, ref in zip(route.legs, refs):
+    for leg, ref in zip(route.legs, refs, strict=True):
         s = leg_seeds(leg, ref.path)
         assert s.shape[1:] == (leg.n_waypoints, 3) and 1 <= len(s) <= 2
         assert all(_on_polyline(p, ref.path) for p in s[0])

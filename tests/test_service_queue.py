@@ -4,11 +4,11 @@ cancel was asked for before the server was SIGKILLed ends ``cancelled`` after th
 its event stream ends. Also ``GET /plans`` paging and filters."""
 from __future__ import annotations
 
-import pytest
 import json
 from concurrent.futures import ThreadPoolExecutor
 
 import httpx
+import pytest
 
 from service.store import Store
 from service.testing import ServerProcess

@@ -5,8 +5,8 @@ binds the interface address it detects), where ``ss -ltn`` is printed and checke
 from __future__ import annotations
 
 import pytest
-
 from loopback_netns import assert_loopback_only, loopback_only
+
 from service.testing import ServerProcess
 
 pytestmark = pytest.mark.slow  # the inner loop (-m "not slow") leaves out what starts servers, vehicles or replays flights

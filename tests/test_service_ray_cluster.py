@@ -19,8 +19,8 @@ import time
 from pathlib import Path
 
 import pytest
-
 from loopback_netns import assert_loopback_only, loopback_only
+
 from service.testing import ServerProcess, free_port
 
 pytestmark = pytest.mark.slow

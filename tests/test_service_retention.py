@@ -5,10 +5,10 @@ nothing in use is pulled from under a job (409). Also: the octree statistics of 
 computed on the workers, not in the API process (item 14)."""
 from __future__ import annotations
 
-import pytest
 import time
 
 import psutil
+import pytest
 
 from service.testing import ServerProcess
 

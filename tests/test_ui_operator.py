@@ -252,7 +252,7 @@ def test_02_opening_a_plan_shows_its_points_flights_and_replans_them(page, serve
 # ---------------------------------------------------------------------------------- 4
 def _polyline_distance(points, line):
     best = np.full(len(points), np.inf)
-    for a, b in zip(line[:-1], line[1:]):
+    for a, b in zip(line[:-1], line[1:], strict=False):
         ab = b - a
         u = np.clip(((points - a) @ ab) / (ab @ ab), 0, 1)
         best = np.minimum(best, np.linalg.norm(points - (a + u[:, None] * ab), axis=1))
@@ -283,7 +283,7 @@ def test_04_obstacles_near_the_path_at_full_density_and_scaling_stated(page, ser
     if lay["mode"] != "data":
         r = np.asarray([lay["r"]["x"], lay["r"]["y"], lay["r"]["z"]])
         stretch = (r / r[0]) / (ext / ext[0])
-        for axis, s in zip("yz", stretch[1:]):
+        for axis, s in zip("yz", stretch[1:], strict=True):
             if s > 1.01:
                 assert f"{axis} stretched x{s:.1f}" in lay["title"], lay["title"]
 

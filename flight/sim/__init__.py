@@ -64,7 +64,7 @@ class VehicleHandle:
             if f:
                 f.close()
 
-    def __enter__(self) -> "VehicleHandle":
+    def __enter__(self) -> VehicleHandle:
         return self
 
     def __exit__(self, *exc) -> None:

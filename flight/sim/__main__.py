@@ -44,7 +44,7 @@ def run(args: argparse.Namespace) -> int:
         try:
             lat, lon, alt = (float(v) for v in args.home.split(","))
         except ValueError:
-            raise SystemExit(f"--home must be LAT,LON,ALT, got {args.home!r}")
+            raise SystemExit(f"--home must be LAT,LON,ALT, got {args.home!r}") from None
         home = GeoPoint(lat, lon, alt)
     params = json.loads(args.params) if args.params else None
     faults = Faults(reject_upload=mission_result_code(args.reject_upload) if args.reject_upload else None,

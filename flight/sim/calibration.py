@@ -206,7 +206,7 @@ def track_distances(t, pos, seq, rec: Recording, t_end: float) -> np.ndarray:
     px_pos, px_seq = rec.pos[m_px], rec.seq[m_px]
     m = (t >= 0.0) & (t <= t_end)
     out = []
-    for p, s in zip(pos[m], seq[m]):
+    for p, s in zip(pos[m], seq[m], strict=True):
         sel = np.flatnonzero(np.abs(px_seq - s) <= 1)
         if sel.size == 0:
             sel = np.arange(len(px_pos))
@@ -264,7 +264,7 @@ def compare(t, pos, seq, reached: dict[int, float], land_t: float, rec: Recordin
     px_dur = rec.last_reached_t
     ours_to, px4_to = takeoff_figures(t, pos, reached), takeoff_figures(rec.t, rec.pos, rec.reached)
     return {
-        **{k: v for k, v in ours_to.items()}, **{"px4_" + k: v for k, v in px4_to.items()},
+        **dict(ours_to.items()), **{"px4_" + k: v for k, v in px4_to.items()},
         "flight": rec.name,
         "cruise_m_s": rec.cruise,
         "samples": int(d.size),

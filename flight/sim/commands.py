@@ -18,11 +18,11 @@ if TYPE_CHECKING:
 M = mavlink
 
 
-def ack(srv: "VehicleServer", cmd: int, ok: bool, refused: int = M.MAV_RESULT_TEMPORARILY_REJECTED) -> None:
+def ack(srv: VehicleServer, cmd: int, ok: bool, refused: int = M.MAV_RESULT_TEMPORARILY_REJECTED) -> None:
     srv.command_ack(cmd, M.MAV_RESULT_ACCEPTED if ok else refused)
 
 
-def arm_disarm(srv: "VehicleServer", cmd: int, p: list) -> None:
+def arm_disarm(srv: VehicleServer, cmd: int, p: list) -> None:
     m = srv.model
     if p[0] >= 0.5:
         if srv.faults.deny_arming:
@@ -48,52 +48,52 @@ def arm_disarm(srv: "VehicleServer", cmd: int, p: list) -> None:
     ack(srv, cmd, ok)
 
 
-def report_checks(srv: "VehicleServer", failing: list[str]) -> None:
+def report_checks(srv: VehicleServer, failing: list[str]) -> None:
     """The failing arming checks, one warning each (PX4 sends them as events)."""
     for why in failing:
         srv.statustext(why, M.MAV_SEVERITY_WARNING)
 
 
-def run_prearm_checks(srv: "VehicleServer", cmd: int, p: list) -> None:
+def run_prearm_checks(srv: VehicleServer, cmd: int, _p: list) -> None:
     """PX4 runs its checks and reports every failing one (commander ``update(true)``)."""
     srv.command_ack(cmd, M.MAV_RESULT_ACCEPTED)
     report_checks(srv, srv.checks.failures(srv.model.s.t))
 
 
-def set_mode(srv: "VehicleServer", cmd: int, p: list) -> None:
+def set_mode(srv: VehicleServer, cmd: int, p: list) -> None:
     ok = srv.model.set_mode(int(p[1]), int(p[2])) if int(p[0]) & M.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED else False
     srv.flush_events()
     ack(srv, cmd, ok, M.MAV_RESULT_DENIED)
 
 
-def mission_start(srv: "VehicleServer", cmd: int, p: list) -> None:
+def mission_start(srv: VehicleServer, cmd: int, p: list) -> None:
     ok = srv.model.start_mission(int(p[0]) if p[0] and p[0] > 0 else None)
     srv.flush_events()
     ack(srv, cmd, ok, M.MAV_RESULT_DENIED)
 
 
-def takeoff(srv: "VehicleServer", cmd: int, p: list) -> None:
+def takeoff(srv: VehicleServer, cmd: int, p: list) -> None:
     m = srv.model
     ack(srv, cmd, m.takeoff(p[6] - m.home.alt if math.isfinite(p[6]) else None))
 
 
-def land(srv: "VehicleServer", cmd: int, p: list) -> None:
+def land(srv: VehicleServer, cmd: int, _p: list) -> None:
     ok = srv.model.land()
     srv.flush_events()
     ack(srv, cmd, ok)
 
 
-def rtl(srv: "VehicleServer", cmd: int, p: list) -> None:
+def rtl(srv: VehicleServer, cmd: int, _p: list) -> None:
     ack(srv, cmd, srv.model.rtl())
 
 
-def change_speed(srv: "VehicleServer", cmd: int, p: list) -> None:
+def change_speed(srv: VehicleServer, cmd: int, p: list) -> None:
     if p[1] > 0:
         srv.model.cruise = float(p[1])
     srv.command_ack(cmd, M.MAV_RESULT_ACCEPTED)
 
 
-def message_interval(srv: "VehicleServer", cmd: int, p: list) -> None:
+def message_interval(srv: VehicleServer, cmd: int, p: list) -> None:
     mid, us = int(p[0]), p[1]
     if mid not in STREAMABLE:
         srv.command_ack(cmd, M.MAV_RESULT_UNSUPPORTED if mid not in (M.MAVLINK_MSG_ID_AUTOPILOT_VERSION,) else M.MAV_RESULT_ACCEPTED)
@@ -108,13 +108,13 @@ def message_interval(srv: "VehicleServer", cmd: int, p: list) -> None:
     srv.command_ack(cmd, M.MAV_RESULT_ACCEPTED)
 
 
-def request_message(srv: "VehicleServer", cmd: int, p: list) -> None:
+def request_message(srv: VehicleServer, cmd: int, p: list) -> None:
     mid = int(p[0]) if cmd == M.MAV_CMD_REQUEST_MESSAGE else M.MAVLINK_MSG_ID_AUTOPILOT_VERSION
     ack(srv, cmd, mid in STREAMABLE or mid == M.MAVLINK_MSG_ID_AUTOPILOT_VERSION, M.MAV_RESULT_UNSUPPORTED)
     srv.send_message(mid)
 
 
-def set_home(srv: "VehicleServer", cmd: int, p: list) -> None:
+def set_home(srv: VehicleServer, cmd: int, _p: list) -> None:
     srv.command_ack(cmd, M.MAV_RESULT_DENIED)
 
 

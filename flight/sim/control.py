@@ -25,7 +25,7 @@ MAX_TILT_DEG = 45.0
 class PositionControl:
     """Controller, disturbances and rigid-body integration of one vehicle ``v``."""
 
-    def __init__(self, v: "Multicopter"):
+    def __init__(self, v: Multicopter):
         self.v = v
         self._rng = random.Random(v.noise.seed)
         self._dist = [0.0, 0.0, 0.0]        # Ornstein-Uhlenbeck acceleration disturbance

@@ -37,7 +37,7 @@ TOUCHDOWN_SPEED = 0.3          # descent setpoint once on the ground (until the 
 class FlightTask:
     """Setpoint generation of one vehicle ``v`` (reads ``v.nav``'s triplet and work items)."""
 
-    def __init__(self, v: "Multicopter"):
+    def __init__(self, v: Multicopter):
         self.v = v
         self.smoother = PositionSmoother()
         self.sp_pos = [0.0, 0.0, 0.0]

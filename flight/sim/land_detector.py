@@ -16,7 +16,7 @@ IN_AIR_ALT_M = 0.5             # the takeoff state becomes "in air" above this h
 
 
 class LandDetector:
-    def __init__(self, v: "Multicopter"):
+    def __init__(self, v: Multicopter):
         self.v = v
         self.touchdown_t: float | None = None   # first contact while landing
         self.landed_t: float | None = None      # "Landing detected"

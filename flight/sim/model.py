@@ -32,8 +32,17 @@ from flight.sim.flight_task import FlightTask
 from flight.sim.land_detector import LandDetector
 from flight.sim.navigator import Navigator, Triplet
 from flight.sim.params import ParamStore
-from flight.sim.vocabulary import (MODE_ALTCTL, MODE_AUTO, MODE_POSCTL, ON_GROUND, SUB_LAND, SUB_LOITER, SUB_MISSION,
-                                   SUB_RTL, SUB_TAKEOFF)
+from flight.sim.vocabulary import (
+    MODE_ALTCTL,
+    MODE_AUTO,
+    MODE_POSCTL,
+    ON_GROUND,
+    SUB_LAND,
+    SUB_LOITER,
+    SUB_MISSION,
+    SUB_RTL,
+    SUB_TAKEOFF,
+)
 
 __all__ = ["Event", "Multicopter", "Noise", "Triplet", "VehicleState"]
 
@@ -170,7 +179,7 @@ class Multicopter:
         lat, lon = self.proj.reproject(self.s.pos[0], self.s.pos[1])
         return float(lat), float(lon), self.origin.alt - self.s.pos[2]
 
-    def landing_ground(self, xy) -> float:
+    def landing_ground(self, xy) -> float:  # noqa: ARG002 (SIH's ground is flat: xy kept for a terrain)
         """Local NED down of the ground where the vehicle lands: like PX4 SIH, the vehicle has no
         terrain, its ground is a flat plane at the home altitude everywhere (a NAV_LAND item's
         altitude is ignored, as PX4 lands on its land detector)."""
@@ -294,7 +303,7 @@ class Multicopter:
         if not self.armed or self.landed:
             return False
         self._set_mode(MODE_AUTO, SUB_RTL)
-        self.say("RTL: start return at %d m above home" % round(max(self.alt_rel, 0.0)))
+        self.say(f"RTL: start return at {round(max(self.alt_rel, 0.0)):d} m above home")
         self.nav.return_home()
         return True
 

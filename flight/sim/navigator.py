@@ -13,9 +13,26 @@ import math
 from dataclasses import dataclass
 from typing import TYPE_CHECKING
 
-from flight.sim.vocabulary import (DO_CHANGE_SPEED, DO_SET_HOME, HOLD_CMDS, INT_FRAMES, LANDING, MODE_AUTO, NAV_LAND,
-                                   NAV_LOITER_TIME, NAV_LOITER_UNLIM, NAV_RTL, NAV_TAKEOFF, NAV_WAYPOINT,
-                                   POSITION_CMDS, RELATIVE_FRAMES, SUB_LOITER, SUB_MISSION, SUB_RTL, SUB_TAKEOFF)
+from flight.sim.vocabulary import (
+    DO_CHANGE_SPEED,
+    DO_SET_HOME,
+    HOLD_CMDS,
+    INT_FRAMES,
+    LANDING,
+    MODE_AUTO,
+    NAV_LAND,
+    NAV_LOITER_TIME,
+    NAV_LOITER_UNLIM,
+    NAV_RTL,
+    NAV_TAKEOFF,
+    NAV_WAYPOINT,
+    POSITION_CMDS,
+    RELATIVE_FRAMES,
+    SUB_LOITER,
+    SUB_MISSION,
+    SUB_RTL,
+    SUB_TAKEOFF,
+)
 
 if TYPE_CHECKING:
     from flight.sim.model import Multicopter
@@ -63,7 +80,7 @@ class LandState:
 class Navigator:
     """Mission state and item acceptance of one vehicle ``v``."""
 
-    def __init__(self, v: "Multicopter"):
+    def __init__(self, v: Multicopter):
         self.v = v
         self.items: list[dict] = []
         self.cur_seq = 0
@@ -221,7 +238,7 @@ class Navigator:
         target = (xy[0], xy[1], v.home_local[2] - alt_rel)
         self.takeoff = TakeoffState(target=target, seq=seq, alt=alt_rel, t0=v.s.t, lifted=not v.landed)
         self.set_triplet(tuple(v.s.pos), target, target, "takeoff", v.p("NAV_ACC_RAD"))
-        v.say("Climb to %.1f meters above home" % alt_rel if alt_rel % 1 else "Climb to %d meters above home" % alt_rel)
+        v.say(f"Climb to {alt_rel:.1f} meters above home" if alt_rel % 1 else f"Climb to {int(alt_rel):d} meters above home")
 
     def begin_mission_land(self, target: Point) -> None:
         v = self.v

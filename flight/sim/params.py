@@ -102,7 +102,7 @@ class ParamStore:
             return struct.unpack("<f", struct.pack("<i", int(v)))[0]
         return v
 
-    def decode(self, name: str, raw: float, param_type: int) -> float:
+    def decode(self, name: str, raw: float, param_type: int) -> float:  # noqa: ARG002 (encode's twin)
         """Value of a PARAM_SET (byte-wise ints as PX4 expects; a plain float also accepted)."""
         if param_type in (INT, mavlink.MAV_PARAM_TYPE_UINT32, mavlink.MAV_PARAM_TYPE_INT16,
                           mavlink.MAV_PARAM_TYPE_UINT16, mavlink.MAV_PARAM_TYPE_INT8, mavlink.MAV_PARAM_TYPE_UINT8):

@@ -86,7 +86,7 @@ class _Transfer:
 class _Sock:
     """File-like object pymavlink writes packets to; we send them to the current peer."""
 
-    def __init__(self, server: "VehicleServer"):
+    def __init__(self, server: VehicleServer):
         self.server = server
 
     def write(self, buf: bytes) -> None:
@@ -108,7 +108,7 @@ class VehicleServer:
         self.mav = M.MAVLink(_Sock(self), srcSystem=1, srcComponent=1)
         self.mav.robust_parsing = True
         self.intervals = dict(DEFAULT_STREAMS)
-        self.next_due = {k: 0.0 for k in self.intervals}
+        self.next_due = dict.fromkeys(self.intervals, 0.0)
         self.upload: _Transfer | None = None
         self.stats = {"rx": 0, "tx": 0}
         self.running = False
@@ -284,7 +284,7 @@ class VehicleServer:
         tc = getattr(msg, "target_component", 1)
         return ts in (0, 1) and tc in (0, 1)
 
-    def handle(self, msg, addr) -> None:
+    def handle(self, msg, addr) -> None:  # noqa: ARG002 (the link's callback signature)
         t = msg.get_type()
         if t != "HEARTBEAT" or msg.get_srcSystem() != 1:
             self.gcs = (msg.get_srcSystem(), msg.get_srcComponent())
@@ -307,7 +307,7 @@ class VehicleServer:
         self.send(M.MAVLink_param_value_message(name.encode(), p.encode(name), p.type_of(name), len(p.names),
                                                 p.names.index(name)))
 
-    def _on_param_request_list(self, msg) -> None:
+    def _on_param_request_list(self, msg) -> None:  # noqa: ARG002 (the _on_<type> dispatch signature)
         for name in self.model.params.names:
             self._param_value(name)
 
@@ -481,7 +481,7 @@ class VehicleServer:
         to_mission = cmd == M.MAV_CMD_MISSION_START or (int(p[1]) == MODE_AUTO and int(p[2]) == SUB_MISSION)
         return to_mission and self.model.s.t < self._mission_valid_t
 
-    def _command(self, cmd: int, p: list, confirmation: int = 0) -> None:
+    def _command(self, cmd: int, p: list, confirmation: int = 0) -> None:  # noqa: ARG002 (COMMAND_LONG's field, unused as PX4's)
         if cmd in (M.MAV_CMD_DO_SET_MODE, M.MAV_CMD_MISSION_START) and self._mission_not_validated(cmd, p):
             self.statustext("Switching to Mission is currently not available", M.MAV_SEVERITY_CRITICAL)
             self.command_ack(cmd, M.MAV_RESULT_TEMPORARILY_REJECTED)

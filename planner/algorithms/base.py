@@ -25,8 +25,9 @@ from __future__ import annotations
 
 import math
 import time
+from collections.abc import Callable, Mapping
 from dataclasses import asdict, dataclass, field, fields
-from typing import Any, Callable, ClassVar, Mapping, TypeVar
+from typing import Any, ClassVar, TypeVar
 
 import numpy as np
 
@@ -74,7 +75,7 @@ class AlgorithmParams:
     CHOICES: ClassVar[dict[str, tuple[str, ...]]] = {}
 
     @classmethod
-    def from_dict(cls: type[P], params: "Mapping[str, Any] | AlgorithmParams | None", algorithm: str) -> P:
+    def from_dict(cls: type[P], params: Mapping[str, Any] | AlgorithmParams | None, algorithm: str) -> P:
         if isinstance(params, cls):
             return params
         if isinstance(params, AlgorithmParams):

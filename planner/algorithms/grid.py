@@ -16,9 +16,9 @@ from planner.algorithms.base import AlgorithmResult, Tracker
 MIN_POPULATION = 1
 
 
-def run(problem, population: int, iterations: int, rng: np.random.Generator,
-        params: dict | None = None, callback=None, seeds: np.ndarray | None = None,
-        stall: int | None = None) -> AlgorithmResult:
+def run(problem, population: int, iterations: int, rng: np.random.Generator,  # noqa: ARG001 (the algorithms' run signature)
+        params: dict | None = None, callback=None, seeds: np.ndarray | None = None,  # noqa: ARG001
+        stall: int | None = None) -> AlgorithmResult:  # noqa: ARG001
     """The first seed (the reference path), or the chord without seeds."""
     w = problem.straight_line()[None] if seeds is None or not len(seeds) else np.asarray(seeds[:1], dtype=np.float64)
     tr = Tracker(problem, 1, 1, callback, "grid", seeds=w)

@@ -75,7 +75,7 @@ async def get_plan(plan_id: str, request: Request, store: StoreDep) -> Response:
     return Response(body, media_type="application/json")
 
 
-def docs_cache(request: Request) -> "_DocCache":
+def docs_cache(request: Request) -> _DocCache:
     return request.app.state.__dict__.setdefault("plan_docs", _DocCache())
 
 

@@ -69,7 +69,6 @@ def replay_task(tlog: str, plan_doc: dict, out: str, map_path: str | None) -> di
     the upload ("tlog"), never the server's folder."""
     from flight.errors import FlightError, TlogError
     from flight.replay import replay_tlog
-
     from service.flight_runner import public_doc, report_dict
     from service.workers import worker_map
 

@@ -122,7 +122,7 @@ def _reference(row: dict, maps) -> ReferenceOut:
 def _polyline_distance(points: np.ndarray, line: np.ndarray) -> np.ndarray:
     """Distance of each point to the polyline ``line`` ((N, 3)), metres."""
     best = np.full(len(points), np.inf)
-    for a, b in zip(line[:-1], line[1:]):
+    for a, b in zip(line[:-1], line[1:], strict=False):
         ab = b - a
         u = np.clip(((points - a) @ ab) / max(float(ab @ ab), 1e-12), 0.0, 1.0)
         best = np.minimum(best, np.linalg.norm(points - (a + u[:, None] * ab), axis=1))
@@ -237,7 +237,7 @@ SERIES_FILE = "series.json"  # a done flight's whole series, computed once; ever
 def _series(row: dict, store, maps, max_points: int) -> SeriesOut:
     fid, status = row["id"], row["status"]
     d = Path(row["out_dir"]) if row.get("out_dir") else None
-    empty = dict(flight_id=fid, status=status, complete=False, flown=[])
+    empty = {"flight_id": fid, "status": status, "complete": False, "flown": []}
     if d is None or not (d / "flight.tlog").is_file():
         return SeriesOut(**empty, note="no telemetry recorded yet")
     if status == "done":
@@ -341,7 +341,7 @@ def _live_series(row: dict, plan: dict, m, d: Path, max_points: int) -> SeriesOu
     """The track so far, read from the tlog the flight is writing (a partial last message is
     skipped by pymavlink's robust parsing)."""
 
-    base = dict(flight_id=row["id"], status=row["status"], complete=False)
+    base = {"flight_id": row["id"], "status": row["status"], "complete": False}
     try:
         fl = read_tlog(d / "flight.tlog")
         mission, _, _ = load_mission_for_replay(plan["result"], fl, map=m, profile=_profile(row))
