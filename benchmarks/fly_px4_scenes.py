@@ -144,12 +144,12 @@ def issue_targets(rep: dict) -> list[str]:
 def table(rows: list[dict]) -> str:
     head = ("| scene | seed | start | points reached | max XTE (m) | RMS XTE (m) | min clearance (m) | true max XTE (m) "
             "| true RMS XTE (m) | true min clearance (m) | estimator error max / RMS (m) | mission (s) | "
-            "flight (s) | trace vs point-to-polyline (m) | accepted places | targets |")
-    lines = [head, "|---|---:|---|---|---:|---:|---:|---:|---:|---:|---|---:|---:|---:|---|---|"]
+            "flight (s) | PX4 clock, slowest 10 s | trace vs point-to-polyline (m) | accepted places | targets |")
+    lines = [head, "|---|---:|---|---|---:|---:|---:|---:|---:|---:|---|---:|---:|---:|---:|---|---|"]
     for r in rows:
         rep = r.get("report")
         if rep is None:
-            lines.append(f"| {r['scene']} | {r['seed']} | FAILED: {r.get('error')} | | | | | | | | | | | | | |")
+            lines.append(f"| {r['scene']} | {r['seed']} | FAILED: {r.get('error')} | | | | | | | | | | | | | | |")
             continue
         ct, cl = rep["cross_track"], rep.get("clearance") or {}
         start = "ok" if rep["flight"].get("mission_mode_attempts") else "refused"
@@ -158,7 +158,7 @@ def table(rows: list[dict]) -> str:
                      f"{(rep['flight'].get('start') or {}).get('arm_attempts')} arm) | "
                      f"{pts} | {ct['max_m']:.2f} | {ct['rms_m']:.2f} | {cl.get('min_m', float('nan')):.2f} | "
                      f"{_truth_cells(rep)} | "
-                     f"{rep['mission_time_s']:.0f} | {rep['flight_time_s']:.0f} | "
+                     f"{rep['mission_time_s']:.0f} | {rep['flight_time_s']:.0f} | {_clock_cell(rep)} | "
                      f"{r['independent']['max_abs_diff_m']:.3f} | {_accepted_cell(r)} | "
                      f"{'met' if not issue_targets(rep) else 'MISSED: ' + ', '.join(issue_targets(rep))}"
                      f"{'' if rep['completed'] else ' (' + rep['end'][:60] + ')'} |")
@@ -170,6 +170,11 @@ def table(rows: list[dict]) -> str:
                  f"(estimated and true track: max XTE <= {MAX_XTE} m, RMS <= {RMS_XTE} m, flown clearance >= "
                  f"UAV radius {UAV_RADIUS} m; every point reached)")
     return "\n".join(lines)
+
+
+def _clock_cell(rep: dict) -> str:
+    rate = rep["flight"].get("clock_rate_min_10s")
+    return "n/a" if rate is None else f"{rate:.2f}x"
 
 
 def _accepted_cell(row: dict) -> str:

@@ -71,6 +71,8 @@ PX4_MISSION_MODE = (4 << 16) | (4 << 24)
 READINESS_POLL_S = 0.2
 #: a land command whose ACK never came is sent this many times in all
 LAND_ATTEMPTS = 3
+#: below this clock rate (vehicle time per wall time) a timeout's error says the vehicle ran slow
+SLOW_CLOCK_RATE = 0.8
 #: HIL_STATE_QUATERNION every 50 ms (20 Hz, the rate the position is asked for)
 TRUTH_INTERVAL_US = 50_000
 #: the commands MAVSDK's mission start sends (a mode switch, or MISSION_START)
@@ -271,7 +273,16 @@ class FlightSession:
             except ParamTimeout:
                 if time.monotonic() > deadline:
                     raise FlightError(f"vehicle did not accept parameter {name}={value}: TIMEOUT (no echo within "
-                                      f"{self.to.param:.0f} s)") from None
+                                      f"{self.to.param:.0f} s){self._clock_note()}") from None
+
+    def _clock_note(self) -> str:
+        """Why a vehicle may be silent: its clock running far below real time (a simulator
+        starved of CPU). Empty when it ran at real-time pace or was not measured."""
+        rate = self.rec.clock_rate()
+        if rate is None or rate >= SLOW_CLOCK_RATE:
+            return ""
+        return (f"; the vehicle's clock ran at {rate:.2f}x real time over the last 10 s: a simulator starved of CPU "
+                "(more real-time simulators than the machine's cores can run?)")
 
     async def _set_param_once(self, name: str, value: float) -> float:
         p = self.param
@@ -535,7 +546,8 @@ class FlightSession:
         return FlightResult(track, items, home, self.tlog_path, dict(self.params_set), list(self.rec.statustexts),
                             dict(self.rec.reached), mission, wall_s=time.monotonic() - self.wall0,
                             vehicle_s=float(track.t[-1]) if len(track) else 0.0, aborted=self.aborted,
-                            meta={"proxy": dict(self.proxy.stats), "events": dict(self.rec.events)})
+                            meta={"proxy": dict(self.proxy.stats), "events": dict(self.rec.events),
+                                  "clock_rate_min_10s": self.rec.slowest_clock()})
 
     async def close(self) -> None:
         for t in self.tasks:

@@ -105,10 +105,31 @@ class TrackRecorder:
         self.truth: list[tuple] = []     # HIL_STATE_QUATERNION (flight.truth)
         self.gpi: list[tuple] = []       # GLOBAL_POSITION_INT (boot ms, lat, lon, relative alt m)
         self.boot_ms: list[float] = []   # each sample's vehicle boot time
+        self.wall_s: list[float] = []    # each sample's arrival (monotonic wall clock)
         self._chunks: dict[int, list[str]] = {}
 
     def rel_t(self) -> float:
         return self.last_boot_s - (self.arm_boot_s if self.arm_boot_s is not None else self.last_boot_s)
+
+    def clock_rate(self, window_s: float = 10.0) -> float | None:
+        """How fast the vehicle's clock ran against the wall clock over the last ``window_s``
+        (1.0: real time). A simulator starved of CPU (more real-time PX4s than the machine's
+        cores can run) runs slower, and every wall-clock timeout then means less to it: the
+        reason a start fails on an overloaded machine, said in its error and its report."""
+        if len(self.wall_s) < 2 or self.wall_s[-1] - self.wall_s[0] < 0.5 * window_s:
+            return None
+        i = int(np.searchsorted(self.wall_s, self.wall_s[-1] - window_s))
+        dw = self.wall_s[-1] - self.wall_s[i]
+        return (self.boot_ms[-1] - self.boot_ms[i]) / 1000.0 / dw if dw > 0 else None
+
+    def slowest_clock(self, window_s: float = 10.0) -> float | None:
+        """The lowest ``clock_rate`` over any ``window_s`` of the flight (each sample's window)."""
+        if len(self.wall_s) < 2 or self.wall_s[-1] - self.wall_s[0] < window_s:
+            return None
+        w, b = np.asarray(self.wall_s), np.asarray(self.boot_ms) / 1000.0
+        j = np.searchsorted(w, w - window_s)
+        ok = w - w[j] >= 0.9 * window_s
+        return float(np.min((b[ok] - b[j[ok]]) / (w[ok] - w[j[ok]]))) if ok.any() else None
 
     def current_phase(self) -> str:
         if not self.armed:
@@ -138,6 +159,7 @@ class TrackRecorder:
     def _on_local_position_ned(self, f: dict) -> None:
         self.last_boot_s = f["time_boot_ms"] / 1000.0
         self.boot_ms.append(float(f["time_boot_ms"]))
+        self.wall_s.append(self.last_rx)
         hx, hy, hz = self.home_local
         self.t.append(self.rel_t())
         self.pos.append((f["y"] - hy, f["x"] - hx, -(f["z"] - hz)))

@@ -289,6 +289,9 @@ def _write_report(out: Path, mission: Mission, res: FlightResult | None, failure
                      "mission_mode_attempts": (res.meta.get("events") or {}).get("mission_mode_attempts")
                      if res is not None else None,
                      "start": _start_figures(res.meta.get("events") or {}) if res is not None else None,
+                     # the vehicle's clock against the wall clock, slowest 10 s: 1.0 is real time; a
+                     # simulator starved of CPU flies a different flight (flight.recorder.clock_rate)
+                     "clock_rate_min_10s": res.meta.get("clock_rate_min_10s") if res is not None else None,
                      "statustext": [s for _, _, s in statustexts][-20:]}
     rep["files"] = {"report": str(out / "report.json"), "tlog": str(tlog), "mission_plan": str(out / "mission.plan"),
                     "mission_items": str(out / "mission_items.json"), "png": str(png), **logs,
