@@ -40,7 +40,11 @@ READY_LINE = "Ready for takeoff"
 #: niceness asked for the PX4 started here (its threads inherit it): on a loaded machine PX4's
 #: modules (EKF2, controllers) otherwise share the cores with everything else, and a module run
 #: late in SIH's simulated time is a control delay, not only a slower flight. Without the right
-#: to raise priority (not root, no CAP_SYS_NICE) PX4 runs at the normal priority.
+#: to raise priority (not root, no CAP_SYS_NICE) PX4 runs at the normal priority. As root PX4
+#: also runs its modules' threads SCHED_FIFO (ps -L: hpwork, sih, wq:INS0... class FF, 40-99),
+#: so there it is the number of PX4s that matters: each takes about half a core, and more of
+#: them than the cores can run slows all of them below real time (flight.recorder.clock_rate).
+#: Absolute, not relative: a PX4 started from a niced test run (nice 15) still gets -10.
 PX4_NICE = -10
 
 
@@ -171,7 +175,7 @@ def _prepare_workdir(build: Path, workdir: Path) -> None:
 def _raise_priority() -> None:
     """In the PX4 child before exec: ``PX4_NICE`` if allowed, else leave the priority alone."""
     try:
-        os.nice(PX4_NICE)
+        os.setpriority(os.PRIO_PROCESS, 0, PX4_NICE)
     except OSError:
         pass
 
