@@ -3,11 +3,16 @@ of the issue's targets: start, inspection points, max / RMS cross-track, flown c
 and how far the report's cross-track trace is from an independent point-to-polyline measurement.
 
     CORRIDOR_PX4_SITL=../shared/px4-sitl .venv/bin/python benchmarks/fly_px4_scenes.py \\
-        [--scenes scene1 scene2 scene3] [--seeds 0 1 2] [--parallel 2] [--out DIR] [--record]
+        [--scenes scene1 scene2 scene3] [--seeds 0 1 2] [--parallel 2] [--out DIR] [--record] \\
+        [--gps off [--odometry map|odometry|FILE.json]] [--accept-places SCENE:SEG,SEG|SCENE:all ...]
 
 Each flight plans the scene as ``corridor fly SCENE`` does (planner seed = the flight's seed),
 then runs ``corridor fly PATH.json --vehicle px4-sitl`` in its own process (a fresh PX4 per
 flight, its own instance and ports, ``--parallel`` at a time; real time, 2-4 min a flight).
+``--gps off`` flies GPS-denied on the simulated LiDAR localisation (``--odometry``, default the
+map-based model). ``--accept-places scene3:all`` is the operator's explicit acceptance of the
+low-clearance places the clearance gate refuses in that scene's plan (``corridor fly
+--accept-places``); without it such a flight is refused and its row says so.
 ``--record`` keeps each flight (tlog gzipped, items, plan, report, PX4 console log; not the ULog)
 under ``missions/flights/px4-sih/corridor/<scene>-seed<k>/``, which the replay tests use.
 """
@@ -38,13 +43,15 @@ def plan_scene(scene: str, seed: int) -> dict:
     return _plan_scene(scene, argparse.Namespace(population=60, iterations=60, waypoints=8, seed=seed))
 
 
-def fly(scene: str, seed: int, out: Path) -> dict:
+def fly(scene: str, seed: int, out: Path, extra: list[str] | None = None) -> dict:
+    """One flight: plan, then ``corridor fly`` in its own process with ``extra`` options."""
     out.mkdir(parents=True, exist_ok=True)
     (out / "path.json").write_text(json.dumps(plan_scene(scene, seed)))
     t0 = time.monotonic()
     proc = subprocess.run([sys.executable, "-m", "cli.main", "fly", str(out / "path.json"), "--vehicle", "px4-sitl",
-                           "--out", str(out), "--json"], cwd=ROOT, capture_output=True, text=True)
-    row = {"scene": scene, "seed": seed, "dir": str(out), "wall_s": time.monotonic() - t0, "exit": proc.returncode}
+                           "--out", str(out), "--json", *(extra or [])], cwd=ROOT, capture_output=True, text=True)
+    row = {"scene": scene, "seed": seed, "dir": str(out), "wall_s": time.monotonic() - t0, "exit": proc.returncode,
+           "options": list(extra or [])}
     rep_file = out / "report.json"
     if not rep_file.exists():
         row["error"] = (proc.stderr.strip().splitlines() or ["no report"])[-1]
@@ -88,18 +95,19 @@ def record(row: dict) -> None:
 
 
 def _truth_cells(rep: dict) -> str:
-    """The true track's max / RMS cross-track and clearance, and the estimator error (3-D)."""
+    """The true track's max / RMS cross-track and clearance, and the estimator error RMS / max per
+    axis (``flight.truth.estimator_error``, the report's one definition)."""
     t = rep.get("truth") or {}
     if not t.get("available"):
         return "n/a | n/a | n/a | n/a"
-    ct, cl, err = t["cross_track"], t.get("clearance") or {}, t["estimator_error"]["3d"]
-    return (f"{ct['max_m']:.2f} | {ct['rms_m']:.2f} | {cl.get('min_m', float('nan')):.2f} | "
-            f"{err['max_m']:.2f} / {err['rms_m']:.2f}")
+    ct, cl, err = t["cross_track"], t.get("clearance") or {}, t["estimator_error"]
+    axes = ", ".join(f"{err[ax]['rms_m']:.3f} / {err[ax]['max_m']:.3f}" for ax in ("east", "north", "up"))
+    return f"{ct['max_m']:.2f} | {ct['rms_m']:.2f} | {cl.get('min_m', float('nan')):.2f} | {axes}"
 
 
 def table(rows: list[dict]) -> str:
     head = ("| scene | seed | start | points reached | max XTE (m) | RMS XTE (m) | min clearance (m) | true max XTE (m) "
-            "| true RMS XTE (m) | true min clearance (m) | estimator error max / RMS (m) | mission (s) | "
+            "| true RMS XTE (m) | true min clearance (m) | estimator error RMS / max east, north, up (m) | mission (s) | "
             "flight (s) | trace vs point-to-polyline (m) | targets |")
     lines = [head, "|---|---:|---|---|---:|---:|---:|---:|---:|---:|---|---:|---:|---:|---|"]
     for r in rows:
@@ -126,19 +134,34 @@ def table(rows: list[dict]) -> str:
     return "\n".join(lines)
 
 
+def flight_options(scene: str, args) -> list[str]:
+    """The ``corridor fly`` options of one scene's flights: position source, operator acceptance."""
+    opts = ["--gps", args.gps] + (["--odometry", args.odometry] if args.gps == "off" and args.odometry else [])
+    for item in args.accept_places or []:
+        name, _, places = item.partition(":")
+        if name == scene and places:
+            opts += ["--accept-places", places]
+    return opts
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--scenes", nargs="+", default=["scene1", "scene2", "scene3"])
     ap.add_argument("--seeds", nargs="+", type=int, default=[0, 1, 2])
     ap.add_argument("--parallel", type=int, default=2, help="PX4 instances at a time (each about half a core)")
     ap.add_argument("--out", default="out/px4-scenes")
+    ap.add_argument("--gps", choices=("on", "off"), default="on", help="off: GPS-denied on the simulated localisation")
+    ap.add_argument("--odometry", default=None, help="with --gps off: map|odometry|FILE.json (default map)")
+    ap.add_argument("--accept-places", nargs="*", metavar="SCENE:SEG,SEG|SCENE:all",
+                    help="the operator's acceptance of a scene's low-clearance places (corridor fly --accept-places)")
     ap.add_argument("--record", action="store_true", help=f"keep the flights under {RECORD_DIR.relative_to(ROOT)}")
     args = ap.parse_args(argv)
     if not os.environ.get("CORRIDOR_PX4_SITL"):
         ap.error("set CORRIDOR_PX4_SITL to a PX4 SITL build folder")
     jobs = [(s, k) for s in args.scenes for k in args.seeds]
     with ThreadPoolExecutor(args.parallel) as pool:
-        rows = list(pool.map(lambda j: fly(j[0], j[1], Path(args.out) / f"{j[0]}-seed{j[1]}"), jobs))
+        rows = list(pool.map(lambda j: fly(j[0], j[1], Path(args.out) / f"{j[0]}-seed{j[1]}",
+                                           flight_options(j[0], args)), jobs))
     if args.record:
         for r in rows:
             if r.get("report"):

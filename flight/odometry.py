@@ -1,5 +1,6 @@
-"""A simulated LiDAR-localisation position feed for PX4 SIH, and the estimator-error figures of
-the flight it feeds (estimate minus truth).
+"""A simulated LiDAR-localisation position feed for PX4 SIH. The flight's estimator error
+(estimate minus truth) is not computed here: the report's ``truth`` section defines it once
+(``flight.truth.estimator_error``, from the flight's own tlog) and ``localisation`` reads it.
 
 Why a link of its own: the MAVSDK client holds PX4's onboard/API link through the tlog relay,
 and the feed must neither depend on it nor put 50 Hz of odometry into the flight's tlog.
@@ -13,7 +14,7 @@ covariance from the error model, ``MAV_ESTIMATOR_TYPE_VISION``) built from the t
 errors of ``flight.odometry_model``. It sets the EKF's global origin once
 (``SET_GPS_GLOBAL_ORIGIN``: the take-off point), so the mission's global items resolve; with
 ``send=False`` (a GPS flight) it only reads PX4's own origin (``GPS_GLOBAL_ORIGIN``) and
-records, so every PX4 SITL flight gets the same estimator-error figures.
+records (origin, truth rate), so every PX4 SITL flight's report has the same localisation section.
 
 Fail-safe: airborne without a sent measurement for ``max_dropout_s`` the feed commands
 ``MAV_CMD_NAV_LAND`` itself, while PX4 still dead-reckons a position (it keeps one for
@@ -64,6 +65,16 @@ START_TIMEOUT_S = 120.0
 #: estimate 489.4 m below the truth when fusion restarted (scene 1, 2026-12-20, ULog
 #: z_reset_counter 4 -> 5). At 0 m the reset is right.
 ORIGIN_ALT_M = 0.0
+#: the EKF's IMU noise for a GPS-denied SIH flight (PX4's maxima of EKF2_ACC_NOISE / EKF2_GYR_NOISE):
+#: SIH's armed sensor noise (``sih.cpp``: accelerometer std 0.5 / 1.7 / 1.4 m/s^2, gyro 0.14 / 0.07
+#: / 0.03 rad/s on body x / y / z; the ULog's sensor_combined shows 0.34 / 1.18 / 1.00 m/s^2 after
+#: PX4's filtering) is far above PX4's defaults (0.35 m/s^2, 0.015 rad/s), most on body y and roll:
+#: lateral to the heading, which a corridor mission holds along the tunnel. Modelled that low, the
+#: EKF trusts its prediction over the position fixes, and the lateral estimate wanders off them:
+#: scene 1 (flown east) at the defaults had y RMS / max 0.062 / 0.173 m against x 0.035 / 0.142,
+#: while the fixes themselves were within 0.026 m RMS of the truth on every axis (ULog
+#: vehicle_visual_odometry against vehicle_local_position_groundtruth).
+SIH_IMU_NOISE = {"EKF2_ACC_NOISE": 1.0, "EKF2_GYR_NOISE": 0.1}
 
 
 def gps_denied_params(model: OdometryErrorModel) -> dict[str, float]:
@@ -80,19 +91,19 @@ def gps_denied_params(model: OdometryErrorModel) -> dict[str, float]:
     rotates EV positions by its estimated EV-to-EKF rotation: 68 m from the origin a rotation
     of about a degree put the height 1.5 m off, the innovations were rejected from then on, and
     the vehicle landed on the floor believing it was 1.5 m above it (scene 1, 2026-12-20, ULog
-    estimator_aid_src_ev_hgt). Without the attitude that rotation stays the identity."""
+    estimator_aid_src_ev_hgt). Without the attitude that rotation stays the identity.
+
+    The IMU noise is SIH's (``SIH_IMU_NOISE``): what the EKF must know to weigh the fixes right."""
     return {"EKF2_GPS_CTRL": 0, "EKF2_BARO_CTRL": 0, "EKF2_EV_CTRL": 3, "EKF2_HGT_REF": 3,
             "EKF2_EV_NOISE_MD": 0, "EKF2_EVP_NOISE": 0.01,
             "EKF2_EV_DELAY": round(model.latency_s * 1000.0, 1), "EKF2_RNG_CTRL": 0,
-            "EKF2_NOAID_TOUT": NOAID_TIMEOUT_US}
+            "EKF2_NOAID_TOUT": NOAID_TIMEOUT_US, **SIH_IMU_NOISE}
 
 
 @dataclass
 class _Log:
-    """What the feed saw and did. SIH's ``HIL_STATE_QUATERNION`` carries no time (``time_usec``
-    0 on this build), so the truth is timed by its arrival (``truth_rx``, monotonic seconds) and
-    put on PX4's clock with the smallest arrival-minus-``time_boot_ms`` of the estimate, which
-    comes on the same link (both streams are sampled when PX4 sends them)."""
+    """What the feed saw and did (monotonic arrival times: SIH's ``HIL_STATE_QUATERNION`` carries
+    no time, ``time_usec`` is 0 on this build)."""
 
     truth_rx: list[float] = field(default_factory=list)
     truth_llh: list[tuple[float, float, float]] = field(default_factory=list)
@@ -353,51 +364,7 @@ class OdometryFeed:
             self._command(MAV.MAV_CMD_NAV_LAND, 0, 0, 0, nan, nan, nan, nan)
 
     # ---- figures ------------------------------------------------------------------------------
-    def arrays(self) -> dict[str, np.ndarray]:
-        """Truth and estimate over the armed span, ENU (x east, y north, z up) around the EKF
-        origin, the truth interpolated at the estimate's times (PX4's clock for both)."""
-        n = min(len(self.log.truth_rx), len(self.log.truth_llh))
-        if self.proj is None or n < 2 or len(self.log.est_t) < 2:
-            return {}
-        tt = self._to_px4_clock(np.asarray(self.log.truth_rx[:n]))
-        truth = np.array([self._ned(x) for x in self.log.truth_llh[:n]])
-        te = np.asarray(self.log.est_t, dtype=np.float64)
-        est = np.asarray(self.log.est_ned, dtype=np.float64)
-        lo = float(self._to_px4_clock(np.array([self.log.arm_rx]))[0]) if self.log.arm_rx is not None else tt[0]
-        hi = float(self._to_px4_clock(np.array([self.log.disarm_rx]))[0]) if self.log.disarm_rx is not None else tt[-1]
-        keep = (te >= max(lo, tt[0])) & (te <= min(hi, tt[-1]))
-        te, est = te[keep], est[keep]
-        tru = np.stack([np.interp(te, tt, truth[:, k]) for k in range(3)], axis=1) if len(te) else np.zeros((0, 3))
-        enu = np.array([1, 0, 2])
-        sign = np.array([1.0, 1.0, -1.0])
-        return {"t_s": te - lo, "truth": tru[:, enu] * sign, "estimate": est[:, enu] * sign}
-
-    def _to_px4_clock(self, rx: np.ndarray) -> np.ndarray:
-        """Arrival times (monotonic s) -> PX4's boot clock (s). PX4 SIH's clock does not run at
-        exactly wall rate (0.99 s per s measured on a loaded 2-core machine, i.e. 1 s off after
-        100 s, and the rate varies with the load), so each arrival is put on PX4's clock by
-        interpolating the estimate's ``time_boot_ms`` over its arrivals (50 Hz, on the same link
-        in the same send loop as the truth, so both share the link's delay; jitter a few ms)."""
-        m = min(len(self.log.est_rx), len(self.log.est_t))
-        erx, ebt = np.asarray(self.log.est_rx[:m]), np.asarray(self.log.est_t[:m])
-        order = np.argsort(erx, kind="stable")
-        return np.interp(rx, erx[order], ebt[order])
-
-    def truth_at(self, boot_s: np.ndarray) -> np.ndarray | None:
-        """SIH's true position (ENU around the EKF origin, the frame of PX4's local position) at
-        PX4 boot times ``boot_s``; NaN outside the recorded span; None without a record."""
-        n = min(len(self.log.truth_rx), len(self.log.truth_llh))
-        if self.proj is None or n < 2 or len(self.log.est_t) < 2:
-            return None
-        tt = self._to_px4_clock(np.asarray(self.log.truth_rx[:n]))
-        ned = np.array([self._ned(x) for x in self.log.truth_llh[:n]])
-        q = np.asarray(boot_s, dtype=np.float64)
-        out = np.stack([np.interp(q, tt, ned[:, k], left=np.nan, right=np.nan) for k in (1, 0, 2)], axis=1)
-        out[:, 2] *= -1.0
-        return out
-
     def summary(self) -> dict:
-        a = self.arrays()
         out = {"gps": "on" if not self.send else "off",
                "source": "simulated LiDAR localisation (flight.odometry)" if self.send else "PX4's GPS/baro EKF",
                "origin": dict(zip(("lat", "lon", "alt_m"), self.origin)) if self.origin else None,
@@ -418,18 +385,7 @@ class OdometryFeed:
                         "failsafe": {k: v for k, v in self.failsafe.items() if not k.startswith("_")}
                         if self.failsafe else None,
                         "distance_m": round(self.errors.distance_m, 2)})
-        out["estimator_error"] = estimator_error(a["estimate"] - a["truth"]) if a else None
         return out
-
-    def write_csv(self, path: str | Path) -> Path | None:
-        a = self.arrays()
-        if not a:
-            return None
-        p = Path(path)
-        rows = np.column_stack([a["t_s"], a["truth"], a["estimate"], a["estimate"] - a["truth"]])
-        np.savetxt(p, rows, delimiter=",", fmt="%.4f",
-                   header="t_s,true_x,true_y,true_z,est_x,est_y,est_z,err_x,err_y,err_z", comments="")
-        return p
 
 
 class FeedProcess:
@@ -438,7 +394,7 @@ class FeedProcess:
     retries on a loaded machine) held the interpreter, and PX4's ULog showed ODOMETRY gaps of
     1.5-5 s while its own simulation ran on (scene 1, 2026-12-20), enough for the EKF to drop
     vision and for the fail-safe to land. ``stop()`` ends it (SIGTERM) and loads its record;
-    then ``summary``, ``truth_at`` and ``write_csv`` answer as the feed's own do."""
+    then ``summary`` answers as the feed's own does."""
 
     def __init__(self, instance: int, model: OdometryErrorModel | None = None, *, send: bool = True):
         import tempfile
@@ -498,12 +454,6 @@ class FeedProcess:
     def summary(self) -> dict:
         return self._stopped().summary()
 
-    def truth_at(self, boot_s: np.ndarray) -> np.ndarray | None:
-        return self._stopped().truth_at(boot_s)
-
-    def write_csv(self, path: str | Path) -> Path | None:
-        return self._stopped().write_csv(path)
-
 
 def main(argv: list[str] | None = None) -> int:
     """The feed's process: run until SIGTERM, then write the record for ``FeedProcess``."""
@@ -528,23 +478,6 @@ def main(argv: list[str] | None = None) -> int:
     tmp.write_bytes(pickle.dumps(feed.state()))
     tmp.replace(args.state)
     return 0
-
-
-def estimator_error(err: np.ndarray) -> dict:
-    """RMS, max |.| and mean per ENU axis of estimate minus truth, raw and with the constant
-    offset (the median) removed; the raw figure is the one a map-localised vehicle lives with
-    (the EKF origin is the truth's own), the other the one a GPS flight's report compares."""
-    err = np.asarray(err, dtype=np.float64).reshape(-1, 3)
-    if not len(err):
-        return {"samples": 0}
-
-    def axes(e):
-        return {ax: {"rms_m": round(float(np.sqrt(np.mean(e[:, k] ** 2))), 4),
-                     "max_m": round(float(np.max(np.abs(e[:, k]))), 4), "mean_m": round(float(np.mean(e[:, k])), 4)}
-                for k, ax in enumerate("xyz")}
-    return {"samples": int(len(err)), "frame": "ENU (x east, y north, z up), estimate minus truth",
-            "raw": axes(err), "offset_removed": axes(err - np.median(err, axis=0)),
-            "horizontal_max_m": round(float(np.max(np.linalg.norm(err[:, :2], axis=1))), 4)}
 
 
 def _armed_seconds(log: _Log) -> float | None:

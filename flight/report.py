@@ -29,6 +29,7 @@ from flight.geometry import point_line_distance, segment_distances
 from flight.mission import Mission
 from flight.mission_items import MAV_CMD_NAV_TAKEOFF, item_positions
 from flight.track import Track
+from flight.truth import estimator_error
 from mapping.interface import CorridorMap
 
 
@@ -179,11 +180,6 @@ def _truth_figures(track: Track, mission: Mission, map, uav_radius: float | None
     true = _series_track(track, track.truth)
     x = _cross_track(true, line, mode, lag_s)
     air = track.airborne() & np.isfinite(track.truth).all(axis=1)
-    err = track.pos[air] - track.truth[air]
-    axes = {name: {"max_abs_m": float(np.abs(err[:, i]).max()), "rms_m": float(np.sqrt(np.mean(err[:, i] ** 2))),
-                   "mean_m": float(err[:, i].mean())} for i, name in enumerate(("east", "north", "up"))}
-    h, d3 = np.linalg.norm(err[:, :2], axis=1), np.linalg.norm(err, axis=1)
-    k = int(np.argmax(d3))
     return {"available": True, "source": "HIL_STATE_QUATERNION (the simulator's ground truth)",
             "frame": "ENU relative to where the vehicle really stood at arming",
             "samples": int(air.sum()),
@@ -191,10 +187,7 @@ def _truth_figures(track: Track, mission: Mission, map, uav_radius: float | None
             "worst": {"t_s": float(x.t[int(np.argmax(x.xte))]), "xte_m": float(x.xte.max()),
                       "position_local": x.P[int(np.argmax(x.xte))].round(3).tolist()},
             "clearance": _track_clearance(true, mission, map, uav_radius, true.airborne()) if map is not None else None,
-            "estimator_error": {"definition": "estimate - truth, airborne samples", **axes,
-                                "horizontal": {"max_m": float(h.max()), "rms_m": float(np.sqrt(np.mean(h ** 2)))},
-                                "3d": {"max_m": float(d3[k]), "rms_m": float(np.sqrt(np.mean(d3 ** 2))),
-                                       "t_s": float(track.t[air][k])}}}
+            "estimator_error": estimator_error(track.pos[air], track.truth[air], track.t[air])}
 
 
 def _frame_figures(track: Track, mission: Mission, home, use_origin: bool, mode: str, lag_s: float) -> dict:

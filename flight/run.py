@@ -155,7 +155,7 @@ def fly_plan(plan: dict, url: str | None, profile: Profile | None, out_dir: str 
             failure, res = exc, None
         finally:
             logs = vehicle.collect_logs(str(out))
-            localisation = _localisation(vehicle.odometry, out, logs)
+            localisation = _localisation(vehicle.odometry)
     if localisation is not None and localisation.get("failsafe"):
         # the feed's fail-safe is why the flight ended, whatever the client saw after it
         then = f"; then {type(failure).__name__}: {failure}" if failure is not None else ""
@@ -188,42 +188,25 @@ def ground_of(vehicle: Vehicle, identity: VehicleIdentity) -> tuple[bool, str]:
     return False, f"the vehicle is {identity.describe()}: it stands on the real floor under the start"
 
 
-def _localisation(feed: FeedProcess | None, out: Path, logs: dict) -> dict | None:
-    """Stop the vehicle's feed and take its figures (estimate minus SIH's truth) and its CSV."""
+def _localisation(feed: FeedProcess | None) -> dict | None:
+    """Stop the vehicle's feed and take its record (what it sent, dropouts, fail-safe)."""
     if feed is None:
         return None
     feed.stop()
-    csv = feed.write_csv(out / "localisation.csv")
-    if csv is not None:
-        logs["localisation_csv"] = str(csv)
     return feed.summary()
 
 
-def _true_track_figures(track: Track, arm_boot_s: float | None, feed: FeedProcess | None, mission: Mission, map,
-                        uav_radius) -> dict | None:
-    """The report's cross-track and clearance figures for where the vehicle really was: the
-    flown track's samples with SIH's truth at the same PX4 times in place of the estimate,
-    relative to where the vehicle truly stood at arming. The corridor is where the vehicle
-    really starts; PX4 flies the mission from the home it estimates, so what moves the true
-    track off the plan is the estimator's error minus its error at home (with GPS mostly a
-    constant offset), plus the tracking error the report already measures."""
-    if feed is None or arm_boot_s is None:
-        return None
-    truth = feed.truth_at(arm_boot_s + track.t)
-    home = feed.truth_at(np.array([arm_boot_s]))
-    if truth is None or home is None or not np.all(np.isfinite(home)):
-        return None
-    keep = np.all(np.isfinite(truth), axis=1)
-    true = Track(track.t[keep], truth[keep] - home[0], track.vel[keep], track.mission_seq[keep],
-                 [p for p, k in zip(track.phase, keep) if k], track.home, track.origin, track.home_offset,
-                 dict(track.reached), dict(track.meta))
-    try:
-        r = analyse(true, mission, map=map, uav_radius=uav_radius).report
-    except FlightError as exc:
-        return {"error": str(exc)}
-    ct, cl = r["cross_track"], r.get("clearance") or {}
-    return {"samples": int(keep.sum()), "cross_track": {k: ct.get(k) for k in ("max_m", "rms_m", "p95_m")},
-            "clearance": {k: cl.get(k) for k in ("min_m", "uav_radius_m", "ok")} if cl else None}
+def _localisation_figures(truth: dict) -> dict:
+    """The localisation section's estimator error and true track: read from the report's
+    ``truth`` section (``flight.report``: SIH's truth at the flight's own tlog samples, the
+    estimator error defined once in ``flight.truth.estimator_error``), never computed again."""
+    if not truth.get("available"):
+        return {"estimator_error": None, "true_track": None, "truth_unavailable": truth.get("why")}
+    ct, cl = truth["cross_track"], truth.get("clearance") or {}
+    return {"estimator_error": truth["estimator_error"],
+            "true_track": {"samples": truth["samples"],
+                           "cross_track": {k: ct.get(k) for k in ("max_m", "rms_m", "p95_m")},
+                           "clearance": {k: cl.get(k) for k in ("min_m", "uav_radius_m", "ok")} if cl else None}}
 
 
 def _flat_ground_hint(mission: Mission, vehicle: Vehicle, failure: FlightError) -> str | None:
@@ -253,7 +236,7 @@ def _write_report(out: Path, mission: Mission, res: FlightResult | None, failure
     if live is None:
         raise FlightError("no flight result and no partial track to report on")
     tlog = out / "flight.tlog"
-    track, track_source, arm_boot_s = _recorded_track(tlog, mission, live)
+    track, track_source, _ = _recorded_track(tlog, mission, live)
     track.to_csv(out / ("track.csv" if failure is None else "track_partial.csv"))
     export_plan(mission, out / "mission.plan")
     (out / "mission_items.json").write_text(json.dumps({"items": items_to_json(mission.items)}, indent=1))
@@ -271,9 +254,7 @@ def _write_report(out: Path, mission: Mission, res: FlightResult | None, failure
     rep["clearance_check"] = check.as_dict() if check is not None else None
     rep["anchor"] = mission.anchor
     if localisation is not None:
-        rep["localisation"] = localisation
-        rep["localisation"]["true_track"] = _true_track_figures(track, arm_boot_s, vehicle.odometry, mission, map,
-                                                                uav_radius)
+        rep["localisation"] = {**localisation, **_localisation_figures(rep["truth"])}
     rep["mission"] = {"items": len(mission.items), "waypoints": len(mission.plan.waypoints),
                       "simplified": mission.plan.meta.get("simplified"), "takeoff_alt_m": mission.takeoff_alt}
     statustexts = res.statustexts if res is not None else (track.meta.get("statustexts") or [])

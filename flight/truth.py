@@ -65,3 +65,31 @@ def global_track(samples: list | np.ndarray, at_boot_ms: np.ndarray, home: GeoPo
     enu = np.stack([np.asarray(e, float), np.asarray(n, float), a[:, 3]], axis=1)
     at = np.asarray(at_boot_ms, dtype=float)
     return np.stack([np.interp(at, a[:, 0], enu[:, i]) for i in range(3)], axis=1)
+
+
+#: the axes of ``estimator_error``, the track's ENU frame
+AXES = ("east", "north", "up")
+
+
+def estimator_error(estimate: np.ndarray, truth: np.ndarray, t_s: np.ndarray) -> dict:
+    """The estimator error of a flight, defined once: ``estimate - truth`` at the same PX4 times
+    (``t_s``, seconds after arming), both in the track's frame (ENU relative to home / to where
+    the vehicle truly stood at arming, so the error is the one grown since arming: the corridor's
+    map is anchored where the vehicle stands). Per axis RMS, max |.| and mean, the horizontal and
+    3-D norms, and when the 3-D worst was. The report's ``truth.estimator_error`` is this, and
+    ``localisation.estimator_error`` is the same dict (``flight.run``)."""
+    err = np.asarray(estimate, dtype=np.float64).reshape(-1, 3) - np.asarray(truth, dtype=np.float64).reshape(-1, 3)
+    if not len(err):
+        return {"samples": 0}
+    h, d3 = np.linalg.norm(err[:, :2], axis=1), np.linalg.norm(err, axis=1)
+    k = int(np.argmax(d3))
+    out: dict = {"definition": "estimate - truth, airborne samples, ENU relative to the arming position",
+                 "samples": int(len(err))}
+    for i, name in enumerate(AXES):
+        e = err[:, i]
+        out[name] = {"rms_m": round(float(np.sqrt(np.mean(e ** 2))), 4), "max_m": round(float(np.abs(e).max()), 4),
+                     "mean_m": round(float(e.mean()), 4)}
+    out["horizontal"] = {"max_m": round(float(h.max()), 4), "rms_m": round(float(np.sqrt(np.mean(h ** 2))), 4)}
+    out["3d"] = {"max_m": round(float(d3[k]), 4), "rms_m": round(float(np.sqrt(np.mean(d3 ** 2))), 4),
+                 "t_s": round(float(np.asarray(t_s)[k]), 2)}
+    return out

@@ -41,8 +41,9 @@ def test_gps_denied_scene_flight_on_map_localisation(scene1_plan, tmp_path):
     loc = rep["localisation"]
     assert loc["gps"] == "off" and loc["origin_confirmed"] and loc["failsafe"] is None and loc["dropped"] == 0
     assert 30.0 <= loc["rate_hz"] <= 52.0, loc["rate_hz"]
-    err = loc["estimator_error"]["raw"]
-    for ax in "xyz":
+    err = loc["estimator_error"]
+    assert err == rep["truth"]["estimator_error"]       # one definition, read by the localisation section
+    for ax in ("east", "north", "up"):
         assert err[ax]["rms_m"] <= MAX_EST_RMS_M, (ax, err)
         assert err[ax]["max_m"] <= MAX_EST_ERR_M, (ax, err)
     true = loc["true_track"]
@@ -62,6 +63,7 @@ def test_a_long_dropout_lands_the_vehicle_and_ends_the_flight(scene1_plan, tmp_p
     from flight.odometry_model import OdometryErrorModel, TimeWindow
     from flight.profile import Profile
     from flight.run import fly_plan
+    from flight.track import Track
 
     model = OdometryErrorModel(dropouts=[TimeWindow(start_s=14.0, end_s=600.0)], max_dropout_s=1.5)
     with pytest.raises(LocalisationLost, match="no localisation for") as exc:
@@ -76,6 +78,7 @@ def test_a_long_dropout_lands_the_vehicle_and_ends_the_flight(scene1_plan, tmp_p
     assert not rep["inspection_points_reached"]
     # the vehicle truly came down to the floor within 15 s of the fail-safe (SIH's truth; PX4's
     # own estimate, dead-reckoning without aiding, may never see the ground: docs/gps-denied.md)
-    a = np.genfromtxt(tmp_path / "localisation.csv", delimiter=",", names=True)
-    after = a["t_s"] > fs["t_s"] + 15.0
-    assert after.any() and np.all(a["true_z"][after] < 0.3), a["true_z"][after][:5]
+    track = Track.from_csv(tmp_path / "track_partial.csv")
+    assert track.truth is not None
+    after = (track.t > fs["t_s"] + 15.0) & np.isfinite(track.truth[:, 2])
+    assert after.any() and np.all(track.truth[after, 2] < 0.3), track.truth[after, 2][:5]
