@@ -2,8 +2,11 @@
 off and feeds it the simulated LiDAR localisation (flight.odometry). One scene flown at the
 default error model with its estimator-error and true-track figures checked, and a dropout
 longer than the error model allows, which must land the vehicle and end the flight saying so.
-About 4 minutes together."""
+The two flights run at the same time (two PX4 instances, each flight in a thread of its own, as
+the service runs its flights), so the file takes one scene flight's time, about 2 minutes."""
 from __future__ import annotations
+
+from concurrent.futures import ThreadPoolExecutor
 
 import pytest
 
@@ -15,27 +18,42 @@ pytestmark = [
                        reason=f"needs a PX4 SITL build: set {PX4_SITL_ENV} to a folder with bin/px4 and etc/"),
 ]
 
-#: what the product's GPS-denied PX4 reaches today on map-based localisation, as a regression
-#: bound: estimator error RMS 0.035 / 0.062 / 0.045 m, max 0.14 / 0.17 / 0.13 m (x / y / z,
-#: 2026-12-20, idle machine). The issue's target (RMS <= 0.05 m, max <= 0.15 m per axis) is not
-#: met yet on y: issue 16 stays open until it is, and this bound then tightens to it.
+#: a regression bound on the estimator error, above the issue's target (RMS <= 0.05 m, max
+#: <= 0.15 m per axis): with SIH's IMU noise modelled (flight.odometry.SIH_IMU_NOISE) scene 1
+#: reached RMS 0.030 / 0.044 / 0.031 m, max 0.163 / 0.165 / 0.100 m (east / north / up, load
+#: average 27, one 0.27 s gap in the fixes); the max is not within the target on every flight
+#: yet (docs/gps-denied.md), so this bound stays until it is.
 MAX_EST_RMS_M, MAX_EST_ERR_M, MAX_TRUE_XTE_M = 0.10, 0.25, 0.5
+DROPOUT_START_S, MAX_DROPOUT_S = 14.0, 1.5
 
 
 @pytest.fixture(scope="module")
-def scene1_plan():
+def flights(tmp_path_factory):
+    """Both flights started at once; each test takes its own's outcome (report or exception)."""
     import argparse
 
     from cli.fly_cmd import _plan_scene
-
-    return _plan_scene("scene1", argparse.Namespace(population=60, iterations=60, waypoints=8, seed=0))
-
-
-def test_gps_denied_scene_flight_on_map_localisation(scene1_plan, tmp_path):
+    from flight.client import Timeouts
+    from flight.odometry_model import OdometryErrorModel, TimeWindow
     from flight.profile import Profile
     from flight.run import fly_plan
 
-    rep = fly_plan(scene1_plan, "px4-sitl", Profile(), tmp_path, gps="off")
+    plan = _plan_scene("scene1", argparse.Namespace(population=60, iterations=60, waypoints=8, seed=0))
+    dirs = {k: tmp_path_factory.mktemp(k) for k in ("map", "dropout")}
+    model = OdometryErrorModel(dropouts=[TimeWindow(start_s=DROPOUT_START_S, end_s=600.0)],
+                               max_dropout_s=MAX_DROPOUT_S)
+    with ThreadPoolExecutor(2, thread_name_prefix="px4-flight") as pool:
+        futures = {"map": pool.submit(fly_plan, plan, "px4-sitl", Profile(), dirs["map"], gps="off"),
+                   "dropout": pool.submit(fly_plan, plan, "px4-sitl", Profile(), dirs["dropout"], gps="off",
+                                          odometry=model, timeouts=Timeouts(flight=300.0, land=30.0))}
+        for f in futures.values():
+            f.exception()           # wait for both inside the pool
+    yield {k: (futures[k], dirs[k]) for k in futures}
+
+
+def test_gps_denied_scene_flight_on_map_localisation(flights):
+    future, out = flights["map"]
+    rep = future.result()
     assert rep["completed"], rep["end"]
     assert rep["inspection_points_reached"], rep["inspection_points_missed"]
     loc = rep["localisation"]
@@ -50,35 +68,31 @@ def test_gps_denied_scene_flight_on_map_localisation(scene1_plan, tmp_path):
     assert true["cross_track"]["max_m"] <= MAX_TRUE_XTE_M, true
     assert true["clearance"]["min_m"] >= true["clearance"]["uav_radius_m"], true
     # PX4 booted GPS-denied: its console shows the product's estimator parameters and the origin it set
-    log = (tmp_path / "px4.log").read_text()
+    log = (out / "px4.log").read_text()
     assert "EKF2_GPS_CTRL: curr: 7 -> new: 0" in log and "EKF2_HGT_REF: curr: 1 -> new: 3" in log
+    assert "EKF2_ACC_NOISE: curr: 0.3500 -> new: 1.0000" in log
     assert "New NED origin" in log
 
 
-def test_a_long_dropout_lands_the_vehicle_and_ends_the_flight(scene1_plan, tmp_path):
+def test_a_long_dropout_lands_the_vehicle_and_ends_the_flight(flights):
     import numpy as np
 
-    from flight.client import Timeouts
     from flight.errors import LocalisationLost
-    from flight.odometry_model import OdometryErrorModel, TimeWindow
-    from flight.profile import Profile
-    from flight.run import fly_plan
     from flight.track import Track
 
-    model = OdometryErrorModel(dropouts=[TimeWindow(start_s=14.0, end_s=600.0)], max_dropout_s=1.5)
-    with pytest.raises(LocalisationLost, match="no localisation for") as exc:
-        fly_plan(scene1_plan, "px4-sitl", Profile(), tmp_path, gps="off", odometry=model,
-                 timeouts=Timeouts(flight=300.0, land=30.0))
-    rep = exc.value.report
+    future, out = flights["dropout"]
+    exc = future.exception()
+    assert isinstance(exc, LocalisationLost) and "no localisation for" in str(exc), exc
+    rep = exc.report
     assert rep["completed"] is False and rep["end"].startswith("LocalisationLost")
     fs = rep["localisation"]["failsafe"]
     assert fs["action"] == "land" and fs["land_acked"], fs
-    assert 14.0 + 1.5 <= fs["t_s"] <= 14.0 + 1.5 + 1.0, fs       # at the limit, not later
-    assert rep["localisation"]["dropout_spans"][0][0] == pytest.approx(14.0, abs=0.1)
+    assert DROPOUT_START_S + MAX_DROPOUT_S <= fs["t_s"] <= DROPOUT_START_S + MAX_DROPOUT_S + 1.0, fs  # at the limit
+    assert rep["localisation"]["dropout_spans"][0][0] == pytest.approx(DROPOUT_START_S, abs=0.1)
     assert not rep["inspection_points_reached"]
     # the vehicle truly came down to the floor within 15 s of the fail-safe (SIH's truth; PX4's
     # own estimate, dead-reckoning without aiding, may never see the ground: docs/gps-denied.md)
-    track = Track.from_csv(tmp_path / "track_partial.csv")
+    track = Track.from_csv(out / "track_partial.csv")
     assert track.truth is not None
     after = (track.t > fs["t_s"] + 15.0) & np.isfinite(track.truth[:, 2])
     assert after.any() and np.all(track.truth[after, 2] < 0.3), track.truth[after, 2][:5]
