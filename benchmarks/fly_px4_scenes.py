@@ -43,18 +43,26 @@ def plan_scene(scene: str, seed: int) -> dict:
     return _plan_scene(scene, argparse.Namespace(population=60, iterations=60, waypoints=8, seed=seed))
 
 
-def fly(scene: str, seed: int, out: Path, extra: list[str] | None = None) -> dict:
-    """One flight: plan, then ``corridor fly`` in its own process with ``extra`` options."""
+def fly(scene: str, seed: int, out: Path, extra: list[str] | None = None, tries: int = 1) -> dict:
+    """One flight: plan, then ``corridor fly`` in its own process with ``extra`` options; a
+    flight that ends before the vehicle flew (no report: a parameter or upload timeout on a
+    loaded machine) is started again, up to ``tries`` starts, and the row says how many."""
     out.mkdir(parents=True, exist_ok=True)
     (out / "path.json").write_text(json.dumps(plan_scene(scene, seed)))
-    t0 = time.monotonic()
-    proc = subprocess.run([sys.executable, "-m", "cli.main", "fly", str(out / "path.json"), "--vehicle", "px4-sitl",
-                           "--out", str(out), "--json", *(extra or [])], cwd=ROOT, capture_output=True, text=True)
-    row = {"scene": scene, "seed": seed, "dir": str(out), "wall_s": time.monotonic() - t0, "exit": proc.returncode,
-           "options": list(extra or [])}
     rep_file = out / "report.json"
+    errors: list[str] = []
+    t0 = time.monotonic()
+    for _ in range(tries):
+        proc = subprocess.run([sys.executable, "-m", "cli.main", "fly", str(out / "path.json"), "--vehicle",
+                               "px4-sitl", "--out", str(out), "--json", *(extra or [])], cwd=ROOT, capture_output=True,
+                              text=True)
+        if rep_file.exists():
+            break
+        errors.append((proc.stderr.strip().splitlines() or ["no report"])[-1])
+    row = {"scene": scene, "seed": seed, "dir": str(out), "wall_s": time.monotonic() - t0, "exit": proc.returncode,
+           "options": list(extra or []), "starts": len(errors) + rep_file.exists(), "start_errors": errors}
     if not rep_file.exists():
-        row["error"] = (proc.stderr.strip().splitlines() or ["no report"])[-1]
+        row["error"] = errors[-1]
         return row
     rep = json.loads(rep_file.read_text())
     row.update(report=rep, independent=independent_check(out))
@@ -118,7 +126,8 @@ def table(rows: list[dict]) -> str:
         ct, cl, tg = rep["cross_track"], rep.get("clearance") or {}, rep["targets"]
         start = "ok" if rep["flight"].get("mission_mode_attempts") else "refused"
         pts = "all" if rep["inspection_points_reached"] else f"missed {rep['inspection_points_missed']}"
-        lines.append(f"| {r['scene']} | {r['seed']} | {start} ({rep['flight'].get('mission_mode_attempts')} tries, "
+        lines.append(f"| {r['scene']} | {r['seed']} | {start} ({r.get('starts', 1)} starts, "
+                     f"{rep['flight'].get('mission_mode_attempts')} tries, "
                      f"{(rep['flight'].get('start') or {}).get('arm_attempts')} arm) | "
                      f"{pts} | {ct['max_m']:.2f} | {ct['rms_m']:.2f} | {cl.get('min_m', float('nan')):.2f} | "
                      f"{_truth_cells(rep)} | "
@@ -154,6 +163,7 @@ def main(argv=None) -> int:
     ap.add_argument("--odometry", default=None, help="with --gps off: map|odometry|FILE.json (default map)")
     ap.add_argument("--accept-places", nargs="*", metavar="SCENE:SEG,SEG|SCENE:all",
                     help="the operator's acceptance of a scene's low-clearance places (corridor fly --accept-places)")
+    ap.add_argument("--tries", type=int, default=1, help="starts of a flight that ended before the vehicle flew")
     ap.add_argument("--record", action="store_true", help=f"keep the flights under {RECORD_DIR.relative_to(ROOT)}")
     args = ap.parse_args(argv)
     if not os.environ.get("CORRIDOR_PX4_SITL"):
@@ -161,7 +171,7 @@ def main(argv=None) -> int:
     jobs = [(s, k) for s in args.scenes for k in args.seeds]
     with ThreadPoolExecutor(args.parallel) as pool:
         rows = list(pool.map(lambda j: fly(j[0], j[1], Path(args.out) / f"{j[0]}-seed{j[1]}",
-                                           flight_options(j[0], args)), jobs))
+                                           flight_options(j[0], args), args.tries), jobs))
     if args.record:
         for r in rows:
             if r.get("report"):
