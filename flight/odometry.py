@@ -40,6 +40,7 @@ from pymavlink.dialects.v20 import common as mavlink
 
 from flight.errors import FlightError
 from flight.geo import MapProjection
+from flight.px4_sitl import raise_priority
 from flight.odometry_model import Dropouts, ErrorProcess, OdometryErrorModel
 
 MAV = mavlink
@@ -394,7 +395,13 @@ class FeedProcess:
     retries on a loaded machine) held the interpreter, and PX4's ULog showed ODOMETRY gaps of
     1.5-5 s while its own simulation ran on (scene 1, 2026-12-20), enough for the EKF to drop
     vision and for the fail-safe to land. ``stop()`` ends it (SIGTERM) and loads its record;
-    then ``summary`` answers as the feed's own does."""
+    then ``summary`` answers as the feed's own does.
+
+    The process runs at PX4's priority (``flight.px4_sitl.raise_priority``): it is part of the
+    vehicle's real-time loop. Started from a flight process at nice 15 it inherited nice 15 and,
+    at load average 35, PX4 received no fix for 8.4 s after take-off; the EKF dead-reckoned 127 m
+    off and PX4 fell back to a blind landing (scene 2 seed 2, 2026-12-20, ULog
+    vehicle_visual_odometry), and the feed's own fail-safe, starved with it, never fired."""
 
     def __init__(self, instance: int, model: OdometryErrorModel | None = None, *, send: bool = True):
         import tempfile
@@ -412,7 +419,7 @@ class FeedProcess:
                str(self._dir / "ready")] + ([] if self.send else ["--record-only"])
         with open(self._dir / "stderr.txt", "wb") as err:
             self.proc = subprocess.Popen(cmd, cwd=Path(__file__).resolve().parents[1], stdin=subprocess.DEVNULL,
-                                         stdout=subprocess.DEVNULL, stderr=err)
+                                         stdout=subprocess.DEVNULL, stderr=err, preexec_fn=raise_priority)
         deadline = time.monotonic() + START_TIMEOUT_S
         while not (self._dir / "ready").exists():
             if self.proc.poll() is not None or time.monotonic() > deadline:

@@ -168,8 +168,8 @@ def _prepare_workdir(build: Path, workdir: Path) -> None:
             link.symlink_to("px4")
 
 
-def _raise_priority() -> None:
-    """In the PX4 child before exec: ``PX4_NICE`` if allowed, else leave the priority alone."""
+def raise_priority() -> None:
+    """In the PX4 child (and the odometry feed's, ``flight.odometry``) before exec: ``PX4_NICE`` if allowed, else leave the priority alone."""
     try:
         os.nice(PX4_NICE)
     except OSError:
@@ -236,7 +236,7 @@ def launch_px4_sitl(build: str | os.PathLike | None = None, *, workdir: str | os
             proc = subprocess.Popen([str(wd / "bin" / "px4"), "-d", "-i", str(instance), "-w", str(wd / "rootfs"),
                                      str(b / "etc")], cwd=wd / "rootfs", stdout=out, stderr=subprocess.STDOUT,
                                     stdin=subprocess.DEVNULL, env=env, start_new_session=True,
-                                    preexec_fn=_raise_priority)
+                                    preexec_fn=raise_priority)
         sitl = Px4Sitl(proc, instance, wd, fd, keep_workdir=keep_workdir,
                        options={"build": str(b), "nice": _niceness(proc.pid)})
     except BaseException:
