@@ -13,8 +13,9 @@ from __future__ import annotations
 
 import json
 import math
+from collections.abc import Callable
 from pathlib import Path
-from typing import Callable, Literal
+from typing import Literal
 
 import numpy as np
 
@@ -127,7 +128,7 @@ def fly_plan(plan: dict, url: str | None, profile: Profile | None, out_dir: str 
     check = clearance_check(path, plan if isinstance(plan, dict) else {}, map, profile, accept_places)
     if check is not None:
         require_accepted(check)
-    note = progress or (lambda ev: None)
+    note = progress or (lambda _ev: None)
     holder: dict = {}
     with open_vehicle(url, speedup=speedup, noise=noise, seed=seed, vehicle_options=vehicle_options,
                       px4_sitl=px4_sitl, flat_ground=flat_ground, gps=gps, odometry=odometry) as vehicle:
@@ -269,6 +270,9 @@ def _write_report(out: Path, mission: Mission, res: FlightResult | None, failure
                      "mission_mode_attempts": (res.meta.get("events") or {}).get("mission_mode_attempts")
                      if res is not None else None,
                      "start": _start_figures(res.meta.get("events") or {}) if res is not None else None,
+                     # the vehicle's clock against the wall clock, slowest 10 s: 1.0 is real time; a
+                     # simulator starved of CPU flies a different flight (flight.recorder.clock_rate)
+                     "clock_rate_min_10s": res.meta.get("clock_rate_min_10s") if res is not None else None,
                      "statustext": [s for _, _, s in statustexts][-20:]}
     rep["files"] = {"report": str(out / "report.json"), "tlog": str(tlog), "mission_plan": str(out / "mission.plan"),
                     "mission_items": str(out / "mission_items.json"), "png": str(png), **logs,
