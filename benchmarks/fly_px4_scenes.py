@@ -4,11 +4,13 @@ and how far the report's cross-track trace is from an independent point-to-polyl
 
     CORRIDOR_PX4_SITL=../shared/px4-sitl .venv/bin/python benchmarks/fly_px4_scenes.py \\
         [--scenes scene1 scene2 scene3] [--seeds 0 1 2] [--parallel 2] [--out DIR] [--record] \\
-        [--accept none|narrow|all]
+        [--accept none|narrow|all] [--gps off [--odometry map|odometry|FILE.json]] [--tries N]
 
 Each flight plans the scene as ``corridor fly SCENE`` does (planner seed = the flight's seed),
 then runs ``corridor fly PATH.json --vehicle px4-sitl`` in its own process (a fresh PX4 per
 flight, its own instance and ports, ``--parallel`` at a time; real time, 2-4 min a flight).
+``--gps off`` flies GPS-denied on the simulated LiDAR localisation (``--odometry``, default the
+map-based model); ``--tries`` starts a flight again that ended before the vehicle flew.
 ``--record`` keeps each flight (tlog gzipped, items, plan, report, PX4 console log; not the ULog)
 under ``missions/flights/px4-sih/corridor/<scene>-seed<k>/``, which the replay tests use.
 """
@@ -39,25 +41,33 @@ def plan_scene(scene: str, seed: int) -> dict:
     return _plan_scene(scene, argparse.Namespace(population=60, iterations=60, waypoints=8, seed=seed))
 
 
-def fly(scene: str, seed: int, out: Path, accept: str = "none") -> dict:
+def fly(scene: str, seed: int, out: Path, accept: str = "none", extra: list[str] | None = None,
+        tries: int = 1) -> dict:
     """Plan and fly one scene; ``accept`` is the operator's answer to a clearance refusal (exit 3):
     ``none`` keeps the refusal, ``narrow`` accepts the places where the corridor has no room for
-    UAV radius + tracking margin, ``all`` accepts every listed place."""
+    UAV radius + tracking margin, ``all`` accepts every listed place. ``extra``: more ``corridor
+    fly`` options (``--gps off``). A flight that ended before the vehicle flew (no report: a
+    parameter or upload timeout on a loaded machine) is started again, up to ``tries`` starts."""
     out.mkdir(parents=True, exist_ok=True)
     (out / "path.json").write_text(json.dumps(plan_scene(scene, seed)))
     t0 = time.monotonic()
     cmd = [sys.executable, "-m", "cli.main", "fly", str(out / "path.json"), "--vehicle", "px4-sitl",
-           "--out", str(out), "--json"]
-    proc = subprocess.run(cmd, cwd=ROOT, capture_output=True, text=True)
-    accepted: list[dict] = []
-    if proc.returncode == 3 and accept != "none":
-        places = json.loads(proc.stdout.strip().splitlines()[-1])["places"]
-        accepted = [p for p in places if accept == "all" or p["narrow"]]
-        if accepted:
-            segs = ",".join(str(p["segment"]) for p in accepted)
-            proc = subprocess.run(cmd + ["--accept-places", segs], cwd=ROOT, capture_output=True, text=True)
+           "--out", str(out), "--json", *(extra or [])]
+    starts: list[str] = []
+    for _ in range(max(tries, 1)):
+        proc = subprocess.run(cmd, cwd=ROOT, capture_output=True, text=True)
+        accepted: list[dict] = []
+        if proc.returncode == 3 and accept != "none":
+            places = json.loads(proc.stdout.strip().splitlines()[-1])["places"]
+            accepted = [p for p in places if accept == "all" or p["narrow"]]
+            if accepted:
+                segs = ",".join(str(p["segment"]) for p in accepted)
+                proc = subprocess.run(cmd + ["--accept-places", segs], cwd=ROOT, capture_output=True, text=True)
+        if proc.returncode == 3 or (out / "report.json").exists():
+            break
+        starts.append((proc.stderr.strip().splitlines() or ["no report"])[-1])
     row = {"scene": scene, "seed": seed, "dir": str(out), "wall_s": time.monotonic() - t0, "exit": proc.returncode,
-           "accepted": accepted}
+           "accepted": accepted, "options": list(extra or []), "failed_starts": starts}
     if proc.returncode == 3:
         row["error"] = f"refused by the clearance gate: {json.loads(proc.stdout.strip().splitlines()[-1])['detail']}"
         return row
@@ -104,13 +114,14 @@ def record(row: dict) -> None:
 
 
 def _truth_cells(rep: dict) -> str:
-    """The true track's max / RMS cross-track and clearance, and the estimator error (3-D)."""
+    """The true track's max / RMS cross-track and clearance, and the estimator error RMS / max per
+    axis (``flight.truth.estimator_error``, the report's one definition)."""
     t = rep.get("truth") or {}
     if not t.get("available"):
         return "n/a | n/a | n/a | n/a"
-    ct, cl, err = t["cross_track"], t.get("clearance") or {}, t["estimator_error"]["3d"]
-    return (f"{ct['max_m']:.2f} | {ct['rms_m']:.2f} | {cl.get('min_m', float('nan')):.2f} | "
-            f"{err['max_m']:.2f} / {err['rms_m']:.2f}")
+    ct, cl, err = t["cross_track"], t.get("clearance") or {}, t["estimator_error"]
+    axes = ", ".join(f"{err[ax]['rms_m']:.3f} / {err[ax]['max_m']:.3f}" for ax in ("east", "north", "up"))
+    return f"{ct['max_m']:.2f} | {ct['rms_m']:.2f} | {cl.get('min_m', float('nan')):.2f} | {axes}"
 
 
 UAV_RADIUS = 0.25
@@ -143,7 +154,7 @@ def issue_targets(rep: dict) -> list[str]:
 
 def table(rows: list[dict]) -> str:
     head = ("| scene | seed | start | points reached | max XTE (m) | RMS XTE (m) | min clearance (m) | true max XTE (m) "
-            "| true RMS XTE (m) | true min clearance (m) | estimator error max / RMS (m) | mission (s) | "
+            "| true RMS XTE (m) | true min clearance (m) | estimator error RMS / max east, north, up (m) | mission (s) | "
             "flight (s) | PX4 clock, slowest 10 s | trace vs point-to-polyline (m) | accepted places | targets |")
     lines = [head, "|---|---:|---|---|---:|---:|---:|---:|---:|---:|---|---:|---:|---:|---:|---|---|"]
     for r in rows:
@@ -154,7 +165,8 @@ def table(rows: list[dict]) -> str:
         ct, cl = rep["cross_track"], rep.get("clearance") or {}
         start = "ok" if rep["flight"].get("mission_mode_attempts") else "refused"
         pts = "all" if rep["inspection_points_reached"] else f"missed {rep['inspection_points_missed']}"
-        lines.append(f"| {r['scene']} | {r['seed']} | {start} ({rep['flight'].get('mission_mode_attempts')} tries, "
+        lines.append(f"| {r['scene']} | {r['seed']} | {start} ({len(r.get('failed_starts') or []) + 1} starts, "
+                     f"{rep['flight'].get('mission_mode_attempts')} tries, "
                      f"{(rep['flight'].get('start') or {}).get('arm_attempts')} arm) | "
                      f"{pts} | {ct['max_m']:.2f} | {ct['rms_m']:.2f} | {cl.get('min_m', float('nan')):.2f} | "
                      f"{_truth_cells(rep)} | "
@@ -185,6 +197,11 @@ def _accepted_cell(row: dict) -> str:
             f"min {min(p['clearance_m'] for p in acc):.2f} m")
 
 
+def flight_options(args) -> list[str]:
+    """The position source of every flight (``corridor fly --gps / --odometry``)."""
+    return ["--gps", args.gps] + (["--odometry", args.odometry] if args.gps == "off" and args.odometry else [])
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--scenes", nargs="+", default=["scene1", "scene2", "scene3"])
@@ -194,13 +211,17 @@ def main(argv=None) -> int:
     ap.add_argument("--accept", choices=("none", "narrow", "all"), default="none",
                     help="the operator's answer to a clearance refusal: keep it (default), accept the places "
                          "where the corridor has no room, or every listed place")
+    ap.add_argument("--gps", choices=("on", "off"), default="on", help="off: GPS-denied on the simulated localisation")
+    ap.add_argument("--odometry", default=None, help="with --gps off: map|odometry|FILE.json (default map)")
+    ap.add_argument("--tries", type=int, default=1, help="starts of a flight that ended before the vehicle flew")
     ap.add_argument("--record", action="store_true", help=f"keep the flights under {RECORD_DIR.relative_to(ROOT)}")
     args = ap.parse_args(argv)
     if not os.environ.get("CORRIDOR_PX4_SITL"):
         ap.error("set CORRIDOR_PX4_SITL to a PX4 SITL build folder")
     jobs = [(s, k) for s in args.scenes for k in args.seeds]
     with ThreadPoolExecutor(args.parallel) as pool:
-        rows = list(pool.map(lambda j: fly(j[0], j[1], Path(args.out) / f"{j[0]}-seed{j[1]}", args.accept), jobs))
+        rows = list(pool.map(lambda j: fly(j[0], j[1], Path(args.out) / f"{j[0]}-seed{j[1]}", args.accept,
+                                           flight_options(args), args.tries), jobs))
     if args.record:
         for r in rows:
             if r.get("report"):
