@@ -3,6 +3,8 @@ HIL_STATE_QUATERNION into the tlog and the track, reported as the true track's c
 clearance and the estimator error; a recording without truth says it has none."""
 from __future__ import annotations
 
+from pathlib import Path
+
 import numpy as np
 import pytest
 from test_flight_client_failures import HOME, short_mission
@@ -15,7 +17,7 @@ from flight.tlog import read_tlog
 from flight.track import Track
 from flight.truth import truth_track
 
-ROOT = __import__("pathlib").Path(__file__).resolve().parents[1]
+ROOT = Path(__file__).resolve().parents[1]
 
 
 @pytest.mark.slow
@@ -62,11 +64,34 @@ def test_truth_is_relative_to_where_the_vehicle_really_stood_at_arming():
     assert np.isnan(tr[3]).all()                                   # no truth near that time
 
 
-def test_a_recording_without_truth_reports_it_as_absent():
+def _without_truth(src: Path, dst: Path) -> Path:
+    """``src`` (a gzipped tlog) without its HIL_STATE_QUATERNION packets: what a GCS records from
+    a real vehicle, which has no simulated truth to send."""
+    import gzip
+    import struct
+
+    from pymavlink import mavutil
+
+    raw = dst.with_suffix(".in.tlog")
+    raw.write_bytes(gzip.decompress(src.read_bytes()))
+    m = mavutil.mavlink_connection(str(raw))
+    kept = dropped = 0
+    with open(dst, "wb") as out:
+        while (msg := m.recv_match(blocking=False)) is not None:
+            if msg.get_type() == "HIL_STATE_QUATERNION":
+                dropped += 1
+                continue
+            out.write(struct.pack(">Q", int(round(msg._timestamp * 1e6))) + msg.get_msgbuf())
+            kept += 1
+    assert dropped > 0 and kept > 0  # the recording had truth, and the rest is kept
+    return dst
+
+
+def test_a_recording_without_truth_reports_it_as_absent(tmp_path):
     from flight.replay import replay_tlog
 
     d = ROOT / "missions" / "flights" / "px4-sih" / "corridor" / "scene1-seed0"
-    res = replay_tlog(d / "flight.tlog.gz", d / "path.json")
+    res = replay_tlog(_without_truth(d / "flight.tlog.gz", tmp_path / "flight.tlog"), d / "path.json")
     assert res.flight.track.truth is None
     assert res.report["truth"]["available"] is False and "no ground truth" in res.report["truth"]["why"]
     assert res.report["frames"]["global"]["available"]      # the GCS view is in every PX4 tlog
