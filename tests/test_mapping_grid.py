@@ -90,9 +90,11 @@ def test_map_file_round_trip(tmp_path):
     assert np.array_equal(back.grid.occupied, m.grid.occupied)
     np.testing.assert_array_equal(back.grid.origin, m.grid.origin)
     np.testing.assert_array_equal(back.distance.centre_distance, m.distance.centre_distance)
-    plain = Map.load(m.save(tmp_path / "plain.npz"))
-    assert plain.georef is None or plain.georef == (47.1, 8.5, 400.0)
+    plain = Map.load(m.save(tmp_path / "plain.npz"))  # without the distance field: the georef stays
+    assert plain.georef == (47.1, 8.5, 400.0)
     np.testing.assert_allclose(plain.distance.centre_distance, m.distance.centre_distance)
+    unreferenced = Map.load(Map.from_points(small_cloud(), 0.1).save(tmp_path / "local.npz"))
+    assert unreferenced.georef is None  # a map without a georef does not gain one (NaNs on disk)
     (tmp_path / "junk.npz").write_bytes(b"nope")
     with pytest.raises(MapError, match="cannot read map file"):
         Map.load(tmp_path / "junk.npz")
@@ -131,7 +133,7 @@ def test_empty_grid_distance_field_is_large_not_nan():
     assert np.isfinite(d.centre_distance).all() and d.centre_distance.min() > 100
 
 
-def test_restricting_to_reachable_space_closes_the_void_behind_walls():
+def test_restricting_to_reachable_space_closes_the_void_behind_walls(tmp_path):
     # two parallel corridors separated by a 0.3 m-thick solid wall, scanned as surfaces only
     bounds = [[0, 0, 0], [6, 5, 2]]
     walls = [{"min": [0, 2.0, 0], "max": [6, 2.1, 2]}, {"min": [0, 2.9, 0], "max": [6, 3.0, 2]}]
@@ -143,7 +145,7 @@ def test_restricting_to_reachable_space_closes_the_void_behind_walls():
     inside = np.array([[3.0, 1.0, 1.0]])
     np.testing.assert_allclose(r.clearance(inside), m.clearance(inside))
     assert r.grid is m.grid and r.reachable.sum() < (~m.grid.occupied).sum()
-    back = Map.load(r.save("/tmp/restricted-test.npz"))
+    back = Map.load(r.save(tmp_path / "restricted.npz"))
     assert np.array_equal(back.reachable, r.reachable)
     assert back.clearance(behind)[0] == 0.0
     with pytest.raises(MapError, match="occupied"):

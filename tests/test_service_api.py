@@ -181,17 +181,15 @@ def test_api_answers_while_every_worker_is_busy(server, c):
     ids = [c.post("/plans", json=BIG).json()["id"] for _ in range(2)]
     for pid in ids:
         server.wait_plan(pid, until=("running",), timeout=30)
-    time.sleep(1.0)
-    lat = []
+    # every read is answered while both workers are still on their minutes-long plans: the API
+    # does not wait for a worker (its latency under load is a figure of benchmarks/bench_service_load.py)
     for _ in range(20):
-        t0 = time.perf_counter()
         assert c.get(f"/plans/{ids[0]}").status_code == 200
-        lat.append(time.perf_counter() - t0)
     h = c.get("/health").json()
-    assert h["running_plans"] >= 2 and h["workers"] == 2
+    assert h["running_plans"] == 2 and h["workers"] == 2
+    assert [c.get(f"/plans/{pid}").json()["status"] for pid in ids] == ["running", "running"]
     for pid in ids:
         c.delete(f"/plans/{pid}")
-    assert np.median(lat) < 0.25, lat  # generous: other engineers share these 2 cores
 
 
 def test_health(c):
