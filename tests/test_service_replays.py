@@ -103,16 +103,6 @@ def test_a_finished_flight_cannot_be_stopped_and_is_deleted_with_its_files(serve
         assert not folder.exists() and c.get(f"/flights/{fid}").status_code == 404
 
 
-def _fly_plan_can_stop() -> bool:
-    import inspect
-
-    from flight.run import fly_plan
-
-    return "stop_event" in inspect.signature(fly_plan).parameters
-
-
-@pytest.mark.skipif(not _fly_plan_can_stop(), reason="needs flight.run.fly_plan(stop_event=...) from the lead's "
-                                                     "flight change (issue 9 item 10); the service side is wired")
 @pytest.mark.slow
 def test_a_running_flight_is_stopped_and_lands(server, flown):
     plan, _, _ = flown
