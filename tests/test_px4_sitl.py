@@ -1,58 +1,17 @@
-"""The ``px4`` group: the product against a real PX4 SITL SIH, in real time. It runs whenever
-``CORRIDOR_PX4_SITL`` names a PX4 build folder (``.ci/run`` points it at the shared build) and
-skips, saying why, on a machine without one. Under 8 minutes: one full scene flight with its
-targets, ten consecutive mission starts, a flight started the moment PX4 is ready, and the stop
-path through ``corridor fly`` (Ctrl-C)."""
+"""The ``px4`` group, mission starts on a real PX4 SITL SIH in real time: ten consecutive starts
+on one PX4, each right after a fresh upload, and a flight started the moment PX4 is ready. It
+runs whenever ``CORRIDOR_PX4_SITL`` names a PX4 build folder (``.ci/run`` points it at the
+shared build) and skips, saying why, on a machine without one. The group's other files:
+``test_px4_scene_flight.py`` (a full scene flight and its targets), ``test_px4_ctrl_c.py`` (the
+stop path through ``corridor fly``), ``test_px4_gps_denied.py``."""
 from __future__ import annotations
 
-import json
-import os
-import signal
-import subprocess
-import sys
-import threading
-import time
-from pathlib import Path
-
 import numpy as np
-import pytest
 
-from flight.px4_sitl import PX4_SITL_ENV, launch_px4_sitl, px4_sitl_dir
+from flight.px4_sitl import launch_px4_sitl
+from _px4 import PX4_MARKS
 
-ROOT = Path(__file__).resolve().parents[1]
-
-pytestmark = [
-    pytest.mark.px4,
-    pytest.mark.skipif(px4_sitl_dir() is None,
-                       reason=f"needs a PX4 SITL build: set {PX4_SITL_ENV} to a folder with bin/px4 and etc/"),
-]
-
-
-@pytest.fixture(scope="module")
-def scene_plan():
-    """scene 2, planned as `corridor fly` plans a scene."""
-    import argparse
-
-    from cli.fly_cmd import _plan_scene
-
-    args = argparse.Namespace(population=60, iterations=60, waypoints=8, seed=0)
-    return _plan_scene("scene2", args)
-
-
-def test_scene_flight_meets_the_targets_on_px4(scene_plan, tmp_path):
-    from flight.profile import Profile
-    from flight.run import TARGET_MAX_XTE_M, TARGET_RMS_XTE_M, fly_plan
-
-    rep = fly_plan(scene_plan, "px4-sitl", Profile(), tmp_path)
-    assert rep["completed"], rep["end"]
-    assert rep["inspection_points_reached"], rep["inspection_points_missed"]
-    assert rep["cross_track"]["max_m"] <= TARGET_MAX_XTE_M, rep["worst"]
-    assert rep["cross_track"]["rms_m"] <= TARGET_RMS_XTE_M
-    assert rep["clearance"]["min_m"] > rep["clearance"]["uav_radius_m"], rep["clearance"]
-    assert rep["flight"]["vehicle"] == "px4-sitl"
-    # PX4's own logs of the flight are kept beside the report
-    assert (tmp_path / "px4.log").stat().st_size > 1000 and (tmp_path / "px4.ulg").stat().st_size > 100_000
-    assert "Mission finished" in (tmp_path / "px4.log").read_text()
+pytestmark = PX4_MARKS
 
 
 def _hop_mission(k: int) -> list[dict]:
@@ -104,33 +63,3 @@ def test_a_flight_started_the_moment_px4_is_ready_arms_and_flies(tmp_path):
     # a PX4 flown by URL says it is SIH: its missions are anchored as the px4-sitl vehicle's
     assert ev["vehicle_identity"].startswith("PX4 SIH (SYS_AUTOSTART 10040, SIH_VEHICLE_TYPE 0)"), ev
     print("start waits:", {k: v for k, v in ev.items() if k.startswith(("armable", "arm_", "mission_mode"))})
-
-
-def test_ctrl_c_in_corridor_fly_lands_and_reports_the_partial_flight(scene_plan, tmp_path):
-    plan = tmp_path / "path.json"
-    plan.write_text(json.dumps(scene_plan))
-    out = tmp_path / "out"
-    env = {**os.environ, PX4_SITL_ENV: str(px4_sitl_dir())}
-    proc = subprocess.Popen([sys.executable, "-m", "cli.main", "fly", str(plan), "--vehicle", "px4-sitl", "--out",
-                             str(out)], cwd=ROOT, env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
-    import re
-
-    progressed = re.compile(r"mission: ([4-9]|\d\d)/|reached item ([4-9]|\d\d) ")
-    lines: list[str] = []
-    reader = threading.Thread(target=lambda: lines.extend(proc.stderr), daemon=True)
-    reader.start()
-    deadline = time.monotonic() + 180
-    while time.monotonic() < deadline and not any(progressed.search(ln) for ln in lines):
-        assert proc.poll() is None, "".join(lines[-20:])
-        time.sleep(0.5)
-    assert any(progressed.search(ln) for ln in lines), "".join(lines[-20:])
-    proc.send_signal(signal.SIGINT)
-    stdout, _ = proc.communicate(timeout=180)
-    reader.join(5)
-    assert proc.returncode == 0, "".join(lines[-20:])
-    rep = json.loads((out / "report.json").read_text())
-    assert rep["aborted"] and not rep["completed"] and rep["end"].startswith("stopped")
-    assert not rep["inspection_points_reached"]          # it stopped before the end
-    assert rep["flown_length_m"] > 5.0
-    assert "Landing" in (out / "px4.log").read_text() or "land" in " ".join(rep["flight"]["statustext"]).lower()
-    assert "stopped by request" in stdout

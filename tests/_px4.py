@@ -1,0 +1,25 @@
+"""What the ``px4`` test files share: their marks (the group, and the skip without a PX4 build)
+and scene 2 planned as ``corridor fly`` plans a scene. The group is split into files so that
+pytest-xdist (one file per worker) flies two PX4s at once: each file boots its own PX4 (the
+product picks a free instance), and the group stays under 8 minutes."""
+from __future__ import annotations
+
+import argparse
+
+import pytest
+
+from flight.px4_sitl import PX4_SITL_ENV, px4_sitl_dir
+
+PX4_MARKS = [
+    pytest.mark.px4,
+    pytest.mark.skipif(px4_sitl_dir() is None,
+                       reason=f"needs a PX4 SITL build: set {PX4_SITL_ENV} to a folder with bin/px4 and etc/"),
+]
+
+
+def plan_scene2() -> dict:
+    """scene 2, planned as `corridor fly` plans a scene (seeded: the same plan in every file);
+    the CLI is imported here, when a px4 test runs, not when the files are collected."""
+    from cli.fly_cmd import _plan_scene
+
+    return _plan_scene("scene2", argparse.Namespace(population=60, iterations=60, waypoints=8, seed=0))
