@@ -14,9 +14,9 @@ import time
 from pathlib import Path
 
 import pytest
+from _px4 import PX4_MARKS, plan_scene2
 
 from flight.px4_sitl import PX4_SITL_ENV, px4_sitl_dir
-from _px4 import PX4_MARKS, plan_scene2
 
 ROOT = Path(__file__).resolve().parents[1]
 

@@ -4,10 +4,10 @@ report. Skips without ``CORRIDOR_PX4_SITL``."""
 from __future__ import annotations
 
 import pytest
+from _px4 import PX4_MARKS, plan_scene2
 
 from flight.profile import Profile
 from flight.run import TARGET_MAX_XTE_M, TARGET_RMS_XTE_M, fly_plan
-from _px4 import PX4_MARKS, plan_scene2
 
 pytestmark = PX4_MARKS
 

@@ -7,9 +7,9 @@ stop path through ``corridor fly``), ``test_px4_gps_denied.py``."""
 from __future__ import annotations
 
 import numpy as np
+from _px4 import PX4_MARKS
 
 from flight.px4_sitl import launch_px4_sitl
-from _px4 import PX4_MARKS
 
 pytestmark = PX4_MARKS
 
@@ -28,7 +28,7 @@ def _hop_mission(k: int) -> list[dict]:
             make_item(2, 21, 6, deg_to_e7(float(lat)), deg_to_e7(float(lon)), 0.0, param4=float("nan"))]
 
 
-def test_ten_consecutive_mission_starts_are_accepted(tmp_path):
+def test_ten_consecutive_mission_starts_are_accepted():
     """Each start follows a fresh upload at once: PX4 validates an upload for about a second and
     refused half of such starts before the client waited for mission mode to be accepted."""
     from flight.client import Timeouts, fly_mission
@@ -46,7 +46,7 @@ def test_ten_consecutive_mission_starts_are_accepted(tmp_path):
     print("mission-mode attempts per start:", attempts)
 
 
-def test_a_flight_started_the_moment_px4_is_ready_arms_and_flies(tmp_path):
+def test_a_flight_started_the_moment_px4_is_ready_arms_and_flies():
     """Connect the moment PX4 prints "Ready for takeoff", write the corridor profile's
     parameters (estimator setting included), upload and arm at once: the start waits for PX4's
     own health report (a heartbeat in mission mode saying STANDBY) and is not refused."""
