@@ -26,7 +26,7 @@ DOCS = Path(__file__).resolve().parent.parent / "docs"
 # at each of scene1's inspection points; the vehicle's 20x speed-up drops to ~7x on a busy machine
 LONG_HOLD = {"takeoff_hold_s": 600.0, "hold_s": 600.0}
 
-pytestmark = [pytest.mark.timeout(1500)]
+pytestmark = [pytest.mark.slow, pytest.mark.timeout(1500)]  # a server and a browser: out of the inner loop
 
 
 # ---------------------------------------------------------------------------------- fixtures
