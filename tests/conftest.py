@@ -21,14 +21,15 @@ LONG_FILES = (
     "test_px4_ctrl_c.py",
     "test_px4_scene_flight.py",
     "test_ui_operator.py",
+    "test_deploy_wheel.py",
     "test_flight_clearance_gate.py",
     "test_ui_browser.py",
     "test_service_ray_cluster.py",
     "test_map_kinds_end_to_end.py",
+    "test_cli_fly_extras.py",
     "test_flight_client_failures.py",
     "test_service_ray.py",
     "test_flight_sim_calibration.py",
-    "test_deploy_wheel.py",
 )
 
 
