@@ -62,15 +62,19 @@ def register(sub: argparse._SubParsersAction) -> None:
 
 
 def _plan_scene(name: str, args) -> dict:
-    """Plan a scene for flying: with the flight safety distance (``flight_safety_distance``)."""
-    from flight.profile import flight_safety_distance
+    """Plan a scene for flying as ``corridor plan`` does: with the flight safety distance
+    (``flight_safety_distance``) and the clearance the vehicle needs (UAV radius + tracking margin)
+    as a hard constraint, so the clearance gate refuses only the places the corridor has no room at."""
+    from flight.clearance_gate import required_clearance
+    from flight.profile import Profile, flight_safety_distance
     from mapping import load_scene
     from planner import RouteProblem, plan_route
 
     sc = load_scene(name)
     problem = RouteProblem(sc.map, sc.fixed_points, n_waypoints=args.waypoints,
                            safety_distance=flight_safety_distance(sc.safety_distance, sc.uav_radius),
-                           uav_radius=sc.uav_radius, name=sc.name, scene=sc.name)
+                           uav_radius=sc.uav_radius, name=sc.name, scene=sc.name,
+                           required_clearance=required_clearance(sc.uav_radius, Profile()))
     res = plan_route(problem, population=args.population, iterations=args.iterations, seed=args.seed, lower_bound=False)
     return res.to_json()
 
@@ -78,8 +82,8 @@ def _plan_scene(name: str, args) -> dict:
 def fly_cmd(args: argparse.Namespace) -> int:
     from flight.clearance_gate import LowClearanceRefused, parse_accept
     from flight.errors import FlightError, FlightFileError
-    from flight.profile import Profile
     from flight.plan_map import plan_map
+    from flight.profile import Profile
     from flight.run import fly_plan
     from flight.vehicles import vehicle_kind
     from mapping.scenes import resolve_scene_path
@@ -185,7 +189,7 @@ def _odometry_model(spec: str | None):
 def _ctrl_c_stops(stop: threading.Event):
     """The first Ctrl-C asks the flight to land and end (its partial report follows); the
     second one interrupts at once."""
-    def on_sigint(signum, frame):
+    def on_sigint(_signum, _frame):
         if stop.is_set():
             signal.signal(signal.SIGINT, previous)
             raise KeyboardInterrupt
