@@ -4,6 +4,8 @@ handed to the two pytest-xdist workers (pyproject's addopts), longest first."""
 import os
 import tempfile
 
+import pytest
+
 # one cache per xdist worker: two processes building the same scene at once would write the same
 # temporary .npz and PLY (mapping/scenes.py's cache is safe for one writer; servers a test starts
 # inherit the variable and share their worker's cache)
@@ -35,7 +37,16 @@ LONG_FILES = (
 
 def pytest_collection_modifyitems(items):
     """Long files first (in LONG_FILES' order), the rest as collected; tests keep their order
-    within a file, so fixtures and the tests that build on earlier ones are unchanged."""
+    within a file, so fixtures and the tests that build on earlier ones are unchanged.
+
+    Each file is one xdist group (``--dist loadgroup``: a file runs whole on one worker, its
+    module fixtures start once), except the real-PX4 files, which are one group together: they
+    fly one file at a time on one worker. Each PX4 SIH takes about half a core with its module
+    threads SCHED_FIFO; two files flying at once (the GPS-denied file flies two PX4s itself) put
+    three PX4s on two cores, which ran them below real time and failed their starts."""
     rank = {name: i for i, name in enumerate(LONG_FILES)}
     items.sort(key=lambda item: rank.get(item.path.name, len(LONG_FILES)))  # stable sort
+    for item in items:
+        px4 = item.path.name.startswith("test_px4_")
+        item.add_marker(pytest.mark.xdist_group("px4" if px4 else item.path.name))
 
