@@ -27,6 +27,10 @@ DOCS = Path(__file__).resolve().parent.parent / "docs"
 LONG_HOLD = {"takeoff_hold_s": 600.0, "hold_s": 600.0}
 
 pytestmark = [pytest.mark.timeout(1500)]
+# Every wait bounds a failure only (a passing test waits as long as the page takes): x3 for a
+# machine shared by several test runs; CORRIDOR_UI_WAIT_FACTOR=1 makes a failing run fail fast.
+WAIT_FACTOR = float(os.environ.get("CORRIDOR_UI_WAIT_FACTOR", "3"))
+LOAD_MS = int(130_000 * WAIT_FACTOR)  # loading the page with plotly: ~130 s when 8 test runs share 2 cores
 
 
 # ---------------------------------------------------------------------------------- fixtures
@@ -52,8 +56,8 @@ def browser():
 
 def _open(browser, server, width=1400, height=900, token=True):
     ctx = browser.new_context(viewport={"width": width, "height": height}, accept_downloads=True)
-    ctx.set_default_timeout(300_000)  # loading plotly takes over 30 s when several test runs share 2 cores
-    ctx.set_default_navigation_timeout(400_000)
+    ctx.set_default_timeout(int(100_000 * WAIT_FACTOR))  # any action: loading plotly takes over 30 s on a shared machine
+    ctx.set_default_navigation_timeout(LOAD_MS)
     pg = ctx.new_page()
     pg.foreign, pg.errors, pg.console, pg.responses = [], [], [], []
 
@@ -67,10 +71,10 @@ def _open(browser, server, width=1400, height=900, token=True):
     pg.on("pageerror", lambda e: pg.errors.append(str(e)))
     pg.on("console", lambda m: pg.console.append(f"{m.type}: {m.text}"))
     pg.on("response", lambda r: pg.responses.append(r))
-    if token:  # as an operator who entered it before (the page keeps it in localStorage)
-        pg.add_init_script(f"localStorage.setItem('corridor-token', {json.dumps(server.token)})")
+    if token:  # as an operator who entered it before in this tab (the page keeps it in sessionStorage)
+        pg.add_init_script(f"sessionStorage.setItem('corridor-token', {json.dumps(server.token)})")
     pg.goto(server.base + "/")
-    pg.wait_for_selector("body[data-ready='1']", timeout=400_000)  # ~130 s when 8 test runs share 2 cores
+    pg.wait_for_selector("body[data-ready='1']", timeout=LOAD_MS)
     return ctx, pg
 
 
@@ -87,7 +91,7 @@ def _wait(pg, js: str, what: str, timeout_s: float = 100, arg=None) -> None:
     """Wait for the page's state ``js``; the limit (x3 for a machine shared by several test runs;
     CORRIDOR_UI_WAIT_FACTOR sets it) only bounds a failure: a passing test waits as long as the
     page takes."""
-    timeout_s *= float(os.environ.get("CORRIDOR_UI_WAIT_FACTOR", "3"))
+    timeout_s *= WAIT_FACTOR
     try:
         pg.wait_for_function(js, arg=arg, timeout=timeout_s * 1000)
     except Exception as exc:
@@ -194,7 +198,7 @@ def test_01_reload_mid_flight_reattaches_and_stop_works(browser, server):
             assert _text(pg, "#plan-status").startswith(f"plan {plan1['id']}: done")
             assert "busy" in _text(pg, "#vehicle-select")
             pg.reload()
-            pg.wait_for_selector("body[data-ready='1']", timeout=400_000)
+            pg.wait_for_selector("body[data-ready='1']", timeout=LOAD_MS)
         _wait_text(pg, "#flight-status", f"flight {fid}", 60)
         _wait(pg, "document.getElementById('scene3d').data.some(t => (t.name || '').startsWith('flown track'))",
               "the live track", 120)
@@ -390,7 +394,7 @@ def test_10_clearance_below_the_safety_distance_is_a_warning(page, server):
     r = plan["result"]
     assert r["uav_radius"] <= r["min_clearance"] < r["safety_distance"], r  # the case under test
     page.reload()
-    page.wait_for_selector("body[data-ready='1']", timeout=400_000)
+    page.wait_for_selector("body[data-ready='1']", timeout=LOAD_MS)
     page.select_option("#plan-select", plan["id"])
     _wait_text(page, "#plan-status", f"plan {plan['id']}: done", 120)
     row = page.locator("#cost-table tr[data-row='clearance'] td").nth(1)
@@ -415,8 +419,6 @@ def _diagonal_tunnel(path: Path) -> np.ndarray:
     return pts
 
 
-@pytest.mark.skip(reason="fails since the scan enclosure and dust filter merged (the uploaded diagonal tunnel is "
-                         "created but the page does not reach its plan within the waits); issue 20 item 11 open")
 def test_11_uploaded_map_points_inside_the_tunnel_and_camera_reset(page, server, tmp_path):
     f = tmp_path / "diagonal.xyz"
     _diagonal_tunnel(f)
@@ -425,9 +427,14 @@ def test_11_uploaded_map_points_inside_the_tunnel_and_camera_reset(page, server,
     page.set_input_files("#upload-file", str(f))
     page.fill("#upload-res", "0.2")
     page.click("#upload-btn")
-    _wait_text(page, "#message", "created", 240)
-    _wait(page, "document.getElementById('points-table').tBodies[0].rows.length === 2 && "
-                "document.getElementById('scene3d').layout.scene.xaxis.range[1] > 19", "the new map drawn", 120)
+    # the upload's end: "created", or an error (the banner turns red): a refusal fails at once
+    _wait(page, "(m => !m.hidden && (m.textContent.includes('created') || m.className !== 'info'))"
+                "(document.getElementById('message'))", "the upload's answer", 240)
+    assert "created" in _text(page, "#message"), (_text(page, "#message"), page.console)
+    _wait(page, "(document.getElementById('points-table').tBodies[0].rows.length === 2 && "
+                "document.getElementById('scene3d').layout.scene.xaxis.range[1] > 19) || "
+                "(m => !m.hidden && m.className !== 'info')(document.getElementById('message'))", "the new map drawn", 120)
+    assert page.get_attribute("#message", "class") == "info" or page.is_hidden("#message"), _text(page, "#message")
     map_id = page.input_value("#map-select")
     assert map_id.startswith("map-")
     pts = _table_points(page)
@@ -443,7 +450,11 @@ def test_11_uploaded_map_points_inside_the_tunnel_and_camera_reset(page, server,
     page.fill("#iterations", "2")
     page.fill("#waypoints", "3")
     page.click("#plan-btn")
-    _wait_text(page, "#plan-status", ": done", 240)
+    # the plan's end, or its refusal or failure (said in the status): either ends the wait
+    _wait(page, "(t => /: (done|failed|cancelled)|not planned/.test(t))(document.getElementById('plan-status').textContent)",
+          "the plan's end", 240)
+    assert ": done" in _text(page, "#plan-status"), (_text(page, "#plan-status"), _text(page, "#points-error"),
+                                                     _text(page, "#message"))
 
 
 # ---------------------------------------------------------------------------------- 12
@@ -503,8 +514,8 @@ def test_14_no_401_before_the_token(browser, tmp_path):
     are refused, then lists what it may read."""
     with ServerProcess(tmp_path / "data", workers=1) as srv:
         ctx = browser.new_context(viewport={"width": 1400, "height": 900})
-        ctx.set_default_timeout(300_000)
-        ctx.set_default_navigation_timeout(400_000)
+        ctx.set_default_timeout(int(100_000 * WAIT_FACTOR))
+        ctx.set_default_navigation_timeout(LOAD_MS)
         pg = ctx.new_page()
         statuses = []
         pg.on("response", lambda r: statuses.append((r.status, r.url)))

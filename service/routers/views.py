@@ -9,7 +9,7 @@ with its cross-track error over time.
   at full density, with its distance to the path: what the path had to avoid (a column in the
   corridor), which a decimated view of the whole map thins away.
 - ``GET /maps/{id}/suggested-mission``: a start and an end inside an uploaded scan's tunnel (the
-  best-enclosed free voxel near each end of its longest axis), where a bounding box's mid-line
+  roomiest enclosed voxel of its free space near each end of its longest axis), where a bounding box's mid-line
   may run outside it.
 - ``GET /flights/{id}/series``: the flown track (map frame) read from the flight's ``.tlog``
   while it flies and after; while flying, each sample's distance to the planned path; once
@@ -178,39 +178,57 @@ def _enclosed(occ: np.ndarray) -> np.ndarray:
 
 
 def _suggest(map_id: str, m) -> SuggestedMissionOut:
-    from scipy import ndimage
-
+    """Per cross-section of the map's longest axis, from a metre in from each end towards the
+    middle: the voxels enclosed by walls on their four sides that lie in the map's own free
+    space (``components``: a scan's open ends and the void behind its walls are not free,
+    ``mapping.enclosure``); of those within 2 m past the first cross-section that has one, the
+    one with the most clearance (the map's ``clearance``, what the planner checks); the end in
+    the start's piece of free space. A cross-section's own enclosure alone put the start in a
+    scan's open mouth, which the planner refused ("not in the map's free space")."""
     g = m.grid
     idx = g.occupied_indices()  # dense and sparse grids alike: one cross-section at a time
     axis = int(np.argmax(g.shape))
     others = [i for i in range(3) if i != axis]
     n = g.shape[axis]
 
-    def best_in(k: int) -> tuple[np.ndarray, float] | None:
+    def best_in(k: int, piece: int | None) -> tuple[np.ndarray, float, int] | None:
         sec = np.zeros([g.shape[i] for i in others], bool)
         cut = idx[idx[:, axis] == k]
         sec[cut[:, others[0]], cut[:, others[1]]] = True
-        inside = _enclosed(sec)
-        if not inside.any():
+        cells = np.argwhere(_enclosed(sec))
+        if not len(cells):
             return None
-        room = ndimage.distance_transform_edt(~sec) * np.where(inside, 1.0, 0.0)
-        ij = np.unravel_index(int(np.argmax(room)), room.shape)
-        cell = [int(v) for v in ij]
-        cell.insert(axis, k)
-        return g.index_to_world(np.asarray(cell)), float(room[ij] * g.resolution)
-
-    def search(ks) -> tuple[np.ndarray, float] | None:
-        for k in ks:
-            hit = best_in(k)
-            if hit is not None:
-                return hit
-        return None
+        cells = np.insert(cells, axis, k, axis=1)
+        centres = g.index_to_world(cells)
+        comp = m.components(centres)
+        free = comp != 0 if piece is None else comp == piece
+        if not free.any():
+            return None
+        centres, comp = centres[free], comp[free]
+        room = m.clearance(centres)
+        i = int(np.argmax(room))
+        return centres[i], float(room[i]), int(comp[i])
 
     margin = max(1, int(round(1.0 / g.resolution)))  # a metre in from each end where the map is long enough
+
+    def search(ks, piece: int | None = None) -> tuple[np.ndarray, float, int] | None:
+        """The roomiest voxel within 2 m past the first cross-section that has one (a scan's
+        mouth leaves only its edges free; the middle of the tunnel is a little further in)."""
+        best, last = None, None
+        for k in ks:
+            if last is not None and abs(k - last) > 2 * margin:
+                break
+            hit = best_in(k, piece)
+            if hit is not None and (best is None or hit[1] > best[1]):
+                best = hit
+            if hit is not None and last is None:
+                last = k
+        return best
+
     first = min(margin, n // 4)
     a = search(range(first, n // 2))
-    b = search(range(n - 1 - first, n // 2, -1))
-    if a is None or b is None:  # no enclosed cross-section: the map's centre line, said so
+    b = None if a is None else search(range(n - 1 - first, n // 2, -1), a[2])
+    if a is None or b is None:  # no enclosed free cross-section: the map's centre line, said so
         mid = g.bounds.mean(axis=0)
         lo, hi = mid.copy(), mid.copy()
         lo[axis], hi[axis] = g.bounds[0][axis] + 1, g.bounds[1][axis] - 1
