@@ -6,6 +6,26 @@ export const $ = (id) => document.getElementById(id);
 
 export function token() { return $("token").value.trim(); }
 
+// Where the page keeps the token between loads. An operator's token should not outlive the tab
+// on a shared console: sessionStorage (this tab only, gone when it closes) unless the operator
+// ticks "remember on this device" (localStorage: every tab of this origin, until forgotten).
+const TOKEN_KEY = "corridor-token";
+
+export function storedToken() {
+  const remembered = localStorage.getItem(TOKEN_KEY);
+  return { value: sessionStorage.getItem(TOKEN_KEY) || remembered || "", remembered: remembered !== null };
+}
+
+export function keepToken(value, remember) {
+  sessionStorage.setItem(TOKEN_KEY, value);
+  if (remember) localStorage.setItem(TOKEN_KEY, value); else localStorage.removeItem(TOKEN_KEY);
+}
+
+export function forgetToken() {
+  sessionStorage.removeItem(TOKEN_KEY);
+  localStorage.removeItem(TOKEN_KEY);
+}
+
 export function authHeaders() { return token() ? { Authorization: "Bearer " + token() } : {}; }
 
 // An error the API answered: status, the problem document (RFC 9457) and its sentence.

@@ -3,7 +3,7 @@
 // live-update mechanism (a 1 s poll of the plan being planned and the flight being flown).
 // Server strings reach the page only as text (el(), textContent), never as HTML.
 
-import { $, api, ApiError, NeedsToken, download, fieldErrors, token } from "./api.js";
+import { $, api, ApiError, NeedsToken, download, fieldErrors, forgetToken, keepToken, storedToken, token } from "./api.js";
 import { clearXte, draw3d, drawConvergence, drawXte } from "./plots.js";
 
 const state = {
@@ -595,14 +595,33 @@ async function connect() {
 }
 
 async function tokenChanged() {
-  localStorage.setItem("corridor-token", token());
+  keepToken(token(), $("token-remember").checked);
   $("token").classList.remove("needed");
   if (document.body.dataset.token === "needed") await connect();
 }
 
+// Ticking or unticking "remember" moves the token in or out of localStorage at once.
+function rememberChanged() {
+  if (token()) keepToken(token(), $("token-remember").checked);
+}
+
+// Forgotten in both stores; the field is emptied, so later requests go without it (the next
+// write, or every read on a server whose reads need it, asks for it again).
+function forget() {
+  forgetToken();
+  $("token").value = "";
+  $("token-remember").checked = false;
+  showMessage("the API token is forgotten on this device: enter it again to plan or fly", "info");
+  $("token").focus();
+}
+
 async function init() {
-  $("token").value = localStorage.getItem("corridor-token") || "";
+  const kept = storedToken();
+  $("token").value = kept.value;
+  $("token-remember").checked = kept.remembered;
   $("token").addEventListener("change", guard(tokenChanged));
+  $("token-remember").addEventListener("change", rememberChanged);
+  $("token-forget").addEventListener("click", forget);
   $("plan-select").addEventListener("change", guard((e) => openPlan(e.target.value)));
   for (const id of ["dl-plan", "dl-wpl", "report-png", "track-csv", "tlog"]) $(id).addEventListener("click", guard(download));
   $("map-select").addEventListener("change", guard((e) => selectMap(e.target.value)));
