@@ -40,7 +40,7 @@ def _daemon() -> str | None:
     return None if r.returncode == 0 else f"no Docker daemon reachable: {r.stderr.strip()[:200]}"
 
 
-pytestmark = [pytest.mark.docker, pytest.mark.slow, pytest.mark.timeout(2400),  # a cold build: debootstrap, wheels
+pytestmark = [pytest.mark.docker, pytest.mark.slow, pytest.mark.timeout(4200),  # a cold build (28.6 min measured) + two starts + a plan
               pytest.mark.skipif(_daemon() is not None, reason=str(_daemon()))]
 
 
@@ -54,7 +54,7 @@ def _docker(*args: str, timeout: float = 120, check: bool = True) -> str:
 def _build(*args: str) -> tuple[float, str]:
     """Run build-offline.sh; its per-step timings are printed for the log."""
     t0 = time.monotonic()
-    r = subprocess.run(["bash", str(BUILD), *args], capture_output=True, text=True, timeout=1500,
+    r = subprocess.run(["bash", str(BUILD), *args], capture_output=True, text=True, timeout=2700,
                        env={**os.environ, "PYTHON": os.environ.get("PYTHON", str(ROOT / ".venv" / "bin" / "python"))})
     took = time.monotonic() - t0
     assert r.returncode == 0, f"build-offline.sh {' '.join(args)} failed:\n{r.stdout[-3000:]}\n{r.stderr[-5000:]}"
