@@ -55,11 +55,11 @@ def test_token_kept_for_the_tab_unless_remembered_and_forgotten_on_request(brows
         ctx.on("page", lambda p: p.on("pageerror", lambda e: errors.append(str(e))))
         try:
             first = _tab(ctx, srv.base, "needed")
-            assert not first.is_checked("#token-remember")
             first.fill("#token", srv.token)
             first.press("#token", "Enter")
             first.wait_for_selector("body[data-ready='1']")
             assert _stores(first) == (srv.token, None)  # this tab only: nothing in localStorage
+            assert not first.is_checked("#token-remember")  # not remembered unless asked
 
             first.reload()  # the same tab keeps it: no question after a reload
             first.wait_for_selector("body[data-ready='1']")
