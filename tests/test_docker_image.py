@@ -40,7 +40,8 @@ def _daemon() -> str | None:
     return None if r.returncode == 0 else f"no Docker daemon reachable: {r.stderr.strip()[:200]}"
 
 
-pytestmark = [pytest.mark.docker, pytest.mark.slow, pytest.mark.timeout(4200),  # a cold build (28.6 min measured) + two starts + a plan
+# the limit: a cold build (28.6 min measured) + two starts + a plan
+pytestmark = [pytest.mark.docker, pytest.mark.slow, pytest.mark.timeout(4200),
               pytest.mark.skipif(_daemon() is not None, reason=str(_daemon()))]
 
 

@@ -56,7 +56,7 @@ def browser():
 
 def _open(browser, server, width=1400, height=900, token=True):
     ctx = browser.new_context(viewport={"width": width, "height": height}, accept_downloads=True)
-    ctx.set_default_timeout(int(100_000 * WAIT_FACTOR))  # any action: loading plotly takes over 30 s on a shared machine
+    ctx.set_default_timeout(int(100_000 * WAIT_FACTOR))  # any action (plotly's load: 30+ s on a shared machine)
     ctx.set_default_navigation_timeout(LOAD_MS)
     pg = ctx.new_page()
     pg.foreign, pg.errors, pg.console, pg.responses = [], [], [], []
@@ -433,7 +433,8 @@ def test_11_uploaded_map_points_inside_the_tunnel_and_camera_reset(page, server,
     assert "created" in _text(page, "#message"), (_text(page, "#message"), page.console)
     _wait(page, "(document.getElementById('points-table').tBodies[0].rows.length === 2 && "
                 "document.getElementById('scene3d').layout.scene.xaxis.range[1] > 19) || "
-                "(m => !m.hidden && m.className !== 'info')(document.getElementById('message'))", "the new map drawn", 120)
+                "(m => !m.hidden && m.className !== 'info')(document.getElementById('message'))",
+          "the new map drawn", 120)
     assert page.get_attribute("#message", "class") == "info" or page.is_hidden("#message"), _text(page, "#message")
     map_id = page.input_value("#map-select")
     assert map_id.startswith("map-")
@@ -451,7 +452,8 @@ def test_11_uploaded_map_points_inside_the_tunnel_and_camera_reset(page, server,
     page.fill("#waypoints", "3")
     page.click("#plan-btn")
     # the plan's end, or its refusal or failure (said in the status): either ends the wait
-    _wait(page, "(t => /: (done|failed|cancelled)|not planned/.test(t))(document.getElementById('plan-status').textContent)",
+    _wait(page, "(t => /: (done|failed|cancelled)|not planned/.test(t))"
+                "(document.getElementById('plan-status').textContent)",
           "the plan's end", 240)
     assert ": done" in _text(page, "#plan-status"), (_text(page, "#plan-status"), _text(page, "#points-error"),
                                                      _text(page, "#message"))
