@@ -16,13 +16,14 @@ differentiable, nothing else:
 
 Samples sit at the midpoints of M equal pieces of every segment (M from the starting path,
 pieces of at most half a voxel), weighted by their length, as the cost integrates per metre.
-``refine_leg`` minimises it with L-BFGS (``lbfgs``) over the waypoint coordinates (bounded by
+``refine_leg`` minimises it with scipy's L-BFGS-B (``lbfgs``) over the waypoint coordinates (bounded by
 the leg's region box) from a start path, and returns the result only if the *true* cost
 (``LegProblem.evaluate``) is lower than the start's: the cost the product reports and compares
 stays the paper's.
 """
 from __future__ import annotations
 
+import functools
 import math
 from dataclasses import dataclass
 
@@ -86,6 +87,51 @@ def _trilinear(field, shape, strides, bricked, btab, bstr, origin, res, X, val, 
         grad[s, 2] = dz / res
 
 
+@_jit
+def _clearance_terms(P, S, L, Ls, t, field, shape, strides, bricked, btab, bstr, origin, res,
+                     l, r, q, k2, kr, kq, gP, gS):
+    """F2 + the required-clearance and violation penalties, integrated over the samples at
+    fractions ``t`` of every segment S_j = P_j+1 - P_j (weight L_j / M each), on the trilinear
+    clearance; adds d/dP (through the sample positions) to ``gP`` and d/dS (positions and
+    weights) to ``gS``. One pass per sample: the numpy version of these lines was most of a
+    plan's CPU time (thousands of small array operations per leg)."""
+    M = t.shape[0]
+    X = np.empty((1, 3))
+    val = np.empty(1)
+    grad = np.empty((1, 3))
+    half = 0.5 * res
+    F = 0.0
+    for j in range(S.shape[0]):
+        h = L[j] / M
+        phis = 0.0
+        for i in range(M):
+            for d in range(3):
+                X[0, d] = P[j, d] + t[i] * S[j, d]
+            _trilinear(field, shape, strides, bricked, btab, bstr, origin, res, X, val, grad)
+            c = val[0] - half
+            phi = 0.0
+            dphi = 0.0
+            if c < l:
+                phi += k2 * (l - c)
+                dphi -= k2
+            if c < r:
+                phi += kr * (r - c)
+                dphi -= kr
+            if q >= 0.0 and c < q:
+                phi += kq * (q - c)
+                dphi -= kq
+            phis += phi
+            if dphi != 0.0:
+                for d in range(3):
+                    gx = dphi * h * grad[0, d]
+                    gP[j, d] += gx
+                    gS[j, d] += gx * t[i]
+        F += phis * h
+        for d in range(3):
+            gS[j, d] += phis / M * S[j, d] / Ls[j]
+    return F
+
+
 @dataclass
 class Refined:
     w: np.ndarray  # (N, 3) waypoints: the refined path, or the start if refining did not lower the cost
@@ -143,22 +189,11 @@ class SmoothLeg:
         F = self.b1 * float(L.sum())
         gS += self.b1 * S / Ls[:, None]
         # F2, required clearance, violation: samples at midpoints of M pieces per segment
-        X = P[:-1, None, :] + self.t[None, :, None] * S[:, None, :]  # (N+1, M, 3)
-        c, gc = self.clearance_grad(X.reshape(-1, 3))
-        c = c.reshape(len(S), self.M)
-        gc = gc.reshape(len(S), self.M, 3)
-        phi = self.k2 * np.maximum(self.l - c, 0.0) + self.kr * np.maximum(self.r - c, 0.0)
-        dphi = -self.k2 * (c < self.l) - self.kr * (c < self.r)
-        if self.q is not None:
-            phi = phi + self.kq * np.maximum(self.q - c, 0.0)
-            dphi = dphi - self.kq * (c < self.q)
-        h = L / self.M  # weight of a sample
-        F += float((phi.sum(1) * h).sum())
-        # d/dP through the sample positions, d/dS through the weights
-        gX = (dphi * h[:, None])[..., None] * gc  # (N+1, M, 3)
-        gP[:-1] += gX.sum(1)
-        gS += (gX * self.t[None, :, None]).sum(1)
-        gS += (phi.sum(1) / self.M)[:, None] * S / Ls[:, None]
+        bt = leg._btab3
+        F += _clearance_terms(P, S, L, Ls, self.t, leg._field, leg._shape, leg._strides, bt is not None,
+                              _EMPTY_TABLE if bt is None else bt.ravel(), _EMPTY_STR if bt is None else leg._bstr,
+                              leg._origin, self.res, self.l, self.r, -1.0 if self.q is None else self.q,
+                              self.k2, self.kr, self.kq, gP, gS)
         # F3
         dirs = [S]
         if leg.prev_dir is not None:
@@ -177,84 +212,74 @@ class SmoothLeg:
 
     def _angles(self, D: np.ndarray) -> tuple[float, np.ndarray]:
         """b3 (a1 sum of horizontal turns + a2 sum of climb-angle changes) of direction vectors D
-        (K, 3), smoothed, and its gradient (K, 3)."""
-        u, v = D[:-1, :2], D[1:, :2]
-        cr = u[:, 0] * v[:, 1] - u[:, 1] * v[:, 0]
-        dt = (u * v).sum(1)
-        s = np.sqrt(cr * cr + _EPS * _EPS)
+        (K, 3), smoothed, and its gradient (K, 3) (``_angle_terms``)."""
+        g = np.zeros_like(D)
+        return _angle_terms(np.ascontiguousarray(D), self.ta, self.ca, g), g
+
+
+@_jit
+def _angle_terms(D, ta, ca, g):
+    """``SmoothLeg._angles`` in one compiled pass over the joints (adds the gradient to ``g``)."""
+    K = D.shape[0]
+    total = 0.0
+    for j in range(K - 1):  # horizontal turns between D[j] and D[j+1]
+        ux, uy, vx, vy = D[j, 0], D[j, 1], D[j + 1, 0], D[j + 1, 1]
+        cr = ux * vy - uy * vx
+        dt = ux * vx + uy * vy
+        s = math.sqrt(cr * cr + _EPS * _EPS)
         den = s * s + dt * dt
-        turn = np.arctan2(s, dt)
+        total += ta * math.atan2(s, dt)
         dth_ds = dt / den
         dth_ddt = -s / den
-        ds_dcr = cr / s
-        g = np.zeros_like(D)
-        a = dth_ds * ds_dcr
-        g[:-1, 0] += self.ta * (a * v[:, 1] + dth_ddt * v[:, 0])
-        g[:-1, 1] += self.ta * (-a * v[:, 0] + dth_ddt * v[:, 1])
-        g[1:, 0] += self.ta * (-a * u[:, 1] + dth_ddt * u[:, 0])
-        g[1:, 1] += self.ta * (a * u[:, 0] + dth_ddt * u[:, 1])
-        hl = np.sqrt(D[:, 0] ** 2 + D[:, 1] ** 2 + 1e-18)
-        dz = D[:, 2]
-        psi = np.arctan2(dz, hl)
+        a = dth_ds * cr / s
+        g[j, 0] += ta * (a * vy + dth_ddt * vx)
+        g[j, 1] += ta * (-a * vx + dth_ddt * vy)
+        g[j + 1, 0] += ta * (-a * uy + dth_ddt * ux)
+        g[j + 1, 1] += ta * (a * ux + dth_ddt * uy)
+    psi = np.empty(K)
+    dpsi = np.empty((K, 3))
+    for j in range(K):  # climb angles and their gradients
+        hl = math.sqrt(D[j, 0] ** 2 + D[j, 1] ** 2 + 1e-18)
+        dz = D[j, 2]
+        psi[j] = math.atan2(dz, hl)
         Dd = hl * hl + dz * dz + 1e-18
-        dpsi = np.stack([-dz / Dd * D[:, 0] / hl, -dz / Dd * D[:, 1] / hl, hl / Dd], 1)
-        dlt = np.diff(psi)
-        sm = np.sqrt(dlt * dlt + _EPS * _EPS)
+        dpsi[j, 0] = -dz / Dd * D[j, 0] / hl
+        dpsi[j, 1] = -dz / Dd * D[j, 1] / hl
+        dpsi[j, 2] = hl / Dd
+    for j in range(K - 1):
+        dlt = psi[j + 1] - psi[j]
+        sm = math.sqrt(dlt * dlt + _EPS * _EPS)
+        total += ca * sm
         dsm = dlt / sm
-        g[1:] += self.ca * dsm[:, None] * dpsi[1:]
-        g[:-1] -= self.ca * dsm[:, None] * dpsi[:-1]
-        return float(self.ta * turn.sum() + self.ca * sm.sum()), g
+        for d in range(3):
+            g[j + 1, d] += ca * dsm * dpsi[j + 1, d]
+            g[j, d] -= ca * dsm * dpsi[j, d]
+    return total
 
 
 def lbfgs(fun, x0: np.ndarray, lo: np.ndarray, hi: np.ndarray, max_iterations: int = 150,
-          memory: int = 8, tol: float = 1e-7) -> tuple[np.ndarray, float]:
-    """Minimise ``fun`` (x -> (value, gradient)) from ``x0`` within the box [lo, hi]: L-BFGS
-    (two-loop recursion) with a backtracking Armijo line search on the projected step.
+          tol: float = 1e-7) -> tuple[np.ndarray, float]:
+    """Minimise ``fun`` (x -> (value, gradient)) from ``x0`` within the box [lo, hi] with
+    ``scipy.optimize.minimize(method="L-BFGS-B")``.
 
-    Written here rather than ``scipy.optimize.minimize(method="L-BFGS-B")`` because scipy's
-    goes through BLAS calls that OpenBLAS runs multi-threaded: on this 75-variable problem it
-    spent 12 times the CPU of a single thread (measured: 4.5 s against 0.36 s for 20 runs), and a
-    plan must fit in one core's second."""
-    x = np.clip(np.asarray(x0, dtype=np.float64), lo, hi)
-    f, g = fun(x)
-    S: list[np.ndarray] = []
-    Y: list[np.ndarray] = []
-    for _ in range(int(max_iterations)):
-        q = g.copy()
-        alphas = []
-        for s_, y_ in zip(reversed(S), reversed(Y)):
-            a = float(s_ @ q) / float(y_ @ s_)
-            alphas.append(a)
-            q -= a * y_
-        if S:
-            q *= float(S[-1] @ Y[-1]) / float(Y[-1] @ Y[-1])
-        for (s_, y_), a in zip(zip(S, Y), reversed(alphas)):
-            q += (a - float(y_ @ q) / float(y_ @ s_)) * s_
-        d = -q
-        if float(d @ g) >= 0:  # not a descent direction: restart from the gradient
-            d, S, Y = -g, [], []
-        step, moved = 1.0, False
-        for _ in range(20):
-            xn = np.clip(x + step * d, lo, hi)
-            fn, gn = fun(xn)
-            if fn <= f + 1e-4 * float(g @ (xn - x)):
-                moved = True
-                break
-            step *= 0.5
-        if not moved:
-            break
-        sv, yv = xn - x, gn - g
-        if float(sv @ yv) > 1e-12:
-            S.append(sv)
-            Y.append(yv)
-            if len(S) > memory:
-                S.pop(0)
-                Y.pop(0)
-        done = f - fn <= tol * max(1.0, abs(f))
-        x, f, g = xn, fn, gn
-        if done:
-            break
-    return x, f
+    BLAS is limited to one thread around the call (``threadpoolctl``): on this 75-variable
+    problem OpenBLAS's thread pool spent 12 times the CPU of one thread (4.5 s against 0.36 s
+    for 20 runs, measured before the limit), and a plan must fit in one core's second."""
+    from scipy.optimize import minimize
+
+    x0 = np.clip(np.asarray(x0, dtype=np.float64), lo, hi)
+    with _blas_controller().limit(limits=1, user_api="blas"):
+        res = minimize(fun, x0, jac=True, method="L-BFGS-B", bounds=list(zip(lo, hi)),
+                       options={"maxiter": int(max_iterations), "ftol": tol, "gtol": 1e-9, "maxcor": 8})
+    return np.asarray(res.x, dtype=np.float64), float(res.fun)
+
+
+@functools.cache
+def _blas_controller():
+    """One ``threadpoolctl.ThreadpoolController`` per process (it scans the loaded libraries once)."""
+    from threadpoolctl import ThreadpoolController
+
+    return ThreadpoolController()
 
 
 #: clearance margins (in voxels) the smooth cost is minimised with, the best true cost kept: the
