@@ -289,11 +289,13 @@ def _blas_controller():
 MARGINS_VOXELS = (0.0, 0.4)
 
 
-def refine_leg(leg: LegProblem, start: np.ndarray, max_iterations: int = 120,
+def refine_leg(leg: LegProblem, start: np.ndarray, max_iterations: int = 300,
                margins: tuple[float, ...] | None = None) -> Refined:
-    """L-BFGS (``lbfgs``) on ``SmoothLeg`` from ``start`` (N, 3), once per margin of ``margins``
+    """L-BFGS-B (``lbfgs``) on ``SmoothLeg`` from ``start`` (N, 3), once per margin of ``margins``
     (metres; default ``MARGINS_VOXELS`` of the leg's voxel); the lowest true cost, if it is lower
-    than the start's."""
+    than the start's. ``max_iterations`` 300: at 120 the legs of the zig-zag duct still hit the
+    limit unconverged (plan 26.89 against 24.96 at 300, ``benchmarks/bench_planner_quality.py``);
+    the other catalogue corridors converge before 120 (same cost at both)."""
     w0 = np.asarray(start, dtype=np.float64).reshape(leg.n_waypoints, 3)
     c0 = float(leg.evaluate(w0[None])[0])
     best_w, best_c, evals = w0, c0, 0
