@@ -225,12 +225,18 @@ def _smooth(m, poly: np.ndarray, thr: float, step: float, rounds: int = 4, sweep
     return _drop_redundant(m, p, thr, step)
 
 
-def _build_graph(m, thr: float, f: int, seed_points: np.ndarray, box: tuple | None = None) -> _Graph:
+def _build_graph(m, thr: float, f: int, seed_points: np.ndarray, box: tuple | None = None,
+                 relax: list | None = None, relaxed_thr: float | None = None) -> _Graph:
     """26-connected graph of free coarse cells in the components that contain the cells within two
-    cells of ``seed_points`` (K, 3) metres; ``box`` crops the search to fine index corners (lo, hi)."""
-    free = _block_min_clearance(m, f, box) >= thr
+    cells of ``seed_points`` (K, 3) metres; ``box`` crops the search to fine index corners (lo, hi).
+    ``relax``: (point, radius) pairs within which a cell is free at ``relaxed_thr`` (an end point
+    that is itself closer than ``thr``: the rest of the leg keeps ``thr``)."""
+    bmc = _block_min_clearance(m, f, box)
+    free = bmc >= thr
     h = m.resolution * f
     origin = m.origin + (0 if box is None else np.asarray(box[0]) * m.resolution)
+    for p, rad in relax or []:
+        free |= (bmc >= relaxed_thr) & _cells_within(origin, h, bmc.shape, p, rad)
     seeds = np.floor((seed_points - origin) / h).astype(np.int64)
     ring = np.stack(np.meshgrid(*(np.arange(-2, 3),) * 3, indexing="ij"), -1).reshape(-1, 3)
     seeds = (seeds[:, None, :] + ring[None]).reshape(-1, 3)
@@ -265,6 +271,13 @@ def _build_graph(m, thr: float, f: int, seed_points: np.ndarray, box: tuple | No
     return _Graph(f, h, origin, shape, node_of, cells, mat)
 
 
+def _cells_within(origin: np.ndarray, h: float, shape: tuple, p: np.ndarray, rad: float) -> np.ndarray:
+    """Mask of the coarse cells (size ``h``, grid ``shape`` from ``origin``) whose centre lies
+    within ``rad`` metres of ``p``."""
+    axes = [origin[i] + (np.arange(shape[i]) + 0.5) * h - p[i] for i in range(3)]
+    return (axes[0][:, None, None] ** 2 + axes[1][None, :, None] ** 2 + axes[2][None, None, :] ** 2) < rad * rad
+
+
 def _attach(m, g: _Graph, p: np.ndarray, thr: float, step: float, radius: int = 3) -> int:
     """Graph node for a fixed point: its own coarse cell if free, else the nearest free cell within
     ``radius`` cells that the point sees in a straight clear line; -1 if none."""
@@ -286,13 +299,23 @@ def _attach(m, g: _Graph, p: np.ndarray, thr: float, step: float, radius: int = 
 
 
 def _solve_legs(m, fixed: np.ndarray, legs: list[int], thr: float, f: int,
-                box: tuple | None = None) -> dict[int, LegReference]:
+                box: tuple | None = None, relaxed_thr: float | None = None) -> dict[int, LegReference]:
+    """Dijkstra + smoothing per leg at clearance ``thr``. ``relaxed_thr``: an end point closer
+    than ``thr`` to an obstacle may be left and reached at ``relaxed_thr`` within
+    ``NEAR_END_SAFETY_FACTOR`` x ``thr`` of itself (the rest of the leg keeps ``thr``)."""
     step = 0.25 * m.resolution
     pts = np.concatenate([fixed[legs], fixed[np.asarray(legs) + 1]])
-    g = _build_graph(m, thr, f, pts, box)
+    tight = ([] if relaxed_thr is None else
+             [p for p in pts if float(m.clearance(p[None])[0]) < thr])
+    relax = [(p, NEAR_END_SAFETY_FACTOR * thr) for p in tight]
+    g = _build_graph(m, thr, f, pts, box, relax, relaxed_thr)
     out: dict[int, LegReference] = {}
-    src = {k: _attach(m, g, fixed[k], thr, step) if g.matrix is not None else -1 for k in legs}
-    dst = {k: _attach(m, g, fixed[k + 1], thr, step) if g.matrix is not None else -1 for k in legs}
+
+    def need(p: np.ndarray) -> float:
+        return relaxed_thr if relaxed_thr is not None and any(np.array_equal(p, t) for t in tight) else thr
+
+    src = {k: _attach(m, g, fixed[k], need(fixed[k]), step) if g.matrix is not None else -1 for k in legs}
+    dst = {k: _attach(m, g, fixed[k + 1], need(fixed[k + 1]), step) if g.matrix is not None else -1 for k in legs}
     run = [k for k in legs if src[k] >= 0 and dst[k] >= 0]
     for k in legs:
         if k not in run:
@@ -364,6 +387,12 @@ def leg_reference_paths(map, fixed_points, safety_distance: float, uav_radius: f
     at_radius = _solve_legs(map, fixed, failed, r, f) if failed and r < l else {}
     for k in failed:
         why = res[k].note
+        near = _near_end_relaxed(map, fixed, k, l, r, f)
+        if near is not None:
+            res[k] = near
+            res[k].note = why + (f"; at the UAV radius {r:g} m only within {NEAR_END_SAFETY_FACTOR * l:g} m of the "
+                                 "end point(s) closer than the safety distance")
+            continue
         # A passage narrower than a coarse cell's worth of margin: fine grid, cropped around the
         # leg (the UAV-radius path's box, or the end points' box, grown by a margin).
         guide = at_radius.get(k)
@@ -382,6 +411,22 @@ def leg_reference_paths(map, fixed_points, safety_distance: float, uav_radius: f
         res[k].note = why + (f"; not joined at the safety distance, searched at the UAV radius {r:g} m"
                              if res[k].length is not None else "; no path at the UAV radius either")
     return [res[k] for k in range(n_legs)]
+
+
+def _near_end_relaxed(m, fixed: np.ndarray, k: int, l: float, r: float, f: int) -> LegReference | None:
+    """Leg ``k`` at the safety distance ``l`` except near an end point that is itself closer than
+    ``l`` (there: the UAV radius ``r``), in the leg's region on the fine grid; None when no end
+    point is that close or the ends are not joined so (issue 17: the whole leg hugged walls at
+    ``r`` because one end point had 0.498 m where 0.5 m was asked)."""
+    if r >= l or all(float(c) >= l for c in m.clearance(fixed[k:k + 2])):
+        return None
+    chord = float(np.linalg.norm(fixed[k + 1] - fixed[k]))
+    box = _crop_box(m, fixed[k:k + 2], margin=leg_margin(chord))
+    for ff in dict.fromkeys((f, 1)):
+        ref = _solve_legs(m, fixed, [k], l, ff, box, relaxed_thr=r)[k]
+        if ref.length is not None:
+            return ref
+    return None
 
 
 def leg_margin(chord: float) -> float:
