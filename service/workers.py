@@ -294,6 +294,27 @@ class LocalBackend:
 # Ray
 
 
+#: starts of a local Ray whose raylet did not register with its GCS in Ray's fixed 30 s
+LOCAL_RAY_STARTS = 3
+
+
+def _start_local_ray(ray, workers: int, kw: dict) -> None:
+    """``ray.init`` of a Ray for this machine alone, started again (``LOCAL_RAY_STARTS`` in all)
+    when its raylet did not register with the GCS within the 30 s Ray waits (a hard-coded wait in
+    ``ray._private.node``; on a loaded 2-core machine the raylet starting beside the GCS and the
+    service's own start-up can take longer, and the service then exited with 3 at start:
+    tests/test_service_ray.py's flake). Any other error is raised at once."""
+    for attempt in range(1, LOCAL_RAY_STARTS + 1):
+        try:
+            ray.init(num_cpus=workers, _node_ip_address="127.0.0.1", **kw)
+            return
+        except Exception as exc:
+            if "timed out during startup" not in str(exc) or attempt == LOCAL_RAY_STARTS:
+                raise
+            log.warning("local Ray start %d of %d: %s; starting it again", attempt, LOCAL_RAY_STARTS, exc)
+            ray.shutdown()
+
+
 class RayBackend:
     """The same jobs as Ray tasks, for when one machine is not enough: ``address=None`` starts
     a local Ray with ``workers`` CPUs; ``"auto"`` or ``"ray://head:10001"`` joins a cluster.
@@ -324,7 +345,7 @@ class RayBackend:
             if address:
                 ray.init(address=address, **kw)
             else:  # a Ray for this machine alone: on loopback, not the interface address Ray would pick
-                ray.init(num_cpus=int(workers), _node_ip_address="127.0.0.1", **kw)
+                _start_local_ray(ray, int(workers), kw)
         self.configured = int(workers)
         self._remote = ray.remote(num_cpus=1, max_retries=0)(_ray_task)
         self._nice = nice
