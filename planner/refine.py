@@ -269,7 +269,7 @@ def lbfgs(fun, x0: np.ndarray, lo: np.ndarray, hi: np.ndarray, max_iterations: i
 
     x0 = np.clip(np.asarray(x0, dtype=np.float64), lo, hi)
     with _blas_controller().limit(limits=1, user_api="blas"):
-        res = minimize(fun, x0, jac=True, method="L-BFGS-B", bounds=list(zip(lo, hi)),
+        res = minimize(fun, x0, jac=True, method="L-BFGS-B", bounds=list(zip(lo, hi, strict=True)),
                        options={"maxiter": int(max_iterations), "ftol": tol, "gtol": 1e-9, "maxcor": 8})
     return np.asarray(res.x, dtype=np.float64), float(res.fun)
 

@@ -15,8 +15,18 @@ import pytest
 
 from mapping import Map
 from mapping.loaders import remove_dust
-from mapping.scan_corridors import (Piece, ScanCorridor, _axis, _cut_holes, _dust, _finish, _perimeter, _sweep,
-                                    _tube_along, round_section)
+from mapping.scan_corridors import (
+    Piece,
+    ScanCorridor,
+    _axis,
+    _cut_holes,
+    _dust,
+    _finish,
+    _perimeter,
+    _sweep,
+    _tube_along,
+    round_section,
+)
 from planner import RouteProblem, plan_route
 
 pytest.importorskip("cma")

@@ -33,7 +33,7 @@ from flight.tlog import read_tlog
 from planner.lower_bound import cached_reference_paths
 from service.dependencies import get_maps, get_store
 from service.routers.plans import done_plan
-from service.schemas import ERRORS
+from service.schemas import ERRORS, PlanSpec
 
 router = APIRouter()
 
@@ -101,17 +101,17 @@ async def plan_reference(plan_id: str, store=Depends(get_store), maps=Depends(ge
 
 
 def _reference(row: dict, maps) -> ReferenceOut:
-    """The reference paths the plan's job searched (stored with its result); a plan stored
-    before results carried them has them searched now."""
+    """The reference paths the plan's job searched and stored with its result; a plan stored
+    before results carried them has them searched now (on its stored spec)."""
     stored = (row.get("result") or {}).get("reference")
     if stored is None:
-        spec = row["request"]
+        spec = PlanSpec.model_validate(row["request"])
         try:
             m = maps.load(row["map_id"])
         except KeyError:
             raise HTTPException(404, f"map {row['map_id']!r} of plan {row['id']!r} is gone") from None
-        stored = [r.as_dict() for r in cached_reference_paths(m, np.asarray(spec["fixed_points"], float),
-                                                               float(spec["safety_distance"]), float(spec["uav_radius"]))]
+        stored = [r.as_dict() for r in cached_reference_paths(m, np.asarray(spec.fixed_points, float),
+                                                               spec.safety_distance, spec.uav_radius)]
     legs = [LegReferenceOut(index=k, length=r["length"], clearance_used=r["clearance_used"], note=r.get("note") or "",
                             path=np.round(np.asarray(r["path"], float).reshape(-1, 3), 3).tolist())
             for k, r in enumerate(stored)]
@@ -122,7 +122,7 @@ def _reference(row: dict, maps) -> ReferenceOut:
 def _polyline_distance(points: np.ndarray, line: np.ndarray) -> np.ndarray:
     """Distance of each point to the polyline ``line`` ((N, 3)), metres."""
     best = np.full(len(points), np.inf)
-    for a, b in zip(line[:-1], line[1:]):
+    for a, b in zip(line[:-1], line[1:], strict=False):
         ab = b - a
         u = np.clip(((points - a) @ ab) / max(float(ab @ ab), 1e-12), 0.0, 1.0)
         best = np.minimum(best, np.linalg.norm(points - (a + u[:, None] * ab), axis=1))
@@ -237,7 +237,7 @@ SERIES_FILE = "series.json"  # a done flight's whole series, computed once; ever
 def _series(row: dict, store, maps, max_points: int) -> SeriesOut:
     fid, status = row["id"], row["status"]
     d = Path(row["out_dir"]) if row.get("out_dir") else None
-    empty = dict(flight_id=fid, status=status, complete=False, flown=[])
+    empty = {"flight_id": fid, "status": status, "complete": False, "flown": []}
     if d is None or not (d / "flight.tlog").is_file():
         return SeriesOut(**empty, note="no telemetry recorded yet")
     if status == "done":
@@ -341,7 +341,7 @@ def _live_series(row: dict, plan: dict, m, d: Path, max_points: int) -> SeriesOu
     """The track so far, read from the tlog the flight is writing (a partial last message is
     skipped by pymavlink's robust parsing)."""
 
-    base = dict(flight_id=row["id"], status=row["status"], complete=False)
+    base = {"flight_id": row["id"], "status": row["status"], "complete": False}
     try:
         fl = read_tlog(d / "flight.tlog")
         mission, _, _ = load_mission_for_replay(plan["result"], fl, map=m, profile=_profile(row))
