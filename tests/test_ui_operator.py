@@ -71,8 +71,10 @@ def _open(browser, server, width=1400, height=900, token=True):
     pg.on("pageerror", lambda e: pg.errors.append(str(e)))
     pg.on("console", lambda m: pg.console.append(f"{m.type}: {m.text}"))
     pg.on("response", lambda r: pg.responses.append(r))
-    if token:  # as an operator who entered it before in this tab (the page keeps it in sessionStorage)
-        pg.add_init_script(f"sessionStorage.setItem('corridor-token', {json.dumps(server.token)})")
+    if token:  # as an operator who entered it before in this tab (the page keeps it in sessionStorage;
+        # localStorage too, where a page before the token-per-tab change looks: docs/ui-fails-before-fix.md)
+        tok = json.dumps(server.token)
+        pg.add_init_script(f"sessionStorage.setItem('corridor-token', {tok}); localStorage.setItem('corridor-token', {tok})")
     pg.goto(server.base + "/")
     pg.wait_for_selector("body[data-ready='1']", timeout=LOAD_MS)
     return ctx, pg
@@ -162,10 +164,19 @@ def flown1(server, plan1) -> dict:
 
 
 def _open_plan(pg, plan_id: str) -> None:
+    """Open a plan from the list and wait until the page says it is done and has drawn its 3-D
+    view. Only that: a test of one defect must not stop at another's fix (the obstacle trace is
+    test_04's, ``_wait_obstacles``), so each test fails at its own assertion on a page without it."""
     _wait(pg, "id => [...document.querySelectorAll('#plan-select option')].some(o => o.value === id)",
           "the plan in the list", 60, plan_id)
     pg.select_option("#plan-select", plan_id)
     _wait_text(pg, "#plan-status", f"plan {plan_id}: done", 120)
+    _wait(pg, "(document.getElementById('scene3d').data || []).some(t => /path/i.test(t.name || ''))",
+          "the planned path drawn in 3-D", 120)
+
+
+def _wait_obstacles(pg) -> None:
+    """The obstacles near the path drawn as their own trace (defect 4), after the rest of the view."""
     _wait(pg, "document.getElementById('scene3d').data.some(t => (t.name || '').startsWith('obstacles within'))",
           "the obstacles near the path drawn", 120)
 
@@ -267,6 +278,7 @@ def test_04_obstacles_near_the_path_at_full_density_and_scaling_stated(page, ser
     from mapping.scenes import load_scene
 
     _open_plan(page, plan1["id"])
+    _wait_obstacles(page)
     g = load_scene("scene1").map.grid
     centres = g.index_to_world(g.occupied_indices())
     near = int((_polyline_distance(centres, np.asarray(plan1["result"]["waypoints"])) <= 1.0).sum())
