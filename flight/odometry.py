@@ -24,6 +24,7 @@ and why; ``flight.run`` turns it into the flight's end.
 """
 from __future__ import annotations
 
+import os
 import pickle
 import select
 import shutil
@@ -416,7 +417,7 @@ class FeedProcess:
 
         cmd = [sys.executable, "-m", "flight.odometry", "--instance", str(self.instance), "--model",
                self.model.model_dump_json(), "--state", str(self._dir / "state.pickle"), "--ready",
-               str(self._dir / "ready")] + ([] if self.send else ["--record-only"])
+               str(self._dir / "ready"), "--parent-pid", str(os.getpid())] + ([] if self.send else ["--record-only"])
         with open(self._dir / "stderr.txt", "wb") as err:
             self.proc = subprocess.Popen(cmd, cwd=Path(__file__).resolve().parents[1], stdin=subprocess.DEVNULL,
                                          stdout=subprocess.DEVNULL, stderr=err, preexec_fn=raise_priority)
@@ -472,19 +473,35 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--state", required=True, help="where to write the record at the end")
     ap.add_argument("--ready", required=True, help="a file created once the link is bound")
     ap.add_argument("--record-only", action="store_true", help="record truth and estimate, send nothing (GPS flights)")
+    ap.add_argument("--parent-pid", type=int, default=None,
+                    help="end when this process is gone (a flight killed without stopping its feed)")
     args = ap.parse_args(argv)
     done = threading.Event()
     signal.signal(signal.SIGTERM, lambda *_: done.set())
     feed = OdometryFeed(args.instance, OdometryErrorModel.model_validate_json(args.model), send=not args.record_only)
     feed.start()
     Path(args.ready).touch()
-    while not done.wait(0.5):
+    # a feed that outlives its flight keeps the instance's port: the next PX4 on that instance
+    # then cannot start its feed ("Address already in use"), so it ends with its parent
+    while not done.wait(0.5) and _alive(args.parent_pid):
         pass
     feed.stop()
     tmp = Path(args.state + ".tmp")
     tmp.write_bytes(pickle.dumps(feed.state()))
     tmp.replace(args.state)
     return 0
+
+
+def _alive(pid: int | None) -> bool:
+    if pid is None:
+        return True
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except PermissionError:
+        return True
+    return True
 
 
 def _armed_seconds(log: _Log) -> float | None:

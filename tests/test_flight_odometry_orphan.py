@@ -1,0 +1,41 @@
+"""The odometry feed's process ends with the flight that started it: one left behind by a killed
+flight kept its PX4 instance's port, and the next PX4 flight on that instance failed to start its
+feed ("Address already in use")."""
+from __future__ import annotations
+
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def test_the_feed_ends_when_its_parent_is_killed(tmp_path):
+    # a parent process that starts the feed (as a flight does) and is then killed with SIGKILL
+    parent = subprocess.Popen(
+        [sys.executable, "-c",
+         "import subprocess, sys, time; "
+         f"p = subprocess.Popen([sys.executable, '-m', 'flight.odometry', '--instance', '7', '--model', '{{}}', "
+         f"'--state', '{tmp_path}/state', '--ready', '{tmp_path}/ready', '--record-only', "
+         "'--parent-pid', str(__import__('os').getpid())]); "
+         "print(p.pid, flush=True); time.sleep(600)"],
+        cwd=ROOT, stdout=subprocess.PIPE, text=True)
+    feed_pid = int(parent.stdout.readline())
+    deadline = time.monotonic() + 60
+    while not (tmp_path / "ready").exists():
+        assert time.monotonic() < deadline, "the feed did not start"
+        time.sleep(0.1)
+    parent.kill()
+    parent.wait()
+    deadline = time.monotonic() + 20
+    while Path(f"/proc/{feed_pid}").exists() and "Z" not in _state(feed_pid):
+        assert time.monotonic() < deadline, "the feed outlived its killed parent"
+        time.sleep(0.2)
+
+
+def _state(pid: int) -> str:
+    try:
+        return Path(f"/proc/{pid}/stat").read_text().split(") ")[1][0]
+    except (OSError, IndexError):
+        return "Z"
