@@ -60,7 +60,7 @@ from flight.identity import SIH_PARAM, VehicleIdentity
 from flight.mavlink_proxy import MavlinkProxy
 from flight.mission import Mission
 from flight.mission_items import items_equal
-from flight.recorder import RAW_MESSAGES, StallWatch, TrackRecorder
+from flight.recorder import LANDING, RAW_MESSAGES, StallWatch, TrackRecorder
 from flight.recorder import enum_label as enum_name
 from flight.track import Track
 
@@ -71,6 +71,9 @@ PX4_MISSION_MODE = (4 << 16) | (4 << 24)
 READINESS_POLL_S = 0.2
 #: a land command whose ACK never came is sent this many times in all
 LAND_ATTEMPTS = 3
+#: ...and for this long at least (wall s): a Stop on a loaded machine (a real-time PX4 beside the
+#: built-in vehicle and a browser) saw three lost in 6 s while the vehicle flew on
+LAND_COMMAND_BUDGET_S = 30.0
 #: below this clock rate (vehicle time per wall time) a timeout's error says the vehicle ran slow
 SLOW_CLOCK_RATE = 0.8
 #: HIL_STATE_QUATERNION every 50 ms (20 Hz, the rate the position is asked for)
@@ -476,22 +479,27 @@ class FlightSession:
         """Command a landing where the vehicle is (not RTL: in a corridor the straight line home
         crosses walls and floors)."""
 
-        for attempt in range(1, LAND_ATTEMPTS + 1):
+        deadline = time.monotonic() + LAND_COMMAND_BUDGET_S
+        attempt = 0
+        while True:
+            attempt += 1
             acks_before = len(self.rec.command_acks)
             try:
                 await asyncio.wait_for(self.action.land(), 10.0)
                 break
             except (TimeoutError, ActionError) as exc:
                 # MAVSDK can miss the ACK on a loaded machine while the vehicle is already landing:
-                # the relay's own record of the ACK counts; a lost command is sent again (landing
-                # twice changes nothing); a refusal fails at once
+                # the relay's own record of the ACK, or the vehicle saying it is landing, counts; a
+                # lost command is sent again (landing twice changes nothing) for LAND_COMMAND_BUDGET_S
+                # and at least LAND_ATTEMPTS times; a refusal fails at once
                 await asyncio.sleep(0.3)
                 code = self._last_ack(acks_before, (MAV.MAV_CMD_NAV_LAND,))
-                if code == MAV.MAV_RESULT_ACCEPTED:
+                if code == MAV.MAV_RESULT_ACCEPTED or self.rec.landed_state == LANDING:
                     break
                 lost = code is None and (isinstance(exc, asyncio.TimeoutError) or "TIMEOUT" in str(exc))
-                if not lost or attempt == LAND_ATTEMPTS:
-                    raise FlightError(f"vehicle refused the land command ({why}): {exc}") from None
+                if not lost or (attempt >= LAND_ATTEMPTS and time.monotonic() > deadline):
+                    raise FlightError(f"vehicle refused the land command ({why}): {exc}; {attempt} sent in "
+                                      f"{LAND_COMMAND_BUDGET_S:.0f} s{self._clock_note()}") from None
         self.rec.land_sent = True
         self.rec.events.setdefault("land_command", self.rec.rel_t())
         self.rec.events.setdefault("land_reason", why)
