@@ -42,6 +42,7 @@ from pymavlink.dialects.v20 import common as mavlink
 from flight.errors import FlightError
 from flight.geo import MapProjection
 from flight.odometry_model import Dropouts, ErrorProcess, OdometryErrorModel
+from flight.parent import parent_alive
 from flight.px4_sitl import raise_priority
 
 MAV = mavlink
@@ -483,25 +484,13 @@ def main(argv: list[str] | None = None) -> int:
     Path(args.ready).touch()
     # a feed that outlives its flight keeps the instance's port: the next PX4 on that instance
     # then cannot start its feed ("Address already in use"), so it ends with its parent
-    while not done.wait(0.5) and _alive(args.parent_pid):
+    while not done.wait(0.5) and parent_alive(args.parent_pid):
         pass
     feed.stop()
     tmp = Path(args.state + ".tmp")
     tmp.write_bytes(pickle.dumps(feed.state()))
     tmp.replace(args.state)
     return 0
-
-
-def _alive(pid: int | None) -> bool:
-    if pid is None:
-        return True
-    try:
-        os.kill(pid, 0)
-    except ProcessLookupError:
-        return False
-    except PermissionError:
-        return True
-    return True
 
 
 def _armed_seconds(log: _Log) -> float | None:

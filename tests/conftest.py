@@ -50,3 +50,12 @@ def pytest_collection_modifyitems(items):
         px4 = item.path.name.startswith("test_px4_")
         item.add_marker(pytest.mark.xdist_group("px4" if px4 else item.path.name))
 
+
+
+@pytest.fixture(scope="module")
+def browser():
+    """One headless chromium per browser test module (tests/_browser.py)."""
+    from _browser import launch_browser
+
+    with launch_browser() as b:
+        yield b

@@ -10,13 +10,11 @@ from __future__ import annotations
 
 import time
 from pathlib import Path
-from urllib.parse import urlparse
 
 import pytest
+from _browser import keep_to_loopback
 
 from service.testing import ServerProcess
-
-CHROMIUM = Path("/usr/bin/chromium")
 
 pytestmark = [pytest.mark.slow, pytest.mark.timeout(900)]  # generous: the machine is shared; ~90 s when it is not
 
@@ -29,33 +27,12 @@ def server(tmp_path_factory):
         yield s
 
 
-@pytest.fixture(scope="module")
-def browser():
-    sync_api = pytest.importorskip("playwright.sync_api")
-    if not CHROMIUM.exists():
-        pytest.fail("Debian's chromium is missing: run scripts/setup.sh (apt-get install chromium)")
-    with sync_api.sync_playwright() as p:
-        # swiftshader: WebGL (plotly's 3-D scene) without a GPU
-        b = p.chromium.launch(executable_path=str(CHROMIUM),
-                              args=["--no-sandbox", "--enable-unsafe-swiftshader", "--use-angle=swiftshader"])
-        yield b
-        b.close()
-
-
 @pytest.fixture()
 def page(browser, server):
     ctx = browser.new_context(viewport={"width": 1500, "height": 1150})
     pg = ctx.new_page()
     foreign, errors = [], []
-
-    def only_this_server(route):
-        host = urlparse(route.request.url).hostname
-        if host not in ("127.0.0.1", "localhost"):
-            foreign.append(route.request.url)
-            return route.abort()
-        return route.continue_()
-
-    pg.route("**/*", only_this_server)
+    keep_to_loopback(pg, foreign)
     pg.on("pageerror", lambda e: errors.append(str(e)))
     pg.foreign, pg.errors = foreign, errors
     yield pg

@@ -13,14 +13,13 @@ import os
 import re
 import time
 from pathlib import Path
-from urllib.parse import urlparse
 
 import numpy as np
 import pytest
+from _browser import keep_to_loopback
 
 from service.testing import ServerProcess
 
-CHROMIUM = Path("/usr/bin/chromium")
 DOCS = Path(__file__).resolve().parent.parent / "docs"
 # a flight that is still running when the test stops it: 600 s (vehicle time) at the start and
 # at each of scene1's inspection points; the vehicle's 20x speed-up drops to ~7x on a busy machine
@@ -42,32 +41,13 @@ def server(tmp_path_factory):
         yield s
 
 
-@pytest.fixture(scope="module")
-def browser():
-    sync_api = pytest.importorskip("playwright.sync_api")
-    if not CHROMIUM.exists():
-        pytest.fail("Debian's chromium is missing: run scripts/setup.sh (apt-get install chromium)")
-    with sync_api.sync_playwright() as p:
-        b = p.chromium.launch(executable_path=str(CHROMIUM),
-                              args=["--no-sandbox", "--enable-unsafe-swiftshader", "--use-angle=swiftshader"])
-        yield b
-        b.close()
-
-
 def _open(browser, server, width=1400, height=900, token=True):
     ctx = browser.new_context(viewport={"width": width, "height": height}, accept_downloads=True)
     ctx.set_default_timeout(int(100_000 * WAIT_FACTOR))  # any action (plotly's load: 30+ s on a shared machine)
     ctx.set_default_navigation_timeout(LOAD_MS)
     pg = ctx.new_page()
     pg.foreign, pg.errors, pg.console, pg.responses = [], [], [], []
-
-    def only_this_server(route):
-        if urlparse(route.request.url).hostname not in ("127.0.0.1", "localhost"):
-            pg.foreign.append(route.request.url)
-            return route.abort()
-        return route.continue_()
-
-    pg.route("**/*", only_this_server)
+    keep_to_loopback(pg, pg.foreign)
     pg.on("pageerror", lambda e: pg.errors.append(str(e)))
     pg.on("console", lambda m: pg.console.append(f"{m.type}: {m.text}"))
     pg.on("response", lambda r: pg.responses.append(r))

@@ -7,29 +7,16 @@ without it visibly asks for it."""
 from __future__ import annotations
 
 import os
-from pathlib import Path
 
 import pytest
 
 from service.testing import ServerProcess
 
-CHROMIUM = Path("/usr/bin/chromium")
 KEY = "corridor-token"
 # every wait bounds a failure only; x3 on a machine shared by several test runs (as test_ui_operator)
 WAIT_MS = int(120_000 * float(os.environ.get("CORRIDOR_UI_WAIT_FACTOR", "3")))
 
 pytestmark = [pytest.mark.slow, pytest.mark.timeout(900)]
-
-
-@pytest.fixture(scope="module")
-def browser():
-    sync_api = pytest.importorskip("playwright.sync_api")
-    if not CHROMIUM.exists():
-        pytest.fail("Debian's chromium is missing: run scripts/setup.sh (apt-get install chromium)")
-    with sync_api.sync_playwright() as p:
-        b = p.chromium.launch(executable_path=str(CHROMIUM), args=["--no-sandbox"])
-        yield b
-        b.close()
 
 
 def _stores(pg) -> tuple[str | None, str | None]:

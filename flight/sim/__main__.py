@@ -3,9 +3,10 @@ from __future__ import annotations
 
 import argparse
 import json
-import os
 import signal
 import sys
+
+from flight.parent import parent_alive
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
@@ -70,11 +71,8 @@ def run(args: argparse.Namespace) -> int:
 
     def should_stop() -> bool:
         counter["n"] += 1
-        if parent and counter["n"] % 200 == 0:
-            try:
-                os.kill(parent, 0)
-            except OSError:
-                return True
+        if counter["n"] % 200 == 0 and not parent_alive(parent):
+            return True
         return stop["flag"]
 
     where = args.link or f"udp:{args.gcs_host}:{args.gcs_port}"

@@ -1,6 +1,6 @@
-"""The odometry feed's process ends with the flight that started it: one left behind by a killed
-flight kept its PX4 instance's port, and the next PX4 flight on that instance failed to start its
-feed ("Address already in use")."""
+"""The flight's helper processes (the odometry feed, the built-in vehicle) end with the flight
+that started them: a feed left behind by a killed flight kept its PX4 instance's port, and the
+next PX4 flight on that instance failed to start its feed ("Address already in use")."""
 from __future__ import annotations
 
 import subprocess
@@ -39,3 +39,20 @@ def _state(pid: int) -> str:
         return Path(f"/proc/{pid}/stat").read_text().split(") ")[1][0]
     except (OSError, IndexError):
         return "Z"
+
+
+def test_the_built_in_vehicle_ends_when_its_parent_is_killed():
+    parent = subprocess.Popen(
+        [sys.executable, "-c",
+         "import subprocess, sys, time; "
+         "p = subprocess.Popen([sys.executable, '-m', 'flight.sim', '--port', '0', '--gcs-port', '9', "
+         "'--parent-pid', str(__import__('os').getpid())], stdout=subprocess.DEVNULL); "
+         "print(p.pid, flush=True); time.sleep(600)"],
+        cwd=ROOT, stdout=subprocess.PIPE, text=True)
+    sim_pid = int(parent.stdout.readline())
+    parent.kill()           # at once: a vehicle still starting must notice too
+    parent.wait()
+    deadline = time.monotonic() + 60
+    while Path(f"/proc/{sim_pid}").exists() and "Z" not in _state(sim_pid):
+        assert time.monotonic() < deadline, "the built-in vehicle outlived its killed parent"
+        time.sleep(0.2)
