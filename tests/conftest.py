@@ -21,7 +21,6 @@ LONG_FILES = (
     "test_px4_sitl.py",
     "test_px4_gps_denied.py",
     "test_px4_ctrl_c.py",
-    "test_px4_scene_flight.py",
     "test_ui_operator.py",
     "test_deploy_wheel.py",
     "test_flight_clearance_gate.py",

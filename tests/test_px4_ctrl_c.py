@@ -35,7 +35,8 @@ def test_ctrl_c_in_corridor_fly_lands_and_reports_the_partial_flight(scene_plan,
     env = {**os.environ, PX4_SITL_ENV: str(px4_sitl_dir())}
     proc = subprocess.Popen([sys.executable, "-m", "cli.main", "fly", str(plan), "--vehicle", "px4-sitl", "--out",
                              str(out)], cwd=ROOT, env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
-    progressed = re.compile(r"mission: ([4-9]|\d\d)/|reached item ([4-9]|\d\d) ")
+    # mid-mission: past the first corridor waypoint (item 3: about 28 m flown on scene 2)
+    progressed = re.compile(r"mission: ([3-9]|\d\d)/|reached item ([3-9]|\d\d) ")
     lines: list[str] = []
     reader = threading.Thread(target=lambda: lines.extend(proc.stderr), daemon=True)
     reader.start()

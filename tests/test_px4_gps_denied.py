@@ -1,22 +1,25 @@
-"""GPS-denied flights on real PX4 SITL SIH: the product boots PX4 with GPS and barometer fusion
-off and feeds it the simulated LiDAR localisation (flight.odometry). One scene flown at the
-default error model with its estimator-error and true-track figures checked, and a dropout
-longer than the error model allows, which must land the vehicle and end the flight saying so.
-The two flights run at the same time (two PX4 instances, each flight in a thread of its own, as
-the service runs its flights), so the file takes one scene flight's time, about 2 minutes."""
+"""The ``px4`` group's scene flights on real PX4 SITL SIH, GPS-denied as a corridor UAV flies:
+the product boots PX4 with GPS and barometer fusion off and feeds it the simulated LiDAR
+localisation (flight.odometry). One full scene flown at the default error model and held to the
+flight targets on both the estimated and SIH's true track (cross-track, clearance, estimator
+error), PX4's own logs kept beside the report; and a dropout longer than the error model allows,
+which must land the vehicle and end the flight saying so. The two flights run at the same time
+(two PX4 instances, each flight in a thread of its own, as the service runs its flights), so the
+file takes one scene flight's time, about 2.5 minutes.
+
+Why the group's full scene flight is GPS-denied: with GPS and baro, SIH's own estimate is up to
+1.2 m off its truth, mostly in height (README, "On real PX4 SITL"): a flight held to a 0.5 m
+target on that estimate passes or fails on SIH's GPS noise (a CI run failed at 0.73 m, 0.31 m
+horizontal), and its true track is not within the targets at all. PX4 with GPS is flown by
+test_px4_sitl.py (starts, a hop with the corridor profile) and test_px4_ctrl_c.py (the stop)."""
 from __future__ import annotations
 
 from concurrent.futures import ThreadPoolExecutor
 
 import pytest
+from _px4 import PX4_MARKS
 
-from flight.px4_sitl import PX4_SITL_ENV, px4_sitl_dir
-
-pytestmark = [
-    pytest.mark.px4,
-    pytest.mark.skipif(px4_sitl_dir() is None,
-                       reason=f"needs a PX4 SITL build: set {PX4_SITL_ENV} to a folder with bin/px4 and etc/"),
-]
+pytestmark = PX4_MARKS
 
 #: a regression bound on the estimator error, above the issue's target (RMS <= 0.05 m, max
 #: <= 0.15 m per axis): with SIH's IMU noise modelled (flight.odometry.SIH_IMU_NOISE) scene 1
@@ -51,11 +54,17 @@ def flights(tmp_path_factory):
     yield {k: (futures[k], dirs[k]) for k in futures}
 
 
-def test_gps_denied_scene_flight_on_map_localisation(flights):
+def test_gps_denied_scene_flight_meets_the_targets_on_the_estimate_and_the_truth(flights):
+    from flight.run import TARGET_MAX_XTE_M, TARGET_RMS_XTE_M
+
     future, out = flights["map"]
     rep = future.result()
     assert rep["completed"], rep["end"]
     assert rep["inspection_points_reached"], rep["inspection_points_missed"]
+    assert rep["flight"]["vehicle"] == "px4-sitl"
+    assert rep["cross_track"]["max_m"] <= TARGET_MAX_XTE_M, rep["worst"]
+    assert rep["cross_track"]["rms_m"] <= TARGET_RMS_XTE_M
+    assert rep["clearance"]["min_m"] > rep["clearance"]["uav_radius_m"], rep["clearance"]
     loc = rep["localisation"]
     assert loc["gps"] == "off" and loc["origin_confirmed"] and loc["failsafe"] is None and loc["dropped"] == 0
     assert 30.0 <= loc["rate_hz"] <= 52.0, loc["rate_hz"]
@@ -66,9 +75,12 @@ def test_gps_denied_scene_flight_on_map_localisation(flights):
         assert err[ax]["max_m"] <= MAX_EST_ERR_M, (ax, err)
     true = loc["true_track"]
     assert true["cross_track"]["max_m"] <= MAX_TRUE_XTE_M, true
+    assert true["cross_track"]["rms_m"] <= TARGET_RMS_XTE_M, true
     assert true["clearance"]["min_m"] >= true["clearance"]["uav_radius_m"], true
     # PX4 booted GPS-denied: its console shows the product's estimator parameters and the origin it set
+    assert (out / "px4.log").stat().st_size > 1000 and (out / "px4.ulg").stat().st_size > 100_000
     log = (out / "px4.log").read_text()
+    assert "Mission finished" in log
     assert "EKF2_GPS_CTRL: curr: 7 -> new: 0" in log and "EKF2_HGT_REF: curr: 1 -> new: 3" in log
     assert "EKF2_ACC_NOISE: curr: 0.3500 -> new: 1.0000" in log
     assert "New NED origin" in log

@@ -2,8 +2,8 @@
 on one PX4, each right after a fresh upload, and a flight started the moment PX4 is ready. It
 runs whenever ``CORRIDOR_PX4_SITL`` names a PX4 build folder (``.ci/run`` points it at the
 shared build) and skips, saying why, on a machine without one. The group's other files:
-``test_px4_scene_flight.py`` (a full scene flight and its targets), ``test_px4_ctrl_c.py`` (the
-stop path through ``corridor fly``), ``test_px4_gps_denied.py``."""
+``test_px4_gps_denied.py`` (a full scene flight GPS-denied and its targets), ``test_px4_ctrl_c.py`` (the
+stop path through ``corridor fly``)."""
 from __future__ import annotations
 
 import numpy as np
