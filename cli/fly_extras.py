@@ -148,7 +148,7 @@ def fly_plan_file(path: Path, spec: str | None, profile, out: Path, progress, *,
     from flight.files import import_plan
     from flight.geo import geodetic_to_enu
     from flight.mission import mission_from_items
-    from flight.run import _write_report, flight_timeout
+    from flight.run import flight_timeout, write_report
     from flight.vehicles import BUILTIN, open_vehicle, vehicle_kind
 
     mf = import_plan(path)
@@ -181,7 +181,7 @@ def fly_plan_file(path: Path, spec: str | None, profile, out: Path, progress, *,
         finally:
             logs = vehicle.collect_logs(str(out))
     # a .plan file is flown as it is, without a map: no clearance to check (check=None)
-    rep = _write_report(out, mission, res, failure, None, {}, vehicle, logs, speedup, noise, None)
+    rep = write_report(out, mission, vehicle, logs, res=res, failure=failure, speedup=speedup, noise=noise)
     rep["flight"]["source_file"] = str(path)
     (out / "report.json").write_text(json.dumps(rep, indent=1))
     if failure is not None:

@@ -163,7 +163,8 @@ def fly_plan(plan: dict, url: str | None, profile: Profile | None, out_dir: str 
         track = res.track if res is not None else failure.track if failure is not None else None
         failure = LocalisationLost(f"localisation lost: {localisation['failsafe']['why']}{then}", track)
     mission: Mission = holder["mission"]
-    rep = _write_report(out, mission, res, failure, map, plan, vehicle, logs, speedup, noise, check, localisation)
+    rep = write_report(out, mission, vehicle, logs, res=res, failure=failure, map=map, plan=plan, speedup=speedup,
+                       noise=noise, check=check, localisation=localisation)
     if failure is not None:
         failure.report = rep
         hint = _flat_ground_hint(mission, vehicle, failure)
@@ -229,10 +230,14 @@ def _start_figures(events: dict) -> dict:
     return {k: events[k] for k in keys if k in events}
 
 
-def _write_report(out: Path, mission: Mission, res: FlightResult | None, failure: FlightError | None,
-                  map: CorridorMap | None,
-                  plan: dict, vehicle: Vehicle, logs: dict, speedup: float, noise: float,
-                  check: ClearanceCheck | None, localisation: dict | None = None) -> dict:
+def write_report(out: Path, mission: Mission, vehicle: Vehicle, logs: dict, *, res: FlightResult | None = None,
+                 failure: FlightError | None = None, map: CorridorMap | None = None, plan: dict | None = None,
+                 speedup: float = 1.0, noise: float = 0.0, check: ClearanceCheck | None = None,
+                 localisation: dict | None = None) -> dict:
+    """The flight's files and ``report.json`` in ``out``, from its result or from the failure
+    that ended it (its partial track): the track re-read from the tlog, the QGroundControl
+    ``.plan``, the analysis against ``map`` (none for a ``.plan`` file flown as it is), targets,
+    the clearance check's warnings and the localisation figures. Returns the report."""
     live = res.track if res is not None else failure.track if failure is not None else None
     if live is None:
         raise FlightError("no flight result and no partial track to report on")
@@ -241,7 +246,7 @@ def _write_report(out: Path, mission: Mission, res: FlightResult | None, failure
     track.to_csv(out / ("track.csv" if failure is None else "track_partial.csv"))
     export_plan(mission, out / "mission.plan")
     (out / "mission_items.json").write_text(json.dumps({"items": items_to_json(mission.items)}, indent=1))
-    uav_radius = plan.get("uav_radius") if isinstance(plan, dict) else None
+    uav_radius = plan.get("uav_radius") if plan else None
     analysis = analyse(track, mission, map=map, uav_radius=uav_radius)
     png = save_report_png(analysis, out / "report.png", map=map, threshold_m=TARGET_MAX_XTE_M)
     rep = dict(analysis.report)
