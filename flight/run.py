@@ -94,12 +94,14 @@ def plan_warnings(check: ClearanceCheck | None) -> list[str]:
             f"track may come within the UAV radius there: " + "; ".join(check.describe(check.accepted))]
 
 
-def clearance_check(path: PlannedPath, plan: dict, map, profile: Profile, accept: Accept) -> ClearanceCheck | None:
-    """The plan's low-clearance places on ``map`` (None without a map: nothing to check against)."""
+def clearance_check(path: PlannedPath, plan: dict, map, profile: Profile, accept: Accept,
+                    odometry: OdometryErrorModel | None = None) -> ClearanceCheck | None:
+    """The plan's low-clearance places on ``map`` (None without a map: nothing to check against);
+    ``odometry``: a GPS-denied flight's error model (None with GPS)."""
     if map is None:
         return None
     r = float(plan.get("uav_radius") or path.meta.get("uav_radius") or DEFAULT_UAV_RADIUS_M)
-    return check_clearance(map, path.waypoints, path.waypoints[path.fixed_index], r, profile, accept)
+    return check_clearance(map, path.waypoints, path.waypoints[path.fixed_index], r, profile, accept, odometry)
 
 
 def fly_plan(plan: dict, url: str | None, profile: Profile | None, out_dir: str | Path,
@@ -125,7 +127,8 @@ def fly_plan(plan: dict, url: str | None, profile: Profile | None, out_dir: str 
     path = PlannedPath.from_json(plan)
     if map is None:
         map = plan_map(None, plan if isinstance(plan, dict) else {})
-    check = clearance_check(path, plan if isinstance(plan, dict) else {}, map, profile, accept_places)
+    check = clearance_check(path, plan if isinstance(plan, dict) else {}, map, profile, accept_places,
+                            (odometry or OdometryErrorModel()) if gps == "off" else None)
     if check is not None:
         require_accepted(check)
     note = progress or (lambda _ev: None)

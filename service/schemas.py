@@ -261,7 +261,8 @@ class LowClearancePlace(BaseModel):
     start: list[float] = Field(description="[x, y, z] map frame, metres: first point below the requirement")
     end: list[float] = Field(description="[x, y, z]: last point below the requirement")
     clearance_m: float = Field(description="the lowest clearance along it (the plan's own definition)")
-    required_m: float = Field(description="UAV radius + the vehicle's tracking margin")
+    required_m: float = Field(description="UAV radius + the vehicle's tracking margin (+ a drifting odometry's "
+                                          "margin, localisation_margin_m)")
     narrow: bool = Field(description="true: the corridor itself has no room for required_m there")
 
 

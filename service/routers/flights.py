@@ -37,17 +37,20 @@ _PLACES_DOC = {409: {"description": "Conflict: the vehicle is busy, the plan is 
 def _low_clearance_refusal(request: Request, check) -> JSONResponse:
     """409 problem+json listing the places not accepted and saying how to fly anyway."""
     segs = [p.segment for p in check.refused]
-    detail = (f"the plan keeps less than the required {check.required_m:.2f} m (UAV radius + the vehicle's tracking "
-              f"margin) from obstacles at {len(segs)} place(s): segments {segs}. Look at them (places), then re-plan "
+    detail = (f"the plan keeps less than the required {check.required_m:.2f} m ({check.what_is_required()}) "
+              f"from obstacles at {len(segs)} place(s): segments {segs}. Look at them (places), then re-plan "
               f"with more room or send the same request with accept_places: {segs} to fly them anyway")
     body = {**problem_body(409, detail, request.url.path), "places": [p.as_dict() for p in check.refused],
-            "required_m": check.required_m, "min_clearance_m": check.min_clearance_m}
+            "required_m": check.required_m, "min_clearance_m": check.min_clearance_m,
+            "localisation_margin_m": check.localisation_margin_m}
     return JSONResponse(json_safe(body), status_code=409, media_type=MEDIA_TYPE)
 
 
-def _clearance_check(plan: dict, maps, profile, accept: list[int]):
-    """The plan's low-clearance places against ``accept`` (None when the plan's map is gone)."""
+def _clearance_check(plan: dict, maps, profile, accept: list[int], localisation: dict):
+    """The plan's low-clearance places against ``accept`` (None when the plan's map is gone); a
+    GPS-denied flight's odometry model adds its drift to the requirement."""
     from flight.mission import PlannedPath
+    from flight.odometry_model import OdometryErrorModel
     from flight.run import clearance_check
 
     try:
@@ -55,7 +58,8 @@ def _clearance_check(plan: dict, maps, profile, accept: list[int]):
     except KeyError:
         return None
     result = plan["result"]
-    return clearance_check(PlannedPath.from_json(result), result, m, profile, accept)
+    odometry = OdometryErrorModel(**localisation["odometry"]) if localisation["gps"] == "off" else None
+    return clearance_check(PlannedPath.from_json(result), result, m, profile, accept, odometry)
 
 
 
@@ -93,7 +97,7 @@ def create_flight(req: FlightRequest, request: Request, settings: SettingsDep, s
         raise HTTPException(409, f"plan_id: plan {req.plan_id!r} is {plan['status']}, not done: nothing to fly yet")
     profile = Profile.from_json(req.profile)  # ProfileError -> 400 naming the field
     localisation = _localisation_request(req, vehicle.kind)
-    check = _clearance_check(plan, maps, profile, req.accept_places)
+    check = _clearance_check(plan, maps, profile, req.accept_places, localisation)
     if check is not None and check.refused:
         return _low_clearance_refusal(request, check)
     if not jobs.reserve_vehicle(vehicle.name):
