@@ -25,7 +25,7 @@ import uuid
 from collections.abc import Callable, Iterable
 from enum import Enum
 from pathlib import Path
-from typing import Any
+from typing import Any, overload
 
 from service.diskspace import DiskFull, is_disk_full
 
@@ -83,7 +83,13 @@ def new_id(prefix: str) -> str:
     return f"{prefix}-{uuid.uuid4().hex[:12]}"
 
 
-def _row(r: sqlite3.Row | None) -> dict | None:
+@overload
+def _row(r: sqlite3.Row) -> dict: ...
+@overload
+def _row(r: None) -> None: ...
+@overload
+def _row(r: sqlite3.Row | None) -> dict | None: ...
+def _row(r: sqlite3.Row | None) -> dict | None:  # a row is a dict, a missing row None
     if r is None:
         return None
     d = dict(r)
