@@ -14,6 +14,7 @@ from pathlib import Path
 
 import httpx
 
+_LIBC: ctypes.CDLL | None  # None off Linux: no parent-death signal
 try:
     _LIBC = ctypes.CDLL("libc.so.6", use_errno=True)
 except OSError:  # pragma: no cover - not Linux
