@@ -18,7 +18,7 @@ from uvicorn.protocols.http.h11_impl import H11Protocol
 try:  # uvicorn's fast parser (the "auto" choice when installed)
     from uvicorn.protocols.http.httptools_impl import HttpToolsProtocol as _Base
 except ImportError:  # pragma: no cover
-    _Base = H11Protocol
+    _Base = H11Protocol  # type: ignore[misc, assignment]  # h11's protocol has the same hooks; mypy checks httptools'
 
 
 def guarded_protocol(header_timeout_s: float) -> type:
