@@ -4,7 +4,7 @@ the source of truth; its nested ``extra_params`` is left to ``POST /flights``)."
 from __future__ import annotations
 
 import math
-from typing import Annotated, Literal
+from typing import TYPE_CHECKING, Annotated, Any, Literal
 
 from fastapi import HTTPException
 from fastapi.responses import JSONResponse, PlainTextResponse
@@ -29,8 +29,8 @@ def _profile_query_model() -> type[BaseModel]:
     for name, f in Profile.model_fields.items():
         if name == "extra_params":
             continue
-        ann = Annotated[(f.annotation, *f.metadata)] if f.metadata else f.annotation  # keep gt/le bounds
-        fields[name] = (ann | None, Field(None, description=f.description))  # type: ignore[valid-type]
+        ann: Any = Annotated[(f.annotation, *f.metadata)] if f.metadata else f.annotation  # keep gt/le bounds
+        fields[name] = (ann | None, Field(None, description=f.description))
     fields["home_lat"] = (float | None, Field(None, ge=-90, le=90, allow_inf_nan=False,
                                                  description="vehicle home latitude, degrees (default: the map's georeference, else PX4 SITL's home)"))
     fields["home_lon"] = (float | None, Field(None, ge=-180, le=180, allow_inf_nan=False, description="home longitude, degrees"))
@@ -38,7 +38,13 @@ def _profile_query_model() -> type[BaseModel]:
     return create_model("ProfileQuery", __config__=ConfigDict(extra="forbid"), **fields)
 
 
-MissionQuery = _profile_query_model()
+if TYPE_CHECKING:
+    class MissionQuery(BaseModel):
+        """What mypy sees of the model built at import: the field read by name here."""
+
+        format: MissionFormat
+else:
+    MissionQuery = _profile_query_model()
 
 
 def map_home(m: CorridorMap | None, plan_doc: dict):
@@ -90,7 +96,7 @@ def build_for_plan(plan_row: dict, q: BaseModel, maps=None):
     return build_mission(doc, profile, home, map=m, georeference=geo), profile
 
 
-def mission_response(plan_row: dict, q: BaseModel, maps=None):
+def mission_response(plan_row: dict, q: MissionQuery, maps=None):
 
     mission, _ = build_for_plan(plan_row, q, maps)
     fmt = q.format
