@@ -110,6 +110,7 @@ def install(app: FastAPI) -> None:
 
     @app.get("/docs", include_in_schema=False)
     def swagger() -> HTMLResponse:
+        assert app.openapi_url is not None, "the docs page needs the app's OpenAPI document"
         return get_swagger_ui_html(openapi_url=app.openapi_url, title=f"{app.title} - API docs",
                                    swagger_js_url="/ui/vendor/docs/swagger-ui-bundle.js",
                                    swagger_css_url="/ui/vendor/docs/swagger-ui.css",
@@ -117,6 +118,7 @@ def install(app: FastAPI) -> None:
 
     @app.get("/redoc", include_in_schema=False)
     def redoc() -> HTMLResponse:
+        assert app.openapi_url is not None, "the docs page needs the app's OpenAPI document"
         return get_redoc_html(openapi_url=app.openapi_url, title=f"{app.title} - ReDoc",
                               redoc_js_url="/ui/vendor/docs/redoc.standalone.js",
                               redoc_favicon_url="/ui/vendor/docs/favicon.png", with_google_fonts=False)
