@@ -246,7 +246,7 @@ def build_boxes_map(boxes: list[dict], bounds, resolution: float, name: str, max
     return map_row_summary(m)
 
 
-def save_map_file(m: Map, out: Path) -> None:
+def save_map_file(m: CorridorMap, out: Path) -> None:
     """Write the map file through a temporary name; a write that fails (a full disk) removes
     the half-written file instead of leaving it behind."""
     part = out.with_name(out.stem + ".tmp.npz")
