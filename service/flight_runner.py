@@ -135,8 +135,9 @@ def end_flight(jobs, fid: str, **fields) -> None:
     except DiskFull as exc:
         log.error("flight %s: its end could not be stored (%s): removing its derived files", fid, exc)
     out = row.get("out_dir")
-    for name in DERIVED_FILES if out else ():
-        (Path(out) / name).unlink(missing_ok=True)
+    if out:  # the flight has a folder (none before it started)
+        for name in DERIVED_FILES:
+            (Path(out) / name).unlink(missing_ok=True)
     try:
         store.update_flight(fid, **fields)
     except DiskFull:
