@@ -30,7 +30,7 @@ from service.plan_runner import run_plan
 from service.retention import purge_expired
 from service.schemas import PlanSpec
 from service.store import Status, Store
-from service.workers import JobCancelled, JobTimeout, WorkerCrashed, make_backend
+from service.workers import JobCancelled, JobTimeout, LocalBackend, RayBackend, WorkerCrashed, make_backend
 
 log = logging.getLogger("corridor.jobs")
 
@@ -43,7 +43,7 @@ class JobManager:
         self.store = store
         self.maps = maps
         self.disk = disk  # service.diskspace.DataDisk: whether the data folder's disk is full
-        self.backend = None
+        self.backend: LocalBackend | RayBackend | None = None  # None until start()
         self._queue: queue.Queue[str | None] = queue.Queue()
         self._queued: set[str] = set()
         self._cancel: dict[str, threading.Event] = {}
@@ -108,7 +108,7 @@ class JobManager:
         self._flights.shutdown(wait=False, cancel_futures=True)
 
     # -- the worker backend: watched and rebuilt ---------------------------------------------
-    def _new_backend(self):
+    def _new_backend(self) -> LocalBackend | RayBackend:
         b = make_backend(self.settings)
         if hasattr(b, "on_worker"):
             b.on_worker = self._record_workers
@@ -163,7 +163,9 @@ class JobManager:
         for attempt in (1, 2):
             backend = self.backend
             try:
-                return backend.call(fn, *args, deadline=time.time() + timeout_s)
+                # None before start() (create_app(start_jobs=False)): the AttributeError is handled
+                # below as a broken pool, and heal() starts a backend for the retry
+                return backend.call(fn, *args, deadline=time.time() + timeout_s)  # type: ignore[union-attr]  # see above
             except JobTimeout:
                 raise TimeoutError(f"the task ran longer than {timeout_s:g} s") from None
             except WorkerCrashed:
@@ -250,7 +252,9 @@ class JobManager:
             if ev.is_set():
                 raise JobCancelled("cancelled")
         except Exception as exc:
-            if self._stopping.is_set() and not self.store.get_plan_status(pid)["cancel_requested"]:
+            # the row is None only if the plan was deleted while it ran (cancelled and deleted between
+            # _run_plan's read and its update to running): a TypeError, logged by _drive
+            if self._stopping.is_set() and not self.store.get_plan_status(pid)["cancel_requested"]:  # type: ignore[index]  # see above
                 # the server is stopping: the plan runs again at the next start
                 self.store.update_plan(pid, status=Status.queued.value, progress=0.0, best_cost=None, started=None)
                 return
@@ -282,14 +286,14 @@ class JobManager:
         if not n:  # pragma: no cover
             log.error("plan %s: could not store the result", pid)
 
-    def _pool_broke(self, backend, exc: Exception) -> bool:
+    def _pool_broke(self, backend: LocalBackend | RayBackend | None, exc: Exception) -> bool:
         """The plan failed because the pool under it broke (not because of the plan)."""
         if isinstance(exc, (JobCancelled, JobTimeout, WorkerCrashed)):
             return False
         if backend is not self.backend:  # replaced while the plan ran
             return True
         try:
-            ok, _ = backend.healthy()
+            ok, _ = backend.healthy() if backend is not None else (False, "not started")
         except Exception:
             ok = False
         return not ok or isinstance(exc, (ConnectionError, EOFError, BrokenPipeError, cf.CancelledError))
