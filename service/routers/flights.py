@@ -9,6 +9,7 @@ places otherwise (``flight.clearance_gate``; the flight thread checks again befo
 from __future__ import annotations
 
 from pathlib import Path
+from typing import Any
 
 from fastapi import APIRouter, HTTPException, Query, Request, Response
 from fastapi.responses import FileResponse, JSONResponse, StreamingResponse
@@ -26,12 +27,13 @@ def flight_out(row: dict) -> FlightOut:
     return FlightOut(**{k: row.get(k) for k in FlightOut.model_fields})
 
 
-_PLACES_DOC = {409: {"description": "Conflict: the vehicle is busy, the plan is not done, or the plan keeps less than "
-                                   "UAV radius + tracking margin at places not in accept_places (the body's 'places')",
-                    "content": {MEDIA_TYPE: {"schema": {
-                        "allOf": [{"$ref": "#/components/schemas/Problem"},
-                                  {"type": "object", "properties": {"places": {
-                                      "type": "array", "items": LowClearancePlace.model_json_schema()}}}]}}}}}
+_PLACES_DOC: dict[int | str, dict[str, Any]] = {  # FastAPI's type for ``responses``
+    409: {"description": "Conflict: the vehicle is busy, the plan is not done, or the plan keeps less than "
+                         "UAV radius + tracking margin at places not in accept_places (the body's 'places')",
+          "content": {MEDIA_TYPE: {"schema": {
+              "allOf": [{"$ref": "#/components/schemas/Problem"},
+                        {"type": "object", "properties": {"places": {
+                            "type": "array", "items": LowClearancePlace.model_json_schema()}}}]}}}}}
 
 
 def _low_clearance_refusal(request: Request, check) -> JSONResponse:
@@ -186,7 +188,8 @@ def get_tlog(flight_id: str, store: StoreDep):
     asked (a consistent snapshot whose length is its Content-Length); a finished one's whole."""
     path = _file(store, flight_id, ("flight.tlog",), "telemetry log")
     name = f"{flight_id}.tlog"
-    if store.get_flight(flight_id)["status"] not in ACTIVE:
+    # the row is None if the flight was deleted since _file found it: a TypeError (500), not a 404
+    if store.get_flight(flight_id)["status"] not in ACTIVE:  # type: ignore[index]  # see above
         return FileResponse(path, media_type="application/octet-stream", filename=name)
     size = path.stat().st_size
     return StreamingResponse(_first_bytes(path, size), media_type="application/octet-stream",
