@@ -7,6 +7,7 @@ from __future__ import annotations
 import logging
 import threading
 from contextlib import asynccontextmanager
+from typing import cast
 
 import numpy as np
 from fastapi import FastAPI
@@ -14,6 +15,7 @@ from fastapi.exceptions import RequestValidationError
 from fastapi.openapi.utils import get_openapi
 from starlette.exceptions import HTTPException as StarletteHTTPException
 from starlette.middleware.cors import CORSMiddleware
+from starlette.types import HTTPExceptionHandler
 
 from flight import errors as fe
 from mapping import Map, MapError
@@ -51,7 +53,8 @@ def _warm_planner() -> None:
     """Load (or compile) the planner's numba kernel before the first request: the job threads
     score joined paths in this process, and a first-time compile there holds the GIL for a
     third of a second, a pause every request would feel."""
-    m = Map.from_boxes([{"min": [1.8, 0.0, 0.0], "max": [2.2, 1.0, 2.0]}], [[0, 0, 0], [4, 2, 2]], 0.1, name="warm-up")
+    m = Map.from_boxes([{"min": [1.8, 0.0, 0.0], "max": [2.2, 1.0, 2.0]}], np.array([[0, 0, 0], [4, 2, 2]]), 0.1,
+                       name="warm-up")
     rp = RouteProblem(m, [[0.5, 1.0, 1.0], [3.5, 1.0, 1.0]], n_waypoints=3, safety_distance=0.3)
     rp.breakdown(np.array([[0.5, 1.0, 1.0], [1.5, 1.5, 1.0], [2.0, 1.6, 1.0], [2.5, 1.5, 1.0], [3.5, 1.0, 1.0]]))
 
@@ -87,15 +90,17 @@ def create_app(settings: Settings | None = None, *, start_jobs: bool = True) -> 
 
     for cls, code in _error_classes():
         app.add_exception_handler(cls, problems.domain_handler(code))
-    app.add_exception_handler(RequestValidationError, problems.validation_handler)
-    app.add_exception_handler(StarletteHTTPException, problems.http_handler)
-    app.add_exception_handler(OSError, problems.os_error_handler)
+    # Starlette types a handler's exception as Exception; each of these takes the class it is registered for
+    app.add_exception_handler(RequestValidationError, cast(HTTPExceptionHandler, problems.validation_handler))
+    app.add_exception_handler(StarletteHTTPException, cast(HTTPExceptionHandler, problems.http_handler))
+    app.add_exception_handler(OSError, cast(HTTPExceptionHandler, problems.os_error_handler))
     app.add_exception_handler(Exception, problems.unexpected_handler)
     for r in (health, maps_router, plans, flights, replays):
         app.include_router(r.router)
     app.include_router(vehicles.router, dependencies=AUTH)
     app.include_router(views.router)
-    app.openapi = lambda: _openapi(app)  # before ui.install, which completes this document for ReDoc
+    # before ui.install, which completes this document for ReDoc
+    app.openapi = lambda: _openapi(app)  # type: ignore[method-assign]  # FastAPI's way to customise the schema
     ui.install(app)
     _add_guards(app, settings)
     return app
