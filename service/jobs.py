@@ -165,7 +165,8 @@ class JobManager:
             try:
                 # None before start() (create_app(start_jobs=False)): the AttributeError is handled
                 # below as a broken pool, and heal() starts a backend for the retry
-                return backend.call(fn, *args, deadline=time.time() + timeout_s)  # type: ignore[union-attr]  # see above
+                return backend.call(  # type: ignore[union-attr]  # see above
+                    fn, *args, deadline=time.time() + timeout_s)
             except JobTimeout:
                 raise TimeoutError(f"the task ran longer than {timeout_s:g} s") from None
             except WorkerCrashed:
@@ -254,7 +255,8 @@ class JobManager:
         except Exception as exc:
             # the row is None only if the plan was deleted while it ran (cancelled and deleted between
             # _run_plan's read and its update to running): a TypeError, logged by _drive
-            if self._stopping.is_set() and not self.store.get_plan_status(pid)["cancel_requested"]:  # type: ignore[index]  # see above
+            if self._stopping.is_set() and not self.store.get_plan_status(pid)[  # type: ignore[index]  # see above
+                    "cancel_requested"]:
                 # the server is stopping: the plan runs again at the next start
                 self.store.update_plan(pid, status=Status.queued.value, progress=0.0, best_cost=None, started=None)
                 return

@@ -129,8 +129,9 @@ class MapRegistry:
             row = self.store.get_map(map_id)
             if row and row.get("octree"):
                 return row["octree"]
-            # row is None if the map was deleted after the caller found it: TypeError (a 500), not KeyError
-            st = run(octree_stats, row["path"]) if run is not None else octree_stats(row["path"])  # type: ignore[index]  # see above
+            # row is None if the map was deleted after the caller found it: a TypeError (500), not a 404
+            path = row["path"]  # type: ignore[index]  # see above
+            st = run(octree_stats, path) if run is not None else octree_stats(path)
             if st is None:  # a map without an octree (a sparse map)
                 return None
             self.store.set_map_octree(map_id, st)
@@ -145,8 +146,9 @@ class MapRegistry:
         if key in self._voxels:
             return self._voxels[key]
         row = self.store.get_map(map_id)
-        # row is None if the map was deleted after the caller found it: TypeError (a 500), not KeyError
-        out = run(decimated_voxels, row["path"], max_points) if run is not None else decimated_voxels(row["path"], max_points)  # type: ignore[index]  # see above
+        # row is None if the map was deleted after the caller found it: a TypeError (500), not a 404
+        path = row["path"]  # type: ignore[index]  # see above
+        out = run(decimated_voxels, path, max_points) if run is not None else decimated_voxels(path, max_points)
         out = {"id": map_id, **out}
         if len(self._voxels) > 32:
             self._voxels.clear()
