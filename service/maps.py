@@ -129,8 +129,7 @@ class MapRegistry:
             row = self.store.get_map(map_id)
             if row and row.get("octree"):
                 return row["octree"]
-            # row is None if the map was deleted after the caller found it: a TypeError (500), not a 404
-            path = row["path"]  # type: ignore[index]  # see above
+            path = _path_of(row, map_id)
             st = run(octree_stats, path) if run is not None else octree_stats(path)
             if st is None:  # a map without an octree (a sparse map)
                 return None
@@ -145,9 +144,7 @@ class MapRegistry:
         key = (map_id, max_points)
         if key in self._voxels:
             return self._voxels[key]
-        row = self.store.get_map(map_id)
-        # row is None if the map was deleted after the caller found it: a TypeError (500), not a 404
-        path = row["path"]  # type: ignore[index]  # see above
+        path = _path_of(self.store.get_map(map_id), map_id)
         out = run(decimated_voxels, path, max_points) if run is not None else decimated_voxels(path, max_points)
         out = {"id": map_id, **out}
         if len(self._voxels) > 32:
@@ -183,6 +180,14 @@ def _map_at(path: str) -> CorridorMap:
     from service.workers import worker_map
 
     return worker_map(str(path))
+
+
+def _path_of(row: dict | None, map_id: str) -> str:
+    """The map file of ``row``; a map deleted since the caller found it is a ``KeyError`` (the
+    API's 404), not a TypeError (a 500)."""
+    if row is None:
+        raise KeyError(f"map {map_id!r} was deleted")
+    return str(row["path"])
 
 
 def octree_stats(path: str) -> dict | None:

@@ -188,8 +188,10 @@ def get_tlog(flight_id: str, store: StoreDep):
     asked (a consistent snapshot whose length is its Content-Length); a finished one's whole."""
     path = _file(store, flight_id, ("flight.tlog",), "telemetry log")
     name = f"{flight_id}.tlog"
-    # the row is None if the flight was deleted since _file found it: a TypeError (500), not a 404
-    if store.get_flight(flight_id)["status"] not in ACTIVE:  # type: ignore[index]  # see above
+    row = store.get_flight(flight_id)
+    if row is None:  # deleted since _file found it
+        raise HTTPException(404, f"flight {flight_id!r} not found (deleted)")
+    if row["status"] not in ACTIVE:
         return FileResponse(path, media_type="application/octet-stream", filename=name)
     size = path.stat().st_size
     return StreamingResponse(_first_bytes(path, size), media_type="application/octet-stream",

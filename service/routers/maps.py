@@ -85,7 +85,10 @@ def _get_row(store, map_id: str) -> dict:
 @router.get("/{map_id}", response_model=MapInfo, responses=ERRORS, summary="bounds, resolution, occupied cells, octree stats")
 def get_map(map_id: str, store: StoreDep, maps: MapsDep, jobs: JobsDep) -> MapInfo:
     row = _get_row(store, map_id)
-    return map_info(row, octree=maps.octree(map_id, run=jobs.run_task))
+    try:
+        return map_info(row, octree=maps.octree(map_id, run=jobs.run_task))
+    except KeyError:  # deleted while its octree was computed
+        raise HTTPException(404, f"map {map_id!r} not found (deleted)") from None
 
 
 @router.delete("/{map_id}", status_code=204, responses=ERRORS, summary="delete an uploaded map and its file")
@@ -100,4 +103,7 @@ def delete_map(map_id: str, store: StoreDep, maps: MapsDep) -> Response:
 def get_voxels(map_id: str, store: StoreDep, maps: MapsDep, jobs: JobsDep,
                max_points: int = Query(20_000, ge=1, le=500_000, description="at most this many centres")) -> VoxelsOut:
     _get_row(store, map_id)
-    return VoxelsOut(**maps.voxels(map_id, max_points, run=jobs.run_task))
+    try:
+        return VoxelsOut(**maps.voxels(map_id, max_points, run=jobs.run_task))
+    except KeyError:  # deleted in between
+        raise HTTPException(404, f"map {map_id!r} not found (deleted)") from None
