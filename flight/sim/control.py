@@ -41,6 +41,10 @@ class PositionControl:
         if v.armed and v.nav.takeoff is not None:
             # ramp: rise a little towards the setpoint, no horizontal motion
             s.pos[2] += (v.task.sp_pos[2] - s.pos[2]) * min(v.dt / 0.3, 1.0)
+        elif v.armed:
+            # a land (a Stop) during the ramp, before lift-off: settle back onto the ground, where
+            # the land detector sees it (it stayed at the ramp's height and never "landed")
+            s.pos[2] += (v.ground_z - s.pos[2]) * min(v.dt / 0.3, 1.0)
         for i in range(3):
             s.vel[i] = 0.0
             s.acc[i] = 0.0
