@@ -28,6 +28,7 @@ pytestmark = PX4_MARKS
 #: yet (docs/gps-denied.md), so this bound stays until it is.
 MAX_EST_RMS_M, MAX_EST_ERR_M, MAX_TRUE_XTE_M = 0.10, 0.25, 0.5
 DROPOUT_START_S, MAX_DROPOUT_S = 14.0, 1.5
+LANDED_WITHIN_S = 40.0   # after the fail-safe, on the truth
 
 
 @pytest.fixture(scope="module")
@@ -102,9 +103,16 @@ def test_a_long_dropout_lands_the_vehicle_and_ends_the_flight(flights):
     assert DROPOUT_START_S + MAX_DROPOUT_S <= fs["t_s"] <= DROPOUT_START_S + MAX_DROPOUT_S + 1.0, fs  # at the limit
     assert rep["localisation"]["dropout_spans"][0][0] == pytest.approx(DROPOUT_START_S, abs=0.1)
     assert not rep["inspection_points_reached"]
-    # the vehicle truly came down to the floor within 15 s of the fail-safe (SIH's truth; PX4's
-    # own estimate, dead-reckoning without aiding, may never see the ground: docs/gps-denied.md)
+    # the vehicle truly came down to the floor and stayed there (SIH's truth; PX4's own estimate,
+    # dead-reckoning without aiding, may never see the ground: docs/gps-denied.md). How soon is
+    # PX4's: from 4.4 m it took 8-15 s when the height estimate held, 24 s when it drifted 5 m
+    # below the truth within 10 s and PX4 hovered until its own "Failsafe: blind land"
+    # (fresh-clone px4 run, 2026-12-21); LANDED_WITHIN_S bounds that.
     track = Track.from_csv(out / "track_partial.csv")
     assert track.truth is not None
-    after = (track.t > fs["t_s"] + 15.0) & np.isfinite(track.truth[:, 2])
-    assert after.any() and np.all(track.truth[after, 2] < 0.3), track.truth[after, 2][:5]
+    known = (track.t > fs["t_s"]) & np.isfinite(track.truth[:, 2])
+    t, z = track.t[known], track.truth[known, 2]
+    high = np.flatnonzero(z >= 0.3)
+    assert len(high) < len(z), f"never down: truth {z[-5:]} m at the end ({t[-1]:.1f} s)"
+    down_at = t[high[-1] + 1] if len(high) else t[0]     # from then on below 0.3 m to the end
+    assert down_at - fs["t_s"] <= LANDED_WITHIN_S, (down_at, fs)
