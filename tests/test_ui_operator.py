@@ -3,7 +3,8 @@
 built-in vehicle. Every wait is on the page's state (a selector, a text, plotly's data), never
 a fixed sleep, so the tests hold on a loaded 2-core machine.
 
-One server for the module; plans and flights the tests need are made through the API (the
+One server for the module (tests 03 and 14 start their own: a real-time vehicle, a token-only
+server); plans and flights the tests need are made through the API (the
 page is what is under test) except where the page's own handling is the point. Screenshots of
 the fixed page (1400x900 and 390x844) go to docs/ when CORRIDOR_UPDATE_SCREENSHOT=1."""
 from __future__ import annotations
@@ -203,19 +204,24 @@ def test_01_reload_mid_flight_reattaches_and_stop_works(browser, server):
         # 1: the vehicle is free again, and the page says so without a reload
         _wait(pg, "!document.getElementById('vehicle-select').textContent.includes('busy')", "busy cleared", 30)
         assert pg.is_enabled("#fly-btn") and not pg.is_enabled("#stop-btn")
-        # 3: the partial report and its downloads; the Stop is information (blue), not an error (red)
-        _wait_text(pg, "#report-summary", "cross-track", 60)
-        assert "partial report" in _text(pg, "#report-note")
-        assert pg.is_visible("#report-links")
-        assert pg.get_attribute("#message", "class") == "info" and "stopped by request" in _text(pg, "#message")
-        with pg.expect_download(timeout=60_000) as dl:
-            pg.click("#track-csv")
-        assert dl.value.suggested_filename == f"{fid}-track.csv"
-        assert Path(dl.value.path()).read_text().count("\n") > 5
+        _assert_stopped_flights_report(pg, fid)      # 3, for a flight the page re-attached to
         assert pg.errors == []
     finally:
         ctx.close()
         _free_vehicle(server)
+
+
+def _assert_stopped_flights_report(pg, fid: str) -> None:
+    """Defect 3: a stopped flight's partial report and its downloads on the page; the Stop is
+    said as information (blue), not as an error (red)."""
+    _wait_text(pg, "#report-summary", "cross-track", 120)
+    assert "partial report" in _text(pg, "#report-note")
+    assert pg.is_visible("#report-links")
+    assert pg.get_attribute("#message", "class") == "info" and "stopped by request" in _text(pg, "#message")
+    with pg.expect_download(timeout=60_000) as dl:
+        pg.click("#track-csv")
+    assert dl.value.suggested_filename == f"{fid}-track.csv"
+    assert Path(dl.value.path()).read_text().count("\n") > 5
 
 
 # ---------------------------------------------------------------------------------- 2
@@ -284,17 +290,39 @@ def test_04_obstacles_near_the_path_at_full_density_and_scaling_stated(page, ser
                 assert f"{axis} stretched x{s:.1f}" in lay["title"], lay["title"]
 
 
-# ---------------------------------------------------------------------------------- 5, 6, 8, 9
+# ---------------------------------------------------------------------------------- 3
 @pytest.mark.slow
-def test_05_06_08_09_a_flight_from_the_page(page, server, plan1, tmp_path):
-    """The control bar keeps status, Fly and Stop in view with the 3-D view at 1400x900 (the
-    live XTE plot: test 01, whose flight lasts long enough); the statuses never say "item 22 of 21" or "done, done"; the
-    report's legs carry the page's point names; axis titles with units; the flown track's
-    legend swatch has a colour (no "Invalid color specifier")."""
-    _free_vehicle(server)
+def test_03_a_stopped_flight_shows_its_partial_report_and_downloads(browser, tmp_path):
+    """A flight flown from the page and stopped there shows its partial report and downloads, and
+    the Stop is said as information (blue), not as a red error. Its own real-time server: the
+    flight must still be flying when Stop is pressed, on any machine."""
+    with ServerProcess(tmp_path / "data", workers=1, env={"CORRIDOR_SIM_SPEEDUP": "1",
+                                                          "CORRIDOR_PUBLIC_READS": "1"}) as srv:
+        plan = _plan(srv)
+        ctx, pg = _open(browser, srv)
+        try:
+            _open_plan(pg, plan["id"])
+            pg.click("#fly-btn")
+            _wait(pg, "(document.getElementById('scene3d').data || []).some(t => (t.name || '').startsWith('flown track'))",
+                  "the live track", 120)
+            pg.click("#stop-btn")
+            _wait_text(pg, "#report-summary", "cross-track", 120)
+            flights = srv.client(timeout=120).get("/flights").json()["flights"]
+            assert [f["status"] for f in flights] == ["cancelled"], flights
+            _assert_stopped_flights_report(pg, flights[0]["id"])
+            assert pg.errors == []
+        finally:
+            ctx.close()
+
+
+# ---------------------------------------------------------------------------------- 5
+@pytest.mark.slow
+def test_05_status_fly_and_stop_stay_in_view_with_the_3d_view(page, plan1):
+    """The control bar keeps status, Fly and Stop in view with the 3-D view at 1400x900, at the
+    top and scrolled down (sticky). The live XTE plot: test 01, whose flight lasts long enough."""
     _open_plan(page, plan1["id"])
     vh = 900
-    for scroll in (0, 2000):  # 5: at the top and scrolled down (sticky)
+    for scroll in (0, 2000):
         page.evaluate(f"window.scrollTo(0, {scroll})")
         for sel in ("#fly-btn", "#stop-btn", "#flight-status", "#plan-status"):
             box = page.locator(sel).bounding_box()
@@ -302,23 +330,31 @@ def test_05_06_08_09_a_flight_from_the_page(page, server, plan1, tmp_path):
     page.evaluate("window.scrollTo(0, 0)")
     s3 = page.locator("#scene3d").bounding_box()
     assert s3["y"] + 0.8 * s3["height"] <= vh  # most of the 3-D view is on screen with the buttons
-    page.evaluate("""window.seen = []; new MutationObserver(() => {
+
+
+@pytest.fixture(scope="module")
+def page_flight(browser, server, plan1):
+    """plan1 flown from the page to its report, with every text the flight status showed on the
+    way (a MutationObserver): the page and those texts, for tests 06, 08 and 09."""
+    _free_vehicle(server)
+    ctx, pg = _open(browser, server)
+    _open_plan(pg, plan1["id"])
+    pg.evaluate("""window.seen = []; new MutationObserver(() => {
         const t = document.getElementById('flight-status').textContent; if (window.seen.at(-1) !== t) window.seen.push(t);
       }).observe(document.getElementById('flight-status'), {childList: true, characterData: true, subtree: true});""")
-    page.click("#fly-btn")
-    _wait(page, "(document.getElementById('report-summary').textContent || '').includes('cross-track')",
+    pg.click("#fly-btn")
+    _wait(pg, "(document.getElementById('report-summary').textContent || '').includes('cross-track')",
           "the report", 400)
-    seen = page.evaluate("window.seen")
-    for s in seen:  # 8
-        m = re.search(r"item (\d+) of (\d+)", s)
-        assert not m or int(m.group(1)) <= int(m.group(2)), s
-        assert "done, done" not in s, s
-    assert _text(page, "#flight-status").endswith(": done"), seen
-    # 9: legs named by the page's points
-    legs = page.eval_on_selector_all("#legs-table tbody td:first-child", "ts => ts.map(t => t.textContent)")
-    assert legs[1:] == ["start -> P1", "P1 -> end"], legs
-    assert not any("point" in n for n in legs[1:]), legs
-    # 6: axis titles with units on every plot
+    yield pg, pg.evaluate("window.seen")
+    assert pg.errors == [], pg.errors
+    assert pg.foreign == [], pg.foreign
+    ctx.close()
+
+
+# ---------------------------------------------------------------------------------- 6
+@pytest.mark.slow
+def test_06_axis_titles_with_units_modebar_clear_of_titles_and_a_coloured_track(page_flight, tmp_path):
+    page, _ = page_flight
     titles = page.evaluate("""(() => { const g = id => document.getElementById(id).layout; return {
         cx: g('convergence').xaxis.title.text, cy: g('convergence').yaxis.title.text,
         ex: g('xte').xaxis.title.text, ey: g('xte').yaxis.title.text,
@@ -329,13 +365,13 @@ def test_05_06_08_09_a_flight_from_the_page(page, server, plan1, tmp_path):
     # the rendered axis titles (plotly draws them only from {text: ...})
     assert page.locator("#xte .xtitle").text_content() == "t since arming (s)"
     assert page.locator("#convergence .ytitle").text_content().startswith("cost F")
-    # 6: the modebar does not cover a plot's title
+    # the modebar does not cover a plot's title
     for div in ("scene3d", "convergence", "xte"):
         page.hover(f"#{div}")
         t = page.locator(f"#{div} .gtitle").bounding_box()
         mb = page.locator(f"#{div} .modebar").bounding_box()
         assert t and mb and (t["x"] + t["width"] <= mb["x"] or mb["y"] + mb["height"] <= t["y"]), (div, t, mb)
-    # 6: the flown track's legend swatch is coloured, and plotly logged no colour error
+    # the flown track's legend swatch is coloured, and plotly logged no colour error
     swatch = page.evaluate("""(() => { const items = [...document.querySelectorAll('#scene3d .legend .traces')];
         const it = items.find(e => e.textContent.startsWith('flown track'));
         return it ? getComputedStyle(it.querySelector('path')).stroke : null; })()""")
@@ -345,6 +381,26 @@ def test_05_06_08_09_a_flight_from_the_page(page, server, plan1, tmp_path):
     shot = DOCS / "operator-page.png" if os.environ.get("CORRIDOR_UPDATE_SCREENSHOT") == "1" else tmp_path / "op.png"
     page.evaluate("window.scrollTo(0, 0)")
     page.screenshot(path=str(shot))
+
+
+# ---------------------------------------------------------------------------------- 8
+@pytest.mark.slow
+def test_08_the_flight_status_never_says_item_22_of_21_or_done_done(page_flight):
+    page, seen = page_flight
+    for s in seen:
+        m = re.search(r"item (\d+) of (\d+)", s)
+        assert not m or int(m.group(1)) <= int(m.group(2)), s
+        assert "done, done" not in s, s
+    assert _text(page, "#flight-status").endswith(": done"), seen
+
+
+# ---------------------------------------------------------------------------------- 9
+@pytest.mark.slow
+def test_09_report_legs_are_named_by_the_pages_points(page_flight):
+    page, _ = page_flight
+    legs = page.eval_on_selector_all("#legs-table tbody td:first-child", "ts => ts.map(t => t.textContent)")
+    assert legs[1:] == ["start -> P1", "P1 -> end"], legs
+    assert not any("point" in n for n in legs[1:]), legs
 
 
 # ---------------------------------------------------------------------------------- 7
