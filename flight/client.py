@@ -388,6 +388,12 @@ class FlightSession:
                        else "; the vehicle gave no reason"), last)
             await asyncio.sleep(0.2)
 
+    def _down(self) -> bool:
+        """The vehicle has landed and disarmed since it armed: a land command whose ACK was lost
+        did its work, and a repeat is then DENIED (the built-in vehicle and PX4 refuse to land a
+        disarmed vehicle; the page's Stop test saw 'COMMAND_DENIED; 2 sent')."""
+        return self.rec.ever_armed and not self.rec.armed
+
     def _last_ack(self, acks_before: int, commands: tuple[int, ...]) -> int | None:
         """The MAV_RESULT of the last COMMAND_ACK for one of ``commands`` since ``acks_before``."""
         codes = [r for c, r in self.rec.command_acks[acks_before:] if c in commands]
@@ -494,7 +500,7 @@ class FlightSession:
                 # and at least LAND_ATTEMPTS times; a refusal fails at once
                 await asyncio.sleep(0.3)
                 code = self._last_ack(acks_before, (MAV.MAV_CMD_NAV_LAND,))
-                if code == MAV.MAV_RESULT_ACCEPTED or self.rec.landed_state == LANDING:
+                if code == MAV.MAV_RESULT_ACCEPTED or self.rec.landed_state == LANDING or self._down():
                     break
                 lost = code is None and (isinstance(exc, asyncio.TimeoutError) or "TIMEOUT" in str(exc))
                 if not lost or (attempt >= LAND_ATTEMPTS and time.monotonic() > deadline):
