@@ -26,6 +26,9 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--summary-mode", action="store_true",
                    help="plain nearest-segment distances (summary.json's definition) instead of progress-aware matching")
     p.add_argument("--profile", metavar="FILE.json", help="flight profile the plan was flown with (JSON object)")
+    p.add_argument("--ulog", metavar="FILE.ulg",
+                   help="the flight's PX4 ULog (px4.ulg beside a PX4 SITL flight's tlog): the estimator error from "
+                        "PX4's own estimate and truth, as `corridor fly` reports it")
     fly_extras.add_options(p, progress=False)
     add_common(p)
     p.set_defaults(func=replay_cmd)
@@ -47,7 +50,7 @@ def replay_cmd(args: argparse.Namespace) -> int:
     res = replay_tlog(args.tlog, args.plan, map=args.map, profile=profile, max_xte=args.max_xte,
                       max_xte_rms=args.max_xte_rms, max_xte_horizontal=args.max_xte_horizontal,
                       min_clearance=args.min_clearance, require_reached=not args.allow_missed,
-                      mode="summary" if args.summary_mode else "progress", out_dir=args.out)
+                      mode="summary" if args.summary_mode else "progress", out_dir=args.out, ulog=args.ulog)
     rep = dict(res.report)
     rep["files"] = res.files
     emit(args, rep, human)

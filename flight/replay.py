@@ -32,6 +32,7 @@ from flight.profile import Profile
 from flight.report import TrackingAnalysis, analyse
 from flight.report_picture import save_report_png
 from flight.tlog import TlogFlight, read_tlog
+from flight.truth import read_ulog_truth
 from mapping.interface import CorridorMap
 
 
@@ -224,15 +225,19 @@ def check_report(rep: dict, *, max_xte: float | None = None, max_xte_rms: float 
 def replay_tlog(tlog: str | Path, plan: str | Path | dict, *, map: CorridorMap | str | Path | None = None, profile: Profile | None = None,
                 max_xte: float | None = None, max_xte_rms: float | None = None, max_xte_horizontal: float | None = None,
                 min_clearance: float | None = None, require_reached: bool = True, uav_radius: float | None = None,
-                mode: str = "progress", out_dir: str | Path | None = None) -> ReplayResult:
-    """Recompute the report of a recorded flight and check thresholds (see ``check_report``)."""
+                mode: str = "progress", out_dir: str | Path | None = None,
+                ulog: str | Path | None = None) -> ReplayResult:
+    """Recompute the report of a recorded flight and check thresholds (see ``check_report``).
+    ``ulog``: the flight's PX4 ULog (``px4.ulg`` beside the tlog of a PX4 SITL flight), whose
+    estimate and truth give the estimator error as ``corridor fly`` reported it."""
     flight = read_tlog(tlog)
     mission, m, notes = load_mission_for_replay(plan, flight, map=map, profile=profile)
     if not flight.items:  # phases depend on which item is the last waypoint
         flight = flight.with_mission(mission.items)
-    analysis = analyse(flight.track, mission, map=m, uav_radius=uav_radius, mode=mode)
+    analysis = analyse(flight.track, mission, map=m, uav_radius=uav_radius, mode=mode,
+                       ulog_truth=read_ulog_truth(ulog, flight.arm_boot_ms))
     rep = analysis.report
-    rep["source"] = {"tlog": str(tlog), "plan": str(plan) if not isinstance(plan, dict) else "(dict)", "notes": notes}
+    rep["source"] = {"tlog": str(tlog), "ulog": str(ulog) if ulog is not None else None, "plan": str(plan) if not isinstance(plan, dict) else "(dict)", "notes": notes}
     failures = check_report(rep, max_xte=max_xte, max_xte_rms=max_xte_rms, max_xte_horizontal=max_xte_horizontal,
                             min_clearance=min_clearance, require_reached=require_reached)
     rep["thresholds"] = {"max_xte_m": max_xte, "max_xte_rms_m": max_xte_rms, "max_xte_horizontal_m": max_xte_horizontal,

@@ -29,7 +29,7 @@ from flight.geometry import point_line_distance, segment_distances
 from flight.mission import Mission
 from flight.mission_items import MAV_CMD_NAV_TAKEOFF, item_positions
 from flight.track import Track
-from flight.truth import estimator_error
+from flight.truth import UlogTruth, estimator_error
 from mapping.interface import CorridorMap
 
 
@@ -104,10 +104,11 @@ class TrackingAnalysis:
 
 
 def analyse(track: Track, mission: Mission, *, map: CorridorMap | None = None, uav_radius: float | None = None,
-            mode: str = "progress", lag_s: float = 2.0) -> TrackingAnalysis:
+            mode: str = "progress", lag_s: float = 2.0, ulog_truth: UlogTruth | None = None) -> TrackingAnalysis:
     """Compute the tracking report of ``track`` flown for ``mission`` (see module doc).
     ``lag_s``: in progress mode, a sample may match the legs of the mission items active within
-    this many seconds of it."""
+    this many seconds of it. ``ulog_truth``: PX4's own log of estimate and truth, the estimator
+    error's source when the flight has one (``flight.truth.UlogTruth``)."""
     air = _check_track(track, mode)
     home = track.home or mission.home
     use_origin = track.origin is not None and track.home_offset is not None
@@ -148,7 +149,7 @@ def analyse(track: Track, mission: Mission, *, map: CorridorMap | None = None, u
         "samples": {"total": len(track), "airborne": int(air.sum()),
                     "rate_hz": float((len(x.t) - 1) / (x.t[-1] - x.t[0])) if len(x.t) > 1 and x.t[-1] > x.t[0] else None},
         "frame_note": "PX4 local frame (EKF origin)" if use_origin else "projection around home",
-        "truth": _unless_unusable(_truth_figures, track, mission, map, uav_radius, line, mode, lag_s),
+        "truth": _unless_unusable(_truth_figures, track, mission, map, uav_radius, line, mode, lag_s, ulog_truth),
         "frames": _unless_unusable(_frame_figures, track, mission, home, use_origin, mode, lag_s),
     }
     return TrackingAnalysis(rep, x.t, x.xte, x.xte_h, x.leg, to_map(track.pos[air]), to_map(line.vertices), wps_map,
@@ -170,9 +171,10 @@ def _series_track(track: Track, series: np.ndarray) -> Track:
 
 
 def _truth_figures(track: Track, mission: Mission, map, uav_radius: float | None, line: _Polyline, mode: str,
-                   lag_s: float) -> dict:
+                   lag_s: float, ulog_truth: UlogTruth | None) -> dict:
     """The true track's cross-track and flown clearance beside the estimate's, and the estimator
-    error (estimate - truth, ``flight.truth``'s frame) over the airborne samples."""
+    error (estimate - truth, ``flight.truth``'s frame) over the airborne samples: from PX4's ULog
+    when there is one (both stamped when sampled), else from the tlog's series."""
     if track.truth is None:
         return {"available": False,
                 "why": "no ground truth in this flight's telemetry (HIL_STATE_QUATERNION): a real vehicle, or a "
@@ -187,7 +189,16 @@ def _truth_figures(track: Track, mission: Mission, map, uav_radius: float | None
             "worst": {"t_s": float(x.t[int(np.argmax(x.xte))]), "xte_m": float(x.xte.max()),
                       "position_local": x.P[int(np.argmax(x.xte))].round(3).tolist()},
             "clearance": _track_clearance(true, mission, map, uav_radius, true.airborne()) if map is not None else None,
-            "estimator_error": estimator_error(track.pos[air], track.truth[air], track.t[air])}
+            "estimator_error": _estimator_error(track, track.truth, air, ulog_truth)}
+
+
+def _estimator_error(track: Track, truth: np.ndarray, air: np.ndarray, ulog_truth: UlogTruth | None) -> dict:
+    """``estimator_error`` at the track's airborne instants, and which log it was read from."""
+    if ulog_truth is not None:
+        est, true = ulog_truth.relative_at(track.t[air])
+        return {**estimator_error(est, true, track.t[air]), "source": ulog_truth.source}
+    return {**estimator_error(track.pos[air], truth[air], track.t[air]),
+            "source": "the tlog: LOCAL_POSITION_NED - HIL_STATE_QUATERNION (truth timed by the message before it)"}
 
 
 def _frame_figures(track: Track, mission: Mission, home, use_origin: bool, mode: str, lag_s: float) -> dict:

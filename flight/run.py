@@ -35,6 +35,7 @@ from flight.report import analyse
 from flight.report_picture import save_report_png
 from flight.tlog import read_tlog
 from flight.track import Track
+from flight.truth import read_ulog_truth
 from flight.vehicles import Vehicle, open_vehicle
 from mapping.defaults import DEFAULT_UAV_RADIUS_M
 from mapping.interface import CorridorMap
@@ -245,12 +246,13 @@ def write_report(out: Path, mission: Mission, vehicle: Vehicle, logs: dict, *, r
     if live is None:
         raise FlightError("no flight result and no partial track to report on")
     tlog = out / "flight.tlog"
-    track, track_source, _ = _recorded_track(tlog, mission, live)
+    track, track_source, arm_boot_s = _recorded_track(tlog, mission, live)
     track.to_csv(out / ("track.csv" if failure is None else "track_partial.csv"))
     export_plan(mission, out / "mission.plan")
     (out / "mission_items.json").write_text(json.dumps({"items": items_to_json(mission.items)}, indent=1))
     uav_radius = plan.get("uav_radius") if plan else None
-    analysis = analyse(track, mission, map=map, uav_radius=uav_radius)
+    ulog_truth = read_ulog_truth(logs.get("ulog"), arm_boot_s * 1000.0 if arm_boot_s is not None else None)
+    analysis = analyse(track, mission, map=map, uav_radius=uav_radius, ulog_truth=ulog_truth)
     png = save_report_png(analysis, out / "report.png", map=map, threshold_m=TARGET_MAX_XTE_M)
     rep = dict(analysis.report)
     aborted = bool(res is not None and res.aborted)

@@ -19,7 +19,12 @@ time of the latest timed message before it (LOCAL_POSITION_NED at 50 Hz: within 
 """
 from __future__ import annotations
 
+import gzip
+from dataclasses import dataclass
+from pathlib import Path
+
 import numpy as np
+from pyulog import ULog
 
 from flight.geo import GeoPoint, MapProjection
 
@@ -93,3 +98,67 @@ def estimator_error(estimate: np.ndarray, truth: np.ndarray, t_s: np.ndarray) ->
     out["3d"] = {"max_m": round(float(d3[k]), 4), "rms_m": round(float(np.sqrt(np.mean(d3 ** 2))), 4),
                  "t_s": round(float(np.asarray(t_s)[k]), 2)}
     return out
+
+
+#: PX4's ULog topics of the estimate and of SIH's truth, both stamped on PX4's own clock (µs)
+ULOG_ESTIMATE, ULOG_TRUTH = "vehicle_local_position", "vehicle_local_position_groundtruth"
+
+
+@dataclass(frozen=True)
+class UlogTruth:
+    """PX4's local estimate and SIH's local truth as PX4 logged them (NED metres, boot µs).
+
+    Why beside the tlog's truth: ``HIL_STATE_QUATERNION`` carries no time of its own, so in the
+    tlog a truth sample gets the time of the message before it (up to 20 ms off: 2-3 cm at the
+    mission's speed), which ``estimate - truth`` counts as estimator error. In the ULog both
+    topics carry the time PX4 sampled them, so the error at one instant is the estimator's alone
+    (the tlog's figure overstated it 1.2-2x on the nine GPS-denied flights of 2026-12-21). The
+    true *track* (cross-track, clearance) stays the tlog's: a 2 cm shift along the path does not
+    change it."""
+
+    t_us: np.ndarray
+    estimate_ned: np.ndarray
+    truth_t_us: np.ndarray
+    truth_ned: np.ndarray
+    arm_boot_ms: float
+    source: str
+
+    def relative_at(self, t_s: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """(estimate, truth) at ``t_s`` seconds after arming, ENU, each relative to its own value
+        at arming: the track's frame (``estimator_error``'s definition)."""
+        at = self.arm_boot_ms * 1000.0 + np.asarray(t_s, dtype=np.float64) * 1e6
+        arm = np.array([self.arm_boot_ms * 1000.0])
+        est = _interp3(self.t_us, self.estimate_ned, at) - _interp3(self.t_us, self.estimate_ned, arm)
+        tru = _interp3(self.truth_t_us, self.truth_ned, at) - _interp3(self.truth_t_us, self.truth_ned, arm)
+        return ned_to_enu_rows(est), ned_to_enu_rows(tru)
+
+
+def _interp3(t: np.ndarray, v: np.ndarray, at: np.ndarray) -> np.ndarray:
+    return np.stack([np.interp(at, t, v[:, i]) for i in range(3)], axis=1)
+
+
+def ned_to_enu_rows(ned: np.ndarray) -> np.ndarray:
+    """(T, 3) NED rows as ENU rows."""
+    return np.stack([ned[:, 1], ned[:, 0], -ned[:, 2]], axis=1)
+
+
+def read_ulog_truth(path: str | Path | None, arm_boot_ms: float | None) -> UlogTruth | None:
+    """PX4's estimate and SIH's truth from the flight's ULog (``pyulog``; ``.ulg`` or ``.ulg.gz``),
+    or None when there is no ULog, no arming time, or the log lacks either topic (a PX4 without
+    SIH logs no truth)."""
+    if path is None or arm_boot_ms is None or not Path(path).is_file():
+        return None
+    try:
+        with (gzip.open(path, "rb") if str(path).endswith(".gz") else open(path, "rb")) as fh:
+            log = ULog(fh, [ULOG_ESTIMATE, ULOG_TRUTH])
+    except Exception:  # noqa: BLE001 -- pyulog raises bare errors on a truncated or foreign file
+        return None
+    topics = {d.name: d.data for d in log.data_list if d.multi_id == 0}
+    if ULOG_ESTIMATE not in topics or ULOG_TRUTH not in topics:
+        return None
+    e, g = topics[ULOG_ESTIMATE], topics[ULOG_TRUTH]
+    if len(e["timestamp"]) < 2 or len(g["timestamp"]) < 2:
+        return None
+    return UlogTruth(np.asarray(e["timestamp"], dtype=np.float64), np.stack([e["x"], e["y"], e["z"]], axis=1).astype(np.float64),
+                     np.asarray(g["timestamp"], dtype=np.float64), np.stack([g["x"], g["y"], g["z"]], axis=1).astype(np.float64),
+                     float(arm_boot_ms), f"PX4's ULog: {ULOG_ESTIMATE} - {ULOG_TRUTH} at the same instants")

@@ -22,11 +22,10 @@ from _px4 import PX4_MARKS
 pytestmark = PX4_MARKS
 
 #: a regression bound on the estimator error, above the issue's target (RMS <= 0.05 m, max
-#: <= 0.15 m per axis): with SIH's IMU noise modelled (flight.odometry.SIH_IMU_NOISE) scene 1
-#: reached RMS 0.030 / 0.044 / 0.031 m, max 0.163 / 0.165 / 0.100 m (east / north / up, load
-#: average 27, one 0.27 s gap in the fixes); the max is not within the target on every flight
-#: yet (docs/gps-denied.md), so this bound stays until it is.
-MAX_EST_RMS_M, MAX_EST_ERR_M, MAX_TRUE_XTE_M = 0.10, 0.25, 0.5
+#: <= 0.15 m per axis), which the nine-flight table checks (README): read from PX4's ULog the
+#: nine GPS-denied flights of 2026-12-21 reached RMS 0.022-0.052 m and max 0.068-0.181 m per axis,
+#: scene 1's three at most 0.047 / 0.144 m; one flight is not a sample to hold a 0.15 m maximum to.
+MAX_EST_RMS_M, MAX_EST_ERR_M, MAX_TRUE_XTE_M = 0.07, 0.20, 0.5
 DROPOUT_START_S, MAX_DROPOUT_S = 14.0, 1.5
 LANDED_WITHIN_S = 40.0   # after the fail-safe, on the truth
 
@@ -71,6 +70,7 @@ def test_gps_denied_scene_flight_meets_the_targets_on_the_estimate_and_the_truth
     assert 30.0 <= loc["rate_hz"] <= 52.0, loc["rate_hz"]
     err = loc["estimator_error"]
     assert err == rep["truth"]["estimator_error"]       # one definition, read by the localisation section
+    assert err["source"].startswith("PX4's ULog"), err["source"]     # estimate and truth on PX4's own clock
     for ax in ("east", "north", "up"):
         assert err[ax]["rms_m"] <= MAX_EST_RMS_M, (ax, err)
         assert err[ax]["max_m"] <= MAX_EST_ERR_M, (ax, err)
