@@ -82,11 +82,16 @@ SIH_IMU_NOISE = {"EKF2_ACC_NOISE": 1.0, "EKF2_GYR_NOISE": 0.1}
 
 def gps_denied_params(model: OdometryErrorModel) -> dict[str, float]:
     """PX4 estimator parameters of a GPS-denied flight on the feed: GPS and barometer fusion off,
-    horizontal and vertical position from external vision (``EKF2_EV_CTRL`` 3), height
-    reference vision (``EKF2_HGT_REF`` 3). The vision noise floor goes to PX4's minimum so the
-    covariance the feed sends is what the EKF uses (``EKF2_EV_NOISE_MD`` 0), and
-    ``EKF2_EV_DELAY`` is the model's mean latency (a real integration calibrates it the same
-    way). Set by the product at boot, never by a client.
+    horizontal and vertical position and, when the model sends it, velocity from external vision
+    (``EKF2_EV_CTRL`` 7; 3 without velocity), height reference vision (``EKF2_HGT_REF`` 3). The
+    vision noise floors go to PX4's minimum so the covariances the feed sends are what the EKF
+    uses (``EKF2_EV_NOISE_MD`` 0), and ``EKF2_EV_DELAY`` is the model's mean latency (a real
+    integration calibrates it the same way). Set by the product at boot, never by a client.
+
+    Why velocity: on position alone the EKF's lateral estimate wandered off good fixes (SIH's IMU
+    is noisy across the body): estimator error 0.035-0.052 m RMS, up to 0.18 m, on the nine scene
+    flights; with the LiDAR-inertial velocity fused as well 0.022-0.028 m RMS and at most
+    0.10 m, gaps of 0.3-1.2 s in the fixes included (docs/gps-denied.md, 2026-12-21).
 
     No attitude and no EV yaw: heading stays the magnetometer's. With EV yaw (bit 3) and the
     attitude sent, every EV gap over PX4's 200 ms ``EV_MAX_INTERVAL`` (seen under load) stops
@@ -97,7 +102,8 @@ def gps_denied_params(model: OdometryErrorModel) -> dict[str, float]:
     estimator_aid_src_ev_hgt). Without the attitude that rotation stays the identity.
 
     The IMU noise is SIH's (``SIH_IMU_NOISE``): what the EKF must know to weigh the fixes right."""
-    return {"EKF2_GPS_CTRL": 0, "EKF2_BARO_CTRL": 0, "EKF2_EV_CTRL": 3, "EKF2_HGT_REF": 3,
+    return {"EKF2_GPS_CTRL": 0, "EKF2_BARO_CTRL": 0, "EKF2_EV_CTRL": 7 if model.velocity_noise_m_s > 0 else 3,
+            "EKF2_HGT_REF": 3, "EKF2_EVV_NOISE": max(model.velocity_noise_m_s, 0.01),
             "EKF2_EV_NOISE_MD": 0, "EKF2_EVP_NOISE": 0.01,
             "EKF2_EV_DELAY": round(model.latency_s * 1000.0, 1), "EKF2_RNG_CTRL": 0,
             "EKF2_NOAID_TOUT": NOAID_TIMEOUT_US, **SIH_IMU_NOISE}
@@ -303,15 +309,16 @@ class OdometryFeed:
         if self.send:
             dt = now - prev[0] if prev else 0.0
             moved = float(np.linalg.norm(ned - prev[1])) if prev else 0.0
-            self._measure(ned, dt, moved, now)
+            self._measure(ned, np.array([m.vx, m.vy, m.vz], dtype=float) / 100.0, dt, moved, now)
 
     def _ned(self, llh) -> np.ndarray:
         n, e = self.proj.project(llh[0], llh[1])
         return np.array([float(n), float(e), -(llh[2] - self.origin[2])])
 
     # ---- the measurement ----------------------------------------------------------------------
-    def _measure(self, ned: np.ndarray, dt: float, moved: float, now: float) -> None:
+    def _measure(self, ned: np.ndarray, vel_ned: np.ndarray, dt: float, moved: float, now: float) -> None:
         err = self.errors.step(dt, moved)
+        vel = vel_ned + self.errors.velocity_noise()
         latency = self.errors.latency()
         t_arm = now - self._armed_mono if self._armed_mono is not None else None
         why = self.dropouts.lost(t_arm, np.array([ned[1], ned[0], -ned[2]]))
@@ -329,10 +336,14 @@ class OdometryFeed:
         cov = [float("nan")] * 21
         cov[0], cov[6], cov[11] = float(std[0] ** 2), float(std[1] ** 2), float(std[2] ** 2)
         nan = float("nan")
-        # no attitude: see gps_denied_params
-        msg = self.mav.odometry_encode(int((now - self._t0) * 1e6), MAV.MAV_FRAME_LOCAL_NED, MAV.MAV_FRAME_BODY_FRD,
+        v, vcov = [nan] * 3, [nan] * 21
+        if self.model.velocity_noise_m_s > 0:
+            v = [float(x) for x in vel]
+            vcov[0] = vcov[6] = vcov[11] = float(self.model.velocity_noise_m_s ** 2)
+        # no attitude: see gps_denied_params; velocity (when the model sends it) in NED
+        msg = self.mav.odometry_encode(int((now - self._t0) * 1e6), MAV.MAV_FRAME_LOCAL_NED, MAV.MAV_FRAME_LOCAL_NED,
                                        float(pos[0]), float(pos[1]), float(pos[2]), [nan] * 4,
-                                       nan, nan, nan, nan, nan, nan, cov, [nan] * 21, 0,
+                                       v[0], v[1], v[2], nan, nan, nan, cov, vcov, 0,
                                        MAV.MAV_ESTIMATOR_TYPE_VISION, 100)
         due = max(now + latency, self._last_due)     # jitter never reorders measurements
         self._last_due = due

@@ -73,6 +73,9 @@ class OdometryErrorModel(BaseModel):
                                 description="slowly wandering bias (first-order Gauss-Markov), std per axis")
     bias_tau_s: float = Field(30.0, gt=0.0, le=3600.0, description="correlation time of the bias")
     bias_max_m: float = Field(0.05, ge=0.0, le=5.0, description="hard bound of the bias per axis (0: unbounded)")
+    velocity_noise_m_s: float = Field(0.05, ge=0.0, le=1.0,
+                                      description="white noise of the velocity the feed also sends, std per axis (0: "
+                                                  "position only)")
     drift_pct: float = Field(0.0, ge=0.0, le=10.0,
                              description="random-walk drift with distance flown: its 3-D RMS after 100 m, in % of "
                                          "100 m (0: none, map-based localisation)")
@@ -141,6 +144,8 @@ class ErrorProcess:
     def __init__(self, model: OdometryErrorModel):
         self.m = model
         self.rng = np.random.default_rng(model.seed)
+        # the velocity's own stream: the position errors of a seed are the same with or without it
+        self.velocity_rng = np.random.default_rng([model.seed, 1])
         self.bias = self._clip(self.rng.normal(0.0, model.bias_sigma_m, 3)) if model.bias_sigma_m > 0 else np.zeros(3)
         self.drift = np.zeros(3)
         self.distance_m = 0.0
@@ -159,6 +164,12 @@ class ErrorProcess:
         self.distance_m += moved_m
         noise = rng.normal(0.0, 1.0, 3) * np.array([m.noise_m, m.noise_m, m.noise_z_m])
         return self.bias + self.drift + noise
+
+    def velocity_noise(self) -> np.ndarray:
+        """The velocity error (NED, m/s) of this measurement: white noise only (a LiDAR-inertial
+        filter's velocity does not drift with the map's bias)."""
+        v = self.m.velocity_noise_m_s
+        return self.velocity_rng.normal(0.0, v, 3) if v > 0 else np.zeros(3)
 
     def latency(self) -> float:
         """This measurement's latency (s): the mean plus uniform jitter, never negative."""

@@ -39,8 +39,9 @@ class FakePx4:
 
     def truth(self, north: float) -> None:
         lat = LAT + math.degrees(north / 6371000.0)
+        # moving north at 1 m/s (vx in cm/s), as run_for moves it
         self.send(self.mav.hil_state_quaternion_encode(0, [1, 0, 0, 0], 0, 0, 0, int(lat * 1e7), int(LON * 1e7),
-                                                       int(ALT * 1000), 0, 0, 0, 0, 0, 0, 0, 0))
+                                                       int(ALT * 1000), 100, 0, 0, 0, 0, 0, 0, 0))
 
     def origin_reply(self, alt_mm: int) -> None:
         self.send(self.mav.gps_global_origin_encode(int(LAT * 1e7), int(LON * 1e7), alt_mm, 0))
@@ -110,7 +111,11 @@ def test_feed_sets_the_origin_sends_delayed_noisy_odometry_and_lands_when_it_sto
         m = odo[-1]
         assert m.frame_id == mavlink.MAV_FRAME_LOCAL_NED and m.estimator_type == mavlink.MAV_ESTIMATOR_TYPE_VISION
         assert m.pose_covariance[0] == np.float32(model.position_std()[0] ** 2)
-        assert math.isnan(m.vx)
+        # the velocity too (NED, the truth's 1 m/s north plus the model's noise), with its variance
+        assert m.child_frame_id == mavlink.MAV_FRAME_LOCAL_NED
+        vx = np.array([o.vx for o in odo])
+        assert abs(vx.mean() - 1.0) < 0.03 and 0.02 < vx.std() < 0.08 and abs(m.vy) < 0.3
+        assert m.velocity_covariance[0] == np.float32(model.velocity_noise_m_s ** 2)
         assert feed.origin_confirmed
         # armed, and the truth stops: after max_dropout_s the feed commands a landing
         t_stop = time.monotonic()

@@ -107,3 +107,20 @@ def test_presets():
     assert odo.drift_pct > 0 and odo.bias_sigma_m == 0.0
     with pytest.raises(ProfileError, match="preset"):
         OdometryErrorModel.preset("slam")   # type: ignore[arg-type]
+
+
+def test_the_velocity_noise_has_its_own_stream_and_the_boot_parameters_fuse_it():
+    from flight.odometry import gps_denied_params
+    from flight.odometry_model import ErrorProcess
+
+    with_v, without = ErrorProcess(OdometryErrorModel(seed=5)), ErrorProcess(OdometryErrorModel(seed=5, velocity_noise_m_s=0.0))
+    pos_a, pos_b, vel = [], [], []
+    for _ in range(2000):
+        pos_a.append(with_v.step(0.02, 0.02))
+        vel.append(with_v.velocity_noise())
+        pos_b.append(without.step(0.02, 0.02))
+        assert not without.velocity_noise().any()
+    assert np.array_equal(pos_a, pos_b)          # the position errors of a seed do not depend on the velocity
+    assert abs(np.std(vel) - 0.05) < 0.005 and abs(np.mean(vel)) < 0.005
+    assert gps_denied_params(OdometryErrorModel())["EKF2_EV_CTRL"] == 7          # position and velocity
+    assert gps_denied_params(OdometryErrorModel(velocity_noise_m_s=0.0))["EKF2_EV_CTRL"] == 3
