@@ -85,11 +85,15 @@ def fly_cmd(args: argparse.Namespace) -> int:
     from flight.plan_map import plan_map
     from flight.profile import Profile
     from flight.run import fly_plan
-    from flight.vehicles import vehicle_kind
+    from flight.vehicles import VehicleSpec
     from mapping.scenes import resolve_scene_path
 
-    vehicle_kind(args.vehicle)  # a bad --vehicle fails now, not after planning a scene
-    odometry = _odometry_model(args.odometry)
+    if args.speedup <= 0:
+        raise FlightError(f"--speedup must be > 0, got {args.speedup}")
+    # a bad --vehicle, --gps or --odometry fails now, not after planning a scene
+    spec = VehicleSpec(args.vehicle, speedup=args.speedup, noise=args.noise, seed=args.seed,
+                       flat_ground=True if args.flat_ground else None, gps=args.gps,
+                       odometry=_odometry_model(args.odometry))
     src = args.source
     base_dir = None
     if src.endswith(".plan"):
@@ -119,8 +123,6 @@ def fly_cmd(args: argparse.Namespace) -> int:
     profile = Profile.from_json(base).with_changes(cruise_speed_m_s=args.speed, acceptance_radius_m=args.acceptance_radius,
                                                    hold_s=args.hold, takeoff_alt_m=args.takeoff_alt,
                                                    final_action=args.final)
-    if args.speedup <= 0:
-        raise FlightError(f"--speedup must be > 0, got {args.speedup}")
     accept = parse_accept(args.accept_places)
     out = out_dir(args, f"out/fly-{name}")
     if plan is not None:
@@ -134,10 +136,8 @@ def fly_cmd(args: argparse.Namespace) -> int:
                 rep = fly_extras.fly_plan_file(Path(src), args.vehicle, profile, out, progress, speedup=args.speedup,
                                                noise=args.noise, seed=args.seed, stop_event=stop)
             else:
-                rep = fly_plan(plan, args.vehicle, profile, out, progress=progress, map=m, speedup=args.speedup,
-                               noise=args.noise, seed=args.seed, stop_event=stop,
-                               flat_ground=True if args.flat_ground else None, accept_places=accept,
-                               gps=args.gps, odometry=odometry)
+                rep = fly_plan(plan, spec, profile, out, progress=progress, map=m, stop_event=stop,
+                               accept_places=accept)
         except LowClearanceRefused as exc:
             progress.close()
             return _refused(args, exc)

@@ -149,7 +149,7 @@ def fly_plan_file(path: Path, spec: str | None, profile, out: Path, progress, *,
     from flight.geo import geodetic_to_enu
     from flight.mission import mission_from_items
     from flight.run import flight_timeout, write_report
-    from flight.vehicles import BUILTIN, open_vehicle, vehicle_kind
+    from flight.vehicles import BUILTIN, VehicleSpec, open_vehicle, vehicle_kind
 
     mf = import_plan(path)
     if mf.home is None:
@@ -167,7 +167,7 @@ def fly_plan_file(path: Path, spec: str | None, profile, out: Path, progress, *,
         return mission
 
     failure, res = None, None
-    with open_vehicle(spec, speedup=speedup, noise=noise, seed=seed, vehicle_options=options) as vehicle:
+    with open_vehicle(VehicleSpec(spec, speedup=speedup, noise=noise, seed=seed, options=options)) as vehicle:
         progress({"event": "vehicle", "url": vehicle.url, "kind": vehicle.kind, "speedup": speedup, "noise": noise,
                   "description": vehicle.description})
         try:

@@ -40,7 +40,7 @@ from mavsdk.asyncio import ComponentType, Configuration, Mavsdk
 from mavsdk.asyncio.plugins.action import ActionAsync, ActionError
 from mavsdk.asyncio.plugins.events import EventsAsync
 from mavsdk.asyncio.plugins.mavlink_direct import MavlinkDirectAsync, MavlinkDirectError, MavlinkMessage
-from mavsdk.asyncio.plugins.mission_raw import MissionItem, MissionRawAsync, MissionRawError
+from mavsdk.asyncio.plugins.mission_raw import MissionItem, MissionRawAsync, MissionRawError, MissionRawResult
 from mavsdk.asyncio.plugins.param import ParamAsync, ParamError, ParamResult
 from mavsdk.asyncio.plugins.telemetry import TelemetryAsync
 from pymavlink.dialects.v20 import common as mavlink
@@ -74,6 +74,8 @@ LAND_ATTEMPTS = 3
 #: ...and for this long at least (wall s): a Stop on a loaded machine (a real-time PX4 beside the
 #: built-in vehicle and a browser) saw three lost in 6 s while the vehicle flew on
 LAND_COMMAND_BUDGET_S = 30.0
+#: a mission upload that timed out with no refusal is sent this many times in all (flight.client.FlightSession.upload_mission)
+UPLOAD_ATTEMPTS = 3
 #: below this clock rate (vehicle time per wall time) a timeout's error says the vehicle ran slow
 SLOW_CLOCK_RATE = 0.8
 #: HIL_STATE_QUATERNION every 50 ms (20 Hz, the rate the position is asked for)
@@ -312,27 +314,43 @@ class FlightSession:
         raise FlightError(f"vehicle did not accept parameter {name}={value}")
 
     async def upload_mission(self, items: list[dict]) -> None:
-        """Upload with the mission protocol, then download it back and compare field by field."""
+        """Upload with the mission protocol, then download it back and compare field by field.
+        A transfer that timed out with no refusal from the vehicle (MAVSDK's per-item timeout on a
+        starved machine: the built-in vehicle at speed-up 40 beside two PX4s, load average 10) is
+        sent again, up to ``UPLOAD_ATTEMPTS`` times: an upload replaces the vehicle's mission, so a
+        repeat is safe; a refusal (a MISSION_ACK with an error) ends at once."""
         mr = self.mission_raw
         acks_before, texts_before = len(self.rec.mission_acks), len(self.rec.statustexts)
         mitems = [MissionItem(it["seq"], it["frame"], it["command"], it["current"], it["autocontinue"],
                               it["param1"], it["param2"], it["param3"], it["param4"], it["x"], it["y"], it["z"],
                               it.get("mission_type", 0)) for it in items]
         budget = max(30.0, 0.5 * len(items))
-        try:
-            await asyncio.wait_for(mr.upload_mission(mitems), budget)
-        except MissionRawError as exc:
-            await asyncio.sleep(0.3)
-            codes = [c for c in self.rec.mission_acks[acks_before:] if c != MAV.MAV_MISSION_ACCEPTED]
-            code = codes[-1] if codes else None
-            texts = self.rec.warnings_since(texts_before)
-            raise UploadRejected(f"vehicle rejected the mission upload: "
+        for attempt in range(1, UPLOAD_ATTEMPTS + 1):
+            try:
+                await asyncio.wait_for(mr.upload_mission(mitems), budget)
+                break
+            except MissionRawError as exc:
+                await asyncio.sleep(0.3)
+                codes = [c for c in self.rec.mission_acks[acks_before:] if c != MAV.MAV_MISSION_ACCEPTED]
+                if not codes and exc.result == MissionRawResult.TIMEOUT and attempt < UPLOAD_ATTEMPTS:
+                    self.rec.events["upload_attempts"] = attempt + 1
+                    continue
+                self._upload_refused(exc, codes, texts_before)
+            except TimeoutError:
+                raise FlightTimeout("mission upload did not finish in time") from None
+        await self._verify_upload(items, budget)
+
+    def _upload_refused(self, exc: MissionRawError, codes: list[int], texts_before: int) -> None:
+        code = codes[-1] if codes else None
+        texts = self.rec.warnings_since(texts_before)
+        raise UploadRejected(f"vehicle rejected the mission upload: "
                                  f"{enum_name('MAV_MISSION_RESULT', code) if code is not None else 'no MISSION_ACK seen'}"
                                  f"{f' ({code})' if code is not None else ''}, MAVSDK result {exc.result.name}"
                                  + (f"; vehicle says: {texts[-1]}" if texts else ""),
-                                 code if code is not None else exc.result) from None
-        except TimeoutError:
-            raise FlightTimeout("mission upload did not finish in time") from None
+                             code if code is not None else exc.result) from None
+
+    async def _verify_upload(self, items: list[dict], budget: float) -> None:
+        mr = self.mission_raw
         try:
             down = await asyncio.wait_for(mr.download_mission(), budget)
         except MissionRawError as exc:

@@ -15,7 +15,6 @@ import json
 import math
 from collections.abc import Callable
 from pathlib import Path
-from typing import Literal
 
 import numpy as np
 
@@ -36,7 +35,7 @@ from flight.report_picture import save_report_png
 from flight.tlog import read_tlog
 from flight.track import Track
 from flight.truth import read_ulog_truth
-from flight.vehicles import Vehicle, open_vehicle
+from flight.vehicles import Vehicle, VehicleSpec, open_vehicle
 from mapping.defaults import DEFAULT_UAV_RADIUS_M
 from mapping.interface import CorridorMap
 from planner.result import json_safe
@@ -105,23 +104,19 @@ def clearance_check(path: PlannedPath, plan: dict, map, profile: Profile, accept
     return check_clearance(map, path.waypoints, path.waypoints[path.fixed_index], r, profile, accept, odometry)
 
 
-def fly_plan(plan: dict, url: str | None, profile: Profile | None, out_dir: str | Path,
-             progress: Callable[[dict], None] | None = None, map: CorridorMap | None = None, *, speedup: float = 1.0,
-             noise: float = 0.0, seed: int = 0, timeouts: Timeouts | None = None,
-             vehicle_options: dict | None = None, max_flight_s: float | None = None, stop_event=None,
-             px4_sitl: str | None = None, flat_ground: bool | None = None, accept_places: Accept = (),
-             gps: Literal["on", "off"] = "on", odometry: OdometryErrorModel | None = None) -> dict:
-    """Fly ``plan`` and return the tracking report (a dict; also written to ``out_dir``).
+def fly_plan(plan: dict, vehicle_spec: VehicleSpec, profile: Profile | None, out_dir: str | Path,
+             progress: Callable[[dict], None] | None = None, map: CorridorMap | None = None, *,
+             timeouts: Timeouts | None = None, max_flight_s: float | None = None, stop_event=None,
+             accept_places: Accept = ()) -> dict:
+    """Fly ``plan`` on the vehicle of ``vehicle_spec`` (``flight.vehicles.VehicleSpec``) and
+    return the tracking report (a dict; also written to ``out_dir``).
 
-    ``url``: ``None``/``"builtin"`` the built-in vehicle, ``"px4-sitl"`` a fresh PX4 SITL SIH
-    from ``px4_sitl`` (default ``$CORRIDOR_PX4_SITL``), else a MAVLink URL (``flat_ground``
-    True for a simulator started by hand). ``stop_event`` (``is_set()``): land now and end
-    with the partial report. ``max_flight_s`` caps ``flight_timeout``. With a map, a plan that
-    keeps less than UAV radius + ``profile.tracking_margin_m`` from obstacles at a place whose
-    segment is not in ``accept_places`` raises ``LowClearanceRefused`` before any vehicle is
-    opened (``flight.clearance_gate``).
-    ``gps="off"`` (``px4-sitl``): GPS-denied on the simulated localisation with error model
-    ``odometry``; a lost feed lands the vehicle and ends the flight with ``LocalisationLost``."""
+    ``stop_event`` (``is_set()``): land now and end with the partial report. ``max_flight_s``
+    caps ``flight_timeout``. With a map, a plan that keeps less than UAV radius +
+    ``profile.tracking_margin_m`` (+ the drift margin of a GPS-denied flight's error model) from
+    obstacles at a place whose segment is not in ``accept_places`` raises ``LowClearanceRefused``
+    before any vehicle is opened (``flight.clearance_gate``). A GPS-denied flight whose feed is
+    lost lands the vehicle and ends with ``LocalisationLost``."""
     profile = profile or Profile()
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
@@ -129,15 +124,14 @@ def fly_plan(plan: dict, url: str | None, profile: Profile | None, out_dir: str 
     if map is None:
         map = plan_map(None, plan if isinstance(plan, dict) else {})
     check = clearance_check(path, plan if isinstance(plan, dict) else {}, map, profile, accept_places,
-                            (odometry or OdometryErrorModel()) if gps == "off" else None)
+                            vehicle_spec.error_model())
     if check is not None:
         require_accepted(check)
     note = progress or (lambda _ev: None)
     holder: dict = {}
-    with open_vehicle(url, speedup=speedup, noise=noise, seed=seed, vehicle_options=vehicle_options,
-                      px4_sitl=px4_sitl, flat_ground=flat_ground, gps=gps, odometry=odometry) as vehicle:
+    with open_vehicle(vehicle_spec) as vehicle:
         note({"event": "vehicle", "url": vehicle.url, "kind": vehicle.kind, "builtin": vehicle.kind == "builtin",
-              "speedup": speedup, "noise": noise, "description": vehicle.description})
+              "speedup": vehicle_spec.speedup, "noise": vehicle_spec.noise, "description": vehicle.description})
 
         def make_mission(home: GeoPoint, identity: VehicleIdentity) -> Mission:
             flat, why = ground_of(vehicle, identity)
@@ -153,7 +147,7 @@ def fly_plan(plan: dict, url: str | None, profile: Profile | None, out_dir: str 
         failure: FlightError | None = None
         try:
             res = fly_mission(make_mission, vehicle.url, params=profile.px4_params(), tlog_path=tlog, timeouts=to,
-                              progress=note, stop_event=stop_event, stall_s=profile.stall_s, require_gps=gps != "off")
+                              progress=note, stop_event=stop_event, stall_s=profile.stall_s, require_gps=vehicle_spec.gps != "off")
         except FlightError as exc:
             if "mission" not in holder or exc.track is None or not len(exc.track):
                 raise
@@ -167,8 +161,8 @@ def fly_plan(plan: dict, url: str | None, profile: Profile | None, out_dir: str 
         track = res.track if res is not None else failure.track if failure is not None else None
         failure = LocalisationLost(f"localisation lost: {localisation['failsafe']['why']}{then}", track)
     mission: Mission = holder["mission"]
-    rep = write_report(out, mission, vehicle, logs, res=res, failure=failure, map=map, plan=plan, speedup=speedup,
-                       noise=noise, check=check, localisation=localisation)
+    rep = write_report(out, mission, vehicle, logs, res=res, failure=failure, map=map, plan=plan, speedup=vehicle_spec.speedup,
+                       noise=vehicle_spec.noise, check=check, localisation=localisation)
     if failure is not None:
         failure.report = rep
         hint = _flat_ground_hint(mission, vehicle, failure)

@@ -1,7 +1,9 @@
 """Which vehicle a flight flies on: the built-in simulator, a PX4 SITL SIH this process starts
 from the configured build folder, or any MAVLink vehicle already running at a URL.
 
-``open_vehicle(spec, ...)`` is a context manager yielding a ``Vehicle``: its connection ``url``,
+``VehicleSpec`` says which vehicle one flight flies and how the product starts it (the one value
+that travels from the CLI and the service through ``flight.run.fly_plan``); ``open_vehicle(spec)``
+is a context manager yielding a ``Vehicle``: its connection ``url``,
 whether its ground is a flat plane at the home altitude (both simulators; a real vehicle or a
 simulator with terrain stands on the real floor), and, for the vehicles started here, their logs.
 
@@ -49,6 +51,53 @@ class Vehicle:
     odometry: FeedProcess | None = None   # px4-sitl: truth recorder, and the position feed without GPS
 
 
+@dataclass(frozen=True)
+class VehicleSpec:
+    """Which vehicle one flight flies, checked when it is made (a GPS-denied built-in vehicle or a
+    bad URL is an error before any planning or vehicle start).
+
+    ``url``: None / ``builtin`` the built-in vehicle, ``px4-sitl`` a fresh PX4 SITL SIH from
+    ``px4_sitl`` (default ``$CORRIDOR_PX4_SITL``), else a MAVLink URL. ``speedup``, ``noise``,
+    ``seed``, ``options`` (``launch_vehicle``'s keywords: home, fault switches): the built-in
+    vehicle's. ``flat_ground`` overrides the default ground (a URL vehicle's default None is
+    decided from its own parameters once connected: PX4 SIH flat, anything else the real floor).
+    ``gps="off"``: ``px4-sitl`` GPS-denied on the simulated localisation with error model
+    ``odometry`` (``error_model()``: default map-based localisation)."""
+
+    url: str | None = None
+    speedup: float = 1.0
+    noise: float = 0.0
+    seed: int = 0
+    options: dict | None = None
+    px4_sitl: str | None = None
+    flat_ground: bool | None = None
+    gps: Literal["on", "off"] = "on"
+    odometry: OdometryErrorModel | None = None
+
+    def __post_init__(self) -> None:
+        kind = self.kind
+        if self.gps not in ("on", "off"):
+            raise FlightError(f"gps {self.gps!r}: give 'on' or 'off'")
+        if self.gps == "off" and kind != PX4_SITL:
+            raise FlightError(f"gps off needs vehicle '{PX4_SITL}' (the product starts it with its position feed); "
+                              f"vehicle {self.url or BUILTIN!r} has no external-vision input the product controls")
+        if self.odometry is not None and self.gps != "off":
+            raise FlightError("an odometry error model applies to GPS-denied flights only: add gps off")
+        if self.speedup <= 0:
+            raise FlightError(f"speed-up must be > 0, got {self.speedup}")
+
+    @property
+    def kind(self) -> str:
+        return vehicle_kind(self.url)
+
+    def error_model(self) -> OdometryErrorModel | None:
+        """The localisation error model of a GPS-denied flight (the default one unless given),
+        None with GPS: what the clearance gate's drift margin and the feed both read."""
+        if self.gps != "off":
+            return None
+        return self.odometry or OdometryErrorModel()
+
+
 def vehicle_kind(spec: str | None) -> str:
     """``builtin``, ``px4-sitl`` or ``url`` for a spec string (see module doc)."""
     if spec in (None, "", BUILTIN, "sim"):
@@ -63,48 +112,35 @@ def vehicle_kind(spec: str | None) -> str:
 
 
 @contextlib.contextmanager
-def open_vehicle(spec: str | None, *, speedup: float = 1.0, noise: float = 0.0, seed: int = 0,
-                 vehicle_options: dict | None = None, px4_sitl: str | None = None,
-                 flat_ground: bool | None = None, gps: Literal["on", "off"] = "on",
-                 odometry: OdometryErrorModel | None = None) -> Iterator[Vehicle]:
-    """Start (or just name) the vehicle of ``spec`` for one flight and stop it afterwards.
-    ``flat_ground`` overrides the default; a URL vehicle's default is None: decided from the
-    vehicle's own parameters once connected (PX4 SIH: flat, anything else: the real floor).
-    ``gps="off"``: a GPS-denied ``px4-sitl`` on the simulated localisation with error model
-    ``odometry`` (default: map-based localisation)."""
-    kind = vehicle_kind(spec)
-    if gps not in ("on", "off"):
-        raise FlightError(f"gps {gps!r}: give 'on' or 'off'")
-    if gps == "off" and kind != PX4_SITL:
-        raise FlightError(f"gps off needs vehicle '{PX4_SITL}' (the product starts it with its position feed); "
-                          f"vehicle {spec or BUILTIN!r} has no external-vision input the product controls")
-    if odometry is not None and gps != "off":
-        raise FlightError("an odometry error model applies to GPS-denied flights only: add gps off")
+def open_vehicle(spec: VehicleSpec) -> Iterator[Vehicle]:
+    """Start (or just name) the vehicle of ``spec`` for one flight and stop it afterwards."""
+    kind, flat = spec.kind, spec.flat_ground
     if kind == BUILTIN:
-        handle = launch_vehicle(speedup=speedup, noise=noise, seed=seed, **(vehicle_options or {}))
+        handle = launch_vehicle(speedup=spec.speedup, noise=spec.noise, seed=spec.seed, **(spec.options or {}))
         try:
-            yield Vehicle(BUILTIN, handle.url, True if flat_ground is None else flat_ground,
-                          f"built-in vehicle (speed-up {speedup}, noise {noise})",
-                          options={"speedup": speedup, "noise": noise, "seed": seed})
+            yield Vehicle(BUILTIN, handle.url, True if flat is None else flat,
+                          f"built-in vehicle (speed-up {spec.speedup}, noise {spec.noise})",
+                          options={"speedup": spec.speedup, "noise": spec.noise, "seed": spec.seed})
         finally:
             handle.stop()
     elif kind == PX4_SITL:
-        with _px4_sitl(px4_sitl, gps, odometry) as (sitl, feed):
-            what = "GPS-denied on simulated LiDAR localisation" if gps == "off" else "GPS"
-            yield Vehicle(PX4_SITL, sitl.url, True if flat_ground is None else flat_ground,
+        with _px4_sitl(spec.px4_sitl, spec.error_model()) as (sitl, feed):
+            what = "GPS-denied on simulated LiDAR localisation" if spec.gps == "off" else "GPS"
+            yield Vehicle(PX4_SITL, sitl.url, True if flat is None else flat,
                           f"PX4 SITL SIH instance {sitl.instance}, {what} ({sitl.options['build']}, nice {sitl.options['nice']})",
-                          collect_logs=sitl.collect_logs, options={"instance": sitl.instance, "gps": gps},
+                          collect_logs=sitl.collect_logs, options={"instance": sitl.instance, "gps": spec.gps},
                           odometry=feed)
     else:
-        yield Vehicle("url", str(spec), flat_ground, f"MAVLink vehicle at {spec}")
+        yield Vehicle("url", str(spec.url), flat, f"MAVLink vehicle at {spec.url}")
 
 
 @contextlib.contextmanager
-def _px4_sitl(build: str | None, gps: str, model: OdometryErrorModel | None) -> Iterator[tuple[Px4Sitl, FeedProcess]]:
+def _px4_sitl(build: str | None, denied_model: OdometryErrorModel | None) -> Iterator[tuple[Px4Sitl, FeedProcess]]:
     """A fresh PX4 SITL with its feed on the SIH link: started before PX4 is waited for (a
-    GPS-denied PX4 is "ready for takeoff" only with a position), stopped after PX4."""
-    denied = gps == "off"
-    model = model or OdometryErrorModel()
+    GPS-denied PX4 is "ready for takeoff" only with a position), stopped after PX4.
+    ``denied_model``: the GPS-denied flight's error model; None with GPS (the feed only records)."""
+    denied = denied_model is not None
+    model = denied_model or OdometryErrorModel()    # with GPS the feed sends nothing: any model
     feeds: list[FeedProcess] = []
 
     def start_feed(sitl: Px4Sitl) -> None:

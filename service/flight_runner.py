@@ -10,6 +10,7 @@ from pathlib import Path
 from flight.errors import FlightError
 from flight.profile import Profile
 from flight.run import fly_plan
+from flight.vehicles import VehicleSpec
 from planner.result import json_safe
 from service.diskspace import DiskFull, is_disk_full
 
@@ -89,12 +90,12 @@ def run_flight(jobs, fid: str) -> None:
         m = None
     target = {"sim": None, "px4-sitl": "px4-sitl"}.get(vehicle.kind, vehicle.url)
     try:
-        rep = fly_plan(plan["result"], target, profile, out, progress=progress, map=m, speedup=settings.sim_speedup,
-                       noise=settings.sim_noise, seed=settings.sim_seed, max_flight_s=settings.flight_time_limit_s,
-                       stop_event=jobs.flight_stop_event(fid),
-                       px4_sitl=str(settings.px4_sitl) if settings.px4_sitl else None,
-                       accept_places=row["request"].get("accept_places") or [],
-                       gps=row["request"].get("gps", "on"), odometry=_odometry(row["request"]))
+        spec = VehicleSpec(target, speedup=settings.sim_speedup, noise=settings.sim_noise, seed=settings.sim_seed,
+                           px4_sitl=str(settings.px4_sitl) if settings.px4_sitl else None,
+                           gps=row["request"].get("gps", "on"), odometry=_odometry(row["request"]))
+        rep = fly_plan(plan["result"], spec, profile, out, progress=progress, map=m,
+                       max_flight_s=settings.flight_time_limit_s, stop_event=jobs.flight_stop_event(fid),
+                       accept_places=row["request"].get("accept_places") or [])
     except FlightError as exc:
         partial = getattr(exc, "report", None)   # a stall or a lost link still reports what was flown
         end_flight(jobs, fid, status="failed", error=str(exc),

@@ -18,6 +18,7 @@ from flight.odometry_model import OdometryErrorModel
 from flight.plan_map import plan_map
 from flight.profile import Profile
 from flight.run import clearance_check, fly_plan
+from flight.vehicles import VehicleSpec
 from service.testing import ServerProcess
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -54,8 +55,8 @@ def test_scene1_passes_on_map_localisation_and_is_refused_on_drifting_odometry(s
     assert drifting.refused and all(p.clearance_m < drifting.required_m for p in drifting.refused)
     # fly_plan refuses before it opens a vehicle (no PX4 build is needed to be refused)
     with pytest.raises(LowClearanceRefused, match="drift over the path") as exc:
-        fly_plan(plan, "px4-sitl", Profile(), tmp_path, map=m, gps="off", odometry=OdometryErrorModel.preset("odometry"),
-                 px4_sitl=str(tmp_path / "no-px4-here"))
+        fly_plan(plan, VehicleSpec("px4-sitl", gps="off", odometry=OdometryErrorModel.preset("odometry"),
+                                 px4_sitl=str(tmp_path / "no-px4-here")), Profile(), tmp_path, map=m)
     assert exc.value.check.as_dict()["localisation_margin_m"] == drifting.localisation_margin_m
     assert not (tmp_path / "flight.tlog").exists()
 

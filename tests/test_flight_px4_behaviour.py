@@ -19,6 +19,7 @@ from flight.profile import Profile
 from flight.run import fly_plan
 from flight.sim import launch_vehicle
 from flight.simplify import simplify_waypoints
+from flight.vehicles import VehicleSpec
 
 pytestmark = pytest.mark.slow  # the inner loop (-m "not slow") leaves out what starts servers, vehicles or replays flights
 
@@ -73,7 +74,7 @@ def test_the_client_waits_for_mission_mode_then_flies():
 @pytest.mark.slow
 def test_the_takeoff_altitude_is_sent_as_mis_takeoff_alt(scene1, tmp_path):
     sc, plan = scene1
-    rep = fly_plan(plan, None, Profile(), tmp_path, map=sc.map, speedup=20.0)
+    rep = fly_plan(plan, VehicleSpec(speedup=20.0), Profile(), tmp_path, map=sc.map)
     assert rep["completed"] and rep["inspection_points_reached"]
     assert rep["flight"]["params_set"]["MIS_TAKEOFF_ALT"] == pytest.approx(rep["mission"]["takeoff_alt_m"], abs=1e-3)
 
@@ -85,7 +86,7 @@ def test_scene1_anchored_on_the_start_floor_stalls_on_a_flat_ground_and_says_so(
     sc, plan = scene1
     prof = Profile(stall_s=10.0)
     with pytest.raises(FlightStalled, match="no progress towards mission item") as err:
-        fly_plan(plan, None, prof, tmp_path, map=sc.map, speedup=20.0, flat_ground=False)
+        fly_plan(plan, VehicleSpec(speedup=20.0, flat_ground=False), prof, tmp_path, map=sc.map)
     rep = err.value.report
     assert not rep["completed"] and rep["end"].startswith("FlightStalled")
     assert not rep["inspection_points_reached"] and rep["flown_length_m"] > 20.0
@@ -99,7 +100,7 @@ def test_a_url_vehicle_that_is_px4_sih_is_anchored_like_the_px4_sitl_vehicle(sce
     1's descending route and the flight completes (on the start's floor it stalled, above)."""
     sc, plan = scene1
     with launch_vehicle(speedup=20.0, home=HOME) as v:
-        rep = fly_plan(plan, v.url, Profile(stall_s=10.0), tmp_path, map=sc.map)
+        rep = fly_plan(plan, VehicleSpec(v.url), Profile(stall_s=10.0), tmp_path, map=sc.map)
     assert rep["flight"]["vehicle"] == "url" and rep["completed"], rep["end"]
     assert rep["anchor"]["mode"] == "lowest-floor"
     assert rep["anchor"]["ground"]["flat_ground"] is True
@@ -168,7 +169,7 @@ def test_a_stop_request_lands_where_the_vehicle_is_and_reports_the_partial_fligh
         if ev.get("event") == "reached" and ev["seq"] >= 5:
             stop.set()
 
-    rep = fly_plan(plan, None, Profile(), tmp_path, map=sc.map, speedup=20.0, progress=progress, stop_event=stop)
+    rep = fly_plan(plan, VehicleSpec(speedup=20.0), Profile(), tmp_path, map=sc.map, progress=progress, stop_event=stop)
     assert rep["aborted"] and not rep["completed"] and rep["end"].startswith("stopped by request")
     assert not rep["inspection_points_reached"]
     assert 5.0 < rep["flown_length_m"] < 0.8 * rep["planned_length_m"]

@@ -11,6 +11,7 @@ import pytest
 from flight.profile import Profile
 from flight.run import TARGET_MAX_XTE_M, TARGET_RMS_XTE_M, fly_plan
 from flight.track import Track
+from flight.vehicles import VehicleSpec
 
 pytestmark = pytest.mark.slow  # the inner loop (-m "not slow") leaves out what starts servers, vehicles or replays flights
 
@@ -25,7 +26,7 @@ def scene1_flight(tmp_path_factory):
                            uav_radius=sc.uav_radius, name=sc.name, scene=sc.name)
     plan = plan_route(problem, population=30, iterations=30, seed=0, lower_bound=False).to_json()
     out = tmp_path_factory.mktemp("fly_scene1")
-    rep = fly_plan(plan, None, Profile(), out, map=sc.map, speedup=20.0)
+    rep = fly_plan(plan, VehicleSpec(speedup=20.0), Profile(), out, map=sc.map)
     return plan, rep, out, sc
 
 

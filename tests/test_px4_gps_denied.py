@@ -40,15 +40,16 @@ def flights(tmp_path_factory):
     from flight.odometry_model import OdometryErrorModel, TimeWindow
     from flight.profile import Profile
     from flight.run import fly_plan
+    from flight.vehicles import VehicleSpec
 
     plan = _plan_scene("scene1", argparse.Namespace(population=60, iterations=60, waypoints=8, seed=0))
     dirs = {k: tmp_path_factory.mktemp(k) for k in ("map", "dropout")}
     model = OdometryErrorModel(dropouts=[TimeWindow(start_s=DROPOUT_START_S, end_s=600.0)],
                                max_dropout_s=MAX_DROPOUT_S)
     with ThreadPoolExecutor(2, thread_name_prefix="px4-flight") as pool:
-        futures = {"map": pool.submit(fly_plan, plan, "px4-sitl", Profile(), dirs["map"], gps="off"),
-                   "dropout": pool.submit(fly_plan, plan, "px4-sitl", Profile(), dirs["dropout"], gps="off",
-                                          odometry=model, timeouts=Timeouts(flight=300.0, land=30.0))}
+        futures = {"map": pool.submit(fly_plan, plan, VehicleSpec("px4-sitl", gps="off"), Profile(), dirs["map"]),
+                   "dropout": pool.submit(fly_plan, plan, VehicleSpec("px4-sitl", gps="off", odometry=model), Profile(),
+                                          dirs["dropout"], timeouts=Timeouts(flight=300.0, land=30.0))}
         for f in futures.values():
             f.exception()           # wait for both inside the pool
     yield {k: (futures[k], dirs[k]) for k in futures}
