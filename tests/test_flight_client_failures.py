@@ -12,6 +12,7 @@ from flight.errors import ArmingDenied, LinkLost, NoVehicle, UploadRejected
 from flight.geo import deg_to_e7
 from flight.mission_items import make_item
 from flight.sim import free_udp_port, launch_vehicle
+from flight.sim.faults import Faults
 
 HOME = (47.397742, 8.545594, 489.4)
 
@@ -41,10 +42,24 @@ def test_no_vehicle_is_a_clear_error_within_the_timeout():
 
 @pytest.mark.slow
 def test_rejected_upload_reports_the_mavlink_result_code():
-    with launch_vehicle(speedup=5.0, home=HOME, reject_upload="MAV_MISSION_NO_SPACE") as v:
+    with launch_vehicle(speedup=5.0, home=HOME, faults=Faults(reject_upload="MAV_MISSION_NO_SPACE")) as v:
         with pytest.raises(UploadRejected, match="MAV_MISSION_NO_SPACE") as ei:
             fly_mission(short_mission(), v.url, timeouts=Timeouts(connect=10.0))
     assert ei.value.result == 4   # MAV_MISSION_NO_SPACE
+
+
+@pytest.mark.slow
+def test_an_upload_that_times_out_unanswered_is_sent_again():
+    """MAVSDK sends MISSION_COUNT five times before its transfer times out; a vehicle silent to the
+    first six (a starved machine) gets the mission on the client's second upload, and a vehicle
+    that never answers ends the flight after UPLOAD_ATTEMPTS with MAVSDK's TIMEOUT, not a refusal."""
+    with launch_vehicle(speedup=10.0, home=HOME, faults=Faults(ignore_mission_counts=6)) as v:
+        res = fly_mission(short_mission(), v.url, timeouts=Timeouts(connect=10.0))
+    assert res.meta["events"]["upload_attempts"] == 2
+    assert res.track.reached                                 # flown after the repeat
+    with launch_vehicle(speedup=10.0, home=HOME, faults=Faults(ignore_mission_counts=10_000)) as v:
+        with pytest.raises(UploadRejected, match="no MISSION_ACK seen, MAVSDK result TIMEOUT"):
+            fly_mission(short_mission(), v.url, timeouts=Timeouts(connect=10.0))
 
 
 @pytest.mark.slow
@@ -58,7 +73,7 @@ def test_unsupported_command_is_rejected_by_the_vehicle_itself():
 
 @pytest.mark.slow
 def test_arming_denied():
-    with launch_vehicle(speedup=5.0, home=HOME, deny_arming=True) as v:
+    with launch_vehicle(speedup=5.0, home=HOME, faults=Faults(deny_arming=True)) as v:
         # refused at the arm command, or (when its pre-arm report already says so) before it: both
         # with the vehicle's own words
         with pytest.raises(ArmingDenied, match=r"vehicle refused to arm.*(DENIED|denied)|not ready to arm.*pre-arm check failing"):
@@ -67,7 +82,7 @@ def test_arming_denied():
 
 @pytest.mark.slow
 def test_link_lost_mid_flight_keeps_the_partial_track():
-    with launch_vehicle(speedup=5.0, home=HOME, link_loss_after_s=9.0) as v:
+    with launch_vehicle(speedup=5.0, home=HOME, faults=Faults(link_loss_after_s=9.0)) as v:
         with pytest.raises(LinkLost, match="telemetry stopped") as ei:
             fly_mission(short_mission(), v.url, timeouts=Timeouts(connect=10.0, link=2.0))
     tr = ei.value.track

@@ -8,6 +8,7 @@ the URL is ``tcp://127.0.0.1:<port>``) and ``stop()``. ``corridor sim`` runs it 
 """
 from __future__ import annotations
 
+import dataclasses
 import json
 import os
 import socket
@@ -17,6 +18,7 @@ import time
 from dataclasses import dataclass, field
 
 from flight.errors import FlightError
+from flight.sim.faults import Faults
 
 
 def free_udp_port(host: str = "127.0.0.1") -> int:
@@ -73,9 +75,7 @@ class VehicleHandle:
 
 def launch_vehicle(gcs_port: int | None = None, speedup: float = 1.0, noise: float = 0.0, seed: int = 0,
                    home: tuple[float, float, float] | None = None, params: dict | None = None,
-                   reject_upload: str | int | None = None, deny_arming: bool = False,
-                   link_loss_after_s: float | None = None, no_home: bool = False,
-                   gcs_host: str = "127.0.0.1", timeout_s: float = 20.0, link: str | None = None,
+                   faults: Faults | None = None, gcs_host: str = "127.0.0.1", timeout_s: float = 20.0, link: str | None = None,
                    boot_checks_s: float | None = None, mission_mode_checks_s: float | None = None) -> VehicleHandle:
     """Start the built-in vehicle in a subprocess that sends to ``gcs_host:gcs_port`` (a free
     port by default) and wait until it runs. Fault options are for testing clients; ``link`` as
@@ -90,14 +90,8 @@ def launch_vehicle(gcs_port: int | None = None, speedup: float = 1.0, noise: flo
         cmd += ["--home", ",".join(repr(float(v)) for v in home)]
     if params:
         cmd += ["--params", json.dumps(params)]
-    if reject_upload is not None:
-        cmd += ["--reject-upload", str(reject_upload)]
-    if deny_arming:
-        cmd += ["--deny-arming"]
-    if link_loss_after_s is not None:
-        cmd += ["--link-loss-after", repr(float(link_loss_after_s))]
-    if no_home:
-        cmd += ["--no-home"]
+    faults = faults or Faults()
+    cmd += faults.to_args()
     if link:
         cmd += ["--link", link]
     if boot_checks_s is not None:
@@ -122,8 +116,7 @@ def launch_vehicle(gcs_port: int | None = None, speedup: float = 1.0, noise: flo
         raise FlightError(f"built-in vehicle did not start within {timeout_s:.0f} s")
     info = dict(kv.split("=", 1) for kv in line.split()[1:])
     return VehicleHandle(proc, port, int(info.get("port", 0)), float(speedup),
-                         {"noise": noise, "seed": seed, "reject_upload": reject_upload, "deny_arming": deny_arming,
-                          "link_loss_after_s": link_loss_after_s, "no_home": no_home, "link": link,
+                         {"noise": noise, "seed": seed, "faults": dataclasses.asdict(faults), "link": link,
                           "boot_checks_s": boot_checks_s, "mission_mode_checks_s": mission_mode_checks_s})
 
 

@@ -7,6 +7,7 @@ import signal
 import sys
 
 from flight.parent import parent_alive
+from flight.sim.faults import add_fault_options
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
@@ -23,10 +24,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--home", default=None, help="LAT,LON,ALT of the spawn point (default PX4's Zurich home)")
     p.add_argument("--params", default=None, help="JSON object of PX4 parameter overrides")
     p.add_argument("--duration", type=float, default=None, help="stop after this many simulated seconds")
-    p.add_argument("--reject-upload", default=None, help="fault: answer mission uploads with this MAV_MISSION_RESULT")
-    p.add_argument("--deny-arming", action="store_true", help="fault: refuse to arm")
-    p.add_argument("--link-loss-after", type=float, default=None, help="fault: go silent this many seconds after arming")
-    p.add_argument("--no-home", action="store_true", help="fault: no GPS fix, no home position")
+    add_fault_options(p)
     p.add_argument("--boot-checks", type=float, default=None, metavar="S",
                    help="arming checks fail for this many simulated seconds after start (default 3.6, as PX4 SIH)")
     p.add_argument("--mission-mode-checks", type=float, default=None, metavar="S",
@@ -38,7 +36,8 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
 def run(args: argparse.Namespace) -> int:
     from flight.geo import GeoPoint
     from flight.sim.arming_checks import BOOT_CHECKS_S, MISSION_MODE_CHECKS_S, ArmingChecks
-    from flight.sim.server import DEFAULT_HOME, Faults, VehicleServer, mission_result_code
+    from flight.sim.faults import Faults
+    from flight.sim.server import DEFAULT_HOME, VehicleServer
 
     home = DEFAULT_HOME
     if args.home:
@@ -48,8 +47,7 @@ def run(args: argparse.Namespace) -> int:
             raise SystemExit(f"--home must be LAT,LON,ALT, got {args.home!r}") from None
         home = GeoPoint(lat, lon, alt)
     params = json.loads(args.params) if args.params else None
-    faults = Faults(reject_upload=mission_result_code(args.reject_upload) if args.reject_upload else None,
-                    deny_arming=args.deny_arming, link_loss_after_s=args.link_loss_after, no_home=args.no_home)
+    faults = Faults.from_args(args)
     checks = ArmingChecks(BOOT_CHECKS_S if args.boot_checks is None else args.boot_checks,
                           MISSION_MODE_CHECKS_S if args.mission_mode_checks is None else args.mission_mode_checks)
     try:

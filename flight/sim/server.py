@@ -19,10 +19,7 @@ Arming checks as PX4's (``flight.sim.arming_checks``): refused for a while after
 after a switch to mission mode, with the health report (HEARTBEAT state, SYS_STATUS pre-arm
 bit) saying so.
 
-Fault injection (for the client's failure tests): ``reject_upload`` (a MAV_MISSION_RESULT name
-or number sent instead of ACCEPTED), ``deny_arming`` (arming refused with a STATUSTEXT),
-``link_loss_after_s`` (the vehicle goes silent that many simulated seconds after arming),
-``no_home`` (never reports a home position / GPS fix).
+Fault injection (for the client's failure tests): ``flight.sim.faults.Faults``.
 """
 from __future__ import annotations
 
@@ -38,6 +35,7 @@ from flight.geo import GeoPoint
 from flight.links import UdpLink, link_filenos, open_link, parse_link_url
 from flight.sim.arming_checks import ArmingChecks
 from flight.sim.commands import COMMAND_HANDLERS
+from flight.sim.faults import Faults
 from flight.sim.model import Multicopter, Noise
 from flight.sim.params import ParamStore
 from flight.sim.telemetry import DEFAULT_STREAMS, MESSAGE_BUILDERS
@@ -49,26 +47,6 @@ MISSION_VALIDATION_S = 1.2
 M = mavlink
 DEFAULT_HOME = GeoPoint(47.397742, 8.545594, 489.4)   # PX4 SITL's default spawn point (Zurich)
 
-
-
-def mission_result_code(v) -> int:
-    if v is None:
-        return M.MAV_MISSION_ACCEPTED
-    if isinstance(v, int) or (isinstance(v, str) and v.isdigit()):
-        return int(v)
-    name = str(v).upper()
-    name = name if name.startswith("MAV_MISSION_") else "MAV_MISSION_" + name
-    if not hasattr(M, name):
-        raise ValueError(f"unknown MAV_MISSION_RESULT {v!r}")
-    return int(getattr(M, name))
-
-
-@dataclass
-class Faults:
-    reject_upload: int | None = None
-    deny_arming: bool = False
-    link_loss_after_s: float | None = None
-    no_home: bool = False
 
 
 @dataclass
@@ -104,6 +82,7 @@ class VehicleServer:
         if not self.speedup > 0:
             raise ValueError("speedup must be > 0")
         self.faults = faults or Faults()
+        self._counts_ignored = 0
         self.link = self._open_link(link, bind, target)
         self.mav = M.MAVLink(_Sock(self), srcSystem=1, srcComponent=1)
         self.mav.robust_parsing = True
@@ -344,6 +323,9 @@ class VehicleServer:
 
     def _on_mission_count(self, msg) -> None:
         mtype = getattr(msg, "mission_type", 0)
+        if self._counts_ignored < self.faults.ignore_mission_counts:
+            self._counts_ignored += 1
+            return
         if msg.count == 0:
             if mtype == M.MAV_MISSION_TYPE_MISSION:
                 self.model.set_mission([])
@@ -400,8 +382,8 @@ class VehicleServer:
             return
         self.upload = None
         result = self._validate(u.items)
-        if result == M.MAV_MISSION_ACCEPTED and self.faults.reject_upload is not None:
-            result = self.faults.reject_upload
+        if result == M.MAV_MISSION_ACCEPTED and self.faults.reject_code is not None:
+            result = self.faults.reject_code
             self.statustext("Mission rejected (fault injection)", M.MAV_SEVERITY_ERROR)
         if result == M.MAV_MISSION_ACCEPTED:
             self.model.set_mission(u.items)
