@@ -59,8 +59,6 @@ def default_plan_figures(scenes: list[str], repeat: int) -> None:
     the problem (leg regions), the reference paths, every leg's kernel grid (safe and solid
     radii), the plan and the joined cost; wall and CPU. The numba kernels are loaded first on
     another problem (a one-off ~2 s per process, not planning)."""
-    from planner import lower_bound
-
     print("default plan (corridor plan SCENE): problem + reference paths + kernel grids + seeded GSPSODE "
           "P=100 I=100 stall 20, one core")
     for name in scenes:
@@ -68,10 +66,9 @@ def default_plan_figures(scenes: list[str], repeat: int) -> None:
         plan_route(RouteProblem.from_scene(sc), "gspsode", 8, 1, lower_bound=False, init="random")  # kernels loaded
         grid = None
         for k in range(repeat):
-            lower_bound._CACHE.clear()  # the reference paths from scratch, as in a new process
             w, c = time.perf_counter(), time.process_time()
             problem = RouteProblem.from_scene(sc)
-            r = plan_route(problem, "gspsode", 100, 100, seed=k, lower_bound=False, stall="auto")
+            r = plan_route(problem, "gspsode", 100, 100, seed=k, lower_bound=False, stall="auto")  # its own reference paths, from scratch
             wall, cpu = time.perf_counter() - w, time.process_time() - c
             grid = grid or plan_route(problem, "grid", lower_bound=False)
             print(f"  {name} seed {k}: wall {wall:5.2f} s  CPU {cpu:5.2f} s  cost {r.cost:.2f} (grid path {grid.cost:.2f})  "

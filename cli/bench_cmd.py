@@ -85,8 +85,8 @@ def peers_cmd(args: argparse.Namespace) -> int:
     from planner import RouteProblem
     from planner.bench import SCENES
     from planner.errors import PlanError
-    from planner.lower_bound import cached_reference_paths
     from planner.peers import METHODS, peers_table, reference_seconds, run_peers
+    from planner.reference import ReferenceCache
     from planner.result import json_safe
 
     if not (args.peer_cpu > 0):
@@ -110,9 +110,10 @@ def peers_cmd(args: argparse.Namespace) -> int:
         problem = RouteProblem.from_scene(sc, n_waypoints=n_wp, **({} if args.safety_distance is None else
                                                                    {"safety_distance": args.safety_distance}))
         ref_s = reference_seconds(problem)
+        references = ReferenceCache(problem)
         recs = run_peers(problem, methods, runs=runs, cpu_per_leg=args.peer_cpu, seed=args.seed,
-                         population=pop, iterations=its, log=log)
-        refs = cached_reference_paths(problem.map, problem.fixed_points, problem.safety_distance, problem.uav_radius)
+                         population=pop, iterations=its, log=log, references=references)
+        refs = references.at(problem.safety_distance)
         ref_len = None if any(r.length is None for r in refs) else float(sum(r.length for r in refs))
         info[sc.name] = {"legs": problem.n_legs, "reference_length": ref_len, "reference_cpu_s": ref_s}
         records += recs

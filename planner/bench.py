@@ -9,8 +9,8 @@ Per run it records the route cost (F of the joined path; ``cost_legs``: the sum 
 objectives, what the algorithms minimise, Table 3's "fitness"),
 feasibility and minimum clearance as the cost function measures them (samples every half voxel)
 and, independently, the exact minimum clearance over every voxel each path segment passes
-through (``planner.lower_bound.segment_min_clearance``), the joined path's length, the grid
-reference length (``planner.lower_bound``), the evaluations, wall time and the convergence
+through (``planner.reference.segment_min_clearance``), the joined path's length, the grid
+reference length (``planner.reference``), the evaluations, wall time and the convergence
 curve. ``summarise`` turns the runs into the per-scene table.
 """
 from __future__ import annotations
@@ -93,7 +93,7 @@ def run_benchmark(cfg: BenchConfig, out_dir: str | Path | None = None,
     that is interrupted keeps what it did), and at the end table.md and convergence-<scene>.png."""
     from mapping import load_scene
     from planner import RouteProblem, plan_route
-    from planner.lower_bound import cached_reference_paths, segment_min_clearance
+    from planner.reference import ReferenceCache, segment_min_clearance
 
     out = Path(out_dir) if out_dir is not None else None
     if out is not None:
@@ -105,7 +105,8 @@ def run_benchmark(cfg: BenchConfig, out_dir: str | Path | None = None,
         sc = load_scene(scene_name)
         problem = RouteProblem.from_scene(sc, n_waypoints=cfg.waypoints)
         t0 = time.perf_counter()
-        refs = cached_reference_paths(sc.map, sc.fixed_points, sc.safety_distance, sc.uav_radius)
+        references = ReferenceCache(problem)  # computed once per scene, shared by its runs
+        refs = references.at(sc.safety_distance)
         lb_s = time.perf_counter() - t0
         lengths = [r.length for r in refs]
         lb = None if any(v is None for v in lengths) else float(sum(v for v in lengths if v is not None))
@@ -118,7 +119,7 @@ def run_benchmark(cfg: BenchConfig, out_dir: str | Path | None = None,
             for run in range(cfg.runs):
                 seed = cfg.seed + run
                 res = plan_route(problem, algorithm=alg, population=cfg.population,
-                                 iterations=cfg.iterations, seed=seed, init=cfg.init)
+                                 iterations=cfg.iterations, seed=seed, init=cfg.init, references=references)
                 path = np.asarray(res.path)
                 exact = float(segment_min_clearance(sc.map, path[:-1], path[1:]).min())
                 inside = bool(sc.map.contains(path).all())

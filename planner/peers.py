@@ -34,6 +34,7 @@ import time
 import numpy as np
 
 from planner.errors import PlanError
+from planner.reference import ReferenceCache, route_reference_paths
 
 METHODS = ("plan", "grid", "bitstar", "cma", "cma-plan", "de")
 
@@ -143,7 +144,7 @@ def _bitstar_leg(m, leg, cpu: float, seed: int) -> np.ndarray:
 _bitstar_leg.unsolved = 0  # type: ignore[attr-defined]  # legs without an exact solution in time
 
 
-def _warm_up(problem, methods) -> None:
+def _warm_up(problem, methods, references: ReferenceCache) -> None:
     """Imports, the numba kernels, every leg's kernel grid and the reference paths before any
     clock starts: what is left is each method's own work (the reference paths, which ``plan``,
     ``grid``, ``cma`` and ``de`` share, are timed by ``reference_seconds``)."""
@@ -155,37 +156,38 @@ def _warm_up(problem, methods) -> None:
         import scipy.optimize  # noqa: F401
     if "bitstar" in methods:
         from ompl import base, geometric  # noqa: F401
-    plan_route(problem, "gspsode", 8, 1, lower_bound=False)
+    plan_route(problem, "gspsode", 8, 1, lower_bound=False, references=references)
 
 
 #: CMA-ES's sigma0 around the plan (tube units: one unit is the guide's clearance)
 PLAN_SIGMA = 0.1
 
 
-def plan_tubes(problem, population: int = 100, iterations: int = 100) -> list:
+def plan_tubes(problem, population: int = 100, iterations: int = 100, references: ReferenceCache | None = None) -> list:
     """Per leg, the tube encoding around the product's default plan (seed 0) of ``problem``."""
     from planner.route import plan_route
     from planner.thirdparty import TubeEncoding
 
-    res = plan_route(problem, "gspsode", population, iterations, seed=0, lower_bound=False, stall="auto")
+    res = plan_route(problem, "gspsode", population, iterations, seed=0, lower_bound=False, stall="auto",
+                     references=references)
     fi = res.fixed_index
     return [TubeEncoding(leg, res.path[fi[k] + 1:fi[k + 1]]) for k, leg in enumerate(problem.legs)]
 
 
 def reference_seconds(problem) -> float:
     """CPU seconds of the grid reference paths of ``problem`` computed afresh."""
-    from planner.lower_bound import leg_reference_paths
-
     c0 = time.process_time()
-    leg_reference_paths(problem.map, problem.fixed_points, problem.safety_distance, problem.uav_radius)
+    route_reference_paths(problem.map, problem.fixed_points, problem.safety_distance, problem.uav_radius)
     return time.process_time() - c0
 
 
 def run_peers(problem, methods=METHODS, runs: int = 5, cpu_per_leg: float = 0.5, seed: int = 0,
-              population: int = 100, iterations: int = 100, log=None) -> list[dict]:
+              population: int = 100, iterations: int = 100, log=None,
+              references: ReferenceCache | None = None) -> list[dict]:
     """Every method on ``problem`` (a ``RouteProblem``), ``runs`` times (seeds seed..), one
-    record per run: cost (F of the joined path), feasible, length, min clearance, CPU seconds."""
-    from planner.lower_bound import cached_reference_paths
+    record per run: cost (F of the joined path), feasible, length, min clearance, CPU seconds.
+    ``references``: the problem's reference paths (computed once, before the timed runs: the
+    plan's CPU figures leave them out)."""
     from planner.route import plan_route
     from planner.thirdparty import TubeEncoding
 
@@ -193,11 +195,12 @@ def run_peers(problem, methods=METHODS, runs: int = 5, cpu_per_leg: float = 0.5,
         if name not in METHODS:
             raise PlanError(f"unknown peer {name!r} (choose from {', '.join(METHODS)})")
     m = problem.map
-    _warm_up(problem, methods)
-    refs = cached_reference_paths(m, problem.fixed_points, problem.safety_distance, problem.uav_radius)
+    references = references if references is not None else ReferenceCache(problem)
+    _warm_up(problem, methods, references)
+    refs = references.at(problem.safety_distance)
     encs = [TubeEncoding.around_reference(leg, r.path if r.length is not None else None)
             for leg, r in zip(problem.legs, refs, strict=True)]
-    plan_encs = plan_tubes(problem, population, iterations) if "cma-plan" in methods else []
+    plan_encs = plan_tubes(problem, population, iterations, references) if "cma-plan" in methods else []
     records = []
     for name in methods:
         for run in range(1 if name == "grid" else runs):
@@ -205,7 +208,7 @@ def run_peers(problem, methods=METHODS, runs: int = 5, cpu_per_leg: float = 0.5,
             c0 = time.process_time()
             if name in ("plan", "grid"):
                 res = plan_route(problem, "gspsode" if name == "plan" else "grid", population, iterations, seed=s,
-                                 lower_bound=False, stall="auto")
+                                 lower_bound=False, stall="auto", references=references)
                 path = res.path
             else:
                 legs = []

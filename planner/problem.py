@@ -438,6 +438,11 @@ class LegProblem:
     def bricked(self) -> bool:
         return self._field3 is None
 
+    @property
+    def origin(self) -> np.ndarray:
+        """Minimum corner (metres) of the leg's region: voxel (0, 0, 0) of its field."""
+        return self._origin
+
     def _init_views(self) -> None:
         # centre distance per voxel, flat (a view); bricked: the blocks, flat
         self._field = self._bdata.ravel() if self._field3 is None else self._field3.ravel()

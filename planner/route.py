@@ -14,7 +14,7 @@ costs plus the running leg's best). Through ``leg_map`` they run as each leg's r
 straight chords (scored like any path, usually infeasible).
 
 Initialisation (``init``): ``"seeded"`` (the default, what ``corridor plan`` and the service
-run) computes every leg's grid reference path (``planner.lower_bound``) and gives it, with
+run) computes every leg's grid reference path (``planner.reference``) and gives it, with
 the straight chord where that keeps the UAV radius, to the algorithm as seeds
 (``planner.seeding``): they are scored first and join the initial population, so no leg can
 end worse than its seeds. After the legs, each leg's seeds are tried in place of its result
@@ -38,8 +38,8 @@ import numpy as np
 from planner.algorithms import ALGORITHMS, get_algorithm
 from planner.algorithms.base import MIN_POPULATION, AlgorithmResult, check_run_args
 from planner.errors import PlanError
-from planner.lower_bound import LegReference, cached_reference_paths, remember_reference_paths, sparse_leg_reference
 from planner.problem import LegProblem, RouteProblem
+from planner.reference import ReferenceCache
 from planner.refine import refine_leg
 from planner.result import PlanResult
 from planner.safety import low_clearance_places
@@ -94,17 +94,11 @@ def refined(leg: LegProblem, res: AlgorithmResult) -> AlgorithmResult:
     return res
 
 
-def route_seeds(problem: RouteProblem) -> list[np.ndarray]:
+def route_seeds(problem: RouteProblem, references: ReferenceCache) -> list[np.ndarray]:
     """Per leg, (K, N, 3) seed paths: the grid reference path resampled, the chord if clear. The
     reference keeps the larger of l and the required clearance (a plan for flight), so the seeds
     already keep what the plan must keep wherever the corridor has room."""
-    keep = max(problem.safety_distance, problem.required_clearance or 0.0)
-    if getattr(problem, "sparse", False):  # the legs' own regions (no whole-map grid), cached
-
-        refs = [sparse_leg_reference(leg, keep, problem.uav_radius) for leg in problem.legs]
-        remember_reference_paths(problem.map, problem.fixed_points, keep, problem.uav_radius, refs)
-    else:
-        refs = cached_reference_paths(problem.map, problem.fixed_points, keep, problem.uav_radius)
+    refs = references.at(max(problem.safety_distance, problem.required_clearance or 0.0))
     return [leg_seeds(leg, ref.path if ref.length is not None else None) for leg, ref in zip(problem.legs, refs, strict=True)]
 
 
@@ -112,15 +106,16 @@ def plan_route(problem: RouteProblem, algorithm: str = "gspsode", population: in
                iterations: int = 100, seed: int = 0, progress: Callable[[float, float], None] | None = None,
                should_stop: Callable[[], bool] | None = None, leg_map=None, params: dict | None = None,
                lower_bound: bool = True, init: str = "seeded", stall: int | None | str = None,
-               refine: bool | str = "auto") -> PlanResult:
+               refine: bool | str = "auto", references: ReferenceCache | None = None) -> PlanResult:
     """Plan the route: one optimisation per leg, joined. ``lower_bound=False`` skips reporting
-    the grid reference length (``planner.lower_bound``); ``init`` see the module docstring
+    the grid reference length (``planner.reference``); ``init`` see the module docstring
     (``"seeded"`` computes the reference paths anyway, as seeds). ``stall``: end a leg after
     this many iterations without improvement (None, the default: the whole budget, which the
     service's clients ask for explicitly); ``"auto"``: ``SEEDED_STALL`` when seeded, else None
     (what ``corridor plan`` runs). ``refine``: polish each leg's best path on the smooth cost
     (``planner.refine``, the product's addition to the paper's algorithm); ``"auto"``: when
-    seeded and not ``grid`` (the paper's random protocol stays the paper's)."""
+    seeded and not ``grid`` (the paper's random protocol stays the paper's). ``references``: the
+    problem's reference paths to share with other calls on it (default: computed for this call)."""
     if not isinstance(problem, RouteProblem):
         raise PlanError(f"problem must be a RouteProblem, got {type(problem).__name__}")
     get_algorithm(algorithm)  # unknown names fail before any work
@@ -135,8 +130,12 @@ def plan_route(problem: RouteProblem, algorithm: str = "gspsode", population: in
         raise PlanError(f"seed must be an integer >= 0, got {seed!r}")
     if params is not None and not isinstance(params, dict):
         raise PlanError(f"params must be a dict of algorithm parameters, got {type(params).__name__}")
+    if references is None:
+        references = ReferenceCache(problem)
+    elif references.problem is not problem:
+        raise PlanError("references must be the reference cache of the problem being planned")
     t0 = time.perf_counter()
-    leg_seed_paths: list[np.ndarray | None] = list(route_seeds(problem)) if init == "seeded" else [None] * problem.n_legs
+    leg_seed_paths: list[np.ndarray | None] = list(route_seeds(problem, references)) if init == "seeded" else [None] * problem.n_legs
     seeds = np.random.SeedSequence(int(seed)).spawn(problem.n_legs)
     stall_n: int | None = (SEEDED_STALL if init == "seeded" else None) if stall == "auto" else stall  # type: ignore[assignment]
     do_refine = (init == "seeded" and algorithm != "grid") if refine == "auto" else bool(refine)
@@ -199,7 +198,10 @@ def plan_route(problem: RouteProblem, algorithm: str = "gspsode", population: in
     places = [] if req is None else low_clearance_places(problem.map, path, req, problem.fixed_points)
     wall = time.perf_counter() - t0  # planning: seeds, legs and the joined cost (not the lower bound report)
     curve = _sum_curves([r.curve if r is not None else [legs_info[i]["cost"]] for i, r in enumerate(results)])
-    refs = _lower_bound_references(problem) if lower_bound else None
+    # the legs' reference paths at the safety distance, whose lengths are the reported bound; the
+    # result keeps them (what /plans/{id}/reference serves); the seeds' are the same search when
+    # the plan keeps no more than the safety distance
+    refs = references.at(problem.safety_distance) if lower_bound else None
     lb_legs = None if refs is None else [r.length for r in refs]
     lengths = [v for v in lb_legs or [] if v is not None]
     lb = float(sum(lengths)) if lb_legs and len(lengths) == len(lb_legs) else None
@@ -252,10 +254,3 @@ def _sum_curves(curves: list[list[float]]) -> list[float]:
     early keeps its last value)."""
     m = max(len(c) for c in curves)
     return [float(sum(c[min(i, len(c) - 1)] for c in curves)) for i in range(m)]
-
-
-def _lower_bound_references(problem: RouteProblem) -> list[LegReference]:
-    """The legs' reference paths at the safety distance, whose lengths are the lower bound; the
-    result keeps them (what ``/plans/{id}/reference`` serves). The seeds' search at the same
-    clearance is the same one (``planner.lower_bound``'s cache)."""
-    return cached_reference_paths(problem.map, problem.fixed_points, problem.safety_distance, problem.uav_radius)

@@ -1,7 +1,7 @@
 """Seed paths for a leg: the grid reference path and the straight chord as N waypoints.
 
 The product's plan does not start from random paths only: the deterministic grid reference
-(``planner.lower_bound``, computed for every plan anyway) is already a good answer, and on
+(``planner.reference``, computed for every plan anyway) is already a good answer, and on
 straight stretches the chord is the best one. ``leg_seeds`` turns both into the optimiser's
 decision vector (N free waypoints), the algorithms put them into their initial populations
 (``planner.algorithms.base.seed_population``) and the ``Tracker`` scores them first, so a

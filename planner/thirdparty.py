@@ -46,7 +46,7 @@ class TubeEncoding:
 
     @classmethod
     def around_reference(cls, leg, reference_path: np.ndarray | None) -> TubeEncoding:
-        """The tube around a reference polyline (``planner.lower_bound``) resampled to N."""
+        """The tube around a reference polyline (``planner.reference``) resampled to N."""
         from planner.seeding import resample_polyline
 
         guide = None if reference_path is None or len(reference_path) < 2 else resample_polyline(reference_path, leg.n_waypoints)

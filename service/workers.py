@@ -37,7 +37,7 @@ import pebble
 from pebble import ProcessExpired
 
 from mapping import Map
-from planner.lower_bound import leg_lower_bounds
+from planner.reference import route_reference_lengths
 
 POLL_S = 0.1
 STOP_GRACE_S = 3.0
@@ -129,7 +129,7 @@ def run_leg(fn: Callable, task, plan_id: str, index: int, channel, flags) -> Any
 
 def lower_bound_task(map_path: str, fixed_points, safety_distance: float, uav_radius: float):
 
-    return leg_lower_bounds(worker_map(map_path), fixed_points, safety_distance, uav_radius)
+    return route_reference_lengths(worker_map(map_path), fixed_points, safety_distance, uav_radius)
 
 
 def _call(fn: Callable, args: tuple) -> Any:
@@ -513,7 +513,7 @@ def _ray_task(fn: Callable, args: tuple, nice: int) -> tuple[Any, str]:
 
 def _ray_lower_bound(m, fixed_points, safety_distance, uav_radius):
 
-    return leg_lower_bounds(m, fixed_points, safety_distance, uav_radius)
+    return route_reference_lengths(m, fixed_points, safety_distance, uav_radius)
 
 
 def make_backend(settings) -> LocalBackend | RayBackend:

@@ -11,8 +11,8 @@ import pytest
 from cli.main import main
 from mapping import Map
 from planner import RouteProblem
-from planner.lower_bound import cached_reference_paths
 from planner.peers import run_peers
+from planner.reference import ReferenceCache
 from planner.thirdparty import TubeEncoding, pymoo_problem
 
 EXAMPLES = Path(__file__).resolve().parents[1] / "docs" / "examples"
@@ -32,7 +32,7 @@ def route():
 
 @pytest.fixture(scope="module")
 def refs(route):
-    return cached_reference_paths(route.map, route.fixed_points, route.safety_distance, route.uav_radius)
+    return ReferenceCache(route).at(route.safety_distance)
 
 
 def test_pymoo_minimize_runs_on_the_leg(route, refs):

@@ -9,7 +9,7 @@ import pytest
 from cli.main import main
 from mapping import Map
 from planner import ALGORITHMS, RouteProblem, get_algorithm, plan_route
-from planner.lower_bound import cached_reference_paths
+from planner.reference import ReferenceCache
 from planner.seeding import leg_seeds, resample_polyline
 
 
@@ -49,7 +49,7 @@ def test_resampling_keeps_every_corner_and_stays_on_the_polyline():
 
 
 def test_seeds_are_the_reference_path_and_the_clear_chord(route):
-    refs = cached_reference_paths(route.map, route.fixed_points, route.safety_distance, route.uav_radius)
+    refs = ReferenceCache(route).at(route.safety_distance)
     for leg, ref in zip(route.legs, refs, strict=True):
         s = leg_seeds(leg, ref.path)
         assert s.shape[1:] == (leg.n_waypoints, 3) and 1 <= len(s) <= 2
@@ -61,7 +61,7 @@ def test_seeds_are_the_reference_path_and_the_clear_chord(route):
 @pytest.mark.parametrize("name", [a for a in ALGORITHMS if a != "grid"])
 def test_every_algorithm_ends_no_worse_than_its_seeds(route, name):
     leg = route.legs[0]
-    refs = cached_reference_paths(route.map, route.fixed_points, route.safety_distance, route.uav_radius)
+    refs = ReferenceCache(route).at(route.safety_distance)
     seeds = leg_seeds(leg, refs[0].path)
     seed_cost = leg.evaluate(seeds).min()
     r = get_algorithm(name)(leg, 16, 4, np.random.default_rng(0), seeds=seeds)
@@ -76,7 +76,7 @@ def test_every_algorithm_ends_no_worse_than_its_seeds(route, name):
 def test_the_plan_never_costs_more_than_the_grid_path(route):
     grid = plan_route(route, "grid", lower_bound=False)
     assert grid.algorithm == "grid" and grid.feasible
-    refs = cached_reference_paths(route.map, route.fixed_points, route.safety_distance, route.uav_radius)
+    refs = ReferenceCache(route).at(route.safety_distance)
     for k, ref in enumerate(refs):  # the grid plan is the reference path, corner for corner
         seg = grid.path[grid.fixed_index[k]:grid.fixed_index[k + 1] + 1]
         assert all(_on_polyline(p, ref.path, 1e-6) for p in seg)

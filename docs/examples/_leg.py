@@ -8,12 +8,12 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[2]))
 
 from mapping import load_scene  # noqa: E402
 from planner import RouteProblem  # noqa: E402
-from planner.lower_bound import cached_reference_paths  # noqa: E402
+from planner.reference import ReferenceCache  # noqa: E402
 
 
 def scene_leg(scene: str = "scene3", index: int = 3):
     """(map, leg, reference polyline) of one leg of a benchmark scene (scene3 leg 3: the T junction)."""
     sc = load_scene(scene)
     problem = RouteProblem.from_scene(sc)
-    refs = cached_reference_paths(problem.map, problem.fixed_points, problem.safety_distance, problem.uav_radius)
+    refs = ReferenceCache(problem).at(problem.safety_distance)
     return problem.map, problem.legs[index], refs[index].path

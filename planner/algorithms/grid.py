@@ -1,4 +1,4 @@
-"""``grid``: the leg's grid reference path (``planner.lower_bound``) as the plan, not optimised.
+"""``grid``: the leg's grid reference path (``planner.reference``) as the plan, not optimised.
 
 It runs on the seeds ``plan_route`` hands every algorithm when ``init="seeded"`` (the first
 seed is the reference path resampled to N waypoints, ``planner.seeding``): one evaluation,

@@ -3,7 +3,7 @@ may use them): the grid reference path of a plan, and a flight's flown track in 
 with its cross-track error over time.
 
 - ``GET /plans/{id}/reference``: per leg, the reference shortest path the planner's lower bound
-  measures (``planner.lower_bound``), as the plan's job stored it, so a planned path can be
+  measures (``planner.reference``), as the plan's job stored it, so a planned path can be
   drawn beside it.
 - ``GET /plans/{id}/surroundings``: every occupied voxel within a distance of the planned path,
   at full density, with its distance to the path: what the path had to avoid (a column in the
@@ -30,7 +30,7 @@ from flight.profile import Profile
 from flight.replay import load_mission_for_replay, replay_tlog
 from flight.run import TARGET_MAX_XTE_M
 from flight.tlog import read_tlog
-from planner.lower_bound import cached_reference_paths
+from planner.reference import route_reference_paths
 from service.dependencies import get_maps, get_store
 from service.routers.plans import done_plan
 from service.schemas import ERRORS, PlanSpec
@@ -110,8 +110,8 @@ def _reference(row: dict, maps) -> ReferenceOut:
             m = maps.load(row["map_id"])
         except KeyError:
             raise HTTPException(404, f"map {row['map_id']!r} of plan {row['id']!r} is gone") from None
-        stored = [r.as_dict() for r in cached_reference_paths(m, np.asarray(spec.fixed_points, float),
-                                                               spec.safety_distance, spec.uav_radius)]
+        stored = [r.as_dict() for r in route_reference_paths(m, np.asarray(spec.fixed_points, float),
+                                                              spec.safety_distance, spec.uav_radius)]
     legs = [LegReferenceOut(index=k, length=r["length"], clearance_used=r["clearance_used"], note=r.get("note") or "",
                             path=np.round(np.asarray(r["path"], float).reshape(-1, 3), 3).tolist())
             for k, r in enumerate(stored)]

@@ -1,10 +1,10 @@
-"""The grid reference path (planner.lower_bound) against shortest lengths computed by hand."""
+"""The grid reference path (planner.reference) against shortest lengths computed by hand."""
 import numpy as np
 import pytest
 
 from mapping import Map
 from planner.errors import PlanError
-from planner.lower_bound import leg_lower_bounds, leg_reference_paths
+from planner.reference import route_reference_lengths, route_reference_paths
 
 
 def corridor_map(length=10.0, res=0.1):
@@ -36,7 +36,7 @@ def around_corners(a, b, c1, c2, d):
 def test_straight_corridor_is_the_straight_line():
     m = corridor_map()
     fixed = np.array([[1.0, 1.5, 1.5], [6.0, 1.5, 1.5], [9.0, 1.2, 1.8]])
-    refs = leg_reference_paths(m, fixed, safety_distance=0.5, uav_radius=0.25)
+    refs = route_reference_paths(m, fixed, safety_distance=0.5, uav_radius=0.25)
     exact = np.linalg.norm(np.diff(fixed, axis=0), axis=1)
     assert [r.length for r in refs] == pytest.approx(exact, abs=1e-9)
     for r in refs:
@@ -52,7 +52,7 @@ def test_wall_with_gap_matches_hand_computed_length(coarsen):
     d = 0.5
     a, b = np.array([2.0, 1.0, 1.0]), np.array([8.0, 1.0, 1.0])
     exact = around_corners(a[:2], b[:2], np.array([4.9, 3.0]), np.array([5.1, 3.0]), d)
-    (ref,) = leg_reference_paths(m, np.stack([a, b]), safety_distance=d, uav_radius=0.25, coarsen=coarsen)
+    (ref,) = route_reference_paths(m, np.stack([a, b]), safety_distance=d, uav_radius=0.25, coarsen=coarsen)
     assert ref.clearance_used == d and ref.min_clearance >= d
     # within the voxel discretisation (clearance is quantised to 0.1 m voxels) and the chord
     # approximation of the arcs; far below the ~8 % a raw 26-connected path would add
@@ -68,19 +68,19 @@ def test_narrow_gap_falls_back_to_uav_radius_and_disconnected_gives_none():
     m = Map.from_boxes([{"min": [4.9, 0, 0], "max": [5.1, 5.0, 2.0]}, {"min": [0, 5.8, 0], "max": [10, 6, 2]}],
                        np.array([[0, 0, 0], [10.0, 6.0, 2.0]]), 0.1)
     fixed = np.array([[2.0, 1.0, 1.0], [8.0, 1.0, 1.0]])
-    (ref,) = leg_reference_paths(m, fixed, safety_distance=0.5, uav_radius=0.25)
+    (ref,) = route_reference_paths(m, fixed, safety_distance=0.5, uav_radius=0.25)
     assert ref.clearance_used == 0.25 and "UAV radius" in ref.note
     assert ref.length > np.linalg.norm(fixed[1] - fixed[0]) + 2.0
     # a full wall: no path at all
     m2 = Map.from_boxes([{"min": [4.9, 0, 0], "max": [5.1, 6.0, 2.0]}], np.array([[0, 0, 0], [10.0, 6.0, 2.0]]), 0.1)
-    assert leg_lower_bounds(m2, fixed, 0.5, 0.25) == [None]
+    assert route_reference_lengths(m2, fixed, 0.5, 0.25) == [None]
 
 
 def test_bad_input_raises_plan_error():
     m = corridor_map()
     with pytest.raises(PlanError, match="outside the map"):
-        leg_reference_paths(m, np.array([[1.0, 1.5, 1.5], [20.0, 1.5, 1.5]]), 0.5, 0.25)
+        route_reference_paths(m, np.array([[1.0, 1.5, 1.5], [20.0, 1.5, 1.5]]), 0.5, 0.25)
     with pytest.raises(PlanError, match="fixed_points"):
-        leg_reference_paths(m, np.array([1.0, 1.5, 1.5]), 0.5, 0.25)
+        route_reference_paths(m, np.array([1.0, 1.5, 1.5]), 0.5, 0.25)
     with pytest.raises(PlanError, match="uav_radius"):
-        leg_reference_paths(m, np.array([[1.0, 1.5, 1.5], [2.0, 1.5, 1.5]]), 0.2, 0.25)
+        route_reference_paths(m, np.array([[1.0, 1.5, 1.5], [2.0, 1.5, 1.5]]), 0.2, 0.25)

@@ -1,0 +1,255 @@
+"""The reference path of every leg of a route: which searches run, at which clearance, in which region.
+
+Dense maps (a whole-map distance field): per leg, the straight chord when every voxel it
+crosses keeps the safety distance ``l``; else the search cropped to the leg's region (the box its
+optimiser sees); legs not joined there are searched on the whole map at once. A leg still not
+joined at ``l``: at ``l`` except near an end point that is itself closer than ``l`` (the UAV
+radius ``r`` within ``NEAR_END_SAFETY_FACTOR`` x ``l`` of it), then on the fine grid around the
+leg, then at ``r``; ``note`` and ``clearance_used`` say which.
+
+Bricked legs (a sparse map: no whole-map field): each leg on its own region's bricks (the
+field its cost reads), the chord or the search at ``l`` (relaxed near a tight end point), then
+at ``r``.
+"""
+from __future__ import annotations
+
+import numpy as np
+
+from planner.errors import PlanError
+from planner.problem import BRICK, LegProblem, RouteProblem
+from planner.reference.cells import brick_free_cells, dense_free_cells
+from planner.reference.clearance import ClearanceSource, LegClearance, segment_min_clearance
+from planner.reference.result import LegReference, no_path
+from planner.reference.search import Ends, shortest_polylines
+from planner.reference.shortcut import any_angle
+
+#: Coarsen until the grid has at most this many cells (keeps the graph ~1 M nodes).
+MAX_COARSE_CELLS = 1_500_000
+#: the same cap for one leg's cropped region (the search the product's plan runs every time):
+#: a 30 m leg of a 3.5 m corridor is then searched at 0.2 m cells in 0.2 s instead of 0.9 s
+MAX_LEG_CELLS = 250_000
+#: how far (in safety distances) from an end point closer than the safety distance the
+#: reference search may come as close as the UAV radius
+NEAR_END_SAFETY_FACTOR = 2.0
+#: smoothing of a bricked leg's reference (``any_angle``'s rounds and elastic-band sweeps):
+#: fewer than the dense search's, these legs are long (each round queries every corner's
+#: segments) and the path is a seed the optimiser refines
+SPARSE_SMOOTH_ROUNDS = 2
+SPARSE_SMOOTH_SWEEPS = 20
+
+
+def auto_coarsen(shape: tuple[int, ...], max_cells: int = MAX_COARSE_CELLS) -> int:
+    """The smallest integer coarsening that keeps a grid of ``shape`` at most ``max_cells``."""
+    cells = float(np.prod(shape))
+    return max(1, int(np.ceil((cells / max_cells) ** (1.0 / 3.0) - 1e-9)))
+
+
+def leg_margin(chord: float) -> float:
+    """Margin (metres) of a leg's region around its two ends: the same box the leg's optimiser
+    searches in (``planner.problem.RouteProblem``, ``search_margin="auto"``)."""
+    return max(3.0, 0.25 * float(chord))
+
+
+def problem_reference_paths(problem: RouteProblem, clearance: float) -> list[LegReference]:
+    """Every leg's reference path of ``problem`` at ``clearance`` (the UAV radius as fallback):
+    on its legs' own fields when they are bricks, else on the map."""
+    if problem.sparse:
+        return [leg_reference(leg, clearance, problem.uav_radius) for leg in problem.legs]
+    return route_reference_paths(problem.map, problem.fixed_points, clearance, problem.uav_radius)
+
+
+def route_reference_lengths(map, fixed_points, safety_distance: float, uav_radius: float = 0.25) -> list[float | None]:
+    """Reference length of each leg in metres (None: no path found)."""
+    return [r.length for r in route_reference_paths(map, fixed_points, safety_distance, uav_radius)]
+
+
+def route_reference_paths(map, fixed_points, safety_distance: float, uav_radius: float = 0.25, *,
+                          coarsen: int | None = None) -> list[LegReference]:
+    """Reference shortest path of every leg (see the package docstring for what it is).
+
+    Each leg is searched in the space eroded by ``safety_distance``; a leg whose end points are
+    not joined there (or lie inside the safety margin themselves) is searched at ``uav_radius``
+    and says so in ``note`` / ``clearance_used``. ``coarsen``: grid coarsening factor (default
+    automatic, see ``MAX_COARSE_CELLS``).
+    """
+    fixed = np.asarray(fixed_points, dtype=np.float64)
+    if fixed.ndim != 2 or fixed.shape[1] != 3 or len(fixed) < 2 or not np.isfinite(fixed).all():
+        raise PlanError(f"fixed_points must be a finite (K >= 2, 3) array, got shape {fixed.shape}")
+    if not (np.isfinite(safety_distance) and np.isfinite(uav_radius) and 0 <= uav_radius <= safety_distance):
+        raise PlanError(f"need 0 <= uav_radius <= safety_distance, got {uav_radius} and {safety_distance}")
+    outside = np.flatnonzero(~map.contains(fixed))
+    if len(outside):
+        raise PlanError(f"fixed point {int(outside[0])} {fixed[outside[0]].tolist()} lies outside the map")
+    if not map.is_occupied(fixed).any():
+        map = map.for_mission(fixed)  # no short cut through the void behind a scanned wall (as RouteProblem)
+    if map.distance_grid() is None:  # no whole-map grid (a sparse map): each leg on its own region
+        legs = RouteProblem(map, fixed, safety_distance=safety_distance, uav_radius=uav_radius).legs
+        return [leg_reference(leg, safety_distance, uav_radius) for leg in legs]
+    f = int(coarsen) if coarsen else auto_coarsen(map.shape)
+    if f < 1:
+        raise PlanError(f"coarsen must be a positive integer, got {coarsen}")
+    return _dense_route(map, fixed, float(safety_distance), float(uav_radius), f, coarsen)
+
+
+def _dense_route(m, fixed: np.ndarray, l: float, r: float, f: int, coarsen: int | None) -> list[LegReference]:
+    """The dense map's searches, in order of cost (see the module docstring)."""
+    n_legs = len(fixed) - 1
+    res = {}
+    for k in range(n_legs):
+        ref = _chord_or_cropped(m, fixed, k, l, coarsen)
+        if ref is not None:
+            res[k] = ref
+    rest = [k for k in range(n_legs) if k not in res]
+    if rest:
+        res.update(_dense_legs(m, fixed, rest, l, f))
+    failed = [k for k in range(n_legs) if res[k].length is None]
+    at_radius = _dense_legs(m, fixed, failed, r, f) if failed and r < l else {}
+    for k in failed:
+        why = res[k].note
+        near = _near_end_relaxed(m, fixed, k, l, r, f)
+        if near is not None:
+            res[k] = near
+            res[k].note = why + (f"; at the UAV radius {r:g} m only within {NEAR_END_SAFETY_FACTOR * l:g} m of the "
+                                 "end point(s) closer than the safety distance")
+            continue
+        # A passage narrower than a coarse cell's worth of margin: fine grid, cropped around the
+        # leg (the UAV-radius path's box, or the end points' box, grown by a margin).
+        guide = at_radius.get(k)
+        pts = guide.path if guide is not None and guide.length is not None else fixed[k:k + 2]
+        box = _crop_box(m, pts, margin=1.5 if guide is not None and guide.length is not None else 3.0)
+        cand = _dense_legs(m, fixed, [k], l, 1, box) if f > 1 else {k: res[k]}
+        if cand[k].length is not None:
+            res[k] = cand[k]
+            res[k].note = why + "; searched on the fine grid"
+            continue
+        if guide is not None and guide.length is not None:
+            res[k] = guide
+        elif r < l:
+            res[k] = _dense_legs(m, fixed, [k], r, 1, box)[k] if f > 1 else at_radius[k]
+        res[k].note = why + (f"; not joined at the safety distance, searched at the UAV radius {r:g} m"
+                             if res[k].length is not None else "; no path at the UAV radius either")
+    return [res[k] for k in range(n_legs)]
+
+
+def _dense_legs(m, fixed: np.ndarray, legs: list[int], thr: float, f: int,
+                box: tuple | None = None, relaxed_thr: float | None = None) -> dict[int, LegReference]:
+    """One search for legs ``legs`` at clearance ``thr`` on the map's grid coarsened by ``f``
+    (cropped to ``box``). ``relaxed_thr``: an end point closer than ``thr`` to an obstacle may be
+    left and reached at ``relaxed_thr`` within ``NEAR_END_SAFETY_FACTOR`` x ``thr`` of itself
+    (the rest of the leg keeps ``thr``)."""
+    pts = np.concatenate([fixed[legs], fixed[np.asarray(legs) + 1]])
+    tight = ([] if relaxed_thr is None else
+             [p for p in pts if float(m.clearance(p[None])[0]) < thr])
+    relax = [(p, NEAR_END_SAFETY_FACTOR * thr) for p in tight]
+    cells = dense_free_cells(m.distance_grid(), m.origin, m.resolution, thr, f, pts, box, relax, relaxed_thr)
+
+    def need(p: np.ndarray) -> float:
+        return relaxed_thr if relaxed_thr is not None and any(np.array_equal(p, t) for t in tight) else thr
+
+    ends = [Ends(fixed[k], fixed[k + 1], need(fixed[k]), need(fixed[k + 1])) for k in legs]
+    out: dict[int, LegReference] = {}
+    for k, poly in zip(legs, shortest_polylines(cells, m, ends), strict=True):
+        out[k] = (no_path(f, f"leg {k}: {poly} at clearance {thr:g} m") if isinstance(poly, str) else
+                  _smoothed(m, poly, thr, f))
+    return out
+
+
+def _smoothed(m: ClearanceSource, poly: np.ndarray, thr: float, f: int, rounds: int = 4,
+              sweeps: int = 60) -> LegReference:
+    """The reference of grid polyline ``poly``: shortcut any-angle at ``thr``, measured."""
+    grid_len = float(np.linalg.norm(np.diff(poly, axis=0), axis=1).sum())
+    path = any_angle(m, poly, thr, rounds=rounds, sweeps=sweeps)
+    seg_min = segment_min_clearance(m, path[:-1], path[1:])
+    return LegReference(float(np.linalg.norm(np.diff(path, axis=0), axis=1).sum()), path, thr, grid_length=grid_len,
+                        coarsen=f, min_clearance=float(seg_min.min()))
+
+
+def _near_end_relaxed(m, fixed: np.ndarray, k: int, l: float, r: float, f: int) -> LegReference | None:
+    """Leg ``k`` at the safety distance ``l`` except near an end point that is itself closer than
+    ``l`` (there: the UAV radius ``r``), in the leg's region on the fine grid; None when no end
+    point is that close or the ends are not joined so (issue 17: the whole leg hugged walls at
+    ``r`` because one end point had 0.498 m where 0.5 m was asked)."""
+    if r >= l or all(float(c) >= l for c in m.clearance(fixed[k:k + 2])):
+        return None
+    chord = float(np.linalg.norm(fixed[k + 1] - fixed[k]))
+    box = _crop_box(m, fixed[k:k + 2], margin=leg_margin(chord))
+    for ff in dict.fromkeys((f, 1)):
+        ref = _dense_legs(m, fixed, [k], l, ff, box, relaxed_thr=r)[k]
+        if ref.length is not None:
+            return ref
+    return None
+
+
+def _chord_or_cropped(m, fixed: np.ndarray, k: int, thr: float, coarsen: int | None) -> LegReference | None:
+    """Leg ``k``'s reference without the whole map: the straight chord when every voxel it
+    passes through keeps ``thr`` (then it is the shortest path, no search needed), else the
+    search cropped to the leg's own region (the box its optimiser sees). None when the
+    cropped search finds nothing (the caller then searches the whole map)."""
+    a, b = fixed[k], fixed[k + 1]
+    chord = float(np.linalg.norm(b - a))
+    mc = float(segment_min_clearance(m, a[None], b[None])[0])
+    if mc >= thr:
+        return LegReference(chord, np.stack([a, b]), thr, grid_length=chord, coarsen=1,
+                            note="straight chord", min_clearance=mc)
+    box = _crop_box(m, fixed[k:k + 2], margin=leg_margin(chord))
+    f = int(coarsen) if coarsen else auto_coarsen(tuple(int(v) for v in box[1] - box[0]), MAX_LEG_CELLS)
+    ref = _dense_legs(m, fixed, [k], thr, f, box)[k]
+    return ref if ref.length is not None else None
+
+
+def _crop_box(m, pts: np.ndarray, margin: float) -> tuple[np.ndarray, np.ndarray]:
+    """Fine index corners (lo, hi) of the box around ``pts`` grown by ``margin`` metres."""
+    lo = np.floor((pts.min(axis=0) - margin - m.origin) / m.resolution).astype(np.int64)
+    hi = np.ceil((pts.max(axis=0) + margin - m.origin) / m.resolution).astype(np.int64)
+    shape = np.asarray(m.shape)
+    return np.clip(lo, 0, shape), np.clip(hi, 0, shape)
+
+
+def leg_reference(leg: LegProblem, safety_distance: float, uav_radius: float, coarsen: int = 2) -> LegReference:
+    """Reference path of one bricked leg (a sparse map's ``LegProblem``), searched on the leg's
+    region only: the chord when every voxel it crosses keeps the safety distance, else the
+    search over the free ``coarsen``^3 cells of the region's bricks, shortcut like the dense
+    search; at the UAV radius when the safety distance does not join the ends."""
+    view = LegClearance(leg)
+    a, b = leg.a, leg.b
+    l, r = float(safety_distance), float(uav_radius)
+    mc = float(segment_min_clearance(view, a[None], b[None])[0])
+    if mc >= l:
+        return LegReference(leg.chord, np.stack([a, b]), l, grid_length=leg.chord, coarsen=1,
+                            note="straight chord", min_clearance=mc)
+    notes: list[str] = []
+    # an end point closer to an obstacle than the safety distance relaxes the threshold to the
+    # UAV radius near itself only (NEAR_END_SAFETY_FACTOR x the safety distance around it)
+    tight = [p for p in (a, b) if float(leg.clearance(p)) < l] if r < l else []
+    near = [(p, NEAR_END_SAFETY_FACTOR * l) for p in tight]
+    tries = [(l, near)] + ([(r, [])] if r < l else [])
+    for thr, relax in tries:
+        ref = _bricked_leg(view, leg, thr, int(coarsen), relax=relax, relaxed_thr=r)
+        if ref.length is not None:
+            how = ("" if thr == l and not relax else
+                   f", at the UAV radius {r:g} m within {NEAR_END_SAFETY_FACTOR * l:g} m of the end point(s) closer "
+                   "than the safety distance" if thr == l else
+                   f", at the UAV radius {r:g} m (not joined at the safety distance)")
+            ref.note = "; ".join(notes + ["searched on the leg's region" + how])
+            return ref
+        notes.append(ref.note)
+    return no_path(int(coarsen), "; ".join(notes))
+
+
+def _bricked_leg(view: LegClearance, leg: LegProblem, thr: float, f: int, *, relax: list | None = None,
+                 relaxed_thr: float | None = None) -> LegReference:
+    """One search of a bricked leg at ``thr``. ``relax``: (point, radius) pairs within which
+    cells and attachments need only ``relaxed_thr`` (an end point that is itself closer than ``thr``)."""
+    table, blocks, _shape = leg.brick_field()
+    cells = brick_free_cells(table, blocks, leg.origin, leg.resolution, thr, f, BRICK, relax, relaxed_thr)
+    if not len(cells):
+        return no_path(f, f"no cell keeps clearance {thr:g} m")
+    low = thr if not relax or relaxed_thr is None else min(thr, float(relaxed_thr))
+
+    def need(p: np.ndarray) -> float:
+        return low if any(np.allclose(p, c) for c, _ in (relax or [])) else thr
+
+    (poly,) = shortest_polylines(cells, view, [Ends(leg.a, leg.b, need(leg.a), need(leg.b))])
+    if isinstance(poly, str):
+        return no_path(f, f"{poly} at clearance {thr:g} m")
+    return _smoothed(view, poly, thr, f, rounds=SPARSE_SMOOTH_ROUNDS, sweeps=SPARSE_SMOOTH_SWEEPS)
