@@ -428,6 +428,12 @@ class LegProblem:
         self.sph_xl = self.sph_lo.ravel()
         self.sph_xu = self.sph_hi.ravel()
 
+    def dense_field(self) -> np.ndarray:
+        """The (nx, ny, nz) float32 centre-distance grid of a dense leg's region (border folded in)."""
+        if self._field3 is None:
+            raise PlanError(f"leg {self.index}: a bricked (sparse map) leg, not a dense field")
+        return self._field3
+
     def brick_field(self) -> tuple[np.ndarray, np.ndarray, tuple]:
         """(table, blocks, shape) of a bricked leg (a sparse map's), to build another problem on it."""
         if self._btab3 is None:
@@ -617,6 +623,23 @@ class LegProblem:
         T = self.terms(np.asarray(w, dtype=np.float64)[None], backend="numpy")
         return _breakdown(T[0], self.cost_from_terms(T)[0], self.weights, self.required_clearance)
 
+    def polyline_breakdown(self, poly: np.ndarray) -> dict:
+        """Cost breakdown of a polyline a -> ... -> b with any number of corners (a reference
+        path, say) as this leg's cost scores it: the leg's own field, neighbours' directions,
+        weights and clearances, dense sampling; no resampling to N waypoints."""
+        poly = np.asarray(poly, dtype=np.float64)
+        if poly.ndim != 2 or poly.shape[1] != 3 or len(poly) < 2 or not (
+                np.allclose(poly[0], self.a) and np.allclose(poly[-1], self.b)):
+            raise PlanError(f"leg {self.index}: a polyline from the leg's start to its end is needed, got shape {poly.shape}")
+        inner = poly[1:-1] if len(poly) > 2 else 0.5 * (self.a + self.b)[None]
+        piece = LegProblem(self.a, self.b, len(inner), field=self._field3,
+                           bricks=None if self._btab3 is None else self.brick_field(), origin=self._origin,
+                           resolution=self.resolution, weights=self.weights, safety_distance=self.safety_distance,
+                           uav_radius=self.uav_radius, prev_dir=self.prev_dir, next_dir=self.next_dir,
+                           sample_spacing=self.sample_spacing, index=self.index, skip=False,
+                           required_clearance=self.required_clearance)
+        return piece.breakdown(inner)
+
     def __repr__(self) -> str:
         return (f"LegProblem(index={self.index}, a={self.a.tolist()}, b={self.b.tolist()}, "
                 f"N={self.n_waypoints}, chord={self.chord:.2f} m)")
@@ -796,20 +819,10 @@ class RouteProblem:
         self.required_clearance = check_required_clearance(required_clearance, r)
         self.sample_spacing = sample_spacing
         names = _point_names(len(fp))
-        self.legs: list[LegProblem] = []
         self.search_margin = search_margin
-        for i in range(len(fp) - 1):
-            a, b = fp[i], fp[i + 1]
-            chord = float(np.linalg.norm(b - a))
-            margin = (1e9 if search_margin is None else  # the whole map (clipped to it)
-                      max(3.0, min(0.25 * chord, map.leg_margin_cap)) if search_margin == "auto" else float(search_margin))
-            lf = map.leg_field(np.minimum(a, b) - margin, np.maximum(a, b) + margin, l)
-            self.legs.append(LegProblem(
-                a, b, self.n_waypoints, field=lf.dense, bricks=lf.bricks, origin=lf.origin, resolution=map.resolution,
-                weights=self.weights, safety_distance=l, uav_radius=r,
-                prev_dir=(fp[i] - fp[i - 1]) if i > 0 else None,
-                next_dir=(fp[i + 2] - fp[i + 1]) if i + 2 < len(fp) else None,
-                sample_spacing=sample_spacing, index=i, skip=skip, required_clearance=self.required_clearance))
+        self.legs: list[LegProblem] = leg_problems(map, fp, self.n_waypoints, self.weights, l, r,
+                                                   sample_spacing=sample_spacing, search_margin=search_margin,
+                                                   skip=skip, required_clearance=self.required_clearance)
         #: the legs' fields are bricks (a map without a whole-map field): score paths leg by leg
         self.sparse = self.legs[0].bricked
         self._whole: tuple[np.ndarray, np.ndarray] | None = None
@@ -928,6 +941,32 @@ class RouteProblem:
         kw.setdefault("safety_distance", scene.safety_distance)
         kw.setdefault("uav_radius", scene.uav_radius)
         return cls(scene.map, scene.fixed_points, name=scene.name, scene=scene.name, **kw)
+
+
+def leg_problems(map: CorridorMap, fp: np.ndarray, n_waypoints: int = 25, weights: CostWeights | None = None,
+                 safety_distance: float = 0.5, uav_radius: float = 0.25, *, sample_spacing: float | None = None,
+                 search_margin: float | str | None = "auto", skip: bool = True,
+                 required_clearance: float | None = None) -> list[LegProblem]:
+    """One ``LegProblem`` per pair of consecutive fixed points ``fp`` (K, 3) on ``map``, without
+    the route's checks (``RouteProblem`` runs them first): each leg's region is the box of its
+    ends grown by ``search_margin`` (``"auto"``: max(3 m, min(chord / 4, the map's cap)); None:
+    the whole map), its field ``CorridorMap.leg_field`` of that box."""
+    weights = weights if weights is not None else CostWeights()
+    l, r = float(safety_distance), float(uav_radius)
+    legs = []
+    for i in range(len(fp) - 1):
+        a, b = fp[i], fp[i + 1]
+        chord = float(np.linalg.norm(b - a))
+        margin = (1e9 if search_margin is None else  # the whole map (clipped to it)
+                  max(3.0, min(0.25 * chord, map.leg_margin_cap)) if search_margin == "auto" else float(search_margin))
+        lf = map.leg_field(np.minimum(a, b) - margin, np.maximum(a, b) + margin, l)
+        legs.append(LegProblem(
+            a, b, n_waypoints, field=lf.dense, bricks=lf.bricks, origin=lf.origin, resolution=map.resolution,
+            weights=weights, safety_distance=l, uav_radius=r,
+            prev_dir=(fp[i] - fp[i - 1]) if i > 0 else None,
+            next_dir=(fp[i + 2] - fp[i + 1]) if i + 2 < len(fp) else None,
+            sample_spacing=sample_spacing, index=i, skip=skip, required_clearance=required_clearance))
+    return legs
 
 
 def check_mission_points(map: CorridorMap, fp: np.ndarray, uav_radius: float) -> CorridorMap:

@@ -48,10 +48,14 @@ def test_straight_corridor_is_the_straight_line():
 
 @pytest.mark.parametrize("coarsen", [1, 2])
 def test_wall_with_gap_matches_hand_computed_length(coarsen):
-    m = wall_map()
+    # the leg's region (the box its optimiser searches, the field its cost and its reference
+    # read) is its ends' box grown by 3 m: y <= 4, so the way over the wall's top edge (y = 2.5)
+    # at d = 0.5 fits inside it (at y = 3, as before the region counted, it would not)
+    top = 2.5
+    m = wall_map(gap_from=top)
     d = 0.5
     a, b = np.array([2.0, 1.0, 1.0]), np.array([8.0, 1.0, 1.0])
-    exact = around_corners(a[:2], b[:2], np.array([4.9, 3.0]), np.array([5.1, 3.0]), d)
+    exact = around_corners(a[:2], b[:2], np.array([4.9, top]), np.array([5.1, top]), d)
     (ref,) = route_reference_paths(m, np.stack([a, b]), safety_distance=d, uav_radius=0.25, coarsen=coarsen)
     assert ref.clearance_used == d and ref.min_clearance >= d
     # within the voxel discretisation (clearance is quantised to 0.1 m voxels) and the chord
@@ -59,7 +63,7 @@ def test_wall_with_gap_matches_hand_computed_length(coarsen):
     assert exact - 0.02 <= ref.length <= exact * 1.015
     assert ref.grid_length > ref.length
     # the path really goes over the wall's top edge with the safety distance
-    assert ref.path[:, 1].max() >= 3.0 + d - 0.1
+    assert ref.path[:, 1].max() >= top + d - 0.1
 
 
 def test_narrow_gap_falls_back_to_uav_radius_and_disconnected_gives_none():

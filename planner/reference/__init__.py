@@ -31,7 +31,6 @@ from planner.reference.paths import (
     MAX_LEG_CELLS,
     NEAR_END_SAFETY_FACTOR,
     auto_coarsen,
-    leg_margin,
     leg_reference,
     problem_reference_paths,
     route_reference_lengths,
@@ -40,5 +39,5 @@ from planner.reference.paths import (
 from planner.reference.result import LegReference
 
 __all__ = ["ReferenceCache", "ClearanceSource", "LegClearance", "segment_min_clearance", "MAX_COARSE_CELLS",
-           "MAX_LEG_CELLS", "NEAR_END_SAFETY_FACTOR", "auto_coarsen", "leg_margin", "leg_reference",
+           "MAX_LEG_CELLS", "NEAR_END_SAFETY_FACTOR", "auto_coarsen", "leg_reference",
            "problem_reference_paths", "route_reference_lengths", "route_reference_paths", "LegReference"]

@@ -2,7 +2,10 @@
 
 A ``ClearanceSource`` is anything with a voxel grid (``origin``, ``resolution``) and a
 nearest-voxel ``clearance``: a dense map (its whole distance field) or a leg of the route
-(``LegClearance``: the leg's own field, the one its cost reads, border included).
+(``LegClearance``: the leg's own field, the one its cost reads, border included; a dense leg's
+``DenseLegSpace`` also gives its grid to the dense search). One clearance: a reference path is
+measured on its leg's field, so a path the reference calls clear is clear under the leg's cost
+(the cost's samples lie in the voxels the exact segment check reads).
 """
 from __future__ import annotations
 
@@ -37,6 +40,19 @@ class LegClearance:
 
     def clearance(self, points: np.ndarray, method: ClearanceMethod = "nearest") -> np.ndarray:  # noqa: ARG002 (the interface's signature)
         return self.leg.clearance(points)
+
+
+class DenseLegSpace(LegClearance):
+    """A dense leg's region as the dense search reads a map: its centre-distance grid (the
+    leg's own field, border folded in), shape, origin and clearance."""
+
+    def __init__(self, leg) -> None:
+        super().__init__(leg)
+        self._field = leg.dense_field()
+        self.shape = tuple(int(v) for v in self._field.shape)
+
+    def distance_grid(self) -> np.ndarray:
+        return self._field
 
 
 def segment_min_clearance(m: ClearanceSource, a: np.ndarray, b: np.ndarray) -> np.ndarray:

@@ -1,11 +1,18 @@
 """The reference path of every leg of a route: which searches run, at which clearance, in which region.
 
 Dense maps (a whole-map distance field): per leg, the straight chord when every voxel it
-crosses keeps the safety distance ``l``; else the search cropped to the leg's region (the box its
-optimiser sees); legs not joined there are searched on the whole map at once. A leg still not
-joined at ``l``: at ``l`` except near an end point that is itself closer than ``l`` (the UAV
-radius ``r`` within ``NEAR_END_SAFETY_FACTOR`` x ``l`` of it), then on the fine grid around the
-leg, then at ``r``; ``note`` and ``clearance_used`` say which.
+crosses keeps the safety distance ``l`` on the leg's own field; else the search on the leg's
+region (its own field: the box its optimiser sees, the border an obstacle, the clearance its
+cost reads); legs not joined there are searched on the whole map at once. A leg still not
+joined at ``l``: in its region at ``l`` except near an end point that is itself closer than
+``l`` (the UAV radius ``r`` within ``NEAR_END_SAFETY_FACTOR`` x ``l`` of it), then on the map's
+fine grid around the leg, then at ``r``; ``note`` and ``clearance_used`` say which.
+
+One clearance: every leg's path is measured on the leg's own field (``min_clearance``), so a
+reference that keeps ``clearance_used`` there is feasible under the leg's cost; a map-wide path
+that does not keep the UAV radius there (it leaves the region) is searched again in the region
+at ``r`` (issue 17: the scan corridor wall-gap-u's leg 1 had a reference at 0.516 m on the map
+and 0 m, F 26 000, under its cost).
 
 Bricked legs (a sparse map: no whole-map field): each leg on its own region's bricks (the
 field its cost reads), the chord or the search at ``l`` (relaxed near a tight end point), then
@@ -16,9 +23,9 @@ from __future__ import annotations
 import numpy as np
 
 from planner.errors import PlanError
-from planner.problem import BRICK, LegProblem, RouteProblem
+from planner.problem import BRICK, LegProblem, RouteProblem, leg_problems
 from planner.reference.cells import brick_free_cells, dense_free_cells
-from planner.reference.clearance import ClearanceSource, LegClearance, segment_min_clearance
+from planner.reference.clearance import ClearanceSource, DenseLegSpace, LegClearance, segment_min_clearance
 from planner.reference.result import LegReference, no_path
 from planner.reference.search import Ends, shortest_polylines
 from planner.reference.shortcut import any_angle
@@ -44,18 +51,13 @@ def auto_coarsen(shape: tuple[int, ...], max_cells: int = MAX_COARSE_CELLS) -> i
     return max(1, int(np.ceil((cells / max_cells) ** (1.0 / 3.0) - 1e-9)))
 
 
-def leg_margin(chord: float) -> float:
-    """Margin (metres) of a leg's region around its two ends: the same box the leg's optimiser
-    searches in (``planner.problem.RouteProblem``, ``search_margin="auto"``)."""
-    return max(3.0, 0.25 * float(chord))
-
-
 def problem_reference_paths(problem: RouteProblem, clearance: float) -> list[LegReference]:
     """Every leg's reference path of ``problem`` at ``clearance`` (the UAV radius as fallback):
     on its legs' own fields when they are bricks, else on the map."""
     if problem.sparse:
         return [leg_reference(leg, clearance, problem.uav_radius) for leg in problem.legs]
-    return route_reference_paths(problem.map, problem.fixed_points, clearance, problem.uav_radius)
+    return _dense_route(problem.map, problem.legs, problem.fixed_points, float(clearance), problem.uav_radius,
+                        auto_coarsen(problem.map.shape), None)
 
 
 def route_reference_lengths(map, fixed_points, safety_distance: float, uav_radius: float = 0.25) -> list[float | None]:
@@ -82,21 +84,23 @@ def route_reference_paths(map, fixed_points, safety_distance: float, uav_radius:
         raise PlanError(f"fixed point {int(outside[0])} {fixed[outside[0]].tolist()} lies outside the map")
     if not map.is_occupied(fixed).any():
         map = map.for_mission(fixed)  # no short cut through the void behind a scanned wall (as RouteProblem)
+    legs = leg_problems(map, fixed, safety_distance=safety_distance, uav_radius=uav_radius)
     if map.distance_grid() is None:  # no whole-map grid (a sparse map): each leg on its own region
-        legs = RouteProblem(map, fixed, safety_distance=safety_distance, uav_radius=uav_radius).legs
         return [leg_reference(leg, safety_distance, uav_radius) for leg in legs]
     f = int(coarsen) if coarsen else auto_coarsen(map.shape)
     if f < 1:
         raise PlanError(f"coarsen must be a positive integer, got {coarsen}")
-    return _dense_route(map, fixed, float(safety_distance), float(uav_radius), f, coarsen)
+    return _dense_route(map, legs, fixed, float(safety_distance), float(uav_radius), f, coarsen)
 
 
-def _dense_route(m, fixed: np.ndarray, l: float, r: float, f: int, coarsen: int | None) -> list[LegReference]:
+def _dense_route(m, legs: list[LegProblem], fixed: np.ndarray, l: float, r: float, f: int,
+                 coarsen: int | None) -> list[LegReference]:
     """The dense map's searches, in order of cost (see the module docstring)."""
-    n_legs = len(fixed) - 1
+    n_legs = len(legs)
+    spaces = [DenseLegSpace(leg) for leg in legs]
     res = {}
     for k in range(n_legs):
-        ref = _chord_or_cropped(m, fixed, k, l, coarsen)
+        ref = _chord_or_region(spaces[k], fixed, k, l, coarsen)
         if ref is not None:
             res[k] = ref
     rest = [k for k in range(n_legs) if k not in res]
@@ -106,7 +110,7 @@ def _dense_route(m, fixed: np.ndarray, l: float, r: float, f: int, coarsen: int 
     at_radius = _dense_legs(m, fixed, failed, r, f) if failed and r < l else {}
     for k in failed:
         why = res[k].note
-        near = _near_end_relaxed(m, fixed, k, l, r, f)
+        near = _near_end_relaxed(spaces[k], fixed, k, l, r, f)
         if near is not None:
             res[k] = near
             res[k].note = why + (f"; at the UAV radius {r:g} m only within {NEAR_END_SAFETY_FACTOR * l:g} m of the "
@@ -128,7 +132,27 @@ def _dense_route(m, fixed: np.ndarray, l: float, r: float, f: int, coarsen: int 
             res[k] = _dense_legs(m, fixed, [k], r, 1, box)[k] if f > 1 else at_radius[k]
         res[k].note = why + (f"; not joined at the safety distance, searched at the UAV radius {r:g} m"
                              if res[k].length is not None else "; no path at the UAV radius either")
-    return [res[k] for k in range(n_legs)]
+    return [_on_the_legs_field(spaces[k], fixed, k, res[k], r, coarsen) for k in range(n_legs)]
+
+
+def _on_the_legs_field(space: DenseLegSpace, fixed: np.ndarray, k: int, ref: LegReference, r: float,
+                       coarsen: int | None) -> LegReference:
+    """``ref`` with its clearance measured on the leg's own field (what its cost reads); a path
+    that does not keep the UAV radius there (a map-wide path leaving the leg's region) replaced
+    by the region's own search at ``r`` when that joins the ends."""
+    if ref.length is None:
+        return ref
+    ref.min_clearance = float(segment_min_clearance(space, ref.path[:-1], ref.path[1:]).min())
+    if ref.min_clearance >= r:
+        return ref
+    f = int(coarsen) if coarsen else auto_coarsen(space.shape, MAX_LEG_CELLS)
+    again = _dense_legs(space, fixed, [k], r, f)[k]
+    if again.length is None:
+        ref.note += f"; {ref.min_clearance:.3f} m on the leg's own field (it leaves the leg's region)"
+        return ref
+    again.note = (ref.note + f"; the map's path keeps {ref.min_clearance:.3f} m on the leg's own field: "
+                  f"searched in the leg's region at the UAV radius {r:g} m")
+    return again
 
 
 def _dense_legs(m, fixed: np.ndarray, legs: list[int], thr: float, f: int,
@@ -164,36 +188,35 @@ def _smoothed(m: ClearanceSource, poly: np.ndarray, thr: float, f: int, rounds: 
                         coarsen=f, min_clearance=float(seg_min.min()))
 
 
-def _near_end_relaxed(m, fixed: np.ndarray, k: int, l: float, r: float, f: int) -> LegReference | None:
+def _near_end_relaxed(space: DenseLegSpace, fixed: np.ndarray, k: int, l: float, r: float, f: int) -> LegReference | None:
     """Leg ``k`` at the safety distance ``l`` except near an end point that is itself closer than
-    ``l`` (there: the UAV radius ``r``), in the leg's region on the fine grid; None when no end
+    ``l`` (there: the UAV radius ``r``), in the leg's region (``space``, coarse then fine); None when no end
     point is that close or the ends are not joined so (issue 17: the whole leg hugged walls at
     ``r`` because one end point had 0.498 m where 0.5 m was asked)."""
-    if r >= l or all(float(c) >= l for c in m.clearance(fixed[k:k + 2])):
+    if r >= l or all(float(c) >= l for c in space.clearance(fixed[k:k + 2])):
         return None
-    chord = float(np.linalg.norm(fixed[k + 1] - fixed[k]))
-    box = _crop_box(m, fixed[k:k + 2], margin=leg_margin(chord))
     for ff in dict.fromkeys((f, 1)):
-        ref = _dense_legs(m, fixed, [k], l, ff, box, relaxed_thr=r)[k]
+        ref = _dense_legs(space, fixed, [k], l, ff, relaxed_thr=r)[k]
         if ref.length is not None:
             return ref
     return None
 
 
-def _chord_or_cropped(m, fixed: np.ndarray, k: int, thr: float, coarsen: int | None) -> LegReference | None:
+def _chord_or_region(space: DenseLegSpace, fixed: np.ndarray, k: int, thr: float,
+                     coarsen: int | None) -> LegReference | None:
     """Leg ``k``'s reference without the whole map: the straight chord when every voxel it
-    passes through keeps ``thr`` (then it is the shortest path, no search needed), else the
-    search cropped to the leg's own region (the box its optimiser sees). None when the
-    cropped search finds nothing (the caller then searches the whole map)."""
+    passes through keeps ``thr`` on the leg's field (then it is the shortest path, no search
+    needed), else the search on the leg's own region (``space``: the box its optimiser sees,
+    the field its cost reads). None when that finds nothing (the caller then searches the
+    whole map)."""
     a, b = fixed[k], fixed[k + 1]
     chord = float(np.linalg.norm(b - a))
-    mc = float(segment_min_clearance(m, a[None], b[None])[0])
+    mc = float(segment_min_clearance(space, a[None], b[None])[0])
     if mc >= thr:
         return LegReference(chord, np.stack([a, b]), thr, grid_length=chord, coarsen=1,
                             note="straight chord", min_clearance=mc)
-    box = _crop_box(m, fixed[k:k + 2], margin=leg_margin(chord))
-    f = int(coarsen) if coarsen else auto_coarsen(tuple(int(v) for v in box[1] - box[0]), MAX_LEG_CELLS)
-    ref = _dense_legs(m, fixed, [k], thr, f, box)[k]
+    f = int(coarsen) if coarsen else auto_coarsen(space.shape, MAX_LEG_CELLS)
+    ref = _dense_legs(space, fixed, [k], thr, f)[k]
     return ref if ref.length is not None else None
 
 

@@ -16,7 +16,7 @@ class LegReference:
     grid_length: float | None = None  # length of the raw 26-connected grid path, before smoothing
     coarsen: int = 1  # coarsening factor of the map grid used for the search
     note: str = ""  # why the fallback was used / why there is no path
-    min_clearance: float | None = None  # measured along the final path (samples every half voxel)
+    min_clearance: float | None = None  # along the final path, every voxel it crosses, on the leg's own field
 
     def as_dict(self) -> dict:
         return {"length": self.length, "clearance_used": self.clearance_used, "grid_length": self.grid_length,
