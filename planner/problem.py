@@ -68,6 +68,7 @@ import math
 from dataclasses import asdict, dataclass
 
 import numpy as np
+from scipy import ndimage
 
 from mapping.interface import CorridorMap
 from planner.encoding import _jit, sph_step
@@ -949,8 +950,13 @@ def leg_problems(map: CorridorMap, fp: np.ndarray, n_waypoints: int = 25, weight
                  required_clearance: float | None = None) -> list[LegProblem]:
     """One ``LegProblem`` per pair of consecutive fixed points ``fp`` (K, 3) on ``map``, without
     the route's checks (``RouteProblem`` runs them first): each leg's region is the box of its
-    ends grown by ``search_margin`` (``"auto"``: max(3 m, min(chord / 4, the map's cap)); None:
-    the whole map), its field ``CorridorMap.leg_field`` of that box."""
+    ends grown by ``search_margin`` (``"auto"``: max(3 m, min(chord / 4, the map's cap)), doubled
+    while the region's free space does not join the two ends at the safety distance (or at the
+    ends' own clearance where that is less: the reference search's near-end rule); None: the whole
+    map), its field ``CorridorMap.leg_field`` of that box. The doubling keeps a leg's cost able to
+    score the way between its ends at all: the scan corridor wall-gap-u's leg 1 joins its ends
+    only around a U-bend 6 m beyond them, and every path its optimiser could try was infeasible
+    (F 30 000) while the joined path, scored on the whole map, followed the bend."""
     weights = weights if weights is not None else CostWeights()
     l, r = float(safety_distance), float(uav_radius)
     legs = []
@@ -960,6 +966,11 @@ def leg_problems(map: CorridorMap, fp: np.ndarray, n_waypoints: int = 25, weight
         margin = (1e9 if search_margin is None else  # the whole map (clipped to it)
                   max(3.0, min(0.25 * chord, map.leg_margin_cap)) if search_margin == "auto" else float(search_margin))
         lf = map.leg_field(np.minimum(a, b) - margin, np.maximum(a, b) + margin, l)
+        while search_margin == "auto" and not _ends_joined(lf, a, b, map.resolution, l):
+            wider = map.leg_field(np.minimum(a, b) - 2 * margin, np.maximum(a, b) + 2 * margin, l)
+            if wider.dense is None or wider.dense.shape == lf.dense.shape:  # type: ignore[union-attr]  # (the map's whole box)
+                break
+            lf, margin = wider, 2 * margin
         legs.append(LegProblem(
             a, b, n_waypoints, field=lf.dense, bricks=lf.bricks, origin=lf.origin, resolution=map.resolution,
             weights=weights, safety_distance=l, uav_radius=r,
@@ -967,6 +978,26 @@ def leg_problems(map: CorridorMap, fp: np.ndarray, n_waypoints: int = 25, weight
             next_dir=(fp[i + 2] - fp[i + 1]) if i + 2 < len(fp) else None,
             sample_spacing=sample_spacing, index=i, skip=skip, required_clearance=required_clearance))
     return legs
+
+
+def _ends_joined(lf, a: np.ndarray, b: np.ndarray, resolution: float, safety_distance: float) -> bool:
+    """Whether a dense leg field's voxels of clearance >= the safety distance (or the lesser
+    clearance of an end point) join ``a`` and ``b`` (face-connected, so a conservative answer);
+    True for a bricked field (a sparse map's regions are checked by ``check_mission_points``)."""
+    if lf.dense is None:
+        return True
+    shape = np.asarray(lf.dense.shape)
+    ia, ib = (np.floor((np.asarray(p) - lf.origin) / resolution).astype(np.int64) for p in (a, b))
+    if not (np.all((ia >= 0) & (ia < shape)) and np.all((ib >= 0) & (ib < shape))):
+        return False
+    clear = lf.dense - np.float32(0.5 * resolution)
+    need = min(np.float32(safety_distance), clear[tuple(ia)], clear[tuple(ib)])
+    t = np.linspace(0.0, 1.0, int(np.ceil(np.linalg.norm(np.asarray(b) - a) / (0.5 * resolution))) + 2)[:, None]
+    on_chord = np.clip(np.floor((a + t * (np.asarray(b) - a) - lf.origin) / resolution).astype(np.int64), 0, shape - 1)
+    if (clear[tuple(on_chord.T)] >= need).all():  # the chord is clear: joined, no labelling
+        return True
+    labels, _ = ndimage.label(clear >= need)
+    return bool(labels[tuple(ia)] > 0 and labels[tuple(ia)] == labels[tuple(ib)])
 
 
 def check_mission_points(map: CorridorMap, fp: np.ndarray, uav_radius: float) -> CorridorMap:

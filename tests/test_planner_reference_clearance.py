@@ -8,7 +8,8 @@ infeasible, under its leg's cost. Here every leg's reference path, scored as a p
 leg's cost, must be feasible whenever the reference measured at least the UAV radius along it,
 and keep what the reference measured (the cost samples inside the voxels the exact check reads).
 
-Maps: the three scenes, a sparse map (bricked leg fields) and the five scan-like corridors as a
+A leg's region grows until its free space joins the leg's ends (``planner.problem.leg_problems``),
+so a leg that has to go around a bend can be flown inside its own box. Maps: the three scenes, a sparse map (bricked leg fields) and the five scan-like corridors as a
 user's scan is loaded (``Map.from_scan``: dust filtered, the space outside the scan not free),
 at seeds 4 and 9 (not the seeds the corridors were developed on).
 """
@@ -64,11 +65,26 @@ def test_a_reference_that_keeps_its_clearance_is_feasible_under_its_legs_cost(na
     assert found and clear >= 0.5 * found, f"{name}: {clear} of {found} references keep the UAV radius"
 
 
-def test_a_reference_that_leaves_its_legs_region_says_so():
-    """wall-gap-u's leg 1 joins its ends only around the U-bend, outside the leg's region (the
-    box its optimiser searches): the reference still gives the map's shortest path (the joined
-    path may follow it) but measures it on the leg's field, where it is not clear."""
+def test_a_legs_region_holds_the_way_between_its_ends():
+    """wall-gap-u's leg 1 joins its ends only around the U-bend, 6 m beyond them: its region
+    (the box its optimiser searches) grows until it holds that way, so the reference path lies
+    in it and the leg's cost finds it feasible (before: F ~30 000 for every path the leg's
+    optimiser could try, the joined path made feasible only by the seed replacement)."""
     p = problem("wall-gap-u-4")
+    leg, ref = p.legs[1], ReferenceCache(p).at(p.safety_distance)[1]
+    assert leg.box[1, 0] > max(leg.a[0], leg.b[0]) + 3.0 + 1.0  # grown beyond the default margin
+    assert np.all((ref.path >= leg.box[0]) & (ref.path <= leg.box[1]))
+    assert ref.min_clearance >= p.safety_distance and leg.polyline_breakdown(ref.path)["feasible"]
+    assert all(lg.box[1, 0] - max(lg.a[0], lg.b[0]) < 3.0 + 0.1 + 1e-6 for lg in p.legs if lg is not leg)  # the others: 3 m (whole voxels)
+
+
+def test_a_reference_that_leaves_its_legs_region_says_so():
+    """With the region fixed by the caller (``search_margin``), the reference still gives the
+    map's shortest path (the joined path may follow it) but measures it on the leg's field,
+    where it is not clear, and says why."""
+    c = make_scan_corridor("wall-gap-u", 4)
+    p = RouteProblem(Map.from_scan(c.points, 0.1), c.fixed_points, safety_distance=0.5, uav_radius=c.uav_radius,
+                     search_margin=3.0)
     ref = ReferenceCache(p).at(p.safety_distance)[1]
     assert ref.length is not None and ref.min_clearance < p.uav_radius
     assert "leaves the leg's region" in ref.note
