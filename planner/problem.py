@@ -68,6 +68,7 @@ import math
 from dataclasses import asdict, dataclass
 
 import numpy as np
+from scipy import ndimage
 
 from mapping.interface import CorridorMap
 from planner.encoding import _jit, sph_step
@@ -428,6 +429,12 @@ class LegProblem:
         self.sph_xl = self.sph_lo.ravel()
         self.sph_xu = self.sph_hi.ravel()
 
+    def dense_field(self) -> np.ndarray:
+        """The (nx, ny, nz) float32 centre-distance grid of a dense leg's region (border folded in)."""
+        if self._field3 is None:
+            raise PlanError(f"leg {self.index}: a bricked (sparse map) leg, not a dense field")
+        return self._field3
+
     def brick_field(self) -> tuple[np.ndarray, np.ndarray, tuple]:
         """(table, blocks, shape) of a bricked leg (a sparse map's), to build another problem on it."""
         if self._btab3 is None:
@@ -437,6 +444,11 @@ class LegProblem:
     @property
     def bricked(self) -> bool:
         return self._field3 is None
+
+    @property
+    def origin(self) -> np.ndarray:
+        """Minimum corner (metres) of the leg's region: voxel (0, 0, 0) of its field."""
+        return self._origin
 
     def _init_views(self) -> None:
         # centre distance per voxel, flat (a view); bricked: the blocks, flat
@@ -611,6 +623,23 @@ class LegProblem:
         """Cost breakdown of one path (N, 3), from the dense numpy reference (no skipping)."""
         T = self.terms(np.asarray(w, dtype=np.float64)[None], backend="numpy")
         return _breakdown(T[0], self.cost_from_terms(T)[0], self.weights, self.required_clearance)
+
+    def polyline_breakdown(self, poly: np.ndarray) -> dict:
+        """Cost breakdown of a polyline a -> ... -> b with any number of corners (a reference
+        path, say) as this leg's cost scores it: the leg's own field, neighbours' directions,
+        weights and clearances, dense sampling; no resampling to N waypoints."""
+        poly = np.asarray(poly, dtype=np.float64)
+        if poly.ndim != 2 or poly.shape[1] != 3 or len(poly) < 2 or not (
+                np.allclose(poly[0], self.a) and np.allclose(poly[-1], self.b)):
+            raise PlanError(f"leg {self.index}: a polyline from the leg's start to its end is needed, got shape {poly.shape}")
+        inner = poly[1:-1] if len(poly) > 2 else 0.5 * (self.a + self.b)[None]
+        piece = LegProblem(self.a, self.b, len(inner), field=self._field3,
+                           bricks=None if self._btab3 is None else self.brick_field(), origin=self._origin,
+                           resolution=self.resolution, weights=self.weights, safety_distance=self.safety_distance,
+                           uav_radius=self.uav_radius, prev_dir=self.prev_dir, next_dir=self.next_dir,
+                           sample_spacing=self.sample_spacing, index=self.index, skip=False,
+                           required_clearance=self.required_clearance)
+        return piece.breakdown(inner)
 
     def __repr__(self) -> str:
         return (f"LegProblem(index={self.index}, a={self.a.tolist()}, b={self.b.tolist()}, "
@@ -791,20 +820,10 @@ class RouteProblem:
         self.required_clearance = check_required_clearance(required_clearance, r)
         self.sample_spacing = sample_spacing
         names = _point_names(len(fp))
-        self.legs: list[LegProblem] = []
         self.search_margin = search_margin
-        for i in range(len(fp) - 1):
-            a, b = fp[i], fp[i + 1]
-            chord = float(np.linalg.norm(b - a))
-            margin = (1e9 if search_margin is None else  # the whole map (clipped to it)
-                      max(3.0, min(0.25 * chord, map.leg_margin_cap)) if search_margin == "auto" else float(search_margin))
-            lf = map.leg_field(np.minimum(a, b) - margin, np.maximum(a, b) + margin, l)
-            self.legs.append(LegProblem(
-                a, b, self.n_waypoints, field=lf.dense, bricks=lf.bricks, origin=lf.origin, resolution=map.resolution,
-                weights=self.weights, safety_distance=l, uav_radius=r,
-                prev_dir=(fp[i] - fp[i - 1]) if i > 0 else None,
-                next_dir=(fp[i + 2] - fp[i + 1]) if i + 2 < len(fp) else None,
-                sample_spacing=sample_spacing, index=i, skip=skip, required_clearance=self.required_clearance))
+        self.legs: list[LegProblem] = leg_problems(map, fp, self.n_waypoints, self.weights, l, r,
+                                                   sample_spacing=sample_spacing, search_margin=search_margin,
+                                                   skip=skip, required_clearance=self.required_clearance)
         #: the legs' fields are bricks (a map without a whole-map field): score paths leg by leg
         self.sparse = self.legs[0].bricked
         self._whole: tuple[np.ndarray, np.ndarray] | None = None
@@ -923,6 +942,62 @@ class RouteProblem:
         kw.setdefault("safety_distance", scene.safety_distance)
         kw.setdefault("uav_radius", scene.uav_radius)
         return cls(scene.map, scene.fixed_points, name=scene.name, scene=scene.name, **kw)
+
+
+def leg_problems(map: CorridorMap, fp: np.ndarray, n_waypoints: int = 25, weights: CostWeights | None = None,
+                 safety_distance: float = 0.5, uav_radius: float = 0.25, *, sample_spacing: float | None = None,
+                 search_margin: float | str | None = "auto", skip: bool = True,
+                 required_clearance: float | None = None) -> list[LegProblem]:
+    """One ``LegProblem`` per pair of consecutive fixed points ``fp`` (K, 3) on ``map``, without
+    the route's checks (``RouteProblem`` runs them first): each leg's region is the box of its
+    ends grown by ``search_margin`` (``"auto"``: max(3 m, min(chord / 4, the map's cap)), doubled
+    while the region's free space does not join the two ends at the safety distance (or at the
+    ends' own clearance where that is less: the reference search's near-end rule); None: the whole
+    map), its field ``CorridorMap.leg_field`` of that box. The doubling keeps a leg's cost able to
+    score the way between its ends at all: the scan corridor wall-gap-u's leg 1 joins its ends
+    only around a U-bend 6 m beyond them, and every path its optimiser could try was infeasible
+    (F 30 000) while the joined path, scored on the whole map, followed the bend."""
+    weights = weights if weights is not None else CostWeights()
+    l, r = float(safety_distance), float(uav_radius)
+    legs = []
+    for i in range(len(fp) - 1):
+        a, b = fp[i], fp[i + 1]
+        chord = float(np.linalg.norm(b - a))
+        margin = (1e9 if search_margin is None else  # the whole map (clipped to it)
+                  max(3.0, min(0.25 * chord, map.leg_margin_cap)) if search_margin == "auto" else float(search_margin))
+        lf = map.leg_field(np.minimum(a, b) - margin, np.maximum(a, b) + margin, l)
+        while search_margin == "auto" and not _ends_joined(lf, a, b, map.resolution, l):
+            wider = map.leg_field(np.minimum(a, b) - 2 * margin, np.maximum(a, b) + 2 * margin, l)
+            if wider.dense is None or wider.dense.shape == lf.dense.shape:  # type: ignore[union-attr]  # (the map's whole box)
+                break
+            lf, margin = wider, 2 * margin
+        legs.append(LegProblem(
+            a, b, n_waypoints, field=lf.dense, bricks=lf.bricks, origin=lf.origin, resolution=map.resolution,
+            weights=weights, safety_distance=l, uav_radius=r,
+            prev_dir=(fp[i] - fp[i - 1]) if i > 0 else None,
+            next_dir=(fp[i + 2] - fp[i + 1]) if i + 2 < len(fp) else None,
+            sample_spacing=sample_spacing, index=i, skip=skip, required_clearance=required_clearance))
+    return legs
+
+
+def _ends_joined(lf, a: np.ndarray, b: np.ndarray, resolution: float, safety_distance: float) -> bool:
+    """Whether a dense leg field's voxels of clearance >= the safety distance (or the lesser
+    clearance of an end point) join ``a`` and ``b`` (face-connected, so a conservative answer);
+    True for a bricked field (a sparse map's regions are checked by ``check_mission_points``)."""
+    if lf.dense is None:
+        return True
+    shape = np.asarray(lf.dense.shape)
+    ia, ib = (np.floor((np.asarray(p) - lf.origin) / resolution).astype(np.int64) for p in (a, b))
+    if not (np.all((ia >= 0) & (ia < shape)) and np.all((ib >= 0) & (ib < shape))):
+        return False
+    clear = lf.dense - np.float32(0.5 * resolution)
+    need = min(np.float32(safety_distance), clear[tuple(ia)], clear[tuple(ib)])
+    t = np.linspace(0.0, 1.0, int(np.ceil(np.linalg.norm(np.asarray(b) - a) / (0.5 * resolution))) + 2)[:, None]
+    on_chord = np.clip(np.floor((a + t * (np.asarray(b) - a) - lf.origin) / resolution).astype(np.int64), 0, shape - 1)
+    if (clear[tuple(on_chord.T)] >= need).all():  # the chord is clear: joined, no labelling
+        return True
+    labels, _ = ndimage.label(clear >= need)
+    return bool(labels[tuple(ia)] > 0 and labels[tuple(ia)] == labels[tuple(ib)])
 
 
 def check_mission_points(map: CorridorMap, fp: np.ndarray, uav_radius: float) -> CorridorMap:
