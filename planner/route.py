@@ -35,8 +35,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from planner.algorithms import ALGORITHMS, get_algorithm
-from planner.algorithms.base import MIN_POPULATION, AlgorithmResult, check_run_args
+from planner.algorithms import get_algorithm, min_population
+from planner.algorithms.base import AlgorithmResult, check_run_args
 from planner.errors import PlanError
 from planner.lower_bound import LegReference, cached_reference_paths, remember_reference_paths, sparse_leg_reference
 from planner.problem import LegProblem, RouteProblem
@@ -72,11 +72,8 @@ def solve_leg(task: LegTask, callback=None) -> AlgorithmResult:
     """Run ``task.algorithm`` on one leg with the leg's own generator."""
     run = get_algorithm(task.algorithm)
     rng = np.random.Generator(np.random.PCG64(task.seed))
-    if task.seeds is None and task.stall is None:
-        res = run(task.leg, task.population, task.iterations, rng, task.params, callback)
-    else:
-        res = run(task.leg, task.population, task.iterations, rng, task.params, callback, seeds=task.seeds,
-                  stall=task.stall)
+    res = run(task.leg, task.population, task.iterations, rng, task.params, callback, seeds=task.seeds,
+              stall=task.stall)
     return refined(task.leg, res) if task.refine and not res.stopped else res
 
 
@@ -129,8 +126,7 @@ def plan_route(problem: RouteProblem, algorithm: str = "gspsode", population: in
         raise PlanError(f"init must be one of {', '.join(INITS)}, got {init!r}")
     if algorithm == "grid":
         init = "seeded"  # the grid plan is the seed
-    min_pop = min_population(algorithm)
-    population, iterations = check_run_args(population, iterations, min_pop)
+    population, iterations = check_run_args(population, iterations, min_population(algorithm))
     if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)) or seed < 0:
         raise PlanError(f"seed must be an integer >= 0, got {seed!r}")
     if params is not None and not isinstance(params, dict):
@@ -215,15 +211,6 @@ def plan_route(problem: RouteProblem, algorithm: str = "gspsode", population: in
         settings={"population": population, "iterations": iterations, "n_waypoints": problem.n_waypoints,
                   "weights": problem.weights.as_dict(), "params": params or {}, "init": init,
                   "stall": stall_n, "refine": do_refine}, required_clearance=req, low_clearance=places)
-
-
-def min_population(algorithm: str) -> int:
-    """The smallest population ``algorithm`` accepts (its module's ``MIN_POPULATION``, else
-    ``planner.algorithms.base.MIN_POPULATION``)."""
-    import importlib
-
-    module = importlib.import_module(ALGORITHMS[algorithm].split(":")[0])
-    return int(getattr(module, "MIN_POPULATION", MIN_POPULATION))
 
 
 def _keep_seeds_that_lower_the_joined_cost(problem: RouteProblem, leg_w: list[np.ndarray],

@@ -6,6 +6,7 @@ from typing import Annotated, Any, Literal
 
 from pydantic import AfterValidator, BaseModel, ConfigDict, Field, ValidationInfo, field_validator
 
+from planner.algorithms import min_population
 from service.store import Status
 
 Finite = Annotated[float, Field(allow_inf_nan=False)]
@@ -138,24 +139,10 @@ class PlanRequest(Strict):
     def _population_fits_the_algorithm(cls, v: int, info: ValidationInfo) -> int:
         """The algorithm's own minimum, so a plan it cannot run is refused here, not in a worker."""
         algo = info.data.get("algorithm")
-        need = min_population(algo) if algo else None
+        need = min_population(algo) if algo else None  # algo is a registry name (the Literal checked it)
         if need is not None and v < need:
             raise ValueError(f"{algo} needs a population of at least {need}")
         return v
-
-
-def min_population(algorithm: str) -> int | None:
-    """The smallest population ``algorithm`` runs with (its module's ``MIN_POPULATION``)."""
-    import sys
-
-    try:
-        from planner import get_algorithm
-
-        fn = get_algorithm(algorithm)
-    except Exception:
-        return None
-    v = getattr(fn, "min_population", None) or getattr(sys.modules.get(fn.__module__), "MIN_POPULATION", None)
-    return int(v) if v is not None else None
 
 
 class PlanSpec(BaseModel):

@@ -12,6 +12,7 @@ import httpx
 import psutil
 import pytest
 
+from planner.algorithms import min_population
 from service.testing import ServerProcess
 
 pytestmark = pytest.mark.slow  # the inner loop (-m "not slow") leaves out what starts servers, vehicles or replays flights
@@ -129,11 +130,10 @@ def test_non_finite_and_huge_numbers_are_422_with_an_encodable_body(server):
 
 
 def test_population_below_the_algorithms_minimum_is_refused_at_the_api(server):
-    from planner.algorithms.gspsode import MIN_POPULATION
-
+    need = min_population("gspsode")
     with server.client() as c:
-        r = c.post("/plans", json={"map_id": "scene1", "population": MIN_POPULATION - 1})
-        assert r.status_code == 422 and f"at least {MIN_POPULATION}" in r.json()["detail"]
+        r = c.post("/plans", json={"map_id": "scene1", "population": need - 1})
+        assert r.status_code == 422 and f"at least {need}" in r.json()["detail"]
         assert r.json()["errors"][0]["loc"] == ["body", "population"]
 
 

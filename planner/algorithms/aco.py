@@ -42,8 +42,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from planner.algorithms.base import AlgorithmParams, AlgorithmResult, Tracker, check_run_args, mirror
-from planner.algorithms.pso import initial_paths
+from planner.algorithms.base import Algorithm, AlgorithmParams, Tracker, mirror
+from planner.algorithms.pso import seeded_paths
 from planner.errors import PlanError
 
 
@@ -62,47 +62,49 @@ class ACOParams(AlgorithmParams):
 
     CHOICES = {"init": ("spherical", "box")}
 
+    def __post_init__(self) -> None:
+        # every population is >= 4, so the archive min(P, archive) holds >= 2 paths iff this does
+        if self.archive is not None and self.archive < 2:
+            raise PlanError(f"aco: archive must hold at least 2 paths, got {self.archive}")
+
 
 DEFAULTS = ACOParams().as_dict()
 
 
-def run(problem, population: int, iterations: int, rng: np.random.Generator,
-        params: dict | None = None, callback=None, seeds: np.ndarray | None = None,
-        stall: int | None = None) -> AlgorithmResult:
-    """``seeds``: (K, N, 3) Cartesian seed paths, scored first and put in the initial population."""
-    population, iterations = check_run_args(population, iterations)
-    p = ACOParams.from_dict(params, "aco")
-    k = min(population, int(p.archive)) if p.archive is not None else population
-    if k < 2:
-        raise PlanError(f"aco: archive must hold at least 2 paths, got {p.archive}")
-    tr = Tracker(problem, population, iterations, callback, "aco", seeds=seeds, stall=stall)
-    N = problem.n_waypoints
-    xi = float(p.xi)
-    lo = np.tile(problem.box[0], N)
-    hi = np.tile(problem.box[1], N)
-    x = initial_paths(problem, population, rng, p.init)
-    if seeds is not None and len(seeds):
-        x[:min(len(seeds), len(x))] = seeds[:len(x)]
-    cost = tr.evaluate(x)
-    order = np.argsort(cost, kind="stable")[:k]
-    arch, arch_cost = x.reshape(population, -1)[order], cost[order]
-    if tr.end_iteration():
-        return tr.result()
-    while True:
-        prob = guide_probabilities(arch_cost, float(p.alpha), float(p.beta), float(p.q))
-        guide = rng.choice(k, size=population, p=prob)
+class ACOArchive:
+    """The archive of the k best paths (the pheromone); ``step`` is one iteration of n ants."""
+
+    def __init__(self, problem, tracker: Tracker, n: int, rng: np.random.Generator, params: ACOParams,
+                 seeds: np.ndarray | None = None) -> None:
+        self.tracker, self.n, self.rng, self.p = tracker, n, rng, params
+        self.k = min(n, int(params.archive)) if params.archive is not None else n
+        self.N = problem.n_waypoints
+        self.lo = np.tile(problem.box[0], self.N)
+        self.hi = np.tile(problem.box[1], self.N)
+        x = seeded_paths(problem, n, rng, params.init, seeds)
+        cost = tracker.evaluate(x)
+        order = np.argsort(cost, kind="stable")[:self.k]
+        self.arch, self.arch_cost = x.reshape(n, -1)[order], cost[order]
+
+    def step(self) -> None:
+        p, k, n = self.p, self.k, self.n
+        prob = guide_probabilities(self.arch_cost, float(p.alpha), float(p.beta), float(p.q))
+        guide = self.rng.choice(k, size=n, p=prob)
         rows, inv = np.unique(guide, return_inverse=True)
-        sigma = xi * _spread(arch, rows)[inv]
-        ants = arch[guide] + sigma * rng.normal(0.0, 1.0, sigma.shape)
-        ants = mirror(ants, lo, hi)
-        acost = tr.evaluate(ants.reshape(population, N, 3))
-        pool = np.concatenate([arch, ants])
-        pool_cost = np.concatenate([arch_cost, acost])
+        sigma = float(p.xi) * _spread(self.arch, rows)[inv]
+        ants = self.arch[guide] + sigma * self.rng.normal(0.0, 1.0, sigma.shape)
+        ants = mirror(ants, self.lo, self.hi)
+        acost = self.tracker.evaluate(ants.reshape(n, self.N, 3))
+        pool = np.concatenate([self.arch, ants])
+        pool_cost = np.concatenate([self.arch_cost, acost])
         keep = np.argsort(pool_cost, kind="stable")[:k]
-        arch, arch_cost = pool[keep], pool_cost[keep]
-        if tr.end_iteration():
-            break
-    return tr.result()
+        self.arch, self.arch_cost = pool[keep], pool_cost[keep]
+
+    def finish(self) -> dict:
+        return {}
+
+
+run = Algorithm("aco", ACOArchive, ACOParams)
 
 
 def guide_probabilities(cost_sorted: np.ndarray, alpha: float, beta: float, q: float) -> np.ndarray:

@@ -1,13 +1,23 @@
-"""What every algorithm shares: the run signature, the result, budget bookkeeping, bounds.
+"""What every algorithm shares: the driver, the run signature, the result, budget bookkeeping, bounds.
 
-Signature (every module in ``planner.algorithms`` exposes it as ``run``)::
+The split follows pymoo's ``minimize`` over an algorithm's ``_initialize_infill`` /
+``_infill``/``_advance`` and scipy's ``differential_evolution`` (one small public function
+returning a result object): an algorithm is a **player** (one population on one leg) and a
+parameter class; ``drive`` owns everything else (argument checks, the ``Tracker``, the loop,
+the termination, the result), so no algorithm module repeats it::
 
-    run(problem: LegProblem, population: int, iterations: int, rng: numpy.random.Generator,
-        params: dict | None = None, callback=None) -> AlgorithmResult
+    run = Algorithm("spso", SPSOPlayer, SPSOParams)      # in planner/algorithms/spso.py
+    run(problem, population, iterations, rng, params=None, callback=None, seeds=None,
+        stall=None) -> AlgorithmResult                  # = drive(SPSOPlayer, SPSOParams, ...)
+
+A player (``Player``) is built by ``factory(problem, tracker, population, rng, params, seeds)``,
+which evaluates its initial population through the tracker; ``step()`` is one iteration;
+``finish()`` returns the algorithm's own result fields (``AlgorithmResult.extra``).
 
 ``params``: a dict of the algorithm's tuning parameters (or its ``AlgorithmParams`` dataclass,
 ``SPSOParams``, ``DEParams``...; ``DEFAULTS`` is the dict of their defaults), checked by
-``AlgorithmParams.from_dict``.
+``AlgorithmParams.from_dict``. The smallest population of each algorithm is the registry's
+(``planner.algorithms.min_population``).
 
 Budget rule (the same for all algorithms): a run gets exactly ``population * iterations`` cost
 evaluations, ``population`` per iteration, and the evaluation of the initial population IS
@@ -27,17 +37,14 @@ import math
 import time
 from collections.abc import Callable, Mapping
 from dataclasses import asdict, dataclass, field, fields
-from typing import Any, ClassVar, TypeVar
+from typing import Any, ClassVar, Generic, Protocol, TypeVar
 
 import numpy as np
 
+from planner.algorithms import min_population
 from planner.errors import PlanError
 
 Callback = Callable[[int, float], "bool | None"]
-
-#: the smallest population any algorithm accepts (DE rand/1 needs 4 distinct vectors;
-#: GSPSODE's DE player gets P - P//2 >= 4 only from 8 up, checked there)
-MIN_POPULATION = 4
 
 
 @dataclass
@@ -53,14 +60,16 @@ class AlgorithmResult:
     message: str = ""  # why the run ended: budget used, no improvement (``stall``), stopped by request
 
 
-def check_run_args(population, iterations, min_population: int = MIN_POPULATION) -> tuple[int, int]:
-    for name, val, lo in (("population", population, min_population), ("iterations", iterations, 1)):
+def check_run_args(population, iterations, smallest_population: int) -> tuple[int, int]:
+    """``population`` (at least ``smallest_population``) and ``iterations`` (at least 1) as ints."""
+    for name, val, lo in (("population", population, smallest_population), ("iterations", iterations, 1)):
         if isinstance(val, bool) or not isinstance(val, (int, np.integer)) or val < lo:
             raise PlanError(f"{name} must be an integer >= {lo}, got {val!r}")
     return int(population), int(iterations)
 
 
 P = TypeVar("P", bound="AlgorithmParams")
+Pc = TypeVar("Pc", bound="AlgorithmParams", contravariant=True)
 
 
 @dataclass(frozen=True)
@@ -154,37 +163,35 @@ class Tracker:
     def _score_seeds(self, W: np.ndarray) -> np.ndarray:
         costs = self.problem.evaluate(W)
         self.seed_evaluations += len(W)
-        i = int(np.argmin(costs))
-        if costs[i] < self.best_cost:
-            self.best_cost = float(costs[i])
-            self.best_w = np.array(W[i], dtype=np.float64)
+        self._keep_best(costs, lambda i: W[i])
         return costs
 
     def evaluate(self, W: np.ndarray) -> np.ndarray:
         """Score Cartesian waypoint sets (P, N, 3), counting them and updating the best."""
-        n = W.shape[0]
-        if self.evaluations + n > self.budget:
-            raise RuntimeError(f"{self.algorithm}: evaluation budget {self.budget} exceeded")
-        costs = self.problem.evaluate(W)
-        self.evaluations += n
-        i = int(np.argmin(costs))
-        if costs[i] < self.best_cost:
-            self.best_cost = float(costs[i])
-            self.best_w = np.array(W[i], dtype=np.float64)
-        return costs
+        return self._counted(W, self.problem.evaluate, lambda i: W[i])
 
     def evaluate_spherical(self, S: np.ndarray) -> np.ndarray:
         """Score spherical vectors (P, N, 3) (SPSO/DE/GSPSODE), counting and updating the best."""
-        n = S.shape[0]
+        return self._counted(S, self.problem.evaluate_spherical, lambda i: self.problem.to_cartesian(S[i:i + 1])[0])
+
+    def _counted(self, X: np.ndarray, score: Callable[[np.ndarray], np.ndarray],
+                 waypoints_of: Callable[[int], np.ndarray]) -> np.ndarray:
+        """``score(X)``, refused if it would exceed the budget, counted, the best kept."""
+        n = X.shape[0]
         if self.evaluations + n > self.budget:
             raise RuntimeError(f"{self.algorithm}: evaluation budget {self.budget} exceeded")
-        costs = self.problem.evaluate_spherical(S)
+        costs = score(X)
         self.evaluations += n
+        self._keep_best(costs, waypoints_of)
+        return costs
+
+    def _keep_best(self, costs: np.ndarray, waypoints_of: Callable[[int], np.ndarray]) -> None:
+        """Take member ``i = argmin(costs)`` as the best path if it beats it; ``waypoints_of(i)``
+        gives its (N, 3) Cartesian waypoints (converted only when it is kept)."""
         i = int(np.argmin(costs))
         if costs[i] < self.best_cost:
             self.best_cost = float(costs[i])
-            self.best_w = self.problem.to_cartesian(S[i:i + 1])[0]
-        return costs
+            self.best_w = np.array(waypoints_of(i), dtype=np.float64)
 
     def end_iteration(self) -> bool:
         """Close an iteration: record the curve, report; True if the run must stop."""
@@ -214,6 +221,62 @@ class Tracker:
                                evaluations=self.evaluations, wall_s=time.perf_counter() - self.t0,
                                stopped=self.stopped, algorithm=self.algorithm, extra=extra,
                                message=self.message)
+
+
+class Player(Protocol):
+    """One population of an algorithm on one leg (pymoo's ``Algorithm`` state). Its factory
+    evaluates the initial population through the tracker (iteration 1)."""
+
+    def step(self) -> object:
+        """One iteration: ``population`` evaluations through the tracker."""
+        ...
+
+    def finish(self) -> dict[str, Any]:
+        """The algorithm's own result fields (``AlgorithmResult.extra``), when the run ends."""
+        ...
+
+
+class PlayerFactory(Protocol[Pc]):
+    """Builds a player (usually the player class itself) from the leg, the run's tracker, the
+    population size, the run's generator, the checked parameters and the seed paths."""
+
+    def __call__(self, problem: Any, tracker: Tracker, n: int, rng: np.random.Generator, params: Pc,
+                 seeds: np.ndarray | None, /) -> Player: ...
+
+
+def drive(name: str, player_factory: PlayerFactory[P], params_cls: type[P], problem, population: int, iterations: int,
+          rng: np.random.Generator, params: Mapping[str, Any] | AlgorithmParams | None = None,
+          callback: Callback | None = None, seeds: np.ndarray | None = None,
+          stall: int | None = None) -> AlgorithmResult:
+    """Run algorithm ``name`` on one leg: check the arguments (the population against the
+    registry's minimum, the parameters against ``params_cls``), build the player (its initial
+    population is iteration 1), step it until the tracker ends the run (budget, stall, stop
+    request) and return the tracker's result with the player's own fields."""
+    population, iterations = check_run_args(population, iterations, min_population(name))
+    p = params_cls.from_dict(params, name)
+    tracker = Tracker(problem, population, iterations, callback, name, seeds=seeds, stall=stall)
+    player = player_factory(problem, tracker, population, rng, p, seeds)
+    while not tracker.end_iteration():
+        player.step()
+    return tracker.result(**player.finish())
+
+
+@dataclass(frozen=True)
+class Algorithm(Generic[P]):
+    """An algorithm as the registry names it: its player and its parameter class. Calling it
+    (the common run signature, see the module docstring) is ``drive``."""
+
+    name: str
+    player: PlayerFactory[P]
+    params: type[P]
+
+    def __call__(self, problem, population: int, iterations: int, rng: np.random.Generator,
+                 params: Mapping[str, Any] | AlgorithmParams | None = None, callback: Callback | None = None,
+                 seeds: np.ndarray | None = None, stall: int | None = None) -> AlgorithmResult:
+        """``seeds``: (K, N, 3) Cartesian seed paths, scored first outside the budget and put in
+        the initial population (None: the paper's random initialisation)."""
+        return drive(self.name, self.player, self.params, problem, population, iterations, rng, params,
+                     callback, seeds, stall)
 
 
 def seeded_spherical(problem, seeds: np.ndarray | None, n: int, rng: np.random.Generator,

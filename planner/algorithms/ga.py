@@ -34,8 +34,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from planner.algorithms.base import AlgorithmParams, AlgorithmResult, Tracker, check_run_args, mirror
-from planner.algorithms.pso import box_bounds, initial_paths
+from planner.algorithms.base import Algorithm, AlgorithmParams, Tracker, mirror
+from planner.algorithms.pso import box_bounds, seeded_paths
 from planner.errors import PlanError
 
 
@@ -78,47 +78,46 @@ def sbx(p1: np.ndarray, p2: np.ndarray, eta: float, rng: np.random.Generator) ->
     return c1, c2
 
 
-def run(problem, population: int, iterations: int, rng: np.random.Generator,
-        params: dict | None = None, callback=None, seeds: np.ndarray | None = None,
-        stall: int | None = None) -> AlgorithmResult:
-    """``seeds``: (K, N, 3) Cartesian seed paths, scored first and put in the initial population."""
-    population, iterations = check_run_args(population, iterations)
-    p = GAParams.from_dict(params, "ga")
-    tr = Tracker(problem, population, iterations, callback, "ga", seeds=seeds, stall=stall)
-    lo, hi = box_bounds(problem)
-    if p.sigma_unit == "box":
-        span = hi - lo
-    elif p.sigma_unit == "spacing":
-        span = np.full_like(lo, problem.chord / (problem.n_waypoints + 1))
-    else:
-        raise PlanError(f"ga: sigma_unit must be 'box' or 'spacing', got {p.sigma_unit!r}")
-    P = population
-    x = initial_paths(problem, P, rng, p.init)
-    if seeds is not None and len(seeds):
-        x[:min(len(seeds), len(x))] = seeds[:len(x)]
-    cost = tr.evaluate(x)
-    if tr.end_iteration():
-        return tr.result()
-    gen = 1
-    while True:
-        frac = gen / max(iterations - 1, 1)
+class GAPopulation:
+    """The population; ``step`` is one generation (n offspring, n evaluations)."""
+
+    def __init__(self, problem, tracker: Tracker, n: int, rng: np.random.Generator, params: GAParams,
+                 seeds: np.ndarray | None = None) -> None:
+        self.tracker, self.n, self.rng, self.p = tracker, n, rng, params
+        self.lo, self.hi = box_bounds(problem)
+        if params.sigma_unit == "box":
+            self.span = self.hi - self.lo
+        elif params.sigma_unit == "spacing":
+            self.span = np.full_like(self.lo, problem.chord / (problem.n_waypoints + 1))
+        else:
+            raise PlanError(f"ga: sigma_unit must be 'box' or 'spacing', got {params.sigma_unit!r}")
+        self.x = seeded_paths(problem, n, rng, params.init, seeds)
+        self.cost = tracker.evaluate(self.x)
+        self.gen = 1
+
+    def step(self) -> None:
+        p, P, rng = self.p, self.n, self.rng
+        frac = self.gen / max(self.tracker.iterations - 1, 1)
         sigma = p.sigma + (p.sigma_end - p.sigma) * frac
-        sel = tournament_select(cost, P + (P % 2), int(p.tournament), rng)
-        a, b = x[sel[0::2]], x[sel[1::2]]
+        sel = tournament_select(self.cost, P + (P % 2), int(p.tournament), rng)
+        a, b = self.x[sel[0::2]], self.x[sel[1::2]]
         c1, c2 = sbx(a, b, float(p.eta_c), rng)
         do = rng.random(len(a)) < p.Pc
         c1 = np.where(do[:, None, None], c1, a)
         c2 = np.where(do[:, None, None], c2, b)
         kids = np.concatenate([c1, c2])[:P]
         mutate = rng.random(kids.shape) < p.Pm
-        kids = kids + mutate * rng.normal(0.0, 1.0, kids.shape) * (sigma * span)
-        kids = mirror(kids, lo, hi)
-        kcost = tr.evaluate(kids)
-        pool = np.concatenate([x, kids])
-        pool_cost = np.concatenate([cost, kcost])
+        kids = kids + mutate * rng.normal(0.0, 1.0, kids.shape) * (sigma * self.span)
+        kids = mirror(kids, self.lo, self.hi)
+        kcost = self.tracker.evaluate(kids)
+        pool = np.concatenate([self.x, kids])
+        pool_cost = np.concatenate([self.cost, kcost])
         keep = np.argsort(pool_cost, kind="stable")[:P]
-        x, cost = pool[keep], pool_cost[keep]
-        gen += 1
-        if tr.end_iteration():
-            break
-    return tr.result()
+        self.x, self.cost = pool[keep], pool_cost[keep]
+        self.gen += 1
+
+    def finish(self) -> dict:
+        return {}
+
+
+run = Algorithm("ga", GAPopulation, GAParams)

@@ -12,9 +12,6 @@ import numpy as np
 
 from planner.algorithms.base import AlgorithmResult, Tracker
 
-#: the grid path ignores the population; any size is accepted
-MIN_POPULATION = 1
-
 
 def run(problem, population: int, iterations: int, rng: np.random.Generator,  # noqa: ARG001 (the algorithms' run signature)
         params: dict | None = None, callback=None, seeds: np.ndarray | None = None,  # noqa: ARG001

@@ -56,7 +56,7 @@ import numpy as np
 
 from planner.algorithms import de as de_mod
 from planner.algorithms import spso as spso_mod
-from planner.algorithms.base import AlgorithmResult, Tracker, check_run_args
+from planner.algorithms.base import Algorithm, Tracker
 from planner.errors import PlanError
 
 
@@ -73,15 +73,19 @@ class GSPSODEParams(spso_mod.SPSOParams):
 
     CHOICES = {"base_scope": ("first", "round")}
 
+    def __post_init__(self) -> None:
+        n_round = self.n_round
+        if isinstance(n_round, bool) or not isinstance(n_round, (int, np.integer)) or n_round < 1:
+            raise PlanError(f"gspsode: n_round must be an integer >= 1, got {n_round!r}")
+        if self.base_scope not in ("round", "first"):
+            raise PlanError(f"gspsode: base_scope must be 'round' or 'first', got {self.base_scope!r}")
+
     def de_player(self) -> de_mod.DEParams:
         return de_mod.DEParams(CR=self.CR, F=self.F, encoding="spherical", seed_frac=self.seed_frac,
                                seed_sigma=self.seed_sigma)
 
 
 DEFAULTS = GSPSODEParams().as_dict()
-
-#: smallest population: the DE player needs P - P//2 >= 4
-MIN_POPULATION = 8
 
 
 def nash_bargain(c1: np.ndarray, c2: np.ndarray, v1: float, v2: float) -> tuple[int, int]:
@@ -104,44 +108,56 @@ def nash_bargain(c1: np.ndarray, c2: np.ndarray, v1: float, v2: float) -> tuple[
     return (-1 if i == len(g1) - 1 else i), (-1 if j == len(g2) - 1 else j)
 
 
-def run(problem, population: int, iterations: int, rng: np.random.Generator,
-        params: dict | None = None, callback=None, seeds: np.ndarray | None = None,
-        stall: int | None = None) -> AlgorithmResult:
-    """``seeds``: (K, N, 3) Cartesian seed paths for both players (None: the paper's random
-    initialisation). Seeds are scored first, so the result never costs more than the best."""
-    population, iterations = check_run_args(population, iterations, MIN_POPULATION)
-    p = GSPSODEParams.from_dict(params, "gspsode")
-    n_round = p.n_round
-    if isinstance(n_round, bool) or not isinstance(n_round, (int, np.integer)) or n_round < 1:
-        raise PlanError(f"gspsode: n_round must be an integer >= 1, got {n_round!r}")
-    if p.base_scope not in ("round", "first"):
-        raise PlanError(f"gspsode: base_scope must be 'round' or 'first', got {p.base_scope!r}")
-    tr = Tracker(problem, population, iterations, callback, "gspsode", seeds=seeds, stall=stall)
-    n1 = population // 2
-    swarm = spso_mod.SPSOPlayer(problem, tr, n1, rng, p, seeds)
-    dep = de_mod.DEPlayer(problem, tr, population - n1, rng,
-                          p.de_player(), seeds)
-    # step II: first disagreement point = the better initial best, for both players
-    v = min(swarm.last_best, dep.last_best, key=lambda s: s[1])
-    v1 = v2 = v
-    leader = base = None
-    rounds = 0
-    history = []
-    done = tr.end_iteration()
-    while not done:
-        M1, M2 = [], []
-        for it in range(n_round):
-            use = it == 0 or p.base_scope == "round"
-            M1.append(swarm.step(leader if use else None))
-            M2.append(dep.step(base if use else None))
-            done = tr.end_iteration()
-            if done:
-                break
-        i, j = nash_bargain(np.array([m[1] for m in M1]), np.array([m[1] for m in M2]), v1[1], v2[1])
-        x1 = v1 if i < 0 else M1[i]
-        x2 = v2 if j < 0 else M2[j]
-        base, leader = x1[0], x2[0]  # Eqs. 19, 20
-        v1, v2 = x2, x1  # Eq. 21
-        rounds += 1
-        history.append((i, j, x1[1], x2[1]))
-    return tr.result(rounds=rounds, bargains=history)
+Solution = tuple[np.ndarray, float]  # a spherical vector and its cost
+
+
+class Game:
+    """The two players and their bargaining (steps I-VI of the module docstring); ``step`` is
+    one iteration of both players (P evaluations), and a round's last step bargains."""
+
+    def __init__(self, problem, tracker: Tracker, n: int, rng: np.random.Generator, params: GSPSODEParams,
+                 seeds: np.ndarray | None = None) -> None:
+        """``seeds``: (K, N, 3) Cartesian seed paths for both players (None: the paper's random
+        initialisation)."""
+        self.p = params
+        n1 = n // 2  # step I: both players on the same encoding, P evaluations per iteration
+        self.swarm = spso_mod.SPSOPlayer(problem, tracker, n1, rng, params, seeds)
+        self.dep = de_mod.DEPlayer(problem, tracker, n - n1, rng, params.de_player(), seeds)
+        # step II: first disagreement point = the better initial best, for both players
+        self.v1 = self.v2 = min(self.swarm.last_best, self.dep.last_best, key=lambda s: s[1])
+        self.leader: np.ndarray | None = None
+        self.base: np.ndarray | None = None
+        self.M1: list[Solution] = []  # this round's elites (Eq. 15)
+        self.M2: list[Solution] = []
+        self.history: list[tuple[int, int, float, float]] = []
+
+    def step(self) -> None:
+        """Step III: one iteration of both players, steered by the bargained pair in the round's
+        first iteration (or all of it, ``base_scope="round"``)."""
+        use = not self.M1 or self.p.base_scope == "round"
+        self.M1.append(self.swarm.step(self.leader if use else None))
+        self.M2.append(self.dep.step(self.base if use else None))
+        if len(self.M1) == self.p.n_round:
+            self._bargain()
+
+    def _bargain(self) -> None:
+        """Steps IV-VI: bargain over the round's elites, hand each player the other's elite,
+        swap the disagreement points."""
+        i, j = nash_bargain(np.array([m[1] for m in self.M1]), np.array([m[1] for m in self.M2]),
+                            self.v1[1], self.v2[1])
+        x1 = self.v1 if i < 0 else self.M1[i]
+        x2 = self.v2 if j < 0 else self.M2[j]
+        self.base, self.leader = x1[0], x2[0]  # Eqs. 19, 20
+        self.v1, self.v2 = x2, x1  # Eq. 21
+        self.history.append((i, j, x1[1], x2[1]))
+        self.M1, self.M2 = [], []
+
+    def finish(self) -> dict:
+        """A round cut short by the budget, a stall or a stop request is bargained too, so
+        ``bargains`` records every round played."""
+        if self.M1:
+            self._bargain()
+        return {"rounds": len(self.history), "bargains": self.history}
+
+
+run = Algorithm("gspsode", Game, GSPSODEParams)

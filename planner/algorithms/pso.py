@@ -28,7 +28,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from planner.algorithms.base import AlgorithmParams, AlgorithmResult, Tracker, check_run_args, clamp_velocity, mirror
+from planner.algorithms.base import Algorithm, AlgorithmParams, Tracker, clamp_velocity, mirror
 from planner.algorithms.spso import SPSOParams
 from planner.errors import PlanError
 
@@ -69,36 +69,45 @@ def initial_paths(problem, population: int, rng: np.random.Generator, init: str)
     raise PlanError(f"init must be one of {', '.join(INITS)}, got {init!r}")
 
 
-def run(problem, population: int, iterations: int, rng: np.random.Generator,
-        params: dict | None = None, callback=None, seeds: np.ndarray | None = None,
-        stall: int | None = None) -> AlgorithmResult:
-    """``seeds``: (K, N, 3) Cartesian seed paths, scored first and put in the initial population."""
-    population, iterations = check_run_args(population, iterations)
-    p = PSOParams.from_dict(params, "pso")
-    tr = Tracker(problem, population, iterations, callback, "pso", seeds=seeds, stall=stall)
-    lo, hi = box_bounds(problem)
-    vmax = p.vmax_frac * (hi - lo)
-    x = initial_paths(problem, population, rng, p.init)
+def seeded_paths(problem, n: int, rng: np.random.Generator, init: str, seeds: np.ndarray | None) -> np.ndarray:
+    """(n, N, 3) initial waypoints of the Cartesian methods: ``initial_paths`` with the first
+    members replaced by the (K, N, 3) Cartesian seed paths, if any."""
+    x = initial_paths(problem, n, rng, init)
     if seeds is not None and len(seeds):
         x[:min(len(seeds), len(x))] = seeds[:len(x)]
-    v = np.zeros_like(x)
-    cost = tr.evaluate(x)
-    pbest, pbest_cost = x.copy(), cost.copy()
-    w = float(p.w)
-    if tr.end_iteration():
-        return tr.result()
-    while True:
-        g = int(np.argmin(pbest_cost))
-        r1 = rng.random(x.shape)
-        r2 = rng.random(x.shape)
-        v = w * v + p.eta1 * r1 * (pbest - x) + p.eta2 * r2 * (pbest[g] - x)
-        v = clamp_velocity(v, vmax)
-        x, v = mirror(x + v, lo, hi, v)
-        w *= p.w_damp
-        cost = tr.evaluate(x)
-        better = cost < pbest_cost
-        pbest[better] = x[better]
-        pbest_cost[better] = cost[better]
-        if tr.end_iteration():
-            break
-    return tr.result()
+    return x
+
+
+class PSOSwarm:
+    """The swarm; ``step`` is one iteration (n evaluations)."""
+
+    def __init__(self, problem, tracker: Tracker, n: int, rng: np.random.Generator, params: PSOParams,
+                 seeds: np.ndarray | None = None) -> None:
+        self.tracker, self.rng, self.p = tracker, rng, params
+        self.lo, self.hi = box_bounds(problem)
+        self.vmax = params.vmax_frac * (self.hi - self.lo)
+        self.x = seeded_paths(problem, n, rng, params.init, seeds)
+        self.v = np.zeros_like(self.x)
+        cost = tracker.evaluate(self.x)
+        self.pbest, self.pbest_cost = self.x.copy(), cost.copy()
+        self.w = float(params.w)
+
+    def step(self) -> None:
+        p, x = self.p, self.x
+        g = int(np.argmin(self.pbest_cost))
+        r1 = self.rng.random(x.shape)
+        r2 = self.rng.random(x.shape)
+        v = self.w * self.v + p.eta1 * r1 * (self.pbest - x) + p.eta2 * r2 * (self.pbest[g] - x)
+        v = clamp_velocity(v, self.vmax)
+        self.x, self.v = mirror(x + v, self.lo, self.hi, v)
+        self.w *= p.w_damp
+        cost = self.tracker.evaluate(self.x)
+        better = cost < self.pbest_cost
+        self.pbest[better] = self.x[better]
+        self.pbest_cost[better] = cost[better]
+
+    def finish(self) -> dict:
+        return {}
+
+
+run = Algorithm("pso", PSOSwarm, PSOParams)

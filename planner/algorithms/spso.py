@@ -19,7 +19,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from planner.algorithms.base import AlgorithmResult, SeedParams, Tracker, check_run_args, seeded_spherical
+from planner.algorithms.base import Algorithm, SeedParams, Tracker, seeded_spherical
 from planner.encoding import _jit
 
 
@@ -109,18 +109,8 @@ class SPSOPlayer:
         self.last_best = (self.x[i].copy(), float(cost[i]))
         return self.last_best
 
+    def finish(self) -> dict:
+        return {}
 
-def run(problem, population: int, iterations: int, rng: np.random.Generator,
-        params: dict | None = None, callback=None, seeds: np.ndarray | None = None,
-        stall: int | None = None) -> AlgorithmResult:
-    """``seeds``: (K, N, 3) Cartesian seed paths (None: the paper's random initialisation)."""
-    population, iterations = check_run_args(population, iterations)
-    p = SPSOParams.from_dict(params, "spso")
-    tr = Tracker(problem, population, iterations, callback, "spso", seeds=seeds, stall=stall)
-    swarm = SPSOPlayer(problem, tr, population, rng, p, seeds)
-    if not tr.end_iteration():
-        while True:
-            swarm.step()
-            if tr.end_iteration():
-                break
-    return tr.result()
+
+run = Algorithm("spso", SPSOPlayer, SPSOParams)
