@@ -65,11 +65,11 @@ all three, and the tests that pin them together read this one file.
 from __future__ import annotations
 
 import math
-from dataclasses import asdict, dataclass
+from dataclasses import asdict, dataclass, replace
 
 import numpy as np
 
-from mapping.interface import CorridorMap
+from mapping.interface import CorridorMap, LegField
 from planner.encoding import _jit, sph_step
 from planner.errors import PlanError
 
@@ -356,6 +356,21 @@ else:  # pragma: no cover
 # Problems
 
 
+@dataclass(frozen=True)
+class Scoring:
+    """How paths are scored, the same for every leg of a route and for its joined path: the
+    cost weights, the safety distance l and UAV radius r (metres), the required clearance (see
+    ``LegProblem``), the sampling step along the path (None: half a voxel) and whether the
+    kernel skips through open space (``skip``, see the module docstring)."""
+
+    weights: CostWeights
+    safety_distance: float
+    uav_radius: float
+    required_clearance: float | None = None
+    sample_spacing: float | None = None
+    skip: bool = True
+
+
 class LegProblem:
     """One leg a -> b with ``n_waypoints`` free waypoints; the unit the algorithms optimise.
 
@@ -366,31 +381,35 @@ class LegProblem:
     direction. Picklable (the service runs legs in worker processes).
     """
 
-    def __init__(self, a, b, n_waypoints: int, *, field: np.ndarray | None = None, origin, resolution: float,
-                 weights: CostWeights, safety_distance: float, uav_radius: float, prev_dir=None,
-                 next_dir=None, sample_spacing: float | None = None, index: int = 0,
-                 skip: bool = True, bricks: tuple[np.ndarray, np.ndarray, tuple] | None = None,
-                 required_clearance: float | None = None) -> None:
-        """``required_clearance``: None, or the clearance a plan for flight must keep (UAV radius +
+    def __init__(self, a, b, n_waypoints: int, region: LegField, resolution: float, scoring: Scoring, *,
+                 prev_dir=None, next_dir=None, index: int = 0) -> None:
+        """``region``: the leg region's clearance field (``CorridorMap.leg_field``) on the map's
+        grid of ``resolution`` metres; ``scoring``: how paths are scored; ``prev_dir``,
+        ``next_dir``: the neighbouring legs' directions (the smoothness at the fixed points);
+        ``index``: the leg's place in the route (its messages name it).
+
+        ``scoring.required_clearance``: None, or the clearance a plan for flight must keep (UAV radius +
         the vehicle's tracking margin, >= the UAV radius): every metre of path closer than it costs
         ``weights.clearance_scale`` per metre of shortfall, a penalty steeper than any detour the
         corridor offers, so the optimum keeps it wherever the corridor has room (an exact L1
         penalty) and passes a narrower gap as far from its walls as it can.
-        ``field``: the leg region's clearance grid (``region_field``), (nx, ny, nz) float32
-        metres between voxel centres, with the region's border folded in; ``origin`` its
-        minimum corner. Or ``bricks`` (a sparse map's region, ``sparse_region_field``):
+        ``region.dense``: the leg region's clearance grid (``region_field``), (nx, ny, nz) float32
+        metres between voxel centres, with the region's border folded in; ``region.origin`` its
+        minimum corner. Or ``region.bricks`` (a sparse map's region, ``sparse_region_field``):
         (brick table (bx, by, bz) int32 of slots, -1 = all obstacle; (K, 8, 8, 8) float32
         blocks; the region's shape in voxels): the same values, stored only where there is
         free space."""
+        field, bricks, origin = region.dense, region.bricks, region.origin
+        self.scoring = scoring
         self.index = int(index)
         self.a = np.asarray(a, dtype=np.float64).reshape(3)
         self.b = np.asarray(b, dtype=np.float64).reshape(3)
         self.n_waypoints = int(n_waypoints)
         self.dim = 3 * self.n_waypoints
-        self.weights = weights
-        self.safety_distance = float(safety_distance)
-        self.uav_radius = float(uav_radius)
-        self.required_clearance = check_required_clearance(required_clearance, self.uav_radius)
+        self.weights = scoring.weights
+        self.safety_distance = float(scoring.safety_distance)
+        self.uav_radius = float(scoring.uav_radius)
+        self.required_clearance = check_required_clearance(scoring.required_clearance, self.uav_radius)
         self.prev_dir = None if prev_dir is None else _unit(prev_dir)
         self.next_dir = None if next_dir is None else _unit(next_dir)
         self._btab3: np.ndarray | None = None
@@ -412,8 +431,8 @@ class LegProblem:
         self.resolution = float(resolution)
         self.box = np.stack([self._origin, self._origin + self._shape * self.resolution])
         self.map_bounds = self.box  # the leg's world: outside it is "outside the map"
-        self.sample_spacing = float(sample_spacing) if sample_spacing else 0.5 * self.resolution
-        self.skip = bool(skip)
+        self.sample_spacing = float(scoring.sample_spacing) if scoring.sample_spacing else 0.5 * self.resolution
+        self.skip = bool(scoring.skip)
         self.n_evaluated = 0  # paths scored so far (all entry points)
         self.chord = float(np.linalg.norm(self.b - self.a))
         self._init_views()
@@ -433,6 +452,13 @@ class LegProblem:
         if self._btab3 is None:
             raise PlanError(f"leg {self.index}: not a bricked (sparse map) leg")
         return self._btab3, self._bdata, tuple(int(v) for v in self._shape)
+
+    @property
+    def region(self) -> LegField:
+        """The leg's clearance field (dense or bricked), to score other paths on the same region."""
+        if self._field3 is None:
+            return LegField(self._origin, bricks=self.brick_field())
+        return LegField(self._origin, dense=self._field3)
 
     @property
     def bricked(self) -> bool:
@@ -790,6 +816,8 @@ class RouteProblem:
         self.safety_distance, self.uav_radius = l, r
         self.required_clearance = check_required_clearance(required_clearance, r)
         self.sample_spacing = sample_spacing
+        #: what the legs are scored with (the joined path too, without skipping)
+        self.scoring = Scoring(self.weights, l, r, self.required_clearance, sample_spacing, skip)
         names = _point_names(len(fp))
         self.legs: list[LegProblem] = []
         self.search_margin = search_margin
@@ -800,11 +828,9 @@ class RouteProblem:
                       max(3.0, min(0.25 * chord, map.leg_margin_cap)) if search_margin == "auto" else float(search_margin))
             lf = map.leg_field(np.minimum(a, b) - margin, np.maximum(a, b) + margin, l)
             self.legs.append(LegProblem(
-                a, b, self.n_waypoints, field=lf.dense, bricks=lf.bricks, origin=lf.origin, resolution=map.resolution,
-                weights=self.weights, safety_distance=l, uav_radius=r,
+                a, b, self.n_waypoints, lf, map.resolution, self.scoring,
                 prev_dir=(fp[i] - fp[i - 1]) if i > 0 else None,
-                next_dir=(fp[i + 2] - fp[i + 1]) if i + 2 < len(fp) else None,
-                sample_spacing=sample_spacing, index=i, skip=skip, required_clearance=self.required_clearance))
+                next_dir=(fp[i + 2] - fp[i + 1]) if i + 2 < len(fp) else None, index=i))
         #: the legs' fields are bricks (a map without a whole-map field): score paths leg by leg
         self.sparse = self.legs[0].bricked
         self._whole: tuple[np.ndarray, np.ndarray] | None = None
@@ -871,10 +897,8 @@ class RouteProblem:
         if self._whole is None:
             self._whole = region_field(self.map)
         fld, org = self._whole
-        whole = LegProblem(path[0], path[-1], len(path) - 2, field=fld, origin=org,
-                           resolution=self.map.resolution, weights=self.weights,
-                           safety_distance=self.safety_distance, uav_radius=self.uav_radius,
-                           sample_spacing=self.sample_spacing, skip=False, required_clearance=self.required_clearance)
+        whole = LegProblem(path[0], path[-1], len(path) - 2, LegField(org, dense=fld), self.map.resolution,
+                           replace(self.scoring, skip=False))
         return whole.breakdown(path[1:-1]) if len(path) > 2 else whole.breakdown(np.zeros((0, 3)))
 
     def _breakdown_by_leg(self, path: np.ndarray) -> dict:
@@ -888,12 +912,9 @@ class RouteProblem:
         T[0, T_MINC] = np.inf
         for i, leg in enumerate(self.legs):
             j0, j1 = cuts[i], cuts[i + 1]
-            piece = LegProblem(path[j0], path[j1], max(j1 - j0 - 1, 1), bricks=leg.brick_field(),
-                               origin=leg._origin, resolution=leg.resolution, weights=self.weights,
-                               safety_distance=self.safety_distance, uav_radius=self.uav_radius,
-                               prev_dir=(path[j0] - path[j0 - 1]) if j0 > 0 else None,
-                               sample_spacing=self.sample_spacing, skip=False,
-                               required_clearance=self.required_clearance)
+            piece = LegProblem(path[j0], path[j1], max(j1 - j0 - 1, 1), leg.region, leg.resolution,
+                               replace(self.scoring, skip=False),
+                               prev_dir=(path[j0] - path[j0 - 1]) if j0 > 0 else None)
             w = path[j0 + 1:j1] if j1 - j0 > 1 else 0.5 * (path[j0] + path[j1])[None]
             t = piece.terms(w[None], backend="numpy")[0]
             T[0, :] += np.where(np.arange(N_TERMS) == T_MINC, 0.0, t)

@@ -4,8 +4,9 @@ import pytest
 
 import mapping.sparse_map as sm
 from mapping import Map, MapError, SparseMap
+from mapping.interface import LegField
 from planner import PlanError, RouteProblem, plan_route
-from planner.problem import CostWeights, LegProblem, region_field
+from planner.problem import CostWeights, LegProblem, Scoring, region_field
 
 # An L-bend of 0.3 m walls, as a scan sees it: a corridor east along y in [1, 4], then north
 # along x in [26, 29], floor at 0.5, ceiling at 3.5. The space behind its walls (x < 25.7,
@@ -81,12 +82,12 @@ def test_bricked_leg_scores_exactly_like_the_dense_leg(dense):
     table[np.unravel_index(keep, (X, Y, Z))] = np.arange(len(keep))
     rng = np.random.default_rng(1)
     a, b = FIXED[1], FIXED[2]
-    common = {"origin": org, "resolution": 0.1, "weights": CostWeights(), "safety_distance": 0.5, "uav_radius": 0.25,
-                  "prev_dir": FIXED[1] - FIXED[0]}
     W = a + rng.uniform(0, 1, (64, 10, 1)) * (b - a) + rng.normal(0, 0.8, (64, 10, 3))
     for skip in (True, False):
-        d = LegProblem(a, b, 10, field=fld, skip=skip, **common)
-        s = LegProblem(a, b, 10, bricks=(table, bl[keep], fld.shape), skip=skip, **common)
+        scoring = Scoring(CostWeights(), safety_distance=0.5, uav_radius=0.25, skip=skip)
+        d = LegProblem(a, b, 10, LegField(org, dense=fld), 0.1, scoring, prev_dir=FIXED[1] - FIXED[0])
+        s = LegProblem(a, b, 10, LegField(org, bricks=(table, bl[keep], fld.shape)), 0.1, scoring,
+                       prev_dir=FIXED[1] - FIXED[0])
         np.testing.assert_array_equal(s.terms(W), d.terms(W))
     np.testing.assert_allclose(s.terms(W, backend="numpy"), d.terms(W, backend="numpy"))
     np.testing.assert_array_equal(s.clearance(W), d.clearance(W))
