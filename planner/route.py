@@ -138,50 +138,12 @@ def plan_route(problem: RouteProblem, algorithm: str = "gspsode", population: in
     do_refine = (init == "seeded" and algorithm != "grid") if refine == "auto" else bool(refine)
     tasks = [LegTask(leg, algorithm, population, iterations, s, params, sp, stall_n, do_refine)
              for leg, s, sp in zip(problem.legs, seeds, leg_seed_paths, strict=True)]
-    n = len(tasks)
-    results: list[AlgorithmResult | None] = [None] * n
-    stopped = False
     if leg_map is None:
-        done_cost = 0.0
-        for k, task in enumerate(tasks):
-            if should_stop is not None and should_stop():
-                stopped = True
-                break
-
-            def cb(it, best, k=k, base=done_cost):
-                if progress is not None:
-                    progress((k + it / iterations) / n, base + best)
-                return bool(should_stop()) if should_stop is not None else False
-
-            results[k] = res = solve_leg(task, cb)
-            done_cost += res.best_cost
-            if res.stopped:
-                stopped = True
-                break
+        results, stopped = _run_serially(tasks, iterations, progress, should_stop)
     else:
-        done_cost = 0.0
-        for k, lr in enumerate(leg_map(solve_leg, tasks)):
-            results[k] = lr
-            done_cost += lr.best_cost
-            if progress is not None:
-                progress((k + 1) / n, done_cost)
-            if should_stop is not None and should_stop() and k + 1 < n:
-                stopped = True
-                break
-    leg_w: list[np.ndarray] = []
-    legs_info: list[dict] = []
-    for leg, r in zip(problem.legs, results, strict=True):
-        if r is None:
-            w = leg.straight_line()
-            c = float(leg.evaluate(w[None])[0])
-            legs_info.append({"cost": c, "evaluations": 0, "wall_s": 0.0, "ran": False})
-        else:
-            w = r.best_w
-            legs_info.append({"cost": r.best_cost, "evaluations": r.evaluations, "wall_s": r.wall_s,
-                              "ran": True, "stopped": r.stopped, "iterations": len(r.curve),
-                              "message": r.message, "seed_evaluations": int(r.extra.get("seed_evaluations", 0)),
-                              "seed_costs": None if r.extra.get("seed_costs") is None else list(r.extra["seed_costs"])})
-        leg_w.append(w)
+        results, stopped = _run_mapped(tasks, leg_map, progress, should_stop)
+    leg_w = [leg.straight_line() if r is None else r.best_w for leg, r in zip(problem.legs, results, strict=True)]
+    legs_info = [_leg_info(leg, w, r) for leg, w, r in zip(problem.legs, leg_w, results, strict=True)]
     if init == "seeded" and algorithm != "grid":
         leg_w, replaced = _keep_seeds_that_lower_the_joined_cost(problem, leg_w, leg_seed_paths, results)
         for i in replaced:
@@ -211,6 +173,57 @@ def plan_route(problem: RouteProblem, algorithm: str = "gspsode", population: in
         settings={"population": population, "iterations": iterations, "n_waypoints": problem.n_waypoints,
                   "weights": problem.weights.as_dict(), "params": params or {}, "init": init,
                   "stall": stall_n, "refine": do_refine}, required_clearance=req, low_clearance=places)
+
+
+def _run_serially(tasks: list[LegTask], iterations: int, progress: Callable[[float, float], None] | None,
+                  should_stop: Callable[[], bool] | None) -> tuple[list[AlgorithmResult | None], bool]:
+    """The legs one after the other here, reporting and checking for a stop after every
+    iteration; (results, stopped), None for the legs that did not run."""
+    n = len(tasks)
+    results: list[AlgorithmResult | None] = [None] * n
+    done_cost = 0.0
+    for k, task in enumerate(tasks):
+        if should_stop is not None and should_stop():
+            return results, True
+
+        def cb(it, best, k=k, base=done_cost):
+            if progress is not None:
+                progress((k + it / iterations) / n, base + best)
+            return bool(should_stop()) if should_stop is not None else False
+
+        results[k] = res = solve_leg(task, cb)
+        done_cost += res.best_cost
+        if res.stopped:
+            return results, True
+    return results, False
+
+
+def _run_mapped(tasks: list[LegTask], leg_map, progress: Callable[[float, float], None] | None,
+                should_stop: Callable[[], bool] | None) -> tuple[list[AlgorithmResult | None], bool]:
+    """The legs through ``leg_map`` (workers cannot call back: progress and the stop check run
+    as each leg's result arrives); (results, stopped), None for the legs not collected."""
+    n = len(tasks)
+    results: list[AlgorithmResult | None] = [None] * n
+    done_cost = 0.0
+    for k, lr in enumerate(leg_map(solve_leg, tasks)):
+        results[k] = lr
+        done_cost += lr.best_cost
+        if progress is not None:
+            progress((k + 1) / n, done_cost)
+        if should_stop is not None and should_stop() and k + 1 < n:
+            return results, True
+    return results, False
+
+
+def _leg_info(leg: LegProblem, w: np.ndarray, r: AlgorithmResult | None) -> dict:
+    """A leg's entry of ``PlanResult.legs``: its cost and how its run went (``ran=False`` and the
+    chord's cost for a leg that did not run)."""
+    if r is None:
+        return {"cost": float(leg.evaluate(w[None])[0]), "evaluations": 0, "wall_s": 0.0, "ran": False}
+    return {"cost": r.best_cost, "evaluations": r.evaluations, "wall_s": r.wall_s,
+            "ran": True, "stopped": r.stopped, "iterations": len(r.curve),
+            "message": r.message, "seed_evaluations": int(r.extra.get("seed_evaluations", 0)),
+            "seed_costs": None if r.extra.get("seed_costs") is None else list(r.extra["seed_costs"])}
 
 
 def _keep_seeds_that_lower_the_joined_cost(problem: RouteProblem, leg_w: list[np.ndarray],
