@@ -35,8 +35,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from planner.algorithms import ALGORITHMS, get_algorithm
-from planner.algorithms.base import MIN_POPULATION, AlgorithmResult, check_run_args
+from planner.algorithms import get_algorithm, min_population
+from planner.algorithms.base import AlgorithmResult, check_run_args
 from planner.errors import PlanError
 from planner.problem import LegProblem, RouteProblem
 from planner.reference import ReferenceCache
@@ -72,11 +72,8 @@ def solve_leg(task: LegTask, callback=None) -> AlgorithmResult:
     """Run ``task.algorithm`` on one leg with the leg's own generator."""
     run = get_algorithm(task.algorithm)
     rng = np.random.Generator(np.random.PCG64(task.seed))
-    if task.seeds is None and task.stall is None:
-        res = run(task.leg, task.population, task.iterations, rng, task.params, callback)
-    else:
-        res = run(task.leg, task.population, task.iterations, rng, task.params, callback, seeds=task.seeds,
-                  stall=task.stall)
+    res = run(task.leg, task.population, task.iterations, rng, task.params, callback, seeds=task.seeds,
+              stall=task.stall)
     return refined(task.leg, res) if task.refine and not res.stopped else res
 
 
@@ -124,8 +121,7 @@ def plan_route(problem: RouteProblem, algorithm: str = "gspsode", population: in
         raise PlanError(f"init must be one of {', '.join(INITS)}, got {init!r}")
     if algorithm == "grid":
         init = "seeded"  # the grid plan is the seed
-    min_pop = min_population(algorithm)
-    population, iterations = check_run_args(population, iterations, min_pop)
+    population, iterations = check_run_args(population, iterations, min_population(algorithm))
     if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)) or seed < 0:
         raise PlanError(f"seed must be an integer >= 0, got {seed!r}")
     if params is not None and not isinstance(params, dict):
@@ -141,50 +137,12 @@ def plan_route(problem: RouteProblem, algorithm: str = "gspsode", population: in
     do_refine = (init == "seeded" and algorithm != "grid") if refine == "auto" else bool(refine)
     tasks = [LegTask(leg, algorithm, population, iterations, s, params, sp, stall_n, do_refine)
              for leg, s, sp in zip(problem.legs, seeds, leg_seed_paths, strict=True)]
-    n = len(tasks)
-    results: list[AlgorithmResult | None] = [None] * n
-    stopped = False
     if leg_map is None:
-        done_cost = 0.0
-        for k, task in enumerate(tasks):
-            if should_stop is not None and should_stop():
-                stopped = True
-                break
-
-            def cb(it, best, k=k, base=done_cost):
-                if progress is not None:
-                    progress((k + it / iterations) / n, base + best)
-                return bool(should_stop()) if should_stop is not None else False
-
-            results[k] = res = solve_leg(task, cb)
-            done_cost += res.best_cost
-            if res.stopped:
-                stopped = True
-                break
+        results, stopped = _run_serially(tasks, iterations, progress, should_stop)
     else:
-        done_cost = 0.0
-        for k, lr in enumerate(leg_map(solve_leg, tasks)):
-            results[k] = lr
-            done_cost += lr.best_cost
-            if progress is not None:
-                progress((k + 1) / n, done_cost)
-            if should_stop is not None and should_stop() and k + 1 < n:
-                stopped = True
-                break
-    leg_w: list[np.ndarray] = []
-    legs_info: list[dict] = []
-    for leg, r in zip(problem.legs, results, strict=True):
-        if r is None:
-            w = leg.straight_line()
-            c = float(leg.evaluate(w[None])[0])
-            legs_info.append({"cost": c, "evaluations": 0, "wall_s": 0.0, "ran": False})
-        else:
-            w = r.best_w
-            legs_info.append({"cost": r.best_cost, "evaluations": r.evaluations, "wall_s": r.wall_s,
-                              "ran": True, "stopped": r.stopped, "iterations": len(r.curve),
-                              "message": r.message, "seed_evaluations": int(r.extra.get("seed_evaluations", 0)),
-                              "seed_costs": None if r.extra.get("seed_costs") is None else list(r.extra["seed_costs"])})
-        leg_w.append(w)
+        results, stopped = _run_mapped(tasks, leg_map, progress, should_stop)
+    leg_w = [leg.straight_line() if r is None else r.best_w for leg, r in zip(problem.legs, results, strict=True)]
+    legs_info = [_leg_info(leg, w, r) for leg, w, r in zip(problem.legs, leg_w, results, strict=True)]
     if init == "seeded" and algorithm != "grid":
         leg_w, replaced = _keep_seeds_that_lower_the_joined_cost(problem, leg_w, leg_seed_paths, results)
         for i in replaced:
@@ -219,13 +177,55 @@ def plan_route(problem: RouteProblem, algorithm: str = "gspsode", population: in
                   "stall": stall_n, "refine": do_refine}, required_clearance=req, low_clearance=places)
 
 
-def min_population(algorithm: str) -> int:
-    """The smallest population ``algorithm`` accepts (its module's ``MIN_POPULATION``, else
-    ``planner.algorithms.base.MIN_POPULATION``)."""
-    import importlib
+def _run_serially(tasks: list[LegTask], iterations: int, progress: Callable[[float, float], None] | None,
+                  should_stop: Callable[[], bool] | None) -> tuple[list[AlgorithmResult | None], bool]:
+    """The legs one after the other here, reporting and checking for a stop after every
+    iteration; (results, stopped), None for the legs that did not run."""
+    n = len(tasks)
+    results: list[AlgorithmResult | None] = [None] * n
+    done_cost = 0.0
+    for k, task in enumerate(tasks):
+        if should_stop is not None and should_stop():
+            return results, True
 
-    module = importlib.import_module(ALGORITHMS[algorithm].split(":")[0])
-    return int(getattr(module, "MIN_POPULATION", MIN_POPULATION))
+        def cb(it, best, k=k, base=done_cost):
+            if progress is not None:
+                progress((k + it / iterations) / n, base + best)
+            return bool(should_stop()) if should_stop is not None else False
+
+        results[k] = res = solve_leg(task, cb)
+        done_cost += res.best_cost
+        if res.stopped:
+            return results, True
+    return results, False
+
+
+def _run_mapped(tasks: list[LegTask], leg_map, progress: Callable[[float, float], None] | None,
+                should_stop: Callable[[], bool] | None) -> tuple[list[AlgorithmResult | None], bool]:
+    """The legs through ``leg_map`` (workers cannot call back: progress and the stop check run
+    as each leg's result arrives); (results, stopped), None for the legs not collected."""
+    n = len(tasks)
+    results: list[AlgorithmResult | None] = [None] * n
+    done_cost = 0.0
+    for k, lr in enumerate(leg_map(solve_leg, tasks)):
+        results[k] = lr
+        done_cost += lr.best_cost
+        if progress is not None:
+            progress((k + 1) / n, done_cost)
+        if should_stop is not None and should_stop() and k + 1 < n:
+            return results, True
+    return results, False
+
+
+def _leg_info(leg: LegProblem, w: np.ndarray, r: AlgorithmResult | None) -> dict:
+    """A leg's entry of ``PlanResult.legs``: its cost and how its run went (``ran=False`` and the
+    chord's cost for a leg that did not run)."""
+    if r is None:
+        return {"cost": float(leg.evaluate(w[None])[0]), "evaluations": 0, "wall_s": 0.0, "ran": False}
+    return {"cost": r.best_cost, "evaluations": r.evaluations, "wall_s": r.wall_s,
+            "ran": True, "stopped": r.stopped, "iterations": len(r.curve),
+            "message": r.message, "seed_evaluations": int(r.extra.get("seed_evaluations", 0)),
+            "seed_costs": None if r.extra.get("seed_costs") is None else list(r.extra["seed_costs"])}
 
 
 def _keep_seeds_that_lower_the_joined_cost(problem: RouteProblem, leg_w: list[np.ndarray],

@@ -23,7 +23,7 @@ from __future__ import annotations
 import numpy as np
 
 from planner.errors import PlanError
-from planner.problem import BRICK, LegProblem, RouteProblem, leg_problems
+from planner.problem import BRICK, CostWeights, LegProblem, RouteProblem, Scoring, leg_problems
 from planner.reference.cells import brick_free_cells, dense_free_cells
 from planner.reference.clearance import ClearanceSource, DenseLegSpace, LegClearance, segment_min_clearance
 from planner.reference.result import LegReference, no_path
@@ -84,7 +84,7 @@ def route_reference_paths(map, fixed_points, safety_distance: float, uav_radius:
         raise PlanError(f"fixed point {int(outside[0])} {fixed[outside[0]].tolist()} lies outside the map")
     if not map.is_occupied(fixed).any():
         map = map.for_mission(fixed)  # no short cut through the void behind a scanned wall (as RouteProblem)
-    legs = leg_problems(map, fixed, safety_distance=safety_distance, uav_radius=uav_radius)
+    legs = leg_problems(map, fixed, 25, Scoring(CostWeights(), float(safety_distance), float(uav_radius)))
     if map.distance_grid() is None:  # no whole-map grid (a sparse map): each leg on its own region
         return [leg_reference(leg, safety_distance, uav_radius) for leg in legs]
     f = int(coarsen) if coarsen else auto_coarsen(map.shape)
