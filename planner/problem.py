@@ -357,6 +357,30 @@ else:  # pragma: no cover
 # Problems
 
 
+@_jit
+def _nearest_clearance(X, field, shape, strides, bricked, btab, bstr, origin, inv_res, half):
+    """``LegProblem.clearance`` in one compiled pass: the nearest voxel's centre distance minus
+    half a voxel (never below 0), 0 outside the region or in a brick with no free voxel (the
+    reference search reads it thousands of times a plan, a few points each)."""
+    out = np.zeros(X.shape[0])
+    for s in range(X.shape[0]):
+        g0 = np.floor((X[s, 0] - origin[0]) * inv_res)
+        g1 = np.floor((X[s, 1] - origin[1]) * inv_res)
+        g2 = np.floor((X[s, 2] - origin[2]) * inv_res)
+        if not (g0 >= 0 and g1 >= 0 and g2 >= 0 and g0 < shape[0] and g1 < shape[1] and g2 < shape[2]):
+            continue
+        ix, iy, iz = int(g0), int(g1), int(g2)
+        if bricked:
+            slot = btab[(ix >> 3) * bstr[0] + (iy >> 3) * bstr[1] + (iz >> 3)]
+            if slot < 0:
+                continue
+            v = float(field[(slot << 9) + ((ix & 7) << 6) + ((iy & 7) << 3) + (iz & 7)])
+        else:
+            v = float(field[ix * strides[0] + iy * strides[1] + iz])
+        out[s] = max(v - half, 0.0)
+    return out
+
+
 @dataclass(frozen=True)
 class Scoring:
     """How paths are scored, the same for every leg of a route and for its joined path: the
@@ -622,10 +646,11 @@ class LegProblem:
         """Clearance (..., 3) -> (...) metres as the cost sees it: nearest voxel of the leg's
         region field (border included), 0 outside the region."""
         pts = np.asarray(points, dtype=np.float64)
-        flat = pts.reshape(-1, 3)
-        fidx = np.floor((flat - self._origin) * (1.0 / self.resolution))
-        inside = np.all((fidx >= 0) & (fidx < self._shape), axis=1)
-        c = np.where(inside, np.maximum(self._values(fidx, inside) - 0.5 * self.resolution, 0.0), 0.0)
+        flat = np.ascontiguousarray(pts.reshape(-1, 3))
+        bt = self._btab3
+        c = _nearest_clearance(flat, self._field, self._shape, self._strides, bt is not None,
+                               _EMPTY_TABLE if bt is None else bt.ravel(), _EMPTY_STR if bt is None else self._bstr,
+                               self._origin, 1.0 / self.resolution, 0.5 * self.resolution)
         return c.reshape(pts.shape[:-1])
 
     def straight_line(self) -> np.ndarray:

@@ -18,6 +18,8 @@ from __future__ import annotations
 import numpy as np
 from scipy import ndimage
 
+from planner.encoding import _jit
+
 #: (point (3,), radius metres) pairs within which a cell needs only the relaxed threshold
 Relax = list[tuple[np.ndarray, float]]
 
@@ -123,18 +125,45 @@ def dense_free_cells(centre_distance: np.ndarray, origin: np.ndarray, resolution
 
 def block_min_clearance(centre_distance: np.ndarray, resolution: float, f: int, box: tuple | None = None) -> np.ndarray:
     """Minimum fine-voxel clearance inside each f x f x f block (padding counts as 0 = unsafe);
-    ``box``: (lo, hi) fine index corners of the crop to use (default: the whole grid)."""
+    ``box``: (lo, hi) fine index corners of the crop to use (default: the whole grid). One
+    compiled pass over the grid (``_block_min``): numpy's reshape-and-reduce over the strided
+    block axes took 0.2 s on scene3's map per call, and a plan makes several."""
     cd = centre_distance
-    if box is not None:
-        cd = cd[tuple(slice(int(a), int(b)) for a, b in zip(*box, strict=True))]
-    fine = cd.astype(np.float32) - np.float32(0.5 * resolution)
+    half = np.float32(0.5 * resolution)
     if f == 1:
-        return fine
-    nx, ny, nz = fine.shape
-    px, py, pz = (-nx) % f, (-ny) % f, (-nz) % f
-    fine = np.pad(fine, ((0, px), (0, py), (0, pz)), constant_values=0.0)
-    X, Y, Z = fine.shape
-    return fine.reshape(X // f, f, Y // f, f, Z // f, f).min(axis=(1, 3, 5))
+        if box is not None:
+            cd = cd[tuple(slice(int(a), int(b)) for a, b in zip(*box, strict=True))]
+        return cd.astype(np.float32) - half
+    # the crop as numpy slicing would take it (clipped to the grid)
+    span = [(0, s, 1) if box is None else slice(int(box[0][i]), int(box[1][i])).indices(s)
+            for i, s in enumerate(cd.shape)]
+    lo = [a for a, _, _ in span]
+    n = [max(0, b - a) for a, b, _ in span]
+    out = _block_min(cd, lo[0], lo[1], lo[2], n[0], n[1], n[2], int(f))
+    # a block that runs past the grid's end holds padding (clearance 0): its minimum is at most 0
+    if n[0] % f:
+        np.minimum(out[-1], half, out=out[-1])
+    if n[1] % f:
+        np.minimum(out[:, -1], half, out=out[:, -1])
+    if n[2] % f:
+        np.minimum(out[:, :, -1], half, out=out[:, :, -1])
+    return out - half
+
+
+@_jit
+def _block_min(cd, lo0, lo1, lo2, n0, n1, n2, f):
+    """Minimum of ``cd`` (float32) over each f^3 block of the crop [lo, lo + n) (partial blocks at the far ends)."""
+    out = np.full((-(-n0 // f), -(-n1 // f), -(-n2 // f)), np.inf, dtype=np.float32)
+    for i in range(n0):
+        bi = i // f
+        for j in range(n1):
+            bj = j // f
+            for k in range(n2):
+                v = np.float32(cd[lo0 + i, lo1 + j, lo2 + k])
+                bk = k // f
+                if v < out[bi, bj, bk]:
+                    out[bi, bj, bk] = v
+    return out
 
 
 def _cells_within(origin: np.ndarray, h: float, shape: tuple, p: np.ndarray, rad: float) -> np.ndarray:

@@ -9,11 +9,13 @@ measured on its leg's field, so a path the reference calls clear is clear under 
 """
 from __future__ import annotations
 
+import math
 from typing import Protocol
 
 import numpy as np
 
 from mapping.interface import ClearanceMethod
+from planner.encoding import _jit
 
 
 class ClearanceSource(Protocol):
@@ -59,40 +61,60 @@ def segment_min_clearance(m: ClearanceSource, a: np.ndarray, b: np.ndarray) -> n
     """Exact minimum of the nearest-voxel clearance over every voxel each segment a[k]-b[k]
     ((K, 3) each) passes through: the segment is cut at every voxel-boundary crossing and the
     clearance read at each piece's midpoint and at both ends (no sampling step that could clip a
-    voxel corner between samples)."""
-    a = np.atleast_2d(np.asarray(a, dtype=np.float64))
-    b = np.atleast_2d(np.asarray(b, dtype=np.float64))
+    voxel corner between samples). The query points come from one compiled pass
+    (``_crossing_points``): the numpy version's dozens of small array operations per call were
+    most of the reference search's CPU (its elastic band calls this thousands of times a plan)."""
+    a = np.ascontiguousarray(np.atleast_2d(np.asarray(a, dtype=np.float64)))
+    b = np.ascontiguousarray(np.atleast_2d(np.asarray(b, dtype=np.float64)))
     K = len(a)
-    o, res = m.origin, m.resolution
-    ia = np.floor((a - o) / res).astype(np.int64)
-    ib = np.floor((b - o) / res).astype(np.int64)
-    d = b - a
-    ts = [np.zeros(K), np.ones(K)]
-    segs = [np.arange(K), np.arange(K)]
-    for ax in range(3):
-        n = np.abs(ib[:, ax] - ia[:, ax])
-        if not n.any():
-            continue
-        seg = np.repeat(np.arange(K), n)
-        first = np.concatenate([[0], np.cumsum(n)[:-1]])
-        rank = np.arange(n.sum()) - np.repeat(first, n)  # 0 .. n-1 within the segment
-        up = (ib[seg, ax] > ia[seg, ax])
-        plane_idx = np.where(up, ia[seg, ax] + 1 + rank, ia[seg, ax] - rank)
-        plane = o[ax] + plane_idx * res
-        ts.append(np.clip((plane - a[seg, ax]) / d[seg, ax], 0.0, 1.0))
-        segs.append(seg)
-    t = np.concatenate(ts)
-    seg = np.concatenate(segs)
-    order = np.lexsort((t, seg))
-    t, seg = t[order], seg[order]
-    same = seg[1:] == seg[:-1]
-    tm = 0.5 * (t[1:] + t[:-1])[same]
-    sm = seg[1:][same]
-    tt = np.concatenate([tm, np.zeros(K), np.ones(K)])
-    ss = np.concatenate([sm, np.arange(K), np.arange(K)])
-    pts = a[ss] + d[ss] * tt[:, None]
-    pts[-K:] = b  # the end points exactly
-    clear = m.clearance(pts, "nearest")
-    out = np.full(K, np.inf)
-    np.minimum.at(out, ss, clear)
-    return out
+    if K == 0:
+        return np.full(0, np.inf)
+    pts, starts = _crossing_points(a, b, np.asarray(m.origin, dtype=np.float64), float(m.resolution))
+    clear = np.asarray(m.clearance(pts, "nearest"), dtype=np.float64)
+    return np.minimum.reduceat(clear, starts)
+
+
+@_jit
+def _crossing_points(a, b, o, res):
+    """The points ``segment_min_clearance`` reads, segment by segment: the midpoints of the
+    pieces between consecutive voxel-boundary crossings (and the ends, t = 0 and 1), then both
+    end points exactly; and the index of each segment's first point (for ``reduceat``)."""
+    K = a.shape[0]
+    counts = np.empty(K, dtype=np.int64)
+    total = 0
+    for k in range(K):
+        n = 0
+        for ax in range(3):
+            n += abs(int(math.floor((b[k, ax] - o[ax]) / res)) - int(math.floor((a[k, ax] - o[ax]) / res)))
+        counts[k] = n + 3  # n + 1 pieces, two end points
+        total += n + 3
+    pts = np.empty((total, 3))
+    starts = np.empty(K, dtype=np.int64)
+    q = 0
+    for k in range(K):
+        starts[k] = q
+        n = counts[k] - 3
+        t = np.empty(n + 2)
+        t[0] = 0.0
+        t[1] = 1.0
+        c = 2
+        for ax in range(3):
+            ia = int(math.floor((a[k, ax] - o[ax]) / res))
+            ib = int(math.floor((b[k, ax] - o[ax]) / res))
+            d = b[k, ax] - a[k, ax]
+            for r in range(abs(ib - ia)):
+                idx = ia + 1 + r if ib > ia else ia - r
+                v = ((o[ax] + idx * res) - a[k, ax]) / d
+                t[c] = min(max(v, 0.0), 1.0)
+                c += 1
+        t.sort()
+        for i in range(n + 1):
+            tm = 0.5 * (t[i + 1] + t[i])
+            for ax in range(3):
+                pts[q, ax] = a[k, ax] + (b[k, ax] - a[k, ax]) * tm
+            q += 1
+        for ax in range(3):
+            pts[q, ax] = a[k, ax]
+            pts[q + 1, ax] = b[k, ax]
+        q += 2
+    return pts, starts
