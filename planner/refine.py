@@ -160,6 +160,9 @@ class SmoothLeg:
         longest = float(np.linalg.norm(np.diff(pts, axis=0), axis=1).max())
         self.M = max(2, int(math.ceil(1.5 * longest / (0.5 * self.res))))  # room for segments to grow
         self.t = (np.arange(self.M) + 0.5) / self.M
+        # the neighbouring legs' directions as (0 or 1, 3) rows (the compiled cost's arguments)
+        self._prev = np.zeros((0, 3)) if leg.prev_dir is None else np.asarray(leg.prev_dir, dtype=np.float64).reshape(1, 3)
+        self._next = np.zeros((0, 3)) if leg.next_dir is None else np.asarray(leg.next_dir, dtype=np.float64).reshape(1, 3)
         self.evaluations = 0
 
     # -- clearance -----------------------------------------------------------------------
@@ -177,49 +180,61 @@ class SmoothLeg:
 
     # -- the cost --------------------------------------------------------------------------
     def value_grad(self, x: np.ndarray) -> tuple[float, np.ndarray]:
+        """The smooth cost of waypoints ``x`` (3N,) and its gradient, in one compiled call
+        (``_value_grad``): L-BFGS-B calls this a few hundred times per leg and margin, and the
+        numpy glue around the compiled terms was half of the refinement's CPU."""
         self.evaluations += 1
         leg = self.leg
-        P = np.vstack([leg.a, x.reshape(self.N, 3), leg.b])  # (N+2, 3)
-        S = np.diff(P, axis=0)  # (N+1, 3) segments
-        L = np.sqrt((S * S).sum(1))
-        Ls = np.maximum(L, 1e-12)
-        gS = np.zeros_like(S)  # dF/dsegment
-        gP = np.zeros_like(P)  # dF/dpoint (direct terms)
-        # F1
-        F = self.b1 * float(L.sum())
-        gS += self.b1 * S / Ls[:, None]
-        # F2, required clearance, violation: samples at midpoints of M pieces per segment
         bt = leg._btab3
-        F += _clearance_terms(P, S, L, Ls, self.t, leg._field, leg._shape, leg._strides, bt is not None,
-                              _EMPTY_TABLE if bt is None else bt.ravel(), _EMPTY_STR if bt is None else leg._bstr,
-                              leg._origin, self.res, self.l, self.r, -1.0 if self.q is None else self.q,
-                              self.k2, self.kr, self.kq, gP, gS)
-        # F3
-        dirs = [S]
-        if leg.prev_dir is not None:
-            dirs.insert(0, leg.prev_dir[None])
-        if leg.next_dir is not None:
-            dirs.append(leg.next_dir[None])
-        D = np.vstack(dirs)
-        f3, gD = self._angles(D)
-        F += f3
-        off = 1 if leg.prev_dir is not None else 0
-        gS += gD[off:off + len(S)]
-        # segments -> points: S_j = P_j+1 - P_j
-        gP[1:] += gS
-        gP[:-1] -= gS
-        return F, gP[1:-1].ravel()
+        g = np.empty(3 * self.N)
+        F = _value_grad(np.ascontiguousarray(x, dtype=np.float64), leg.a, leg.b, self._prev, self._next,
+                        self.b1, self.ta, self.ca, self.t, leg._field, leg._shape, leg._strides, bt is not None,
+                        _EMPTY_TABLE if bt is None else bt.ravel(), _EMPTY_STR if bt is None else leg._bstr,
+                        leg._origin, self.res, self.l, self.r, -1.0 if self.q is None else self.q,
+                        self.k2, self.kr, self.kq, g)
+        return F, g
 
-    def _angles(self, D: np.ndarray) -> tuple[float, np.ndarray]:
-        """b3 (a1 sum of horizontal turns + a2 sum of climb-angle changes) of direction vectors D
-        (K, 3), smoothed, and its gradient (K, 3) (``_angle_terms``)."""
-        g = np.zeros_like(D)
-        return _angle_terms(np.ascontiguousarray(D), self.ta, self.ca, g), g
+
+@_jit
+def _value_grad(x, a, b, prev_dir, next_dir, b1, ta, ca, t, field, shape, strides, bricked, btab, bstr,
+                origin, res, l, r, q, k2, kr, kq, g):
+    """``SmoothLeg.value_grad``: b1 F1 + the clearance terms (``_clearance_terms``) + the angle
+    terms (``_angle_terms``, with the neighbouring legs' directions ``prev_dir`` / ``next_dir``
+    when they have rows) of the path a -> x -> b; writes the gradient to ``g`` (3N,)."""
+    N = x.shape[0] // 3
+    P = np.empty((N + 2, 3))
+    P[0] = a
+    P[1:N + 1] = x.reshape(N, 3)
+    P[N + 1] = b
+    S = P[1:] - P[:-1]  # (N+1, 3) segments
+    L = np.sqrt((S * S).sum(axis=1))
+    Ls = np.maximum(L, 1e-12)
+    gS = np.zeros_like(S)  # dF/dsegment
+    gP = np.zeros_like(P)  # dF/dpoint (direct terms)
+    F = b1 * L.sum()
+    for j in range(S.shape[0]):
+        for d in range(3):
+            gS[j, d] += b1 * S[j, d] / Ls[j]
+    F += _clearance_terms(P, S, L, Ls, t, field, shape, strides, bricked, btab, bstr, origin, res,
+                          l, r, q, k2, kr, kq, gP, gS)
+    off = prev_dir.shape[0]
+    D = np.empty((off + S.shape[0] + next_dir.shape[0], 3))
+    D[:off] = prev_dir
+    D[off:off + S.shape[0]] = S
+    D[off + S.shape[0]:] = next_dir
+    gD = np.zeros_like(D)
+    F += _angle_terms(D, ta, ca, gD)
+    gS += gD[off:off + S.shape[0]]
+    gP[1:] += gS
+    gP[:-1] -= gS
+    g[:] = gP[1:-1].ravel()
+    return F
 
 
 @_jit
 def _angle_terms(D, ta, ca, g):
-    """``SmoothLeg._angles`` in one compiled pass over the joints (adds the gradient to ``g``)."""
+    """b3 (a1 sum of horizontal turns + a2 sum of climb-angle changes) of direction vectors D
+    (K, 3), smoothed, in one compiled pass over the joints (adds the gradient (K, 3) to ``g``)."""
     K = D.shape[0]
     total = 0.0
     for j in range(K - 1):  # horizontal turns between D[j] and D[j+1]
