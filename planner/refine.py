@@ -93,22 +93,53 @@ def _clearance_terms(P, S, L, Ls, t, field, shape, strides, bricked, btab, bstr,
     """F2 + the required-clearance and violation penalties, integrated over the samples at
     fractions ``t`` of every segment S_j = P_j+1 - P_j (weight L_j / M each), on the trilinear
     clearance; adds d/dP (through the sample positions) to ``gP`` and d/dS (positions and
-    weights) to ``gS``. One pass per sample: the numpy version of these lines was most of a
-    plan's CPU time (thousands of small array operations per leg)."""
+    weights) to ``gS``. One pass per sample, the trilinear interpolation (``_trilinear``'s
+    arithmetic) and the voxel reads (``_voxel``'s) written out in the loop: as calls they cost
+    ten times the arithmetic (numba passes and reference-counts every array argument of every
+    call, 8 voxel reads a sample), most of a plan's refinement CPU."""
     M = t.shape[0]
-    X = np.empty((1, 3))
-    val = np.empty(1)
-    grad = np.empty((1, 3))
     half = 0.5 * res
     F = 0.0
     for j in range(S.shape[0]):
         h = L[j] / M
         phis = 0.0
         for i in range(M):
-            for d in range(3):
-                X[0, d] = P[j, d] + t[i] * S[j, d]
-            _trilinear(field, shape, strides, bricked, btab, bstr, origin, res, X, val, grad)
-            c = val[0] - half
+            gx = (P[j, 0] + t[i] * S[j, 0] - origin[0]) / res - 0.5
+            gy = (P[j, 1] + t[i] * S[j, 1] - origin[1]) / res - 0.5
+            gz = (P[j, 2] + t[i] * S[j, 2] - origin[2]) / res - 0.5
+            ix = int(np.floor(gx))
+            iy = int(np.floor(gy))
+            iz = int(np.floor(gz))
+            fx = gx - ix
+            fy = gy - iy
+            fz = gz - iz
+            v = 0.0
+            dx = 0.0
+            dy = 0.0
+            dz = 0.0
+            for a in range(2):
+                wx = fx if a else 1.0 - fx
+                sx = 1.0 if a else -1.0
+                for b in range(2):
+                    wy = fy if b else 1.0 - fy
+                    sy = 1.0 if b else -1.0
+                    for c in range(2):
+                        wz = fz if c else 1.0 - fz
+                        sz = 1.0 if c else -1.0
+                        vx, vy, vz = ix + a, iy + b, iz + c
+                        f = 0.0
+                        if vx >= 0 and vy >= 0 and vz >= 0 and vx < shape[0] and vy < shape[1] and vz < shape[2]:
+                            if bricked:
+                                slot = btab[(vx >> 3) * bstr[0] + (vy >> 3) * bstr[1] + (vz >> 3)]
+                                if slot >= 0:
+                                    f = field[(slot << 9) + ((vx & 7) << 6) + ((vy & 7) << 3) + (vz & 7)]
+                            else:
+                                f = field[vx * strides[0] + vy * strides[1] + vz]
+                        v += wx * wy * wz * f
+                        dx += sx * wy * wz * f
+                        dy += wx * sy * wz * f
+                        dz += wx * wy * sz * f
+            c = v - half
             phi = 0.0
             dphi = 0.0
             if c < l:
@@ -122,10 +153,18 @@ def _clearance_terms(P, S, L, Ls, t, field, shape, strides, bricked, btab, bstr,
                 dphi -= kq
             phis += phi
             if dphi != 0.0:
-                for d in range(3):
-                    gx = dphi * h * grad[0, d]
-                    gP[j, d] += gx
-                    gS[j, d] += gx * t[i]
+                gr0 = dx / res
+                gr1 = dy / res
+                gr2 = dz / res
+                g0 = dphi * h * gr0
+                gP[j, 0] += g0
+                gS[j, 0] += g0 * t[i]
+                g1 = dphi * h * gr1
+                gP[j, 1] += g1
+                gS[j, 1] += g1 * t[i]
+                g2 = dphi * h * gr2
+                gP[j, 2] += g2
+                gS[j, 2] += g2 * t[i]
         F += phis * h
         for d in range(3):
             gS[j, d] += phis / M * S[j, d] / Ls[j]
