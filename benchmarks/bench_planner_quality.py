@@ -3,11 +3,12 @@ method finds, on scan-like corridors the planner was not tuned on and on the thr
 
     .venv/bin/python benchmarks/bench_planner_quality.py                      # all corridors, 5 s CPU per leg for the peers
     .venv/bin/python benchmarks/bench_planner_quality.py --corridors bent-round --seeds 0 1 --peer-cpu 20
+    .venv/bin/python benchmarks/bench_planner_quality.py --peers                # no peers: the plans and their CPU only
 
 Per corridor: the default plan (``corridor plan``'s: seeded GSPSODE P = I = 100, stall 20, the
 refinement, required clearance = UAV radius + 0.25 m tracking margin) and its CPU time
 (``time.process_time``: problem, reference paths, kernel grids, plan; the numba kernels loaded
-before on another problem), then the large-budget peers on the same legs and the same objective
+before on other problems, ``warm_kernels``), then the large-budget peers on the same legs and the same objective
 (the plan's cost: F with the required-clearance penalty): CMA-ES started from the plan
 (``peer-cpu`` s CPU per leg), OMPL BIT* (same budget) and GSPSODE at the paper's budget (P = I =
 500, random initialisation). ``best`` is the lowest cost of any of them or of the plan; ``ratio``
@@ -54,6 +55,17 @@ def problems(corridors: list[str], seeds: list[int], scenes: list[str]):
         yield name, (lambda sc=sc: RouteProblem.from_scene(sc, required_clearance=sc.uav_radius + MARGIN))
 
 
+def warm_kernels() -> None:
+    """Load every numba kernel a plan calls before anything is timed, as a running service has
+    (compiling or loading them from numba's cache is not planning): a small plan on scene1 and
+    one on a scan corridor of a seed the table does not use (its reference search runs the
+    coarse-cell and elastic-band kernels that scene1's straight chords do not)."""
+    sc1 = load_scene("scene1")
+    plan_route(RouteProblem.from_scene(sc1, required_clearance=0.5), "gspsode", 8, 2, lower_bound=False)
+    (_, factory), = problems(["zigzag-duct"], [99], [])
+    plan_route(factory(), "gspsode", 8, 2, lower_bound=False)
+
+
 def default_plan(factory):
     c0 = time.process_time()
     problem = factory()
@@ -87,9 +99,7 @@ def main() -> int:
     ap.add_argument("--peer-cpu", type=float, default=5.0, help="CPU seconds per leg for CMA-ES and BIT* (default 5)")
     ap.add_argument("--peers", nargs="*", default=["cma-plan", "bitstar", "paper"])
     a = ap.parse_args()
-    # the numba kernels load once per process (not planning)
-    sc1 = load_scene("scene1")
-    plan_route(RouteProblem.from_scene(sc1, required_clearance=0.5), "gspsode", 8, 2, lower_bound=False)
+    warm_kernels()
     print(f"default plan vs large-budget peers ({', '.join(a.peers)}; {a.peer_cpu:g} s CPU per leg), "
           "same legs, cost = F + required-clearance penalty of the joined path, one core\n")
     print("| corridor | legs | default plan | best found (by) | plan / best | plan CPU (s) | plan min clearance (m) | "
