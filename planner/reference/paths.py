@@ -107,10 +107,15 @@ def _dense_route(m, legs: list[LegProblem], fixed: np.ndarray, l: float, r: floa
     if rest:
         res.update(_dense_legs(m, fixed, rest, l, f))
     failed = [k for k in range(n_legs) if res[k].length is None]
-    at_radius = _dense_legs(m, fixed, failed, r, f) if failed and r < l else {}
+    relaxed = {k: _near_end_relaxed(spaces[k], fixed, k, l, r, f) for k in failed}
+    # the map-wide search at the UAV radius guides only the legs the near-end relaxation did not
+    # join (one search for all of them; skipped when there are none: on scene3 it was 0.26 s of
+    # a 0.55 s reference whose every failed leg the relaxation joins)
+    rest = [k for k in failed if relaxed[k] is None]
+    at_radius = _dense_legs(m, fixed, rest, r, f) if rest and r < l else {}
     for k in failed:
         why = res[k].note
-        near = _near_end_relaxed(spaces[k], fixed, k, l, r, f)
+        near = relaxed[k]
         if near is not None:
             res[k] = near
             res[k].note = why + (f"; at the UAV radius {r:g} m only within {NEAR_END_SAFETY_FACTOR * l:g} m of the "
