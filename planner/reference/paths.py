@@ -27,7 +27,7 @@ from planner.problem import BRICK, CostWeights, LegProblem, RouteProblem, Scorin
 from planner.reference.cells import brick_free_cells, dense_free_cells
 from planner.reference.clearance import ClearanceSource, DenseLegSpace, LegClearance, segment_min_clearance
 from planner.reference.result import LegReference, no_path
-from planner.reference.search import Ends, shortest_polylines
+from planner.reference.search import NO_ATTACH, Ends, shortest_polylines
 from planner.reference.shortcut import any_angle
 
 #: Coarsen until the grid has at most this many cells (keeps the graph ~1 M nodes).
@@ -104,8 +104,13 @@ def _dense_route(m, legs: list[LegProblem], fixed: np.ndarray, l: float, r: floa
         if ref is not None:
             res[k] = ref
     rest = [k for k in range(n_legs) if k not in res]
-    if rest:
-        res.update(_dense_legs(m, fixed, rest, l, f))
+    # an end point closer than l on the map cannot attach at l (attaching reads the point's own
+    # voxel): such a leg's map-wide search is not run, its result is known
+    tight = {k for k in rest if float(m.clearance(fixed[k:k + 2]).min()) < l}
+    for k in tight:
+        res[k] = no_path(f, f"leg {k}: {NO_ATTACH} at clearance {l:g} m")
+    if set(rest) - tight:
+        res.update(_dense_legs(m, fixed, [k for k in rest if k not in tight], l, f))
     failed = [k for k in range(n_legs) if res[k].length is None]
     relaxed = {k: _near_end_relaxed(spaces[k], fixed, k, l, r, f) for k in failed}
     # the map-wide search at the UAV radius guides only the legs the near-end relaxation did not
