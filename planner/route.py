@@ -108,6 +108,27 @@ def route_seeds(problem: RouteProblem) -> list[np.ndarray]:
     return [leg_seeds(leg, ref.path if ref.length is not None else None) for leg, ref in zip(problem.legs, refs, strict=True)]
 
 
+@dataclass
+class RoutePlan:
+    """A route ready to run (``prepare_route``): the legs' tasks (each carrying its leg region and
+    its seeds) and what ``finish_route`` needs to join the legs' results. Picklable, so the
+    preparation, the legs and the join can run in different processes (the service's worker
+    pool: ``service.plan_runner``)."""
+
+    tasks: list[LegTask]
+    seed_paths: list[np.ndarray | None]
+    references: list[LegReference] | None  # the lower bound's reference paths (None: not asked)
+    algorithm: str
+    population: int
+    iterations: int
+    seed: int
+    params: dict | None
+    init: str
+    stall: int | None
+    refine: bool
+    prepare_s: float  # wall time of the seeds' search (part of the plan's ``wall_s``)
+
+
 def plan_route(problem: RouteProblem, algorithm: str = "gspsode", population: int = 100,
                iterations: int = 100, seed: int = 0, progress: Callable[[float, float], None] | None = None,
                should_stop: Callable[[], bool] | None = None, leg_map=None, params: dict | None = None,
@@ -120,7 +141,45 @@ def plan_route(problem: RouteProblem, algorithm: str = "gspsode", population: in
     service's clients ask for explicitly); ``"auto"``: ``SEEDED_STALL`` when seeded, else None
     (what ``corridor plan`` runs). ``refine``: polish each leg's best path on the smooth cost
     (``planner.refine``, the product's addition to the paper's algorithm); ``"auto"``: when
-    seeded and not ``grid`` (the paper's random protocol stays the paper's)."""
+    seeded and not ``grid`` (the paper's random protocol stays the paper's).
+
+    The three steps (``prepare_route``, the legs, ``finish_route``) are public so that a caller
+    can run each where it likes (the service runs all three on its worker pool)."""
+    prep = prepare_route(problem, algorithm, population, iterations, seed, params=params, lower_bound=lower_bound,
+                         init=init, stall=stall, refine=refine)
+    t0 = time.perf_counter()
+    n = len(prep.tasks)
+    if leg_map is None:
+        results: list[AlgorithmResult | None] = [None] * n
+        stopped = False
+        done_cost = 0.0
+        for k, task in enumerate(prep.tasks):
+            if should_stop is not None and should_stop():
+                stopped = True
+                break
+
+            def cb(it, best, k=k, base=done_cost):
+                if progress is not None:
+                    progress((k + it / prep.iterations) / n, base + best)
+                return bool(should_stop()) if should_stop is not None else False
+
+            results[k] = res = solve_leg(task, cb)
+            done_cost += res.best_cost
+            if res.stopped:
+                stopped = True
+                break
+    else:
+        results, stopped = collect_legs(leg_map(solve_leg, prep.tasks), n, progress, should_stop)
+    return finish_route(problem, prep, results, stopped, legs_s=time.perf_counter() - t0)
+
+
+def prepare_route(problem: RouteProblem, algorithm: str = "gspsode", population: int = 100, iterations: int = 100,
+                  seed: int = 0, *, params: dict | None = None, lower_bound: bool = True, init: str = "seeded",
+                  stall: int | None | str = None, refine: bool | str = "auto") -> RoutePlan:
+    """The arguments checked, the seeds searched (``route_seeds``) and the legs' tasks made; with
+    ``lower_bound``, the lower bound's reference paths too (the seeds' search at the same
+    clearance is the same one: ``planner.lower_bound``'s cache), so that ``finish_route`` needs
+    no search of its own, in whichever process it runs."""
     if not isinstance(problem, RouteProblem):
         raise PlanError(f"problem must be a RouteProblem, got {type(problem).__name__}")
     get_algorithm(algorithm)  # unknown names fail before any work
@@ -142,36 +201,37 @@ def plan_route(problem: RouteProblem, algorithm: str = "gspsode", population: in
     do_refine = (init == "seeded" and algorithm != "grid") if refine == "auto" else bool(refine)
     tasks = [LegTask(leg, algorithm, population, iterations, s, params, sp, stall_n, do_refine)
              for leg, s, sp in zip(problem.legs, seeds, leg_seed_paths, strict=True)]
-    n = len(tasks)
-    results: list[AlgorithmResult | None] = [None] * n
-    stopped = False
-    if leg_map is None:
-        done_cost = 0.0
-        for k, task in enumerate(tasks):
-            if should_stop is not None and should_stop():
-                stopped = True
-                break
+    prepare_s = time.perf_counter() - t0
+    refs = _lower_bound_references(problem) if lower_bound else None  # not part of wall_s
+    return RoutePlan(tasks=tasks, seed_paths=leg_seed_paths, references=refs, algorithm=algorithm,
+                     population=population, iterations=iterations, seed=int(seed), params=params, init=init,
+                     stall=stall_n, refine=do_refine, prepare_s=prepare_s)
 
-            def cb(it, best, k=k, base=done_cost):
-                if progress is not None:
-                    progress((k + it / iterations) / n, base + best)
-                return bool(should_stop()) if should_stop is not None else False
 
-            results[k] = res = solve_leg(task, cb)
-            done_cost += res.best_cost
-            if res.stopped:
-                stopped = True
-                break
-    else:
-        done_cost = 0.0
-        for k, lr in enumerate(leg_map(solve_leg, tasks)):
-            results[k] = lr
-            done_cost += lr.best_cost
-            if progress is not None:
-                progress((k + 1) / n, done_cost)
-            if should_stop is not None and should_stop() and k + 1 < n:
-                stopped = True
-                break
+def collect_legs(results, n: int, progress: Callable[[float, float], None] | None = None,
+                 should_stop: Callable[[], bool] | None = None) -> tuple[list[AlgorithmResult | None], bool]:
+    """The legs' results as they arrive (in leg order, from a ``leg_map``), ``progress`` after
+    each; stops early (the rest None, ``stopped`` True) when ``should_stop`` says so."""
+    out: list[AlgorithmResult | None] = [None] * n
+    done_cost = 0.0
+    for k, lr in enumerate(results):
+        out[k] = lr
+        done_cost += lr.best_cost
+        if progress is not None:
+            progress((k + 1) / n, done_cost)
+        if should_stop is not None and should_stop() and k + 1 < n:
+            return out, True
+    return out, False
+
+
+def finish_route(problem: RouteProblem, prep: RoutePlan, results: list[AlgorithmResult | None], stopped: bool,
+                 legs_s: float = 0.0) -> PlanResult:
+    """Join the legs' results into the ``PlanResult``: legs that did not run are straight chords;
+    each leg's seeds are tried in the joined path (``_keep_seeds_that_lower_the_joined_cost``);
+    the joined cost, the low-clearance places and the lower bound. ``legs_s``: the legs' wall
+    time (part of ``wall_s``)."""
+    t0 = time.perf_counter()
+    algorithm, init = prep.algorithm, prep.init
     leg_w: list[np.ndarray] = []
     legs_info: list[dict] = []
     for leg, r in zip(problem.legs, results, strict=True):
@@ -187,7 +247,7 @@ def plan_route(problem: RouteProblem, algorithm: str = "gspsode", population: in
                               "seed_costs": None if r.extra.get("seed_costs") is None else list(r.extra["seed_costs"])})
         leg_w.append(w)
     if init == "seeded" and algorithm != "grid":
-        leg_w, replaced = _keep_seeds_that_lower_the_joined_cost(problem, leg_w, leg_seed_paths, results)
+        leg_w, replaced = _keep_seeds_that_lower_the_joined_cost(problem, leg_w, prep.seed_paths, results)
         for i in replaced:
             legs_info[i]["replaced_by_seed"] = True
             legs_info[i]["cost"] = float(problem.legs[i].evaluate(leg_w[i][None])[0])
@@ -197,9 +257,10 @@ def plan_route(problem: RouteProblem, algorithm: str = "gspsode", population: in
     breakdown = problem.breakdown(path)
     req = problem.required_clearance
     places = [] if req is None else low_clearance_places(problem.map, path, req, problem.fixed_points)
-    wall = time.perf_counter() - t0  # planning: seeds, legs and the joined cost (not the lower bound report)
+    # planning: seeds, legs and the joined cost (not the lower bound report)
+    wall = prep.prepare_s + legs_s + time.perf_counter() - t0
     curve = _sum_curves([r.curve if r is not None else [legs_info[i]["cost"]] for i, r in enumerate(results)])
-    refs = _lower_bound_references(problem) if lower_bound else None
+    refs = prep.references
     lb_legs = None if refs is None else [r.length for r in refs]
     lengths = [v for v in lb_legs or [] if v is not None]
     lb = float(sum(lengths)) if lb_legs and len(lengths) == len(lb_legs) else None
@@ -208,13 +269,13 @@ def plan_route(problem: RouteProblem, algorithm: str = "gspsode", population: in
         cost=float(breakdown["cost"]), cost_legs=float(sum(float(li["cost"]) for li in legs_info)),
         breakdown=breakdown, curve=curve,
         evaluations=int(sum(int(li["evaluations"]) for li in legs_info)), wall_s=wall,
-        algorithm=algorithm, seed=int(seed), map=str(problem.name), scene=problem.scene,
+        algorithm=algorithm, seed=prep.seed, map=str(problem.name), scene=problem.scene,
         safety_distance=problem.safety_distance, uav_radius=problem.uav_radius, lower_bound=lb,
         leg_lower_bounds=lb_legs, reference=None if refs is None else [r.as_dict() for r in refs],
         legs=legs_info, stopped=stopped,
-        settings={"population": population, "iterations": iterations, "n_waypoints": problem.n_waypoints,
-                  "weights": problem.weights.as_dict(), "params": params or {}, "init": init,
-                  "stall": stall_n, "refine": do_refine}, required_clearance=req, low_clearance=places)
+        settings={"population": prep.population, "iterations": prep.iterations, "n_waypoints": problem.n_waypoints,
+                  "weights": problem.weights.as_dict(), "params": prep.params or {}, "init": init,
+                  "stall": prep.stall, "refine": prep.refine}, required_clearance=req, low_clearance=places)
 
 
 def min_population(algorithm: str) -> int:

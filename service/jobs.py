@@ -1,10 +1,12 @@
 """Job lifecycle: the queue of plans and flights, their status in the store, cancellation,
 time limits and recovery after a restart.
 
-- A plan is driven by one of ``workers`` driver threads in the API process; the heavy work
-  (every leg of the route, in parallel) runs on the backend (``service.workers``). The driver
-  writes progress (throttled, not fsynced) and the final result (fsynced) to the store, which
-  is what ``GET /plans/{id}`` and the SSE stream read: nothing heavy happens in the event loop.
+- A plan is driven by one of ``workers`` driver threads in the API process, which only submit
+  its steps to the backend (``service.workers``) and wait: the preparation (the route problem,
+  the reference paths), every leg in parallel and the join all run there
+  (``service.plan_runner``), so nothing heavy holds the API process's GIL. The driver writes
+  progress (throttled, not fsynced) and the final result (fsynced) to the store, which is what
+  ``GET /plans/{id}`` and the SSE stream read.
 - A flight is I/O (MAVLink over UDP, a SITL subprocess): it runs in a thread of its own, one
   flight per vehicle at a time.
 - Status machine: plan queued -> running -> done | failed | cancelled; flight queued -> running
@@ -248,7 +250,7 @@ class JobManager:
 
         try:
             backend = self.backend
-            result = run_plan(pid, spec, self.maps.load(spec.map_id), backend, progress=progress,
+            result = run_plan(pid, spec, self._map_source(backend, spec.map_id), backend, progress=progress,
                               should_stop=should_stop, deadline=deadline)
             if ev.is_set():
                 raise JobCancelled("cancelled")
@@ -287,6 +289,13 @@ class JobManager:
                                        error=f"the result could not be stored: {exc}")
         if not n:  # pragma: no cover
             log.error("plan %s: could not store the result", pid)
+
+    def _map_source(self, backend: LocalBackend | RayBackend | None, map_id: str):
+        """How the plan's tasks reach its map (the file, or on Ray the object store)."""
+        path = self.maps.path(map_id)
+        if path is None:
+            raise MapError(f"map {map_id!r} was deleted before the plan ran")
+        return backend.map_source(str(path), lambda: self.maps.load(map_id))  # type: ignore[union-attr]  # None: handled as a broken pool
 
     def _pool_broke(self, backend: LocalBackend | RayBackend | None, exc: Exception) -> bool:
         """The plan failed because the pool under it broke (not because of the plan)."""

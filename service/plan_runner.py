@@ -1,38 +1,142 @@
-"""Run one planning job: normalised request + map -> the ``path.json`` document.
+"""Run one planning job: the stored ``PlanSpec`` + its map -> the ``path.json`` document.
 
-``plan_route`` drives the route in the job's driver thread and hands the legs to ``leg_map``:
-here the backend, so the legs of one plan run at the same time on different worker processes
-(or Ray workers), reporting progress per iteration (local) or per leg (Ray). The problem is
-built once, from the stored ``PlanSpec``; the grid reference paths are searched once (the seeds of
-the legs and the lower bound read the same ones), and the result (``PlanResult.to_json``) carries
-them with the lower bound and the clearance: ``/plans/{id}/reference`` serves what was stored."""
+Every step that computes runs on the backend (worker processes, or Ray tasks), none in the API
+process, whose event loop must keep answering (``/health``, ``GET /plans/{id}``) while plans
+start; the job's thread there only submits the steps and writes progress:
+
+1. ``prepare_plan`` (one task): builds the route problem once (the legs' regions), searches the
+   grid reference paths once (the legs' seeds and the lower bound read the same ones) and makes
+   the legs' tasks (``planner.route.prepare_route``);
+2. the legs (``solve_stashed_leg``), at the same time on different workers, reporting progress
+   per iteration (local) or per leg (Ray);
+3. ``finish_plan`` (one task): joins the legs' results (``planner.route.finish_route``) into the
+   result, which carries the lower bound, the clearance and the reference paths
+   (``PlanResult.to_json``): ``/plans/{id}/reference`` serves what was stored.
+
+Between the steps the prepared plan travels as pickled bytes (``PreparedPlan``) that the API
+process passes on without unpickling: a corridor1km plan's leg regions are ~80 MB, and
+unpickling them there would hold its GIL (copying bytes does not, for long). The map is not in
+those bytes: each step loads it through the backend's ``MapSource`` (the map file, loaded once
+per worker; on Ray the map put in the object store once)."""
 from __future__ import annotations
 
+import io
 import math
+import pickle
 import threading
 import time
+from dataclasses import dataclass
 
 import numpy as np
 
 from mapping.interface import CorridorMap
-from planner import CostWeights, RouteProblem, plan_route
+from planner import CostWeights, RouteProblem
+from planner.algorithms.base import AlgorithmResult
 from planner.result import json_safe
+from planner.route import RoutePlan, collect_legs, finish_route, prepare_route, solve_leg
 from service.schemas import PlanSpec
-from service.workers import JobCancelled, JobTimeout
+from service.workers import JobCancelled, JobTimeout, MapSource
 
 
 def build_problem(spec: PlanSpec, m: CorridorMap) -> RouteProblem:
-    """The route problem of a stored plan (its leg regions: built once, by the job)."""
+    """The route problem of a stored plan (its leg regions: built once, by ``prepare_plan``)."""
     return RouteProblem(m, np.asarray(spec.fixed_points, float), n_waypoints=spec.waypoints,
                         weights=CostWeights(**spec.weights), safety_distance=spec.safety_distance,
                         uav_radius=spec.uav_radius, name=spec.map_id, scene=spec.scene,
                         required_clearance=spec.required_clearance)
 
 
-def run_plan(plan_id: str, spec: PlanSpec, m: CorridorMap, backend, *, progress, should_stop,
-             deadline: float) -> dict:
+# ---------------------------------------------------------------------------------------------
+# The prepared plan, as bytes between the steps
+
+
+@dataclass(frozen=True)
+class StashedLeg:
+    """One leg's task (``planner.route.LegTask``, its region included) pickled in the worker that
+    built it. ``iterations``: what the progress of the leg is a fraction of (``workers.run_leg``)."""
+
+    iterations: int
+    data: bytes
+
+
+@dataclass(frozen=True)
+class PreparedPlan:
+    """What ``prepare_plan`` hands on: the legs' tasks, and the problem with the ``RoutePlan``
+    whose legs and map are references (to ``legs`` and to the step's map), so nothing is sent twice."""
+
+    legs: list[StashedLeg]
+    plan: bytes
+
+
+class _PlanPickler(pickle.Pickler):
+    def __init__(self, file, m: CorridorMap, legs: list) -> None:
+        super().__init__(file, protocol=pickle.HIGHEST_PROTOCOL)
+        self._map_id = id(m)
+        self._legs = {id(leg): i for i, leg in enumerate(legs)}
+
+    def persistent_id(self, obj):
+        if id(obj) == self._map_id:
+            return ("map",)
+        i = self._legs.get(id(obj))
+        return None if i is None else ("leg", i)
+
+
+class _PlanUnpickler(pickle.Unpickler):
+    def __init__(self, file, m: CorridorMap, legs: list) -> None:
+        super().__init__(file)
+        self._map, self._legs = m, legs
+
+    def persistent_load(self, pid):
+        return self._map if pid[0] == "map" else self._legs[pid[1]]
+
+
+def pack(problem: RouteProblem, prep: RoutePlan, m: CorridorMap) -> PreparedPlan:
+    legs = [StashedLeg(t.iterations, pickle.dumps(t, protocol=pickle.HIGHEST_PROTOCOL)) for t in prep.tasks]
+    buf = io.BytesIO()
+    _PlanPickler(buf, m, problem.legs).dump((problem, prep))
+    return PreparedPlan(legs=legs, plan=buf.getvalue())
+
+
+def unpack(prepared: PreparedPlan, m: CorridorMap) -> tuple[RouteProblem, RoutePlan]:
+    tasks = [pickle.loads(leg.data) for leg in prepared.legs]
+    problem, prep = _PlanUnpickler(io.BytesIO(prepared.plan), m, [t.leg for t in tasks]).load()
+    prep.tasks = tasks
+    return problem, prep
+
+
+# ---------------------------------------------------------------------------------------------
+# The steps (run on the workers)
+
+
+def prepare_plan(spec: PlanSpec, source: MapSource) -> PreparedPlan:
+    m = source.load()
     problem = build_problem(spec, m)
-    n = problem.n_legs
+    prep = prepare_route(problem, spec.algorithm, spec.population, spec.iterations, spec.seed, lower_bound=True)
+    return pack(problem, prep, m)
+
+
+def solve_stashed_leg(leg: StashedLeg, callback=None) -> AlgorithmResult:
+    return solve_leg(pickle.loads(leg.data), callback)
+
+
+def finish_plan(prepared: PreparedPlan, results: list[AlgorithmResult | None], legs_s: float,
+                source: MapSource) -> dict:
+    problem, prep = unpack(prepared, source.load())
+    result = finish_route(problem, prep, results, stopped=False, legs_s=legs_s)
+    return json_safe(result.to_json())  # with its lower bound, clearance and reference paths
+
+
+# ---------------------------------------------------------------------------------------------
+# The job (its thread in the API process: submits the steps, writes progress)
+
+
+def run_plan(plan_id: str, spec: PlanSpec, source: MapSource, backend, *, progress, should_stop,
+             deadline: float) -> dict:
+    def stop_exc() -> Exception:
+        return JobTimeout("time limit exceeded") if time.time() > deadline else JobCancelled("cancelled")
+
+    prepared = backend.call(prepare_plan, spec, source, deadline=deadline, should_stop=should_stop)
+    n = len(prepared.legs)
     fractions = [0.0] * n
     bests = [float("nan")] * n
     lock = threading.Lock()
@@ -46,20 +150,13 @@ def run_plan(plan_id: str, spec: PlanSpec, m: CorridorMap, backend, *, progress,
         progress(0.99 * total, cost)
 
     backend.listen(plan_id, on_leg)
-
-    def leg_map(fn, tasks):
-        return backend.legs(plan_id, fn, list(tasks), deadline=deadline,
-                            should_stop=should_stop)
-
     try:
-        result = plan_route(problem, algorithm=spec.algorithm, population=spec.population,
-                            iterations=spec.iterations, seed=spec.seed,
-                            progress=lambda f, c: progress(0.99 * f, c), should_stop=should_stop,
-                            leg_map=leg_map, lower_bound=True)
-        if should_stop() or result.stopped:
-            raise JobTimeout("time limit exceeded") if time.time() > deadline else JobCancelled("cancelled")
+        t0 = time.perf_counter()
+        legs = backend.legs(plan_id, solve_stashed_leg, prepared.legs, deadline=deadline, should_stop=should_stop)
+        results, stopped = collect_legs(legs, n, lambda f, c: progress(0.99 * f, c), should_stop)
+        legs_s = time.perf_counter() - t0
+        if should_stop() or stopped:
+            raise stop_exc()
     finally:
         backend.listen(plan_id, None)
-    return json_safe(result.to_json())  # with its lower bound, clearance and reference paths
-
-
+    return backend.call(finish_plan, prepared, results, legs_s, source, deadline=deadline, should_stop=should_stop)

@@ -3,7 +3,9 @@ Ray cluster (``RayBackend``). Both offer the same calls, used by ``service.plan_
 
 - ``legs(plan_id, tasks, ...)``: the legs of a plan in parallel (``plan_route(leg_map=...)``),
   results yielded in order as they arrive;
-- ``call(fn, *args, ...)``: one task (the grid lower bound of a plan).
+- ``call(fn, *args, ...)``: one task (a plan's preparation and its join, map building, ...);
+- ``map_source(path, load)``: how a task reaches a map (``MapSource``): the file, which local
+  workers share with the API process, or on Ray the map in the object store.
 
 Progress and cancellation cross the process boundary. Locally a ``multiprocessing`` Manager
 holds a queue the legs report ``(plan, leg, fraction, best cost)`` on (throttled) and a dict of
@@ -30,8 +32,9 @@ import threading
 import time
 from collections import OrderedDict
 from collections.abc import Callable, Iterator
+from dataclasses import dataclass
 from multiprocessing.managers import SyncManager
-from typing import Any
+from typing import Any, Protocol
 
 import pebble
 from pebble import ProcessExpired
@@ -43,6 +46,7 @@ POLL_S = 0.1
 STOP_GRACE_S = 3.0
 LOST_TASK_ATTEMPTS = 3  # runs of a Ray task whose node or worker keeps dying before the job fails
 REPORT_EVERY_S = 0.2
+MAPS_IN_STORE = 4  # maps a RayBackend keeps in the object store (map_source)
 log = logging.getLogger(__name__)
 THREAD_ENV = ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS", "NUMBA_NUM_THREADS")
 
@@ -101,10 +105,49 @@ def worker_map(path: str):
     return m
 
 
+class MapSource(Protocol):
+    """A map as a task on the backend reaches it (``LocalBackend.map_source``,
+    ``RayBackend.map_source``): picklable, and loaded in the worker."""
+
+    def load(self) -> Any: ...
+
+
+@dataclass(frozen=True)
+class MapFile:
+    """A map file the local workers read themselves (the API process's disk): loaded once per
+    worker process (``worker_map``)."""
+
+    path: str
+
+    def load(self) -> Any:
+        return worker_map(self.path)
+
+
+@dataclass(frozen=True)
+class MapInObjectStore:
+    """A map put in Ray's object store once (Ray workers may be on machines without the map
+    file); ``key`` names it in the worker's cache of maps, so a worker deserialises it once."""
+
+    key: str
+    ref: Any  # ray.ObjectRef
+
+    def load(self) -> Any:
+        m = _MAPS.get(self.key)
+        if m is None:
+            import ray
+
+            m = _MAPS[self.key] = ray.get(self.ref)
+            while len(_MAPS) > 4:
+                _MAPS.popitem(last=False)
+        return m
+
+
 def run_leg(fn: Callable, task, plan_id: str, index: int, channel, flags) -> Any:
-    """One leg in a worker: ``fn(task, callback)``, reporting progress and stopping when the
-    plan's flag is set. The leg arrives whole: its pickle carries the leg region's clearance
-    grid (a few MB at most) and ``LegProblem.__setstate__`` rebuilds the views on it."""
+    """One leg in a worker: ``fn(task, callback)``, reporting progress (a fraction of
+    ``task.iterations``) and stopping when the plan's flag is set. The leg arrives whole: its
+    pickle carries the leg region's clearance grid (a few MB) and ``LegProblem.__setstate__``
+    rebuilds the views on it (``service.plan_runner.StashedLeg``: pickled by the worker that
+    built it, unpickled here)."""
     iterations = max(int(task.iterations), 1)
     last = [0.0]
 
@@ -260,6 +303,10 @@ class LocalBackend:
                 if not f.done():
                     f.cancel()  # pebble: stops the worker running it
 
+    def map_source(self, path: str, load: Callable[[], Any]) -> MapSource:  # noqa: ARG002 (the interface's signature)
+        """The workers read the map file themselves: nothing of the map crosses the pool."""
+        return MapFile(str(path))
+
     def healthy(self) -> tuple[bool, str]:
         """Whether the pool can run tasks: pebble's pool breaks as a whole when a worker dies
         between tasks ("Unexpected error within the Pool"), and without the Manager progress
@@ -352,6 +399,7 @@ class RayBackend:
         self._nice = nice
         self.on_worker: Callable[[str, list[str]], None] | None = None  # (plan id, "node id/worker id" of its legs)
         self._ran: dict[str, list[str]] = {}
+        self._maps: OrderedDict[str, MapInObjectStore] = OrderedDict()
         self._lock = threading.Lock()
 
     # capacity ------------------------------------------------------------------------------
@@ -423,6 +471,22 @@ class RayBackend:
 
             fn, args = _ray_lower_bound, (Map.load(args[0]),) + tuple(args[1:])
         return next(self._iter(None, [(fn, args)], deadline, should_stop, f"task {fn.__name__}"))
+
+    def map_source(self, path: str, load: Callable[[], Any]) -> MapSource:
+        """The map (``load()``, the API process's copy) put in the object store once per map file
+        version (``MAPS_IN_STORE`` kept): serialising a large map holds the API process's GIL
+        for a moment, once, not for every plan."""
+        st = os.stat(path)
+        key = f"{path}:{st.st_mtime_ns}:{st.st_size}"
+        with self._lock:
+            src = self._maps.get(key)
+        if src is None:
+            src = MapInObjectStore(key, self.ray.put(load()))
+            with self._lock:
+                self._maps[key] = src
+                while len(self._maps) > MAPS_IN_STORE:
+                    self._maps.popitem(last=False)
+        return src
 
     def _wait(self, ref, deadline, should_stop) -> None:
         while not self.ray.wait([ref], timeout=POLL_S)[0]:
