@@ -7,7 +7,8 @@ submission until ``--after`` seconds after the last; another submits ``--plans``
 ``--scene`` (default ``corridor1km``, the 1 km sparse corridor) one after another. ``POST /plans``
 validates the request against the map (points inside, connected, clear where the map has a
 whole-map field) without building the legs' regions; the job builds the route problem once.
-Latency is measured on the client (send to parsed body) on this machine's shared 2 cores.
+Latency is measured on the client (send to parsed body); the load average before and after is
+printed with the figures (the machine is shared).
 
     .venv/bin/python benchmarks/bench_plan_submit.py                     # 3 corridor1km plans
     .venv/bin/python benchmarks/bench_plan_submit.py --scene scene3 --plans 5
@@ -84,7 +85,9 @@ def main(argv=None) -> int:
     ap.add_argument("--json", action="store_true")
     args = ap.parse_args(argv)
     with ServerProcess(workers=args.workers, env={"CORRIDOR_SCENES": json.dumps([args.scene])}) as srv:
+        load_before = os.getloadavg()
         out = asyncio.run(_run(srv, args))
+    out["load_average"] = [round(v, 2) for v in (*load_before, *os.getloadavg())]
     if args.json:
         print(json.dumps(out))
     else:
@@ -92,6 +95,8 @@ def main(argv=None) -> int:
               f"(max {out['post_max_ms']:.1f} ms)")
         print(f"GET /health over {out['window_s']:.1f} s: {out['health_requests']} requests, p50 {out['health_p50_ms']:.1f} ms, "
               f"p99 {out['health_p99_ms']:.1f} ms, max {out['health_max_ms']:.1f} ms, {out['health_errors']} errors")
+        la = out["load_average"]
+        print(f"load average (1, 5, 15 min) before {la[0]:.2f} {la[1]:.2f} {la[2]:.2f}, after {la[3]:.2f} {la[4]:.2f} {la[5]:.2f}")
     return 0
 
 

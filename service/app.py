@@ -5,11 +5,9 @@ backend, then recover what a previous run left (re-queue plans, fail interrupted
 from __future__ import annotations
 
 import logging
-import threading
 from contextlib import asynccontextmanager
 from typing import cast
 
-import numpy as np
 from fastapi import FastAPI
 from fastapi.exceptions import RequestValidationError
 from fastapi.openapi.utils import get_openapi
@@ -18,8 +16,7 @@ from starlette.middleware.cors import CORSMiddleware
 from starlette.types import HTTPExceptionHandler
 
 from flight import errors as fe
-from mapping import Map, MapError
-from planner import RouteProblem
+from mapping import MapError
 from planner.errors import PlanError
 from service import __version__, problems
 from service.dependencies import AUTH
@@ -49,14 +46,15 @@ def _error_classes():
             (WorkerCrashed, 503), (TimeoutError, 503), (DiskFull, 507)]
 
 
-def _warm_planner() -> None:
-    """Load (or compile) the planner's numba kernel before the first request: the job threads
-    score joined paths in this process, and a first-time compile there holds the GIL for a
-    third of a second, a pause every request would feel."""
-    m = Map.from_boxes([{"min": [1.8, 0.0, 0.0], "max": [2.2, 1.0, 2.0]}], np.array([[0, 0, 0], [4, 2, 2]]), 0.1,
-                       name="warm-up")
-    rp = RouteProblem(m, [[0.5, 1.0, 1.0], [3.5, 1.0, 1.0]], n_waypoints=3, safety_distance=0.3)
-    rp.breakdown(np.array([[0.5, 1.0, 1.0], [1.5, 1.5, 1.0], [2.0, 1.6, 1.0], [2.5, 1.5, 1.0], [3.5, 1.0, 1.0]]))
+def _build_routes(app: FastAPI) -> None:
+    """Have FastAPI build every router's routes now: it builds an included router's routes the
+    first time a request reaches it (0.1-0.35 s each on a loaded 2-core machine, in the event
+    loop), so the first ``POST /plans`` after a start used to take that long. One match of a
+    path no route has reaches every router (``BaseRoute.matches``, Starlette's public call)."""
+    scope = {"type": "http", "path": "/\x00build-routes", "method": "GET", "root_path": "", "headers": [],
+             "query_string": b""}
+    for route in app.router.routes:
+        route.matches(scope)
 
 
 def create_app(settings: Settings | None = None, *, start_jobs: bool = True) -> FastAPI:
@@ -71,14 +69,12 @@ def create_app(settings: Settings | None = None, *, start_jobs: bool = True) -> 
         new = maps.register_scenes(settings.scenes)
         if new:
             log.info("registered scene maps %s", new)
-        # in the background: loading numba's cached kernel takes 1-4 s, and /health should
-        # answer as soon as the store and the maps are there
-        threading.Thread(target=_warm_planner, name="planner-warm-up", daemon=True).start()
         jobs = JobManager(settings, store, maps, disk)
         app.state.settings, app.state.store, app.state.maps, app.state.jobs = settings, store, maps, jobs
         app.state.disk = disk
         if start_jobs:
             jobs.start()
+        _build_routes(app)
         try:
             yield
         finally:
