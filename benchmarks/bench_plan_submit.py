@@ -7,7 +7,8 @@ submission until ``--after`` seconds after the last; another submits ``--plans``
 ``--scene`` (default ``corridor1km``, the 1 km sparse corridor) one after another. ``POST /plans``
 validates the request against the map (points inside, connected, clear where the map has a
 whole-map field) without building the legs' regions; the job builds the route problem once.
-Latency is measured on the client (send to parsed body); the load average before and after is
+Latency is measured on the client (send to parsed body), after one unmeasured request per
+client (its connection and first-time imports); the load average before and after is
 printed with the figures (the machine is shared).
 
     .venv/bin/python benchmarks/bench_plan_submit.py                     # 3 corridor1km plans
@@ -49,6 +50,8 @@ async def _run(srv: ServerProcess, args) -> dict:
     stop = asyncio.Event()
     async with httpx.AsyncClient(base_url=srv.base, headers=srv.auth, timeout=120) as hc, \
             httpx.AsyncClient(base_url=srv.base, headers=srv.auth, timeout=120) as pc:
+        for c in (hc, pc):  # each client's first request (connecting, the client's first-time imports): not measured
+            (await c.get("/health")).raise_for_status()
         poll = asyncio.create_task(_health(hc, args.health_every, stop, lat, errors))
         await asyncio.sleep(1.0)  # a baseline before the first submission
         posts, ids = [], []
