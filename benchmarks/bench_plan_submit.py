@@ -6,7 +6,8 @@ pool). One client polls ``GET /health`` every ``--health-every`` seconds from be
 submission until ``--after`` seconds after the last; another submits ``--plans`` plans of
 ``--scene`` (default ``corridor1km``, the 1 km sparse corridor) one after another. ``POST /plans``
 validates the request against the map (points inside, connected, clear where the map has a
-whole-map field) without building the legs' regions; the job builds the route problem once.
+whole-map field) without building the legs' regions; the job builds the route problem once, on
+a worker process, not in the API process (``service.plan_runner``).
 Latency is measured on the client (send to parsed body), after one unmeasured request per
 client (its connection and first-time imports); the load average before and after is
 printed with the figures (the machine is shared).
