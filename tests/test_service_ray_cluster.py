@@ -125,8 +125,12 @@ def _plan_through_a_node_loss(tmp: Path) -> None:
         print("workers:", workers)
         assert workers and all(isinstance(w, str) and len(w.split("/")) == 2 for w in workers), workers
         assert {w.split("/")[0] for w in workers} <= {head_node, node2} and any(w.startswith(head_node) for w in workers)
-        h2 = c.get("/health").json()
-        print("health after:", h2)
+        # Ray's resource view drops the dead node's CPUs some seconds after the tasks there fail:
+        # a plan that ends soon after the loss (its join is a short Ray task) can be done first
+        t1 = time.monotonic()
+        while (h2 := c.get("/health").json())["status"] != "degraded" and time.monotonic() - t1 < 90:
+            time.sleep(0.5)
+        print(f"health after ({time.monotonic() - t1:.1f} s after the plan ended):", h2)
         assert h2["status"] == "degraded" and h2["workers"] == 1, h2
         assert "1 CPU(s), 3 configured" in h2["problem"] and node2 in h2["problem"], h2
 
