@@ -37,7 +37,7 @@ def register(sub: argparse._SubParsersAction) -> None:
 def replay_cmd(args: argparse.Namespace) -> int:
     from flight.errors import FlightFileError
     from flight.profile import Profile
-    from flight.replay import replay_tlog
+    from flight.replay import Thresholds, replay_tlog
 
     profile = None
     if args.profile:
@@ -47,9 +47,9 @@ def replay_cmd(args: argparse.Namespace) -> int:
         except (OSError, json.JSONDecodeError) as exc:
             raise FlightFileError(f"cannot read profile {args.profile}: {exc}") from exc
     t0 = time.time()
-    res = replay_tlog(args.tlog, args.plan, map=args.map, profile=profile, max_xte=args.max_xte,
-                      max_xte_rms=args.max_xte_rms, max_xte_horizontal=args.max_xte_horizontal,
-                      min_clearance=args.min_clearance, require_reached=not args.allow_missed,
+    th = Thresholds(max_xte=args.max_xte, max_xte_rms=args.max_xte_rms, max_xte_horizontal=args.max_xte_horizontal,
+                    min_clearance=args.min_clearance, require_reached=not args.allow_missed)
+    res = replay_tlog(args.tlog, args.plan, map=args.map, profile=profile, thresholds=th,
                       mode="summary" if args.summary_mode else "progress", out_dir=args.out, ulog=args.ulog)
     rep = dict(res.report)
     rep["files"] = res.files

@@ -192,10 +192,23 @@ def _check_same_mission(mission: Mission, logged: list[dict], home: GeoPoint, to
                                f"(off by {np.linalg.norm(pa - b.get(s, pa + 1e9)):.2f} m): is this the plan that was flown?")
 
 
-def check_report(rep: dict, *, max_xte: float | None = None, max_xte_rms: float | None = None,
-                 max_xte_horizontal: float | None = None, min_clearance: float | None = None,
-                 require_reached: bool = True) -> list[str]:
+@dataclass(frozen=True)
+class Thresholds:
+    """What a replay checks (CI's pass / fail): max and RMS cross-track error (3-D, metres), max
+    horizontal cross-track, the flown clearance's minimum (None: the plan's UAV radius) and that
+    every inspection point was reached. None: not checked."""
+
+    max_xte: float | None = None
+    max_xte_rms: float | None = None
+    max_xte_horizontal: float | None = None
+    min_clearance: float | None = None
+    require_reached: bool = True
+
+
+def check_report(rep: dict, th: Thresholds) -> list[str]:
     """Threshold failures, each saying where."""
+    max_xte, max_xte_rms, max_xte_horizontal = th.max_xte, th.max_xte_rms, th.max_xte_horizontal
+    min_clearance, require_reached = th.min_clearance, th.require_reached
     out = []
     w = rep["worst"]
     where = (f"at t={w['t_s']:.1f} s on leg {w['leg']} ({w['leg_name']}, mission seq {w['mission_seq']}), "
@@ -222,12 +235,11 @@ def check_report(rep: dict, *, max_xte: float | None = None, max_xte_rms: float 
     return out
 
 
-def replay_tlog(tlog: str | Path, plan: str | Path | dict, *, map: CorridorMap | str | Path | None = None, profile: Profile | None = None,
-                max_xte: float | None = None, max_xte_rms: float | None = None, max_xte_horizontal: float | None = None,
-                min_clearance: float | None = None, require_reached: bool = True, uav_radius: float | None = None,
+def replay_tlog(tlog: str | Path, plan: str | Path | dict, *, map: CorridorMap | str | Path | None = None,
+                profile: Profile | None = None, thresholds: Thresholds | None = None, uav_radius: float | None = None,
                 mode: str = "progress", out_dir: str | Path | None = None,
                 ulog: str | Path | None = None) -> ReplayResult:
-    """Recompute the report of a recorded flight and check thresholds (see ``check_report``).
+    """Recompute the report of a recorded flight and check ``thresholds`` (``check_report``).
     ``ulog``: the flight's PX4 ULog (``px4.ulg`` beside the tlog of a PX4 SITL flight), whose
     estimate and truth give the estimator error as ``corridor fly`` reported it."""
     flight = read_tlog(tlog)
@@ -238,10 +250,11 @@ def replay_tlog(tlog: str | Path, plan: str | Path | dict, *, map: CorridorMap |
                        ulog_truth=read_ulog_truth(ulog, flight.arm_boot_ms))
     rep = analysis.report
     rep["source"] = {"tlog": str(tlog), "ulog": str(ulog) if ulog is not None else None, "plan": str(plan) if not isinstance(plan, dict) else "(dict)", "notes": notes}
-    failures = check_report(rep, max_xte=max_xte, max_xte_rms=max_xte_rms, max_xte_horizontal=max_xte_horizontal,
-                            min_clearance=min_clearance, require_reached=require_reached)
-    rep["thresholds"] = {"max_xte_m": max_xte, "max_xte_rms_m": max_xte_rms, "max_xte_horizontal_m": max_xte_horizontal,
-                         "min_clearance_m": min_clearance, "require_reached": require_reached}
+    th = thresholds or Thresholds()
+    failures = check_report(rep, th)
+    rep["thresholds"] = {"max_xte_m": th.max_xte, "max_xte_rms_m": th.max_xte_rms,
+                         "max_xte_horizontal_m": th.max_xte_horizontal, "min_clearance_m": th.min_clearance,
+                         "require_reached": th.require_reached}
     rep["passed"] = not failures
     rep["failures"] = failures
     files = {}
@@ -250,6 +263,6 @@ def replay_tlog(tlog: str | Path, plan: str | Path | dict, *, map: CorridorMap |
         d.mkdir(parents=True, exist_ok=True)
         (d / "report.json").write_text(json.dumps(rep, indent=1))
         flight.track.to_csv(d / "track.csv")
-        save_report_png(analysis, d / "report.png", map=m, threshold_m=max_xte)
+        save_report_png(analysis, d / "report.png", map=m, threshold_m=th.max_xte)
         files = {"report": str(d / "report.json"), "track": str(d / "track.csv"), "png": str(d / "report.png")}
     return ReplayResult(rep, not failures, failures, analysis, flight, mission, files, notes)

@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 from flight import GeoPoint, mission_from_items
-from flight.replay import replay_tlog
+from flight.replay import Thresholds, replay_tlog
 from flight.report import analyse, summary_figures
 from flight.tlog import read_tlog
 
@@ -91,7 +91,7 @@ def test_progress_aware_report_of_the_excursion(flights):
 @pytest.mark.slow
 def test_replay_of_the_excursion_fails_and_says_where():
     d = FLIGHTS / "zigzag_1p5_repeat"
-    res = replay_tlog(d / "flight.tlog", d / "mission_items.json", max_xte=1.0)
+    res = replay_tlog(d / "flight.tlog", d / "mission_items.json", thresholds=Thresholds(max_xte=1.0))
     assert not res.passed and len(res.failures) == 1
     msg = res.failures[0]
     assert "exceeds 1.0 m" in msg and "WP4 -> WP5" in msg and "t=57" in msg and "position (" in msg
@@ -101,7 +101,7 @@ def test_replay_of_the_excursion_fails_and_says_where():
 @pytest.mark.slow
 def test_other_recordings_pass_reasonable_thresholds(name, tmp_path):
     d = FLIGHTS / name
-    res = replay_tlog(d / "flight.tlog", d / "mission.json", max_xte=1.6, max_xte_rms=0.5, out_dir=tmp_path)
+    res = replay_tlog(d / "flight.tlog", d / "mission.json", thresholds=Thresholds(max_xte=1.6, max_xte_rms=0.5), out_dir=tmp_path)
     assert res.passed, res.failures
     saved = json.loads((tmp_path / "report.json").read_text())
     assert saved["passed"] and saved["cross_track"]["max_m"] == pytest.approx(res.report["cross_track"]["max_m"])

@@ -6,7 +6,7 @@ from pathlib import Path
 
 import pytest
 
-from flight.replay import replay_tlog
+from flight.replay import Thresholds, replay_tlog
 
 pytestmark = pytest.mark.slow  # the inner loop (-m "not slow") leaves out what starts servers, vehicles or replays flights
 
@@ -22,7 +22,7 @@ def test_scene_flights_are_committed():
 @pytest.mark.slow
 def test_replay_meets_the_targets(folder, tmp_path):
     plan = json.loads((folder / "path.json").read_text())
-    res = replay_tlog(folder / "flight.tlog", folder / "path.json", max_xte=0.5, out_dir=tmp_path)
+    res = replay_tlog(folder / "flight.tlog", folder / "path.json", thresholds=Thresholds(max_xte=0.5), out_dir=tmp_path)
     rep = res.report
     assert res.passed, res.failures
     assert rep["inspection_points_reached"]

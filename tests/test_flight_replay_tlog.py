@@ -8,7 +8,7 @@ import pytest
 from pymavlink.dialects.v20 import common as mav
 
 from flight import GeoPoint, MissionError, Profile, TlogError, build_mission
-from flight.replay import replay_tlog
+from flight.replay import Thresholds, replay_tlog
 from flight.tlog import read_tlog
 
 HOME = GeoPoint(47.3977434, 8.5455942, 489.4)
@@ -109,7 +109,7 @@ def test_replay_of_a_path_json_flight_with_the_upload_in_the_log(scene, tmp_path
     fl = read_tlog(tmp_path / "f.tlog")
     assert fl.items is not None and [i["x"] for i in fl.items] == [i["x"] for i in mission.items]
     assert fl.home_before_arming == HOME
-    res = replay_tlog(tmp_path / "f.tlog", tmp_path / "path.json", max_xte=0.3, out_dir=tmp_path / "out")
+    res = replay_tlog(tmp_path / "f.tlog", tmp_path / "path.json", thresholds=Thresholds(max_xte=0.3), out_dir=tmp_path / "out")
     rep = res.report
     assert res.passed, res.failures
     assert "items from the tlog's mission upload" in res.notes
@@ -120,7 +120,7 @@ def test_replay_of_a_path_json_flight_with_the_upload_in_the_log(scene, tmp_path
     assert rep["waypoints"][-1]["planned_map"] == pytest.approx(plan["waypoints"][-1], abs=0.01)
     assert (tmp_path / "out" / "report.png").stat().st_size > 20_000
     # a threshold below the 0.1 m offset fails
-    res = replay_tlog(tmp_path / "f.tlog", tmp_path / "path.json", max_xte=0.05)
+    res = replay_tlog(tmp_path / "f.tlog", tmp_path / "path.json", thresholds=Thresholds(max_xte=0.05))
     assert not res.passed and "exceeds 0.05 m" in res.failures[0]
 
 
@@ -139,7 +139,7 @@ def test_replay_without_upload_in_log_uses_the_plan(scene, tmp_path):
     mission = build_mission(plan, Profile(), HOME, map=sc.map)
     write_flight(tmp_path / "f.tlog", mission, offset=0.2, upload=False)
     (tmp_path / "path.json").write_text(json.dumps(plan))
-    res = replay_tlog(tmp_path / "f.tlog", tmp_path / "path.json", max_xte=0.5)
+    res = replay_tlog(tmp_path / "f.tlog", tmp_path / "path.json", thresholds=Thresholds(max_xte=0.5))
     assert res.passed and res.report["cross_track"]["max_m"] == pytest.approx(0.2, abs=0.01)
     assert res.report["window"]["last_waypoint_reached"]
 
