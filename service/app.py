@@ -21,13 +21,13 @@ from flight import errors as fe
 from mapping import Map, MapError
 from planner import RouteProblem
 from planner.errors import PlanError
-from service import __version__, problems
+from service import __version__, problem_details
 from service.dependencies import AUTH
 from service.diskspace import DataDisk, DiskFull
 from service.jobs import JobManager
 from service.maps import MapRegistry, TooManyCells
 from service.middleware import GuardMiddleware
-from service.problems import MEDIA_TYPE
+from service.problem_details import MEDIA_TYPE
 from service.routers import flights, health, plans, replays, ui, vehicles, views
 from service.routers import maps as maps_router
 from service.settings import Settings
@@ -89,12 +89,12 @@ def create_app(settings: Settings | None = None, *, start_jobs: bool = True) -> 
     app.state.settings = settings
 
     for cls, code in _error_classes():
-        app.add_exception_handler(cls, problems.domain_handler(code))
+        app.add_exception_handler(cls, problem_details.domain_handler(code))
     # Starlette types a handler's exception as Exception; each of these takes the class it is registered for
-    app.add_exception_handler(RequestValidationError, cast(HTTPExceptionHandler, problems.validation_handler))
-    app.add_exception_handler(StarletteHTTPException, cast(HTTPExceptionHandler, problems.http_handler))
-    app.add_exception_handler(OSError, cast(HTTPExceptionHandler, problems.os_error_handler))
-    app.add_exception_handler(Exception, problems.unexpected_handler)
+    app.add_exception_handler(RequestValidationError, cast(HTTPExceptionHandler, problem_details.validation_handler))
+    app.add_exception_handler(StarletteHTTPException, cast(HTTPExceptionHandler, problem_details.http_handler))
+    app.add_exception_handler(OSError, cast(HTTPExceptionHandler, problem_details.os_error_handler))
+    app.add_exception_handler(Exception, problem_details.unexpected_handler)
     for r in (health, maps_router, plans, flights, replays):
         app.include_router(r.router)
     app.include_router(vehicles.router, dependencies=AUTH)

@@ -32,7 +32,7 @@ from collections import Counter
 from fastapi import HTTPException
 
 from service.diskspace import DiskFull
-from service.problems import MEDIA_TYPE, problem_body
+from service.problem_details import MEDIA_TYPE, problem_body
 
 PUBLIC_PREFIXES = ("/health", "/docs", "/redoc", "/openapi.json", "/static", "/ui/", "/favicon.ico")  # /ui/: page assets
 UPLOAD_ROUTES = {("POST", "/maps"), ("POST", "/replays")}

@@ -308,7 +308,7 @@ class Health(BaseModel):
                                                      "(false when CORRIDOR_PUBLIC_READS opens them)")
 
 
-from service.problems import Problem, responses  # noqa: E402
+from service.problem_details import Problem, responses  # noqa: E402
 
 ErrorOut = Problem
 ERRORS = responses(400, 401, 404, 408, 409, 413, 422, 507)

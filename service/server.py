@@ -72,7 +72,7 @@ def guarded_protocol(header_timeout_s: float) -> type:
 
 async def overloaded(scope, receive, send) -> None:  # noqa: ARG001 (an ASGI app's signature)
     """The answer past ``limit_concurrency``: 503 problem+json, try again shortly."""
-    from service.problems import MEDIA_TYPE, problem_body
+    from service.problem_details import MEDIA_TYPE, problem_body
 
     body = json.dumps(problem_body(503, "the server is at its connection limit (limit_concurrency); retry shortly",
                                    scope.get("path"))).encode()

@@ -405,7 +405,7 @@ def test_an_unexpected_500_keeps_the_connection_open(tmp_path):
     import uvicorn
     from fastapi import FastAPI
 
-    from service import problems
+    from service import problem_details
     from service.app import _add_guards
     from service.settings import Settings
     from service.testing import free_port
@@ -420,7 +420,7 @@ def test_an_unexpected_500_keeps_the_connection_open(tmp_path):
     def fine():
         return {"ok": True}
 
-    app.add_exception_handler(Exception, problems.unexpected_handler)
+    app.add_exception_handler(Exception, problem_details.unexpected_handler)
     _add_guards(app, Settings(api_token="t", data_dir=tmp_path))
     srv = uvicorn.Server(uvicorn.Config(app, host="127.0.0.1", port=free_port(), log_level="critical"))
     th = threading.Thread(target=srv.run, daemon=True)

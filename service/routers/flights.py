@@ -16,7 +16,7 @@ from fastapi.responses import FileResponse, JSONResponse, StreamingResponse
 
 from planner.result import json_safe
 from service.dependencies import AUTH, JobsDep, MapsDep, SettingsDep, StoreDep
-from service.problems import MEDIA_TYPE, problem_body
+from service.problem_details import MEDIA_TYPE, problem_body
 from service.schemas import ERRORS, FlightAccepted, FlightList, FlightOut, FlightRequest, LowClearancePlace
 from service.store import ACTIVE, Status, new_id
 

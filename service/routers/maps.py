@@ -9,7 +9,7 @@ from fastapi.concurrency import run_in_threadpool
 
 from service.dependencies import AUTH, JobsDep, MapsDep, SettingsDep, StoreDep
 from service.maps import build_boxes_map, build_points_map
-from service.problems import responses
+from service.problem_details import responses
 from service.schemas import ERRORS, MAX_RESOLUTION_M, MIN_RESOLUTION_M, BoxesMapRequest, MapInfo, MapList, VoxelsOut
 from service.store import new_id
 from service.uploads import FORMATS, PointsUpload, read_map_request

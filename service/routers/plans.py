@@ -11,7 +11,7 @@ from fastapi import APIRouter, HTTPException, Query, Request, Response
 
 from service.dependencies import AUTH, JobsDep, MapsDep, SettingsDep, StoreDep
 from service.plan_requests import accept_plan
-from service.problems import responses
+from service.problem_details import responses
 from service.schemas import ERRORS, PlanAccepted, PlanList, PlanOut, PlanRequest, PlanSpec
 from service.store import TERMINAL, Status
 

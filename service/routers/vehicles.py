@@ -4,7 +4,7 @@ from __future__ import annotations
 from fastapi import APIRouter, Depends
 
 from service.dependencies import get_jobs, get_settings
-from service.problems import responses
+from service.problem_details import responses
 from service.schemas import VehicleList, VehicleOut
 
 router = APIRouter(prefix="/vehicles", tags=["vehicles"])

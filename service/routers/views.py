@@ -322,7 +322,7 @@ def _decimated(full: SeriesOut, max_points: int) -> SeriesOut:
 def _note(what: str, exc: Exception, d: Path) -> str:
     """A message about the flight's files that names them by their base name, never the
     server's folders."""
-    from service.problems import scrub
+    from service.problem_details import scrub
 
     return scrub(f"{what}: {exc}".replace(str(d) + "/", "").replace(str(d), "the flight's folder"))
 
