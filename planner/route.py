@@ -14,7 +14,7 @@ costs plus the running leg's best). Through ``leg_map`` they run as each leg's r
 straight chords (scored like any path, usually infeasible).
 
 Initialisation (``init``): ``"seeded"`` (the default, what ``corridor plan`` and the service
-run) computes every leg's grid reference path (``planner.lower_bound``) and gives it, with
+run) computes every leg's grid reference path (``planner.reference``) and gives it, with
 the straight chord where that keeps the UAV radius, to the algorithm as seeds
 (``planner.seeding``): they are scored first and join the initial population, so no leg can
 end worse than its seeds. After the legs, each leg's seeds are tried in place of its result
@@ -35,11 +35,11 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from planner.algorithms import ALGORITHMS, get_algorithm
-from planner.algorithms.base import MIN_POPULATION, AlgorithmResult, check_run_args
+from planner.algorithms import get_algorithm, min_population
+from planner.algorithms.base import AlgorithmResult, check_run_args
 from planner.errors import PlanError
-from planner.lower_bound import LegReference, cached_reference_paths, remember_reference_paths, sparse_leg_reference
 from planner.problem import LegProblem, RouteProblem
+from planner.reference import ReferenceCache
 from planner.refine import refine_leg
 from planner.result import PlanResult
 from planner.safety import low_clearance_places
@@ -72,11 +72,8 @@ def solve_leg(task: LegTask, callback=None) -> AlgorithmResult:
     """Run ``task.algorithm`` on one leg with the leg's own generator."""
     run = get_algorithm(task.algorithm)
     rng = np.random.Generator(np.random.PCG64(task.seed))
-    if task.seeds is None and task.stall is None:
-        res = run(task.leg, task.population, task.iterations, rng, task.params, callback)
-    else:
-        res = run(task.leg, task.population, task.iterations, rng, task.params, callback, seeds=task.seeds,
-                  stall=task.stall)
+    res = run(task.leg, task.population, task.iterations, rng, task.params, callback, seeds=task.seeds,
+              stall=task.stall)
     return refined(task.leg, res) if task.refine and not res.stopped else res
 
 
@@ -94,17 +91,11 @@ def refined(leg: LegProblem, res: AlgorithmResult) -> AlgorithmResult:
     return res
 
 
-def route_seeds(problem: RouteProblem) -> list[np.ndarray]:
+def route_seeds(problem: RouteProblem, references: ReferenceCache) -> list[np.ndarray]:
     """Per leg, (K, N, 3) seed paths: the grid reference path resampled, the chord if clear. The
     reference keeps the larger of l and the required clearance (a plan for flight), so the seeds
     already keep what the plan must keep wherever the corridor has room."""
-    keep = max(problem.safety_distance, problem.required_clearance or 0.0)
-    if getattr(problem, "sparse", False):  # the legs' own regions (no whole-map grid), cached
-
-        refs = [sparse_leg_reference(leg, keep, problem.uav_radius) for leg in problem.legs]
-        remember_reference_paths(problem.map, problem.fixed_points, keep, problem.uav_radius, refs)
-    else:
-        refs = cached_reference_paths(problem.map, problem.fixed_points, keep, problem.uav_radius)
+    refs = references.at(max(problem.safety_distance, problem.required_clearance or 0.0))
     return [leg_seeds(leg, ref.path if ref.length is not None else None) for leg, ref in zip(problem.legs, refs, strict=True)]
 
 
@@ -117,7 +108,7 @@ class RoutePlan:
 
     tasks: list[LegTask]
     seed_paths: list[np.ndarray | None]
-    references: list[LegReference] | None  # the lower bound's reference paths (None: not asked)
+    references: list | None  # the lower bound's reference paths (LegReference; None: not asked)
     algorithm: str
     population: int
     iterations: int
@@ -133,53 +124,37 @@ def plan_route(problem: RouteProblem, algorithm: str = "gspsode", population: in
                iterations: int = 100, seed: int = 0, progress: Callable[[float, float], None] | None = None,
                should_stop: Callable[[], bool] | None = None, leg_map=None, params: dict | None = None,
                lower_bound: bool = True, init: str = "seeded", stall: int | None | str = None,
-               refine: bool | str = "auto") -> PlanResult:
+               refine: bool | str = "auto", references: ReferenceCache | None = None) -> PlanResult:
     """Plan the route: one optimisation per leg, joined. ``lower_bound=False`` skips reporting
-    the grid reference length (``planner.lower_bound``); ``init`` see the module docstring
+    the grid reference length (``planner.reference``); ``init`` see the module docstring
     (``"seeded"`` computes the reference paths anyway, as seeds). ``stall``: end a leg after
     this many iterations without improvement (None, the default: the whole budget, which the
     service's clients ask for explicitly); ``"auto"``: ``SEEDED_STALL`` when seeded, else None
     (what ``corridor plan`` runs). ``refine``: polish each leg's best path on the smooth cost
     (``planner.refine``, the product's addition to the paper's algorithm); ``"auto"``: when
-    seeded and not ``grid`` (the paper's random protocol stays the paper's).
+    seeded and not ``grid`` (the paper's random protocol stays the paper's). ``references``: the
+    problem's reference paths to share with other calls on it (default: computed for this call).
 
     The three steps (``prepare_route``, the legs, ``finish_route``) are public so that a caller
     can run each where it likes (the service runs all three on its worker pool)."""
     prep = prepare_route(problem, algorithm, population, iterations, seed, params=params, lower_bound=lower_bound,
-                         init=init, stall=stall, refine=refine)
+                         init=init, stall=stall, refine=refine, references=references)
     t0 = time.perf_counter()
-    n = len(prep.tasks)
     if leg_map is None:
-        results: list[AlgorithmResult | None] = [None] * n
-        stopped = False
-        done_cost = 0.0
-        for k, task in enumerate(prep.tasks):
-            if should_stop is not None and should_stop():
-                stopped = True
-                break
-
-            def cb(it, best, k=k, base=done_cost):
-                if progress is not None:
-                    progress((k + it / prep.iterations) / n, base + best)
-                return bool(should_stop()) if should_stop is not None else False
-
-            results[k] = res = solve_leg(task, cb)
-            done_cost += res.best_cost
-            if res.stopped:
-                stopped = True
-                break
+        results, stopped = _run_serially(prep.tasks, prep.iterations, progress, should_stop)
     else:
-        results, stopped = collect_legs(leg_map(solve_leg, prep.tasks), n, progress, should_stop)
+        results, stopped = collect_legs(leg_map(solve_leg, prep.tasks), len(prep.tasks), progress, should_stop)
     return finish_route(problem, prep, results, stopped, legs_s=time.perf_counter() - t0)
 
 
 def prepare_route(problem: RouteProblem, algorithm: str = "gspsode", population: int = 100, iterations: int = 100,
                   seed: int = 0, *, params: dict | None = None, lower_bound: bool = True, init: str = "seeded",
-                  stall: int | None | str = None, refine: bool | str = "auto") -> RoutePlan:
+                  stall: int | None | str = None, refine: bool | str = "auto",
+                  references: ReferenceCache | None = None) -> RoutePlan:
     """The arguments checked, the seeds searched (``route_seeds``) and the legs' tasks made; with
-    ``lower_bound``, the lower bound's reference paths too (the seeds' search at the same
-    clearance is the same one: ``planner.lower_bound``'s cache), so that ``finish_route`` needs
-    no search of its own, in whichever process it runs."""
+    ``lower_bound``, the lower bound's reference paths too (the seeds' search is the same one
+    when the plan keeps no more than the safety distance), so that ``finish_route`` needs no
+    search of its own, in whichever process it runs."""
     if not isinstance(problem, RouteProblem):
         raise PlanError(f"problem must be a RouteProblem, got {type(problem).__name__}")
     get_algorithm(algorithm)  # unknown names fail before any work
@@ -188,40 +163,30 @@ def prepare_route(problem: RouteProblem, algorithm: str = "gspsode", population:
         raise PlanError(f"init must be one of {', '.join(INITS)}, got {init!r}")
     if algorithm == "grid":
         init = "seeded"  # the grid plan is the seed
-    min_pop = min_population(algorithm)
-    population, iterations = check_run_args(population, iterations, min_pop)
+    population, iterations = check_run_args(population, iterations, min_population(algorithm))
     if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)) or seed < 0:
         raise PlanError(f"seed must be an integer >= 0, got {seed!r}")
     if params is not None and not isinstance(params, dict):
         raise PlanError(f"params must be a dict of algorithm parameters, got {type(params).__name__}")
+    if references is None:
+        references = ReferenceCache(problem)
+    elif references.problem is not problem:
+        raise PlanError("references must be the reference cache of the problem being planned")
     t0 = time.perf_counter()
-    leg_seed_paths: list[np.ndarray | None] = list(route_seeds(problem)) if init == "seeded" else [None] * problem.n_legs
+    leg_seed_paths: list[np.ndarray | None] = list(route_seeds(problem, references)) if init == "seeded" else [None] * problem.n_legs
     seeds = np.random.SeedSequence(int(seed)).spawn(problem.n_legs)
     stall_n: int | None = (SEEDED_STALL if init == "seeded" else None) if stall == "auto" else stall  # type: ignore[assignment]
     do_refine = (init == "seeded" and algorithm != "grid") if refine == "auto" else bool(refine)
     tasks = [LegTask(leg, algorithm, population, iterations, s, params, sp, stall_n, do_refine)
              for leg, s, sp in zip(problem.legs, seeds, leg_seed_paths, strict=True)]
     prepare_s = time.perf_counter() - t0
-    refs = _lower_bound_references(problem) if lower_bound else None  # not part of wall_s
+    # the legs' reference paths at the safety distance, whose lengths are the reported bound; the
+    # result keeps them (what /plans/{id}/reference serves); the seeds' are the same search when
+    # the plan keeps no more than the safety distance (not part of wall_s)
+    refs = list(references.at(problem.safety_distance)) if lower_bound else None
     return RoutePlan(tasks=tasks, seed_paths=leg_seed_paths, references=refs, algorithm=algorithm,
                      population=population, iterations=iterations, seed=int(seed), params=params, init=init,
                      stall=stall_n, refine=do_refine, prepare_s=prepare_s)
-
-
-def collect_legs(results, n: int, progress: Callable[[float, float], None] | None = None,
-                 should_stop: Callable[[], bool] | None = None) -> tuple[list[AlgorithmResult | None], bool]:
-    """The legs' results as they arrive (in leg order, from a ``leg_map``), ``progress`` after
-    each; stops early (the rest None, ``stopped`` True) when ``should_stop`` says so."""
-    out: list[AlgorithmResult | None] = [None] * n
-    done_cost = 0.0
-    for k, lr in enumerate(results):
-        out[k] = lr
-        done_cost += lr.best_cost
-        if progress is not None:
-            progress((k + 1) / n, done_cost)
-        if should_stop is not None and should_stop() and k + 1 < n:
-            return out, True
-    return out, False
 
 
 def finish_route(problem: RouteProblem, prep: RoutePlan, results: list[AlgorithmResult | None], stopped: bool,
@@ -232,20 +197,8 @@ def finish_route(problem: RouteProblem, prep: RoutePlan, results: list[Algorithm
     time (part of ``wall_s``)."""
     t0 = time.perf_counter()
     algorithm, init = prep.algorithm, prep.init
-    leg_w: list[np.ndarray] = []
-    legs_info: list[dict] = []
-    for leg, r in zip(problem.legs, results, strict=True):
-        if r is None:
-            w = leg.straight_line()
-            c = float(leg.evaluate(w[None])[0])
-            legs_info.append({"cost": c, "evaluations": 0, "wall_s": 0.0, "ran": False})
-        else:
-            w = r.best_w
-            legs_info.append({"cost": r.best_cost, "evaluations": r.evaluations, "wall_s": r.wall_s,
-                              "ran": True, "stopped": r.stopped, "iterations": len(r.curve),
-                              "message": r.message, "seed_evaluations": int(r.extra.get("seed_evaluations", 0)),
-                              "seed_costs": None if r.extra.get("seed_costs") is None else list(r.extra["seed_costs"])})
-        leg_w.append(w)
+    leg_w = [leg.straight_line() if r is None else r.best_w for leg, r in zip(problem.legs, results, strict=True)]
+    legs_info = [_leg_info(leg, w, r) for leg, w, r in zip(problem.legs, leg_w, results, strict=True)]
     if init == "seeded" and algorithm != "grid":
         leg_w, replaced = _keep_seeds_that_lower_the_joined_cost(problem, leg_w, prep.seed_paths, results)
         for i in replaced:
@@ -278,13 +231,55 @@ def finish_route(problem: RouteProblem, prep: RoutePlan, results: list[Algorithm
                   "stall": prep.stall, "refine": prep.refine}, required_clearance=req, low_clearance=places)
 
 
-def min_population(algorithm: str) -> int:
-    """The smallest population ``algorithm`` accepts (its module's ``MIN_POPULATION``, else
-    ``planner.algorithms.base.MIN_POPULATION``)."""
-    import importlib
+def _run_serially(tasks: list[LegTask], iterations: int, progress: Callable[[float, float], None] | None,
+                  should_stop: Callable[[], bool] | None) -> tuple[list[AlgorithmResult | None], bool]:
+    """The legs one after the other here, reporting and checking for a stop after every
+    iteration; (results, stopped), None for the legs that did not run."""
+    n = len(tasks)
+    results: list[AlgorithmResult | None] = [None] * n
+    done_cost = 0.0
+    for k, task in enumerate(tasks):
+        if should_stop is not None and should_stop():
+            return results, True
 
-    module = importlib.import_module(ALGORITHMS[algorithm].split(":")[0])
-    return int(getattr(module, "MIN_POPULATION", MIN_POPULATION))
+        def cb(it, best, k=k, base=done_cost):
+            if progress is not None:
+                progress((k + it / iterations) / n, base + best)
+            return bool(should_stop()) if should_stop is not None else False
+
+        results[k] = res = solve_leg(task, cb)
+        done_cost += res.best_cost
+        if res.stopped:
+            return results, True
+    return results, False
+
+
+def collect_legs(results, n: int, progress: Callable[[float, float], None] | None = None,
+                 should_stop: Callable[[], bool] | None = None) -> tuple[list[AlgorithmResult | None], bool]:
+    """The legs' results as they arrive from a ``leg_map`` (in leg order; workers cannot call
+    back: progress and the stop check run as each leg's result arrives); (results, stopped),
+    None for the legs not collected."""
+    out: list[AlgorithmResult | None] = [None] * n
+    done_cost = 0.0
+    for k, lr in enumerate(results):
+        out[k] = lr
+        done_cost += lr.best_cost
+        if progress is not None:
+            progress((k + 1) / n, done_cost)
+        if should_stop is not None and should_stop() and k + 1 < n:
+            return out, True
+    return out, False
+
+
+def _leg_info(leg: LegProblem, w: np.ndarray, r: AlgorithmResult | None) -> dict:
+    """A leg's entry of ``PlanResult.legs``: its cost and how its run went (``ran=False`` and the
+    chord's cost for a leg that did not run)."""
+    if r is None:
+        return {"cost": float(leg.evaluate(w[None])[0]), "evaluations": 0, "wall_s": 0.0, "ran": False}
+    return {"cost": r.best_cost, "evaluations": r.evaluations, "wall_s": r.wall_s,
+            "ran": True, "stopped": r.stopped, "iterations": len(r.curve),
+            "message": r.message, "seed_evaluations": int(r.extra.get("seed_evaluations", 0)),
+            "seed_costs": None if r.extra.get("seed_costs") is None else list(r.extra["seed_costs"])}
 
 
 def _keep_seeds_that_lower_the_joined_cost(problem: RouteProblem, leg_w: list[np.ndarray],
@@ -313,10 +308,3 @@ def _sum_curves(curves: list[list[float]]) -> list[float]:
     early keeps its last value)."""
     m = max(len(c) for c in curves)
     return [float(sum(c[min(i, len(c) - 1)] for c in curves)) for i in range(m)]
-
-
-def _lower_bound_references(problem: RouteProblem) -> list[LegReference]:
-    """The legs' reference paths at the safety distance, whose lengths are the lower bound; the
-    result keeps them (what ``/plans/{id}/reference`` serves). The seeds' search at the same
-    clearance is the same one (``planner.lower_bound``'s cache)."""
-    return cached_reference_paths(problem.map, problem.fixed_points, problem.safety_distance, problem.uav_radius)

@@ -1,4 +1,4 @@
-"""``grid``: the leg's grid reference path (``planner.lower_bound``) as the plan, not optimised.
+"""``grid``: the leg's grid reference path (``planner.reference``) as the plan, not optimised.
 
 It runs on the seeds ``plan_route`` hands every algorithm when ``init="seeded"`` (the first
 seed is the reference path resampled to N waypoints, ``planner.seeding``): one evaluation,
@@ -11,9 +11,6 @@ from __future__ import annotations
 import numpy as np
 
 from planner.algorithms.base import AlgorithmResult, Tracker
-
-#: the grid path ignores the population; any size is accepted
-MIN_POPULATION = 1
 
 
 def run(problem, population: int, iterations: int, rng: np.random.Generator,  # noqa: ARG001 (the algorithms' run signature)
