@@ -3,7 +3,6 @@ own data folder): maps, plans, missions, cancellation, auth, and a 4xx for each 
 from __future__ import annotations
 
 import json
-import time
 
 import httpx
 import numpy as np
@@ -155,7 +154,6 @@ def test_events_stream_ends_with_the_final_status(server, c):
 def test_cancel_running_and_queued_plans(server, c):
     ids = [c.post("/plans", json=BIG).json()["id"] for _ in range(3)]  # 2 drivers busy, 1 queued
     server.wait_plan(ids[0], until=("running",), timeout=30)
-    t0 = time.time()
     r = c.delete(f"/plans/{ids[2]}")
     assert r.status_code == 200
     assert c.get(f"/plans/{ids[2]}").json()["status"] == "cancelled"  # a queued plan: at once
@@ -163,8 +161,8 @@ def test_cancel_running_and_queued_plans(server, c):
         assert c.delete(f"/plans/{pid}").status_code == 200
     for pid in ids[:2]:
         d = server.wait_plan(pid, timeout=30)
-        assert d["status"] == "cancelled", d
-    assert time.time() - t0 < 45  # stopped at the next iteration, not after 5000 of them (minutes; generous: loaded 2 cores)
+        # stopped where it was: its progress (iterations run / 5000) is a small share, not the end
+        assert d["status"] == "cancelled" and d["progress"] < 0.5, d
     assert c.delete(f"/plans/{ids[0]}").status_code == 409  # already cancelled
     # the workers are free again: a new plan runs to the end
     d = server.wait_plan(c.post("/plans", json={"map_id": "scene1", **SMALL}).json()["id"])
