@@ -6,8 +6,11 @@ pool). One client polls ``GET /health`` every ``--health-every`` seconds from be
 submission until ``--after`` seconds after the last; another submits ``--plans`` plans of
 ``--scene`` (default ``corridor1km``, the 1 km sparse corridor) one after another. ``POST /plans``
 validates the request against the map (points inside, connected, clear where the map has a
-whole-map field) without building the legs' regions; the job builds the route problem once.
-Latency is measured on the client (send to parsed body) on this machine's shared 2 cores.
+whole-map field) without building the legs' regions; the job builds the route problem once, on
+a worker process, not in the API process (``service.plan_runner``).
+Latency is measured on the client (send to parsed body), after one unmeasured request per
+client (its connection and first-time imports); the load average before and after is
+printed with the figures (the machine is shared).
 
     .venv/bin/python benchmarks/bench_plan_submit.py                     # 3 corridor1km plans
     .venv/bin/python benchmarks/bench_plan_submit.py --scene scene3 --plans 5
@@ -48,6 +51,8 @@ async def _run(srv: ServerProcess, args) -> dict:
     stop = asyncio.Event()
     async with httpx.AsyncClient(base_url=srv.base, headers=srv.auth, timeout=120) as hc, \
             httpx.AsyncClient(base_url=srv.base, headers=srv.auth, timeout=120) as pc:
+        for c in (hc, pc):  # each client's first request (connecting, the client's first-time imports): not measured
+            (await c.get("/health")).raise_for_status()
         poll = asyncio.create_task(_health(hc, args.health_every, stop, lat, errors))
         await asyncio.sleep(1.0)  # a baseline before the first submission
         posts, ids = [], []
@@ -84,7 +89,9 @@ def main(argv=None) -> int:
     ap.add_argument("--json", action="store_true")
     args = ap.parse_args(argv)
     with ServerProcess(workers=args.workers, env={"CORRIDOR_SCENES": json.dumps([args.scene])}) as srv:
+        load_before = os.getloadavg()
         out = asyncio.run(_run(srv, args))
+    out["load_average"] = [round(v, 2) for v in (*load_before, *os.getloadavg())]
     if args.json:
         print(json.dumps(out))
     else:
@@ -92,6 +99,8 @@ def main(argv=None) -> int:
               f"(max {out['post_max_ms']:.1f} ms)")
         print(f"GET /health over {out['window_s']:.1f} s: {out['health_requests']} requests, p50 {out['health_p50_ms']:.1f} ms, "
               f"p99 {out['health_p99_ms']:.1f} ms, max {out['health_max_ms']:.1f} ms, {out['health_errors']} errors")
+        la = out["load_average"]
+        print(f"load average (1, 5, 15 min) before {la[0]:.2f} {la[1]:.2f} {la[2]:.2f}, after {la[3]:.2f} {la[4]:.2f} {la[5]:.2f}")
     return 0
 
 
