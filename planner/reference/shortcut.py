@@ -64,8 +64,10 @@ def relax_corners(m: ClearanceSource, path: np.ndarray, thr: float, sweeps: int 
             new = np.linalg.norm(cand - prev, axis=2) + np.linalg.norm(nxt - cand, axis=2)
             A, K = new.shape
             flat = cand.reshape(-1, 3)
-            mc1 = segment_min_clearance(m, np.tile(prev, (A, 1)), flat).reshape(A, K)
-            mc2 = segment_min_clearance(m, flat, np.tile(nxt, (A, 1))).reshape(A, K)
+            # both adjacent segments of every candidate in one query (one clearance read)
+            mc = segment_min_clearance(m, np.concatenate([np.tile(prev, (A, 1)), flat]),
+                                       np.concatenate([flat, np.tile(nxt, (A, 1))]))
+            mc1, mc2 = mc[:A * K].reshape(A, K), mc[A * K:].reshape(A, K)
             ok = (mc1 >= thr) & (mc2 >= thr) & (new < old - 1e-9)
             has = ok.any(axis=0)
             if has.any():
