@@ -19,19 +19,17 @@ from __future__ import annotations
 
 import gzip
 import re
-import shutil
-import tempfile
 from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
-from pymavlink import mavutil
 from pymavlink.dialects.v20 import common as mavlink
 
 from flight.errors import TlogError
 from flight.geo import GeoPoint, MapProjection, ned_to_enu
 from flight.mission_items import MAV_CMD_NAV_LAND, MAV_CMD_NAV_WAYPOINT, normalize_items
 from flight.sim.vocabulary import MODE_AUTO, SUB_LAND, SUB_RTL
+from flight.tlog_frames import Decoder, FrameWalk, type_name
 from flight.track import Track
 from flight.truth import MSG_NAME as TRUTH_MSG
 from flight.truth import global_track, truth_sample, truth_track
@@ -44,6 +42,15 @@ PX4_SUB_AUTO_LAND, PX4_SUB_AUTO_RTL = SUB_LAND, SUB_RTL
 #: heartbeat types of peers that are not the vehicle (GCS, onboard controller, gimbal, ADSB)
 NOT_A_VEHICLE = (mavlink.MAV_TYPE_GCS, mavlink.MAV_TYPE_ONBOARD_CONTROLLER, mavlink.MAV_TYPE_GIMBAL,
                  mavlink.MAV_TYPE_ADSB)
+
+# the fields read straight from the payload of the messages logged by the thousand (wire order)
+LPN_FIELDS = ("x", "y", "z", "vx", "vy", "vz")
+GPI_FIELDS = ("lat", "lon", "relative_alt", "vx", "vy", "vz")
+TRUTH_FIELDS = ("lat", "lon", "alt")
+HEARTBEAT_KIND = ("type", "autopilot")
+#: the vehicle's other messages the reader uses, decoded whole (``_collect_event``)
+EVENT_TYPES = frozenset(("HEARTBEAT", "STATUSTEXT", "HOME_POSITION", "GPS_GLOBAL_ORIGIN", "MISSION_CURRENT",
+                         "MISSION_ITEM_REACHED", "EXTENDED_SYS_STATE", "COMMAND_ACK"))
 
 
 @dataclass
@@ -73,19 +80,20 @@ def _geo_from_msg(msg) -> GeoPoint:
 def vehicle_id(path: str | Path) -> tuple[int, int]:
     """(system, component) of the first autopilot heartbeat in a tlog: PX4 SITL instance i is
     system i + 1, so the id cannot be assumed. (1, 1) when no autopilot heartbeat is found."""
-
-    conn = mavutil.mavlink_connection(str(path), robust_parsing=True)
     try:
-        while True:
-            msg = conn.recv_match(type="HEARTBEAT")
-            if msg is None:
-                return 1, 1
-            if msg.autopilot != mavutil.mavlink.MAV_AUTOPILOT_INVALID and msg.type not in NOT_A_VEHICLE:
-                return msg.get_srcSystem(), msg.get_srcComponent()
-    except Exception:
+        return _vehicle_id(_read_bytes(Path(path)))
+    except TlogError:
         return 1, 1
-    finally:
-        conn.close()
+
+
+def _vehicle_id(data: bytes) -> tuple[int, int]:
+    decoder = Decoder(data)
+    for f in FrameWalk(data):
+        if f.msgid == mavlink.MAVLINK_MSG_ID_HEARTBEAT:
+            typ, autopilot = decoder.fields(f, HEARTBEAT_KIND)
+            if autopilot != mavlink.MAV_AUTOPILOT_INVALID and typ not in NOT_A_VEHICLE:
+                return f.system, f.component
+    return 1, 1
 
 
 @dataclass
@@ -119,57 +127,63 @@ def read_tlog(path: str | Path, *, system: int | None = None, component: int | N
     and the mission phase (the last NAV_WAYPOINT); without one, the first reached message and
     MISSION_CURRENT's ``total`` - 1 are used."""
     p = Path(path)
+    data = _read_bytes(p)
+    if system is None or component is None:
+        auto = _vehicle_id(data)
+        system, component = system or auto[0], component or auto[1]
+    streams = TlogStreams(p, system, component)
+    _scan(data, streams)
+    return _build(streams, items)
+
+
+def _read_bytes(p: Path) -> bytes:
+    """The log's bytes; a gzipped tlog (how the recorded flights are kept) unpacked in memory."""
     if not p.is_file():
         raise TlogError(f"{p}: no such tlog file")
     if p.stat().st_size < 16:
         raise TlogError(f"{p}: file is empty or too short to be a tlog")
-    if p.suffix == ".gz":
-        return _read_gzipped(p, system=system, component=component, items=items)
-    if system is None or component is None:
-        auto = vehicle_id(p)
-        system, component = system or auto[0], component or auto[1]
     try:
-        conn = mavutil.mavlink_connection(str(p), robust_parsing=True)
-    except Exception as exc:  # pymavlink raises plain Exceptions for unreadable files
-        raise TlogError(f"{p}: cannot open as a tlog: {exc}") from exc
-    streams = TlogStreams(p, system, component)
-    try:
-        _scan(conn, streams)
-    except Exception as exc:
-        raise TlogError(f"{p}: unreadable MAVLink data: {exc}") from exc
-    return _build(streams, items)
+        if p.suffix == ".gz":
+            with gzip.open(p, "rb") as f:
+                return f.read()
+        return p.read_bytes()
+    except (OSError, EOFError) as exc:
+        kind = "a readable gzip file" if p.suffix == ".gz" else "readable"
+        raise TlogError(f"{p}: not {kind}: {exc}") from exc
 
 
-def _scan(conn, s: TlogStreams) -> None:
-    """One pass over the file: the mission transfers of every peer, the vehicle's own messages
-    into ``s``. Untimed messages get the latest boot time seen before them."""
+def _scan(data: bytes, s: TlogStreams) -> None:
+    """One pass over the frames: the mission transfers of every peer, the vehicle's own messages
+    into ``s``. Untimed messages get the latest boot time seen before them. Only the messages
+    the report reads are decoded (``flight.tlog_frames``)."""
+    decoder = Decoder(data)
+    walk = FrameWalk(data)
     boot_ms = None  # latest vehicle boot time seen
-    while True:
-        msg = conn.recv_match()
-        if msg is None:
-            return
-        typ = msg.get_type()
+    vehicle = (s.system, s.component)
+    for f in walk:
+        typ = type_name(f.msgid)
         s.counts[typ] = s.counts.get(typ, 0) + 1
-        if typ == "BAD_DATA" or typ.startswith("UNKNOWN"):
+        if typ.startswith("UNKNOWN"):
             continue
-        src = (msg.get_srcSystem(), msg.get_srcComponent())
         if typ in ("MISSION_COUNT", "MISSION_ITEM_INT"):
-            _collect_mission(s.mission_sets, typ, msg, src == (s.system, s.component))
+            _collect_mission(s.mission_sets, typ, decoder.message(f), (f.system, f.component) == vehicle)
             continue
-        if src != (s.system, s.component):
+        if (f.system, f.component) != vehicle:
             continue
-        tb = getattr(msg, "time_boot_ms", None)
+        tb = decoder.boot_ms(f)
         if tb is not None:
             boot_ms = float(tb)
         if typ == "LOCAL_POSITION_NED":
-            s.lpn.append((float(tb), msg.x, msg.y, msg.z, msg.vx, msg.vy, msg.vz))
+            s.lpn.append((float(tb), *decoder.fields(f, LPN_FIELDS)))
         elif typ == "GLOBAL_POSITION_INT":
-            s.gpi.append((float(tb), msg.lat / 1e7, msg.lon / 1e7, msg.relative_alt / 1e3,
-                          msg.vx / 100, msg.vy / 100, msg.vz / 100))
+            lat, lon, rel, vx, vy, vz = decoder.fields(f, GPI_FIELDS)
+            s.gpi.append((float(tb), lat / 1e7, lon / 1e7, rel / 1e3, vx / 100, vy / 100, vz / 100))
         elif typ == TRUTH_MSG and boot_ms is not None:
-            s.truth.append(truth_sample(boot_ms, msg.lat, msg.lon, msg.alt))
-        elif boot_ms is not None:
-            _collect_event(s, typ, msg, boot_ms)
+            s.truth.append(truth_sample(boot_ms, *decoder.fields(f, TRUTH_FIELDS)))
+        elif boot_ms is not None and typ in EVENT_TYPES:
+            _collect_event(s, typ, decoder.message(f), boot_ms)
+    if walk.bad_records:
+        s.counts["BAD_DATA"] = walk.bad_records
 
 
 def _collect_event(s: TlogStreams, typ: str, msg, boot_ms: float) -> None:
@@ -192,19 +206,6 @@ def _collect_event(s: TlogStreams, typ: str, msg, boot_ms: float) -> None:
         s.landed.append((boot_ms, int(msg.landed_state)))
     elif typ == "COMMAND_ACK":
         s.acks.append((boot_ms, int(msg.command), int(msg.result)))
-
-
-def _read_gzipped(p: Path, **kw) -> TlogFlight:
-    """A gzipped tlog (how the recorded flights are kept): pymavlink reads plain files only."""
-
-    with tempfile.TemporaryDirectory() as d:
-        plain = Path(d) / p.with_suffix("").name
-        try:
-            with gzip.open(p, "rb") as src, open(plain, "wb") as dst:
-                shutil.copyfileobj(src, dst)
-        except (OSError, EOFError) as exc:
-            raise TlogError(f"{p}: not a readable gzip file: {exc}") from exc
-        return read_tlog(plain, **kw)
 
 
 @dataclass

@@ -1,0 +1,193 @@
+"""Split a telemetry log (``.tlog``) into MAVLink frames without decoding every message.
+
+A tlog is a sequence of records: an 8-byte big-endian host time stamp (µs) and one MAVLink 1 or
+2 frame. pymavlink's file reader decodes every frame in Python (header, X.25 checksum byte by
+byte, payload, message object): about 300 µs a message, 5-19 s for one recorded PX4 flight,
+most of it on messages the tracking report never reads (ATTITUDE, SERVO_OUTPUT_RAW, ...).
+This module walks the records with ``struct`` on the file's bytes, checks each frame's checksum
+in C (``binascii.crc_hqx`` on bit-reversed bytes is MAVLink's CRC-16/MCRF4XX) and hands back
+frames; the reader (``flight.tlog``) decodes only the messages it uses, with pymavlink's own
+message definitions.
+
+Damaged data: a record whose frame does not start with a MAVLink magic byte, runs past the end
+of the file or fails its checksum counts as bad data, and the walk moves on byte by byte until a
+record holds a frame of a known message with a good checksum (as pymavlink's robust parsing
+skips to the next good message). A last record cut short ends the walk (not bad data: a log
+being written, or copied while it was).
+"""
+from __future__ import annotations
+
+import binascii
+import re
+import struct
+from collections.abc import Iterator
+from dataclasses import dataclass
+
+# the dialect pymavlink's own log reader decodes with (``mavutil``'s default ``all``, MAVLink 2):
+# it knows PX4's and ArduPilot's messages beside common's, so their checksums are checked too
+from pymavlink.dialects.v20 import all as mavlink
+
+STAMP_LEN = 8  # the tlog's host time stamp before each frame
+MAGIC_V1, MAGIC_V2 = 0xFE, 0xFD
+HEADER_V1, HEADER_V2 = 6, 10
+SIGNATURE_LEN = 13  # MAVLink 2 signed frames (incompat flag 0x01)
+_SIGNED = 0x01
+
+# CRC-16/MCRF4XX is the bit-reflected CRC-CCITT: reflect each byte in, run the non-reflected
+# CRC (binascii.crc_hqx, in C), reflect the 16-bit result out; 0xFFFF is its own reflection
+_REVERSE8 = bytes(int(f"{i:08b}"[::-1], 2) for i in range(256))
+
+
+def x25_crc(data: bytes) -> int:
+    """MAVLink's frame checksum (X.25, CRC-16/MCRF4XX) of ``data``."""
+    c = binascii.crc_hqx(data.translate(_REVERSE8), 0xFFFF)
+    return _REVERSE8[c & 0xFF] << 8 | _REVERSE8[c >> 8]
+
+
+def type_name(msgid: int) -> str:
+    """The message's name as pymavlink's reader gives it (``UNKNOWN_<id>`` outside the dialect)."""
+    msgtype = mavlink.mavlink_map.get(msgid)
+    return msgtype.msgname if msgtype is not None else f"UNKNOWN_{msgid}"
+
+
+@dataclass(frozen=True, slots=True)
+class Frame:
+    """One MAVLink frame of a tlog: its header fields and where its bytes are."""
+
+    msgid: int
+    system: int
+    component: int
+    start: int  # offset of the magic byte in the log's bytes
+    payload_start: int
+    payload_end: int  # exclusive; a MAVLink 2 payload is sent with its trailing zeros cut
+    end: int  # exclusive, after checksum (and signature)
+
+
+@dataclass
+class FrameWalk:
+    """Frames of one log and how much of it was bad data."""
+
+    data: bytes
+    bad_records: int = 0
+
+    def __iter__(self) -> Iterator[Frame]:
+        data, n = self.data, len(self.data)
+        pos = 0
+        resyncing = False  # after a damaged record, until the next good frame
+        while pos + STAMP_LEN < n:
+            frame = _frame_at(data, pos + STAMP_LEN, n)
+            if frame is None or (resyncing and frame.msgid not in mavlink.mavlink_map):
+                # after damage only a known message's good checksum proves a frame; a damaged
+                # last record (cut short) ends the walk without counting as bad data
+                resyncing = True
+                pos += 1
+                continue
+            if resyncing:
+                self.bad_records += 1
+                resyncing = False
+            yield frame
+            pos = frame.end
+
+
+def _frame_at(data: bytes, i: int, n: int) -> Frame | None:
+    """The frame whose magic byte is at ``i``, or None when there is none or it is damaged."""
+    magic = data[i]
+    if magic == MAGIC_V2:
+        if i + HEADER_V2 + 2 > n:
+            return None
+        length, incompat = data[i + 1], data[i + 2]
+        system, component = data[i + 5], data[i + 6]
+        msgid = data[i + 7] | data[i + 8] << 8 | data[i + 9] << 16
+        p0 = i + HEADER_V2
+        sig = SIGNATURE_LEN if incompat & _SIGNED else 0
+    elif magic == MAGIC_V1:
+        if i + HEADER_V1 + 2 > n:
+            return None
+        length, system, component, msgid = data[i + 1], data[i + 3], data[i + 4], data[i + 5]
+        p0 = i + HEADER_V1
+        sig = 0
+    else:
+        return None
+    p1 = p0 + length
+    end = p1 + 2 + sig
+    if end > n:
+        return None
+    msgtype = mavlink.mavlink_map.get(msgid)
+    if msgtype is not None:
+        crc = x25_crc(data[i + 1:p1] + bytes((msgtype.crc_extra,)))
+        if crc != data[p1] | data[p1 + 1] << 8:
+            return None
+    return Frame(msgid, system, component, i, p0, p1, end)
+
+
+class Decoder:
+    """Decodes chosen frames with pymavlink's message definitions: a whole message object
+    (``message``), or a few fields straight from the payload (``fields``, ``boot_ms``) for the
+    messages read by the thousand."""
+
+    def __init__(self, data: bytes) -> None:
+        self.data = data
+        self._mav = mavlink.MAVLink(None)
+        self._layouts: dict[tuple[int, tuple[str, ...]], struct.Struct | None] = {}
+        self._boot: dict[int, struct.Struct | None] = {}
+
+    def message(self, f: Frame) -> mavlink.MAVLink_message:
+        """pymavlink's message object for ``f`` (its checksum was checked by the walk)."""
+        return self._mav.decode(bytearray(self.data[f.start:f.end]))
+
+    def padded_payload(self, f: Frame, size: int) -> bytes:
+        """The payload with the trailing zeros MAVLink 2 leaves out restored."""
+        p = self.data[f.payload_start:f.payload_end]
+        return p + bytes(size - len(p)) if len(p) < size else p[:size]
+
+    def fields(self, f: Frame, names: tuple[str, ...]) -> tuple:
+        """The values of ``names`` (scalar fields) of ``f``'s message, as pymavlink gives them."""
+        key = (f.msgid, names)
+        if key not in self._layouts:
+            self._layouts[key] = _scalar_layout(f.msgid, names)
+        layout = self._layouts[key]
+        if layout is None:
+            msg = self.message(f)
+            return tuple(getattr(msg, k) for k in names)
+        return layout.unpack(self.padded_payload(f, layout.size))
+
+    def boot_ms(self, f: Frame) -> int | None:
+        """The message's ``time_boot_ms``, or None when its message has no such field."""
+        if f.msgid not in self._boot:
+            self._boot[f.msgid] = _scalar_layout(f.msgid, ("time_boot_ms",))
+        layout = self._boot[f.msgid]
+        if layout is None:
+            return None
+        return int(layout.unpack(self.padded_payload(f, layout.size))[0])
+
+
+_TOKEN = re.compile(r"(\d*)([a-zA-Z?])")
+
+
+def _scalar_layout(msgid: int, names: tuple[str, ...]) -> struct.Struct | None:
+    """A struct reading ``names`` (in that order) from the front of ``msgid``'s payload: pad
+    bytes over the fields between. None when the message is unknown, lacks one of the names, or
+    one of them is an array (decoded by pymavlink instead)."""
+    msgtype = mavlink.mavlink_map.get(msgid)
+    if msgtype is None:
+        return None
+    fmt = msgtype.unpacker.format
+    order, tokens = fmt[0], _TOKEN.findall(fmt[1:])
+    wire = list(msgtype.ordered_fieldnames)
+    if len(tokens) != len(wire) or any(k not in wire for k in names):
+        return None
+    offsets, pos = {}, 0
+    for name, (count, code) in zip(wire, tokens, strict=True):
+        size = struct.calcsize(order + (count or "") + code)
+        offsets[name] = (pos, count, code)
+        pos += size
+    out, at = [], 0
+    for off, count, code in sorted(offsets[k] for k in names):
+        if count:
+            return None
+        out.append(f"{off - at}x{code}" if off > at else code)
+        at = off + struct.calcsize(order + code)
+    ordered = sorted(names, key=lambda k: offsets[k][0])
+    if list(ordered) != list(names):
+        return None  # callers ask in wire order (every caller here does)
+    return struct.Struct(order + "".join(out))
