@@ -1,6 +1,6 @@
 """``corridor mission export PATH.json --format plan|wpl [--home LAT,LON,ALT]``: a planned path
 as a QGroundControl ``.plan`` or a ``QGC WPL 110`` file, with the same mission the service and
-``corridor fly`` build (``flight.build_mission`` with the corridor profile).
+``corridor fly`` build (``flight.mission.build_mission`` with the corridor profile).
 
 The home (where the mission is anchored): ``--home``; else the map's georeference when the map
 has one (the floor under the start point, and the map's own projection); else PX4 SITL's
@@ -39,8 +39,8 @@ def parse_home(text: str):
     """``LAT,LON[,ALT]`` -> GeoPoint, or a FlightFileError saying what is wrong."""
     import math
 
-    from flight import GeoPoint
     from flight.errors import FlightFileError
+    from flight.geo import GeoPoint
 
     parts = [s.strip() for s in text.split(",")]
     try:
@@ -63,7 +63,8 @@ def load_map(ref: str | None, doc: dict, base_dir: Path | None = None):
 
 def mission_for_path(doc: dict, home_arg: str | None, map_ref: str | None, profile, base_dir: Path | None = None):
     """(mission, where the home came from)."""
-    from flight import GeoPoint, build_mission
+    from flight.geo import GeoPoint
+    from flight.mission import build_mission
     from service.missions import DEFAULT_HOME, map_home
 
     m = load_map(map_ref, doc, base_dir)

@@ -1,5 +1,5 @@
 """``GET /plans/{id}/mission``: a finished plan as MAVLink mission items, a QGroundControl
-``.plan`` or WPL 110. The flight profile's fields are query parameters (``flight.Profile`` is
+``.plan`` or WPL 110. The flight profile's fields are query parameters (``flight.profile.Profile`` is
 the source of truth; its nested ``extra_params`` is left to ``POST /flights``)."""
 from __future__ import annotations
 
@@ -10,11 +10,11 @@ from fastapi import HTTPException
 from fastapi.responses import JSONResponse, PlainTextResponse
 from pydantic import BaseModel, ConfigDict, Field, create_model
 
-from flight import GeoPoint, Profile, build_mission
 from flight.files import export_plan, export_wpl
-from flight.geo import enu_to_geodetic
-from flight.mission import PlannedPath, floor_below
+from flight.geo import GeoPoint, enu_to_geodetic
+from flight.mission import PlannedPath, build_mission, floor_below
 from flight.mission_items import items_to_json
+from flight.profile import Profile
 from mapping.interface import CorridorMap
 
 MissionFormat = Literal["mavlink", "plan", "wpl"]

@@ -11,10 +11,10 @@ import numpy as np
 import pytest
 
 from cli.main import main
-from flight import GeoPoint, Profile, build_mission
 from flight.files import import_plan_with_mavsdk
-from flight.geo import enu_to_geodetic
-from flight.mission import floor_below
+from flight.geo import GeoPoint, enu_to_geodetic
+from flight.mission import build_mission, floor_below
+from flight.profile import Profile
 from tests.test_flight_files_plan import same_as_mavsdk
 
 

@@ -7,7 +7,6 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from flight import GeoPoint, Profile, build_mission, mission_from_items
 from flight.errors import FlightFileError
 from flight.files import (
     MissionFile,
@@ -18,7 +17,10 @@ from flight.files import (
     import_plan_with_mavsdk,
     import_wpl,
 )
+from flight.geo import GeoPoint
+from flight.mission import build_mission, mission_from_items
 from flight.mission_items import items_equal, normalize_items
+from flight.profile import Profile
 
 FLIGHTS = Path(__file__).resolve().parents[1] / "missions" / "flights" / "px4-sih"
 HOME = GeoPoint(47.3977434, 8.5455942, 489.378)

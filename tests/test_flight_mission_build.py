@@ -6,10 +6,11 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from flight import AnchorMismatch, GeoPoint, MissionError, Profile, ProfileError, build_mission, mission_from_items
-from flight.geo import enu_to_geodetic
-from flight.mission import PlannedPath, floor_below
+from flight.errors import AnchorMismatch, MissionError, ProfileError
+from flight.geo import GeoPoint, enu_to_geodetic
+from flight.mission import PlannedPath, build_mission, floor_below, mission_from_items
 from flight.mission_items import ITEM_KEYS, item_positions, items_equal, normalize_items
+from flight.profile import Profile
 
 FLIGHTS = Path(__file__).resolve().parents[1] / "missions" / "flights" / "px4-sih"
 HOME = GeoPoint(47.3977434, 8.5455942, 489.378)

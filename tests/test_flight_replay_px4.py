@@ -7,7 +7,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from flight import GeoPoint, mission_from_items
+from flight.geo import GeoPoint
+from flight.mission import mission_from_items
 from flight.replay import Thresholds, replay_tlog
 from flight.report import analyse, summary_figures
 from flight.tlog import read_tlog

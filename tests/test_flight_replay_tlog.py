@@ -7,7 +7,10 @@ import numpy as np
 import pytest
 from pymavlink.dialects.v20 import common as mav
 
-from flight import GeoPoint, MissionError, Profile, TlogError, build_mission
+from flight.errors import MissionError, TlogError
+from flight.geo import GeoPoint
+from flight.mission import build_mission
+from flight.profile import Profile
 from flight.replay import Thresholds, replay_tlog
 from flight.tlog import read_tlog
 

@@ -2,10 +2,13 @@
 import numpy as np
 import pytest
 
-from flight import GeoPoint, Profile, Track, build_mission
 from flight.errors import FlightError
+from flight.geo import GeoPoint
+from flight.mission import build_mission
+from flight.profile import Profile
 from flight.report import analyse, monotone_match, segment_distances, tracking_report
 from flight.report_picture import save_report_png
+from flight.track import Track
 
 HOME = GeoPoint(47.3977434, 8.5455942, 489.4)
 PROFILE = Profile(acceptance_radius_m=0.5, takeoff_hold_s=0.0, hold_s=0.0)

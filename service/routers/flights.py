@@ -86,7 +86,7 @@ def _localisation_request(req: FlightRequest, vehicle_kind: str) -> dict:
              summary="fly a done plan on a configured vehicle")
 def create_flight(req: FlightRequest, request: Request, settings: SettingsDep, store: StoreDep, jobs: JobsDep,
                   maps: MapsDep) -> FlightAccepted | JSONResponse:
-    from flight import Profile
+    from flight.profile import Profile
 
     vehicle = settings.vehicle(req.vehicle)
     if vehicle is None:
