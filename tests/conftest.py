@@ -1,6 +1,7 @@
 """Shared test set-up: a per-run cache for the generated scene maps, so tests never depend on a
 user's ~/.cache and the three scenes are built once per run; and the order the test files are
 handed to the two pytest-xdist workers (pyproject's addopts), longest first."""
+import fcntl
 import os
 import tempfile
 
@@ -49,6 +50,54 @@ def pytest_collection_modifyitems(items):
         px4 = item.path.name.startswith("test_px4_")
         item.add_marker(pytest.mark.xdist_group("px4" if px4 else item.path.name))
 
+
+
+class _Px4Room:
+    """Under xdist, a real-PX4 test runs alone on the machine: PX4 SIH runs in real time, its
+    module threads SCHED_FIFO, and beside a test file on the other worker (a browser, a server
+    planning) it fell below real time and failed its start. Every other test holds the room
+    shared, a PX4 test holds it exclusive; a turnstile taken first lets a waiting PX4 test in as
+    soon as the test in progress ends (no new shared holder slips past it). The room is held
+    around the whole test protocol, so module fixtures set up and torn down inside it, and from
+    one PX4 test to the next when they follow each other (a module's PX4 stays up between them)."""
+
+    def __init__(self) -> None:
+        self.files = None  # (turnstile, room) while held
+        self.exclusive = False
+
+    def enter(self, item) -> None:
+        uid = os.environ.get("PYTEST_XDIST_TESTRUNUID")
+        if not uid or self.files is not None:  # one process, or still held from the PX4 test before
+            return
+        base = os.path.join(tempfile.gettempdir(), f"corridor-tests-{uid}")
+        turnstile, room = open(base + ".turnstile", "a"), open(base + ".room", "a")
+        self.files, self.exclusive = (turnstile, room), _is_px4(item)
+        fcntl.flock(turnstile, fcntl.LOCK_EX)
+        fcntl.flock(room, fcntl.LOCK_EX if self.exclusive else fcntl.LOCK_SH)
+        if not self.exclusive:
+            fcntl.flock(turnstile, fcntl.LOCK_UN)
+
+    def leave(self, nextitem) -> None:
+        if self.files is None or (self.exclusive and nextitem is not None and _is_px4(nextitem)):
+            return
+        for f in reversed(self.files):
+            fcntl.flock(f, fcntl.LOCK_UN)
+            f.close()
+        self.files = None
+
+
+def _is_px4(item) -> bool:
+    return item.get_closest_marker("px4") is not None
+
+
+_ROOM = _Px4Room()
+
+
+@pytest.hookimpl(hookwrapper=True)
+def pytest_runtest_protocol(item, nextitem):
+    _ROOM.enter(item)
+    yield  # pluggy hands the test's outcome (or its exception) to the caller, not to this generator
+    _ROOM.leave(nextitem)
 
 
 @pytest.fixture(scope="module")
