@@ -33,7 +33,6 @@ import numpy as np
 
 from flight.errors import AnchorMismatch, MissionError
 from flight.geo import GeoPoint, deg_to_e7, enu_to_geodetic, geodetic_to_enu
-from flight.geometry import point_at, polyline_samples, segment_distances
 from flight.mission_items import (
     MAV_CMD_DO_CHANGE_SPEED,
     MAV_CMD_NAV_LAND,
@@ -47,6 +46,7 @@ from flight.mission_items import (
     make_item,
     normalize_items,
 )
+from flight.polyline import point_at, polyline_samples, segment_distances
 from flight.profile import Profile
 from mapping.defaults import DEFAULT_SAFETY_DISTANCE_M, DEFAULT_UAV_RADIUS_M
 from mapping.errors import MapError

@@ -25,9 +25,9 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from flight.errors import FlightError
-from flight.geometry import point_line_distance, segment_distances
 from flight.mission import Mission
 from flight.mission_items import MAV_CMD_NAV_TAKEOFF, item_positions
+from flight.polyline import point_line_distance, segment_distances
 from flight.track import Track
 from flight.truth import UlogTruth, estimator_error
 from mapping.interface import CorridorMap

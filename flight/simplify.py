@@ -15,7 +15,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from flight.geometry import polyline_samples
+from flight.polyline import polyline_samples
 from mapping.defaults import DEFAULT_SAFETY_DISTANCE_M
 from mapping.interface import CorridorMap
 

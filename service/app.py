@@ -26,7 +26,7 @@ from service.jobs import JobManager
 from service.maps import MapRegistry, TooManyCells
 from service.middleware import GuardMiddleware
 from service.problem_details import MEDIA_TYPE
-from service.routers import flights, health, plans, replays, ui, vehicles, views
+from service.routers import flights, health, plans, replays, ui, vehicles
 from service.routers import maps as maps_router
 from service.settings import Settings
 from service.store import Store
@@ -107,7 +107,6 @@ def create_app(settings: Settings | None = None, *, start_jobs: bool = True) -> 
     for r in (health, maps_router, plans, flights, replays):
         app.include_router(r.router)
     app.include_router(vehicles.router, dependencies=AUTH)
-    app.include_router(views.router)
     # before ui.install, which completes this document for ReDoc
     app.openapi = lambda: _openapi(app)  # type: ignore[method-assign]  # FastAPI's way to customise the schema
     ui.install(app)

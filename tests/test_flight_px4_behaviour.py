@@ -187,7 +187,7 @@ def test_simplification_keeps_fixed_points_tolerance_and_clearance(scene1):
     kept_w, kept_fixed, kept = simplify_waypoints(w, fixed, 0.1, map=sc.map, safety_distance=sc.safety_distance)
     assert len(kept_w) < 0.5 * len(w)
     assert [kept[i] for i in kept_fixed] == fixed                 # every fixed point stays, in order
-    from flight.geometry import polyline_samples
+    from flight.polyline import polyline_samples
     from flight.report import segment_distances
 
     assert segment_distances(w, kept_w[:-1], kept_w[1:]).min(axis=1).max() <= 0.1 + 1e-9

@@ -15,7 +15,7 @@ import pytest
 from mapping import Map
 from mapping.scan_corridors import CORRIDORS, make_scan_corridor
 from planner.problem import check_mission_points
-from service.routers.views import _suggest
+from service.suggested_mission import suggest as _suggest
 from tests.test_ui_operator import _diagonal_tunnel
 
 UAV_RADIUS = 0.25

@@ -12,10 +12,12 @@ from pathlib import Path
 from typing import Any
 
 from fastapi import APIRouter, HTTPException, Query, Request, Response
+from fastapi.concurrency import run_in_threadpool
 from fastapi.responses import FileResponse, JSONResponse, StreamingResponse
 
 from planner.result import json_safe
 from service.dependencies import AUTH, JobsDep, MapsDep, SettingsDep, StoreDep
+from service.flight_series import SeriesOut, series
 from service.problem_details import MEDIA_TYPE, problem_body
 from service.schemas import ERRORS, FlightAccepted, FlightList, FlightOut, FlightRequest, LowClearancePlace
 from service.store import ACTIVE, Status, new_id
@@ -213,3 +215,13 @@ def _first_bytes(path: Path, size: int):
             summary="the tracking report picture")
 def get_report_png(flight_id: str, store: StoreDep):
     return FileResponse(_file(store, flight_id, ("report.png",), "report picture"), media_type="image/png")
+
+
+@router.get("/{flight_id}/series", response_model=SeriesOut, responses=ERRORS,
+            summary="flown track (map frame) and cross-track error over time, live while flying")
+async def flight_series(flight_id: str, store: StoreDep, maps: MapsDep,
+                        max_points: int = Query(3000, ge=10, le=100_000)) -> SeriesOut:
+    row = store.get_flight(flight_id)
+    if row is None:
+        raise HTTPException(404, f"flight {flight_id!r} not found")
+    return await run_in_threadpool(series, row, store, maps, max_points)

@@ -12,6 +12,7 @@ from service.maps import build_boxes_map, build_points_map
 from service.problem_details import responses
 from service.schemas import ERRORS, MAX_RESOLUTION_M, MIN_RESOLUTION_M, BoxesMapRequest, MapInfo, MapList, VoxelsOut
 from service.store import new_id
+from service.suggested_mission import SuggestedMissionOut, suggest
 from service.uploads import FORMATS, PointsUpload, read_map_request
 
 router = APIRouter(prefix="/maps", tags=["maps"], dependencies=AUTH)
@@ -107,3 +108,12 @@ def get_voxels(map_id: str, store: StoreDep, maps: MapsDep, jobs: JobsDep,
         return VoxelsOut(**maps.voxels(map_id, max_points, run=jobs.run_task))
     except KeyError:  # deleted in between
         raise HTTPException(404, f"map {map_id!r} not found (deleted)") from None
+
+
+@router.get("/{map_id}/suggested-mission", response_model=SuggestedMissionOut,
+            responses=ERRORS, summary="a start and an end inside the map's tunnel (for maps without a mission)")
+async def suggested_mission(map_id: str, store: StoreDep, maps: MapsDep) -> SuggestedMissionOut:
+    if store.get_map(map_id) is None:
+        raise HTTPException(404, f"map {map_id!r} not found (GET /maps lists them)")
+    m = await run_in_threadpool(maps.load, map_id)
+    return await run_in_threadpool(suggest, map_id, m)

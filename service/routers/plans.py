@@ -8,8 +8,11 @@ import math
 from typing import Annotated
 
 from fastapi import APIRouter, HTTPException, Query, Request, Response
+from fastapi.concurrency import run_in_threadpool
 
+from service import plan_geometry
 from service.dependencies import AUTH, JobsDep, MapsDep, SettingsDep, StoreDep
+from service.plan_geometry import ReferenceOut, SurroundingsOut
 from service.plan_requests import accept_plan
 from service.problem_details import responses
 from service.schemas import ERRORS, PlanAccepted, PlanList, PlanOut, PlanRequest, PlanSpec
@@ -179,3 +182,18 @@ from service.missions import MissionQuery, mission_response  # noqa: E402
 def get_mission(plan_id: str, q: Annotated[MissionQuery, Query()], store: StoreDep, maps: MapsDep):
     row = done_plan(store, plan_id)
     return mission_response(row, q, maps)
+
+
+@router.get("/{plan_id}/reference", response_model=ReferenceOut, responses=ERRORS,
+            summary="the grid reference path of each leg (what the lower bound measures)")
+async def plan_reference(plan_id: str, store: StoreDep, maps: MapsDep) -> ReferenceOut:
+    row = done_plan(store, plan_id)
+    return await run_in_threadpool(plan_geometry.reference, row, maps)
+
+
+@router.get("/{plan_id}/surroundings", response_model=SurroundingsOut, responses=ERRORS,
+            summary="occupied voxels near the planned path, at full density, with their distance to it")
+async def plan_surroundings(plan_id: str, store: StoreDep, maps: MapsDep, within_m: float = Query(1.0, gt=0, le=5),
+                            max_points: int = Query(60_000, ge=1, le=500_000)) -> SurroundingsOut:
+    row = done_plan(store, plan_id)
+    return await run_in_threadpool(plan_geometry.surroundings, row, maps, within_m, max_points)

@@ -1,5 +1,6 @@
-"""Polyline and segment geometry shared by mission building, path simplification and the flight
-report: pure numpy on (N, 3) arrays of local map coordinates (metres).
+"""Polyline and segment geometry (path geometry, beside ``flight.geo``'s geodesy and frames) shared
+by mission building, path simplification, the flight report and the service's drawn series: pure
+numpy on (N, 3) arrays of local map coordinates (metres).
 
 It lives apart so that ``flight.mission`` (acceptance radii, segment speeds) and ``flight.report``
 (tracking errors) both use it without importing each other: the report reads missions, the mission
@@ -59,3 +60,13 @@ def point_line_distance(p: np.ndarray, a: np.ndarray, b: np.ndarray) -> np.ndarr
     cr = np.linalg.norm(np.cross(q, ab), axis=1)
     with np.errstate(invalid="ignore", divide="ignore"):
         return np.where(n > 1e-9, cr / np.where(n > 1e-9, n, 1.0), np.linalg.norm(q, axis=1))
+
+
+def polyline_distance(points: np.ndarray, line: np.ndarray) -> np.ndarray:
+    """Distance of each point to the polyline ``line`` ((N, 3)), metres."""
+    best = np.full(len(points), np.inf)
+    for a, b in zip(line[:-1], line[1:], strict=False):
+        ab = b - a
+        u = np.clip(((points - a) @ ab) / max(float(ab @ ab), 1e-12), 0.0, 1.0)
+        best = np.minimum(best, np.linalg.norm(points - (a + u[:, None] * ab), axis=1))
+    return best if len(line) > 1 else np.linalg.norm(points - line[0], axis=1)
