@@ -82,12 +82,12 @@ def peers_cmd(args: argparse.Namespace) -> int:
     import json
 
     from mapping import load_scene
+    from mapping.jsonable import json_safe
     from planner import RouteProblem
     from planner.bench import SCENES
     from planner.errors import PlanError
     from planner.peers import METHODS, peers_table, reference_seconds, run_peers
     from planner.reference import ReferenceCache
-    from planner.result import json_safe
 
     if not (args.peer_cpu > 0):
         raise PlanError(f"--peer-cpu must be > 0 seconds, got {args.peer_cpu}")

@@ -38,7 +38,7 @@ from flight.truth import read_ulog_truth
 from flight.vehicles import Vehicle, VehicleSpec, open_vehicle
 from mapping.defaults import DEFAULT_UAV_RADIUS_M
 from mapping.interface import CorridorMap
-from planner.result import json_safe
+from mapping.jsonable import json_safe
 
 #: the targets of a corridor flight on PX4 SITL (issue figures): max and RMS cross-track
 TARGET_MAX_XTE_M = 0.6

@@ -22,10 +22,11 @@ from __future__ import annotations
 import json
 import math
 from dataclasses import dataclass, field
-from pathlib import Path, PurePath
+from pathlib import Path
 
 import numpy as np
 
+from mapping.jsonable import json_safe
 from planner.errors import PlanError
 from planner.safety import Place
 
@@ -175,23 +176,3 @@ def _points(v, name: str) -> np.ndarray:
     if a.ndim != 2 or a.shape[1] != 3 or len(a) < 2 or not np.isfinite(a).all():
         raise PlanError(f"path document: {name} must be at least two finite [x, y, z], got shape {a.shape}")
     return a
-
-
-def json_safe(o):
-    """numpy scalars/arrays -> JSON types, paths -> str, non-finite floats -> None (JSON has no
-    NaN): the one converter every JSON document of the project goes through."""
-    if isinstance(o, dict):
-        return {str(k): json_safe(v) for k, v in o.items()}
-    if isinstance(o, (list, tuple)):
-        return [json_safe(v) for v in o]
-    if isinstance(o, np.ndarray):
-        return json_safe(o.tolist())
-    if isinstance(o, (bool, np.bool_)):
-        return bool(o)
-    if isinstance(o, (int, np.integer)):
-        return int(o)
-    if isinstance(o, (float, np.floating)):
-        return float(o) if math.isfinite(o) else None
-    if isinstance(o, PurePath):
-        return str(o)
-    return o

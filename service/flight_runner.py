@@ -11,7 +11,7 @@ from flight.errors import FlightError
 from flight.profile import Profile
 from flight.run import fly_plan
 from flight.vehicles import VehicleSpec
-from planner.result import json_safe
+from mapping.jsonable import json_safe
 from service.diskspace import DiskFull, is_disk_full
 
 log = logging.getLogger("corridor.flights")

@@ -30,9 +30,9 @@ from dataclasses import dataclass
 import numpy as np
 
 from mapping.interface import CorridorMap
+from mapping.jsonable import json_safe
 from planner import CostWeights, RouteProblem
 from planner.algorithms.base import AlgorithmResult
-from planner.result import json_safe
 from planner.route import RoutePlan, collect_legs, finish_route, prepare_route, solve_leg
 from service.schemas import PlanSpec
 from service.workers import JobCancelled, JobTimeout, MapSource

@@ -22,7 +22,7 @@ from fastapi.responses import JSONResponse
 from pydantic import BaseModel, Field
 from starlette.exceptions import HTTPException as StarletteHTTPException
 
-from planner.result import json_safe  # the one numpy/NaN-to-JSON converter
+from mapping.jsonable import json_safe  # the one numpy/NaN-to-JSON converter
 
 MEDIA_TYPE = "application/problem+json"
 

@@ -50,7 +50,7 @@ def test_the_steps_in_separate_processes_give_the_one_process_plan(tmp_path):
 
     one = plan_route(build_problem(spec, Map.load(path)), algorithm=spec.algorithm, population=spec.population,
                      iterations=spec.iterations, seed=spec.seed, lower_bound=True)
-    from planner.result import json_safe
+    from mapping.jsonable import json_safe
 
     assert _without_timings(doc) == _without_timings(json_safe(one.to_json()))
     assert doc["lower_bound"] is not None and len(doc["reference"]) == len(fixed) - 1

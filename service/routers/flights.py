@@ -15,7 +15,7 @@ from fastapi import APIRouter, HTTPException, Query, Request, Response
 from fastapi.concurrency import run_in_threadpool
 from fastapi.responses import FileResponse, JSONResponse, StreamingResponse
 
-from planner.result import json_safe
+from mapping.jsonable import json_safe
 from service.dependencies import AUTH, JobsDep, MapsDep, SettingsDep, StoreDep
 from service.flight_series import SeriesOut, series
 from service.problem_details import MEDIA_TYPE, problem_body
