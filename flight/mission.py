@@ -51,6 +51,8 @@ from flight.profile import Profile
 from mapping.defaults import DEFAULT_SAFETY_DISTANCE_M, DEFAULT_UAV_RADIUS_M
 from mapping.errors import MapError
 from mapping.interface import CorridorMap
+from planner.errors import PlanError
+from planner.result import PlanResult, read_path_points
 
 
 # ---- planned path ----------------------------------------------------------------------------
@@ -83,25 +85,15 @@ class PlannedPath:
 
     @classmethod
     def from_json(cls, d: Any, name: str = "path.json") -> PlannedPath:
-        """Read a ``corridor-path/1`` document (dict, or an object with ``to_json()``)."""
-        if hasattr(d, "to_json") and not isinstance(d, dict):
+        """Read a ``corridor-path/1`` document (a dict or a ``PlanResult``) with the planner's one
+        reader of it (``planner.result.read_path_points``: its rules, its messages), as a
+        MissionError."""
+        if isinstance(d, PlanResult):
             d = d.to_json()
-        if not isinstance(d, dict):
-            raise MissionError(f"{name}: a planned path must be a JSON object, got {type(d).__name__}")
-        if "waypoints" not in d:
-            raise MissionError(f"{name}: no 'waypoints' (is this a corridor path.json?)")
-        fmt = d.get("format", "corridor-path/1")
-        if not str(fmt).startswith("corridor-path/"):
-            raise MissionError(f"{name}: format {fmt!r} is not corridor-path/1")
-        if str(d.get("frame", "ENU")).upper() != "ENU":
-            raise MissionError(f"{name}: frame {d.get('frame')!r} is not ENU")
         try:
-            w = np.asarray(d["waypoints"], dtype=np.float64)
-        except (TypeError, ValueError) as exc:
-            raise MissionError(f"{name}: waypoints are not numbers: {exc}") from exc
-        fi = d.get("fixed_index")
-        if fi is None:
-            fi = [0, len(w) - 1]
+            w, fi = read_path_points(d, name)
+        except PlanError as exc:
+            raise MissionError(str(exc)) from exc
         meta = {k: d[k] for k in ("map", "scene", "uav_radius", "safety_distance", "algorithm", "seed") if k in d}
         return cls(w, fi, name=str(d.get("scene") or d.get("map") or name), meta=meta)
 

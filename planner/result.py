@@ -100,21 +100,19 @@ class PlanResult:
 
     @classmethod
     def from_json(cls, d: dict) -> PlanResult:
-        """Read a ``path.json`` document; PlanError saying which field is wrong."""
+        """Read a ``path.json`` document as a plan result: ``read_path_points``' rules, and the
+        result's own fields (format, fixed points, cost, breakdown) required; PlanError saying
+        which field is wrong."""
         if not isinstance(d, dict):
             raise PlanError(f"path document must be a JSON object, got {type(d).__name__}")
-        if d.get("format") != FORMAT:
+        if d.get("format") != FORMAT:  # a plan result names its format; a hand-written path may not
             raise PlanError(f"not a path document: format is {d.get('format')!r}, expected {FORMAT!r}")
-        for key in ("waypoints", "fixed_points", "fixed_index", "cost", "breakdown"):
+        for key in ("fixed_points", "fixed_index", "cost", "breakdown"):
             if key not in d:
                 raise PlanError(f"path document: missing field {key!r}")
-        if d.get("frame", "ENU") != "ENU":
-            raise PlanError(f"path document: frame must be 'ENU', got {d.get('frame')!r}")
-        path = _points(d["waypoints"], "waypoints")
+        path, idx = read_path_points(d)
         fixed = _points(d["fixed_points"], "fixed_points")
-        idx = d["fixed_index"]
-        if (not isinstance(idx, list) or len(idx) != len(fixed)
-                or not all(isinstance(i, int) and 0 <= i < len(path) for i in idx)):
+        if len(idx) != len(fixed):
             raise PlanError("path document: fixed_index must list one index into waypoints per fixed point")
         if not np.allclose(path[idx], fixed, atol=1e-6):
             raise PlanError("path document: waypoints at fixed_index differ from fixed_points")
@@ -148,6 +146,45 @@ class PlanResult:
         except (OSError, json.JSONDecodeError) as exc:
             raise PlanError(f"{path}: cannot read path file ({exc})") from exc
         return cls.from_json(d)
+
+
+def read_path_points(d: object, name: str = "path document") -> tuple[np.ndarray, list[int]]:
+    """The waypoints and fixed indices of a ``corridor-path/1`` document: the one reader of them,
+    shared by ``PlanResult.from_json`` and ``flight.mission.PlannedPath`` (which flies, exports
+    and replays a path). What a path to fly needs, no more: ``format`` may be absent (a
+    hand-written or exported path) but is ``corridor-path/1`` when given; ``frame`` absent or ENU
+    (any case); ``waypoints`` at least two finite [x, y, z]; ``fixed_index`` (default: the first
+    and the last waypoint) strictly increasing indices into them. PlanError naming the field."""
+    if not isinstance(d, dict):
+        raise PlanError(f"{name}: a path document must be a JSON object, got {type(d).__name__}")
+    if "waypoints" not in d:
+        raise PlanError(f"{name}: no 'waypoints' (is this a corridor path.json?)")
+    if d.get("format", FORMAT) != FORMAT:
+        raise PlanError(f"{name}: format {d.get('format')!r} is not {FORMAT}")
+    if str(d.get("frame", "ENU")).upper() != "ENU":
+        raise PlanError(f"{name}: frame {d.get('frame')!r} is not ENU")
+    try:
+        w = np.asarray(d["waypoints"], dtype=np.float64)
+    except (TypeError, ValueError) as exc:
+        raise PlanError(f"{name}: waypoints are not numbers: {exc}") from exc
+    if w.ndim != 2 or w.shape[1] != 3 or len(w) < 2:
+        raise PlanError(f"{name}: waypoints must be a list of at least 2 [x, y, z] points, got shape {w.shape}")
+    bad = np.flatnonzero(~np.all(np.isfinite(w), axis=1))
+    if bad.size:
+        raise PlanError(f"{name}: waypoint {int(bad[0])} is not finite: {w[bad[0]].tolist()}")
+    return w, _fixed_index(d.get("fixed_index"), len(w), name)
+
+
+def _fixed_index(v: object, n: int, name: str) -> list[int]:
+    if v is None:
+        return [0, n - 1]
+    if not isinstance(v, list) or not all(isinstance(i, int) and not isinstance(i, bool) for i in v):
+        raise PlanError(f"{name}: fixed_index must be a list of integers, got {v!r}")
+    if any(i < 0 or i >= n for i in v):
+        raise PlanError(f"{name}: fixed_index {v} has entries outside 0..{n - 1}")
+    if any(b <= a for a, b in zip(v, v[1:], strict=False)):
+        raise PlanError(f"{name}: fixed_index {v} must be strictly increasing")
+    return list(v)
 
 
 def _optional_float(v, name: str) -> float | None:
