@@ -62,7 +62,25 @@ except ImportError:  # pragma: no cover - a dependency; scipy is the fallback
 
 FORMAT = "corridor-map-sparse/1"
 #: edge of a storage brick, voxels (the planner's bricked leg fields use the same size)
-BRICK = 8
+#: log2 of the brick edge: a voxel index ``>> BRICK_SHIFT`` is its brick, ``& BRICK_MASK`` its place
+#: in the brick (the kernels of ``planner.problem`` / ``planner.refine`` use the shifts)
+BRICK_SHIFT = 3
+BRICK = 1 << BRICK_SHIFT
+BRICK_MASK = BRICK - 1
+
+
+def brick_slot_index(ix, iy, iz, bstr):
+    """Index into a flat brick table with strides ``bstr`` (of its first two axes) of the brick
+    holding voxel (ix, iy, iz): ints or integer arrays, plain or compiled (numba) alike."""
+    return (ix >> BRICK_SHIFT) * bstr[0] + (iy >> BRICK_SHIFT) * bstr[1] + (iz >> BRICK_SHIFT)
+
+
+def brick_cell_index(slot, ix, iy, iz):
+    """Index into the flat (K, BRICK, BRICK, BRICK) blocks of voxel (ix, iy, iz) in brick ``slot``."""
+    return ((slot << (3 * BRICK_SHIFT)) + ((ix & BRICK_MASK) << (2 * BRICK_SHIFT))
+            + ((iy & BRICK_MASK) << BRICK_SHIFT) + (iz & BRICK_MASK))
+
+
 #: edge of a labelling tile, voxels (a multiple of BRICK)
 TILE = 256
 #: edge of a distance chunk, voxels (a multiple of BRICK)

@@ -71,6 +71,7 @@ import numpy as np
 from scipy import ndimage
 
 from mapping.interface import CorridorMap, LegField
+from mapping.sparse_map import BRICK, brick_cell_index, brick_slot_index
 from planner.encoding import _jit, sph_step
 from planner.errors import PlanError
 
@@ -82,9 +83,10 @@ except ImportError:  # pragma: no cover
 #: Cost given to a path with a non-finite coordinate (NaN/inf from a broken update).
 NONFINITE_COST = 1e15
 
-#: edge of a brick of a bricked leg field, voxels (``mapping.sparse_map.BRICK``; the kernel's
-#: lookup shifts by 3 and 9)
-BRICK = 8
+#: a bricked leg field's lookups, compiled for the kernels (``mapping.sparse_map``'s one brick size
+#: and index arithmetic)
+jit_brick_slot = _jit(brick_slot_index)
+jit_brick_cell = _jit(brick_cell_index)
 _EMPTY_TABLE = np.zeros(0, dtype=np.int32)
 _EMPTY_STR = np.zeros(2, dtype=np.int64)
 
@@ -267,12 +269,12 @@ def _leg_terms_py(W, sph, a, b, pd, has_pd, nd, has_nd, field, shape, strides, o
                         ix = int(fx)
                         iy = int(fy)
                         iz = int(fz)
-                        slot = btab[(ix >> 3) * bstr[0] + (iy >> 3) * bstr[1] + (iz >> 3)]
+                        slot = btab[jit_brick_slot(ix, iy, iz, bstr)]
                         if slot < 0:
                             c = 0.0
                             sr = 0.0
                         else:
-                            lin = 2 * ((slot << 9) + ((ix & 7) << 6) + ((iy & 7) << 3) + (iz & 7))
+                            lin = 2 * jit_brick_cell(slot, ix, iy, iz)
                             c = max(field[lin] - half, 0.0)
                             sr = field[lin + 1]
                     else:
@@ -371,10 +373,10 @@ def _nearest_clearance(X, field, shape, strides, bricked, btab, bstr, origin, in
             continue
         ix, iy, iz = int(g0), int(g1), int(g2)
         if bricked:
-            slot = btab[(ix >> 3) * bstr[0] + (iy >> 3) * bstr[1] + (iz >> 3)]
+            slot = btab[jit_brick_slot(ix, iy, iz, bstr)]
             if slot < 0:
                 continue
-            v = float(field[(slot << 9) + ((ix & 7) << 6) + ((iy & 7) << 3) + (iz & 7)])
+            v = float(field[jit_brick_cell(slot, ix, iy, iz)])
         else:
             v = float(field[ix * strides[0] + iy * strides[1] + iz])
         out[s] = max(v - half, 0.0)
@@ -572,8 +574,8 @@ class LegProblem:
         ix = fidx.astype(np.int64)
         ix[~inside] = 0
         x, y, z = ix[:, 0], ix[:, 1], ix[:, 2]
-        slot = self._btab3.ravel()[(x >> 3) * self._bstr[0] + (y >> 3) * self._bstr[1] + (z >> 3)]
-        lin = (slot.astype(np.int64) << 9) + ((x & 7) << 6) + ((y & 7) << 3) + (z & 7)
+        slot = self._btab3.ravel()[brick_slot_index(x, y, z, self._bstr)]
+        lin = brick_cell_index(slot.astype(np.int64), x, y, z)
         ok = inside & (slot >= 0)
         return np.where(ok, self._field[np.where(ok, lin, 0)], np.float32(0)).astype(np.float64)
 

@@ -30,7 +30,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from planner.encoding import _jit
-from planner.problem import LegProblem
+from planner.problem import LegProblem, jit_brick_cell, jit_brick_slot
 
 _EPS = 1e-4
 _EMPTY_TABLE = np.zeros(0, dtype=np.int32)
@@ -43,10 +43,10 @@ def _voxel(field, shape, strides, bricked, btab, bstr, ix, iy, iz):
     if ix < 0 or iy < 0 or iz < 0 or ix >= shape[0] or iy >= shape[1] or iz >= shape[2]:
         return 0.0
     if bricked:
-        slot = btab[(ix >> 3) * bstr[0] + (iy >> 3) * bstr[1] + (iz >> 3)]
+        slot = btab[jit_brick_slot(ix, iy, iz, bstr)]
         if slot < 0:
             return 0.0
-        return field[(slot << 9) + ((ix & 7) << 6) + ((iy & 7) << 3) + (iz & 7)]
+        return field[jit_brick_cell(slot, ix, iy, iz)]
     return field[ix * strides[0] + iy * strides[1] + iz]
 
 
@@ -130,9 +130,9 @@ def _clearance_terms(P, S, L, Ls, t, field, shape, strides, bricked, btab, bstr,
                         f = 0.0
                         if vx >= 0 and vy >= 0 and vz >= 0 and vx < shape[0] and vy < shape[1] and vz < shape[2]:
                             if bricked:
-                                slot = btab[(vx >> 3) * bstr[0] + (vy >> 3) * bstr[1] + (vz >> 3)]
+                                slot = btab[jit_brick_slot(vx, vy, vz, bstr)]
                                 if slot >= 0:
-                                    f = field[(slot << 9) + ((vx & 7) << 6) + ((vy & 7) << 3) + (vz & 7)]
+                                    f = field[jit_brick_cell(slot, vx, vy, vz)]
                             else:
                                 f = field[vx * strides[0] + vy * strides[1] + vz]
                         v += wx * wy * wz * f

@@ -22,8 +22,9 @@ from __future__ import annotations
 
 import numpy as np
 
+from mapping.sparse_map import BRICK
 from planner.errors import PlanError
-from planner.problem import BRICK, CostWeights, LegProblem, RouteProblem, Scoring, leg_problems
+from planner.problem import CostWeights, LegProblem, RouteProblem, Scoring, leg_problems
 from planner.reference.cells import brick_free_cells, dense_free_cells
 from planner.reference.clearance import ClearanceSource, DenseLegSpace, LegClearance, segment_min_clearance
 from planner.reference.result import LegReference, no_path
