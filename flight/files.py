@@ -16,12 +16,15 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
+from mavsdk import ComponentType, Configuration, Mavsdk
+from mavsdk.plugins.mission_raw import MissionRaw, MissionRawError
 from pymavlink.dialects.v20 import common as mavlink
+from pymavlink.dialects.v20 import common as mavlink2
 
 from flight.errors import FlightFileError, MissionError
 from flight.geo import GeoPoint, deg_to_e7, e7_to_deg
 from flight.mission import Mission
-from flight.mission_items import MAV_CMD_NAV_WAYPOINT, POSITION_COMMANDS, make_item, normalize_items
+from flight.mission_items import MAV_CMD_NAV_WAYPOINT, POSITION_COMMANDS, items_to_json, make_item, normalize_items
 
 #: QGroundControl's .plan and WPL files keep the non-INT twin of each INT frame (degrees, not 1e-7)
 _TO_FILE_FRAME = {mavlink.MAV_FRAME_GLOBAL_RELATIVE_ALT_INT: mavlink.MAV_FRAME_GLOBAL_RELATIVE_ALT,
@@ -239,7 +242,6 @@ def import_wpl(source: str | Path) -> MissionFile:
 
 def export_items_json(mission: Mission | list[dict], path: str | Path | None = None) -> dict:
     """``mission_items.json`` as in the PX4 recordings (NaN as null)."""
-    from flight.mission_items import items_to_json
 
     items, _ = _items_and_home(mission, None)
     doc = {"items": items_to_json(items)}
@@ -252,9 +254,6 @@ def import_plan_with_mavsdk(plan: str | Path | dict) -> list[dict]:
     from_string``), with no vehicle: a MAVSDK instance on a ``raw://`` connection is shown one
     autopilot HEARTBEAT so that it hands out a System to attach the plugin to. Returns the items
     as dicts (MAVSDK keeps the file's frame, e.g. 3 where we upload 6)."""
-    from mavsdk import ComponentType, Configuration, Mavsdk
-    from mavsdk.plugins.mission_raw import MissionRaw, MissionRawError
-    from pymavlink.dialects.v20 import common as mavlink2
 
     if isinstance(plan, dict):
         text = json.dumps(plan)

@@ -287,7 +287,7 @@ class SerialLink:
     stream = True
 
     def __init__(self, device: str, baud: int, flow_control: bool = False):
-        import serial
+        import serial  # lazy: pyserial only for serial:// links
 
         self.device = device
         self.error: str | None = None

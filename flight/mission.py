@@ -48,6 +48,7 @@ from flight.mission_items import (
 )
 from flight.polyline import point_at, polyline_samples, segment_distances
 from flight.profile import Profile
+from flight.simplify import simplify_waypoints
 from mapping.defaults import DEFAULT_SAFETY_DISTANCE_M, DEFAULT_UAV_RADIUS_M
 from mapping.errors import MapError
 from mapping.interface import CorridorMap
@@ -436,7 +437,6 @@ def simplified_path(path: PlannedPath, profile: Profile, map: CorridorMap | None
     tol = profile.simplify_tolerance_m
     if tol is None or len(path.waypoints) < 3 or path.meta.get("simplified"):
         return path
-    from flight.simplify import simplify_waypoints
 
     safety = float(path.meta.get("safety_distance") or DEFAULT_SAFETY_DISTANCE_M)
     w, fixed, kept = simplify_waypoints(path.waypoints, path.fixed_index, tol, map=map, safety_distance=safety)

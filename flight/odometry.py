@@ -24,6 +24,7 @@ and why; ``flight.run`` turns it into the flight's end.
 """
 from __future__ import annotations
 
+import argparse
 import os
 import pickle
 import select
@@ -31,6 +32,8 @@ import shutil
 import signal
 import socket
 import subprocess
+import sys
+import tempfile
 import threading
 import time
 from dataclasses import dataclass, field
@@ -417,7 +420,6 @@ class FeedProcess:
     vehicle_visual_odometry), and the feed's own fail-safe, starved with it, never fired."""
 
     def __init__(self, instance: int, model: OdometryErrorModel | None = None, *, send: bool = True):
-        import tempfile
 
         self.instance, self.model, self.send = instance, model or OdometryErrorModel(), send
         self._dir = Path(tempfile.mkdtemp(prefix="odometry-feed-"))
@@ -425,7 +427,6 @@ class FeedProcess:
         self.feed: OdometryFeed | None = None
 
     def start(self) -> FeedProcess:
-        import sys
 
         cmd = [sys.executable, "-m", "flight.odometry", "--instance", str(self.instance), "--model",
                self.model.model_dump_json(), "--state", str(self._dir / "state.pickle"), "--ready",
@@ -477,7 +478,6 @@ class FeedProcess:
 
 def main(argv: list[str] | None = None) -> int:
     """The feed's process: run until SIGTERM, then write the record for ``FeedProcess``."""
-    import argparse
 
     ap = argparse.ArgumentParser(prog="python -m flight.odometry", description=FeedProcess.__doc__)
     ap.add_argument("--instance", type=int, required=True)

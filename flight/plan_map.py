@@ -11,13 +11,13 @@ from __future__ import annotations
 from pathlib import Path
 
 from flight.errors import FlightError
+from mapping import Map, MapError, load_scene
 from mapping.interface import CorridorMap
+from mapping.scenes import resolve_scene_path
 
 
 def load_map_ref(ref: str | Path) -> CorridorMap:
     """A scene name or a map file (``.npz`` map, or a point cloud voxelised at 0.1 m)."""
-    from mapping import Map, MapError, load_scene
-    from mapping.scenes import resolve_scene_path
 
     try:
         if resolve_scene_path(str(ref)) is not None:
@@ -44,7 +44,6 @@ def plan_map(ref: CorridorMap | str | Path | None, plan: dict | None,
         if not p.is_file():
             raise FlightError(f"the plan's map file {str(mf)!r} is missing (looked at {p}); give --map SCENE|FILE")
         return load_map_ref(p)
-    from mapping.scenes import resolve_scene_path
 
     for c in (plan.get("scene"), plan.get("map")):
         if c and (resolve_scene_path(str(c)) is not None or Path(str(c)).is_file()):

@@ -17,6 +17,7 @@ from pathlib import Path
 import numpy as np
 
 from flight.errors import FlightError, FlightFileError, MissionError
+from flight.files import import_plan
 from flight.geo import GeoPoint
 from flight.mission import Mission, build_mission, mission_from_items
 from flight.mission_items import (
@@ -94,7 +95,6 @@ def load_mission_for_replay(plan: str | Path | dict, flight: TlogFlight, *, map:
         p = Path(plan)
         name = f"{p.parent.name}/{p.name}" if p.parent.name else p.name
         if p.suffix == ".plan":
-            from flight.files import import_plan
 
             mf = import_plan(p)
             plan_home = _known_home(mf.home or flight.home_before_arming or flight.track.home)

@@ -11,6 +11,7 @@ import numpy as np
 from flight.errors import FlightError
 from flight.report import TrackingAnalysis
 from mapping.interface import CorridorMap
+from mapping.render import draw_map, draw_path
 
 #: colour map of the flown track by cross-track error (perceptually uniform, readable in grey)
 ERROR_CMAP = "viridis"
@@ -41,10 +42,10 @@ def report_figure(analysis: TrackingAnalysis, map: CorridorMap | None = None, ti
     corridor, flown track coloured by cross-track error with a colour bar; ``zoom_top``,
     ``zoom_side``: a close-up in cm around the worst deviation; ``err``: cross-track error over
     time in cm with the threshold line and the inspection points)."""
-    import matplotlib
+    import matplotlib  # lazy: matplotlib (~0.5 s) only when a picture is drawn
 
     matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    import matplotlib.pyplot as plt  # lazy, with matplotlib above
 
     fl, pl = analysis.flown_map, analysis.planned_map
     if analysis.window_map is None:
@@ -62,7 +63,6 @@ def report_figure(analysis: TrackingAnalysis, map: CorridorMap | None = None, ti
     ax = {"top": fig.add_subplot(gs[0, :]), "side": fig.add_subplot(gs[1, :]),
           "zoom_top": fig.add_subplot(gs[2, 0]), "zoom_side": fig.add_subplot(gs[2, 1]), "err": fig.add_subplot(gs[3, :])}
     if map is not None:
-        from mapping.render import draw_map
 
         draw_map(ax["top"], ax["side"], map)
     else:
@@ -81,7 +81,6 @@ def report_figure(analysis: TrackingAnalysis, map: CorridorMap | None = None, ti
 
 
 def _draw_overview(top, side, analysis: TrackingAnalysis, win: np.ndarray, err_cm: np.ndarray, vmax: float) -> None:
-    from mapping.render import draw_path
 
     fl, pl, wp = analysis.flown_map, analysis.planned_map, analysis.waypoints_map
     draw_path(top, side, pl, "planned", color="tab:blue")
@@ -155,7 +154,7 @@ def _draw_error_over_time(err, analysis: TrackingAnalysis, threshold_m: float | 
 def save_report_png(analysis: TrackingAnalysis, path: str | Path, map: CorridorMap | None = None, title: str | None = None,
                     threshold_m: float | None = None) -> Path:
     """``report_figure`` written as a PNG."""
-    import matplotlib.pyplot as plt
+    import matplotlib.pyplot as plt  # lazy, with matplotlib above
 
     fig, _ = report_figure(analysis, map=map, title=title, threshold_m=threshold_m)
     fig.savefig(path, dpi=100)

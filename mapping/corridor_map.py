@@ -25,6 +25,7 @@ from functools import cached_property
 from pathlib import Path
 
 import numpy as np
+from scipy import ndimage
 
 from mapping.distance import DistanceField
 from mapping.enclosure import enclosed
@@ -191,7 +192,6 @@ class Map:
     @cached_property
     def _free_labels(self) -> np.ndarray:
         """Face-connected components of the free space (0 = not free), computed once."""
-        from scipy import ndimage
 
         return ndimage.label(self._free)[0]
 
@@ -375,7 +375,7 @@ class Map:
 
     def save_octree(self, path: str | Path) -> Path:
         """open3d's own octree file (JSON; large: about 400 bytes per occupied voxel)."""
-        import open3d as o3d
+        import open3d as o3d  # lazy: open3d takes ~1 s to import; only octree and point-file paths need it
 
         if not o3d.io.write_octree(str(path), self.octree):  # type: ignore[arg-type]
             raise MapError(f"{path}: open3d could not write the octree")

@@ -27,6 +27,8 @@ from typing import TYPE_CHECKING, Literal, Protocol
 
 import numpy as np
 
+from mapping.errors import MapError
+
 if TYPE_CHECKING:
     from mapping.octree import OctreeStats
 
@@ -168,7 +170,6 @@ def check_method(method: str) -> None:
 
 def median_floor(tops: list[float], point: np.ndarray) -> float:
     """The floor height from the columns' tops (``CorridorMap.floor_below``'s last step)."""
-    from mapping.errors import MapError
 
     if not tops:
         raise MapError(f"no floor under the point {np.round(point, 3).tolist()} in the map")

@@ -5,10 +5,13 @@ open3d returns an empty cloud (with a warning on stderr) instead of raising on a
 """
 from __future__ import annotations
 
+import struct
+import warnings
 from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
+from scipy.spatial import cKDTree
 
 from mapping.errors import MapError
 
@@ -56,7 +59,7 @@ def load_points(path: str | Path, file_format: str | None = None) -> np.ndarray:
     if fmt in ("xyz", "pts"):
         return check_points(_load_text_xyz(path, fmt), path.name)
     expected = check_ply_size(path) if fmt == "ply" else check_pcd_size(path) if fmt == "pcd" else None
-    import open3d as o3d
+    import open3d as o3d  # lazy: open3d takes ~1 s to import; only octree and point-file paths need it
 
     try:
         cloud = o3d.io.read_point_cloud(path, format=fmt)
@@ -255,7 +258,6 @@ def _check_pcd_compressed(path: Path, body_start: int, body: int, points: int, n
     """binary_compressed data: two little-endian uint32 (compressed, uncompressed size), then the
     LZF payload. The uncompressed size must be what the header's points need, and the payload
     must be in the file."""
-    import struct
 
     if body < 8:
         raise MapError(f"{path.name}: truncated: binary_compressed data needs an 8-byte size prefix, "
@@ -314,7 +316,6 @@ def _parse_xyz_chunk(lines: list[str], offset: int, fmt: str, name: str, first_d
     if any(ln.split() and not ln.lstrip().startswith("#") for ln in text):
         first_data[0] = False
     try:
-        import warnings
 
         with warnings.catch_warnings():
             warnings.simplefilter("ignore")  # "empty input" for a chunk of comments
@@ -366,7 +367,6 @@ def remove_dust(points: np.ndarray, flt: DustFilter = DustFilter()) -> tuple[np.
     pts = check_points(points)
     if len(pts) <= flt.neighbours:
         return pts, 0
-    from scipy.spatial import cKDTree
 
     dist, _ = cKDTree(pts).query(pts, k=flt.neighbours)
     mean = dist.mean(axis=1)
@@ -381,7 +381,7 @@ def save_points(path: str | Path, points: np.ndarray) -> Path:
     if path.suffix.lower() == ".npy":
         np.save(path, pts)
         return path
-    import open3d as o3d
+    import open3d as o3d  # lazy: open3d takes ~1 s to import; only octree and point-file paths need it
 
     cloud = o3d.geometry.PointCloud(o3d.utility.Vector3dVector(pts))
     if not o3d.io.write_point_cloud(path, cloud, write_ascii=path.suffix.lower() != ".ply"):

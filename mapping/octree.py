@@ -27,7 +27,7 @@ def octree_depth(grid: OccupancyGrid) -> int:
 
 def build_octree(grid: OccupancyGrid):
     """open3d Octree whose full-depth leaves are the occupied voxels of ``grid``."""
-    import open3d as o3d
+    import open3d as o3d  # lazy: open3d takes ~1 s to import; only octree and point-file paths need it
 
     depth = octree_depth(grid)
     tree = o3d.geometry.Octree(depth, grid.origin, grid.resolution * 2 ** depth)
@@ -53,7 +53,7 @@ class OctreeStats:
 
 def octree_leaves(tree) -> np.ndarray:
     """(M, 3) metres: origin corner of every leaf (for agreement checks and export)."""
-    import open3d as o3d
+    import open3d as o3d  # lazy: open3d takes ~1 s to import; only octree and point-file paths need it
 
     corners: list[np.ndarray] = []
 
@@ -67,7 +67,7 @@ def octree_leaves(tree) -> np.ndarray:
 
 
 def octree_stats(tree) -> OctreeStats:
-    import open3d as o3d
+    import open3d as o3d  # lazy: open3d takes ~1 s to import; only octree and point-file paths need it
 
     counts = {"internal": 0, "leaf": 0}
 

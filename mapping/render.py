@@ -19,10 +19,10 @@ def _shade(counts: np.ndarray) -> np.ndarray:
 
 
 def new_figure(m: CorridorMap, rows: int = 2, extra_rows: int = 0, width: float = 14.0):
-    import matplotlib
+    import matplotlib  # lazy: matplotlib (~0.5 s) only when a picture is drawn
 
     matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    import matplotlib.pyplot as plt  # lazy, with matplotlib above
 
     ext = m.bounds[1] - m.bounds[0]
     top_h = max(ext[1] / ext[0] * width, 2.0)
@@ -73,7 +73,7 @@ def save_map_png(m: CorridorMap, path: str | Path, start=None, points=None, end=
     draw_points(top, side, start, points, end)
     fig.tight_layout()
     fig.savefig(path, dpi=110)
-    import matplotlib.pyplot as plt
+    import matplotlib.pyplot as plt  # lazy, with matplotlib above
 
     plt.close(fig)
     return Path(path)

@@ -28,6 +28,10 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
+from scipy.spatial import cKDTree
+
+from mapping.errors import MapError
+from mapping.loaders import save_points
 
 #: LiDAR-like point spacing on the walls (metres); below the default 0.1 m voxel so that a
 #: wall voxelises closed except where a hole was cut
@@ -68,12 +72,10 @@ class ScanCorridor:
 
     def distance_to_axis(self, pts: np.ndarray) -> np.ndarray:
         """Metres from each point to the nearest centreline sample (tests: inside the tunnel?)."""
-        from scipy.spatial import cKDTree
 
         return cKDTree(self.axis).query(np.asarray(pts, dtype=np.float64).reshape(-1, 3))[0]
 
     def save_ply(self, path: str | Path) -> Path:
-        from mapping.loaders import save_points
 
         return save_points(path, self.points)
 
@@ -197,7 +199,7 @@ def _rod(ax: _Axis, s: float, u: float, v0: float, v1: float, radius: float = 0.
 
 
 def _inside_polygon(xy: np.ndarray, poly: np.ndarray) -> np.ndarray:
-    from matplotlib.path import Path as MplPath
+    from matplotlib.path import Path as MplPath  # lazy: matplotlib (~0.5 s) only for a scan's polygons
 
     return MplPath(poly).contains_points(xy)
 
@@ -388,7 +390,6 @@ CORRIDORS: dict[str, Callable[[int], ScanCorridor]] = {
 
 def make_scan_corridor(name: str, seed: int = 0) -> ScanCorridor:
     """The corridor ``name`` of ``CORRIDORS`` with noise, holes and dust drawn from ``seed``."""
-    from mapping.errors import MapError
 
     if name not in CORRIDORS:
         raise MapError(f"unknown scan corridor {name!r}; one of {', '.join(CORRIDORS)}")

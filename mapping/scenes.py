@@ -16,6 +16,7 @@ from __future__ import annotations
 
 import hashlib
 import os
+import tempfile
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -145,7 +146,6 @@ def build_scene_map(spec: dict, resolution: float, cloud_path: Path | None = Non
     """Sample the scene's surfaces, write them as PLY, load that PLY and voxelise it."""
     pts = sample_scene_cloud(spec)
     if cloud_path is None:
-        import tempfile
 
         cloud_path = Path(tempfile.mkdtemp()) / f"{spec['name']}.ply"
     save_points(cloud_path, pts)

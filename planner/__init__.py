@@ -13,11 +13,11 @@ __all__ = ["PlanError", "CostWeights", "LegProblem", "RouteProblem", "ALGORITHMS
 
 def __getattr__(name):
     if name == "plan_route":
-        from planner.route import plan_route
+        from planner.route import plan_route  # lazy package attribute (PEP 562): `import planner` stays light
 
         return plan_route
     if name == "PlanResult":
-        from planner.result import PlanResult
+        from planner.result import PlanResult  # lazy package attribute (PEP 562)
 
         return PlanResult
     raise AttributeError(f"module 'planner' has no attribute {name!r}")

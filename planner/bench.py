@@ -23,7 +23,12 @@ from pathlib import Path
 
 import numpy as np
 
+from mapping import load_scene
+from mapping.scenes import resolve_scene_path, scene_names
+from planner import RouteProblem, plan_route
+from planner.algorithms import ALGORITHMS
 from planner.errors import PlanError
+from planner.reference import ReferenceCache, segment_min_clearance
 
 PRESETS: dict[str, dict] = {
     # finishes in a few minutes on a 2-core machine (all 6 algorithms x 3 scenes x 10 runs)
@@ -54,7 +59,6 @@ class BenchConfig:
 def make_config(preset: str = "default", scenes=None, algorithms=None, runs=None, population=None,
                 iterations=None, waypoints=None, seed: int = 0, init: str = "random") -> BenchConfig:
     """A preset with overrides; PlanError for unknown presets, scenes or algorithms."""
-    from planner.algorithms import ALGORITHMS
 
     if preset not in PRESETS:
         raise PlanError(f"unknown preset {preset!r} (choose from {', '.join(PRESETS)})")
@@ -78,7 +82,6 @@ def make_config(preset: str = "default", scenes=None, algorithms=None, runs=None
         raise PlanError(f"seed must be >= 0, got {cfg.seed}")
     if not cfg.scenes:
         raise PlanError("no scenes to run")
-    from mapping.scenes import resolve_scene_path, scene_names
 
     for sc in cfg.scenes:
         if resolve_scene_path(sc) is None:
@@ -91,9 +94,6 @@ def run_benchmark(cfg: BenchConfig, out_dir: str | Path | None = None,
     """Run the protocol; returns {"config", "scenes": {name: scene info}, "records": [...],
     "summary": {...}}. With ``out_dir`` it writes results.json after every run (so a long run
     that is interrupted keeps what it did), and at the end table.md and convergence-<scene>.png."""
-    from mapping import load_scene
-    from planner import RouteProblem, plan_route
-    from planner.reference import ReferenceCache, segment_min_clearance
 
     out = Path(out_dir) if out_dir is not None else None
     if out is not None:
@@ -245,10 +245,10 @@ def save_convergence_plot(records: list[dict], scene: str, path: str | Path,
                           algorithms: list[str] | None = None) -> Path:
     """Mean best-cost curve of each algorithm on one scene (log cost axis: infeasible costs
     are orders of magnitude above feasible ones)."""
-    import matplotlib
+    import matplotlib  # lazy: matplotlib (~0.5 s) only when a picture is drawn
 
     matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    import matplotlib.pyplot as plt  # lazy, with matplotlib above
 
     algs = algorithms or list(dict.fromkeys(r["algorithm"] for r in records))
     fig, ax = plt.subplots(figsize=(7, 4.2))

@@ -32,15 +32,19 @@ from __future__ import annotations
 import time
 
 import numpy as np
+from scipy.optimize import differential_evolution
 
 from planner.errors import PlanError
 from planner.reference import ReferenceCache, route_reference_paths
+from planner.route import plan_route
+from planner.seeding import resample_polyline
+from planner.thirdparty import TubeEncoding
 
 METHODS = ("plan", "grid", "bitstar", "cma", "cma-plan", "de")
 
 
 def _cma_leg(enc, cpu: float, seed: int, sigma: float = 0.3) -> np.ndarray:
-    import cma
+    import cma  # optional extra (peers)
 
     es = cma.CMAEvolutionStrategy(np.zeros(enc.dim), sigma, {"bounds": [-1, 1], "verbose": -9, "seed": seed + 1})
     t0 = time.process_time()
@@ -56,7 +60,6 @@ def _cma_leg(enc, cpu: float, seed: int, sigma: float = 0.3) -> np.ndarray:
 
 
 def _de_leg(enc, cpu: float, seed: int) -> np.ndarray:
-    from scipy.optimize import differential_evolution
 
     t0 = time.process_time()
     res = differential_evolution(enc.scipy_objective, enc.scipy_bounds, vectorized=True, updating="deferred",
@@ -92,11 +95,10 @@ def _bitstar_leg(m, leg, cpu: float, seed: int) -> np.ndarray:
     """BIT* from a to b in the leg's region (validity: ``bitstar_validity``), one ``solve`` under
     a CPU-time termination condition (module docstring). The chord when it finds nothing in time
     (scored like any path: usually infeasible)."""
-    from ompl import base as ob
-    from ompl import geometric as og
-    from ompl import util as ou
+    from ompl import base as ob  # optional extra (peers: OMPL)
+    from ompl import geometric as og  # optional extra (peers: OMPL)
+    from ompl import util as ou  # optional extra (peers: OMPL)
 
-    from planner.seeding import resample_polyline
 
     ou.setLogLevel(ou.LOG_NONE)
     ou.RNG.setSeed(int(seed) + 1)
@@ -148,7 +150,6 @@ def _warm_up(problem, methods, references: ReferenceCache) -> None:
     """Imports, the numba kernels, every leg's kernel grid and the reference paths before any
     clock starts: what is left is each method's own work (the reference paths, which ``plan``,
     ``grid``, ``cma`` and ``de`` share, are timed by ``reference_seconds``)."""
-    from planner.route import plan_route
 
     if "cma" in methods or "cma-plan" in methods:
         import cma  # noqa: F401
@@ -165,8 +166,6 @@ PLAN_SIGMA = 0.1
 
 def plan_tubes(problem, population: int = 100, iterations: int = 100, references: ReferenceCache | None = None) -> list:
     """Per leg, the tube encoding around the product's default plan (seed 0) of ``problem``."""
-    from planner.route import plan_route
-    from planner.thirdparty import TubeEncoding
 
     res = plan_route(problem, "gspsode", population, iterations, seed=0, lower_bound=False, stall="auto",
                      references=references)
@@ -188,8 +187,6 @@ def run_peers(problem, methods=METHODS, runs: int = 5, cpu_per_leg: float = 0.5,
     record per run: cost (F of the joined path), feasible, length, min clearance, CPU seconds.
     ``references``: the problem's reference paths (computed once, before the timed runs: the
     plan's CPU figures leave them out)."""
-    from planner.route import plan_route
-    from planner.thirdparty import TubeEncoding
 
     for name in methods:
         if name not in METHODS:

@@ -72,7 +72,7 @@ from scipy import ndimage
 
 from mapping.interface import CorridorMap, LegField
 from mapping.sparse_map import BRICK, brick_cell_index, brick_slot_index
-from planner.encoding import _jit, sph_step
+from planner.encoding import _jit, cartesian_to_spherical, sph_step, spherical_bounds, spherical_to_cartesian
 from planner.errors import PlanError
 
 try:  # numba is a dependency; the numpy reference still works without it
@@ -468,7 +468,6 @@ class LegProblem:
         # pymoo-style attributes
         self.n_var = self.dim
         self.n_obj = 1
-        from planner.encoding import spherical_bounds
 
         self.sph_lo, self.sph_hi = spherical_bounds(self.a, self.b, self.n_waypoints)
         self.sph_xl = self.sph_lo.ravel()
@@ -621,12 +620,10 @@ class LegProblem:
 
     # spherical encoding
     def to_cartesian(self, S: np.ndarray) -> np.ndarray:
-        from planner.encoding import spherical_to_cartesian
 
         return spherical_to_cartesian(S, self.a)
 
     def to_spherical(self, W: np.ndarray) -> np.ndarray:
-        from planner.encoding import cartesian_to_spherical
 
         return cartesian_to_spherical(W, self.a)
 

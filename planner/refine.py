@@ -28,6 +28,8 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
+from scipy.optimize import minimize
+from threadpoolctl import ThreadpoolController
 
 from planner.encoding import _jit
 from planner.problem import LegProblem, jit_brick_cell, jit_brick_slot
@@ -319,7 +321,6 @@ def lbfgs(fun, x0: np.ndarray, lo: np.ndarray, hi: np.ndarray, max_iterations: i
     BLAS is limited to one thread around the call (``threadpoolctl``): on this 75-variable
     problem OpenBLAS's thread pool spent 12 times the CPU of one thread (4.5 s against 0.36 s
     for 20 runs, measured before the limit), and a plan must fit in one core's second."""
-    from scipy.optimize import minimize
 
     x0 = np.clip(np.asarray(x0, dtype=np.float64), lo, hi)
     with _blas_controller().limit(limits=1, user_api="blas"):
@@ -331,7 +332,6 @@ def lbfgs(fun, x0: np.ndarray, lo: np.ndarray, hi: np.ndarray, max_iterations: i
 @functools.cache
 def _blas_controller():
     """One ``threadpoolctl.ThreadpoolController`` per process (it scans the loaded libraries once)."""
-    from threadpoolctl import ThreadpoolController
 
     return ThreadpoolController()
 

@@ -24,6 +24,7 @@ from __future__ import annotations
 import numpy as np
 
 from planner.errors import PlanError
+from planner.seeding import resample_polyline
 
 
 class TubeEncoding:
@@ -47,7 +48,6 @@ class TubeEncoding:
     @classmethod
     def around_reference(cls, leg, reference_path: np.ndarray | None) -> TubeEncoding:
         """The tube around a reference polyline (``planner.reference``) resampled to N."""
-        from planner.seeding import resample_polyline
 
         guide = None if reference_path is None or len(reference_path) < 2 else resample_polyline(reference_path, leg.n_waypoints)
         return cls(leg, guide)
@@ -82,7 +82,7 @@ def pymoo_problem(leg, encoding: str | TubeEncoding = "tube", reference_path: np
     ``encoding``: ``"tube"`` (default; around ``reference_path`` or the chord), ``"box"`` (the
     Cartesian waypoints in the leg's region box), or a ``TubeEncoding``. The returned problem's
     ``decode(x)`` gives the waypoints of a solution ``x``."""
-    from pymoo.core.problem import Problem
+    from pymoo.core.problem import Problem  # optional extra (pymoo peers)
 
     if isinstance(encoding, TubeEncoding):
         enc = encoding

@@ -8,6 +8,7 @@ import time
 from pathlib import Path
 
 from flight.errors import FlightError
+from flight.odometry_model import OdometryErrorModel
 from flight.profile import Profile
 from flight.run import fly_plan
 from flight.vehicles import VehicleSpec
@@ -53,7 +54,6 @@ def server_folders(settings, out: Path | None = None) -> dict[str, str]:
 
 
 def _odometry(request: dict):
-    from flight.odometry_model import OdometryErrorModel
 
     fields = request.get("odometry")
     return OdometryErrorModel.create(**fields) if fields is not None else None

@@ -13,9 +13,11 @@ from pathlib import Path
 
 import numpy as np
 
-from mapping import Map, MapError
+from mapping import Map, MapError, load_scene
 from mapping.interface import CorridorMap
+from mapping.loaders import load_points
 from service.store import Store
+from service.workers import worker_map
 
 MAX_CACHED_MAPS = 6
 
@@ -46,7 +48,6 @@ class MapRegistry:
     def register_scenes(self, names: list[str]) -> list[str]:
         """Make sure every scene is a map (``scene1``...), with its mission points. Idempotent:
         a scene already in the store with its file is left alone."""
-        from mapping import load_scene
 
         done = []
         for name in names:
@@ -177,7 +178,6 @@ def _write_json(path: Path, doc: dict) -> None:
 
 
 def _map_at(path: str) -> CorridorMap:
-    from service.workers import worker_map
 
     return worker_map(str(path))
 
@@ -231,7 +231,6 @@ def build_points_map(tmp: str, fname: str, fmt: str | None, name: str, resolutio
     """(worker task) a point-cloud upload -> map file with its distance field at ``out_path``,
     without the scan's dust unless ``dust_filter`` is False; returns the store summary. Errors
     name the upload, never the server's temporary path."""
-    from mapping.loaders import load_points
 
     tmp_p = Path(tmp)
     try:

@@ -8,6 +8,7 @@ from fastapi import HTTPException
 
 from flight.profile import PX4_TRACKING_MARGIN_M
 from mapping.defaults import DEFAULT_SAFETY_DISTANCE_M, DEFAULT_UAV_RADIUS_M
+from planner import CostWeights, RouteProblem, get_algorithm
 from service.schemas import PlanRequest, PlanSpec
 from service.store import QueueFull, new_id
 
@@ -38,7 +39,6 @@ def resolve_request(req: PlanRequest, settings, store, maps) -> PlanSpec:
                                  f"{req.waypoints} = {budget:,}, over the server's limit of {settings.max_budget:,}")
     safety = req.safety_distance if req.safety_distance is not None else scene.get("safety_distance", DEFAULT_SAFETY_DISTANCE_M)
     radius = req.uav_radius if req.uav_radius is not None else scene.get("uav_radius", DEFAULT_UAV_RADIUS_M)
-    from planner import CostWeights, RouteProblem, get_algorithm
 
     get_algorithm(req.algorithm)  # PlanError (400) if this build lacks it
 

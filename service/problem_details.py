@@ -21,8 +21,10 @@ from fastapi.exceptions import RequestValidationError
 from fastapi.responses import JSONResponse
 from pydantic import BaseModel, Field
 from starlette.exceptions import HTTPException as StarletteHTTPException
+from starlette.routing import Match
 
 from mapping.jsonable import json_safe  # the one numpy/NaN-to-JSON converter
+from service.diskspace import is_disk_full
 
 MEDIA_TYPE = "application/problem+json"
 
@@ -110,7 +112,6 @@ async def http_handler(request: Request, exc: StarletteHTTPException) -> JSONRes
 def allowed_methods(request: Request) -> list[str]:
     """Every method some route serves at this path (Starlette's 405 lists only the first
     matching route's): each method is tried against the app's routes."""
-    from starlette.routing import Match
 
     out = []
     for m in ("GET", "HEAD", "POST", "PUT", "PATCH", "DELETE"):
@@ -129,7 +130,6 @@ async def unexpected_handler(request: Request, exc: Exception) -> JSONResponse:
 async def os_error_handler(request: Request, exc: OSError) -> JSONResponse:
     """A full disk (ENOSPC, EDQUOT) where a request wrote a file: 507 saying what is full (the
     disk then counts as full, ``service.diskspace``); any other OSError is a 500."""
-    from service.diskspace import is_disk_full
 
     if not is_disk_full(exc):
         return await unexpected_handler(request, exc)

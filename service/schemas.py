@@ -6,6 +6,7 @@ from typing import Annotated, Any, Literal
 
 from pydantic import AfterValidator, BaseModel, ConfigDict, Field, ValidationInfo, field_validator
 
+from planner import ALGORITHMS
 from planner.algorithms import min_population
 from service.store import Status
 
@@ -33,7 +34,6 @@ FlightStatus = Status
 
 def _algorithms() -> tuple[str, ...]:
     try:
-        from planner import ALGORITHMS
 
         names = tuple(ALGORITHMS)
         return names or ("gspsode",)

@@ -15,6 +15,8 @@ import json
 import uvicorn
 from uvicorn.protocols.http.h11_impl import H11Protocol
 
+from service.problem_details import MEDIA_TYPE, problem_body
+
 try:  # uvicorn's fast parser (the "auto" choice when installed)
     from uvicorn.protocols.http.httptools_impl import HttpToolsProtocol as _Base
 except ImportError:  # pragma: no cover
@@ -72,7 +74,6 @@ def guarded_protocol(header_timeout_s: float) -> type:
 
 async def overloaded(scope, receive, send) -> None:  # noqa: ARG001 (an ASGI app's signature)
     """The answer past ``limit_concurrency``: 503 problem+json, try again shortly."""
-    from service.problem_details import MEDIA_TYPE, problem_body
 
     body = json.dumps(problem_body(503, "the server is at its connection limit (limit_concurrency); retry shortly",
                                    scope.get("path"))).encode()

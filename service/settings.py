@@ -10,6 +10,10 @@ from typing import Literal
 from pydantic import BaseModel, Field, field_validator
 from pydantic_settings import BaseSettings, SettingsConfigDict
 
+from flight.errors import FlightError
+from flight.links import parse_link_url
+from mapping.scenes import scene_names
+
 
 class VehicleConfig(BaseModel):
     """A vehicle the server may fly. ``kind="sim"`` is the built-in MAVLink vehicle, started on
@@ -26,8 +30,6 @@ class VehicleConfig(BaseModel):
     @classmethod
     def _mavlink_url(cls, v: str) -> str:
         """A vehicle URL the relay cannot open fails at start-up, naming the accepted forms."""
-        from flight.errors import FlightError
-        from flight.links import parse_link_url
 
         try:
             parse_link_url(v)
@@ -41,7 +43,6 @@ def _default_workers() -> int:
 
 
 def _shipped_scenes() -> list[str]:
-    from mapping.scenes import scene_names
 
     return scene_names()
 

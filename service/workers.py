@@ -134,7 +134,7 @@ class MapInObjectStore:
     def load(self) -> Any:
         m = _MAPS.get(self.key)
         if m is None:
-            import ray
+            import ray  # optional extra (ray backend)
 
             m = _MAPS[self.key] = ray.get(self.ref)
             while len(_MAPS) > 4:
@@ -381,7 +381,7 @@ class RayBackend:
 
     def __init__(self, workers: int, address: str | None = None, nice: int = 10) -> None:
         try:
-            import ray
+            import ray  # optional extra (ray backend)
         except ModuleNotFoundError as exc:
             raise RuntimeError('the Ray backend needs the ray extra: pip install "corridor-planner[ray]" '
                                '(or pip install -e ".[ray]"); --backend local needs nothing') from exc
@@ -499,7 +499,7 @@ class RayBackend:
               what: str) -> Iterator:
         """The calls' results in order; a call lost with its node or worker is submitted again."""
         ray = self.ray
-        from ray import exceptions as rex
+        from ray import exceptions as rex  # optional extra (ray backend)
 
         lost_errors = (rex.WorkerCrashedError, rex.NodeDiedError, rex.ObjectLostError)
         refs = [self.submit(fn, *args) for fn, args in calls]
@@ -569,7 +569,7 @@ def _ray_task(fn: Callable, args: tuple, nice: int) -> tuple[Any, str]:
     if not getattr(_ray_task, "_niced", False):
         init_worker(nice)
         _ray_task._niced = True  # type: ignore[attr-defined]
-    import ray
+    import ray  # optional extra (ray backend)
 
     ctx = ray.get_runtime_context()
     return fn(*args), f"{ctx.get_node_id()}/{ctx.get_worker_id()}"

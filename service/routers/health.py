@@ -7,6 +7,7 @@ from __future__ import annotations
 
 from fastapi import APIRouter, Request
 
+from service import __version__
 from service.dependencies import JobsDep, SettingsDep, StoreDep
 from service.schemas import Health
 from service.store import Status
@@ -16,7 +17,6 @@ router = APIRouter(tags=["health"])
 
 @router.get("/health", response_model=Health, summary="liveness, queue depth, workers")
 def health(request: Request, settings: SettingsDep, store: StoreDep, jobs: JobsDep) -> Health:
-    from service import __version__
 
     ok, why = jobs.backend_healthy()
     problem = (jobs.backend_error or (None if ok else why) or request.app.state.disk.problem()

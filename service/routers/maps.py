@@ -7,6 +7,7 @@ from __future__ import annotations
 from fastapi import APIRouter, HTTPException, Query, Request, Response
 from fastapi.concurrency import run_in_threadpool
 
+from service import retention
 from service.dependencies import AUTH, JobsDep, MapsDep, SettingsDep, StoreDep
 from service.maps import build_boxes_map, build_points_map
 from service.problem_details import responses
@@ -94,9 +95,8 @@ def get_map(map_id: str, store: StoreDep, maps: MapsDep, jobs: JobsDep) -> MapIn
 
 @router.delete("/{map_id}", status_code=204, responses=ERRORS, summary="delete an uploaded map and its file")
 def delete_map(map_id: str, store: StoreDep, maps: MapsDep) -> Response:
-    from service.retention import delete_map as purge
 
-    purge(store, maps, map_id)
+    retention.delete_map(store, maps, map_id)
     return Response(status_code=204)
 
 

@@ -5,12 +5,14 @@ from __future__ import annotations
 import asyncio
 import json
 import math
+from collections import OrderedDict
 from typing import Annotated
 
 from fastapi import APIRouter, HTTPException, Query, Request, Response
 from fastapi.concurrency import run_in_threadpool
+from sse_starlette.sse import EventSourceResponse
 
-from service import plan_geometry
+from service import plan_geometry, retention
 from service.dependencies import AUTH, JobsDep, MapsDep, SettingsDep, StoreDep
 from service.plan_geometry import ReferenceOut, SurroundingsOut
 from service.plan_requests import accept_plan
@@ -83,7 +85,6 @@ class _DocCache:
     """Finished plans' response bodies, least recently used out first."""
 
     def __init__(self, max_bytes: int = 64 * 1024 * 1024) -> None:
-        from collections import OrderedDict
 
         self._d: OrderedDict[str, bytes] = OrderedDict()
         self._bytes, self.max_bytes = 0, max_bytes
@@ -119,9 +120,8 @@ def cancel_plan(plan_id: str, request: Request, store: StoreDep, jobs: JobsDep,
                 purge: bool = Query(False, description="delete a finished plan (and its result) instead")) -> Response:
     row = _get(store, plan_id)
     if purge:
-        from service.retention import delete_plan
 
-        delete_plan(store, plan_id, docs_cache(request))
+        retention.delete_plan(store, plan_id, docs_cache(request))
         return Response(status_code=204)
     if row["status"] in TERMINAL:
         raise HTTPException(409, f"plan {plan_id!r} is already {row['status']}; nothing to cancel "
@@ -136,7 +136,6 @@ async def plan_events(plan_id: str, request: Request, store: StoreDep, settings:
     """Ends with the plan, or after ``stream_idle_s`` with nothing new (a plan waiting in the
     queue: the client reconnects if it still cares); each client address may hold
     ``max_streams_per_client`` streams (the guard middleware counts them)."""
-    from sse_starlette.sse import EventSourceResponse
 
     if store.get_plan_status(plan_id) is None:
         raise HTTPException(404, f"plan {plan_id!r} not found")
@@ -172,6 +171,8 @@ def done_plan(store, plan_id: str) -> dict:
         raise HTTPException(409, f"plan {plan_id!r} is {row['status']}, not done: no path yet"
                                  + (f" ({row['error']})" if row.get("error") else ""))
     return row
+
+
 
 
 from service.missions import MissionQuery, mission_response  # noqa: E402

@@ -10,10 +10,15 @@ from pathlib import Path
 from fastapi import APIRouter, File, Form, HTTPException, Query, Response, UploadFile
 from fastapi.concurrency import run_in_threadpool
 
+from flight.errors import FlightError, TlogError
+from flight.replay import replay_tlog
+from service import retention
 from service.dependencies import AUTH, JobsDep, MapsDep, SettingsDep, StoreDep
 from service.diskspace import is_disk_full
+from service.flight_runner import public_doc, report_dict
 from service.schemas import ERRORS, ReplayInfo, ReplayList, ReplayOut
 from service.store import Status, new_id
+from service.workers import worker_map
 
 router = APIRouter(prefix="/replays", tags=["replays"], dependencies=AUTH)
 
@@ -67,10 +72,6 @@ def check_tlog_start(path: Path, window: int = 65536) -> None:
 def replay_task(tlog: str, plan_doc: dict, out: str, map_path: str | None) -> dict:
     """(worker task) the tracking report of the log at ``tlog`` against the plan; errors name
     the upload ("tlog"), never the server's folder."""
-    from flight.errors import FlightError, TlogError
-    from flight.replay import replay_tlog
-    from service.flight_runner import public_doc, report_dict
-    from service.workers import worker_map
 
     try:
         m = worker_map(map_path) if map_path else None
@@ -106,7 +107,6 @@ def get_replay(replay_id: str, store: StoreDep) -> ReplayOut:
 
 @router.delete("/{replay_id}", status_code=204, responses=ERRORS, summary="delete a replay and its files")
 def delete_replay(replay_id: str, store: StoreDep, settings: SettingsDep) -> Response:
-    from service.retention import delete_replay as purge
 
-    purge(store, Path(settings.data_dir), replay_id)
+    retention.delete_replay(store, Path(settings.data_dir), replay_id)
     return Response(status_code=204)
