@@ -36,7 +36,7 @@ from pathlib import Path
 
 import numpy as np
 from mavsdk import LogLevel, log_subscribe
-from mavsdk.asyncio import ComponentType, Configuration, Mavsdk
+from mavsdk.asyncio import ComponentType, Configuration, Mavsdk, System
 from mavsdk.asyncio.plugins.action import ActionAsync, ActionError
 from mavsdk.asyncio.plugins.events import EventsAsync
 from mavsdk.asyncio.plugins.mavlink_direct import MavlinkDirectAsync, MavlinkDirectError, MavlinkMessage
@@ -148,8 +148,8 @@ class FlightSession:
         self.tasks: list[asyncio.Task] = []
         self.rec = TrackRecorder([])
         self.wall0 = time.monotonic()
-        self.mav = None
-        self.system = None
+        self.mav: Mavsdk | None = None
+        self.system: System | None = None
         self.params_set: dict[str, float] = {}
         self.aborted = False
 
@@ -157,9 +157,9 @@ class FlightSession:
     async def connect(self) -> None:
         _quiet_mavsdk_logs()
         self.proxy.start()
-        self.mav = Mavsdk(Configuration.create_with_component_type(ComponentType.GROUND_STATION))
-        await self.mav.add_any_connection(self.proxy.mavsdk_url)
-        self.system = await self.mav.first_autopilot(timeout_s=self.to.connect)
+        self.mav = mav = Mavsdk(Configuration.create_with_component_type(ComponentType.GROUND_STATION))
+        await mav.add_any_connection(self.proxy.mavsdk_url)
+        self.system = await mav.first_autopilot(timeout_s=self.to.connect)
         if self.system is None:
             link = f"; {self.proxy.link_error}" if self.proxy.link_error else ""
             raise NoVehicle(f"no MAVLink vehicle answered on {self.url} within {self.to.connect:.0f} s "

@@ -181,6 +181,8 @@ class _StreamSocket:
         self.conn = None
 
     def _recv(self) -> bytes:
+        if self.conn is None:
+            return b""
         try:
             data = self.conn.recv(65536)
         except (BlockingIOError, InterruptedError):

@@ -22,6 +22,7 @@ import struct
 import threading
 import time
 from pathlib import Path
+from typing import BinaryIO
 
 from pymavlink.dialects.v20 import common as mavlink
 
@@ -71,14 +72,14 @@ class MavlinkProxy:
         self.mavsdk_port = probe.getsockname()[1]
         probe.close()
         self._mavsdk_addr = ("127.0.0.1", self.mavsdk_port)
-        self._file = None
+        self._file: BinaryIO | None = None
         self._lock = threading.Lock()
         self._stop = threading.Event()
-        self._thread = None
+        self._thread: threading.Thread | None = None
         self._down = _Splitter()
         self._up = _Splitter()
         self.stats = {"from_vehicle": 0, "to_vehicle": 0, "logged": 0}
-        self.last_vehicle_rx = None
+        self.last_vehicle_rx: float | None = None
         self.record_error: str | None = None  # why the tlog stopped early (a full disk), if it did
 
     @property
@@ -122,6 +123,8 @@ class MavlinkProxy:
         self.record_error = f"the telemetry log stopped at {self.stats['logged']} messages: {exc.strerror or exc}"
         log.error("%s", self.record_error)
         f, self._file = self._file, None
+        if f is None:
+            return
         try:
             f.close()
         except OSError:

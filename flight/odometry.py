@@ -38,6 +38,7 @@ import threading
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 from pymavlink.dialects.v20 import common as mavlink
@@ -169,6 +170,13 @@ class OdometryFeed:
         self.error: str | None = None
         self.commands_sent = 0
 
+    @property
+    def _udp(self) -> socket.socket:
+        """The feed's socket: ``start`` opens it before the thread that uses it runs."""
+        if self.sock is None:
+            raise RuntimeError("odometry feed used before start()")
+        return self.sock
+
     # ---- life cycle ---------------------------------------------------------------------------
     def start(self) -> OdometryFeed:
         self.sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
@@ -208,7 +216,7 @@ class OdometryFeed:
                     self._next_request = now + REQUEST_EVERY_S
                     self._requests()
                 wait = min([0.05] + [max(0.0, d - now) for d, _, _ in self._queue[:1]])
-                r, _, _ = select.select([self.sock], [], [], wait)
+                r, _, _ = select.select([self._udp], [], [], wait)
                 if r:
                     self._read()
                 self._emit_due(time.monotonic())
@@ -219,7 +227,7 @@ class OdometryFeed:
     # ---- MAVLink out --------------------------------------------------------------------------
     def _write(self, msg) -> None:
         try:
-            self.sock.sendto(msg.pack(self.mav), self.px4_addr)
+            self._udp.sendto(msg.pack(self.mav), self.px4_addr)
         except OSError:
             pass
 
@@ -253,7 +261,7 @@ class OdometryFeed:
     def _read(self) -> None:
         while True:
             try:
-                data, _ = self.sock.recvfrom(65535)
+                data, _ = self._udp.recvfrom(65535)
             except (BlockingIOError, InterruptedError):
                 return
             except OSError:
@@ -315,6 +323,8 @@ class OdometryFeed:
             self._measure(ned, np.array([m.vx, m.vy, m.vz], dtype=float) / 100.0, dt, moved, now)
 
     def _ned(self, llh) -> np.ndarray:
+        if self.proj is None or self.origin is None:  # set together with the origin, before any truth is used
+            raise RuntimeError("odometry feed: no origin yet")
         n, e = self.proj.project(llh[0], llh[1])
         return np.array([float(n), float(e), -(llh[2] - self.origin[2])])
 
@@ -356,7 +366,7 @@ class OdometryFeed:
         while self._queue and self._queue[0][0] <= now:
             _, packet, latency = self._queue.pop(0)
             try:
-                self.sock.sendto(packet, self.px4_addr)
+                self._udp.sendto(packet, self.px4_addr)
             except OSError:
                 continue
             self.log.sent += 1
@@ -382,7 +392,7 @@ class OdometryFeed:
 
     # ---- figures ------------------------------------------------------------------------------
     def summary(self) -> dict:
-        out = {"gps": "on" if not self.send else "off",
+        out: dict[str, Any] = {"gps": "on" if not self.send else "off",
                "source": "simulated LiDAR localisation (flight.odometry)" if self.send else "PX4's GPS/baro EKF",
                "origin": dict(zip(("lat", "lon", "alt_m"), self.origin, strict=True)) if self.origin else None,
                "origin_confirmed": self.origin_confirmed,

@@ -100,7 +100,7 @@ class TrackRecorder:
         self.mission_acks: list[int] = []
         self.command_acks: list[tuple[int, int]] = []
         self.disarmed_after_flight = False
-        self.events: dict[str, float] = {}
+        self.events: dict[str, float | str] = {}  # times (s since arming) and a few names (mission_complete_from)
         self.readiness = ArmingReadiness()
         self.truth: list[tuple] = []     # HIL_STATE_QUATERNION (flight.truth)
         self.gpi: list[tuple] = []       # GLOBAL_POSITION_INT (boot ms, lat, lon, relative alt m)
@@ -275,7 +275,7 @@ class StallWatch:
         self.holds = {it["seq"]: float(it["param1"]) for it in items
                       if it["command"] == MAV.MAV_CMD_NAV_WAYPOINT and np.isfinite(it["param1"])}
         self.stall_s = stall_s
-        self.seq = None
+        self.seq: int | None = None
         self.best = np.inf
         self.since = 0.0
 

@@ -162,9 +162,9 @@ def _scan(conn, s: TlogStreams) -> None:
         if tb is not None:
             boot_ms = float(tb)
         if typ == "LOCAL_POSITION_NED":
-            s.lpn.append((float(tb), msg.x, msg.y, msg.z, msg.vx, msg.vy, msg.vz))
+            s.lpn.append((float(msg.time_boot_ms), msg.x, msg.y, msg.z, msg.vx, msg.vy, msg.vz))
         elif typ == "GLOBAL_POSITION_INT":
-            s.gpi.append((float(tb), msg.lat / 1e7, msg.lon / 1e7, msg.relative_alt / 1e3,
+            s.gpi.append((float(msg.time_boot_ms), msg.lat / 1e7, msg.lon / 1e7, msg.relative_alt / 1e3,
                           msg.vx / 100, msg.vy / 100, msg.vz / 100))
         elif typ == TRUTH_MSG and boot_ms is not None:
             s.truth.append(truth_sample(boot_ms, msg.lat, msg.lon, msg.alt))

@@ -118,6 +118,9 @@ def open_vehicle(spec: VehicleSpec) -> Iterator[Vehicle]:
     if kind == BUILTIN:
         handle = launch_vehicle(speedup=spec.speedup, noise=spec.noise, seed=spec.seed, **(spec.options or {}))
         try:
+            if handle.url is None:
+                raise FlightError("the built-in vehicle on a serial link has no URL to fly it through: "
+                                  "connect to the cable's other end with a serial:// vehicle URL")
             yield Vehicle(BUILTIN, handle.url, True if flat is None else flat,
                           f"built-in vehicle (speed-up {spec.speedup}, noise {spec.noise})",
                           options={"speedup": spec.speedup, "noise": spec.noise, "seed": spec.seed})
