@@ -23,6 +23,7 @@ from __future__ import annotations
 from collections.abc import Callable
 from functools import cached_property
 from pathlib import Path
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 from scipy import ndimage
@@ -35,6 +36,9 @@ from mapping.interface import ClearanceMethod, CorridorMap, LegField, median_flo
 from mapping.interface import checked_georef as _georef
 from mapping.loaders import load_points, remove_dust
 from mapping.octree import OctreeStats, build_octree, octree_stats
+
+if TYPE_CHECKING:
+    import open3d as o3d
 
 FORMAT = "corridor-map/1"
 #: readers of other map file formats, by their ``format`` string; ``mapping.sparse_map``
@@ -98,7 +102,7 @@ class Map:
     @classmethod
     def from_file(cls, path: str | Path, resolution: float = DEFAULT_RESOLUTION, *,
                   file_format: str | None = None, max_cells: int = DEFAULT_MAX_CELLS,
-                  dust_filter: bool = True, **kw) -> CorridorMap:
+                  dust_filter: bool = True, **kw: Any) -> CorridorMap:
         """A saved map (``.npz``) or a point cloud (PLY, PCD, XYZ, PTS, NPY) voxelised at
         ``resolution`` as a scan (``from_scan``: dust filtered unless ``dust_filter`` is False,
         the space outside the scan not free)."""
@@ -110,7 +114,7 @@ class Map:
                              dust_filter=dust_filter, **kw)
 
     @classmethod
-    def from_boxes(cls, boxes: list[dict] | np.ndarray, bounds: np.ndarray,
+    def from_boxes(cls, boxes: list[dict[str, Any]] | np.ndarray, bounds: np.ndarray,
                    resolution: float = DEFAULT_RESOLUTION, *, name: str = "boxes",
                    max_cells: int = DEFAULT_MAX_CELLS) -> Map:
         """Map from axis-aligned solid boxes: each ``{"min": [x,y,z], "max": [x,y,z]}`` or a
@@ -175,10 +179,11 @@ class Map:
         keep = tuple(sorted({int(v) for v in labels[tuple(idx.T)]} - {0}))
         cache = self.__dict__.setdefault("_restricted", {})
         if keep not in cache:  # the same components -> the same map (and its distance field)
-            cache[keep] = Map(self.grid, name=self.name, georef=self.georef,  # type: ignore[arg-type]
+            cache[keep] = Map(self.grid, name=self.name, georef=self.georef,
                               reachable=np.isin(labels, np.asarray(keep, dtype=labels.dtype)),
                               dust_removed=self.dust_removed)
-        return cache[keep]
+        result: Map = cache[keep]
+        return result
 
     def for_mission(self, seeds: np.ndarray) -> Map:
         """The map a mission through ``seeds`` is planned on: this one if it is already
@@ -187,16 +192,18 @@ class Map:
 
     def components(self, points: np.ndarray) -> np.ndarray:
         """Label of the free-space component each point is in (0: an occupied voxel)."""
-        return self._free_labels[tuple(self.grid.world_to_index(np.asarray(points, dtype=np.float64).reshape(-1, 3)).T)]
+        result: np.ndarray = self._free_labels[tuple(self.grid.world_to_index(np.asarray(points, dtype=np.float64).reshape(-1, 3)).T)]
+        return result
 
     @cached_property
     def _free_labels(self) -> np.ndarray:
         """Face-connected components of the free space (0 = not free), computed once."""
 
-        return ndimage.label(self._free)[0]
+        result: np.ndarray = ndimage.label(self._free)[0]
+        return result
 
     @cached_property
-    def octree(self):
+    def octree(self) -> o3d.geometry.Octree:
         return build_octree(self.grid)
 
     def octree_stats(self) -> OctreeStats:
@@ -280,7 +287,8 @@ class Map:
         return LegField(g.origin + i0 * res, dense=f)
 
     def projection(self, axis: int) -> np.ndarray:
-        return self.grid.occupied.sum(axis=axis)
+        result: np.ndarray = self.grid.occupied.sum(axis=axis)
+        return result
 
     def occupied_indices(self) -> np.ndarray:
         return self.grid.occupied_indices()
@@ -298,7 +306,7 @@ class Map:
         keep = np.unique(labels[tuple(idx.T)])
         return np.isin(labels, keep[keep > 0])
 
-    def summary(self, with_octree: bool = True, seeds: np.ndarray | None = None) -> dict:
+    def summary(self, with_octree: bool = True, seeds: np.ndarray | None = None) -> dict[str, Any]:
         """Figures for people and the API; clearance statistics over the free space reachable
         from ``seeds`` (e.g. the mission points) when given, else over all free voxels."""
         g = self.grid
@@ -382,7 +390,7 @@ class Map:
         return Path(path)
 
 
-def _boxes_array(boxes) -> np.ndarray:
+def _boxes_array(boxes: list[dict[str, Any]] | np.ndarray) -> np.ndarray:
     if isinstance(boxes, np.ndarray):
         arr = boxes.astype(np.float64)
     else:

@@ -42,7 +42,8 @@ class DistanceField:
         if not obstacle.any():
             return np.full(grid.shape, NO_OBSTACLE, dtype=np.float32)
         d = ndimage.distance_transform_edt(~obstacle, sampling=grid.resolution)
-        return d.astype(np.float32)
+        result: np.ndarray = d.astype(np.float32)
+        return result
 
     @property
     def nbytes(self) -> int:

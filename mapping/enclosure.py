@@ -64,4 +64,5 @@ def hit_share(occupied: np.ndarray) -> np.ndarray:
 
 def enclosed(occupied: np.ndarray, min_share: float = MIN_SHARE) -> np.ndarray:
     """Bool grid of the free voxels inside the scanned surfaces (see the module docstring)."""
-    return ~occupied & (hit_share(occupied) >= min_share)
+    result: np.ndarray = ~occupied & (hit_share(occupied) >= min_share)
+    return result

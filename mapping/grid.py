@@ -55,16 +55,19 @@ class OccupancyGrid:
         return self.index_to_world(self.occupied_indices())
 
     def index_to_world(self, idx: np.ndarray) -> np.ndarray:
-        return self.origin + (np.asarray(idx, dtype=np.float64) + 0.5) * self.resolution
+        result: np.ndarray = self.origin + (np.asarray(idx, dtype=np.float64) + 0.5) * self.resolution
+        return result
 
     def world_to_index(self, points: np.ndarray) -> np.ndarray:
         """Integer voxel index of each point (may lie outside the grid; see ``contains``)."""
-        return np.floor((np.asarray(points, dtype=np.float64) - self.origin) / self.resolution).astype(np.int64)
+        result: np.ndarray = np.floor((np.asarray(points, dtype=np.float64) - self.origin) / self.resolution).astype(np.int64)
+        return result
 
     def contains(self, points: np.ndarray) -> np.ndarray:
         """Bool mask: which points lie inside the grid's bounds."""
         idx = self.world_to_index(points)
-        return np.all((idx >= 0) & (idx < np.asarray(self.shape)), axis=-1)
+        result: np.ndarray = np.all((idx >= 0) & (idx < np.asarray(self.shape)), axis=-1)
+        return result
 
     def is_occupied(self, points: np.ndarray) -> np.ndarray:
         """Bool mask: point lies in an occupied voxel (points outside the grid count as occupied)."""

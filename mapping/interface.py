@@ -21,9 +21,10 @@ distance + 1 m where the planner asks), which changes no cost term and no feasib
 """
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
-from typing import TYPE_CHECKING, Literal, Protocol
+from typing import TYPE_CHECKING, Any, Literal, Protocol
 
 import numpy as np
 
@@ -148,14 +149,14 @@ class CorridorMap(Protocol):
         """Occupied voxels per column along ``axis`` (a picture's shade; may be binned)."""
         ...
 
-    def summary(self, with_octree: bool = True, seeds: np.ndarray | None = None) -> dict:
+    def summary(self, with_octree: bool = True, seeds: np.ndarray | None = None) -> dict[str, Any]:
         ...
 
     def save(self, path: str | Path, with_distance: bool = False) -> Path:
         ...
 
 
-def checked_georef(georef) -> tuple[float, float, float] | None:
+def checked_georef(georef: Sequence[float] | np.ndarray | None) -> tuple[float, float, float] | None:
     """A map's georeference as three floats, or None when missing or not finite."""
     if georef is None or not np.isfinite(np.asarray(georef, dtype=np.float64)).all():
         return None

@@ -6,11 +6,12 @@ from __future__ import annotations
 
 import math
 from pathlib import PurePath
+from typing import Any
 
 import numpy as np
 
 
-def json_safe(o):
+def json_safe(o: Any) -> Any:  # a JSON value of the input's own shape
     """numpy scalars/arrays -> JSON types, paths -> str, non-finite floats -> None (JSON has no
     NaN): the one converter every JSON document of the project goes through."""
     if isinstance(o, dict):

@@ -8,10 +8,14 @@ extent, which makes leaves smaller than voxels; we insert voxel centres instead.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import numpy as np
 
 from mapping.grid import OccupancyGrid
+
+if TYPE_CHECKING:
+    import open3d as o3d
 
 # Per-node sizes of open3d's C++ octree (shared_ptr children array, control blocks, heap
 # overhead, colour payload), fitted to the RSS growth measured by benchmarks/bench_mapping.py
@@ -25,7 +29,7 @@ def octree_depth(grid: OccupancyGrid) -> int:
     return max(1, int(np.ceil(np.log2(max(grid.shape)))))
 
 
-def build_octree(grid: OccupancyGrid):
+def build_octree(grid: OccupancyGrid) -> o3d.geometry.Octree:
     """open3d Octree whose full-depth leaves are the occupied voxels of ``grid``."""
     import open3d as o3d  # lazy: open3d takes ~1 s to import; only octree and point-file paths need it
 
@@ -45,19 +49,19 @@ class OctreeStats:
     leaf_nodes: int
     estimated_bytes: int
 
-    def as_dict(self) -> dict:
+    def as_dict(self) -> dict[str, int]:
         return {"depth": self.depth, "internal_nodes": self.internal_nodes,
                 "leaf_nodes": self.leaf_nodes, "nodes": self.internal_nodes + self.leaf_nodes,
                 "estimated_bytes": self.estimated_bytes}
 
 
-def octree_leaves(tree) -> np.ndarray:
+def octree_leaves(tree: o3d.geometry.Octree) -> np.ndarray:
     """(M, 3) metres: origin corner of every leaf (for agreement checks and export)."""
     import open3d as o3d  # lazy: open3d takes ~1 s to import; only octree and point-file paths need it
 
     corners: list[np.ndarray] = []
 
-    def visit(node, info):
+    def visit(node: o3d.geometry.OctreeNode, info: o3d.geometry.OctreeNodeInfo) -> bool:
         if isinstance(node, o3d.geometry.OctreeLeafNode):
             corners.append(np.asarray(info.origin, dtype=np.float64).copy())
         return False
@@ -66,12 +70,12 @@ def octree_leaves(tree) -> np.ndarray:
     return np.asarray(corners).reshape(-1, 3)
 
 
-def octree_stats(tree) -> OctreeStats:
+def octree_stats(tree: o3d.geometry.Octree) -> OctreeStats:
     import open3d as o3d  # lazy: open3d takes ~1 s to import; only octree and point-file paths need it
 
     counts = {"internal": 0, "leaf": 0}
 
-    def visit(node, _info):
+    def visit(node: o3d.geometry.OctreeNode, _info: o3d.geometry.OctreeNodeInfo) -> bool:
         counts["leaf" if isinstance(node, o3d.geometry.OctreeLeafNode) else "internal"] += 1
         return False
 

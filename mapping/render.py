@@ -8,17 +8,22 @@ Used by ``corridor map show``, the planner's and the flight report's PNGs.
 from __future__ import annotations
 
 from pathlib import Path
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
 from mapping.interface import CorridorMap
+
+if TYPE_CHECKING:
+    from matplotlib.axes import Axes
+    from matplotlib.figure import Figure
 
 
 def _shade(counts: np.ndarray) -> np.ndarray:
     return np.log1p(counts.astype(np.float32))
 
 
-def new_figure(m: CorridorMap, rows: int = 2, extra_rows: int = 0, width: float = 14.0):
+def new_figure(m: CorridorMap, rows: int = 2, extra_rows: int = 0, width: float = 14.0) -> tuple[Figure, list[Axes]]:
     import matplotlib  # lazy: matplotlib (~0.5 s) only when a picture is drawn
 
     matplotlib.use("Agg")
@@ -33,7 +38,7 @@ def new_figure(m: CorridorMap, rows: int = 2, extra_rows: int = 0, width: float 
     return fig, [a[0] for a in axes]
 
 
-def draw_map(ax_top, ax_side, m: CorridorMap) -> None:
+def draw_map(ax_top: Axes, ax_side: Axes, m: CorridorMap) -> None:
     (x0, y0, z0), (x1, y1, z1) = m.bounds
     top, side = m.projection(2), m.projection(1)
     ax_top.imshow(_shade(top).T, origin="lower", extent=(x0, x1, y0, y1),
@@ -47,7 +52,8 @@ def draw_map(ax_top, ax_side, m: CorridorMap) -> None:
     ax_side.set_title("side view (looking north)")
 
 
-def draw_points(ax_top, ax_side, start=None, points=None, end=None) -> None:
+def draw_points(ax_top: Axes, ax_side: Axes, start: np.ndarray | None = None, points: np.ndarray | None = None,
+                end: np.ndarray | None = None) -> None:
     for ax, (i, j) in ((ax_top, (0, 1)), (ax_side, (0, 2))):
         if start is not None:
             ax.plot(start[i], start[j], "o", color="red", ms=9, label="start", zorder=5)
@@ -61,13 +67,14 @@ def draw_points(ax_top, ax_side, start=None, points=None, end=None) -> None:
     ax_top.legend(loc="upper left", bbox_to_anchor=(1.0, 1.0), fontsize=8)
 
 
-def draw_path(ax_top, ax_side, path: np.ndarray, label: str, color: str = "tab:blue", **kw) -> None:
+def draw_path(ax_top: Axes, ax_side: Axes, path: np.ndarray, label: str, color: str = "tab:blue", **kw: Any) -> None:
     p = np.asarray(path)
     ax_top.plot(p[:, 0], p[:, 1], "-", color=color, label=label, lw=1.5, **kw)
     ax_side.plot(p[:, 0], p[:, 2], "-", color=color, lw=1.5, **kw)
 
 
-def save_map_png(m: CorridorMap, path: str | Path, start=None, points=None, end=None) -> Path:
+def save_map_png(m: CorridorMap, path: str | Path, start: np.ndarray | None = None, points: np.ndarray | None = None,
+                 end: np.ndarray | None = None) -> Path:
     fig, (top, side) = new_figure(m)
     draw_map(top, side, m)
     draw_points(top, side, start, points, end)

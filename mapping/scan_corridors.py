@@ -26,6 +26,7 @@ from __future__ import annotations
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 from scipy.spatial import cKDTree
@@ -64,7 +65,7 @@ class ScanCorridor:
     axis: np.ndarray  # (M, 3): the centreline, sampled every few centimetres
     inner_half_width: float  # the smallest distance from the axis to a wall (metres)
     uav_radius: float = UAV_RADIUS
-    features: dict = field(default_factory=dict)
+    features: dict[str, Any] = field(default_factory=dict)
 
     @property
     def fixed_points(self) -> np.ndarray:
@@ -73,7 +74,8 @@ class ScanCorridor:
     def distance_to_axis(self, pts: np.ndarray) -> np.ndarray:
         """Metres from each point to the nearest centreline sample (tests: inside the tunnel?)."""
 
-        return cKDTree(self.axis).query(np.asarray(pts, dtype=np.float64).reshape(-1, 3))[0]
+        result: np.ndarray = cKDTree(self.axis).query(np.asarray(pts, dtype=np.float64).reshape(-1, 3))[0]
+        return result
 
     def save_ply(self, path: str | Path) -> Path:
 
@@ -99,14 +101,15 @@ class _Axis:
     def point(self, s: float, u: float = 0.0, v: float = 0.0) -> np.ndarray:
         """The point at arc length ``s``, ``u`` metres left and ``v`` metres up of the axis."""
         p, _, n, b = self.at(s)
-        return p + u * n + v * b
+        result: np.ndarray = p + u * n + v * b
+        return result
 
     @property
     def length(self) -> float:
         return float(self.s[-1])
 
 
-def _axis(pieces: list[Piece], origin=(0.0, 0.0, 0.0), heading_deg: float = 0.0, step: float = 0.01) -> _Axis:
+def _axis(pieces: list[Piece], origin: tuple[float, float, float] = (0.0, 0.0, 0.0), heading_deg: float = 0.0, step: float = 0.01) -> _Axis:
     heading, climb, lengths = [], [], []
     h = np.radians(heading_deg)
     for pc in pieces:
@@ -172,7 +175,7 @@ def _sweep(ax: _Axis, section: np.ndarray, rng: np.random.Generator, step: float
     return pts.reshape(-1, 3), sq.reshape(-1, 2), uvs.reshape(-1, 2)
 
 
-def _tube_along(ax: _Axis, rng, centre_uv: tuple[float, float], section: np.ndarray,
+def _tube_along(ax: _Axis, rng: np.random.Generator, centre_uv: tuple[float, float], section: np.ndarray,
                 s_range: tuple[float, float], step: float = WALL_STEP) -> np.ndarray:
     """A fitting running along the tunnel (a wall pipe, a duct): ``section`` offset to
     ``centre_uv``, with end caps so it reads as a solid."""
@@ -195,7 +198,8 @@ def _rod(ax: _Axis, s: float, u: float, v0: float, v1: float, radius: float = 0.
     a = np.linspace(0, 2 * np.pi, 8, endpoint=False)
     v = np.arange(v0, v1, WALL_STEP / 2)
     ring = radius * (np.cos(a)[:, None] * t + np.sin(a)[:, None] * n)
-    return (p + u * n + v[:, None, None] * b + ring[None]).reshape(-1, 3)
+    result: np.ndarray = (p + u * n + v[:, None, None] * b + ring[None]).reshape(-1, 3)
+    return result
 
 
 def _inside_polygon(xy: np.ndarray, poly: np.ndarray) -> np.ndarray:
@@ -206,7 +210,7 @@ def _inside_polygon(xy: np.ndarray, poly: np.ndarray) -> np.ndarray:
 
 def _cut_holes(pts: np.ndarray, sq: np.ndarray, rng: np.random.Generator, count: int,
                radius: tuple[float, float], s_span: tuple[float, float], perimeter: float,
-               keep_clear: list[tuple[float, float, float]] | None = None) -> tuple[np.ndarray, list[dict]]:
+               keep_clear: list[tuple[float, float, float]] | None = None) -> tuple[np.ndarray, list[dict[str, Any]]]:
     """Remove discs of wall points (occlusion shadows): returns the kept mask and the holes."""
     keep = np.ones(len(pts), bool)
     holes = []
@@ -226,17 +230,19 @@ def _cut_holes(pts: np.ndarray, sq: np.ndarray, rng: np.random.Generator, count:
     return keep, holes
 
 
-def _dust(ax: _Axis, rng, count: int, max_offset: float, s_span: tuple[float, float]) -> np.ndarray:
+def _dust(ax: _Axis, rng: np.random.Generator, count: int, max_offset: float, s_span: tuple[float, float]) -> np.ndarray:
     """Isolated points floating in the tunnel's air (dust, spray, a passing insect)."""
     s = rng.uniform(*s_span, count)
     r = max_offset * np.sqrt(rng.uniform(0, 1, count))
     a = rng.uniform(0, 2 * np.pi, count)
     p, _, n, b = ax.at(s)
-    return p + (r * np.cos(a))[:, None] * n + (r * np.sin(a))[:, None] * b
+    result: np.ndarray = p + (r * np.cos(a))[:, None] * n + (r * np.sin(a))[:, None] * b
+    return result
 
 
-def _noisy(pts: np.ndarray, rng, sigma: float = NOISE_SIGMA) -> np.ndarray:
-    return pts + rng.normal(0.0, sigma, pts.shape)
+def _noisy(pts: np.ndarray, rng: np.random.Generator, sigma: float = NOISE_SIGMA) -> np.ndarray:
+    result: np.ndarray = pts + rng.normal(0.0, sigma, pts.shape)
+    return result
 
 
 def _perimeter(section: np.ndarray) -> float:
@@ -244,8 +250,8 @@ def _perimeter(section: np.ndarray) -> float:
     return float(np.linalg.norm(np.diff(closed, axis=0), axis=1).sum())
 
 
-def _finish(name, description, rng, walls: list[np.ndarray], dust: np.ndarray, ax: _Axis,
-            fixed_uv: list[tuple[float, float, float]], half_width: float, features: dict) -> ScanCorridor:
+def _finish(name: str, description: str, rng: np.random.Generator, walls: list[np.ndarray], dust: np.ndarray, ax: _Axis,
+            fixed_uv: list[tuple[float, float, float]], half_width: float, features: dict[str, Any]) -> ScanCorridor:
     solid = _noisy(np.vstack(walls), rng)
     pts = np.vstack([solid, dust])
     fixed = np.array([ax.point(*f) for f in fixed_uv])

@@ -19,6 +19,7 @@ import os
 import tempfile
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import yaml
@@ -60,7 +61,7 @@ class Scene:
     uav_radius: float
     resolution: float
     path: Path | None = None
-    extra: dict = field(default_factory=dict)
+    extra: dict[str, Any] = field(default_factory=dict)
     #: the cache file the map was read from (``Map.save`` with its distance field), if any: the
     #: service copies it instead of compressing the same arrays again at every start
     map_file: Path | None = None
@@ -70,7 +71,7 @@ class Scene:
         """(K + 2, 3): start, inspection points, end."""
         return np.vstack([self.start, self.inspection_points, self.end])
 
-    def as_dict(self) -> dict:
+    def as_dict(self) -> dict[str, Any]:
         return {"name": self.name, "description": self.description,
                 "start": self.start.tolist(), "inspection_points": self.inspection_points.tolist(),
                 "end": self.end.tolist(), "safety_distance": self.safety_distance,
@@ -112,7 +113,7 @@ def load_scene(ref: str | Path, resolution: float | None = None, *, use_cache: b
     return sc
 
 
-def _fixed_points(spec: dict) -> np.ndarray:
+def _fixed_points(spec: dict[str, Any]) -> np.ndarray:
     return np.vstack([spec["start"], np.asarray(spec["inspection_points"], float).reshape(-1, 3), spec["end"]])
 
 
@@ -122,12 +123,12 @@ def _cache_dir() -> Path:
     return d
 
 
-def _cache_file(path: Path, spec: dict, res: float) -> Path:
+def _cache_file(path: Path, spec: dict[str, Any], res: float) -> Path:
     key = hashlib.sha256(path.read_bytes() + f"|{res}|{GENERATOR_VERSION}".encode()).hexdigest()[:16]
     return _cache_dir() / f"{spec['name']}-{key}.npz"
 
 
-def _cached_map(f: Path, spec: dict, res: float) -> CorridorMap:
+def _cached_map(f: Path, spec: dict[str, Any], res: float) -> CorridorMap:
     """The scene's map from its cache file ``f``, built (and cached, PLY beside it) if missing."""
     if f.exists():
         try:
@@ -142,7 +143,7 @@ def _cached_map(f: Path, spec: dict, res: float) -> CorridorMap:
     return m
 
 
-def build_scene_map(spec: dict, resolution: float, cloud_path: Path | None = None) -> CorridorMap:
+def build_scene_map(spec: dict[str, Any], resolution: float, cloud_path: Path | None = None) -> CorridorMap:
     """Sample the scene's surfaces, write them as PLY, load that PLY and voxelise it."""
     pts = sample_scene_cloud(spec)
     if cloud_path is None:
@@ -184,11 +185,12 @@ def scene_cloud_path(ref: str | Path, resolution: float | None = None) -> Path:
 # Surface sampling
 
 
-def _rooms(spec: dict) -> np.ndarray:
+def _rooms(spec: dict[str, Any]) -> np.ndarray:
     return np.asarray([[r["min"], r["max"]] for r in spec["geometry"]["rooms"]], dtype=np.float64)
 
 
-def _grid_on_rect(u0, u1, v0, v1, h, rng):
+def _grid_on_rect(u0: float, u1: float, v0: float, v1: float, h: float,
+                  rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray]:
     """Jittered grid of (u, v) over a rectangle with spacing h (what a scanner sweep gives)."""
     nu = max(int(np.ceil((u1 - u0) / h)), 1)
     nv = max(int(np.ceil((v1 - v0) / h)), 1)
@@ -198,7 +200,7 @@ def _grid_on_rect(u0, u1, v0, v1, h, rng):
     return u0 + np.clip(uu, 0, 1) * (u1 - u0), v0 + np.clip(vv, 0, 1) * (v1 - v0)
 
 
-def _box_faces(lo, hi, h, rng) -> list[tuple[np.ndarray, np.ndarray]]:
+def _box_faces(lo: np.ndarray, hi: np.ndarray, h: float, rng: np.random.Generator) -> list[tuple[np.ndarray, np.ndarray]]:
     """Points and outward normals on the six faces of a box."""
     out = []
     for axis in range(3):
@@ -213,7 +215,7 @@ def _box_faces(lo, hi, h, rng) -> list[tuple[np.ndarray, np.ndarray]]:
     return out
 
 
-def _cylinder_surface(ob, h, rng):
+def _cylinder_surface(ob: dict[str, Any], h: float, rng: np.random.Generator) -> list[tuple[np.ndarray, np.ndarray]]:
     axis = "xyz".index(ob["axis"])
     a, b = [i for i in range(3) if i != axis]
     c = np.asarray(ob["centre"], float)  # the two coordinates off the axis
@@ -232,7 +234,7 @@ def _cylinder_surface(ob, h, rng):
     return [(p, n)]
 
 
-def _stair_boxes(ob) -> list[tuple[np.ndarray, np.ndarray]]:
+def _stair_boxes(ob: dict[str, Any]) -> list[tuple[np.ndarray, np.ndarray]]:
     """A straight staircase as solid step boxes: ``along`` axis x or y, from ``start`` to ``end``
     (metres on that axis), steps of ``rise`` going from ``top`` down to ``bottom``."""
     axis = "xyz".index(ob["along"])
@@ -255,7 +257,7 @@ def _stair_boxes(ob) -> list[tuple[np.ndarray, np.ndarray]]:
     return boxes
 
 
-def obstacle_boxes(spec: dict) -> list[tuple[np.ndarray, np.ndarray]]:
+def obstacle_boxes(spec: dict[str, Any]) -> list[tuple[np.ndarray, np.ndarray]]:
     """All solid boxes of the scene (boxes and stair steps), for tests and pictures."""
     out = []
     for ob in spec["geometry"].get("obstacles", []):
@@ -266,7 +268,7 @@ def obstacle_boxes(spec: dict) -> list[tuple[np.ndarray, np.ndarray]]:
     return out
 
 
-def sample_scene_cloud(spec: dict) -> np.ndarray:
+def sample_scene_cloud(spec: dict[str, Any]) -> np.ndarray:
     g = spec["geometry"]
     rng = np.random.default_rng(int(g.get("seed", 0)))
     h = float(g.get("point_spacing", 0.05))
@@ -274,7 +276,7 @@ def sample_scene_cloud(spec: dict) -> np.ndarray:
     rooms = _rooms(spec)
     eps = 1e-6
 
-    def strictly_inside_rooms(p, skip=None):
+    def strictly_inside_rooms(p: np.ndarray, skip: int | None = None) -> np.ndarray:
         inside = np.zeros(len(p), bool)
         for i, (lo, hi) in enumerate(rooms):
             if i == skip:
@@ -282,7 +284,7 @@ def sample_scene_cloud(spec: dict) -> np.ndarray:
             inside |= np.all((p > lo + eps) & (p < hi - eps), axis=1)
         return inside
 
-    def in_any_room(p):
+    def in_any_room(p: np.ndarray) -> np.ndarray:
         inside = np.zeros(len(p), bool)
         for lo, hi in rooms:
             inside |= np.all((p >= lo - eps) & (p <= hi + eps), axis=1)
@@ -314,4 +316,5 @@ def sample_scene_cloud(spec: dict) -> np.ndarray:
     nrm = np.vstack([c[1] for c in chunks])
     # range noise mostly along the surface normal, a little in-plane (beam footprint)
     pts = pts + nrm * rng.normal(0, noise, (len(pts), 1)) + rng.normal(0, noise * 0.3, pts.shape)
-    return pts
+    result: np.ndarray = pts
+    return result

@@ -42,6 +42,7 @@ from __future__ import annotations
 
 from collections import OrderedDict
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 from scipy import ndimage
@@ -69,13 +70,13 @@ BRICK = 1 << BRICK_SHIFT
 BRICK_MASK = BRICK - 1
 
 
-def brick_slot_index(ix, iy, iz, bstr):
+def brick_slot_index(ix: Any, iy: Any, iz: Any, bstr: Any) -> Any:  # ints or int arrays; numba compiles it too
     """Index into a flat brick table with strides ``bstr`` (of its first two axes) of the brick
     holding voxel (ix, iy, iz): ints or integer arrays, plain or compiled (numba) alike."""
     return (ix >> BRICK_SHIFT) * bstr[0] + (iy >> BRICK_SHIFT) * bstr[1] + (iz >> BRICK_SHIFT)
 
 
-def brick_cell_index(slot, ix, iy, iz):
+def brick_cell_index(slot: Any, ix: Any, iy: Any, iz: Any) -> Any:  # as brick_slot_index
     """Index into the flat (K, BRICK, BRICK, BRICK) blocks of voxel (ix, iy, iz) in brick ``slot``."""
     return ((slot << (3 * BRICK_SHIFT)) + ((ix & BRICK_MASK) << (2 * BRICK_SHIFT))
             + ((iy & BRICK_MASK) << BRICK_SHIFT) + (iz & BRICK_MASK))
@@ -96,7 +97,8 @@ DEFAULT_CAP = 2.0
 class SparseGrid:
     """The parts of ``OccupancyGrid`` a sparse map can answer (no dense ``occupied`` array)."""
 
-    def __init__(self, shape, origin, resolution: float, occupied: np.ndarray) -> None:
+    def __init__(self, shape: tuple[int, int, int] | np.ndarray, origin: np.ndarray, resolution: float,
+                 occupied: np.ndarray) -> None:
         self._shape = tuple(int(s) for s in shape)
         self.origin = np.asarray(origin, dtype=np.float64).reshape(3)
         self.resolution = check_resolution(float(resolution))
@@ -126,12 +128,14 @@ class SparseGrid:
 
     def contains(self, points: np.ndarray) -> np.ndarray:
         idx = self.world_to_index(points)
-        return np.all((idx >= 0) & (idx < np.asarray(self.shape)), axis=-1)
+        result: np.ndarray = np.all((idx >= 0) & (idx < np.asarray(self.shape)), axis=-1)
+        return result
 
     def linear(self, idx: np.ndarray) -> np.ndarray:
         nx, ny, nz = self.shape
         idx = np.asarray(idx, dtype=np.int64)
-        return (idx[..., 0] * ny + idx[..., 1]) * nz + idx[..., 2]
+        result: np.ndarray = (idx[..., 0] * ny + idx[..., 1]) * nz + idx[..., 2]
+        return result
 
     def is_occupied(self, points: np.ndarray) -> np.ndarray:
         """Point lies in an occupied voxel (points outside the grid count as occupied)."""
@@ -163,7 +167,8 @@ def _member(sorted_ids: np.ndarray, q: np.ndarray) -> np.ndarray:
     if sorted_ids.size == 0:
         return np.zeros(np.shape(q), dtype=bool)
     pos = np.minimum(np.searchsorted(sorted_ids, q), sorted_ids.size - 1)
-    return sorted_ids[pos] == q
+    result: np.ndarray = sorted_ids[pos] == q
+    return result
 
 
 class SparseMap:
@@ -187,12 +192,12 @@ class SparseMap:
         self.brick_comp = np.ascontiguousarray(brick_comp, dtype=np.uint16).reshape(-1, BRICK, BRICK, BRICK)
         self.brick_shape = tuple(int(-(-s // BRICK)) for s in grid.shape)
         self.cap = float(cap)
-        self._chunks: OrderedDict = OrderedDict()
+        self._chunks: OrderedDict[tuple[int, int, int], tuple[np.ndarray, np.ndarray]] = OrderedDict()
         self._chunk_bytes = 0
 
     # -- construction -------------------------------------------------------------------
     @classmethod
-    def from_points(cls, points: np.ndarray, resolution: float = DEFAULT_RESOLUTION, *,  # type: ignore[override]
+    def from_points(cls, points: np.ndarray, resolution: float = DEFAULT_RESOLUTION, *,
                     seeds: np.ndarray, bounds: np.ndarray | None = None, padding: float | None = None,
                     name: str = "map", georef: tuple[float, float, float] | None = None,
                     max_cells: int = DEFAULT_MAX_CELLS) -> SparseMap:
@@ -218,7 +223,7 @@ class SparseMap:
 
     @classmethod
     def from_occupied(cls, grid: SparseGrid, seeds: np.ndarray, *, name: str = "map",
-                      georef=None, max_cells: int = DEFAULT_MAX_CELLS) -> SparseMap:
+                      georef: tuple[float, float, float] | None = None, max_cells: int = DEFAULT_MAX_CELLS) -> SparseMap:
         seeds = np.asarray(seeds, dtype=np.float64).reshape(-1, 3)
         _check_seeds(grid, seeds)
         keys, comp = _reachable_bricks(grid, grid.world_to_index(seeds), max_cells)
@@ -346,7 +351,7 @@ class SparseMap:
         return self
 
     # -- distances ------------------------------------------------------------------------
-    def region_mask(self, i0, i1) -> np.ndarray:
+    def region_mask(self, i0: np.ndarray, i1: np.ndarray) -> np.ndarray:
         """Dense bool grid of the reachable voxels in the index box [i0, i1)."""
         i0 = np.asarray(i0, dtype=np.int64)
         i1 = np.asarray(i1, dtype=np.int64)
@@ -368,7 +373,7 @@ class SparseMap:
         o = i0 - b0 * BRICK
         return full[o[0]:o[0] + out.shape[0], o[1]:o[1] + out.shape[1], o[2]:o[2] + out.shape[2]].copy()
 
-    def region_bricks(self, i0, i1, cap: float | None = None, border: bool = True) -> tuple[np.ndarray, np.ndarray]:
+    def region_bricks(self, i0: np.ndarray, i1: np.ndarray, cap: float | None = None, border: bool = True) -> tuple[np.ndarray, np.ndarray]:
         """Centre distance (metres, ``min(d, cap)``) of the index box [i0, i1) as bricks: a
         (ceil((i1 - i0) / BRICK)) int32 table of slots (-1: a brick with no reachable voxel,
         all 0) and (K, BRICK, BRICK, BRICK) float32 blocks. ``i0`` must be brick-aligned.
@@ -486,7 +491,7 @@ class SparseMap:
             vals[sel] = v
         return vals
 
-    def _chunk_field(self, ck: tuple[int, int, int]):
+    def _chunk_field(self, ck: tuple[int, int, int]) -> tuple[np.ndarray, np.ndarray]:
         hit = self._chunks.get(ck)
         if hit is None:
             c0 = np.asarray(ck, dtype=np.int64) * CHUNK
@@ -500,7 +505,7 @@ class SparseMap:
         return hit
 
     # -- summary and files -----------------------------------------------------------------
-    def summary(self, with_octree: bool = True, seeds: np.ndarray | None = None) -> dict:  # noqa: ARG002 (the interface's signature)
+    def summary(self, with_octree: bool = True, seeds: np.ndarray | None = None) -> dict[str, Any]:  # noqa: ARG002 (the interface's signature)
         g = self.grid
         return {"name": self.name, "sparse": True, "bounds_m": g.bounds.round(4).tolist(), "resolution_m": g.resolution,
                 "shape": list(g.shape), "cells": int(np.prod(g.shape)), "occupied_cells": g.occupied_count,
@@ -521,7 +526,7 @@ class SparseMap:
         return path if path.suffix == ".npz" else path.with_name(path.name + ".npz")
 
     @classmethod
-    def from_npz(cls, z, path: Path) -> SparseMap:  # noqa: ARG003 (the interface's signature)
+    def from_npz(cls, z: Any, path: Path) -> SparseMap:  # z: numpy's NpzFile  # noqa: ARG003 (the interface's signature)
         grid = SparseGrid(z["shape"], z["origin"], float(z["resolution"]), z["occupied"])
         return cls(grid, z["brick_keys"], z["brick_comp"], name=str(z["name"]), georef=tuple(z["georef"]))
 
@@ -550,7 +555,8 @@ def _capped_edt(mask: np.ndarray, res: float, cap: float) -> np.ndarray:
     else:  # pragma: no cover - edt is a dependency
         d = ndimage.distance_transform_edt(mask, sampling=res).astype(np.float32)
     np.minimum(d, np.float32(cap), out=d)
-    return d
+    result: np.ndarray = d
+    return result
 
 
 def _tile_occupancy(grid: SparseGrid, ids: np.ndarray, t0: np.ndarray, t1: np.ndarray) -> np.ndarray:
@@ -608,7 +614,7 @@ def _reachable_bricks(grid: SparseGrid, seed_idx: np.ndarray, max_cells: int) ->
     n_tiles = int(np.prod(nt))
     starts = np.searchsorted(tiles_sorted, np.arange(n_tiles + 1))
 
-    def tile_box(t: int):
+    def tile_box(t: int) -> tuple[np.ndarray, np.ndarray]:
         tc = np.asarray(np.unravel_index(t, tuple(nt)))
         t0 = tc * TILE
         return t0, np.minimum(t0 + TILE, shape)
@@ -616,7 +622,7 @@ def _reachable_bricks(grid: SparseGrid, seed_idx: np.ndarray, max_cells: int) ->
     def void(t: int) -> bool:
         return bool(starts[t] == starts[t + 1])
 
-    def labels_of(t: int):
+    def labels_of(t: int) -> tuple[np.ndarray, int]:
         t0, t1 = tile_box(t)
         return _label_tile(grid, ids_sorted[starts[t]:starts[t + 1]], t0, t1)
 
