@@ -181,6 +181,8 @@ class _StreamSocket:
         self.conn = None
 
     def _recv(self) -> bytes:
+        if self.conn is None:
+            return b""
         try:
             data = self.conn.recv(65536)
         except (BlockingIOError, InterruptedError):
@@ -287,7 +289,7 @@ class SerialLink:
     stream = True
 
     def __init__(self, device: str, baud: int, flow_control: bool = False):
-        import serial
+        import serial  # lazy: pyserial only for serial:// links
 
         self.device = device
         self.error: str | None = None

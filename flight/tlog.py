@@ -173,9 +173,9 @@ def _scan(data: bytes, s: TlogStreams) -> None:
         tb = decoder.boot_ms(f)
         if tb is not None:
             boot_ms = float(tb)
-        if typ == "LOCAL_POSITION_NED":
+        if typ == "LOCAL_POSITION_NED" and tb is not None:  # both carry time_boot_ms (tb is never None here)
             s.lpn.append((float(tb), *decoder.fields(f, LPN_FIELDS)))
-        elif typ == "GLOBAL_POSITION_INT":
+        elif typ == "GLOBAL_POSITION_INT" and tb is not None:
             lat, lon, rel, vx, vy, vz = decoder.fields(f, GPI_FIELDS)
             s.gpi.append((float(tb), lat / 1e7, lon / 1e7, rel / 1e3, vx / 100, vy / 100, vz / 100))
         elif typ == TRUTH_MSG and boot_ms is not None:

@@ -7,11 +7,13 @@ from __future__ import annotations
 from fastapi import APIRouter, HTTPException, Query, Request, Response
 from fastapi.concurrency import run_in_threadpool
 
+from service import retention
 from service.dependencies import AUTH, JobsDep, MapsDep, SettingsDep, StoreDep
 from service.maps import build_boxes_map, build_points_map
 from service.problem_details import responses
 from service.schemas import ERRORS, MAX_RESOLUTION_M, MIN_RESOLUTION_M, BoxesMapRequest, MapInfo, MapList, VoxelsOut
 from service.store import new_id
+from service.suggested_mission import SuggestedMissionOut, suggest
 from service.uploads import FORMATS, PointsUpload, read_map_request
 
 router = APIRouter(prefix="/maps", tags=["maps"], dependencies=AUTH)
@@ -93,9 +95,8 @@ def get_map(map_id: str, store: StoreDep, maps: MapsDep, jobs: JobsDep) -> MapIn
 
 @router.delete("/{map_id}", status_code=204, responses=ERRORS, summary="delete an uploaded map and its file")
 def delete_map(map_id: str, store: StoreDep, maps: MapsDep) -> Response:
-    from service.retention import delete_map as purge
 
-    purge(store, maps, map_id)
+    retention.delete_map(store, maps, map_id)
     return Response(status_code=204)
 
 
@@ -107,3 +108,12 @@ def get_voxels(map_id: str, store: StoreDep, maps: MapsDep, jobs: JobsDep,
         return VoxelsOut(**maps.voxels(map_id, max_points, run=jobs.run_task))
     except KeyError:  # deleted in between
         raise HTTPException(404, f"map {map_id!r} not found (deleted)") from None
+
+
+@router.get("/{map_id}/suggested-mission", response_model=SuggestedMissionOut,
+            responses=ERRORS, summary="a start and an end inside the map's tunnel (for maps without a mission)")
+async def suggested_mission(map_id: str, store: StoreDep, maps: MapsDep) -> SuggestedMissionOut:
+    if store.get_map(map_id) is None:
+        raise HTTPException(404, f"map {map_id!r} not found (GET /maps lists them)")
+    m = await run_in_threadpool(maps.load, map_id)
+    return await run_in_threadpool(suggest, map_id, m)

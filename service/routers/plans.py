@@ -5,11 +5,16 @@ from __future__ import annotations
 import asyncio
 import json
 import math
+from collections import OrderedDict
 from typing import Annotated
 
 from fastapi import APIRouter, HTTPException, Query, Request, Response
+from fastapi.concurrency import run_in_threadpool
+from sse_starlette.sse import EventSourceResponse
 
+from service import plan_geometry, retention
 from service.dependencies import AUTH, JobsDep, MapsDep, SettingsDep, StoreDep
+from service.plan_geometry import ReferenceOut, SurroundingsOut
 from service.plan_requests import accept_plan
 from service.problem_details import responses
 from service.schemas import ERRORS, PlanAccepted, PlanList, PlanOut, PlanRequest, PlanSpec
@@ -80,7 +85,6 @@ class _DocCache:
     """Finished plans' response bodies, least recently used out first."""
 
     def __init__(self, max_bytes: int = 64 * 1024 * 1024) -> None:
-        from collections import OrderedDict
 
         self._d: OrderedDict[str, bytes] = OrderedDict()
         self._bytes, self.max_bytes = 0, max_bytes
@@ -116,9 +120,8 @@ def cancel_plan(plan_id: str, request: Request, store: StoreDep, jobs: JobsDep,
                 purge: bool = Query(False, description="delete a finished plan (and its result) instead")) -> Response:
     row = _get(store, plan_id)
     if purge:
-        from service.retention import delete_plan
 
-        delete_plan(store, plan_id, docs_cache(request))
+        retention.delete_plan(store, plan_id, docs_cache(request))
         return Response(status_code=204)
     if row["status"] in TERMINAL:
         raise HTTPException(409, f"plan {plan_id!r} is already {row['status']}; nothing to cancel "
@@ -133,7 +136,6 @@ async def plan_events(plan_id: str, request: Request, store: StoreDep, settings:
     """Ends with the plan, or after ``stream_idle_s`` with nothing new (a plan waiting in the
     queue: the client reconnects if it still cares); each client address may hold
     ``max_streams_per_client`` streams (the guard middleware counts them)."""
-    from sse_starlette.sse import EventSourceResponse
 
     if store.get_plan_status(plan_id) is None:
         raise HTTPException(404, f"plan {plan_id!r} not found")
@@ -171,6 +173,8 @@ def done_plan(store, plan_id: str) -> dict:
     return row
 
 
+
+
 from service.missions import MissionQuery, mission_response  # noqa: E402
 
 
@@ -179,3 +183,18 @@ from service.missions import MissionQuery, mission_response  # noqa: E402
 def get_mission(plan_id: str, q: Annotated[MissionQuery, Query()], store: StoreDep, maps: MapsDep):
     row = done_plan(store, plan_id)
     return mission_response(row, q, maps)
+
+
+@router.get("/{plan_id}/reference", response_model=ReferenceOut, responses=ERRORS,
+            summary="the grid reference path of each leg (what the lower bound measures)")
+async def plan_reference(plan_id: str, store: StoreDep, maps: MapsDep) -> ReferenceOut:
+    row = done_plan(store, plan_id)
+    return await run_in_threadpool(plan_geometry.reference, row, maps)
+
+
+@router.get("/{plan_id}/surroundings", response_model=SurroundingsOut, responses=ERRORS,
+            summary="occupied voxels near the planned path, at full density, with their distance to it")
+async def plan_surroundings(plan_id: str, store: StoreDep, maps: MapsDep, within_m: float = Query(1.0, gt=0, le=5),
+                            max_points: int = Query(60_000, ge=1, le=500_000)) -> SurroundingsOut:
+    row = done_plan(store, plan_id)
+    return await run_in_threadpool(plan_geometry.surroundings, row, maps, within_m, max_points)
