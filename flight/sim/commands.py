@@ -1,6 +1,8 @@
-"""The built-in vehicle's MAVLink commands (COMMAND_LONG / COMMAND_INT): one small handler per
-command, ``COMMAND_HANDLERS[cmd](server, cmd, params)``, each answering with a COMMAND_ACK the way
-PX4 does (its result codes for a refused arm, mode switch or takeoff)."""
+"""The built-in vehicle's MAVLink commands (COMMAND_LONG / COMMAND_INT, PX4's commander side of
+``MavlinkReceiver``): ``on_command_long`` / ``on_command_int`` unpack the message into the seven
+params and ``run_command`` answers it; one small handler per command,
+``COMMAND_HANDLERS[cmd](server, cmd, params)``, each answering with a COMMAND_ACK the way PX4 does
+(its result codes for a refused arm, mode switch or takeoff)."""
 from __future__ import annotations
 
 import math
@@ -9,8 +11,8 @@ from typing import TYPE_CHECKING
 from pymavlink.dialects.v20 import common as mavlink
 
 from flight.sim.arming_checks import ARM_DENIED_TEXT
-from flight.sim.telemetry import DEFAULT_STREAMS, MAX_RATE_HZ, STREAMABLE
-from flight.sim.vocabulary import FORCE_DISARM_MAGIC
+from flight.sim.telemetry import STREAMABLE
+from flight.sim.vocabulary import FORCE_DISARM_MAGIC, MODE_AUTO, SUB_MISSION
 
 if TYPE_CHECKING:
     from flight.sim.server import VehicleServer
@@ -98,13 +100,7 @@ def message_interval(srv: VehicleServer, cmd: int, p: list) -> None:
     if mid not in STREAMABLE:
         srv.command_ack(cmd, M.MAV_RESULT_UNSUPPORTED if mid not in (M.MAVLINK_MSG_ID_AUTOPILOT_VERSION,) else M.MAV_RESULT_ACCEPTED)
         return
-    if us < 0:
-        srv.intervals[mid] = None
-    elif us == 0:
-        srv.intervals[mid] = DEFAULT_STREAMS.get(mid, 1.0)
-    else:
-        srv.intervals[mid] = max(us * 1e-6, 1.0 / MAX_RATE_HZ)
-    srv.next_due[mid] = srv.model.s.t
+    srv.streams.set_interval(mid, us, srv.model.s.t)
     srv.command_ack(cmd, M.MAV_RESULT_ACCEPTED)
 
 
@@ -133,3 +129,34 @@ COMMAND_HANDLERS = {
     M.MAV_CMD_DO_SET_HOME: set_home,
     M.MAV_CMD_RUN_PREARM_CHECKS: run_prearm_checks,
 }
+
+
+def on_command_long(srv: VehicleServer, msg) -> None:
+    run_command(srv, msg.command, [msg.param1, msg.param2, msg.param3, msg.param4, msg.param5, msg.param6, msg.param7])
+
+
+def on_command_int(srv: VehicleServer, msg) -> None:
+    """COMMAND_INT: x / y are degrees * 1e7, given to the handlers as degrees as in COMMAND_LONG."""
+    run_command(srv, msg.command, [msg.param1, msg.param2, msg.param3, msg.param4, msg.x * 1e-7, msg.y * 1e-7, msg.z])
+
+
+def _mission_not_validated(srv: VehicleServer, cmd: int, p: list) -> bool:
+    """PX4's navigator checks a new upload (feasibility) before commander offers mission mode:
+    about 1.2 s after the upload's MISSION_ACK a switch to mission is refused with
+    TEMPORARILY_REJECTED ("Switching to Mission is currently not available"). A client that
+    arms and starts at once hit this in 7 of 14 PX4 starts; so does it here."""
+    to_mission = cmd == M.MAV_CMD_MISSION_START or (int(p[1]) == MODE_AUTO and int(p[2]) == SUB_MISSION)
+    return to_mission and not srv.mission.mission_mode_available(srv.model.s.t)
+
+
+def run_command(srv: VehicleServer, cmd: int, p: list) -> None:
+    """Answer command ``cmd`` with params ``p`` (UNSUPPORTED: not one of ``COMMAND_HANDLERS``)."""
+    if cmd in (M.MAV_CMD_DO_SET_MODE, M.MAV_CMD_MISSION_START) and _mission_not_validated(srv, cmd, p):
+        srv.statustext("Switching to Mission is currently not available", M.MAV_SEVERITY_CRITICAL)
+        srv.command_ack(cmd, M.MAV_RESULT_TEMPORARILY_REJECTED)
+        return
+    handler = COMMAND_HANDLERS.get(cmd)
+    if handler is None:
+        srv.command_ack(cmd, M.MAV_RESULT_UNSUPPORTED)
+        return
+    handler(srv, cmd, p)

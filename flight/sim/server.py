@@ -1,7 +1,12 @@
 """The built-in vehicle's MAVLink 2 endpoint: a UDP socket that speaks to a ground station the
 way PX4 SITL does (system 1, component 1, PX4 autopilot, PX4 custom modes; it sends from its
 own port to the GCS port, 14540 by default, and answers whoever talks to it), serving the
-mission, parameter and command protocols and streaming telemetry in *simulated* time. With
+mission, parameter and command protocols and streaming telemetry in *simulated* time.
+
+As PX4's mavlink module, each protocol is its own module: ``flight.sim.mission_protocol``
+(transfer, validation), ``flight.sim.param_protocol``, ``flight.sim.commands`` and
+``flight.sim.telemetry`` (message builders and the stream scheduler). The server keeps the link,
+the step loop and the one table that routes every incoming message type to its handler. With
 ``link`` it speaks over TCP instead (``tcpin://HOST:PORT``: it listens for the ground station,
 as ArduPilot SITL does on 5760) or a serial port (``serial:///dev/DEVICE:BAUD``), through the
 same ``flight.links`` the tlog relay uses.
@@ -23,10 +28,10 @@ Fault injection (for the client's failure tests): ``flight.sim.faults.Faults``.
 """
 from __future__ import annotations
 
-import math
 import select
 import time
-from dataclasses import dataclass, field
+from collections.abc import Callable
+from typing import Any
 
 from pymavlink.dialects.v20 import common as mavlink
 
@@ -34,31 +39,19 @@ from flight.errors import FlightError
 from flight.geo import GeoPoint
 from flight.links import UdpLink, link_filenos, open_link, parse_link_url
 from flight.sim.arming_checks import ArmingChecks
-from flight.sim.commands import COMMAND_HANDLERS
+from flight.sim.commands import on_command_int, on_command_long
 from flight.sim.faults import Faults
+from flight.sim.mission_protocol import MissionProtocol
 from flight.sim.model import Multicopter, Noise
+from flight.sim.param_protocol import ParamProtocol
 from flight.sim.params import ParamStore
-from flight.sim.telemetry import DEFAULT_STREAMS, MESSAGE_BUILDERS
-from flight.sim.vocabulary import GLOBAL_FRAMES, MODE_AUTO, POSITION_CMDS, SUB_MISSION, SUPPORTED_CMDS
-
-#: seconds after an accepted upload before mission mode is available (PX4 SITL: ~1.2 s)
-MISSION_VALIDATION_S = 1.2
+from flight.sim.telemetry import MESSAGE_BUILDERS, StreamScheduler
+from flight.sim.vocabulary import MODE_AUTO, SUB_MISSION
 
 M = mavlink
 DEFAULT_HOME = GeoPoint(47.397742, 8.545594, 489.4)   # PX4 SITL's default spawn point (Zurich)
 
-
-
-@dataclass
-class _Transfer:
-    """A mission upload in progress (GCS -> vehicle)."""
-
-    count: int
-    mission_type: int
-    peer: tuple
-    items: list = field(default_factory=list)
-    last_request_wall: float = 0.0
-    retries: int = 0
+Handler = Callable[[Any], None]
 
 
 class _Sock:
@@ -82,13 +75,13 @@ class VehicleServer:
         if not self.speedup > 0:
             raise ValueError("speedup must be > 0")
         self.faults = faults or Faults()
-        self._counts_ignored = 0
         self.link = self._open_link(link, bind, target)
         self.mav = M.MAVLink(_Sock(self), srcSystem=1, srcComponent=1)
         self.mav.robust_parsing = True
-        self.intervals = dict(DEFAULT_STREAMS)
-        self.next_due = dict.fromkeys(self.intervals, 0.0)
-        self.upload: _Transfer | None = None
+        self.streams = StreamScheduler()
+        self.mission = MissionProtocol(self)
+        self.param_protocol = ParamProtocol(self, self.model.params)
+        self.handlers = self._dispatch_table()
         self.stats = {"rx": 0, "tx": 0}
         self.running = False
         self._silent = False
@@ -97,7 +90,29 @@ class VehicleServer:
         self.uid = 0x1234_5678_9ABC
         self.gcs = (255, 190)
         self._text_id = 0
-        self._mission_valid_t = 0.0   # vehicle time from which a new upload may be flown
+
+    def _dispatch_table(self) -> dict[str, Handler]:
+        """MAVLink message type -> handler: every message the vehicle answers or acts on (the
+        rest are read and dropped, as PX4 drops what it does not handle)."""
+        mission, params = self.mission, self.param_protocol
+        return {
+            "HEARTBEAT": _ignore,
+            "TIMESYNC": self._on_timesync,
+            "PARAM_REQUEST_LIST": params.on_request_list,
+            "PARAM_REQUEST_READ": params.on_request_read,
+            "PARAM_SET": params.on_set,
+            "MISSION_COUNT": mission.on_count,
+            "MISSION_ITEM_INT": mission.on_item_int,
+            "MISSION_ITEM": mission.on_item,
+            "MISSION_REQUEST_LIST": mission.on_request_list,
+            "MISSION_REQUEST_INT": mission.on_request,
+            "MISSION_REQUEST": mission.on_request,
+            "MISSION_ACK": _ignore,
+            "MISSION_CLEAR_ALL": mission.on_clear_all,
+            "MISSION_SET_CURRENT": mission.on_set_current,
+            "COMMAND_LONG": lambda msg: on_command_long(self, msg),
+            "COMMAND_INT": lambda msg: on_command_int(self, msg),
+        }
 
     @staticmethod
     def _open_link(link: str | None, bind: tuple[str, int], target: tuple[str, int]):
@@ -191,7 +206,7 @@ class VehicleServer:
     def step(self) -> None:
         m = self.model
         m.step()
-        self._retry_upload()
+        self.mission.retry_upload()
         self.flush_events()
         if self.faults.link_loss_after_s is not None and self._armed_t is not None and not self._silent:
             if m.s.t - self._armed_t >= self.faults.link_loss_after_s:
@@ -200,13 +215,8 @@ class VehicleServer:
 
     # ---- telemetry ----------------------------------------------------------------------------
     def _streams(self) -> None:
-        t = self.model.s.t
-        for mid, interval in self.intervals.items():
-            if interval is None or interval <= 0:
-                continue
-            if t + 1e-9 >= self.next_due.get(mid, 0.0):
-                self.next_due[mid] = max(self.next_due.get(mid, 0.0) + interval, t + interval * 0.5)
-                self.send_message(mid)
+        for mid in self.streams.due(self.model.s.t):
+            self.send_message(mid)
 
     def send_message(self, mid: int) -> bool:
         """Send message ``mid`` now (False: not one this vehicle sends, or nothing to say yet)."""
@@ -257,219 +267,32 @@ class VehicleServer:
         """Whether the arming checks pass now (what HEARTBEAT and SYS_STATUS report)."""
         return self.checks.can_arm(self.model.s.t)
 
-    # ---- protocol handlers --------------------------------------------------------------------
+    # ---- incoming messages ------------------------------------------------------------------
     def _for_us(self, msg) -> bool:
         ts = getattr(msg, "target_system", 1)
         tc = getattr(msg, "target_component", 1)
         return ts in (0, 1) and tc in (0, 1)
 
     def handle(self, msg, addr) -> None:  # noqa: ARG002 (the link's callback signature)
+        """Route ``msg`` through the dispatch table; the last sender (not our own heartbeat echo)
+        is the ground station answers go to."""
         t = msg.get_type()
         if t != "HEARTBEAT" or msg.get_srcSystem() != 1:
             self.gcs = (msg.get_srcSystem(), msg.get_srcComponent())
-        h = getattr(self, "_on_" + t.lower(), None)
-        if h is not None:
-            if hasattr(msg, "target_system") and not self._for_us(msg):
-                return
-            h(msg)
-
-    def _on_heartbeat(self, msg) -> None:
-        pass
+        handler = self.handlers.get(t)
+        if handler is None:
+            return
+        if hasattr(msg, "target_system") and not self._for_us(msg):
+            return
+        handler(msg)
 
     def _on_timesync(self, msg) -> None:
         if msg.tc1 == 0:
             self.send(M.MAVLink_timesync_message(int(self.model.s.t * 1e9), msg.ts1))
 
-    # params
-    def _param_value(self, name: str) -> None:
-        p = self.model.params
-        self.send(M.MAVLink_param_value_message(name.encode(), p.encode(name), p.type_of(name), len(p.names),
-                                                p.names.index(name)))
-
-    def _on_param_request_list(self, msg) -> None:  # noqa: ARG002 (the _on_<type> dispatch signature)
-        for name in self.model.params.names:
-            self._param_value(name)
-
-    def _on_param_request_read(self, msg) -> None:
-        p = self.model.params
-        name = msg.param_id.rstrip("\x00") if isinstance(msg.param_id, str) else msg.param_id.decode().rstrip("\x00")
-        if msg.param_index >= 0:
-            if msg.param_index < len(p.names):
-                self._param_value(p.names[msg.param_index])
-            return
-        if name in p:
-            self._param_value(name)
-
-    def _on_param_set(self, msg) -> None:
-        p = self.model.params
-        name = msg.param_id.rstrip("\x00") if isinstance(msg.param_id, str) else msg.param_id.decode().rstrip("\x00")
-        if name not in p:
-            self.statustext(f"unknown parameter {name}", M.MAV_SEVERITY_WARNING)
-            return
-        try:
-            p.set(name, p.decode(name, msg.param_value, msg.param_type))
-        except ValueError:
-            pass
-        self._param_value(name)
-
-    # mission protocol
-    def _ack(self, mtype: int, result: int) -> None:
-        self.send(M.MAVLink_mission_ack_message(*self.gcs, result, mtype))
-
-    def _request(self, seq: int, mtype: int) -> None:
-        self.send(M.MAVLink_mission_request_int_message(*self.gcs, seq, mtype))
-        if self.upload is not None:
-            self.upload.last_request_wall = time.monotonic()
-
-    def _on_mission_count(self, msg) -> None:
-        mtype = getattr(msg, "mission_type", 0)
-        if self._counts_ignored < self.faults.ignore_mission_counts:
-            self._counts_ignored += 1
-            return
-        if msg.count == 0:
-            if mtype == M.MAV_MISSION_TYPE_MISSION:
-                self.model.set_mission([])
-            self._ack(mtype, M.MAV_MISSION_ACCEPTED)
-            return
-        if mtype != M.MAV_MISSION_TYPE_MISSION:
-            self._ack(mtype, M.MAV_MISSION_UNSUPPORTED)
-            return
-        if msg.count > 1000:
-            self._ack(mtype, M.MAV_MISSION_NO_SPACE)
-            return
-        self.upload = _Transfer(msg.count, mtype, self.peer)
-        self._request(0, mtype)
-
-    def _retry_upload(self) -> None:
-        u = self.upload
-        if u is None:
-            return
-        if time.monotonic() - u.last_request_wall > 0.5:
-            u.retries += 1
-            if u.retries > 10:
-                self.upload = None
-                self._ack(u.mission_type, M.MAV_MISSION_OPERATION_CANCELLED)
-                return
-            self._request(len(u.items), u.mission_type)
-
-    def _item_dict(self, msg, int_frame: bool) -> dict:
-        x, y = msg.x, msg.y
-        if not int_frame:
-            x, y = int(round(x * 1e7)), int(round(y * 1e7))
-        frame = msg.frame
-        if not int_frame and frame in (0, 3):
-            frame = {0: 5, 3: 6}[frame]
-        return {"seq": msg.seq, "frame": frame, "command": msg.command, "current": msg.current,
-                "autocontinue": msg.autocontinue, "param1": msg.param1, "param2": msg.param2, "param3": msg.param3,
-                "param4": msg.param4, "x": int(x), "y": int(y), "z": msg.z,
-                "mission_type": getattr(msg, "mission_type", 0)}
-
-    def _on_mission_item_int(self, msg, int_frame: bool = True) -> None:
-        u = self.upload
-        mtype = getattr(msg, "mission_type", 0)
-        if u is None or mtype != u.mission_type:
-            return
-        if msg.seq != len(u.items):
-            if msg.seq < len(u.items):
-                return          # a duplicate: our request crossed it
-            self._ack(mtype, M.MAV_MISSION_INVALID_SEQUENCE)
-            self.upload = None
-            return
-        u.items.append(self._item_dict(msg, int_frame))
-        u.retries = 0
-        if len(u.items) < u.count:
-            self._request(len(u.items), mtype)
-            return
-        self.upload = None
-        result = self._validate(u.items)
-        if result == M.MAV_MISSION_ACCEPTED and self.faults.reject_code is not None:
-            result = self.faults.reject_code
-            self.statustext("Mission rejected (fault injection)", M.MAV_SEVERITY_ERROR)
-        if result == M.MAV_MISSION_ACCEPTED:
-            self.model.set_mission(u.items)
-            self._mission_valid_t = self.model.s.t + MISSION_VALIDATION_S
-        self._ack(mtype, result)
-
-    def _on_mission_item(self, msg) -> None:
-        self._on_mission_item_int(msg, int_frame=False)
-
-    def _validate(self, items: list[dict]) -> int:
-        for it in items:
-            if it["command"] not in SUPPORTED_CMDS:
-                self.statustext(f"Mission item {it['seq']}: unsupported command {it['command']}", M.MAV_SEVERITY_ERROR)
-                return M.MAV_MISSION_UNSUPPORTED
-            if it["command"] in POSITION_CMDS:
-                if it["frame"] not in GLOBAL_FRAMES:
-                    return M.MAV_MISSION_UNSUPPORTED_FRAME
-                if not -90e7 <= it["x"] <= 90e7:
-                    return M.MAV_MISSION_INVALID_PARAM5_X
-                if not -180e7 <= it["y"] <= 180e7:
-                    return M.MAV_MISSION_INVALID_PARAM6_Y
-                if not math.isfinite(it["z"]):
-                    return M.MAV_MISSION_INVALID_PARAM7
-        return M.MAV_MISSION_ACCEPTED
-
-    def _on_mission_request_list(self, msg) -> None:
-        mtype = getattr(msg, "mission_type", 0)
-        n = len(self.model.items) if mtype == M.MAV_MISSION_TYPE_MISSION else 0
-        self.send(M.MAVLink_mission_count_message(*self.gcs, n, mtype))
-
-    def _send_item(self, seq: int, mtype: int) -> None:
-        items = self.model.items if mtype == M.MAV_MISSION_TYPE_MISSION else []
-        if not 0 <= seq < len(items):
-            self._ack(mtype, M.MAV_MISSION_INVALID_SEQUENCE)
-            return
-        it = items[seq]
-        cur = 1 if seq == self.model.cur_seq else 0
-        self.send(M.MAVLink_mission_item_int_message(*self.gcs, seq, it["frame"], it["command"], cur, it["autocontinue"],
-                                                     it["param1"], it["param2"], it["param3"], it["param4"],
-                                                     it["x"], it["y"], it["z"], mtype))
-
-    def _on_mission_request_int(self, msg) -> None:
-        self._send_item(msg.seq, getattr(msg, "mission_type", 0))
-
-    def _on_mission_request(self, msg) -> None:
-        self._send_item(msg.seq, getattr(msg, "mission_type", 0))
-
-    def _on_mission_ack(self, msg) -> None:
-        pass
-
-    def _on_mission_clear_all(self, msg) -> None:
-        mtype = getattr(msg, "mission_type", 0)
-        if mtype in (M.MAV_MISSION_TYPE_MISSION, M.MAV_MISSION_TYPE_ALL):
-            self.model.set_mission([])
-        self._ack(mtype, M.MAV_MISSION_ACCEPTED)
-
-    def _on_mission_set_current(self, msg) -> None:
-        if self.model.set_current(msg.seq):
-            self.send_message(M.MAVLINK_MSG_ID_MISSION_CURRENT)
-
-    # commands
     def command_ack(self, cmd: int, result: int) -> None:
         self.send(M.MAVLink_command_ack_message(cmd, result, 0, 0, *self.gcs))
 
-    def _on_command_long(self, msg) -> None:
-        self._command(msg.command, [msg.param1, msg.param2, msg.param3, msg.param4, msg.param5, msg.param6, msg.param7],
-                      confirmation=msg.confirmation)
 
-    def _on_command_int(self, msg) -> None:
-        self._command(msg.command, [msg.param1, msg.param2, msg.param3, msg.param4, msg.x * 1e-7, msg.y * 1e-7, msg.z])
-
-    def _mission_not_validated(self, cmd: int, p: list) -> bool:
-        """PX4's navigator checks a new upload (feasibility) before commander offers mission mode:
-        about 1.2 s after the upload's MISSION_ACK a switch to mission is refused with
-        TEMPORARILY_REJECTED ("Switching to Mission is currently not available"). A client that
-        arms and starts at once hit this in 7 of 14 PX4 starts; so does it here."""
-        to_mission = cmd == M.MAV_CMD_MISSION_START or (int(p[1]) == MODE_AUTO and int(p[2]) == SUB_MISSION)
-        return to_mission and self.model.s.t < self._mission_valid_t
-
-    def _command(self, cmd: int, p: list, confirmation: int = 0) -> None:  # noqa: ARG002 (COMMAND_LONG's field, unused as PX4's)
-        if cmd in (M.MAV_CMD_DO_SET_MODE, M.MAV_CMD_MISSION_START) and self._mission_not_validated(cmd, p):
-            self.statustext("Switching to Mission is currently not available", M.MAV_SEVERITY_CRITICAL)
-            self.command_ack(cmd, M.MAV_RESULT_TEMPORARILY_REJECTED)
-            return
-        handler = COMMAND_HANDLERS.get(cmd)
-        if handler is None:
-            self.command_ack(cmd, M.MAV_RESULT_UNSUPPORTED)
-            return
-        handler(self, cmd, p)
+def _ignore(_msg) -> None:
+    """A message the vehicle reads and has nothing to answer (HEARTBEAT, MISSION_ACK)."""

@@ -1,6 +1,8 @@
-"""The built-in vehicle's telemetry: one small builder per MAVLink message it streams or
-answers with, ``MESSAGE_BUILDERS[msg_id](server) -> message`` (None: nothing to send now, e.g.
-no home position under the ``no_home`` fault). The fields are the ones PX4 SITL fills."""
+"""The built-in vehicle's telemetry (PX4's mavlink streams): one small builder per MAVLink message
+it streams or answers with, ``MESSAGE_BUILDERS[msg_id](server) -> message`` (None: nothing to send
+now, e.g. no home position under the ``no_home`` fault; the fields are the ones PX4 SITL fills),
+and the ``StreamScheduler`` that says which streams are due at a vehicle time (their intervals
+are simulated seconds, so the telemetry of a flight does not depend on the machine's load)."""
 from __future__ import annotations
 
 import math
@@ -49,6 +51,39 @@ DEFAULT_STREAMS = {
 STREAMABLE = set(DEFAULT_STREAMS) | {M.MAVLINK_MSG_ID_ATTITUDE_QUATERNION, M.MAVLINK_MSG_ID_ALTITUDE,
                                      M.MAVLINK_MSG_ID_HIL_STATE_QUATERNION}
 MAX_RATE_HZ = 50.0
+
+
+class StreamScheduler:
+    """The stream intervals (``DEFAULT_STREAMS``, changed by SET_MESSAGE_INTERVAL) and when each
+    stream is next due, in vehicle time."""
+
+    def __init__(self) -> None:
+        self.intervals: dict[int, float | None] = dict(DEFAULT_STREAMS)
+        self.next_due = dict.fromkeys(self.intervals, 0.0)
+
+    def set_interval(self, mid: int, interval_us: float, t: float) -> None:
+        """SET_MESSAGE_INTERVAL's meaning: < 0 stop, 0 the default rate, else at most ``MAX_RATE_HZ``;
+        the stream is due at once."""
+        if interval_us < 0:
+            self.intervals[mid] = None
+        elif interval_us == 0:
+            self.intervals[mid] = DEFAULT_STREAMS.get(mid, 1.0)
+        else:
+            self.intervals[mid] = max(interval_us * 1e-6, 1.0 / MAX_RATE_HZ)
+        self.next_due[mid] = t
+
+    def due(self, t: float) -> list[int]:
+        """The streams to send at vehicle time ``t`` (in interval order), each scheduled for its
+        next time (never closer than half an interval to ``t``, so one late step sends once)."""
+        out = []
+        for mid, interval in self.intervals.items():
+            if interval is None or interval <= 0:
+                continue
+            if t + 1e-9 >= self.next_due.get(mid, 0.0):
+                self.next_due[mid] = max(self.next_due.get(mid, 0.0) + interval, t + interval * 0.5)
+                out.append(mid)
+        return out
+
 
 def _heartbeat(srv: VehicleServer):
     m = srv.model
