@@ -21,8 +21,8 @@ def test_a_land_during_the_takeoff_ramp_lands_and_disarms():
     v = Multicopter(HOME)
     assert v.arm()[0] and v.takeoff(2.0)
     _run(v, 2.5)                                    # in the ramp: lifted a few centimetres, not airborne
-    assert v.nav.takeoff is not None and not v.nav.takeoff.lifted and -v.s.pos[2] > 0.02, v.s.pos
+    assert v.nav.takeoff is not None and not v.nav.takeoff.lifted and -v.state.pos[2] > 0.02, v.state.pos
     assert v.land()
     _run(v, 15.0)                                   # land detector 3.4 s, then COM_DISARM_LAND
-    assert -v.s.pos[2] < 0.02, v.s.pos             # on its ground again
-    assert v.landed_state == ON_GROUND and not v.armed
+    assert -v.state.pos[2] < 0.02, v.state.pos             # on its ground again
+    assert v.status.landed_state == ON_GROUND and not v.status.armed

@@ -320,25 +320,25 @@ def fly_offline(rec: Recording, noise_level: float = 0.0, seed: int = 0, dt: flo
     for _ in range(int(0.5 / dt)):
         v.step()
     v.arm()
-    t0 = v.s.t
+    t0 = v.state.t
     ts, ps, ss = [], [], []
     reached: dict[int, float] = {}
     land_t = None
-    while v.s.t - t0 < max_s:
+    while v.state.t - t0 < max_s:
         v.step()
         for ev in v.events:
             if ev.kind == "reached":
-                reached[int(ev.value)] = v.s.t - t0
+                reached[int(ev.value)] = v.state.t - t0
         v.events.clear()
-        ts.append(v.s.t - t0)
-        n, e, dd = v.s.pos
-        ps.append((e - v.home_local[1], n - v.home_local[0], -(dd - v.home_local[2])))
+        ts.append(v.state.t - t0)
+        n, e, dd = v.state.pos
+        ps.append((e - v.status.home_local[1], n - v.status.home_local[0], -(dd - v.status.home_local[2])))
         ss.append(v.cur_seq)
         if v.mission_finished and land_t is None:
             if not lands_itself:
                 v.land()
-            land_t = v.s.t - t0
-        if land_t is not None and not v.armed:
+            land_t = v.state.t - t0
+        if land_t is not None and not v.status.armed:
             break
     return np.array(ts), np.array(ps), np.array(ss), reached, (land_t if land_t is not None else ts[-1])
 

@@ -35,7 +35,7 @@ def arm_disarm(srv: VehicleServer, cmd: int, p: list) -> None:
             srv.statustext("Arming denied: no GPS fix / home position", M.MAV_SEVERITY_CRITICAL)
             srv.command_ack(cmd, M.MAV_RESULT_DENIED)
             return
-        failing = [] if m.armed else srv.checks.failures(m.s.t)
+        failing = [] if m.status.armed else srv.checks.failures(m.state.t)
         if failing:          # PX4's commander: the failing checks as events, then the refusal
             report_checks(srv, failing)
             srv.statustext(ARM_DENIED_TEXT, M.MAV_SEVERITY_CRITICAL)
@@ -59,7 +59,7 @@ def report_checks(srv: VehicleServer, failing: list[str]) -> None:
 def run_prearm_checks(srv: VehicleServer, cmd: int, _p: list) -> None:
     """PX4 runs its checks and reports every failing one (commander ``update(true)``)."""
     srv.command_ack(cmd, M.MAV_RESULT_ACCEPTED)
-    report_checks(srv, srv.checks.failures(srv.model.s.t))
+    report_checks(srv, srv.checks.failures(srv.model.state.t))
 
 
 def set_mode(srv: VehicleServer, cmd: int, p: list) -> None:
@@ -100,7 +100,7 @@ def message_interval(srv: VehicleServer, cmd: int, p: list) -> None:
     if mid not in STREAMABLE:
         srv.command_ack(cmd, M.MAV_RESULT_UNSUPPORTED if mid not in (M.MAVLINK_MSG_ID_AUTOPILOT_VERSION,) else M.MAV_RESULT_ACCEPTED)
         return
-    srv.streams.set_interval(mid, us, srv.model.s.t)
+    srv.streams.set_interval(mid, us, srv.model.state.t)
     srv.command_ack(cmd, M.MAV_RESULT_ACCEPTED)
 
 
@@ -146,7 +146,7 @@ def _mission_not_validated(srv: VehicleServer, cmd: int, p: list) -> bool:
     TEMPORARILY_REJECTED ("Switching to Mission is currently not available"). A client that
     arms and starts at once hit this in 7 of 14 PX4 starts; so does it here."""
     to_mission = cmd == M.MAV_CMD_MISSION_START or (int(p[1]) == MODE_AUTO and int(p[2]) == SUB_MISSION)
-    return to_mission and not srv.mission.mission_mode_available(srv.model.s.t)
+    return to_mission and not srv.mission.mission_mode_available(srv.model.state.t)
 
 
 def run_command(srv: VehicleServer, cmd: int, p: list) -> None:

@@ -1,15 +1,22 @@
 """The built-in vehicle's position control and physics: PX4's cascaded P (position) / P
 (velocity -> acceleration) controller with the profile's gains, fed the flight task's
 setpoints ``TRACKING_DELAY_S`` late, a first-order actuator lag, the tilt limit, optional
-wind and SIH-like noise (``Noise``), the flat ground at home altitude, and the heading."""
+wind and SIH-like noise (``Noise``), the flat ground at home altitude, and the heading.
+
+``update(setpoint, nav, state, status)`` each cycle: the flight task's setpoint in, the vehicle's
+state advanced by one ``dt``."""
 from __future__ import annotations
 
 import math
 import random
 from typing import TYPE_CHECKING
 
+from flight.sim.topics import Setpoint, VehicleState, VehicleStatus
+
 if TYPE_CHECKING:
-    from flight.sim.model import Multicopter
+    from flight.sim.model import Noise
+    from flight.sim.navigator import NavigatorOutput, Triplet
+    from flight.sim.params import ParamStore
 
 ACTUATOR_TAU = 0.05
 # The SIH vehicle follows PX4's setpoint about 0.2-0.25 s late (0.3 m behind at 1.3 m/s in
@@ -23,46 +30,48 @@ MAX_TILT_DEG = 45.0
 
 
 class PositionControl:
-    """Controller, disturbances and rigid-body integration of one vehicle ``v``."""
+    """Controller, disturbances and rigid-body integration of one vehicle."""
 
-    def __init__(self, v: Multicopter):
-        self.v = v
-        self._rng = random.Random(v.noise.seed)
+    def __init__(self, params: ParamStore, noise: Noise, dt: float):
+        self.params = params
+        self.noise = noise
+        self.dt = dt
+        self._rng = random.Random(noise.seed)
         self._dist = [0.0, 0.0, 0.0]        # Ornstein-Uhlenbeck acceleration disturbance
-        self._sp_hist: list = []            # recent setpoints: the vehicle follows them TRACKING_DELAY_S late
+        #: recent setpoints: the vehicle follows them TRACKING_DELAY_S late
+        self._sp_hist: list[tuple[list[float], list[float], list[float], bool]] = []
 
-    def _on_ground(self) -> bool:
-        v = self.v
-        tk = v.nav.takeoff
-        return not v.armed or (v.landed and not (tk is not None and tk.lifted))
+    @staticmethod
+    def _on_ground(nav: NavigatorOutput, status: VehicleStatus) -> bool:
+        tk = nav.takeoff
+        return not status.armed or (status.landed and not (tk is not None and tk.lifted))
 
-    def _hold_on_ground(self) -> None:
-        v, s = self.v, self.v.s
-        if v.armed and v.nav.takeoff is not None:
+    def _hold_on_ground(self, sp: Setpoint, nav: NavigatorOutput, s: VehicleState, status: VehicleStatus) -> None:
+        dt = self.dt
+        if status.armed and nav.takeoff is not None:
             # ramp: rise a little towards the setpoint, no horizontal motion
-            s.pos[2] += (v.task.sp_pos[2] - s.pos[2]) * min(v.dt / 0.3, 1.0)
-        elif v.armed:
+            s.pos[2] += (sp.pos[2] - s.pos[2]) * min(dt / 0.3, 1.0)
+        elif status.armed:
             # a land (a Stop) during the ramp, before lift-off: settle back onto the ground, where
             # the land detector sees it (it stayed at the ramp's height and never "landed")
-            s.pos[2] += (v.ground_z - s.pos[2]) * min(v.dt / 0.3, 1.0)
+            s.pos[2] += (status.ground_z - s.pos[2]) * min(dt / 0.3, 1.0)
         for i in range(3):
             s.vel[i] = 0.0
             s.acc[i] = 0.0
         self._sp_hist.clear()
 
-    def _delayed_setpoint(self):
-        task = self.v.task
-        n_delay = int(round(TRACKING_DELAY_S / self.v.dt))
-        self._sp_hist.append((list(task.sp_pos), list(task.sp_vel), list(task.sp_acc), task.z_pos_ctrl))
+    def _delayed_setpoint(self, sp: Setpoint) -> tuple[list[float], list[float], list[float], bool]:
+        n_delay = int(round(TRACKING_DELAY_S / self.dt))
+        self._sp_hist.append((list(sp.pos), list(sp.vel), list(sp.acc), sp.z_pos_ctrl))
         if len(self._sp_hist) > n_delay + 1:
             del self._sp_hist[: len(self._sp_hist) - n_delay - 1]
         return self._sp_hist[0]
 
-    def _acceleration_command(self) -> list[float]:
-        p, s = self.v.p, self.v.s
-        sp_pos, sp_vel, sp_acc, z_pos_ctrl = self._delayed_setpoint()
-        kp = (p("MPC_XY_P"), p("MPC_XY_P"), p("MPC_Z_P"))
-        kv = (p("MPC_XY_VEL_P_ACC"), p("MPC_XY_VEL_P_ACC"), p("MPC_Z_VEL_P_ACC"))
+    def _acceleration_command(self, sp: Setpoint, s: VehicleState) -> list[float]:
+        p = self.params
+        sp_pos, sp_vel, sp_acc, z_pos_ctrl = self._delayed_setpoint(sp)
+        kp = (p["MPC_XY_P"], p["MPC_XY_P"], p["MPC_Z_P"])
+        kv = (p["MPC_XY_VEL_P_ACC"], p["MPC_XY_VEL_P_ACC"], p["MPC_Z_VEL_P_ACC"])
         a_cmd = [0.0, 0.0, 0.0]
         for i in range(3):
             v_cmd = sp_vel[i]
@@ -77,7 +86,7 @@ class PositionControl:
         return a_cmd
 
     def _disturbance(self) -> None:
-        nz, dt = self.v.noise, self.v.dt
+        nz, dt = self.noise, self.dt
         lvl = nz.level
         if lvl <= 0.0:
             return
@@ -87,40 +96,39 @@ class PositionControl:
             a = math.exp(-dt / taus[i])
             self._dist[i] = a * self._dist[i] + math.sqrt(1.0 - a * a) * sig[i] * self._rng.gauss(0.0, 1.0)
 
-    def _integrate(self, a_cmd: list[float]) -> None:
-        v, s, dt = self.v, self.v.s, self.v.dt
+    def _integrate(self, a_cmd: list[float], s: VehicleState, ground_z: float) -> None:
+        dt = self.dt
         k = min(dt / ACTUATOR_TAU, 1.0)  # first-order lag of the achieved acceleration
-        wind = (v.noise.wind_ne[0], v.noise.wind_ne[1], 0.0)
+        wind = (self.noise.wind_ne[0], self.noise.wind_ne[1], 0.0)
         for i in range(3):
             s.acc[i] += (a_cmd[i] - s.acc[i]) * k
             acc = s.acc[i] + self._dist[i] + wind[i]
             s.vel[i] += acc * dt
             s.pos[i] += s.vel[i] * dt
-        if s.pos[2] > v.ground_z:    # the flat ground stops a descent below home altitude (SIH's ground)
-            s.pos[2] = v.ground_z
+        if s.pos[2] > ground_z:    # the flat ground stops a descent below home altitude (SIH's ground)
+            s.pos[2] = ground_z
             if s.vel[2] > 0:
                 s.vel[2] = 0.0
             s.vel[0] *= 0.5
             s.vel[1] *= 0.5
 
-    def _heading(self) -> None:
+    def _heading(self, trip: Triplet, s: VehicleState) -> None:
         """MPC_YAW_MODE 0 (or 4): towards the target, rate-limited."""
-        v, s = self.v, self.v.s
-        trip = v.nav.trip
         tgt = trip.cur
-        if tgt is not None and trip.kind == "position" and int(v.p("MPC_YAW_MODE")) in (0, 4):
+        if tgt is not None and trip.kind == "position" and int(self.params["MPC_YAW_MODE"]) in (0, 4):
             dx, dy = tgt[0] - s.pos[0], tgt[1] - s.pos[1]
             if math.hypot(dx, dy) > trip.accept:
                 want = math.atan2(dy, dx)
                 err = (want - s.yaw + math.pi) % (2 * math.pi) - math.pi
-                m = math.radians(v.p("MPC_YAWRAUTO_MAX")) * v.dt
+                m = math.radians(self.params["MPC_YAWRAUTO_MAX"]) * self.dt
                 s.yaw = (s.yaw + max(-m, min(m, err)) + math.pi) % (2 * math.pi) - math.pi
 
-    def update(self) -> None:
-        if self._on_ground():
-            self._hold_on_ground()
+    def update(self, sp: Setpoint, nav: NavigatorOutput, s: VehicleState, status: VehicleStatus) -> None:
+        """Advance ``s`` by one ``dt`` following ``sp`` (held on the ground until lift-off)."""
+        if self._on_ground(nav, status):
+            self._hold_on_ground(sp, nav, s, status)
             return
-        a_cmd = self._acceleration_command()
+        a_cmd = self._acceleration_command(sp, s)
         self._disturbance()
-        self._integrate(a_cmd)
-        self._heading()
+        self._integrate(a_cmd, s, status.ground_z)
+        self._heading(nav.triplet, s)

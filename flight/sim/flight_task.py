@@ -9,6 +9,10 @@ behaviour): turns the navigator's triplet into position / velocity / acceleratio
 * takeoff as PX4's: spool-up, takeoff ramp, then a climb at ``MPC_TKO_SPEED`` reached and
   braked with the ramp's acceleration (see the constants below);
 * landing at ``MPC_LAND_SPEED`` (``MPC_LAND_ALT1/2`` slow-down), crawl near the ground.
+
+``update(nav, state, status, touchdown) -> Setpoint`` each cycle: the navigator's output and the
+vehicle's state in, the setpoint out. The takeoff's lift-off (PX4's takeoff state machine, part
+of the flight task) is marked on the navigator's takeoff work item and in the vehicle status.
 """
 from __future__ import annotations
 
@@ -16,10 +20,12 @@ import math
 from typing import TYPE_CHECKING
 
 from flight.sim.smoothing import PositionSmoother, max_speed_from_distance
+from flight.sim.topics import EventQueue, Setpoint, VehicleState, VehicleStatus
 from flight.sim.vocabulary import TAKING_OFF
 
 if TYPE_CHECKING:
-    from flight.sim.model import Multicopter
+    from flight.sim.navigator import LandState, NavigatorOutput, Point, TakeoffState, Triplet
+    from flight.sim.params import ParamStore
 
 # Takeoff as PX4's trajectory setpoint shows it (the ULog of a corridor flight, scene1 with the
 # tight profile: MPC_TKO_SPEED 1.0, 4.4 m): after spool-up + ramp the climb speed rises at
@@ -35,25 +41,27 @@ TOUCHDOWN_SPEED = 0.3          # descent setpoint once on the ground (until the 
 
 
 class FlightTask:
-    """Setpoint generation of one vehicle ``v`` (reads ``v.nav``'s triplet and work items)."""
+    """Setpoint generation of one vehicle from the navigator's triplet and work items."""
 
-    def __init__(self, v: Multicopter):
-        self.v = v
+    def __init__(self, params: ParamStore, events: EventQueue, dt: float):
+        self.params = params
+        self.events = events
+        self.dt = dt
         self.smoother = PositionSmoother()
         self.sp_pos = [0.0, 0.0, 0.0]
         self.sp_vel = [0.0, 0.0, 0.0]
         self.sp_acc = [0.0, 0.0, 0.0]
         self.z_pos_ctrl = True          # False: vertical velocity control (landing)
-        self._internal = None           # (prev, target, next) of the flight task
-        self._state = None
+        self._internal: tuple[Point, Point, Point] | None = None   # (prev, target, next) of the flight task
+        self._state: str | None = None
         self._version = -1
 
     # ---- FlightTaskAuto ---------------------------------------------------------------------------
-    def waypoints(self):
+    def waypoints(self, tr: Triplet, pos: list[float]) -> tuple[Point, Point, Point]:
         """FlightTaskAuto's internal waypoints (prev, target, next) from the triplet."""
-        tr = self.v.nav.trip
-        pos = self.v.s.pos
-        prev, tgt, nxt = tr.prev, tr.cur, tr.next if tr.next is not None else tr.cur
+        prev, tgt = tr.prev, tr.cur
+        assert prev is not None and tgt is not None, "a position triplet has a previous and a current point"
+        nxt = tr.next if tr.next is not None else tgt
         ux, uy = tgt[0] - prev[0], tgt[1] - prev[1]
         n = math.hypot(ux, uy)
         state = "none"
@@ -105,80 +113,81 @@ class FlightTask:
             self._version = tr.version
         return self._internal
 
-    def _limits(self, up: bool) -> None:
-        p = self.v.p
-        cruise = self.v.nav.cruise if self.v.nav.cruise else p("MPC_XY_CRUISE")
-        cruise = min(cruise, p("MPC_XY_VEL_MAX"))
+    def _limits(self, up: bool, cruise_speed: float | None, accept: float) -> None:
+        p = self.params
+        cruise = cruise_speed if cruise_speed else p["MPC_XY_CRUISE"]
+        cruise = min(cruise, p["MPC_XY_VEL_MAX"])
         sm = self.smoother
         sm.cruise_speed = cruise
-        sm.vertical_accept = p("NAV_MC_ALT_RAD")
-        sm.traj_p = p("MPC_XY_TRAJ_P")
-        sm.max_err = p("MPC_XY_ERR_MAX")
-        sm.accept_radius = self.v.nav.trip.accept
+        sm.vertical_accept = p["NAV_MC_ALT_RAD"]
+        sm.traj_p = p["MPC_XY_TRAJ_P"]
+        sm.max_err = p["MPC_XY_ERR_MAX"]
+        sm.accept_radius = accept
         if up:
-            sm.set_limits(p("MPC_ACC_HOR"), p("MPC_XY_VEL_MAX"), p("MPC_JERK_AUTO"), p("MPC_ACC_UP_MAX"), p("MPC_Z_V_AUTO_UP"))
+            sm.set_limits(p["MPC_ACC_HOR"], p["MPC_XY_VEL_MAX"], p["MPC_JERK_AUTO"], p["MPC_ACC_UP_MAX"], p["MPC_Z_V_AUTO_UP"])
         else:
-            sm.set_limits(p("MPC_ACC_HOR"), p("MPC_XY_VEL_MAX"), p("MPC_JERK_AUTO"), p("MPC_ACC_DOWN_MAX"), p("MPC_Z_V_AUTO_DN"))
+            sm.set_limits(p["MPC_ACC_HOR"], p["MPC_XY_VEL_MAX"], p["MPC_JERK_AUTO"], p["MPC_ACC_DOWN_MAX"], p["MPC_Z_V_AUTO_DN"])
 
-    def _glue_smoother(self) -> None:
-        s = self.v.s
+    def _glue_smoother(self, s: VehicleState) -> None:
         self.smoother.reset(s.acc, s.vel, s.pos)
 
-    def update(self) -> None:
-        """This cycle's setpoints."""
-        v = self.v
-        kind = v.nav.trip.kind
-        s = v.s
+    def update(self, nav: NavigatorOutput, s: VehicleState, status: VehicleStatus, touchdown: bool) -> Setpoint:
+        """This cycle's setpoints (``touchdown``: the land detector felt the ground)."""
+        self._update(nav, s, status, touchdown)
+        return Setpoint(self.sp_pos, self.sp_vel, self.sp_acc, self.z_pos_ctrl)
+
+    def _update(self, nav: NavigatorOutput, s: VehicleState, status: VehicleStatus, touchdown: bool) -> None:
+        trip = nav.triplet
+        kind = trip.kind
         self.z_pos_ctrl = True
-        if not v.armed or kind == "idle":
+        if not status.armed or kind == "idle":
             self.sp_pos, self.sp_vel, self.sp_acc = list(s.pos), [0.0, 0.0, 0.0], [0.0, 0.0, 0.0]
-            self._glue_smoother()
+            self._glue_smoother(s)
             return
-        if v.nav.takeoff is not None and kind == "takeoff":
-            self._takeoff_setpoints()
+        if nav.takeoff is not None and kind == "takeoff":
+            self._takeoff_setpoints(nav.takeoff, s, status)
             return
-        if kind == "land":
-            self._land_setpoints()
+        if kind == "land" and nav.landing is not None:
+            self._land_setpoints(nav.landing, nav.cruise, trip.accept, s, status, touchdown)
             return
-        wps = self.waypoints()
-        self._limits(up=self.smoother.velocity[2] < 0.0 or wps[1][2] < self.smoother.position[2])
-        self.smoother.step(s.pos, wps, v.dt)
+        wps = self.waypoints(trip, s.pos)
+        self._limits(self.smoother.velocity[2] < 0.0 or wps[1][2] < self.smoother.position[2], nav.cruise, trip.accept)
+        self.smoother.step(s.pos, wps, self.dt)
         self.sp_pos = list(self.smoother.position)
         self.sp_vel = list(self.smoother.velocity)
         self.sp_acc = list(self.smoother.acceleration)
 
     # ---- takeoff ------------------------------------------------------------------------------
-    def _takeoff_setpoints(self) -> None:
-        v = self.v
-        p, s, tk = v.p, v.s, v.nav.takeoff
+    def _takeoff_setpoints(self, tk: TakeoffState, s: VehicleState, status: VehicleStatus) -> None:
+        p, dt = self.params, self.dt
         tgt = tk.target
         since = s.t - tk.t0
-        wait = p("MPC_SPOOLUP_TIME") + p("MPC_TKO_RAMP_T") if not tk.lifted else 0.0
-        if v.arm_t is not None and not tk.lifted:
-            wait -= min(s.t - v.arm_t - since, p("MPC_SPOOLUP_TIME"))
-        ramp_t = max(p("MPC_TKO_RAMP_T"), 0.1)
+        wait = p["MPC_SPOOLUP_TIME"] + p["MPC_TKO_RAMP_T"] if not tk.lifted else 0.0
+        if status.arm_t is not None and not tk.lifted:
+            wait -= min(s.t - status.arm_t - since, p["MPC_SPOOLUP_TIME"])
+        ramp_t = max(p["MPC_TKO_RAMP_T"], 0.1)
         if since < wait:
             # spool-up and thrust ramp: the vehicle lifts only a little
-            frac = max(0.0, (since - p("MPC_SPOOLUP_TIME") * 0.5) / max(wait, 1e-3))
-            z = v.home_local[2] - TAKEOFF_LIFT_HEIGHT * min(frac, 1.0) ** 2
+            frac = max(0.0, (since - p["MPC_SPOOLUP_TIME"] * 0.5) / max(wait, 1e-3))
+            z = status.home_local[2] - TAKEOFF_LIFT_HEIGHT * min(frac, 1.0) ** 2
             self.sp_pos = [tgt[0], tgt[1], z]
             self.sp_vel, self.sp_acc = [0.0, 0.0, 0.0], [0.0, 0.0, 0.0]
-            self._glue_smoother()
+            self._glue_smoother(s)
             return
         if not tk.lifted:
             tk.lifted = True
-            v.landed = False
-            v.landed_state = TAKING_OFF
-            v.emit("landed_state")
-            v.say("Takeoff detected")
+            status.landed = False
+            status.landed_state = TAKING_OFF
+            self.events.emit("landed_state")
+            self.events.say("Takeoff detected")
         remaining = max(s.pos[2] - tgt[2], 0.0)
-        acc = p("MPC_TKO_SPEED") / ramp_t      # PX4's takeoff ramp: MPC_TKO_SPEED over MPC_TKO_RAMP_T
-        brake = max_speed_from_distance(p("MPC_JERK_AUTO"), acc, remaining, 0.0)
-        vz_up = min(tk.vz + acc * v.dt, p("MPC_TKO_SPEED"), brake)
+        acc = p["MPC_TKO_SPEED"] / ramp_t      # PX4's takeoff ramp: MPC_TKO_SPEED over MPC_TKO_RAMP_T
+        brake = max_speed_from_distance(p["MPC_JERK_AUTO"], acc, remaining, 0.0)
+        vz_up = min(tk.vz + acc * dt, p["MPC_TKO_SPEED"], brake)
         tk.vz = vz_up
         self.sp_vel = [0.0, 0.0, -vz_up]
         self.sp_acc = [0.0, 0.0, 0.0]
-        self.sp_pos = [tgt[0], tgt[1], s.pos[2] - vz_up * v.dt]
+        self.sp_pos = [tgt[0], tgt[1], s.pos[2] - vz_up * dt]
         # the trajectory generator follows the vehicle during takeoff (PX4: forceSetPosition)
         self.smoother.reset([0.0, 0.0, 0.0], [0.0, 0.0, -vz_up], [tgt[0], tgt[1], s.pos[2]])
         self.smoother.ax[0].reset(0.0, 0.0, s.pos[0])
@@ -188,31 +197,31 @@ class FlightTask:
     # ---- landing ------------------------------------------------------------------------------
     def _descent_speed(self, h: float) -> float:
         """PX4's landing speed profile by height above the ground."""
-        p = self.v.p
-        if h > p("MPC_LAND_ALT1"):
-            return p("MPC_Z_VEL_MAX_DN")
-        if h > p("MPC_LAND_ALT2"):
-            f = (h - p("MPC_LAND_ALT2")) / max(p("MPC_LAND_ALT1") - p("MPC_LAND_ALT2"), 1e-3)
-            return p("MPC_LAND_SPEED") + f * (p("MPC_Z_VEL_MAX_DN") - p("MPC_LAND_SPEED"))
+        p = self.params
+        if h > p["MPC_LAND_ALT1"]:
+            return p["MPC_Z_VEL_MAX_DN"]
+        if h > p["MPC_LAND_ALT2"]:
+            f = (h - p["MPC_LAND_ALT2"]) / max(p["MPC_LAND_ALT1"] - p["MPC_LAND_ALT2"], 1e-3)
+            return p["MPC_LAND_SPEED"] + f * (p["MPC_Z_VEL_MAX_DN"] - p["MPC_LAND_SPEED"])
         if h > LAND_CRAWL_ALT:
-            return p("MPC_LAND_SPEED")
-        return min(LAND_CRAWL_SPEED, p("MPC_LAND_SPEED"))
+            return p["MPC_LAND_SPEED"]
+        return min(LAND_CRAWL_SPEED, p["MPC_LAND_SPEED"])
 
-    def _land_setpoints(self) -> None:
-        v = self.v
-        p, s, ld = v.p, v.s, v.nav.landing
-        vz = self._descent_speed(v.ground_z - s.pos[2])
-        if v.land_detector.touchdown_t is not None:
+    def _land_setpoints(self, ld: LandState, cruise: float | None, accept: float, s: VehicleState,
+                        status: VehicleStatus, touchdown: bool) -> None:
+        p, dt = self.params, self.dt
+        vz = self._descent_speed(status.ground_z - s.pos[2])
+        if touchdown:
             vz = TOUCHDOWN_SPEED
-        dv = max(min(vz - ld.vz, p("MPC_ACC_DOWN_MAX") * v.dt * 0.5), -p("MPC_ACC_DOWN_MAX") * v.dt * 0.5)
+        dv = max(min(vz - ld.vz, p["MPC_ACC_DOWN_MAX"] * dt * 0.5), -p["MPC_ACC_DOWN_MAX"] * dt * 0.5)
         ld.vz += dv
         # horizontal: brake to the land position with the trajectory generator
         xy = ld.xy
         here = (xy[0], xy[1], s.pos[2])
-        self._limits(up=False)
-        self.smoother.accept_radius = p("NAV_ACC_RAD")
+        self._limits(False, cruise, accept)
+        self.smoother.accept_radius = p["NAV_ACC_RAD"]
         self.smoother.ax[2].reset(0.0, ld.vz, s.pos[2])
-        self.smoother.step(s.pos, (here, here, here), v.dt, velocity_override=None)
+        self.smoother.step(s.pos, (here, here, here), dt, velocity_override=None)
         self.sp_pos = [self.smoother.position[0], self.smoother.position[1], s.pos[2]]
         self.sp_vel = [self.smoother.velocity[0], self.smoother.velocity[1], ld.vz]
         self.sp_acc = [self.smoother.acceleration[0], self.smoother.acceleration[1], 0.0]

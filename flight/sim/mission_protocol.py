@@ -154,7 +154,7 @@ class MissionProtocol:
             srv.statustext("Mission rejected (fault injection)", M.MAV_SEVERITY_ERROR)
         if result == M.MAV_MISSION_ACCEPTED:
             srv.model.set_mission(items)
-            self._valid_from_t = srv.model.s.t + MISSION_VALIDATION_S
+            self._valid_from_t = srv.model.state.t + MISSION_VALIDATION_S
         self._ack(mtype, result)
 
     def _validate(self, items: list[dict]) -> int:

@@ -3,9 +3,11 @@ position control, stepped at a fixed ``dt`` of simulated time. No I/O here: the 
 server (``flight.sim.server``) feeds it commands and reads its state, and the calibration
 benchmark can run it directly.
 
-``Multicopter`` is the vehicle (commander: arming, modes, commands; shared state) and runs one
-cycle in PX4's order, each part in its own module (every point was checked against the PX4
-SITL recordings):
+``Multicopter`` is the vehicle (commander: arming, modes, commands) and runs one cycle in PX4's
+order, each part in its own module (every point was checked against the PX4 SITL recordings).
+It owns the data the parts exchange (``flight.sim.topics``: ``state``, ``status``, ``setpoint``,
+``events``) and passes each part what it needs every cycle: navigator state -> triplet, flight
+task triplet + state -> setpoint, control setpoint -> new state, land detector state -> landed:
 
 * ``flight.sim.navigator``: mission items, acceptance (horizontal circle of param2, else
   ``NAV_ACC_RAD``, altitude within ``NAV_MC_ALT_RAD``, several items in one cycle), holds
@@ -24,7 +26,7 @@ SITL recordings):
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 
 from flight.geo import GeoPoint, MapProjection
 from flight.sim.control import PositionControl
@@ -32,11 +34,11 @@ from flight.sim.flight_task import FlightTask
 from flight.sim.land_detector import LandDetector
 from flight.sim.navigator import Navigator, Triplet
 from flight.sim.params import ParamStore
+from flight.sim.topics import Event, EventQueue, Setpoint, VehicleState, VehicleStatus
 from flight.sim.vocabulary import (
     MODE_ALTCTL,
     MODE_AUTO,
     MODE_POSCTL,
-    ON_GROUND,
     SUB_LAND,
     SUB_LOITER,
     SUB_MISSION,
@@ -44,14 +46,7 @@ from flight.sim.vocabulary import (
     SUB_TAKEOFF,
 )
 
-__all__ = ["Event", "Multicopter", "Noise", "Triplet", "VehicleState"]
-
-
-@dataclass
-class Event:
-    kind: str                    # statustext | reached | current | landed | armed | mode | home
-    value: object = None
-    severity: int = 6
+__all__ = ["Event", "Multicopter", "Noise", "Triplet", "VehicleState", "VehicleStatus"]
 
 
 @dataclass
@@ -90,22 +85,13 @@ class Noise:
     tau_z_s: float | None = 5.0                 # vertical correlation time (None: tau_s)
 
 
-@dataclass
-class VehicleState:
-    t: float = 0.0
-    pos: list = field(default_factory=lambda: [0.0, 0.0, 0.0])
-    vel: list = field(default_factory=lambda: [0.0, 0.0, 0.0])
-    acc: list = field(default_factory=lambda: [0.0, 0.0, 0.0])
-    yaw: float = 0.0
-
-
 class Multicopter:
     """One vehicle: call ``step()`` every ``dt`` simulated seconds.
 
-    It holds what every part reads (parameters, home, the vehicle state ``s``, armed / landed,
-    PX4's mode, the event queue) and the commands a ground station sends; the parts are
-    ``nav`` (navigator), ``task`` (flight task), ``control`` (position control + physics) and
-    ``land_detector``."""
+    It holds the parameters, home, the vehicle ``state`` and ``status`` (armed / landed, PX4's
+    mode), the last ``setpoint``, the event queue, and the commands a ground station sends; the
+    parts are ``nav`` (navigator), ``task`` (flight task), ``control`` (position control +
+    physics) and ``land_detector``."""
 
     def __init__(self, home: GeoPoint, params: ParamStore | None = None, dt: float = 0.02, noise: Noise | None = None):
         self.params = params or ParamStore()
@@ -114,19 +100,14 @@ class Multicopter:
         self.proj = MapProjection(home.lat, home.lon)
         self.dt = float(dt)
         self.noise = noise or Noise()
-        self.s = VehicleState()
-        self.home_local = (0.0, 0.0, 0.0)
-        self.armed = False
-        self.landed = True
-        self.landed_state = ON_GROUND
-        self.main_mode, self.sub_mode = MODE_AUTO, SUB_LOITER
-        self.events: list[Event] = []
-        self.arm_t: float | None = None
-        self.ground_z = 0.0           # local NED down of the ground under the vehicle while landing / landed
-        self.nav = Navigator(self)
-        self.task = FlightTask(self)
-        self.control = PositionControl(self)
-        self.land_detector = LandDetector(self)
+        self.state = VehicleState()
+        self.status = VehicleStatus()
+        self.setpoint = Setpoint()
+        self.events = EventQueue()
+        self.nav = Navigator(self.params, self.events, self.proj, self.origin)
+        self.task = FlightTask(self.params, self.events, self.dt)
+        self.control = PositionControl(self.params, self.noise, self.dt)
+        self.land_detector = LandDetector(self.params, self.events)
 
     # ---- what the server reads ----------------------------------------------------------------
     @property
@@ -149,121 +130,83 @@ class Multicopter:
     def cruise(self, speed: float | None) -> None:
         self.nav.cruise = speed
 
-    @property
-    def sp_pos(self) -> list[float]:
-        return self.task.sp_pos
-
-    @property
-    def sp_vel(self) -> list[float]:
-        return self.task.sp_vel
-
-    @property
-    def sp_acc(self) -> list[float]:
-        return self.task.sp_acc
-
-    # ---- helpers ------------------------------------------------------------------------------
-    def p(self, name: str) -> float:
-        return float(self.params[name])
-
-    def emit(self, kind: str, value=None, severity: int = 6) -> None:
-        self.events.append(Event(kind, value, severity))
-
-    def say(self, text: str, severity: int = 6) -> None:
-        self.emit("statustext", text, severity)
-
-    @property
-    def alt_rel(self) -> float:
-        return -(self.s.pos[2] - self.home_local[2])
-
     def global_position(self) -> tuple[float, float, float]:
-        lat, lon = self.proj.reproject(self.s.pos[0], self.s.pos[1])
-        return float(lat), float(lon), self.origin.alt - self.s.pos[2]
-
-    def landing_ground(self, xy) -> float:  # noqa: ARG002 (SIH's ground is flat: xy kept for a terrain)
-        """Local NED down of the ground where the vehicle lands: like PX4 SIH, the vehicle has no
-        terrain, its ground is a flat plane at the home altitude everywhere (a NAV_LAND item's
-        altitude is ignored, as PX4 lands on its land detector)."""
-        return self.home_local[2]
-
-    @property
-    def _in_mission_mode(self) -> bool:
-        return self.main_mode == MODE_AUTO and self.sub_mode == SUB_MISSION
+        pos = self.state.pos
+        lat, lon = self.proj.reproject(pos[0], pos[1])
+        return float(lat), float(lon), self.origin.alt - pos[2]
 
     def _set_mode(self, main: int, sub: int) -> None:
-        self.main_mode, self.sub_mode = main, sub
-        self.emit("mode")
+        self.status.main_mode, self.status.sub_mode = main, sub
+        self.events.emit("mode")
 
     # ---- mission management ----------------------------------------------------------------
     def set_mission(self, items: list[dict]) -> None:
         self.nav.set_mission(items)
-        if self._in_mission_mode and not self.landed:
-            self.nav.set_mission_item()
+        if self.status.in_mission_mode and not self.status.landed:
+            self.nav.set_mission_item(self.state, self.status)
 
     def set_current(self, seq: int) -> bool:
-        nav = self.nav
-        if not 0 <= seq < len(nav.items):
+        if not self.nav.set_current(seq):
             return False
-        nav.cur_seq = seq
-        nav.mission_finished = False
-        self.emit("current", seq)
-        if self._in_mission_mode and self.armed:
-            nav.set_mission_item()
+        if self.status.in_mission_mode and self.status.armed:
+            self.nav.set_mission_item(self.state, self.status)
         return True
 
     # ---- commands -----------------------------------------------------------------------------
     def arm(self) -> tuple[bool, str]:
-        if self.armed:
+        st, s = self.status, self.state
+        if st.armed:
             return True, ""
-        if not self.landed:
+        if not st.landed:
             return False, "Arming denied: vehicle is in the air"
-        self.armed = True
-        self.arm_t = self.s.t
+        st.armed = True
+        st.arm_t = s.t
         # PX4 sets home again at arming
-        self.home_local = (self.s.pos[0], self.s.pos[1], self.s.pos[2])
-        self.ground_z = self.s.pos[2]
+        st.home_local = (s.pos[0], s.pos[1], s.pos[2])
+        st.ground_z = s.pos[2]
         lat, lon, alt = self.global_position()
         self.home = GeoPoint(lat, lon, alt)
-        self.emit("home")
-        self.emit("armed", True)
-        self.say("Armed by external command")
-        if self._in_mission_mode:
-            self.nav.start_mission()
+        self.events.emit("home")
+        self.events.emit("armed", True)
+        self.events.say("Armed by external command")
+        if st.in_mission_mode:
+            self.nav.start_mission(s, st)
         return True, ""
 
     def disarm(self, force: bool = False) -> tuple[bool, str]:
-        if not self.armed:
+        if not self.status.armed:
             return True, ""
-        if not self.landed and not force:
+        if not self.status.landed and not force:
             return False, "Disarming denied: not landed"
         self.disarm_now("Disarmed by external command")
         return True, ""
 
     def disarm_now(self, text: str) -> None:
-        self.armed = False
-        self.nav.takeoff = None
-        self.nav.landing = None
-        self.nav.trip = Triplet(kind="idle")
-        self.emit("armed", False)
-        self.say(text)
+        self.status.armed = False
+        self.nav.clear()
+        self.events.emit("armed", False)
+        self.events.say(text)
         self._set_mode(MODE_AUTO, SUB_LOITER)
+        s = self.state
         for i in range(3):
-            self.s.vel[i] = self.s.acc[i] = 0.0
+            s.vel[i] = s.acc[i] = 0.0
 
     def set_mode(self, main: int, sub: int) -> bool:
+        st = self.status
         if main == MODE_AUTO and sub == SUB_MISSION:
-            if self._in_mission_mode:
+            if st.in_mission_mode:
                 return True          # already flying it (a retransmitted command must not restart the item)
             if not self.nav.items:
-                self.say("Mission rejected: no mission", 4)
+                self.events.say("Mission rejected: no mission", 4)
                 return False
             self._set_mode(main, sub)
-            if self.armed:
-                self.nav.start_mission()
+            if st.armed:
+                self.nav.start_mission(self.state, st)
             return True
         if main == MODE_AUTO and sub == SUB_LOITER:
             self._set_mode(main, sub)
-            if not self.landed:
-                self.nav.hold_here()
+            if not st.landed:
+                self.nav.hold_here(self.setpoint.pos)
             return True
         if main == MODE_AUTO and sub == SUB_LAND:
             return self.land()
@@ -273,8 +216,8 @@ class Multicopter:
             return self.takeoff(None)
         if main in (MODE_POSCTL, MODE_ALTCTL):  # position / altitude: hold where we are
             self._set_mode(main, 0)
-            if not self.landed:
-                self.nav.hold_here()
+            if not st.landed:
+                self.nav.hold_here(self.setpoint.pos)
             return True
         return False
 
@@ -284,35 +227,38 @@ class Multicopter:
         return self.set_mode(MODE_AUTO, SUB_MISSION)
 
     def takeoff(self, alt_rel: float | None) -> bool:
-        if not self.armed:
+        if not self.status.armed:
             return False
-        a = float(alt_rel) if alt_rel is not None and math.isfinite(alt_rel) else self.p("MIS_TAKEOFF_ALT")
+        a = float(alt_rel) if alt_rel is not None and math.isfinite(alt_rel) else self.params["MIS_TAKEOFF_ALT"]
         self._set_mode(MODE_AUTO, SUB_TAKEOFF)
-        self.nav.begin_takeoff(a, (self.s.pos[0], self.s.pos[1]), seq=None)
+        s = self.state
+        self.nav.begin_takeoff(a, (s.pos[0], s.pos[1]), None, s, self.status)
         return True
 
     def land(self) -> bool:
-        if not self.armed:
+        if not self.status.armed:
             return False
         self._set_mode(MODE_AUTO, SUB_LAND)
-        self.say("Landing at current position")
-        self.nav.begin_land((self.s.pos[0], self.s.pos[1]))
+        self.events.say("Landing at current position")
+        s = self.state
+        self.nav.begin_land((s.pos[0], s.pos[1]), s, self.status)
         return True
 
     def rtl(self) -> bool:
-        if not self.armed or self.landed:
-            return False
-        self._set_mode(MODE_AUTO, SUB_RTL)
-        self.say(f"RTL: start return at {round(max(self.alt_rel, 0.0)):d} m above home")
-        self.nav.return_home()
-        return True
+        return self.nav.start_rtl(self.state, self.status)
 
     # ---- one cycle ----------------------------------------------------------------------------
     def step(self) -> None:
         """Advance one ``dt``: navigator, setpoints, control and physics, land detector."""
-        self.nav.update()
-        self.task.update()
-        self.control.update()
-        self.land_detector.update()
-        self.land_detector.update_in_air()
-        self.s.t += self.dt
+        s, st = self.state, self.status
+        nav = self.nav.update(s, st, self.setpoint.pos)
+        touchdown = self.land_detector.touchdown_t is not None
+        self.setpoint = self.task.update(nav, s, st, touchdown)
+        self.control.update(self.setpoint, nav, s, st)
+        found = self.land_detector.update(s, st, self.nav.descending, self.nav.takeoff is not None)
+        if found.landed:
+            self.nav.on_landed()
+        if found.disarm is not None:
+            self.disarm_now(found.disarm)
+        self.land_detector.update_in_air(s, st, self.nav.takeoff is not None)
+        s.t += self.dt

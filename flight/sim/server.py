@@ -46,7 +46,6 @@ from flight.sim.model import Multicopter, Noise
 from flight.sim.param_protocol import ParamProtocol
 from flight.sim.params import ParamStore
 from flight.sim.telemetry import MESSAGE_BUILDERS, StreamScheduler
-from flight.sim.vocabulary import MODE_AUTO, SUB_MISSION
 
 M = mavlink
 DEFAULT_HOME = GeoPoint(47.397742, 8.545594, 489.4)   # PX4 SITL's default spawn point (Zurich)
@@ -150,7 +149,7 @@ class VehicleServer:
 
     @property
     def boot_ms(self) -> int:
-        return int(round(self.model.s.t * 1000.0))
+        return int(round(self.model.state.t * 1000.0))
 
     def _poll(self, timeout: float) -> None:
         fds = link_filenos(self.link)
@@ -187,7 +186,7 @@ class VehicleServer:
         dt = self.model.dt
         wall_dt = dt / self.speedup
         next_wall = time.monotonic()
-        t_end = None if duration_s is None else self.model.s.t + duration_s
+        t_end = None if duration_s is None else self.model.state.t + duration_s
         while self.running:
             if stop is not None and stop():
                 break
@@ -200,7 +199,7 @@ class VehicleServer:
             next_wall += wall_dt
             if time.monotonic() - next_wall > 0.5:
                 next_wall = time.monotonic()   # fell behind: slow simulated time, never skip steps
-            if t_end is not None and self.model.s.t >= t_end:
+            if t_end is not None and self.model.state.t >= t_end:
                 break
 
     def step(self) -> None:
@@ -209,13 +208,13 @@ class VehicleServer:
         self.mission.retry_upload()
         self.flush_events()
         if self.faults.link_loss_after_s is not None and self._armed_t is not None and not self._silent:
-            if m.s.t - self._armed_t >= self.faults.link_loss_after_s:
+            if m.state.t - self._armed_t >= self.faults.link_loss_after_s:
                 self._silent = True
         self._streams()
 
     # ---- telemetry ----------------------------------------------------------------------------
     def _streams(self) -> None:
-        for mid in self.streams.due(self.model.s.t):
+        for mid in self.streams.due(self.model.state.t):
             self.send_message(mid)
 
     def send_message(self, mid: int) -> bool:
@@ -248,13 +247,13 @@ class VehicleServer:
             elif ev.kind == "current":
                 self.send_message(M.MAVLINK_MSG_ID_MISSION_CURRENT)
             elif ev.kind == "armed":
-                self._armed_t = m.s.t if ev.value else None
+                self._armed_t = m.state.t if ev.value else None
                 self.send_message(M.MAVLINK_MSG_ID_HEARTBEAT)
             elif ev.kind == "mode":
                 # PX4 shows a new mode in its next 1 Hz HEARTBEAT, not at once: a ground station
                 # (MAVSDK's arm, which switches a PX4 in mission mode to Hold first) may still
                 # believe the old one
-                self.checks.on_mode(m.s.t, m.main_mode == MODE_AUTO and m.sub_mode == SUB_MISSION)
+                self.checks.on_mode(m.state.t, m.status.in_mission_mode)
             elif ev.kind == "landed_state":
                 self.send_message(M.MAVLINK_MSG_ID_EXTENDED_SYS_STATE)
             elif ev.kind == "home":
@@ -265,7 +264,7 @@ class VehicleServer:
 
     def can_arm(self) -> bool:
         """Whether the arming checks pass now (what HEARTBEAT and SYS_STATUS report)."""
-        return self.checks.can_arm(self.model.s.t)
+        return self.checks.can_arm(self.model.state.t)
 
     # ---- incoming messages ------------------------------------------------------------------
     def _for_us(self, msg) -> bool:
@@ -288,7 +287,7 @@ class VehicleServer:
 
     def _on_timesync(self, msg) -> None:
         if msg.tc1 == 0:
-            self.send(M.MAVLink_timesync_message(int(self.model.s.t * 1e9), msg.ts1))
+            self.send(M.MAVLink_timesync_message(int(self.model.state.t * 1e9), msg.ts1))
 
     def command_ack(self, cmd: int, result: int) -> None:
         self.send(M.MAVLink_command_ack_message(cmd, result, 0, 0, *self.gcs))

@@ -88,13 +88,13 @@ class StreamScheduler:
 def _heartbeat(srv: VehicleServer):
     m = srv.model
     base = M.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED
-    if m.armed:
+    if m.status.armed:
         base |= M.MAV_MODE_FLAG_SAFETY_ARMED
-    if m.main_mode == MODE_AUTO:
+    if m.status.main_mode == MODE_AUTO:
         base |= M.MAV_MODE_FLAG_AUTO_ENABLED | M.MAV_MODE_FLAG_GUIDED_ENABLED | M.MAV_MODE_FLAG_STABILIZE_ENABLED
-    custom = (m.main_mode << 16) | (m.sub_mode << 24)
+    custom = (m.status.main_mode << 16) | (m.status.sub_mode << 24)
     # PX4 (streams/HEARTBEAT.hpp): STANDBY only while commander's pre_flight_checks_pass holds
-    state = M.MAV_STATE_ACTIVE if m.armed else M.MAV_STATE_STANDBY if srv.can_arm() else M.MAV_STATE_UNINIT
+    state = M.MAV_STATE_ACTIVE if m.status.armed else M.MAV_STATE_STANDBY if srv.can_arm() else M.MAV_STATE_UNINIT
     return M.MAVLink_heartbeat_message(M.MAV_TYPE_QUADROTOR, M.MAV_AUTOPILOT_PX4, base, custom, state, 3)
 
 
@@ -108,11 +108,11 @@ def _sys_status(srv: VehicleServer):
 
 
 def _extended_sys_state(srv: VehicleServer):
-    return M.MAVLink_extended_sys_state_message(M.MAV_VTOL_STATE_UNDEFINED, srv.model.landed_state)
+    return M.MAVLink_extended_sys_state_message(M.MAV_VTOL_STATE_UNDEFINED, srv.model.status.landed_state)
 
 
 def _gps_raw_int(srv: VehicleServer):
-    m, s, no_home = srv.model, srv.model.s, srv.faults.no_home
+    m, s, no_home = srv.model, srv.model.state, srv.faults.no_home
     lat, lon, alt = m.global_position()
     return M.MAVLink_gps_raw_int_message(int(s.t * 1e6), 0 if no_home else 3, int(round(lat * 1e7)), int(round(lon * 1e7)),
                                          int(alt * 1000), 80, 120, int(math.hypot(s.vel[0], s.vel[1]) * 100),
@@ -122,17 +122,17 @@ def _gps_raw_int(srv: VehicleServer):
 def _global_position_int(srv: VehicleServer):
     if srv.faults.no_home:
         return None
-    m, s = srv.model, srv.model.s
+    m, s = srv.model, srv.model.state
     lat, lon, alt = m.global_position()
     hdg = int(round(math.degrees(s.yaw) % 360 * 100))
     return M.MAVLink_global_position_int_message(
         srv.boot_ms, int(round(lat * 1e7)), int(round(lon * 1e7)), int(round(alt * 1000)),
-        int(round(m.alt_rel * 1000)), int(round(s.vel[0] * 100)), int(round(s.vel[1] * 100)),
+        int(round(m.status.alt_rel(m.state) * 1000)), int(round(s.vel[0] * 100)), int(round(s.vel[1] * 100)),
         int(round(s.vel[2] * 100)), hdg)
 
 
 def _local_position_ned(srv: VehicleServer):
-    s = srv.model.s
+    s = srv.model.state
     return M.MAVLink_local_position_ned_message(srv.boot_ms, s.pos[0], s.pos[1], s.pos[2], s.vel[0], s.vel[1], s.vel[2])
 
 
@@ -145,13 +145,13 @@ def _roll_pitch(s) -> tuple[float, float]:
 
 
 def _attitude(srv: VehicleServer):
-    s = srv.model.s
+    s = srv.model.state
     roll, pitch = _roll_pitch(s)
     return M.MAVLink_attitude_message(srv.boot_ms, roll, pitch, s.yaw, 0.0, 0.0, 0.0)
 
 
 def _attitude_quaternion(srv: VehicleServer):
-    s = srv.model.s
+    s = srv.model.state
     roll, pitch = _roll_pitch(s)
     cr, sr = math.cos(roll / 2), math.sin(roll / 2)
     cp, sp = math.cos(pitch / 2), math.sin(pitch / 2)
@@ -165,7 +165,7 @@ def _hil_state_quaternion(srv: VehicleServer):
     """The vehicle's true state, as PX4 SITL sends its simulator's ground truth (streams/
     HIL_STATE_QUATERNION.hpp: time_usec 0, global position, local velocity). The built-in
     vehicle has no estimator: its truth is what it reports, so its estimator error is zero."""
-    m, s = srv.model, srv.model.s
+    m, s = srv.model, srv.model.state
     lat, lon, alt = m.global_position()
     q = _attitude_quaternion(srv)
     return M.MAVLink_hil_state_quaternion_message(
@@ -176,19 +176,19 @@ def _hil_state_quaternion(srv: VehicleServer):
 
 def _position_target_local_ned(srv: VehicleServer):
     m = srv.model
-    if not m.armed:
+    if not m.status.armed:
         return None
-    return M.MAVLink_position_target_local_ned_message(srv.boot_ms, M.MAV_FRAME_LOCAL_NED, 0, *m.sp_pos, *m.sp_vel,
-                                                       *m.sp_acc, 0.0, 0.0)
+    return M.MAVLink_position_target_local_ned_message(srv.boot_ms, M.MAV_FRAME_LOCAL_NED, 0, *m.setpoint.pos, *m.setpoint.vel,
+                                                       *m.setpoint.acc, 0.0, 0.0)
 
 
 def _home_position(srv: VehicleServer):
     if srv.faults.no_home:
         return None
-    h, hl = srv.model.home, srv.model.home_local
+    h, hl = srv.model.home, srv.model.status.home_local
     return M.MAVLink_home_position_message(int(round(h.lat * 1e7)), int(round(h.lon * 1e7)), int(round(h.alt * 1000)),
                                            hl[0], hl[1], hl[2], [1.0, 0.0, 0.0, 0.0], 0.0, 0.0, 0.0,
-                                           int(srv.model.s.t * 1e6))
+                                           int(srv.model.state.t * 1e6))
 
 
 def _gps_global_origin(srv: VehicleServer):
@@ -196,7 +196,7 @@ def _gps_global_origin(srv: VehicleServer):
         return None
     o = srv.model.origin
     return M.MAVLink_gps_global_origin_message(int(round(o.lat * 1e7)), int(round(o.lon * 1e7)), int(round(o.alt * 1000)),
-                                               int(srv.model.s.t * 1e6))
+                                               int(srv.model.state.t * 1e6))
 
 
 def _mission_current(srv: VehicleServer):
@@ -204,7 +204,7 @@ def _mission_current(srv: VehicleServer):
     n = len(m.items)
     st = (M.MISSION_STATE_NO_MISSION if n == 0 else
           M.MISSION_STATE_COMPLETE if m.mission_finished else
-          M.MISSION_STATE_ACTIVE if (m.armed and m.sub_mode == SUB_MISSION) else M.MISSION_STATE_NOT_STARTED)
+          M.MISSION_STATE_ACTIVE if (m.status.armed and m.status.sub_mode == SUB_MISSION) else M.MISSION_STATE_NOT_STARTED)
     return M.MAVLink_mission_current_message(min(m.cur_seq, max(n - 1, 0)), n, st, 0)
 
 
@@ -214,16 +214,16 @@ def _battery_status(_srv: VehicleServer):
 
 
 def _vfr_hud(srv: VehicleServer):
-    m, s = srv.model, srv.model.s
+    m, s = srv.model, srv.model.state
     gs = math.hypot(s.vel[0], s.vel[1])
-    return M.MAVLink_vfr_hud_message(gs, gs, int(math.degrees(s.yaw) % 360), 50 if m.armed else 0,
+    return M.MAVLink_vfr_hud_message(gs, gs, int(math.degrees(s.yaw) % 360), 50 if m.status.armed else 0,
                                      m.global_position()[2], -s.vel[2])
 
 
 def _altitude(srv: VehicleServer):
     m = srv.model
     a = m.global_position()[2]
-    return M.MAVLink_altitude_message(int(m.s.t * 1e6), a, a, -m.s.pos[2], m.alt_rel, m.alt_rel, float("nan"))
+    return M.MAVLink_altitude_message(int(m.state.t * 1e6), a, a, -m.state.pos[2], m.status.alt_rel(m.state), m.status.alt_rel(m.state), float("nan"))
 
 
 def _autopilot_version(srv: VehicleServer):
