@@ -102,6 +102,7 @@ def launch_vehicle(gcs_port: int | None = None, speedup: float = 1.0, noise: flo
     root = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
     env["PYTHONPATH"] = root + (os.pathsep + env["PYTHONPATH"] if env.get("PYTHONPATH") else "")
     proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=env)
+    assert proc.stdout is not None and proc.stderr is not None      # both are pipes
     deadline = time.monotonic() + timeout_s
     line = ""
     while time.monotonic() < deadline:

@@ -179,6 +179,8 @@ def load_tlog_recording(d: Path, name: str) -> Recording:
     last_wp = max(s for s, it in enumerate(items) if it["command"] == NAV_WAYPOINT)
     land_t = fl.events.get("land", tr.reached.get(last_wp, float(tr.t[-1])))
     texts = [(float(t), str(txt)) for t, txt in fl.statustext]
+    if tr.home is None:
+        raise ValueError(f"{d}: the tlog has no home position")
     return Recording(name, items, tr.home, tr.t, tr.pos, tr.mission_seq, list(tr.phase), dict(tr.reached), float(land_t),
                      cruise, {"report": report, "events": dict(fl.events)}, params, texts, first_refusal(texts))
 
@@ -364,6 +366,7 @@ def fly_through_client(rec: Recording, speedup: float = 20.0, noise: float = 0.0
     Returns (t, pos, seq, reached, land_t, FlightResult)."""
 
     with launch_vehicle(speedup=speedup, noise=noise, seed=seed, home=(rec.home.lat, rec.home.lon, rec.home.alt)) as v:
+        assert v.url is not None       # a UDP vehicle
         res = fly_mission(rec.items, v.url, params=dict(rec.vehicle_params), tlog_path=tlog_path,
                           timeouts=Timeouts(connect=15.0, flight=600.0))
     tr = res.track

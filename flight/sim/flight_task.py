@@ -106,11 +106,13 @@ class FlightTask:
             elif state == "previous_infront":
                 self._internal = (here, prev, tgt)
             elif state == "offtrack":
+                assert closest is not None       # off track is only found on a leg of some length
                 self._internal = (here, closest, tgt)
             else:
                 self._internal = (prev, tgt, nxt)
             self._state = state
             self._version = tr.version
+        assert self._internal is not None
         return self._internal
 
     def _limits(self, up: bool, cruise_speed: float | None, accept: float) -> None:

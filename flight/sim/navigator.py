@@ -122,8 +122,8 @@ class Navigator:
         if (it["x"] == 0 and it["y"] == 0) or not (math.isfinite(lat) and math.isfinite(lon)):
             n, e = state.pos[0], state.pos[1]
         else:
-            n, e = self.proj.project(lat, lon)
-            n, e = float(n), float(e)
+            pn, pe = self.proj.project(lat, lon)
+            n, e = float(pn), float(pe)
         z = float(it["z"])
         if frame in RELATIVE_FRAMES:
             d = status.home_local[2] - z

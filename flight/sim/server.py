@@ -84,7 +84,7 @@ class VehicleServer:
         self.stats = {"rx": 0, "tx": 0}
         self.running = False
         self._silent = False
-        self._armed_t = None
+        self._armed_t: float | None = None
         self.log = log
         self.uid = 0x1234_5678_9ABC
         self.gcs = (255, 190)

@@ -10,6 +10,7 @@ holds the vehicle or reaches into a sibling.
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from typing import Any
 
 from flight.sim.vocabulary import MODE_AUTO, ON_GROUND, SUB_LOITER, SUB_MISSION
 
@@ -17,14 +18,14 @@ from flight.sim.vocabulary import MODE_AUTO, ON_GROUND, SUB_LOITER, SUB_MISSION
 @dataclass
 class Event:
     kind: str                    # statustext | reached | current | landed_state | armed | mode | home
-    value: object = None
+    value: Any = None            # statustext: the text; reached / current: the item; armed: bool
     severity: int = 6
 
 
 class EventQueue(list[Event]):
     """What happened this cycle, for the server to report (STATUSTEXT, MISSION_ITEM_REACHED, ...)."""
 
-    def emit(self, kind: str, value: object = None, severity: int = 6) -> None:
+    def emit(self, kind: str, value: Any = None, severity: int = 6) -> None:
         self.append(Event(kind, value, severity))
 
     def say(self, text: str, severity: int = 6) -> None:
