@@ -14,7 +14,8 @@ read, which a FastAPI dependency cannot: FastAPI reads and parses the body first
 4. **A full disk.** While the data folder's disk is full (``service.diskspace``) a request that
    creates something (``POST`` of maps, plans, flights, replays) is 507 before it is read, and an
    upload whose declared size would not leave the minimum free is 507 too; deletions pass.
-5. **Event streams.** At most ``max_streams_per_client`` open ``GET /plans/{id}/events`` per
+5. **Event streams.** At most ``max_streams_per_client`` open ``GET /plans/{id}/events`` and
+   ``GET /flights/{id}/events`` together per
    client address (429 beyond): a client holding streams open cannot take every connection the
    server has (``limit_concurrency``) from the rest of the API.
 6. **Unexpected errors** are answered 500 (problem+json) here, so the connection stays open
@@ -37,7 +38,7 @@ from service.problem_details import MEDIA_TYPE, problem_body
 PUBLIC_PREFIXES = ("/health", "/docs", "/redoc", "/openapi.json", "/static", "/ui/", "/favicon.ico")  # /ui/: page assets
 UPLOAD_ROUTES = {("POST", "/maps"), ("POST", "/replays")}
 CREATING_ROUTES = {"/maps", "/plans", "/flights", "/replays"}  # POST here writes a new row (and files)
-EVENT_STREAM = re.compile(r"^/plans/[^/]+/events/?$")
+EVENT_STREAM = re.compile(r"^/(plans|flights)/[^/]+/events/?$")
 
 log = logging.getLogger("corridor.service")
 
@@ -115,7 +116,7 @@ class GuardMiddleware:
         cap = self.settings.max_streams_per_client
         if self._streams[client] >= cap:
             return await _refuse(send, 429, f"{cap} event streams are open from this client already (the "
-                                            "server's limit); close one or poll GET /plans/{id}", path,
+                                            "server's limit); close one or poll GET /plans/{id} or /flights/{id}", path,
                                  {"retry-after": "5"})
         self._streams[client] += 1
         try:

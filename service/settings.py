@@ -74,7 +74,7 @@ class Settings(BaseSettings):
     # full (so deletions still work), and the free space every upload or new map must leave
     disk_reserve_bytes: int = Field(8 * 1024 * 1024, ge=0)
     min_free_bytes: int = Field(32 * 1024 * 1024, ge=0)
-    # event streams (GET /plans/{id}/events): at most this many open per client address, and a
+    # event streams (GET /plans/{id}/events, /flights/{id}/events): at most this many open per client address, and a
     # stream with nothing new for stream_idle_s is closed (the client reconnects if it still cares)
     max_streams_per_client: int = Field(8, ge=1, le=1000)
     stream_idle_s: float = Field(300.0, gt=0)

@@ -1,5 +1,5 @@
 """``/flights``: fly a finished plan on a configured vehicle (202, runs in a flight thread),
-list them, stop one (``POST /flights/{id}/abort``: the vehicle returns and lands; a queued
+list them, follow one (``GET /flights/{id}/events``: Server-Sent Events until it ends), stop one (``POST /flights/{id}/abort``: the vehicle returns and lands; a queued
 flight is cancelled), delete a finished one with its files, and its files: track (CSV),
 telemetry log, report picture.
 
@@ -8,6 +8,8 @@ flown unless the request accepts each such place (``accept_places``): 409 proble
 places otherwise (``flight.clearance_gate``; the flight thread checks again before it flies)."""
 from __future__ import annotations
 
+import asyncio
+import json
 from pathlib import Path
 from typing import Any
 
@@ -16,7 +18,7 @@ from fastapi.responses import FileResponse, JSONResponse, StreamingResponse
 
 from planner.result import json_safe
 from service.dependencies import AUTH, JobsDep, MapsDep, SettingsDep, StoreDep
-from service.problem_details import MEDIA_TYPE, problem_body
+from service.problem_details import MEDIA_TYPE, problem_body, responses
 from service.schemas import ERRORS, FlightAccepted, FlightList, FlightOut, FlightRequest, LowClearancePlace
 from service.store import ACTIVE, Status, new_id
 
@@ -138,6 +140,47 @@ def _get(store, flight_id: str) -> dict:
 @router.get("/{flight_id}", response_model=FlightOut, responses=ERRORS, summary="status, progress, tracking report")
 def get_flight(flight_id: str, store: StoreDep) -> FlightOut:
     return flight_out(_get(store, flight_id))
+
+
+@router.get("/{flight_id}/events", responses={**ERRORS, **responses(429), 200: {"content": {"text/event-stream": {}}}},
+            summary="status and progress as Server-Sent Events (event: status, data: JSON) until the flight ends")
+async def flight_events(flight_id: str, request: Request, store: StoreDep, settings: SettingsDep):
+    """As ``GET /plans/{id}/events``: the current state first (a client that reconnects misses
+    nothing), then each change of status, progress or error; ends with the flight (the last
+    event has its final status: a client then reads ``GET /flights/{id}`` for the report), or
+    after ``stream_idle_s`` with nothing new (``event: idle``: reconnect if it still matters).
+    Each client address may hold ``max_streams_per_client`` streams (the guard middleware)."""
+    from sse_starlette.sse import EventSourceResponse
+
+    _get(store, flight_id)  # 404 before the stream starts
+    idle_s = settings.stream_idle_s
+    loop = asyncio.get_running_loop()
+
+    async def stream():
+        last = None
+        last_event = loop.time()
+        while True:
+            row = store.get_flight(flight_id)
+            if row is None:  # deleted meanwhile
+                return
+            cur = _flight_event(row)
+            if cur != last:
+                last, last_event = cur, loop.time()
+                yield {"event": "status", "data": json.dumps(cur)}
+            if row["status"] not in ACTIVE or await request.is_disconnected():
+                return
+            if loop.time() - last_event > idle_s:
+                yield {"event": "idle", "data": json.dumps({"id": flight_id, "idle_s": idle_s})}
+                return
+            await asyncio.sleep(0.25)
+
+    return EventSourceResponse(stream(), ping=15)
+
+
+def _flight_event(row: dict) -> dict:
+    """What a follower of the flight needs from its row (not the report: read once at the end)."""
+    return json_safe({"id": row["id"], "plan_id": row["plan_id"], "vehicle": row["vehicle"], "status": row["status"],
+                      "progress": row.get("progress"), "error": row.get("error")})
 
 
 @router.post("/{flight_id}/abort", response_model=FlightOut, responses=ERRORS,
