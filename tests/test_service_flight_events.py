@@ -1,6 +1,7 @@
 """``GET /flights/{id}/events`` against a real ``corridor serve`` and its built-in vehicle: the
 operator page follows a flight through it (no polling). The stream starts with the flight's
-current state, sends each change of status and progress, and ends with the final state; a
+current state, sends each change of status and progress and, while the telemetry log grows,
+``track`` events (the live track's cue), and ends with the final state; a
 reconnect after the end gets that final state and ends at once; an unknown flight is 404, a
 request without the token 401 (the guard middleware: as every stream, capped per client, 429)."""
 from __future__ import annotations
@@ -69,7 +70,11 @@ def test_a_flight_streams_its_changes_and_the_stream_ends_at_the_final_state(ser
         assert r.status_code == 200 and r.headers["content-type"].startswith("text/event-stream")
         events = _events(r.iter_lines())   # returns only when the server ends the stream
     assert time.time() - t0 < 600
-    assert events and all(name == "status" for name, _ in events), events
+    assert events and {name for name, _ in events} == {"status", "track"}, events
+    # the telemetry log grows while it flies: track events (the live track's cue), growing sizes
+    sizes = [d["tlog_bytes"] for name, d in events if name == "track"]
+    assert len(sizes) >= 2 and sizes == sorted(set(sizes)) and sizes[0] > 0, sizes
+    events = [(n, d) for n, d in events if n == "status"]
     statuses = [d["status"] for _, d in events]
     assert statuses[-1] == "done", statuses
     assert "running" in statuses and statuses.index("running") < len(statuses) - 1
@@ -91,7 +96,7 @@ def test_a_stopped_flight_ends_its_stream_with_cancelled(server, plan):
         assert r.status_code == 200
         seen = []
         for line in r.iter_lines():
-            if line.startswith("data:"):
+            if line.startswith("data:") and "status" in json.loads(line[5:]):
                 seen.append(json.loads(line[5:])["status"])
                 if seen[-1] == "running" and seen.count("running") == 1:
                     # in the air (holding): stop it while this stream is open

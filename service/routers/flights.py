@@ -143,13 +143,16 @@ def get_flight(flight_id: str, store: StoreDep) -> FlightOut:
 
 
 @router.get("/{flight_id}/events", responses={**ERRORS, **responses(429), 200: {"content": {"text/event-stream": {}}}},
-            summary="status and progress as Server-Sent Events (event: status, data: JSON) until the flight ends")
+            summary="status and progress as Server-Sent Events (event: status | track, data: JSON) until the flight ends")
 async def flight_events(flight_id: str, request: Request, store: StoreDep, settings: SettingsDep):
     """As ``GET /plans/{id}/events``: the current state first (a client that reconnects misses
-    nothing), then each change of status, progress or error; ends with the flight (the last
-    event has its final status: a client then reads ``GET /flights/{id}`` for the report), or
-    after ``stream_idle_s`` with nothing new (``event: idle``: reconnect if it still matters).
-    Each client address may hold ``max_streams_per_client`` streams (the guard middleware)."""
+    nothing), then each change of status, progress or error (``event: status``); while it flies,
+    ``event: track`` when its telemetry log has grown (at most every ``TRACK_EVERY_S``: the
+    live track is ``GET /flights/{id}/series``; a hover between waypoints changes no status).
+    Ends with the flight (the last event has its final status: a client then reads
+    ``GET /flights/{id}`` for the report), or after ``stream_idle_s`` with nothing new
+    (``event: idle``: reconnect if it still matters). Each client address may hold
+    ``max_streams_per_client`` streams (the guard middleware)."""
     from sse_starlette.sse import EventSourceResponse
 
     _get(store, flight_id)  # 404 before the stream starts
@@ -157,8 +160,8 @@ async def flight_events(flight_id: str, request: Request, store: StoreDep, setti
     loop = asyncio.get_running_loop()
 
     async def stream():
-        last = None
-        last_event = loop.time()
+        last, tlog_bytes = None, 0
+        last_event = last_track = loop.time()
         while True:
             row = store.get_flight(flight_id)
             if row is None:  # deleted meanwhile
@@ -167,6 +170,11 @@ async def flight_events(flight_id: str, request: Request, store: StoreDep, setti
             if cur != last:
                 last, last_event = cur, loop.time()
                 yield {"event": "status", "data": json.dumps(cur)}
+            size = _tlog_bytes(row)
+            if size > tlog_bytes and row["status"] == Status.running and loop.time() - last_track >= TRACK_EVERY_S:
+                tlog_bytes, last_track = size, loop.time()
+                last_event = last_track
+                yield {"event": "track", "data": json.dumps({"id": flight_id, "tlog_bytes": size})}
             if row["status"] not in ACTIVE or await request.is_disconnected():
                 return
             if loop.time() - last_event > idle_s:
@@ -175,6 +183,17 @@ async def flight_events(flight_id: str, request: Request, store: StoreDep, setti
             await asyncio.sleep(0.25)
 
     return EventSourceResponse(stream(), ping=15)
+
+
+TRACK_EVERY_S = 3.0  # the live track's refresh: a series read costs the server a tlog parse
+
+
+def _tlog_bytes(row: dict) -> int:
+    """The size of the flight's telemetry log so far (0 before it has one)."""
+    try:
+        return (Path(row["out_dir"]) / "flight.tlog").stat().st_size if row.get("out_dir") else 0
+    except OSError:
+        return 0
 
 
 def _flight_event(row: dict) -> dict:
