@@ -102,3 +102,65 @@ export function fieldErrors(err) {
   else if (!out.length && indexed) out.push({ field: `points.${indexed[1]}`, msg: d });
   return out;
 }
+
+// A Server-Sent Events stream (GET /plans/{id}/events, /flights/{id}/events) followed until it
+// is over: the page's one live-update mechanism. Read with fetch because EventSource cannot send
+// the Authorization header. on.event(name, data) handles each event in order (awaited: one at a
+// time) and returns true when the state is final: the stream is then closed and not reopened.
+// A dropped connection or an idle end is reconnected (1 s, doubling to 10 s): the server sends
+// the current state first, so nothing is missed. A 401, 403 or 404 ends it with on.error(err).
+// Returns stop(), which closes it for good.
+export function follow(path, on) {
+  const ctl = new AbortController();
+  let over = false;
+  const stop = () => { over = true; ctl.abort(); };
+  (async () => {
+    let wait = 1000;
+    while (!over) {
+      try {
+        const r = await fetch(path, { headers: { ...authHeaders(), Accept: "text/event-stream" }, signal: ctl.signal });
+        if (!r.ok) {
+          const text = await r.text();
+          let body = text;
+          try { body = JSON.parse(text); } catch (e) { /* not JSON: said as text */ }
+          throw new ApiError("GET", path, r.status, body);
+        }
+        for await (const ev of sseEvents(r.body)) {
+          wait = 1000;
+          if (over) break;
+          if (await on.event(ev.event, ev.data)) { stop(); break; }
+        }
+      } catch (e) {
+        if (over) break;
+        if (e instanceof ApiError && [401, 403, 404].includes(e.status)) { stop(); if (on.error) on.error(e); break; }
+      }
+      if (over) break;
+      await new Promise((res) => setTimeout(res, wait));
+      wait = Math.min(2 * wait, 10000);
+    }
+  })();
+  return stop;
+}
+
+// The events of an SSE body: {event, data} with data parsed as JSON; comments (pings) skipped.
+async function* sseEvents(body) {
+  const reader = body.pipeThrough(new TextDecoderStream()).getReader();
+  let buf = "";
+  for (;;) {
+    const { value, done } = await reader.read();
+    if (done) return;
+    buf = (buf + value).replace(/\r\n/g, "\n");   // a chunk may end between \r and \n: joined first
+    let end;
+    while ((end = buf.indexOf("\n\n")) >= 0) {
+      const block = buf.slice(0, end);
+      buf = buf.slice(end + 2);
+      let event = "message";
+      const data = [];
+      for (const line of block.split("\n")) {
+        if (line.startsWith("event:")) event = line.slice(6).trim();
+        else if (line.startsWith("data:")) data.push(line.slice(5).replace(/^ /, ""));
+      }
+      if (data.length) yield { event, data: JSON.parse(data.join("\n")) };
+    }
+  }
+}

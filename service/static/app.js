@@ -1,17 +1,18 @@
 // corridor-planner operator page: a client of the public REST API (the same calls as curl or
 // the CLI), drawing with plotly. One state object; render functions draw parts of it; one
-// live-update mechanism (a 1 s poll of the plan being planned and the flight being flown).
+// live-update mechanism: the server's event streams of the plan being planned and the flight
+// being flown (api.js follow(): GET /plans/{id}/events, GET /flights/{id}/events), no polling.
 // Server strings reach the page only as text (el(), textContent), never as HTML.
 
-import { $, api, ApiError, NeedsToken, download, fieldErrors, forgetToken, keepToken, storedToken, token } from "./api.js";
+import { $, api, ApiError, NeedsToken, download, fieldErrors, follow, forgetToken, keepToken, storedToken, token } from "./api.js";
 import { clearXte, draw3d, drawConvergence, drawXte } from "./plots.js";
 
 const state = {
   health: null, maps: {}, mapId: null, viewGeneration: 0, voxels: null, surroundings: null,
   points: [],                                   // [{kind: start | inspection | end, xyz, label}]
   plans: [], planId: null, planning: false, plan: null, reference: null, conv: { x: [], y: [] },
-  vehicles: [], flight: null, flown: null, flownErr: null, seriesAt: 0, places: null,
-  ticking: false,
+  vehicles: [], flight: null, flown: null, flownErr: null, places: null,
+  streams: { plan: null, flight: null },       // stop() of the event stream followed for each
 };
 
 // ---------------------------------------------------------------------------------- DOM helpers
@@ -210,6 +211,7 @@ async function startPlan(ev) {
   renderPlaces();
   $("cost-table").replaceChildren(); $("downloads").hidden = true; $("plan-flights").hidden = true;
   $("plan-status").textContent = `plan ${acc.id}: ${acc.status}`;
+  followPlan(acc.id);
   renderButtons();
   $("cancel-plan-btn").focus();                    // Plan is disabled while it runs: focus stays on a control
   await drawConvergence(state.conv);
@@ -221,10 +223,28 @@ function setPlanNote(note) {
   $("plan-status").textContent = `${base} \u2014 ${note}`;
 }
 
-async function pollPlan() {
-  const id = state.planId;
-  const p = await api("GET", `/plans/${encodeURIComponent(id)}`);
-  if (id !== state.planId || !state.planning) return;
+// ---------------------------------------------------------------------------------- live updates
+// One stream per kind at a time: following a new plan (or flight) closes the previous one's.
+function followStream(kind, path, onEvent) {
+  if (state.streams[kind]) state.streams[kind]();
+  state.streams[kind] = follow(path, { event: guardedEvent(onEvent), error: (e) => showMessage(e.message) });
+}
+
+// An event handler's error is said on the page and ends nothing: the next event is handled.
+function guardedEvent(fn) {
+  return async (name, data) => {
+    try { return await fn(name, data); } catch (e) { showMessage(e.message); return false; }
+  };
+}
+
+function followPlan(id) {
+  followStream("plan", `/plans/${encodeURIComponent(id)}/events`, (name, p) => planEvent(id, name, p));
+}
+
+// A plan's status event (progress, best cost); the final one: the plan's document, drawn.
+async function planEvent(id, name, p) {
+  if (id !== state.planId || !state.planning) return true;       // another plan is shown now
+  if (name !== "status") return false;                           // idle: follow() reconnects
   $("plan-progress").value = p.progress;
   if (["queued", "running"].includes(p.status)) {
     $("plan-status").textContent = `plan ${id}: ${p.status} ${(100 * p.progress).toFixed(0)} %` +
@@ -232,9 +252,11 @@ async function pollPlan() {
     if (p.best_cost != null && p.status === "running" && state.conv.y[state.conv.y.length - 1] !== p.best_cost) {
       state.conv.x.push(100 * p.progress); state.conv.y.push(p.best_cost); await drawConvergence(state.conv);
     }
-    return;
+    return false;
   }
-  await planFinished(p);
+  const doc = await api("GET", `/plans/${encodeURIComponent(id)}`);
+  if (id === state.planId && state.planning) await planFinished(doc);
+  return true;
 }
 
 async function planFinished(p) {
@@ -321,7 +343,7 @@ async function openPlan(id, doc) {
   clearFieldErrors();
   Object.assign(state, { planId: id, plan: null, reference: null, surroundings: null, flown: null, flownErr: null,
     conv: { x: [], y: [] } });
-  if (["queued", "running"].includes(p.status)) { state.planning = true; renderButtons(); }
+  if (["queued", "running"].includes(p.status)) { state.planning = true; followPlan(id); renderButtons(); }
   else await planFinished(p);
 }
 
@@ -406,14 +428,16 @@ async function acceptPlaces() {
 }
 
 function attachFlight(f) {
-  state.flight = { id: f.id, status: f.status, planId: f.plan_id, seriesBusy: false };
-  state.flown = null; state.flownErr = null; state.seriesAt = 0;
+  state.flight = { id: f.id, status: f.status, planId: f.plan_id };
+  state.flown = null; state.flownErr = null;
   document.body.dataset.liveTrack = "0";  // live track updates drawn during this flight
   $("flight-status").textContent = `flight ${f.id}: ${f.status}`;
   $("report-summary").replaceChildren(); $("legs-table").tBodies[0].replaceChildren(); $("report-links").hidden = true;
   $("report-note").textContent = "";
   renderButtons();
   clearXte();
+  const flight = state.flight;
+  followStream("flight", `/flights/${encodeURIComponent(f.id)}/events`, (name, d) => flightEvent(flight, name, d));
 }
 
 async function stopFlight() {
@@ -436,22 +460,25 @@ function flightLine(d) {
   return `flight ${d.id}: ${statusWord(d.status)}${step}${d.error ? " - " + d.error : ""}`;
 }
 
-async function pollFlight() {
-  const f = state.flight;
-  const d = await api("GET", `/flights/${encodeURIComponent(f.id)}`);
-  if (state.flight !== f) return;
+// The flight's events: its status line; "track" (its log has grown, at most every 3 s): the live
+// track and its distance to the planned path; the final status: its report (GET /flights/{id}).
+async function flightEvent(f, name, d) {
+  if (state.flight !== f) return true;                           // another flight is shown now
+  if (name === "track") { await readSeries(f.id); return false; }
+  if (name !== "status") return false;                           // idle: follow() reconnects
   f.status = d.status;
   if (["queued", "running"].includes(d.status)) {
     if (!$("flight-status").textContent.includes("stop requested")) $("flight-status").textContent = flightLine(d);
-    // the live track (and its distance to the planned path) from the flight's tlog: every 3 s
-    if (d.status === "running" && Date.now() - state.seriesAt > 3000) { state.seriesAt = Date.now(); await readSeries(d.id); }
-    return;
+    return false;
   }
+  const doc = await api("GET", `/flights/${encodeURIComponent(f.id)}`);
+  if (state.flight !== f) return true;
   state.flight = null;
-  $("flight-status").textContent = flightLine(d);
-  await flightEnded(d);
+  $("flight-status").textContent = flightLine(doc);
+  await flightEnded(doc);
   renderButtons();
-  await Promise.all([loadVehicles(), loadPlanFlights(d.plan_id)]);   // the vehicle is free again
+  await Promise.all([loadVehicles(), loadPlanFlights(doc.plan_id)]);   // the vehicle is free again
+  return true;
 }
 
 async function readSeries(id) {
@@ -536,18 +563,6 @@ function reattach(f) {
   attachFlight(f);
   if ($("vehicle-select").querySelector(`option[value="${CSS.escape(f.vehicle)}"]`)) $("vehicle-select").value = f.vehicle;
   showMessage(`flight ${f.id} is ${f.status} on ${f.vehicle}: shown here with its Stop`, "info");
-}
-
-// ---------------------------------------------------------------------------------- the live poll
-async function tick() {
-  if (state.ticking) return;
-  state.ticking = true;
-  try {
-    if (state.planning && state.planId) await pollPlan();
-    if (state.flight) await pollFlight();
-  } catch (e) {
-    showMessage(e.message);
-  } finally { state.ticking = false; }
 }
 
 // ---------------------------------------------------------------------------------- start-up
@@ -640,7 +655,6 @@ async function init() {
   $("algorithm").replaceChildren(...algs.map((a) => el("option", { value: a, text: a })));
   drawConvergence(state.conv);
   clearXte();
-  setInterval(tick, 1000);
   await connect();
 }
 
