@@ -101,16 +101,17 @@ def test_plan_and_flight_followed_by_their_event_streams_not_polled(browser, ser
         pg.wait_for_function("/plan plan-\\w+: done/.test(document.getElementById('plan-status').textContent)",
                              timeout=WAIT_MS * 2)
         pid = (pg.text_content("#plan-status") or "").split(":")[0].split()[1]
-        assert ("GET", f"/plans/{pid}/events") in pg.requests, pg.requests
+        # the plan's document read once, when its stream said it had ended (a 1 s poll: one a second)
         assert pg.requests.count(("GET", f"/plans/{pid}")) == 1, [r for r in pg.requests if pid in r[1]]
+        assert ("GET", f"/plans/{pid}/events") in pg.requests, pg.requests
         pg.wait_for_selector("#fly-btn:not([disabled])")
         pg.click("#fly-btn")
         pg.wait_for_function("document.getElementById('report-summary').textContent.includes('cross-track')",
                              timeout=WAIT_MS * 3)
         fid = next(p.split("/")[2] for m, p in pg.requests if m == "GET" and p.startswith("/flights/flight-"))
-        assert ("GET", f"/flights/{fid}/events") in pg.requests, pg.requests
-        # the flight's document read once, when its stream said it had ended (1 s polling: one a second)
+        # the flight's document read once, when its stream said it had ended (a 1 s poll: one a second)
         assert pg.requests.count(("GET", f"/flights/{fid}")) == 1, [r for r in pg.requests if fid in r[1]]
+        assert ("GET", f"/flights/{fid}/events") in pg.requests, pg.requests
         assert (pg.text_content("#flight-status") or "").endswith(": done")
         # the live track was drawn while it flew (the stream's track events cue the series reads)
         assert int(pg.evaluate("document.body.dataset.liveTrack") or 0) >= 1
