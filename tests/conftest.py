@@ -3,6 +3,7 @@ user's ~/.cache and the three scenes are built once per run; and the order the t
 handed to the two pytest-xdist workers (pyproject's addopts), longest first."""
 import fcntl
 import os
+import sys
 import tempfile
 
 import pytest
@@ -14,6 +15,17 @@ _WORKER = os.environ.get("PYTEST_XDIST_WORKER", "")
 os.environ.setdefault("CORRIDOR_CACHE_DIR", os.path.join(tempfile.gettempdir(),
                                                          "corridor-test-cache" + (f"-{_WORKER}" if _WORKER else "")))
 os.environ.setdefault("MPLBACKEND", "Agg")
+
+# Bytecode: with PYTHONDONTWRITEBYTECODE set (as on this project's CI machines), every process
+# the suite starts (servers, their workers, the CLI, the built-in vehicle) compiled the project
+# from source, and pytest re-wrote every test module's asserts on each run: 12 s of the inner
+# loop's collection alone. The setting's point is a source tree without __pycache__ folders, so
+# the bytecode goes to a cache folder under the temporary directory instead (PYTHONPYCACHEPREFIX,
+# inherited by every child process).
+if os.environ.pop("PYTHONDONTWRITEBYTECODE", None) is not None or sys.dont_write_bytecode:
+    os.environ.setdefault("PYTHONPYCACHEPREFIX", os.path.join(tempfile.gettempdir(), "corridor-test-pycache"))
+    sys.pycache_prefix = os.environ["PYTHONPYCACHEPREFIX"]
+    sys.dont_write_bytecode = False
 
 # Test files that take minutes (measured with --durations, see CONTRIBUTING.md), longest first.
 # xdist's loadfile hands files to the workers in collection order; a long file collected last
