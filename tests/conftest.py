@@ -38,6 +38,7 @@ LONG_FILES = (
     "test_deploy_wheel.py",
     "test_flight_clearance_gate.py",
     "test_ui_browser.py",
+    "test_ui_live_and_hostile.py",
     "test_service_ray_cluster.py",
     "test_map_kinds_end_to_end.py",
     "test_cli_fly_extras.py",

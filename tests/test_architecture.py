@@ -8,6 +8,8 @@ import ast
 import functools
 from pathlib import Path
 
+import pytest
+
 ROOT = Path(__file__).resolve().parents[1]
 PACKAGES = ("mapping", "planner", "flight", "service", "cli")
 LOWER = ("mapping", "planner")          # the library: no vehicles, no service
@@ -99,6 +101,7 @@ def test_the_checker_finds_a_cycle_and_resolves_relative_imports():
     assert "flight.client" in imported(tree, "planner.algorithms.base", False, False)
 
 
+@pytest.mark.slow  # over 2 s: out of the inner loop (CONTRIBUTING, "Adding a test")
 def test_no_import_cycle_between_the_projects_modules():
     for top_level_only in (True, False):  # a lazy import inside a function hides a cycle, it does not break it
         graph = import_graph(top_level_only)

@@ -32,6 +32,7 @@ def short_mission() -> list[dict]:
     return items
 
 
+@pytest.mark.slow  # over 2 s: out of the inner loop (CONTRIBUTING, "Adding a test")
 def test_no_vehicle_is_a_clear_error_within_the_timeout():
     port = free_udp_port()
     t0 = time.monotonic()

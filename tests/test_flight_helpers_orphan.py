@@ -8,6 +8,8 @@ import sys
 import time
 from pathlib import Path
 
+import pytest
+
 ROOT = Path(__file__).resolve().parents[1]
 
 
@@ -41,6 +43,7 @@ def _state(pid: int) -> str:
         return "Z"
 
 
+@pytest.mark.slow  # over 2 s: out of the inner loop (CONTRIBUTING, "Adding a test")
 def test_the_built_in_vehicle_ends_when_its_parent_is_killed():
     parent = subprocess.Popen(
         [sys.executable, "-c",

@@ -235,6 +235,7 @@ def test_tcpin_relay_takes_a_vehicle_that_dials_in(tmp_path):
     assert types == {"HEARTBEAT": 5, "STATUSTEXT": 5}
 
 
+@pytest.mark.slow  # over 2 s: out of the inner loop (CONTRIBUTING, "Adding a test")
 def test_tcp_vehicle_not_listening_is_a_clear_error():
     from flight.client import fly_mission
     from flight.errors import NoVehicle

@@ -9,6 +9,7 @@ import socket
 import time
 
 import numpy as np
+import pytest
 from pymavlink.dialects.v20 import common as mavlink
 
 from flight.odometry import ORIGIN_ALT_M, OdometryFeed
@@ -82,6 +83,7 @@ def run_for(px4: FakePx4, seconds: float, north0: float, armed: bool, truth: boo
     return north
 
 
+@pytest.mark.slow  # over 2 s: out of the inner loop (CONTRIBUTING, "Adding a test")
 def test_feed_sets_the_origin_sends_delayed_noisy_odometry_and_lands_when_it_stops():
     model = OdometryErrorModel(noise_m=0.01, bias_sigma_m=0.0, latency_s=0.1, latency_jitter_s=0.0,
                                max_dropout_s=0.6, seed=4)
@@ -128,6 +130,7 @@ def test_feed_sets_the_origin_sends_delayed_noisy_odometry_and_lands_when_it_sto
         px4.sock.close()
 
 
+@pytest.mark.slow  # over 2 s: out of the inner loop (CONTRIBUTING, "Adding a test")
 def test_no_landing_before_arming_and_no_odometry_in_record_only_mode():
     px4 = FakePx4()
     feed = OdometryFeed(0, OdometryErrorModel(max_dropout_s=0.3), send=False, ports=(px4.port, free_port()))

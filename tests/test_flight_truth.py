@@ -87,6 +87,7 @@ def _without_truth(src: Path, dst: Path) -> Path:
     return dst
 
 
+@pytest.mark.slow  # over 2 s: out of the inner loop (CONTRIBUTING, "Adding a test")
 def test_a_recording_without_truth_reports_it_as_absent(tmp_path):
     from flight.replay import replay_tlog
 

@@ -31,6 +31,7 @@ def test_dust_is_gone_and_every_surface_voxel_kept(name):
     assert lost.sum() <= 2, f"{int(lost.sum())} surface voxels lost"
 
 
+@pytest.mark.slow  # over 2 s: out of the inner loop (CONTRIBUTING, "Adding a test")
 def test_from_file_filters_by_default_and_reports_the_count(tmp_path):
     c = make_scan_corridor("bent-round", seed=12)
     ply = c.save_ply(tmp_path / "tunnel.ply")

@@ -68,6 +68,7 @@ def test_mission_points_have_room_once_dust_is_gone(corridor):
     assert np.all(m.clearance(corridor.fixed_points) > 0.4)
 
 
+@pytest.mark.slow  # over 2 s: out of the inner loop (CONTRIBUTING, "Adding a test")
 def test_cli_writes_a_ply_the_loader_reads(tmp_path):
     out = tmp_path / "tunnel.ply"
     r = subprocess.run([sys.executable, "-m", "cli.main", "map", "scan", "sloped-horseshoe", str(out),
