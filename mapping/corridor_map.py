@@ -31,7 +31,7 @@ from scipy import ndimage
 from mapping.distance import DistanceField
 from mapping.enclosure import enclosed
 from mapping.errors import MapError
-from mapping.grid import DEFAULT_MAX_CELLS, DEFAULT_RESOLUTION, OccupancyGrid, voxelize
+from mapping.grid import DEFAULT_MAX_CELLS, DEFAULT_RESOLUTION, OccupancyGrid, OnGrid, voxelize
 from mapping.interface import ClearanceMethod, CorridorMap, LegField, median_floor
 from mapping.interface import checked_georef as _georef
 from mapping.loaders import load_points, remove_dust
@@ -46,9 +46,11 @@ FORMAT = "corridor-map/1"
 FORMAT_READERS: dict[str, Callable[..., CorridorMap]] = {}
 
 
-class Map:
+class Map(OnGrid):
     """A dense corridor map (implements ``mapping.interface.CorridorMap``). Cheap to construct;
     the octree and distance field are built on first use."""
+
+    grid: OccupancyGrid
 
     #: a dense map's leg regions grow with the leg (``CorridorMap.leg_margin_cap``)
     leg_margin_cap: float = float("inf")
@@ -211,35 +213,12 @@ class Map:
 
     # -- queries used by the planner and the flight report (mapping.interface.CorridorMap) ---
     @property
-    def resolution(self) -> float:
-        return self.grid.resolution
-
-    @property
-    def origin(self) -> np.ndarray:
-        return self.grid.origin
-
-    @property
-    def shape(self) -> tuple[int, int, int]:
-        return self.grid.shape
-
-    @property
-    def bounds(self) -> np.ndarray:
-        return self.grid.bounds
-
-    @property
-    def occupied_count(self) -> int:
-        return self.grid.occupied_count
-
-    @property
     def restricted(self) -> bool:
         return self.reachable is not None
 
     def clearance(self, points: np.ndarray, method: ClearanceMethod = "nearest") -> np.ndarray:
         """Metres from each point to the nearest occupied voxel; 0 outside the map."""
         return self.distance.clearance(points, method)
-
-    def contains(self, points: np.ndarray) -> np.ndarray:
-        return self.grid.contains(points)
 
     def is_occupied(self, points: np.ndarray) -> np.ndarray:
         return self.grid.is_occupied(points)

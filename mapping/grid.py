@@ -19,8 +19,75 @@ DEFAULT_MAX_CELLS = 50_000_000
 DEFAULT_RESOLUTION = 0.1
 
 
+class GridFrame:
+    """Where a grid's voxels are: origin, resolution and shape, and the index <-> metres
+    arithmetic on them. One place for the dense ``OccupancyGrid`` and the sparse map's grid
+    (``mapping.sparse_map.SparseGrid``), which store their occupied voxels differently."""
+
+    origin: np.ndarray  # (3,) float64, metres: the minimum corner of voxel (0, 0, 0)
+    resolution: float  # metres per voxel edge
+
+    @property
+    def shape(self) -> tuple[int, int, int]:
+        raise NotImplementedError
+
+    @property
+    def occupied_count(self) -> int:
+        raise NotImplementedError
+
+    @property
+    def bounds(self) -> np.ndarray:
+        """(2, 3): min and max corner of the grid in metres."""
+        return np.stack([self.origin, self.origin + np.asarray(self.shape) * self.resolution])
+
+    def index_to_world(self, idx: np.ndarray) -> np.ndarray:
+        result: np.ndarray = self.origin + (np.asarray(idx, dtype=np.float64) + 0.5) * self.resolution
+        return result
+
+    def world_to_index(self, points: np.ndarray) -> np.ndarray:
+        """Integer voxel index of each point (may lie outside the grid; see ``contains``)."""
+        result: np.ndarray = np.floor((np.asarray(points, dtype=np.float64) - self.origin) / self.resolution).astype(np.int64)
+        return result
+
+    def contains(self, points: np.ndarray) -> np.ndarray:
+        """Bool mask: which points lie inside the grid's bounds."""
+        idx = self.world_to_index(points)
+        result: np.ndarray = np.all((idx >= 0) & (idx < np.asarray(self.shape)), axis=-1)
+        return result
+
+
+class OnGrid:
+    """A map's grid geometry, read from its grid: the ``CorridorMap`` properties both map kinds
+    answer the same way."""
+
+    grid: GridFrame
+
+    @property
+    def resolution(self) -> float:
+        return self.grid.resolution
+
+    @property
+    def origin(self) -> np.ndarray:
+        return self.grid.origin
+
+    @property
+    def shape(self) -> tuple[int, int, int]:
+        return self.grid.shape
+
+    @property
+    def bounds(self) -> np.ndarray:
+        return self.grid.bounds
+
+    @property
+    def occupied_count(self) -> int:
+        return self.grid.occupied_count
+
+    def contains(self, points: np.ndarray) -> np.ndarray:
+        return self.grid.contains(points)
+
+
 @dataclass
-class OccupancyGrid:
+class OccupancyGrid(GridFrame):
     occupied: np.ndarray  # bool, shape (nx, ny, nz)
     origin: np.ndarray  # (3,) float64, metres: the minimum corner of voxel (0, 0, 0)
     resolution: float  # metres per voxel edge
@@ -38,11 +105,6 @@ class OccupancyGrid:
         return tuple(int(s) for s in self.occupied.shape)  # type: ignore[return-value]
 
     @property
-    def bounds(self) -> np.ndarray:
-        """(2, 3): min and max corner of the grid in metres."""
-        return np.stack([self.origin, self.origin + np.asarray(self.shape) * self.resolution])
-
-    @property
     def occupied_count(self) -> int:
         return int(np.count_nonzero(self.occupied))
 
@@ -53,21 +115,6 @@ class OccupancyGrid:
     def occupied_centres(self) -> np.ndarray:
         """(M, 3) metres: centres of occupied voxels."""
         return self.index_to_world(self.occupied_indices())
-
-    def index_to_world(self, idx: np.ndarray) -> np.ndarray:
-        result: np.ndarray = self.origin + (np.asarray(idx, dtype=np.float64) + 0.5) * self.resolution
-        return result
-
-    def world_to_index(self, points: np.ndarray) -> np.ndarray:
-        """Integer voxel index of each point (may lie outside the grid; see ``contains``)."""
-        result: np.ndarray = np.floor((np.asarray(points, dtype=np.float64) - self.origin) / self.resolution).astype(np.int64)
-        return result
-
-    def contains(self, points: np.ndarray) -> np.ndarray:
-        """Bool mask: which points lie inside the grid's bounds."""
-        idx = self.world_to_index(points)
-        result: np.ndarray = np.all((idx >= 0) & (idx < np.asarray(self.shape)), axis=-1)
-        return result
 
     def is_occupied(self, points: np.ndarray) -> np.ndarray:
         """Bool mask: point lies in an occupied voxel (points outside the grid count as occupied)."""

@@ -51,7 +51,7 @@ from scipy.sparse.csgraph import connected_components
 
 from mapping.corridor_map import FORMAT_READERS, Map
 from mapping.errors import MapError
-from mapping.grid import DEFAULT_MAX_CELLS, DEFAULT_RESOLUTION, check_resolution, grid_box
+from mapping.grid import DEFAULT_MAX_CELLS, DEFAULT_RESOLUTION, GridFrame, OnGrid, check_resolution, grid_box
 from mapping.interface import ClearanceMethod, LegField, check_method, median_floor
 from mapping.interface import checked_georef as _georef
 from mapping.loaders import check_points
@@ -94,7 +94,7 @@ CHUNK_CACHE_BYTES = 256 * 1024 * 1024
 DEFAULT_CAP = 2.0
 
 
-class SparseGrid:
+class SparseGrid(GridFrame):
     """The parts of ``OccupancyGrid`` a sparse map can answer (no dense ``occupied`` array)."""
 
     def __init__(self, shape: tuple[int, int, int] | np.ndarray, origin: np.ndarray, resolution: float,
@@ -109,27 +109,12 @@ class SparseGrid:
         return self._shape  # type: ignore[return-value]
 
     @property
-    def bounds(self) -> np.ndarray:
-        return np.stack([self.origin, self.origin + np.asarray(self.shape) * self.resolution])
-
-    @property
     def occupied_count(self) -> int:
         return int(self.occupied_ids.size)
 
     @property
     def nbytes(self) -> int:
         return int(self.occupied_ids.nbytes)
-
-    def world_to_index(self, points: np.ndarray) -> np.ndarray:
-        return np.floor((np.asarray(points, dtype=np.float64) - self.origin) / self.resolution).astype(np.int64)
-
-    def index_to_world(self, idx: np.ndarray) -> np.ndarray:
-        return self.origin + (np.asarray(idx, dtype=np.float64) + 0.5) * self.resolution
-
-    def contains(self, points: np.ndarray) -> np.ndarray:
-        idx = self.world_to_index(points)
-        result: np.ndarray = np.all((idx >= 0) & (idx < np.asarray(self.shape)), axis=-1)
-        return result
 
     def linear(self, idx: np.ndarray) -> np.ndarray:
         nx, ny, nz = self.shape
@@ -171,11 +156,13 @@ def _member(sorted_ids: np.ndarray, q: np.ndarray) -> np.ndarray:
     return result
 
 
-class SparseMap:
+class SparseMap(OnGrid):
     """A restricted corridor map stored sparsely (see the module docstring); implements
     ``mapping.interface.CorridorMap`` (it does not derive from the dense ``Map``: it has no
     whole-map grid, distance field or octree). Always restricted to the free space reachable
     from the seeds it was built with."""
+
+    grid: SparseGrid
 
     #: a leg's region spans its own stretch of corridor and at most this much more each way
     #: (a 90 m leg's region: 10 m beyond each end instead of 22.5 m)
@@ -234,29 +221,6 @@ class SparseMap:
     def restricted(self) -> bool:
         """Always: a sparse map's bricks are the reachable space."""
         return True
-
-    @property
-    def resolution(self) -> float:
-        return self.grid.resolution
-
-    @property
-    def origin(self) -> np.ndarray:
-        return self.grid.origin
-
-    @property
-    def shape(self) -> tuple[int, int, int]:
-        return self.grid.shape
-
-    @property
-    def bounds(self) -> np.ndarray:
-        return self.grid.bounds
-
-    @property
-    def occupied_count(self) -> int:
-        return self.grid.occupied_count
-
-    def contains(self, points: np.ndarray) -> np.ndarray:
-        return self.grid.contains(points)
 
     def is_occupied(self, points: np.ndarray) -> np.ndarray:
         return self.grid.is_occupied(points)
