@@ -106,8 +106,11 @@ def _is_px4(item) -> bool:
 _ROOM = _Px4Room()
 
 
-@pytest.hookimpl(hookwrapper=True)
+@pytest.hookimpl(hookwrapper=True, tryfirst=True)
 def pytest_runtest_protocol(item, nextitem):
+    """Outermost (tryfirst): the wait for the room is not part of any test's timeout (pytest-timeout
+    times the protocol inside this wrapper), as a test on the other worker may wait for the whole
+    px4 group."""
     _ROOM.enter(item)
     yield  # pluggy hands the test's outcome (or its exception) to the caller, not to this generator
     _ROOM.leave(nextitem)

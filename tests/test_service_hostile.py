@@ -310,6 +310,10 @@ def test_a_running_flights_tlog_is_a_consistent_snapshot_and_its_series_names_no
     assert len(bodies) >= 3, len(bodies)
     assert all(whole.startswith(b) for b in bodies)  # each snapshot is the log as it was
     assert len({len(b) for b in bodies}) > 1  # and it grew between them
+    # the loop's last series read can come after the flight ended (status read "running", then
+    # the flight finished): the server then computed the done series and kept it. The tests below
+    # need F2 as a done flight whose series was never computed, as the page leaves one unopened.
+    (server.data_dir / "flights" / fid / "series.json").unlink(missing_ok=True)
 
 
 # -- series of a done flight (items 9, 12, 5) ------------------------------------------------------
