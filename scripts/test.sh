@@ -1,0 +1,15 @@
+#!/usr/bin/env bash
+# The whole test suite, as the README's second command and CI run it: every test but the real-PX4
+# ones on both cores (pyproject's addopts: -n 2 --dist loadgroup), then the px4 group in one
+# process of its own. PX4 SIH runs in real time; inside the parallel run (alone on the machine by
+# tests/conftest.py's room) a Ctrl-C flight still lost its simulated baro and magnetometer once,
+# while the group run by itself has passed in every run. Without CORRIDOR_PX4_SITL the px4 group
+# skips. Extra arguments go to both runs.
+set -uo pipefail
+cd "$(dirname "$0")/.."
+.venv/bin/python -m pytest -m "not px4" "$@"
+main=$?
+.venv/bin/python -m pytest -m px4 -n 0 "$@"
+px4=$?
+echo "tests: without the px4 group exit $main, the px4 group exit $px4"
+[ "$main" -eq 0 ] && [ "$px4" -eq 0 ]
