@@ -80,6 +80,9 @@ UPLOAD_ATTEMPTS = 3
 SLOW_CLOCK_RATE = 0.8
 #: HIL_STATE_QUATERNION every 50 ms (20 Hz, the rate the position is asked for)
 TRUTH_INTERVAL_US = 50_000
+#: a local position counts as streamed while its last LOCAL_POSITION_NED is this recent (wall
+#: seconds; PX4 streams it at 30 Hz to an onboard link, the built-in vehicle at 20 Hz)
+LOCAL_POSITION_FRESH_S = 1.0
 #: the commands MAVSDK's mission start sends (a mode switch, or MISSION_START)
 MODE_COMMANDS = (MAV.MAV_CMD_DO_SET_MODE, MAV.MAV_CMD_MISSION_START)
 
@@ -207,24 +210,39 @@ class FlightSession:
             return  # a vehicle without the events protocol
 
     async def wait_until_healthy(self) -> None:
-        """Local position, home and (unless ``require_gps`` is off) the global position. MAVSDK's
-        ``is_global_position_ok`` is the GPS sensor's health bit of SYS_STATUS, never set on a
-        GPS-denied vehicle; its home position, which PX4 sets only from a valid global position
-        (here: external vision around the origin the product set), stands for it there."""
+        """Home, a streamed local position and (unless ``require_gps`` is off) the global position.
+
+        MAVSDK's ``is_global_position_ok`` is the GPS sensor's health bit of SYS_STATUS, never set
+        on a GPS-denied vehicle; there the home position, which PX4 sets only from a valid global
+        position (external vision around the origin the product set), stands for it. MAVSDK's
+        ``is_local_position_ok`` is not used: each LOCAL_POSITION_NED sets it and each SYS_STATUS
+        without a GPS, flow or vision bit clears it (PX4 sets no vision bit), and its health event
+        comes with HEARTBEAT. On a GPS-denied PX4 it reads False whenever a SYS_STATUS was the last
+        of the two before a heartbeat, a phase of PX4's stream loop that can hold for minutes on
+        one machine's timing (CI: 30 s of it). A LOCAL_POSITION_NED within ``LOCAL_POSITION_FRESH_S``
+        is what the flag means without the race."""
         tel = self.tel
         need_gps = self.require_gps
+        last: list = []
+
+        def ready(h) -> bool:
+            return bool((h.is_global_position_ok or not need_gps) and h.is_home_position_ok
+                        and self._local_position_streamed())
 
         async def healthy():
             async for h in tel.subscribe_health():
-                if (h.is_global_position_ok or not need_gps) and h.is_home_position_ok and h.is_local_position_ok:
+                last[:] = [h]
+                if ready(h):
                     return h
         try:
             await asyncio.wait_for(healthy(), self.to.health)
         except TimeoutError:
-            h = await tel.health()
-            raise FlightTimeout(f"vehicle at {self.url} not ready within {self.to.health:.0f} s: global position ok "
-                                f"{h.is_global_position_ok}, local position ok {h.is_local_position_ok}, home "
-                                f"{h.is_home_position_ok}") from None
+            h = last[0] if last else await tel.health()
+            age = self.rec.local_position_age()
+            lpos = "none received" if age is None else f"last {age:.1f} s ago"
+            gps = f"global position ok {h.is_global_position_ok}, " if need_gps else ""
+            raise FlightTimeout(f"vehicle at {self.url} not ready within {self.to.health:.0f} s: {gps}home "
+                                f"{h.is_home_position_ok}, local position {lpos}") from None
         for setter in (tel.set_rate_position_velocity_ned, tel.set_rate_position):
             try:
                 await asyncio.wait_for(setter(20.0), 5.0)
@@ -234,6 +252,10 @@ class FlightSession:
         # asked; a real vehicle refuses, and the track then has no truth
         await self._send_command(MAV.MAV_CMD_SET_MESSAGE_INTERVAL, MAV.MAVLINK_MSG_ID_HIL_STATE_QUATERNION,
                                  TRUTH_INTERVAL_US)
+
+    def _local_position_streamed(self) -> bool:
+        age = self.rec.local_position_age()
+        return age is not None and age <= LOCAL_POSITION_FRESH_S
 
     async def read_home(self) -> GeoPoint:
         hp = await _answer(self.tel.home(), self.to.health, "home position")

@@ -131,6 +131,11 @@ class TrackRecorder:
         ok = w - w[j] >= 0.9 * window_s
         return float(np.min((b[ok] - b[j[ok]]) / (w[ok] - w[j[ok]]))) if ok.any() else None
 
+    def local_position_age(self) -> float | None:
+        """Wall seconds since the last LOCAL_POSITION_NED (None: none yet): whether the vehicle
+        streams a local position now."""
+        return time.monotonic() - self.wall_s[-1] if self.wall_s else None
+
     def current_phase(self) -> str:
         if not self.armed:
             return "disarmed" if self.ever_armed else "pre_arm"

@@ -1,0 +1,100 @@
+"""The start's health wait against a GPS-denied vehicle whose messages come in the order that
+failed CI (2026-12-21): PX4 with external vision sets no GPS, flow or vision bit in SYS_STATUS,
+and when a SYS_STATUS is the last message before a HEARTBEAT, MAVSDK's ``is_local_position_ok``
+(set by each LOCAL_POSITION_NED, cleared by each such SYS_STATUS, reported at HEARTBEAT) reads
+False at every heartbeat though the local position streams at 10 Hz. The vehicle here is a few
+lines of pymavlink that send exactly that order on every cycle, so the race is not left to a
+machine's timing: the old wait timed out on it every time."""
+from __future__ import annotations
+
+import asyncio
+import threading
+import time
+
+import pytest
+from pymavlink import mavutil
+from pymavlink.dialects.v20 import common as mavlink
+
+from flight.client import FlightSession, Timeouts
+from flight.errors import FlightTimeout
+from flight.sim import free_udp_port
+
+pytestmark = pytest.mark.slow  # a few seconds of a real MAVSDK connection each
+
+M = mavlink
+HOME_E7 = (473977420, 85455940)
+#: what PX4 SIH with GPS off reports present and healthy: no GPS bit (and no vision bit, PX4 sets none)
+SENSORS = (M.MAV_SYS_STATUS_SENSOR_3D_GYRO | M.MAV_SYS_STATUS_SENSOR_3D_ACCEL | M.MAV_SYS_STATUS_SENSOR_3D_MAG
+           | M.MAV_SYS_STATUS_SENSOR_XY_POSITION_CONTROL | M.MAV_SYS_STATUS_AHRS | M.MAV_SYS_STATUS_PREARM_CHECK)
+
+
+class GpsDeniedVehicle:
+    """Sends to ``port`` once a second: SYS_STATUS then HEARTBEAT back to back, then (when
+    ``local_position``) LOCAL_POSITION_NED nine times 0.1 s apart, and HOME_POSITION mid-cycle;
+    every command is accepted."""
+
+    def __init__(self, port: int, *, local_position: bool = True):
+        self.conn = mavutil.mavlink_connection(f"udpout:127.0.0.1:{port}", source_system=1, source_component=1,
+                                               dialect="common")
+        self.local_position = local_position
+        self._stop = threading.Event()
+        self._thread = threading.Thread(target=self._run, daemon=True)
+        self.t0 = time.monotonic()
+
+    def __enter__(self) -> GpsDeniedVehicle:
+        self._thread.start()
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self._stop.set()
+        self._thread.join(5.0)
+        self.conn.close()
+
+    def _boot_ms(self) -> int:
+        return int((time.monotonic() - self.t0) * 1000)
+
+    def _run(self) -> None:
+        mav = self.conn.mav
+        while not self._stop.is_set():
+            mav.sys_status_send(SENSORS, SENSORS, SENSORS, 200, 16200, 500, 90, 0, 0, 0, 0, 0, 0)
+            mav.heartbeat_send(M.MAV_TYPE_QUADROTOR, M.MAV_AUTOPILOT_PX4, M.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED,
+                               0, M.MAV_STATE_STANDBY)
+            for i in range(1, 10):
+                if self._stop.wait(0.1):
+                    return
+                if self.local_position:
+                    mav.local_position_ned_send(self._boot_ms(), 0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
+                if i == 5:
+                    mav.home_position_send(HOME_E7[0], HOME_E7[1], 0, 0.0, 0.0, 0.0, [1.0, 0.0, 0.0, 0.0],
+                                           0.0, 0.0, 0.0)
+                self._drain()
+            if self._stop.wait(0.1):
+                return
+
+    def _drain(self) -> None:
+        """Commands (the stream rates the start asks for after the wait) are acknowledged."""
+        while (m := self.conn.recv_match(blocking=False)) is not None:
+            if m.get_type() == "COMMAND_LONG":
+                self.conn.mav.command_ack_send(m.command, M.MAV_RESULT_ACCEPTED)
+
+
+async def _wait_healthy(url: str, health_s: float) -> None:
+    s = FlightSession(url, Timeouts(connect=10.0, health=health_s), None, False, None, require_gps=False)
+    try:
+        await s.connect()
+        await s.wait_until_healthy()
+    finally:
+        await s.close()
+
+
+def test_a_gps_denied_vehicle_streaming_its_local_position_is_ready_whatever_the_message_order():
+    port = free_udp_port()
+    with GpsDeniedVehicle(port):
+        asyncio.run(_wait_healthy(f"udpin://127.0.0.1:{port}", 15.0))   # the old wait raised FlightTimeout here
+
+
+def test_a_gps_denied_vehicle_without_a_local_position_is_not_ready_and_the_error_says_so():
+    port = free_udp_port()
+    with GpsDeniedVehicle(port, local_position=False), \
+            pytest.raises(FlightTimeout, match=r"not ready within 3 s: home True, local position none received"):
+        asyncio.run(_wait_healthy(f"udpin://127.0.0.1:{port}", 3.0))
