@@ -16,8 +16,14 @@ from typing import Any
 from fastapi import APIRouter, HTTPException, Query, Request, Response
 from fastapi.concurrency import run_in_threadpool
 from fastapi.responses import FileResponse, JSONResponse, StreamingResponse
+from sse_starlette.sse import EventSourceResponse
 
+from flight.mission import PlannedPath
+from flight.odometry_model import OdometryErrorModel
+from flight.profile import Profile
+from flight.run import clearance_check
 from mapping.jsonable import json_safe
+from service import retention
 from service.dependencies import AUTH, JobsDep, MapsDep, SettingsDep, StoreDep
 from service.flight_series import SeriesOut, series
 from service.problem_details import MEDIA_TYPE, problem_body, responses
@@ -55,10 +61,6 @@ def _low_clearance_refusal(request: Request, check) -> JSONResponse:
 def _clearance_check(plan: dict, maps, profile, accept: list[int], localisation: dict):
     """The plan's low-clearance places against ``accept`` (None when the plan's map is gone); a
     GPS-denied flight's odometry model adds its drift to the requirement."""
-    from flight.mission import PlannedPath
-    from flight.odometry_model import OdometryErrorModel
-    from flight.run import clearance_check
-
     try:
         m = maps.load(plan["map_id"])
     except KeyError:
@@ -73,8 +75,6 @@ def _clearance_check(plan: dict, maps, profile, accept: list[int], localisation:
 def _localisation_request(req: FlightRequest, vehicle_kind: str) -> dict:
     """The flight's position source: GPS, or (``gps`` off, px4-sitl only) the simulated
     localisation with its error model, checked here (400 naming the field, 422 for the kind)."""
-    from flight.odometry_model import OdometryErrorModel
-
     if req.gps == "on":
         if req.odometry is not None:
             raise HTTPException(422, "odometry: an error model applies to GPS-denied flights only; add \"gps\": \"off\"")
@@ -90,8 +90,6 @@ def _localisation_request(req: FlightRequest, vehicle_kind: str) -> dict:
              summary="fly a done plan on a configured vehicle")
 def create_flight(req: FlightRequest, request: Request, settings: SettingsDep, store: StoreDep, jobs: JobsDep,
                   maps: MapsDep) -> FlightAccepted | JSONResponse:
-    from flight.profile import Profile
-
     vehicle = settings.vehicle(req.vehicle)
     if vehicle is None:
         raise HTTPException(404, f"vehicle: {req.vehicle!r} is not configured on this server "
@@ -155,8 +153,6 @@ async def flight_events(flight_id: str, request: Request, store: StoreDep, setti
     ``GET /flights/{id}`` for the report), or after ``stream_idle_s`` with nothing new
     (``event: idle``: reconnect if it still matters). Each client address may hold
     ``max_streams_per_client`` streams (the guard middleware)."""
-    from sse_starlette.sse import EventSourceResponse
-
     _get(store, flight_id)  # 404 before the stream starts
     idle_s = settings.stream_idle_s
     loop = asyncio.get_running_loop()
@@ -221,9 +217,7 @@ def delete_flight(flight_id: str, store: StoreDep, settings: SettingsDep, jobs: 
     if row["status"] in ACTIVE:
         jobs.stop_flight(flight_id)
         return Response(status_code=204)
-    from service.retention import delete_flight as purge
-
-    purge(store, Path(settings.data_dir), flight_id)
+    retention.delete_flight(store, Path(settings.data_dir), flight_id)
     return Response(status_code=204)
 
 
