@@ -6,6 +6,7 @@ import json
 import logging
 import time
 from pathlib import Path
+from typing import TYPE_CHECKING, Any
 
 from flight.errors import FlightError
 from flight.odometry_model import OdometryErrorModel
@@ -15,6 +16,10 @@ from flight.vehicles import VehicleSpec
 from mapping.jsonable import json_safe
 from service.diskspace import DiskFull, is_disk_full
 
+if TYPE_CHECKING:
+    from service.jobs import JobManager
+    from service.settings import Settings
+
 log = logging.getLogger("corridor.flights")
 
 #: what a flight writes besides its telemetry log, removed when the store needs the room for
@@ -22,17 +27,18 @@ log = logging.getLogger("corridor.flights")
 DERIVED_FILES = ("report.png", "track.csv", "track_partial.csv", "mission.plan", "mission_items.json", "series.json")
 
 
-def report_dict(rep) -> dict:
+def report_dict(rep: Any) -> dict[str, Any]:
     """A tracking report (object with ``to_json``/``as_dict``, or a dict) as JSON-safe dict."""
 
     for attr in ("to_json", "as_dict", "summary"):
         if hasattr(rep, attr) and not isinstance(rep, dict):
             rep = getattr(rep, attr)()
             break
-    return json_safe(rep)
+    doc: dict[str, Any] = json_safe(rep)
+    return doc
 
 
-def public_doc(doc, folders: dict[str, str]):
+def public_doc(doc: Any, folders: dict[str, str]) -> Any:  # a JSON value of doc's shape
     """``doc`` with each server folder in ``folders`` replaced by what a client may see (a
     flight's files by their names, the PX4 build by a word): reports and progress are API
     responses, and the flight layer writes absolute paths into them."""
@@ -43,7 +49,7 @@ def public_doc(doc, folders: dict[str, str]):
     return json.loads(text)
 
 
-def server_folders(settings, out: Path | None = None) -> dict[str, str]:
+def server_folders(settings: Settings, out: Path | None = None) -> dict[str, str]:
     """The server's folders a flight's documents may name, and what each becomes."""
     folders = {str(Path(settings.data_dir).resolve()): "data", str(settings.data_dir): "data"}
     if out is not None:
@@ -53,13 +59,13 @@ def server_folders(settings, out: Path | None = None) -> dict[str, str]:
     return folders
 
 
-def _odometry(request: dict):
+def _odometry(request: dict[str, Any]) -> OdometryErrorModel | None:
 
     fields = request.get("odometry")
     return OdometryErrorModel.create(**fields) if fields is not None else None
 
 
-def run_flight(jobs, fid: str) -> None:
+def run_flight(jobs: JobManager, fid: str) -> None:
 
     store, settings = jobs.store, jobs.settings
     row = store.get_flight(fid)
@@ -73,7 +79,7 @@ def run_flight(jobs, fid: str) -> None:
                         progress={"phase": "starting"})
     last = [0.0]
 
-    def progress(info: dict) -> None:
+    def progress(info: dict[str, Any]) -> None:
         now = time.time()
         if now - last[0] >= 0.5:
             last[0] = now
@@ -84,6 +90,8 @@ def run_flight(jobs, fid: str) -> None:
                 pass
 
     profile = Profile.from_json(row["request"].get("profile"))
+    if plan is None or vehicle is None:  # neither goes while a flight of theirs is queued: never here
+        raise LookupError(f"flight {fid}: its plan {row['plan_id']!r} or vehicle {row['vehicle']!r} is gone")
     try:
         m = jobs.maps.load(plan["map_id"])
     except KeyError:
@@ -121,7 +129,7 @@ def run_flight(jobs, fid: str) -> None:
     end_flight(jobs, fid, status="done", report=rep, progress={"phase": "done"})
 
 
-def end_flight(jobs, fid: str, **fields) -> None:
+def end_flight(jobs: JobManager, fid: str, **fields: Any) -> None:
     """Write a flight's final state. On a full disk (the reserve already spent) the flight's
     derived files are removed to make room, then the report is dropped: a flight must never
     stay ``running`` because its end could not be written."""

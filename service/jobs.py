@@ -21,8 +21,10 @@ import queue
 import threading
 import time
 import traceback
+from collections.abc import Callable
 from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
+from typing import TYPE_CHECKING, Any
 
 from mapping import MapError
 from planner import PlanError
@@ -32,7 +34,12 @@ from service.plan_runner import run_plan
 from service.retention import purge_expired
 from service.schemas import PlanSpec
 from service.store import Status, Store
-from service.workers import JobCancelled, JobTimeout, LocalBackend, RayBackend, WorkerCrashed, make_backend
+from service.workers import JobCancelled, JobTimeout, LocalBackend, MapSource, RayBackend, WorkerCrashed, make_backend
+
+if TYPE_CHECKING:
+    from service.diskspace import DataDisk
+    from service.maps import MapRegistry
+    from service.settings import Settings
 
 log = logging.getLogger("corridor.jobs")
 
@@ -40,7 +47,7 @@ PROGRESS_EVERY_S = 0.25
 
 
 class JobManager:
-    def __init__(self, settings, store: Store, maps, disk=None) -> None:
+    def __init__(self, settings: Settings, store: Store, maps: MapRegistry, disk: DataDisk | None = None) -> None:
         self.settings = settings
         self.store = store
         self.maps = maps
@@ -158,7 +165,7 @@ class JobManager:
                     self.backend_error = why
             self._purge_expired()
 
-    def run_task(self, fn, *args, timeout_s: float = 600.0):
+    def run_task(self, fn: Callable[..., Any], *args: Any, timeout_s: float = 600.0) -> Any:
         """One task on the worker pool, waited for (map building, octree statistics, voxels:
         CPU work the API process must not do). The task's own errors (MapError, ...) pass
         through; a broken pool is rebuilt and the call retried once."""
@@ -231,7 +238,7 @@ class JobManager:
         deadline = started + (spec.time_limit_s or self.settings.plan_time_limit_s)
         last = [0.0]
 
-        def progress(fraction: float, best_cost: float) -> None:
+        def progress(fraction: float, best_cost: float | None) -> None:
             now = time.time()
             if now - last[0] >= PROGRESS_EVERY_S or fraction >= 1.0:
                 last[0] = now
@@ -250,8 +257,9 @@ class JobManager:
 
         try:
             backend = self.backend
-            result = run_plan(pid, spec, self._map_source(backend, spec.map_id), backend, progress=progress,
-                              should_stop=should_stop, deadline=deadline)
+            result = run_plan(pid, spec, self._map_source(backend, spec.map_id),
+                              backend,  # type: ignore[arg-type]  # None: _map_source raised already (a broken pool)
+                              progress=progress, should_stop=should_stop, deadline=deadline)
             if ev.is_set():
                 raise JobCancelled("cancelled")
         except Exception as exc:
@@ -290,7 +298,7 @@ class JobManager:
         if not n:  # pragma: no cover
             log.error("plan %s: could not store the result", pid)
 
-    def _map_source(self, backend: LocalBackend | RayBackend | None, map_id: str):
+    def _map_source(self, backend: LocalBackend | RayBackend | None, map_id: str) -> MapSource:
         """How the plan's tasks reach its map (the file, or on Ray the object store)."""
         path = self.maps.path(map_id)
         if path is None:
@@ -364,7 +372,7 @@ class JobManager:
         if n:
             return Status.cancelled.value
         self.store.update_flight(flight_id, stop_requested=1)
-        return (self.store.get_flight(flight_id) or {}).get("status", "unknown")
+        return str((self.store.get_flight(flight_id) or {}).get("status", "unknown"))
 
     def _run_flight_safe(self, fid: str) -> None:
         row = self.store.get_flight(fid)
@@ -385,7 +393,7 @@ class JobManager:
         return d
 
 
-def _shutdown_quietly(backend) -> None:
+def _shutdown_quietly(backend: LocalBackend | RayBackend) -> None:
     try:
         backend.shutdown()
     except Exception:  # it was broken already

@@ -9,9 +9,12 @@ import os
 import shutil
 import threading
 from collections import OrderedDict
+from collections.abc import Callable
 from pathlib import Path
+from typing import Any
 
 import numpy as np
+from numpy.typing import ArrayLike
 
 from mapping import Map, MapError, load_scene
 from mapping.interface import CorridorMap
@@ -24,7 +27,7 @@ MAX_CACHED_MAPS = 6
 log = logging.getLogger("corridor.maps")
 
 
-def map_row_summary(m: CorridorMap) -> dict:
+def map_row_summary(m: CorridorMap) -> dict[str, Any]:
     return {"bounds": m.bounds.round(6).tolist(), "resolution": m.resolution, "shape": list(m.shape),
             "cells": int(np.prod(m.shape)), "occupied_cells": m.occupied_count, "georef": list(m.georef) if m.georef else None,
             "dust_points_removed": m.dust_removed}
@@ -41,7 +44,7 @@ class MapRegistry:
         self._cache: OrderedDict[str, CorridorMap] = OrderedDict()
         self._lock = threading.Lock()
         self._octree_lock = threading.Lock()
-        self._voxels: dict[tuple[str, int], dict] = {}
+        self._voxels: dict[tuple[str, int], dict[str, Any]] = {}
         self._scene_files: dict[str, Path] = {}  # scene map id -> its file in the scene cache
 
     # -- registration ---------------------------------------------------------------------
@@ -75,7 +78,7 @@ class MapRegistry:
             done.append(name)
         return done
 
-    def add(self, map_id: str, m: CorridorMap, kind: str) -> dict:
+    def add(self, map_id: str, m: CorridorMap, kind: str) -> dict[str, Any]:
         path = self.dir / f"{map_id}.npz"
         save_map_file(m, path)
         self.store.add_map(map_id, m.name, kind, str(path), map_row_summary(m))
@@ -114,22 +117,24 @@ class MapRegistry:
         while len(self._cache) > MAX_CACHED_MAPS:
             self._cache.popitem(last=False)
 
-    def add_file(self, map_id: str, path: Path, name: str, kind: str, summary: dict) -> dict:
+    def add_file(self, map_id: str, path: Path, name: str, kind: str, summary: dict[str, Any]) -> dict[str, Any]:
         """Register a map file a worker built (``build_points_map``) without loading it here."""
         self.store.add_map(map_id, name, kind, str(path), summary)
         return self.store.get_map(map_id)  # type: ignore[return-value]
 
-    def octree(self, map_id: str, run=None) -> dict | None:
+    def octree(self, map_id: str, run: Callable[..., Any] | None = None) -> dict[str, Any] | None:
         """Octree statistics (None for a map without an octree), computed once and stored. ``run(fn, *args)`` runs the work (the
         worker pool: a 20 M-cell map takes about a minute of CPU, which the API process must
         not spend); without it, here."""
         row = self.store.get_map(map_id)
         if row and row.get("octree"):
-            return row["octree"]
+            stored: dict[str, Any] = row["octree"]
+            return stored
         with self._octree_lock:
             row = self.store.get_map(map_id)
             if row and row.get("octree"):
-                return row["octree"]
+                computed: dict[str, Any] = row["octree"]  # by another request meanwhile
+                return computed
             path = _path_of(row, map_id)
             st = run(octree_stats, path) if run is not None else octree_stats(path)
             if st is None:  # a map without an octree (a sparse map)
@@ -139,7 +144,7 @@ class MapRegistry:
                 _write_json(_octree_sidecar(self._scene_files[map_id]), st)
             return st
 
-    def voxels(self, map_id: str, max_points: int, run=None) -> dict:
+    def voxels(self, map_id: str, max_points: int, run: Callable[..., Any] | None = None) -> dict[str, Any]:
         """Occupied-voxel centres decimated to at most ``max_points`` (for viewers), computed by
         ``run`` (the worker pool) and kept."""
         key = (map_id, max_points)
@@ -160,7 +165,7 @@ def _octree_sidecar(scene_file: Path) -> Path:
     return scene_file.with_name(scene_file.name.removesuffix(".npz") + ".octree.json")
 
 
-def _read_json(path: Path) -> dict | None:
+def _read_json(path: Path) -> dict[str, Any] | None:
     try:
         d = json.loads(path.read_text())
     except (OSError, ValueError):
@@ -168,7 +173,7 @@ def _read_json(path: Path) -> dict | None:
     return d if isinstance(d, dict) else None
 
 
-def _write_json(path: Path, doc: dict) -> None:
+def _write_json(path: Path, doc: dict[str, Any]) -> None:
     try:
         tmp = path.with_name(path.name + f".{os.getpid()}.tmp")
         tmp.write_text(json.dumps(doc))
@@ -182,7 +187,7 @@ def _map_at(path: str) -> CorridorMap:
     return worker_map(str(path))
 
 
-def _path_of(row: dict | None, map_id: str) -> str:
+def _path_of(row: dict[str, Any] | None, map_id: str) -> str:
     """The map file of ``row``; a map deleted since the caller found it is a ``KeyError`` (the
     API's 404), not a TypeError (a 500)."""
     if row is None:
@@ -190,13 +195,13 @@ def _path_of(row: dict | None, map_id: str) -> str:
     return str(row["path"])
 
 
-def octree_stats(path: str) -> dict | None:
+def octree_stats(path: str) -> dict[str, Any] | None:
     """(worker task) the octree statistics of the map file at ``path`` (None: the map has no octree)."""
     st = _map_at(path).octree_stats()
     return None if st is None else st.as_dict()
 
 
-def decimated_voxels(path: str, max_points: int) -> dict:
+def decimated_voxels(path: str, max_points: int) -> dict[str, Any]:
     """(worker task) one centre per occupied ``step^3`` block, the smallest step that fits."""
     g = _map_at(path)
     idx = g.occupied_indices()
@@ -227,7 +232,7 @@ def decimated_voxels(path: str, max_points: int) -> dict:
 
 
 def build_points_map(tmp: str, fname: str, fmt: str | None, name: str, resolution: float, max_cells: int,
-                     out_path: str, dust_filter: bool = True) -> dict:
+                     out_path: str, dust_filter: bool = True) -> dict[str, Any]:
     """(worker task) a point-cloud upload -> map file with its distance field at ``out_path``,
     without the scan's dust unless ``dust_filter`` is False; returns the store summary. Errors
     name the upload, never the server's temporary path."""
@@ -243,7 +248,8 @@ def build_points_map(tmp: str, fname: str, fmt: str | None, name: str, resolutio
     return map_row_summary(m)
 
 
-def build_boxes_map(boxes: list[dict], bounds, resolution: float, name: str, max_cells: int, out_path: str) -> dict:
+def build_boxes_map(boxes: list[dict[str, Any]], bounds: ArrayLike, resolution: float, name: str, max_cells: int,
+                    out_path: str) -> dict[str, Any]:
     """(worker task) a box map -> map file with its distance field; returns the store summary."""
     b = np.asarray(bounds, float)
     if np.any(b[1] <= b[0]):

@@ -25,7 +25,9 @@ import math
 import pickle
 import threading
 import time
+from collections.abc import Callable
 from dataclasses import dataclass
+from typing import IO, Any
 
 import numpy as np
 
@@ -35,7 +37,7 @@ from planner import CostWeights, RouteProblem
 from planner.algorithms.base import AlgorithmResult
 from planner.route import RoutePlan, collect_legs, finish_route, prepare_route, solve_leg
 from service.schemas import PlanSpec
-from service.workers import JobCancelled, JobTimeout, MapSource
+from service.workers import JobCancelled, JobTimeout, LocalBackend, MapSource, RayBackend
 
 
 def build_problem(spec: PlanSpec, m: CorridorMap) -> RouteProblem:
@@ -69,12 +71,12 @@ class PreparedPlan:
 
 
 class _PlanPickler(pickle.Pickler):
-    def __init__(self, file, m: CorridorMap, legs: list) -> None:
+    def __init__(self, file: IO[bytes], m: CorridorMap, legs: list[Any]) -> None:
         super().__init__(file, protocol=pickle.HIGHEST_PROTOCOL)
         self._map_id = id(m)
         self._legs = {id(leg): i for i, leg in enumerate(legs)}
 
-    def persistent_id(self, obj):
+    def persistent_id(self, obj: Any) -> tuple[str] | tuple[str, int] | None:
         if id(obj) == self._map_id:
             return ("map",)
         i = self._legs.get(id(obj))
@@ -82,11 +84,11 @@ class _PlanPickler(pickle.Pickler):
 
 
 class _PlanUnpickler(pickle.Unpickler):
-    def __init__(self, file, m: CorridorMap, legs: list) -> None:
+    def __init__(self, file: IO[bytes], m: CorridorMap, legs: list[Any]) -> None:
         super().__init__(file)
         self._map, self._legs = m, legs
 
-    def persistent_load(self, pid):
+    def persistent_load(self, pid: Any) -> Any:  # pid: what persistent_id returned
         return self._map if pid[0] == "map" else self._legs[pid[1]]
 
 
@@ -115,23 +117,25 @@ def prepare_plan(spec: PlanSpec, source: MapSource) -> PreparedPlan:
     return pack(problem, prep, m)
 
 
-def solve_stashed_leg(leg: StashedLeg, callback=None) -> AlgorithmResult:
+def solve_stashed_leg(leg: StashedLeg, callback: Callable[[int, float], bool] | None = None) -> AlgorithmResult:
     return solve_leg(pickle.loads(leg.data), callback)
 
 
 def finish_plan(prepared: PreparedPlan, results: list[AlgorithmResult | None], legs_s: float,
-                source: MapSource) -> dict:
+                source: MapSource) -> dict[str, Any]:
     problem, prep = unpack(prepared, source.load())
     result = finish_route(problem, prep, results, stopped=False, legs_s=legs_s)
-    return json_safe(result.to_json())  # with its lower bound, clearance and reference paths
+    doc: dict[str, Any] = json_safe(result.to_json())  # with its lower bound, clearance and reference paths
+    return doc
 
 
 # ---------------------------------------------------------------------------------------------
 # The job (its thread in the API process: submits the steps, writes progress)
 
 
-def run_plan(plan_id: str, spec: PlanSpec, source: MapSource, backend, *, progress, should_stop,
-             deadline: float) -> dict:
+def run_plan(plan_id: str, spec: PlanSpec, source: MapSource, backend: LocalBackend | RayBackend, *,
+             progress: Callable[[float, float | None], None], should_stop: Callable[[], bool],
+             deadline: float) -> dict[str, Any]:
     def stop_exc() -> Exception:
         return JobTimeout("time limit exceeded") if time.time() > deadline else JobCancelled("cancelled")
 
@@ -159,4 +163,6 @@ def run_plan(plan_id: str, spec: PlanSpec, source: MapSource, backend, *, progre
             raise stop_exc()
     finally:
         backend.listen(plan_id, None)
-    return backend.call(finish_plan, prepared, results, legs_s, source, deadline=deadline, should_stop=should_stop)
+    doc: dict[str, Any] = backend.call(finish_plan, prepared, results, legs_s, source, deadline=deadline,
+                                       should_stop=should_stop)
+    return doc

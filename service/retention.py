@@ -9,10 +9,21 @@ from __future__ import annotations
 import logging
 import shutil
 from pathlib import Path
+from typing import TYPE_CHECKING, Protocol
 
 from fastapi import HTTPException
 
 from service.store import ACTIVE, Store
+
+if TYPE_CHECKING:
+    from service.jobs import JobManager
+    from service.maps import MapRegistry
+
+
+class PlanDocCache(Protocol):
+    """A cache of finished plans' documents (``service.routers.plans``' ``_DocCache``)."""
+
+    def drop(self, plan_id: str) -> None: ...
 
 log = logging.getLogger("corridor.retention")
 
@@ -26,7 +37,7 @@ def _remove_tree(path: str | None, root: Path) -> None:
         shutil.rmtree(p, ignore_errors=True)
 
 
-def delete_map(store: Store, maps, map_id: str) -> None:
+def delete_map(store: Store, maps: MapRegistry, map_id: str) -> None:
     row = store.get_map(map_id)
     if row is None:
         raise HTTPException(404, f"map {map_id!r} not found")
@@ -42,7 +53,7 @@ def delete_map(store: Store, maps, map_id: str) -> None:
         p.unlink(missing_ok=True)
 
 
-def delete_plan(store: Store, plan_id: str, docs_cache=None) -> None:
+def delete_plan(store: Store, plan_id: str, docs_cache: PlanDocCache | None = None) -> None:
     row = store.get_plan_status(plan_id)
     if row is None:
         raise HTTPException(404, f"plan {plan_id!r} not found")
@@ -74,7 +85,7 @@ def delete_replay(store: Store, data_dir: Path, replay_id: str) -> None:
     _remove_tree(row.get("out_dir"), data_dir)
 
 
-def purge_expired(jobs, before: float) -> dict[str, int]:
+def purge_expired(jobs: JobManager, before: float) -> dict[str, int]:
     """Delete finished plans, flights and replays created before ``before``."""
     store, data = jobs.store, Path(jobs.settings.data_dir)
     old = store.expired(before)

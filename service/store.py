@@ -84,12 +84,12 @@ def new_id(prefix: str) -> str:
 
 
 @overload
-def _row(r: sqlite3.Row) -> dict: ...
+def _row(r: sqlite3.Row) -> dict[str, Any]: ...
 @overload
 def _row(r: None) -> None: ...
 @overload
-def _row(r: sqlite3.Row | None) -> dict | None: ...
-def _row(r: sqlite3.Row | None) -> dict | None:  # a row is a dict, a missing row None
+def _row(r: sqlite3.Row | None) -> dict[str, Any] | None: ...
+def _row(r: sqlite3.Row | None) -> dict[str, Any] | None:  # a row is a dict, a missing row None
     if r is None:
         return None
     d = dict(r)
@@ -99,10 +99,11 @@ def _row(r: sqlite3.Row | None) -> dict | None:  # a row is a dict, a missing ro
     return d
 
 
-def _filters(**kw) -> tuple[str, list]:
+def _filters(**kw: Any) -> tuple[str, list[Any]]:
     """``WHERE`` clause and parameters for the given column filters (None: no filter; a list
     or tuple: IN)."""
-    conds, params = [], []
+    conds: list[str] = []
+    params: list[Any] = []
     for col, v in kw.items():
         if v is None or (isinstance(v, (list, tuple, set)) and not v):
             continue
@@ -163,7 +164,7 @@ class Store:
             self._local.sync = self.synchronous
         return c
 
-    def _write(self, sql: str, params: Iterable = (), durable: bool = True) -> int:
+    def _write(self, sql: str, params: Iterable[Any] = (), durable: bool = True) -> int:
         """One statement in its own transaction. On a full disk the space reserve is freed
         (``on_full``) and the write tried once more; if it still fails: StoreFull."""
         params = tuple(params)
@@ -182,7 +183,7 @@ class Store:
                 raise StoreFull(f"the store could not write: the data folder's disk is full ({exc})") from exc
             raise
 
-    def _write_once(self, sql: str, params: tuple, durable: bool) -> int:
+    def _write_once(self, sql: str, params: tuple[Any, ...], durable: bool) -> int:
         with self._write_lock:
             c = self._conn()
             want = self.synchronous if durable else "NORMAL"
@@ -198,18 +199,19 @@ class Store:
                 raise
             return n
 
-    def _one(self, sql: str, params: Iterable = ()) -> dict | None:
-        return _row(self._conn().execute(sql, tuple(params)).fetchone())
+    def _one(self, sql: str, params: Iterable[Any] = ()) -> dict[str, Any] | None:
+        row: sqlite3.Row | None = self._conn().execute(sql, tuple(params)).fetchone()
+        return _row(row)
 
-    def _all(self, sql: str, params: Iterable = ()) -> list[dict]:
+    def _all(self, sql: str, params: Iterable[Any] = ()) -> list[dict[str, Any]]:
         return [_row(r) for r in self._conn().execute(sql, tuple(params)).fetchall()]
 
-    def _insert(self, table: str, fields: dict, durable: bool = True) -> None:
+    def _insert(self, table: str, fields: dict[str, Any], durable: bool = True) -> None:
         cols = ", ".join(fields)
         qs = ", ".join("?" for _ in fields)
         self._write(f"INSERT INTO {table} ({cols}) VALUES ({qs})", [_enc(v) for v in fields.values()], durable)
 
-    def _update(self, table: str, id_: str, fields: dict, durable: bool = True, where: str = "") -> int:
+    def _update(self, table: str, id_: str, fields: dict[str, Any], durable: bool = True, where: str = "") -> int:
         if table in ("plans", "flights"):
             fields = {**fields, "updated": time.time()}
         sets = ", ".join(f"{k} = ?" for k in fields)
@@ -217,24 +219,24 @@ class Store:
                            [_enc(v) for v in fields.values()] + [id_], durable)
 
     # -- maps -----------------------------------------------------------------------------
-    def add_map(self, id_: str, name: str, kind: str, path: str, summary: dict, scene: dict | None = None,
-                octree: dict | None = None, replace: bool = False) -> None:
+    def add_map(self, id_: str, name: str, kind: str, path: str, summary: dict[str, Any], scene: dict[str, Any] | None = None,
+                octree: dict[str, Any] | None = None, replace: bool = False) -> None:
         if replace:
             self._write("DELETE FROM maps WHERE id = ?", (id_,))
         self._insert("maps", {"id": id_, "name": name, "kind": kind, "path": path, "summary": summary, "scene": scene,
                                   "octree": octree, "created": time.time()})
 
-    def get_map(self, id_: str) -> dict | None:
+    def get_map(self, id_: str) -> dict[str, Any] | None:
         return self._one("SELECT * FROM maps WHERE id = ?", (id_,))
 
-    def list_maps(self) -> list[dict]:
+    def list_maps(self) -> list[dict[str, Any]]:
         return self._all("SELECT * FROM maps ORDER BY created, id")
 
-    def set_map_octree(self, id_: str, octree: dict) -> None:
+    def set_map_octree(self, id_: str, octree: dict[str, Any]) -> None:
         self._update("maps", id_, {"octree": octree})
 
     # -- plans ----------------------------------------------------------------------------
-    def add_plan(self, id_: str, map_id: str, request: dict, max_queued: int | None = None) -> dict:
+    def add_plan(self, id_: str, map_id: str, request: dict[str, Any], max_queued: int | None = None) -> dict[str, Any]:
         """Insert a queued plan; with ``max_queued``, only if fewer plans are queued (the count
         and the insert in one ``BEGIN IMMEDIATE`` transaction, so concurrent requests cannot
         all see room). Raises QueueFull."""
@@ -251,16 +253,16 @@ class Store:
                 raise QueueFull(max_queued)
         return self.get_plan(id_)  # type: ignore[return-value]
 
-    def get_plan(self, id_: str) -> dict | None:
+    def get_plan(self, id_: str) -> dict[str, Any] | None:
         return self._one("SELECT * FROM plans WHERE id = ?", (id_,))
 
-    def get_plan_status(self, id_: str) -> dict | None:
+    def get_plan_status(self, id_: str) -> dict[str, Any] | None:
         """The small columns only: what a poller needs, without the result document."""
         return self._one("SELECT id, map_id, status, progress, best_cost, error, cancel_requested, attempts, "
                          "created, started, finished, updated FROM plans WHERE id = ?", (id_,))
 
     def list_plans(self, status: Iterable[str] | None = None, limit: int = 100, offset: int = 0,
-                   map_id: str | None = None, oldest_first: bool | None = None) -> list[dict]:
+                   map_id: str | None = None, oldest_first: bool | None = None) -> list[dict[str, Any]]:
         """Plans without their documents; newest first unless filtered by status only (the
         recovery order: oldest first)."""
         cols = "id, map_id, status, progress, best_cost, error, created, started, finished, updated"
@@ -269,7 +271,7 @@ class Store:
         return self._all(f"SELECT {cols} FROM plans {where} ORDER BY created {'ASC' if asc else 'DESC'}, id "
                          "LIMIT ? OFFSET ?", params + [limit, offset])
 
-    def update_plan(self, id_: str, durable: bool = True, only_if_active: bool = False, **fields) -> int:
+    def update_plan(self, id_: str, durable: bool = True, only_if_active: bool = False, **fields: Any) -> int:
         where = "AND status IN ('queued', 'running')" if only_if_active else ""
         return self._update("plans", id_, fields, durable, where)
 
@@ -286,18 +288,18 @@ class Store:
         return int(self._conn().execute("SELECT COUNT(*) FROM plans WHERE status = ?", (status,)).fetchone()[0])
 
     # -- flights --------------------------------------------------------------------------
-    def add_flight(self, id_: str, plan_id: str, vehicle: str, request: dict) -> dict:
+    def add_flight(self, id_: str, plan_id: str, vehicle: str, request: dict[str, Any]) -> dict[str, Any]:
         now = time.time()
         self._insert("flights", {"id": id_, "plan_id": plan_id, "vehicle": vehicle, "status": "queued", "request": request,
                                      "created": now, "updated": now})
         return self.get_flight(id_)  # type: ignore[return-value]
 
-    def get_flight(self, id_: str) -> dict | None:
+    def get_flight(self, id_: str) -> dict[str, Any] | None:
         return self._one("SELECT * FROM flights WHERE id = ?", (id_,))
 
     def list_flights(self, status: Iterable[str] | None = None, limit: int = 100, offset: int = 0,
                      plan_id: str | None = None, vehicle: str | None = None,
-                     oldest_first: bool | None = None) -> list[dict]:
+                     oldest_first: bool | None = None) -> list[dict[str, Any]]:
         where, params = _filters(status=status, plan_id=plan_id, vehicle=vehicle)
         asc = oldest_first if oldest_first is not None else bool(status) and not (plan_id or vehicle)
         return self._all(f"SELECT * FROM flights {where} ORDER BY created {'ASC' if asc else 'DESC'}, id "
@@ -309,22 +311,22 @@ class Store:
                            "error = 'cancelled by request before take-off' WHERE id = ? AND status = 'queued'",
                            (now, now, id_))
 
-    def update_flight(self, id_: str, durable: bool = True, **fields) -> int:
+    def update_flight(self, id_: str, durable: bool = True, **fields: Any) -> int:
         return self._update("flights", id_, fields, durable)
 
     def count_flights(self, status: str) -> int:
         return int(self._conn().execute("SELECT COUNT(*) FROM flights WHERE status = ?", (status,)).fetchone()[0])
 
     # -- replays --------------------------------------------------------------------------
-    def list_replays(self, limit: int = 100, offset: int = 0, plan_id: str | None = None) -> list[dict]:
+    def list_replays(self, limit: int = 100, offset: int = 0, plan_id: str | None = None) -> list[dict[str, Any]]:
         where, params = _filters(plan_id=plan_id)
         return self._all(f"SELECT id, plan_id, out_dir, created FROM replays {where} ORDER BY created DESC, id "
                          "LIMIT ? OFFSET ?", params + [limit, offset])
 
-    def add_replay(self, id_: str, plan_id: str, report: dict, out_dir: str | None) -> None:
+    def add_replay(self, id_: str, plan_id: str, report: dict[str, Any], out_dir: str | None) -> None:
         self._insert("replays", {"id": id_, "plan_id": plan_id, "report": report, "out_dir": out_dir, "created": time.time()})
 
-    def get_replay(self, id_: str) -> dict | None:
+    def get_replay(self, id_: str) -> dict[str, Any] | None:
         return self._one("SELECT * FROM replays WHERE id = ?", (id_,))
 
     # -- deletion and retention -----------------------------------------------------------
@@ -342,7 +344,7 @@ class Store:
         return int(self._conn().execute(f"SELECT COUNT(*) FROM {table} WHERE {column} = ?{extra}",
                                         (id_,)).fetchone()[0])
 
-    def expired(self, before: float) -> dict[str, list[dict]]:
+    def expired(self, before: float) -> dict[str, list[dict[str, Any]]]:
         """Finished plans, flights and replays that finished before ``before`` (retention). The
         age counts from the end of the job, not its creation: a plan that queued or ran longer
         than the retention period is not deleted the moment it finishes."""

@@ -31,16 +31,22 @@ import queue as _q
 import threading
 import time
 from collections import OrderedDict
-from collections.abc import Callable, Iterator
+from collections.abc import Callable, Iterator, MutableMapping
 from dataclasses import dataclass
 from multiprocessing.managers import SyncManager
-from typing import Any, Protocol
+from types import ModuleType
+from typing import TYPE_CHECKING, Any, Protocol
 
 import pebble
+from numpy.typing import ArrayLike
 from pebble import ProcessExpired
 
 from mapping import Map
+from mapping.interface import CorridorMap
 from planner.reference import route_reference_lengths
+
+if TYPE_CHECKING:
+    from service.settings import Settings
 
 POLL_S = 0.1
 STOP_GRACE_S = 3.0
@@ -62,7 +68,7 @@ class WorkerCrashed(Exception):
 # ---------------------------------------------------------------------------------------------
 # Worker side (runs in the worker processes)
 
-_MAPS: OrderedDict[str, Any] = OrderedDict()
+_MAPS: OrderedDict[str, CorridorMap] = OrderedDict()
 
 
 def die_with_parent() -> None:
@@ -94,7 +100,7 @@ def init_worker(nice: int) -> None:
             pass
 
 
-def worker_map(path: str):
+def worker_map(path: str) -> CorridorMap:
     """The map at ``path``, loaded once per worker process (a few kept)."""
     m = _MAPS.get(path)
     if m is None:
@@ -103,6 +109,11 @@ def worker_map(path: str):
         while len(_MAPS) > 4:
             _MAPS.popitem(last=False)
     return m
+
+
+#: a leg's search in a worker: ``fn(task, callback)``, the callback taking (iteration, best cost)
+#: and answering whether to stop
+LegFn = Callable[[Any, Callable[[int, float], bool]], Any]
 
 
 class MapSource(Protocol):
@@ -142,7 +153,8 @@ class MapInObjectStore:
         return m
 
 
-def run_leg(fn: Callable, task, plan_id: str, index: int, channel, flags) -> Any:
+def run_leg(fn: LegFn, task: Any, plan_id: str, index: int, channel: _q.Queue[Any] | None,
+            flags: MutableMapping[str, bool] | None) -> Any:
     """One leg in a worker: ``fn(task, callback)``, reporting progress (a fraction of
     ``task.iterations``) and stopping when the plan's flag is set. The leg arrives whole: its
     pickle carries the leg region's clearance grid (a few MB) and ``LegProblem.__setstate__``
@@ -170,20 +182,21 @@ def run_leg(fn: Callable, task, plan_id: str, index: int, channel, flags) -> Any
     return fn(task, callback)
 
 
-def lower_bound_task(map_path: str, fixed_points, safety_distance: float, uav_radius: float):
+def lower_bound_task(map_path: str, fixed_points: ArrayLike, safety_distance: float,
+                     uav_radius: float) -> list[float | None]:
 
     return route_reference_lengths(worker_map(map_path), fixed_points, safety_distance, uav_radius)
 
 
-def _call(fn: Callable, args: tuple) -> Any:
+def _call(fn: Callable[..., Any], args: tuple[Any, ...]) -> Any:
     return fn(*args)
 
 
-def _stop_exc(deadline) -> Exception:
+def _stop_exc(deadline: float | None) -> Exception:
     return JobTimeout("time limit exceeded") if deadline is not None and time.time() > deadline else JobCancelled("cancelled")
 
 
-def _crash_message(exc) -> str:
+def _crash_message(exc: BaseException) -> str:
     code = getattr(exc, "exitcode", None)
     sig = f", killed by signal {-code}" if isinstance(code, int) and code < 0 else ""
     return f"worker process died while running this job (exit code {code}{sig})"
@@ -259,19 +272,20 @@ class LocalBackend:
                     pass
 
     # tasks ---------------------------------------------------------------------------------
-    def submit(self, fn: Callable, *args) -> cf.Future:
+    def submit(self, fn: Callable[..., Any], *args: Any) -> cf.Future[Any]:
         return self.pool.schedule(_call, args=(fn, args))
 
-    def legs(self, plan_id: str, fn: Callable, tasks: list, *, deadline: float | None,
-             should_stop: Callable[[], bool]) -> Iterator:
+    def legs(self, plan_id: str, fn: LegFn, tasks: list[Any], *, deadline: float | None,
+             should_stop: Callable[[], bool]) -> Iterator[Any]:
         futs = [self.submit(run_leg, fn, t, plan_id, i, self.channel, self.flags) for i, t in enumerate(tasks)]
         return self._iter(plan_id, futs, deadline, should_stop)
 
-    def call(self, fn: Callable, *args, deadline: float | None = None,
+    def call(self, fn: Callable[..., Any], *args: Any, deadline: float | None = None,
              should_stop: Callable[[], bool] | None = None) -> Any:
         return next(self._iter(None, [self.submit(fn, *args)], deadline, should_stop))
 
-    def _iter(self, plan_id, futs: list[cf.Future], deadline, should_stop) -> Iterator:
+    def _iter(self, plan_id: str | None, futs: list[cf.Future[Any]], deadline: float | None,
+              should_stop: Callable[[], bool] | None) -> Iterator[Any]:
         stop_at = None
         try:
             for f in futs:
@@ -330,7 +344,7 @@ class LocalBackend:
         """Stop now: running tasks are killed with their workers (their jobs are re-queued by
         the job manager, which is shutting down too)."""
         self._closing = True
-        self.pool.stop()
+        self.pool.stop()  # type: ignore[no-untyped-call]  # pebble leaves Pool.stop unannotated
         self.pool.join(timeout=3)
         try:
             self._manager.shutdown()
@@ -346,7 +360,7 @@ class LocalBackend:
 LOCAL_RAY_STARTS = 3
 
 
-def _start_local_ray(ray, workers: int, kw: dict) -> None:
+def _start_local_ray(ray: ModuleType, workers: int, kw: dict[str, Any]) -> None:
     """``ray.init`` of a Ray for this machine alone, started again (``LOCAL_RAY_STARTS`` in all)
     when its raylet did not register with the GCS within the 30 s Ray waits (a hard-coded wait in
     ``ray._private.node``; on a loaded 2-core machine the raylet starting beside the GCS and the
@@ -386,9 +400,9 @@ class RayBackend:
             raise RuntimeError('the Ray backend needs the ray extra: pip install "corridor-planner[ray]" '
                                '(or pip install -e ".[ray]"); --backend local needs nothing') from exc
 
-        self.ray = ray
+        self.ray: ModuleType = ray  # the optional extra, imported here (attributes typed Any)
         if not ray.is_initialized():
-            kw: dict = {"include_dashboard": False, "log_to_driver": False, "ignore_reinit_error": True,
+            kw: dict[str, Any] = {"include_dashboard": False, "log_to_driver": False, "ignore_reinit_error": True,
                         "runtime_env": {"env_vars": dict.fromkeys(THREAD_ENV, "1")}}
             if address:
                 ray.init(address=address, **kw)
@@ -435,7 +449,7 @@ class RayBackend:
         return (True, "") if self.ray.is_initialized() else (False, "Ray is not initialised")
 
     # progress ------------------------------------------------------------------------------
-    def listen(self, plan_id: str, fn) -> None:
+    def listen(self, plan_id: str, fn: Callable[[int, float, float], None] | None) -> None:
         """Progress on Ray comes per finished leg (``plan_runner``); forgetting the plan's workers
         when it ends is all there is to do here."""
         if fn is None:
@@ -458,14 +472,14 @@ class RayBackend:
                 pass
 
     # tasks ---------------------------------------------------------------------------------
-    def submit(self, fn: Callable, *args):
+    def submit(self, fn: Callable[..., Any], *args: Any) -> Any:  # a ray.ObjectRef
         return self._remote.remote(fn, args, self._nice)
 
-    def legs(self, plan_id: str, fn: Callable, tasks: list, *, deadline: float | None,
-             should_stop: Callable[[], bool]) -> Iterator:
+    def legs(self, plan_id: str, fn: LegFn, tasks: list[Any], *, deadline: float | None,
+             should_stop: Callable[[], bool]) -> Iterator[Any]:
         return self._iter(plan_id, [(fn, (t,)) for t in tasks], deadline, should_stop, f"plan {plan_id}: leg")
 
-    def call(self, fn: Callable, *args, deadline: float | None = None,
+    def call(self, fn: Callable[..., Any], *args: Any, deadline: float | None = None,
              should_stop: Callable[[], bool] | None = None) -> Any:
         if fn is lower_bound_task:  # the map file is local: send the map itself
 
@@ -488,15 +502,15 @@ class RayBackend:
                     self._maps.popitem(last=False)
         return src
 
-    def _wait(self, ref, deadline, should_stop) -> None:
+    def _wait(self, ref: Any, deadline: float | None, should_stop: Callable[[], bool] | None) -> None:
         while not self.ray.wait([ref], timeout=POLL_S)[0]:
             if should_stop is not None and should_stop():
                 raise JobCancelled("cancelled")
             if deadline is not None and time.time() > deadline:
                 raise JobTimeout("time limit exceeded")
 
-    def _iter(self, plan_id: str | None, calls: list[tuple[Callable, tuple]], deadline, should_stop,
-              what: str) -> Iterator:
+    def _iter(self, plan_id: str | None, calls: list[tuple[Callable[..., Any], tuple[Any, ...]]],
+              deadline: float | None, should_stop: Callable[[], bool] | None, what: str) -> Iterator[Any]:
         """The calls' results in order; a call lost with its node or worker is submitted again."""
         ray = self.ray
         from ray import exceptions as rex  # optional extra (ray backend)
@@ -535,7 +549,10 @@ class RayBackend:
                         value, ran_on = ray.get(refs[i])
                     except rex.RayTaskError as exc:  # re-raise the task's own exception (PlanError, ...)
                         inner = getattr(exc, "cause", None)
-                        raise (inner if isinstance(inner, BaseException) else exc.as_instanceof_cause()) from None
+                        if not isinstance(inner, BaseException):
+                            # unused-ignore: without the ray extra ``rex`` is Any and nothing is ignored
+                            inner = exc.as_instanceof_cause()  # type: ignore[no-untyped-call, unused-ignore]  # unannotated in ray
+                        raise inner from None
                     except lost_errors as exc:
                         rerun(i, exc)
                         rerun_lost_after(i)
@@ -563,7 +580,7 @@ class RayBackend:
             pass
 
 
-def _ray_task(fn: Callable, args: tuple, nice: int) -> tuple[Any, str]:
+def _ray_task(fn: Callable[..., Any], args: tuple[Any, ...], nice: int) -> tuple[Any, str]:
     """A task on a Ray worker: the result, and where it ran ("node id/worker id", as
     ``ray list nodes`` / ``ray list workers`` name them)."""
     if not getattr(_ray_task, "_niced", False):
@@ -575,12 +592,13 @@ def _ray_task(fn: Callable, args: tuple, nice: int) -> tuple[Any, str]:
     return fn(*args), f"{ctx.get_node_id()}/{ctx.get_worker_id()}"
 
 
-def _ray_lower_bound(m, fixed_points, safety_distance, uav_radius):
+def _ray_lower_bound(m: Map, fixed_points: ArrayLike, safety_distance: float,
+                     uav_radius: float) -> list[float | None]:
 
     return route_reference_lengths(m, fixed_points, safety_distance, uav_radius)
 
 
-def make_backend(settings) -> LocalBackend | RayBackend:
+def make_backend(settings: Settings) -> LocalBackend | RayBackend:
     if settings.backend == "ray":
         return RayBackend(settings.workers, settings.ray_address, settings.worker_nice)
     return LocalBackend(settings.workers, settings.worker_nice)
