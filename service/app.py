@@ -5,8 +5,9 @@ backend, then recover what a previous run left (re-queue plans, fail interrupted
 from __future__ import annotations
 
 import logging
+from collections.abc import AsyncIterator
 from contextlib import asynccontextmanager
-from typing import cast
+from typing import Any, cast
 
 from fastapi import FastAPI
 from fastapi.exceptions import RequestValidationError
@@ -42,7 +43,7 @@ reads for a demo. Errors are RFC 9457 problem details (`application/problem+json
 `status`, `detail` saying what is wrong and where, `errors` per bad field."""
 
 
-def _error_classes():
+def _error_classes() -> list[tuple[type[Exception], int]]:
     return [(MapError, 400), (TooManyCells, 413), (PlanError, 400), (fe.NoVehicle, 409), (fe.FlightError, 400),
             (WorkerCrashed, 503), (TimeoutError, 503), (DiskFull, 507)]
 
@@ -73,7 +74,7 @@ def create_app(settings: Settings | None = None, *, start_jobs: bool = True) -> 
     settings = settings or Settings()
 
     @asynccontextmanager
-    async def lifespan(app: FastAPI):
+    async def lifespan(app: FastAPI) -> AsyncIterator[None]:
         settings.data_dir.mkdir(parents=True, exist_ok=True)
         disk = DataDisk(settings.data_dir, settings.disk_reserve_bytes, settings.min_free_bytes)
         store = Store(settings.db_path, settings.sqlite_synchronous, on_full=disk.release)
@@ -125,7 +126,7 @@ def _add_guards(app: FastAPI, settings: Settings) -> None:
                            max_age=600)
 
 
-def _openapi(app: FastAPI) -> dict:
+def _openapi(app: FastAPI) -> dict[str, Any]:
     """The generated schema, with error responses as problem+json only (FastAPI also lists
     ``application/json`` for a response model)."""
     if app.openapi_schema:

@@ -20,20 +20,27 @@ from service.store import Store
 _bearer = HTTPBearer(auto_error=False, description="the server's API token (CORRIDOR_API_TOKEN)")
 
 
+# ``app.state`` is untyped (Starlette's ``State``): each shared object is named with its type here, once
+
+
 async def get_settings(request: Request) -> Settings:
-    return request.app.state.settings
+    settings: Settings = request.app.state.settings
+    return settings
 
 
 async def get_store(request: Request) -> Store:
-    return request.app.state.store
+    store: Store = request.app.state.store
+    return store
 
 
 async def get_maps(request: Request) -> MapRegistry:
-    return request.app.state.maps
+    maps: MapRegistry = request.app.state.maps
+    return maps
 
 
 async def get_jobs(request: Request) -> JobManager:
-    return request.app.state.jobs
+    jobs: JobManager = request.app.state.jobs
+    return jobs
 
 
 async def require_token(cred: HTTPAuthorizationCredentials | None = Depends(_bearer)) -> None:

@@ -29,11 +29,17 @@ import logging
 import re
 import secrets
 from collections import Counter
+from collections.abc import Iterable
+from typing import TYPE_CHECKING
 
 from fastapi import HTTPException
+from starlette.types import ASGIApp, Message, Receive, Scope, Send
 
 from service.diskspace import DiskFull
 from service.problem_details import MEDIA_TYPE, problem_body
+
+if TYPE_CHECKING:
+    from service.settings import Settings
 
 PUBLIC_PREFIXES = ("/health", "/docs", "/redoc", "/openapi.json", "/static", "/ui/", "/favicon.ico")  # /ui/: page assets
 UPLOAD_ROUTES = {("POST", "/maps"), ("POST", "/replays")}
@@ -60,7 +66,7 @@ def is_public(method: str, path: str, public_reads: bool) -> bool:
     return public_reads and method in ("GET", "HEAD")
 
 
-def token_ok(raw_headers: list, token: str | None) -> tuple[bool, str]:
+def token_ok(raw_headers: Iterable[tuple[bytes, bytes]], token: str | None) -> tuple[bool, str]:
     sent = [v for k, v in raw_headers if k == b"authorization"]
     if len(sent) > 1:  # which one counts would be up to the parser (the last won): refuse both
         return False, f"{len(sent)} Authorization headers: send exactly one, 'Authorization: Bearer <token>'"
@@ -77,12 +83,12 @@ def token_ok(raw_headers: list, token: str | None) -> tuple[bool, str]:
 
 
 class GuardMiddleware:
-    def __init__(self, app, settings) -> None:
+    def __init__(self, app: ASGIApp, settings: Settings) -> None:
         self.app = app
         self.settings = settings
         self._streams: Counter[str] = Counter()  # open event streams per client address
 
-    async def __call__(self, scope, receive, send) -> None:
+    async def __call__(self, scope: Scope, receive: Receive, send: Send) -> None:
         if scope["type"] != "http":
             return await self.app(scope, receive, send)
         method, path = scope["method"], scope["path"]
@@ -110,7 +116,7 @@ class GuardMiddleware:
             return await self._stream(scope, receive, send, path, no_body)
         await self._guarded(scope, receive, send, limit, no_body)
 
-    async def _stream(self, scope, receive, send, path: str, no_body: bool) -> None:
+    async def _stream(self, scope: Scope, receive: Receive, send: Send, path: str, no_body: bool) -> None:
         """An event stream, counted against its client's cap while it is open."""
         client = (scope.get("client") or ("?", 0))[0]
         cap = self.settings.max_streams_per_client
@@ -126,14 +132,14 @@ class GuardMiddleware:
             if self._streams[client] <= 0:
                 del self._streams[client]
 
-    async def _guarded(self, scope, receive, send, limit: int, no_body: bool) -> None:
+    async def _guarded(self, scope: Scope, receive: Receive, send: Send, limit: int, no_body: bool) -> None:
         """``no_body``: a request without a body is never timed out waiting for one (an event
         stream's disconnect listener waits on ``receive`` for as long as the stream is open)."""
         s, path = self.settings, scope["path"]
         started = False
         state = {"seen": 0, "done": no_body}
 
-        async def guarded_receive():
+        async def guarded_receive() -> Message:
             if state["done"]:
                 return await receive()
             try:
@@ -150,7 +156,7 @@ class GuardMiddleware:
                 state["done"] = True
             return msg
 
-        async def tracking_send(msg):
+        async def tracking_send(msg: Message) -> None:
             nonlocal started
             if msg["type"] == "http.response.start":
                 started = True
@@ -169,7 +175,7 @@ class GuardMiddleware:
                           path, close=False)
 
 
-def _disk_refusal(scope, method: str, path: str, length: bytes | None) -> str | None:
+def _disk_refusal(scope: Scope, method: str, path: str, length: bytes | None) -> str | None:
     """Why a creating request cannot be taken on this disk (None: it can)."""
     if method != "POST" or path.rstrip("/") not in CREATING_ROUTES:
         return None
@@ -183,7 +189,8 @@ def _disk_refusal(scope, method: str, path: str, length: bytes | None) -> str | 
     return None
 
 
-async def _refuse(send, status: int, detail: str, path: str, extra: dict | None = None, close: bool = True) -> None:
+async def _refuse(send: Send, status: int, detail: str, path: str, extra: dict[str, str] | None = None,
+                  close: bool = True) -> None:
     body = json.dumps(problem_body(status, detail, path)).encode()
     hdrs = [(b"content-type", MEDIA_TYPE.encode()), (b"content-length", str(len(body)).encode())]
     if close:

@@ -12,6 +12,7 @@ from __future__ import annotations
 import json
 import logging
 import re
+from collections.abc import Awaitable, Callable
 from http import HTTPStatus
 from typing import Any
 
@@ -46,7 +47,8 @@ class Problem(BaseModel):
     errors: list[FieldError] | None = Field(None, description="validation errors, one per bad field")
 
 
-def problem_body(status: int, detail: str, instance: str | None = None, errors: list | None = None) -> dict:
+def problem_body(status: int, detail: str, instance: str | None = None,
+                 errors: list[dict[str, Any]] | None = None) -> dict[str, Any]:
     try:
         title = HTTPStatus(status).phrase
     except ValueError:
@@ -68,13 +70,13 @@ def scrub(detail: str) -> str:
     return _SERVER_PATH.sub(r"\1", detail)
 
 
-def problem(status: int, detail: str, request: Request | None = None, errors: list | None = None,
-            headers: dict | None = None) -> JSONResponse:
+def problem(status: int, detail: str, request: Request | None = None, errors: list[dict[str, Any]] | None = None,
+            headers: dict[str, str] | None = None) -> JSONResponse:
     body = problem_body(status, scrub(str(detail)), request.url.path if request is not None else None, errors)
     return JSONResponse(json_safe(body), status_code=status, media_type=MEDIA_TYPE, headers=headers)
 
 
-def field_errors(raw: list[dict]) -> list[dict]:
+def field_errors(raw: list[dict[str, Any]]) -> list[dict[str, Any]]:
     """pydantic's error list -> ``FieldError`` dicts (no input echo: it may be huge or non-finite)."""
     out = []
     for e in raw:
@@ -83,7 +85,7 @@ def field_errors(raw: list[dict]) -> list[dict]:
     return out
 
 
-def summary(errors: list[dict]) -> str:
+def summary(errors: list[dict[str, Any]]) -> str:
     parts = [f"{'.'.join(str(x) for x in e['loc'])}: {e['msg']}" for e in errors[:5]]
     more = f" (and {len(errors) - 5} more)" if len(errors) > 5 else ""
     return "; ".join(parts) + more if parts else "invalid request"
@@ -138,19 +140,19 @@ async def os_error_handler(request: Request, exc: OSError) -> JSONResponse:
     return problem(507, str(disk.refusal(f"{request.method} {request.url.path}")), request)
 
 
-def domain_handler(code: int):
+def domain_handler(code: int) -> Callable[[Request, Exception], Awaitable[JSONResponse]]:
     async def handle(request: Request, exc: Exception) -> JSONResponse:
         return problem(code, str(exc), request)
 
     return handle
 
 
-def _schema() -> dict:
+def _schema() -> dict[str, Any]:
     s = Problem.model_json_schema(ref_template="#/components/schemas/{model}")
     return s
 
 
-def responses(*codes: int) -> dict:
+def responses(*codes: int) -> dict[int | str, dict[str, Any]]:  # FastAPI's type for ``responses``
     """OpenAPI ``responses`` for the error codes of an operation, all problem+json."""
     return {c: {"description": HTTPStatus(c).phrase, "model": Problem,
                 "content": {MEDIA_TYPE: {"schema": {"$ref": "#/components/schemas/Problem"}}}} for c in codes}

@@ -10,12 +10,18 @@ problem+json like every other error (uvicorn's own answer is plain text: the pro
 counting here and hands such a request to ``overloaded`` instead)."""
 from __future__ import annotations
 
+import asyncio
 import json
+from typing import TYPE_CHECKING, Any
 
 import uvicorn
+from starlette.types import ASGIApp, Receive, Scope, Send
 from uvicorn.protocols.http.h11_impl import H11Protocol
 
 from service.problem_details import MEDIA_TYPE, problem_body
+
+if TYPE_CHECKING:
+    from service.settings import Settings
 
 try:  # uvicorn's fast parser (the "auto" choice when installed)
     from uvicorn.protocols.http.httptools_impl import HttpToolsProtocol as _Base
@@ -27,8 +33,8 @@ def guarded_protocol(header_timeout_s: float) -> type:
     """httptools' protocol (or h11's) with a timer on the request headers; both keep the
     current request in ``self.cycle`` and call ``on_response_complete`` after each response."""
 
-    class GuardedProtocol(_Base):  # type: ignore[misc, valid-type]
-        def __init__(self, *args, **kw) -> None:
+    class GuardedProtocol(_Base):
+        def __init__(self, *args: Any, **kw: Any) -> None:
             super().__init__(*args, **kw)
             self._limit, self.limit_concurrency = self.limit_concurrency, None  # counted here, not by uvicorn
 
@@ -42,7 +48,7 @@ def guarded_protocol(header_timeout_s: float) -> type:
             finally:
                 self.app = app
 
-        def connection_made(self, transport) -> None:  # type: ignore[override]
+        def connection_made(self, transport: asyncio.Transport) -> None:  # type: ignore[override]  # uvicorn narrows asyncio's BaseTransport
             super().connection_made(transport)
             self._arm_header_timer()
 
@@ -57,13 +63,13 @@ def guarded_protocol(header_timeout_s: float) -> type:
             cycle = self.cycle
             self._header_timer = self.loop.call_later(header_timeout_s, self._headers_overdue, cycle)
 
-        def _headers_overdue(self, cycle) -> None:
+        def _headers_overdue(self, cycle: object) -> None:  # compared by identity only
             """No new request since the timer was armed (``cycle`` unchanged): the client is
             sending its headers too slowly or not at all."""
             if self.cycle is cycle and not self.transport.is_closing():
                 self.transport.close()
 
-        def connection_lost(self, exc) -> None:
+        def connection_lost(self, exc: Exception | None) -> None:
             t = getattr(self, "_header_timer", None)
             if t is not None:
                 t.cancel()
@@ -72,7 +78,7 @@ def guarded_protocol(header_timeout_s: float) -> type:
     return GuardedProtocol
 
 
-async def overloaded(scope, receive, send) -> None:  # noqa: ARG001 (an ASGI app's signature)
+async def overloaded(scope: Scope, receive: Receive, send: Send) -> None:  # noqa: ARG001 (an ASGI app's signature)
     """The answer past ``limit_concurrency``: 503 problem+json, try again shortly."""
 
     body = json.dumps(problem_body(503, "the server is at its connection limit (limit_concurrency); retry shortly",
@@ -83,7 +89,7 @@ async def overloaded(scope, receive, send) -> None:  # noqa: ARG001 (an ASGI app
     await send({"type": "http.response.body", "body": body})
 
 
-def uvicorn_config(app, settings, **kw) -> uvicorn.Config:
+def uvicorn_config(app: ASGIApp, settings: Settings, **kw: Any) -> uvicorn.Config:
     return uvicorn.Config(app, http=guarded_protocol(settings.header_timeout_s),
                           timeout_keep_alive=settings.keep_alive_s, limit_concurrency=settings.limit_concurrency,
                           h11_max_incomplete_event_size=64 * 1024, timeout_graceful_shutdown=3, **kw)

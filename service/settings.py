@@ -5,7 +5,7 @@ from __future__ import annotations
 
 import os
 from pathlib import Path
-from typing import Literal
+from typing import Any, Literal
 
 from pydantic import BaseModel, Field, field_validator
 from pydantic_settings import BaseSettings, SettingsConfigDict
@@ -105,7 +105,7 @@ class Settings(BaseSettings):
     # When set, a vehicle "px4-sitl" of that kind is offered besides the configured ones.
     px4_sitl: Path | None = None
 
-    def model_post_init(self, __context) -> None:
+    def model_post_init(self, __context: Any) -> None:
         if self.px4_sitl is not None and not any(v.kind == "px4-sitl" for v in self.vehicles):
             self.vehicles = [*self.vehicles, VehicleConfig(
                 name="px4-sitl", kind="px4-sitl", url="udpin://0.0.0.0:14540",

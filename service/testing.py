@@ -11,6 +11,7 @@ import sys
 import tempfile
 import time
 from pathlib import Path
+from typing import Any
 
 import httpx
 
@@ -34,12 +35,13 @@ TEST_SCENES = '["scene1", "scene2", "scene3"]'
 def free_port() -> int:
     with socket.socket() as s:
         s.bind(("127.0.0.1", 0))
-        return s.getsockname()[1]
+        port: int = s.getsockname()[1]
+        return port
 
 
 class ServerProcess:
     def __init__(self, data_dir: str | Path | None = None, *, workers: int = 2, backend: str = "local",
-                 token: str = "test-token", env: dict | None = None, port: int | None = None,
+                 token: str = "test-token", env: dict[str, str | None] | None = None, port: int | None = None,
                  extra_args: list[str] | None = None) -> None:
         self.data_dir = Path(data_dir or tempfile.mkdtemp(prefix="corridor-serve-"))
         self.workers, self.backend, self.token = workers, backend, token
@@ -52,11 +54,11 @@ class ServerProcess:
         base.setdefault("CORRIDOR_SCENES", TEST_SCENES)
         self.env = {k: v for k, v in {**base, **(env or {})}.items() if v is not None}
         self.extra_args = extra_args or []
-        self.proc: subprocess.Popen | None = None
+        self.proc: subprocess.Popen[bytes] | None = None
         self.log_path = self.data_dir / "server.log"
 
     @property
-    def auth(self) -> dict:
+    def auth(self) -> dict[str, str]:
         return {"Authorization": f"Bearer {self.token}"}
 
     def start(self, timeout: float = 120.0) -> ServerProcess:
@@ -120,27 +122,27 @@ class ServerProcess:
     def __enter__(self) -> ServerProcess:
         return self.start()
 
-    def __exit__(self, *exc) -> None:
+    def __exit__(self, *exc: object) -> None:
         self.stop()
 
     # small client helpers -------------------------------------------------------------------
-    def client(self, **kw) -> httpx.Client:
+    def client(self, **kw: Any) -> httpx.Client:
         """A client sending the token (every route but /health needs it)."""
         kw.setdefault("headers", self.auth)
         return httpx.Client(base_url=self.base, timeout=kw.pop("timeout", 30), **kw)
 
-    def anon_client(self, **kw) -> httpx.Client:
+    def anon_client(self, **kw: Any) -> httpx.Client:
         """A client without the token."""
         return httpx.Client(base_url=self.base, timeout=kw.pop("timeout", 30), **kw)
 
-    def wait_plan(self, plan_id: str, timeout: float = 120.0, until=("done", "failed", "cancelled")) -> dict:
+    def wait_plan(self, plan_id: str, timeout: float = 120.0, until: tuple[str, ...] = ("done", "failed", "cancelled")) -> dict[str, Any]:
         t0 = time.time()
         with self.client() as c:
             while time.time() - t0 < timeout:
                 r = c.get(f"/plans/{plan_id}")
                 if r.status_code == 404:
                     raise LookupError(f"plan {plan_id} is gone (404) while waiting for {until}")
-                d = r.json()
+                d: dict[str, Any] = r.json()
                 if d["status"] in until:
                     return d
                 time.sleep(0.2)
