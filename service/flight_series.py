@@ -7,6 +7,7 @@ from __future__ import annotations
 
 import json
 from pathlib import Path
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 from fastapi import HTTPException
@@ -18,7 +19,12 @@ from flight.profile import Profile
 from flight.replay import load_mission_for_replay, replay_tlog
 from flight.run import TARGET_MAX_XTE_M
 from flight.tlog import read_tlog
+from mapping.interface import CorridorMap
 from service.problem_details import scrub
+
+if TYPE_CHECKING:
+    from service.maps import MapRegistry
+    from service.store import Store
 
 
 class SeriesOut(BaseModel):
@@ -32,7 +38,7 @@ class SeriesOut(BaseModel):
     window: list[list[float]] = Field([], description="map-frame position of each xte sample (for colouring the track by error)")
     leg: list[int] = Field([], description="leg index per sample")
     threshold_m: float | None = Field(None, description="the report's max cross-track target")
-    inspection: list[dict] = Field([], description="start, inspection and end points: kind, index, t_closest_s, closest_3d_m")
+    inspection: list[dict[str, Any]] = Field([], description="start, inspection and end points: kind, index, t_closest_s, closest_3d_m")
     note: str = ""
 
 
@@ -40,13 +46,14 @@ def _decimate(a: np.ndarray, n: int) -> np.ndarray:
     if len(a) <= n:
         return a
     idx = np.unique(np.linspace(0, len(a) - 1, n).round().astype(int))
-    return a[idx]
+    picked: np.ndarray = a[idx]
+    return picked
 
 
 SERIES_FILE = "series.json"  # a done flight's whole series, computed once; every max_points is decimated from it
 
 
-def series(row: dict, store, maps, max_points: int) -> SeriesOut:
+def series(row: dict[str, Any], store: Store, maps: MapRegistry, max_points: int) -> SeriesOut:
     fid, status = row["id"], row["status"]
     d = Path(row["out_dir"]) if row.get("out_dir") else None
     empty = {"flight_id": fid, "status": status, "complete": False, "flown": []}
@@ -58,7 +65,7 @@ def series(row: dict, store, maps, max_points: int) -> SeriesOut:
     return _live_series(row, plan, _map_of(plan, maps), d, max_points)
 
 
-def _plan_of(row: dict, store) -> dict:
+def _plan_of(row: dict[str, Any], store: Store) -> dict[str, Any]:
     plan = store.get_plan(row["plan_id"])
     if plan is None:
         raise HTTPException(404, f"flight {row['id']!r}: its plan {row['plan_id']!r} was deleted (purge) before "
@@ -67,14 +74,14 @@ def _plan_of(row: dict, store) -> dict:
     return plan
 
 
-def _map_of(plan: dict, maps):
+def _map_of(plan: dict[str, Any], maps: MapRegistry) -> CorridorMap | None:
     try:
         return maps.load(plan["map_id"])
     except KeyError:
         return None
 
 
-def _full_series(row: dict, store, maps, d: Path) -> SeriesOut:
+def _full_series(row: dict[str, Any], store: Store, maps: MapRegistry, d: Path) -> SeriesOut:
     """The done flight's series at full length, from the flight's own folder once computed (so
     it outlives its plan); computed from the tlog and the plan the first time."""
     cache = d / SERIES_FILE
@@ -106,7 +113,7 @@ def _decimated(full: SeriesOut, max_points: int) -> SeriesOut:
     idx = np.unique(np.linspace(0, n - 1, max_points).round().astype(int)) if n > max_points else np.arange(n)
     flown = _decimate(np.asarray(full.flown, float).reshape(-1, 3), max_points)
 
-    def pick(a: list) -> list:
+    def pick(a: list[Any]) -> list[Any]:
         return [a[i] for i in idx] if a else []
 
     return full.model_copy(update={"flown": flown.tolist(), "t": pick(full.t), "xte": pick(full.xte),
@@ -119,12 +126,12 @@ def _note(what: str, exc: Exception, d: Path) -> str:
     return scrub(f"{what}: {exc}".replace(str(d) + "/", "").replace(str(d), "the flight's folder"))
 
 
-def _profile(row: dict):
+def _profile(row: dict[str, Any]) -> Profile:
 
     return Profile.from_json((row.get("request") or {}).get("profile"))
 
 
-def _done_series(row: dict, plan: dict, m, d: Path, max_points: int | None) -> SeriesOut:
+def _done_series(row: dict[str, Any], plan: dict[str, Any], m: CorridorMap | None, d: Path, max_points: int | None) -> SeriesOut:
 
     try:
         res = replay_tlog(d / "flight.tlog", plan["result"], map=m, profile=_profile(row),
@@ -147,7 +154,7 @@ def _done_series(row: dict, plan: dict, m, d: Path, max_points: int | None) -> S
                      leg=a.leg[idx].astype(int).tolist(), threshold_m=TARGET_MAX_XTE_M, inspection=insp)
 
 
-def _live_series(row: dict, plan: dict, m, d: Path, max_points: int) -> SeriesOut:
+def _live_series(row: dict[str, Any], plan: dict[str, Any], m: CorridorMap | None, d: Path, max_points: int) -> SeriesOut:
     """The track so far, read from the tlog the flight is writing (a partial last message is
     skipped by pymavlink's robust parsing)."""
 

@@ -12,10 +12,13 @@ from pydantic import BaseModel, ConfigDict, Field, create_model
 
 from flight.files import export_plan, export_wpl
 from flight.geo import GeoPoint, enu_to_geodetic
-from flight.mission import PlannedPath, build_mission, floor_below
+from flight.mission import Mission, PlannedPath, build_mission, floor_below
 from flight.mission_items import items_to_json
 from flight.profile import Profile
 from mapping.interface import CorridorMap
+
+if TYPE_CHECKING:
+    from service.maps import MapRegistry
 
 MissionFormat = Literal["mavlink", "plan", "wpl"]
 
@@ -25,7 +28,7 @@ DEFAULT_HOME = {"lat": 47.397742, "lon": 8.545594, "alt": 488.0}
 
 
 def _profile_query_model() -> type[BaseModel]:
-    fields: dict = {"format": (MissionFormat, Field("mavlink", description="mavlink (items JSON) | plan (QGroundControl) | wpl (QGC WPL 110)"))}
+    fields: dict[str, Any] = {"format": (MissionFormat, Field("mavlink", description="mavlink (items JSON) | plan (QGroundControl) | wpl (QGC WPL 110)"))}
     for name, f in Profile.model_fields.items():
         if name == "extra_params":
             continue
@@ -47,7 +50,7 @@ else:
     MissionQuery = _profile_query_model()
 
 
-def map_home(m: CorridorMap | None, plan_doc: dict):
+def map_home(m: CorridorMap | None, plan_doc: dict[str, Any]) -> tuple[GeoPoint, GeoPoint] | tuple[None, None]:
     """(home, georeference) from a map's georeference: home is the floor under the plan's start
     point, projected from the map origin's lat/lon/alt; the georeference makes the mission
     fly the map's own projection (``build_mission(georeference=...)``). ``(None, None)`` when
@@ -61,9 +64,9 @@ def map_home(m: CorridorMap | None, plan_doc: dict):
     return GeoPoint(float(lat), float(lon), float(alt)), geo
 
 
-def _checked_numbers(q: BaseModel) -> dict:
+def _checked_numbers(q: BaseModel) -> dict[str, Any]:
 
-    out = {}
+    out: dict[str, Any] = {}
     for k, v in q.model_dump().items():
         if isinstance(v, float) and not math.isfinite(v):
             raise HTTPException(422, [{"loc": ["query", k], "msg": "must be a finite number", "type": "finite_number"}])
@@ -71,7 +74,7 @@ def _checked_numbers(q: BaseModel) -> dict:
     return out
 
 
-def build_for_plan(plan_row: dict, q: BaseModel, maps=None):
+def build_for_plan(plan_row: dict[str, Any], q: BaseModel, maps: MapRegistry | None = None) -> tuple[Mission, Profile]:
     """(Mission, profile) for a done plan with the query's profile and home."""
 
     vals = _checked_numbers(q)
@@ -91,12 +94,13 @@ def build_for_plan(plan_row: dict, q: BaseModel, maps=None):
             raise HTTPException(400, "home_lat and home_lon must be given together")
         home = GeoPoint(home_q["home_lat"], home_q["home_lon"], home_q["home_alt"] or 0.0)
     else:
-        home, geo = map_home(m, doc)  # the map's georeference, when it has one
-        home = home or GeoPoint(**DEFAULT_HOME)
+        georef_home, geo = map_home(m, doc)  # the map's georeference, when it has one
+        home = georef_home or GeoPoint(**DEFAULT_HOME)
     return build_mission(doc, profile, home, map=m, georeference=geo), profile
 
 
-def mission_response(plan_row: dict, q: MissionQuery, maps=None):
+def mission_response(plan_row: dict[str, Any], q: MissionQuery,
+                     maps: MapRegistry | None = None) -> JSONResponse | PlainTextResponse:
 
     mission, _ = build_for_plan(plan_row, q, maps)
     fmt = q.format

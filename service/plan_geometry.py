@@ -8,13 +8,19 @@
   the whole map thins away."""
 from __future__ import annotations
 
+from typing import TYPE_CHECKING, Any
+
 import numpy as np
 from fastapi import HTTPException
 from pydantic import BaseModel, Field
 
 from flight.polyline import polyline_distance
+from mapping.grid import OnGrid
 from planner.reference import route_reference_paths
 from service.schemas import PlanSpec
+
+if TYPE_CHECKING:
+    from service.maps import MapRegistry
 
 
 class LegReferenceOut(BaseModel):
@@ -41,7 +47,7 @@ class SurroundingsOut(BaseModel):
     distance: list[float] = Field(description="each centre's distance to the planned path, metres")
 
 
-def reference(row: dict, maps) -> ReferenceOut:
+def reference(row: dict[str, Any], maps: MapRegistry) -> ReferenceOut:
     """The reference paths the plan's job searched and stored with its result; a plan stored
     before results carried them has them searched now (on its stored spec)."""
     stored = (row.get("result") or {}).get("reference")
@@ -60,14 +66,17 @@ def reference(row: dict, maps) -> ReferenceOut:
     return ReferenceOut(plan_id=row["id"], length=total, legs=legs)
 
 
-def surroundings(row: dict, maps, within_m: float, max_points: int) -> SurroundingsOut:
+def surroundings(row: dict[str, Any], maps: MapRegistry, within_m: float, max_points: int) -> SurroundingsOut:
     try:
-        g = maps.load(row["map_id"]).grid
+        m = maps.load(row["map_id"])
     except KeyError:
         raise HTTPException(404, f"map {row['map_id']!r} of plan {row['id']!r} is gone") from None
+    if not isinstance(m, OnGrid):  # both map kinds are (``Map``, ``SparseMap``); the protocol names no grid
+        raise TypeError(f"map {row['map_id']!r}: a {type(m).__name__} has no grid to read voxels from")
+    g = m.grid
     line = np.asarray(row["result"]["waypoints"], float)
     lo, hi = line.min(axis=0) - within_m, line.max(axis=0) + within_m
-    idx = g.occupied_indices()
+    idx = m.occupied_indices()  # the grid's
     c = g.index_to_world(idx)
     c = c[np.all((c >= lo) & (c <= hi), axis=1)]  # the path's box first: the distance only there
     d = polyline_distance(c, line)

@@ -3,6 +3,8 @@ besides answering): the map, the mission points, the server's limits; then the p
 queued in one transaction with the queue-length check."""
 from __future__ import annotations
 
+from typing import TYPE_CHECKING
+
 import numpy as np
 from fastapi import HTTPException
 
@@ -10,12 +12,17 @@ from flight.profile import PX4_TRACKING_MARGIN_M
 from mapping.defaults import DEFAULT_SAFETY_DISTANCE_M, DEFAULT_UAV_RADIUS_M
 from planner import CostWeights, RouteProblem, get_algorithm
 from service.schemas import PlanRequest, PlanSpec
-from service.store import QueueFull, new_id
+from service.store import QueueFull, Store, new_id
+
+if TYPE_CHECKING:
+    from service.jobs import JobManager
+    from service.maps import MapRegistry
+    from service.settings import Settings
 
 RETRY_AFTER_S = 10
 
 
-def resolve_request(req: PlanRequest, settings, store, maps) -> PlanSpec:
+def resolve_request(req: PlanRequest, settings: Settings, store: Store, maps: MapRegistry) -> PlanSpec:
     """Check a plan request against its map and the server's limits; return the normalised
     request (fixed points filled in from the scene) that the job runs, as a ``PlanSpec``. Raises HTTPException
     or the planner's PlanError (400) naming the bad field."""
@@ -77,7 +84,7 @@ def _required_clearance(asked: float | str | None, radius: float) -> float | Non
     return float(asked)
 
 
-def accept_plan(req: PlanRequest, settings, store, maps, jobs) -> str:
+def accept_plan(req: PlanRequest, settings: Settings, store: Store, maps: MapRegistry, jobs: JobManager) -> str:
     """Validate, store (committed before the 202) and queue a plan; 429 with ``Retry-After``
     when ``max_queued_jobs`` plans are waiting already."""
     spec = resolve_request(req, settings, store, maps)

@@ -119,7 +119,7 @@ class PlanRequest(Strict):
     start: Point | None = None
     inspection_points: Annotated[list[Point], Field(max_length=200)] | None = None
     end: Point | None = None
-    algorithm: Algorithm = "gspsode"  # type: ignore[valid-type]
+    algorithm: Algorithm = "gspsode"
     population: int = Field(40, ge=2, le=2000, description="at least the algorithm's minimum (gspsode: 8)")
     iterations: int = Field(40, ge=1, le=10_000)
     waypoints: int = Field(25, ge=1, le=500, description="free waypoints per leg (the planner's n_waypoints; the paper's N = 25)")

@@ -3,8 +3,13 @@
 longest axis, where a bounding box's mid-line may run outside it."""
 from __future__ import annotations
 
+from collections.abc import Iterable
+
 import numpy as np
 from pydantic import BaseModel, Field
+
+from mapping.grid import OnGrid
+from mapping.interface import CorridorMap
 
 
 class SuggestedMissionOut(BaseModel):
@@ -21,12 +26,15 @@ def _enclosed(occ: np.ndarray) -> np.ndarray:
     def hit_before(a: np.ndarray, axis: int) -> np.ndarray:
         return np.maximum.accumulate(a, axis=axis)
 
-    flip = lambda a, ax: np.flip(a, axis=ax)  # noqa: E731
-    return (~occ & hit_before(occ, 0) & flip(hit_before(flip(occ, 0), 0), 0)
-            & hit_before(occ, 1) & flip(hit_before(flip(occ, 1), 1), 1))
+    def flip(a: np.ndarray, ax: int) -> np.ndarray:
+        return np.flip(a, axis=ax)
+
+    enclosed: np.ndarray = (~occ & hit_before(occ, 0) & flip(hit_before(flip(occ, 0), 0), 0)
+                            & hit_before(occ, 1) & flip(hit_before(flip(occ, 1), 1), 1))
+    return enclosed
 
 
-def suggest(map_id: str, m) -> SuggestedMissionOut:
+def suggest(map_id: str, m: CorridorMap) -> SuggestedMissionOut:
     """Per cross-section of the map's longest axis, from a metre in from each end towards the
     middle: the voxels enclosed by walls on their four sides that lie in the map's own free
     space (``components``: a scan's open ends and the void behind its walls are not free,
@@ -34,8 +42,10 @@ def suggest(map_id: str, m) -> SuggestedMissionOut:
     one with the most clearance (the map's ``clearance``, what the planner checks); the end in
     the start's piece of free space. A cross-section's own enclosure alone put the start in a
     scan's open mouth, which the planner refused ("not in the map's free space")."""
+    if not isinstance(m, OnGrid):  # both map kinds are (``Map``, ``SparseMap``); the protocol names no grid
+        raise TypeError(f"map {map_id!r}: a {type(m).__name__} has no grid to take cross-sections of")
     g = m.grid
-    idx = g.occupied_indices()  # dense and sparse grids alike: one cross-section at a time
+    idx = m.occupied_indices()  # dense and sparse grids alike (the grid's): one cross-section at a time
     axis = int(np.argmax(g.shape))
     others = [i for i in range(3) if i != axis]
     n = g.shape[axis]
@@ -60,7 +70,7 @@ def suggest(map_id: str, m) -> SuggestedMissionOut:
 
     margin = max(1, int(round(1.0 / g.resolution)))  # a metre in from each end where the map is long enough
 
-    def search(ks, piece: int | None = None) -> tuple[np.ndarray, float, int] | None:
+    def search(ks: Iterable[int], piece: int | None = None) -> tuple[np.ndarray, float, int] | None:
         """The roomiest voxel within 2 m past the first cross-section that has one (a scan's
         mouth leaves only its edges free; the middle of the tunnel is a little further in)."""
         best, last = None, None

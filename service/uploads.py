@@ -15,7 +15,7 @@ import shutil
 import tempfile
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Literal
+from typing import Any, Literal
 
 from fastapi import HTTPException, Request
 from pydantic import BaseModel, ConfigDict, Field, ValidationError
@@ -52,7 +52,7 @@ class PointsUpload:
         self.path.unlink(missing_ok=True)
 
 
-def _invalid(errors: list[dict]) -> HTTPException:
+def _invalid(errors: list[dict[str, Any]]) -> HTTPException:
     return HTTPException(422, errors)
 
 

@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import asyncio
 import json
+from collections.abc import AsyncIterator, Iterator
 from pathlib import Path
 from typing import Any
 
@@ -18,6 +19,7 @@ from fastapi.concurrency import run_in_threadpool
 from fastapi.responses import FileResponse, JSONResponse, StreamingResponse
 from sse_starlette.sse import EventSourceResponse
 
+from flight.clearance_gate import ClearanceCheck
 from flight.mission import PlannedPath
 from flight.odometry_model import OdometryErrorModel
 from flight.profile import Profile
@@ -26,14 +28,15 @@ from mapping.jsonable import json_safe
 from service import retention
 from service.dependencies import AUTH, JobsDep, MapsDep, SettingsDep, StoreDep
 from service.flight_series import SeriesOut, series
+from service.maps import MapRegistry
 from service.problem_details import MEDIA_TYPE, problem_body, responses
 from service.schemas import ERRORS, FlightAccepted, FlightList, FlightOut, FlightRequest, LowClearancePlace
-from service.store import ACTIVE, Status, new_id
+from service.store import ACTIVE, Status, Store, new_id
 
 router = APIRouter(prefix="/flights", tags=["flights"], dependencies=AUTH)
 
 
-def flight_out(row: dict) -> FlightOut:
+def flight_out(row: dict[str, Any]) -> FlightOut:
     return FlightOut(**{k: row.get(k) for k in FlightOut.model_fields})
 
 
@@ -46,7 +49,7 @@ _PLACES_DOC: dict[int | str, dict[str, Any]] = {  # FastAPI's type for ``respons
                             "type": "array", "items": LowClearancePlace.model_json_schema()}}}]}}}}}
 
 
-def _low_clearance_refusal(request: Request, check) -> JSONResponse:
+def _low_clearance_refusal(request: Request, check: ClearanceCheck) -> JSONResponse:
     """409 problem+json listing the places not accepted and saying how to fly anyway."""
     segs = [p.segment for p in check.refused]
     detail = (f"the plan keeps less than the required {check.required_m:.2f} m ({check.what_is_required()}) "
@@ -58,7 +61,8 @@ def _low_clearance_refusal(request: Request, check) -> JSONResponse:
     return JSONResponse(json_safe(body), status_code=409, media_type=MEDIA_TYPE)
 
 
-def _clearance_check(plan: dict, maps, profile, accept: list[int], localisation: dict):
+def _clearance_check(plan: dict[str, Any], maps: MapRegistry, profile: Profile, accept: list[int],
+                     localisation: dict[str, Any]) -> ClearanceCheck | None:
     """The plan's low-clearance places against ``accept`` (None when the plan's map is gone); a
     GPS-denied flight's odometry model adds its drift to the requirement."""
     try:
@@ -72,7 +76,7 @@ def _clearance_check(plan: dict, maps, profile, accept: list[int], localisation:
 
 
 
-def _localisation_request(req: FlightRequest, vehicle_kind: str) -> dict:
+def _localisation_request(req: FlightRequest, vehicle_kind: str) -> dict[str, Any]:
     """The flight's position source: GPS, or (``gps`` off, px4-sitl only) the simulated
     localisation with its error model, checked here (400 naming the field, 422 for the kind)."""
     if req.gps == "on":
@@ -130,7 +134,7 @@ def list_flights(store: StoreDep, limit: int = Query(50, ge=1, le=500), offset: 
     return FlightList(flights=[flight_out({**r, "report": None}) for r in rows], limit=limit, offset=offset)
 
 
-def _get(store, flight_id: str) -> dict:
+def _get(store: Store, flight_id: str) -> dict[str, Any]:
     row = store.get_flight(flight_id)
     if row is None:
         raise HTTPException(404, f"flight {flight_id!r} not found")
@@ -144,7 +148,8 @@ def get_flight(flight_id: str, store: StoreDep) -> FlightOut:
 
 @router.get("/{flight_id}/events", responses={**ERRORS, **responses(429), 200: {"content": {"text/event-stream": {}}}},
             summary="status and progress as Server-Sent Events (event: status | track, data: JSON) until the flight ends")
-async def flight_events(flight_id: str, request: Request, store: StoreDep, settings: SettingsDep):
+async def flight_events(flight_id: str, request: Request, store: StoreDep,
+                        settings: SettingsDep) -> EventSourceResponse:
     """As ``GET /plans/{id}/events``: the current state first (a client that reconnects misses
     nothing), then each change of status, progress or error (``event: status``); while it flies,
     ``event: track`` when its telemetry log has grown (at most every ``TRACK_EVERY_S``: the
@@ -157,7 +162,7 @@ async def flight_events(flight_id: str, request: Request, store: StoreDep, setti
     idle_s = settings.stream_idle_s
     loop = asyncio.get_running_loop()
 
-    async def stream():
+    async def stream() -> AsyncIterator[dict[str, str]]:
         last, tlog_bytes = None, 0
         last_event = last_track = loop.time()
         while True:
@@ -186,7 +191,7 @@ async def flight_events(flight_id: str, request: Request, store: StoreDep, setti
 TRACK_EVERY_S = 3.0  # the live track's refresh: a series read costs the server a tlog parse
 
 
-def _tlog_bytes(row: dict) -> int:
+def _tlog_bytes(row: dict[str, Any]) -> int:
     """The size of the flight's telemetry log so far (0 before it has one)."""
     try:
         return (Path(row["out_dir"]) / "flight.tlog").stat().st_size if row.get("out_dir") else 0
@@ -194,10 +199,12 @@ def _tlog_bytes(row: dict) -> int:
         return 0
 
 
-def _flight_event(row: dict) -> dict:
+def _flight_event(row: dict[str, Any]) -> dict[str, Any]:
     """What a follower of the flight needs from its row (not the report: read once at the end)."""
-    return json_safe({"id": row["id"], "plan_id": row["plan_id"], "vehicle": row["vehicle"], "status": row["status"],
-                      "progress": row.get("progress"), "error": row.get("error")})
+    event: dict[str, Any] = json_safe({"id": row["id"], "plan_id": row["plan_id"], "vehicle": row["vehicle"],
+                                       "status": row["status"], "progress": row.get("progress"),
+                                       "error": row.get("error")})
+    return event
 
 
 @router.post("/{flight_id}/abort", response_model=FlightOut, responses=ERRORS,
@@ -221,7 +228,7 @@ def delete_flight(flight_id: str, store: StoreDep, settings: SettingsDep, jobs: 
     return Response(status_code=204)
 
 
-def _file(store, flight_id: str, names: tuple[str, ...], what: str) -> Path:
+def _file(store: Store, flight_id: str, names: tuple[str, ...], what: str) -> Path:
     row = _get(store, flight_id)
     d = Path(row["out_dir"]) if row.get("out_dir") else None
     for n in names:
@@ -234,14 +241,14 @@ def _file(store, flight_id: str, names: tuple[str, ...], what: str) -> Path:
 
 @router.get("/{flight_id}/track", responses={**ERRORS, 200: {"content": {"text/csv": {}}}},
             summary="the flown track (CSV, ENU metres relative to home)")
-def get_track(flight_id: str, store: StoreDep):
+def get_track(flight_id: str, store: StoreDep) -> FileResponse:
     return FileResponse(_file(store, flight_id, ("track.csv",), "track"), media_type="text/csv",
                         filename=f"{flight_id}-track.csv")
 
 
 @router.get("/{flight_id}/tlog", responses={**ERRORS, 200: {"content": {"application/octet-stream": {}}}},
             summary="the MAVLink telemetry log (.tlog)")
-def get_tlog(flight_id: str, store: StoreDep):
+def get_tlog(flight_id: str, store: StoreDep) -> Response:  # FileResponse or StreamingResponse
     """A running flight's log grows while it is sent: its bytes up to the size it had when
     asked (a consistent snapshot whose length is its Content-Length); a finished one's whole."""
     path = _file(store, flight_id, ("flight.tlog",), "telemetry log")
@@ -256,7 +263,7 @@ def get_tlog(flight_id: str, store: StoreDep):
                              headers={"Content-Length": str(size), "Content-Disposition": f'attachment; filename="{name}"'})
 
 
-def _first_bytes(path: Path, size: int):
+def _first_bytes(path: Path, size: int) -> Iterator[bytes]:
     with open(path, "rb") as fh:
         left = size
         while left > 0:
@@ -269,7 +276,7 @@ def _first_bytes(path: Path, size: int):
 
 @router.get("/{flight_id}/report.png", responses={**ERRORS, 200: {"content": {"image/png": {}}}},
             summary="the tracking report picture")
-def get_report_png(flight_id: str, store: StoreDep):
+def get_report_png(flight_id: str, store: StoreDep) -> FileResponse:
     return FileResponse(_file(store, flight_id, ("report.png",), "report picture"), media_type="image/png")
 
 

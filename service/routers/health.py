@@ -9,6 +9,7 @@ from fastapi import APIRouter, Request
 
 from service import __version__
 from service.dependencies import JobsDep, SettingsDep, StoreDep
+from service.jobs import JobManager
 from service.schemas import Health
 from service.store import Status
 
@@ -27,6 +28,6 @@ def health(request: Request, settings: SettingsDep, store: StoreDep, jobs: JobsD
                   version=__version__, reads_need_token=not settings.public_reads)
 
 
-def _capacity_problem(jobs) -> str | None:
+def _capacity_problem(jobs: JobManager) -> str | None:
     backend = jobs.backend
     return backend.capacity_problem() if backend is not None else None

@@ -4,6 +4,8 @@ and its decimated voxels run on the worker pool (``JobManager.run_task``), never
 process."""
 from __future__ import annotations
 
+from typing import Any
+
 from fastapi import APIRouter, HTTPException, Query, Request, Response
 from fastapi.concurrency import run_in_threadpool
 
@@ -12,7 +14,7 @@ from service.dependencies import AUTH, JobsDep, MapsDep, SettingsDep, StoreDep
 from service.maps import build_boxes_map, build_points_map
 from service.problem_details import responses
 from service.schemas import ERRORS, MAX_RESOLUTION_M, MIN_RESOLUTION_M, BoxesMapRequest, MapInfo, MapList, VoxelsOut
-from service.store import new_id
+from service.store import Store, new_id
 from service.suggested_mission import SuggestedMissionOut, suggest
 from service.uploads import FORMATS, PointsUpload, read_map_request
 
@@ -39,7 +41,7 @@ _UPLOAD_DOC = {
 }
 
 
-def map_info(row: dict, octree: dict | None = None) -> MapInfo:
+def map_info(row: dict[str, Any], octree: dict[str, Any] | None = None) -> MapInfo:
     s = row["summary"]
     return MapInfo(id=row["id"], name=row["name"], kind=row["kind"], bounds=s["bounds"], resolution=s["resolution"],
                    shape=s["shape"], cells=s["cells"], occupied_cells=s["occupied_cells"],
@@ -77,7 +79,7 @@ async def create_map(request: Request, settings: SettingsDep, maps: MapsDep, job
     return map_info(row)
 
 
-def _get_row(store, map_id: str) -> dict:
+def _get_row(store: Store, map_id: str) -> dict[str, Any]:
     row = store.get_map(map_id)
     if row is None:
         raise HTTPException(404, f"map {map_id!r} not found (GET /maps lists them)")

@@ -6,7 +6,8 @@ import asyncio
 import json
 import math
 from collections import OrderedDict
-from typing import Annotated
+from collections.abc import AsyncIterator
+from typing import Annotated, Any
 
 from fastapi import APIRouter, HTTPException, Query, Request, Response
 from fastapi.concurrency import run_in_threadpool
@@ -18,16 +19,16 @@ from service.plan_geometry import ReferenceOut, SurroundingsOut
 from service.plan_requests import accept_plan
 from service.problem_details import responses
 from service.schemas import ERRORS, PlanAccepted, PlanList, PlanOut, PlanRequest, PlanSpec
-from service.store import TERMINAL, Status
+from service.store import TERMINAL, Status, Store
 
 router = APIRouter(prefix="/plans", tags=["plans"], dependencies=AUTH)
 
 
-def _finite_or_none(v):
+def _finite_or_none(v: object) -> float | None:
     return v if v is None or (isinstance(v, (int, float)) and math.isfinite(v)) else None
 
 
-def plan_out(row: dict, with_request: bool = True) -> PlanOut:
+def plan_out(row: dict[str, Any], with_request: bool = True) -> PlanOut:
     return PlanOut(id=row["id"], map_id=row["map_id"], status=row["status"],
                    progress=min(max(float(row.get("progress") or 0.0), 0.0), 1.0),
                    best_cost=_finite_or_none(row.get("best_cost")), error=row.get("error"),
@@ -52,7 +53,7 @@ def list_plans(store: StoreDep, limit: int = Query(50, ge=1, le=500), offset: in
                     offset=offset)
 
 
-def _get(store, plan_id: str) -> dict:
+def _get(store: Store, plan_id: str) -> dict[str, Any]:
     row = store.get_plan(plan_id)
     if row is None:
         raise HTTPException(404, f"plan {plan_id!r} not found")
@@ -78,7 +79,8 @@ async def get_plan(plan_id: str, request: Request, store: StoreDep) -> Response:
 
 
 def docs_cache(request: Request) -> _DocCache:
-    return request.app.state.__dict__.setdefault("plan_docs", _DocCache())
+    cache: _DocCache = request.app.state.__dict__.setdefault("plan_docs", _DocCache())
+    return cache
 
 
 class _DocCache:
@@ -132,7 +134,7 @@ def cancel_plan(plan_id: str, request: Request, store: StoreDep, jobs: JobsDep,
 
 @router.get("/{plan_id}/events", responses={**ERRORS, **responses(429), 200: {"content": {"text/event-stream": {}}}},
             summary="progress as Server-Sent Events (event: status, data: JSON) until the plan ends")
-async def plan_events(plan_id: str, request: Request, store: StoreDep, settings: SettingsDep):
+async def plan_events(plan_id: str, request: Request, store: StoreDep, settings: SettingsDep) -> EventSourceResponse:
     """Ends with the plan, or after ``stream_idle_s`` with nothing new (a plan waiting in the
     queue: the client reconnects if it still cares); each client address may hold
     ``max_streams_per_client`` streams (the guard middleware counts them)."""
@@ -142,7 +144,7 @@ async def plan_events(plan_id: str, request: Request, store: StoreDep, settings:
     idle_s = settings.stream_idle_s
     loop = asyncio.get_running_loop()
 
-    async def stream():
+    async def stream() -> AsyncIterator[dict[str, str]]:
         last = None
         last_event = loop.time()
         while True:
@@ -165,7 +167,7 @@ async def plan_events(plan_id: str, request: Request, store: StoreDep, settings:
     return EventSourceResponse(stream(), ping=15)
 
 
-def done_plan(store, plan_id: str) -> dict:
+def done_plan(store: Store, plan_id: str) -> dict[str, Any]:
     row = _get(store, plan_id)
     if row["status"] != Status.done:
         raise HTTPException(409, f"plan {plan_id!r} is {row['status']}, not done: no path yet"
@@ -180,7 +182,7 @@ from service.missions import MissionQuery, mission_response  # noqa: E402
 
 @router.get("/{plan_id}/mission", responses={**ERRORS, 200: {"content": {"application/json": {}, "text/plain": {}}}},
             summary="the plan as MAVLink mission items, a QGroundControl .plan or WPL 110")
-def get_mission(plan_id: str, q: Annotated[MissionQuery, Query()], store: StoreDep, maps: MapsDep):
+def get_mission(plan_id: str, q: Annotated[MissionQuery, Query()], store: StoreDep, maps: MapsDep) -> Response:
     row = done_plan(store, plan_id)
     return mission_response(row, q, maps)
 

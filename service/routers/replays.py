@@ -6,6 +6,7 @@ from __future__ import annotations
 import shutil
 import struct
 from pathlib import Path
+from typing import Any
 
 from fastapi import APIRouter, File, Form, HTTPException, Query, Response, UploadFile
 from fastapi.concurrency import run_in_threadpool
@@ -35,7 +36,8 @@ async def create_replay(settings: SettingsDep, store: StoreDep, maps: MapsDep, j
         raise HTTPException(404, f"plan_id: plan {plan_id!r} not found")
     if plan["status"] != Status.done:
         raise HTTPException(409, f"plan_id: plan {plan_id!r} is {plan['status']}, not done")
-    jobs.disk.check_room(tlog.size or 0, "tlog")
+    if jobs.disk is not None:  # the app's job manager always has it (its lifespan)
+        jobs.disk.check_room(tlog.size or 0, "tlog")
     rid = new_id("replay")
     out = settings.data_dir / "replays" / rid
     out.mkdir(parents=True, exist_ok=True)
@@ -69,7 +71,7 @@ def check_tlog_start(path: Path, window: int = 65536) -> None:
         raise HTTPException(400, f"tlog: not a MAVLink telemetry log (no MAVLink frame in its first {window // 1024} KB)")
 
 
-def replay_task(tlog: str, plan_doc: dict, out: str, map_path: str | None) -> dict:
+def replay_task(tlog: str, plan_doc: dict[str, Any], out: str, map_path: str | None) -> dict[str, Any]:
     """(worker task) the tracking report of the log at ``tlog`` against the plan; errors name
     the upload ("tlog"), never the server's folder."""
 
@@ -87,7 +89,8 @@ def replay_task(tlog: str, plan_doc: dict, out: str, map_path: str | None) -> di
         raise TlogError(f"tlog: not a readable MAVLink telemetry log for this plan ({type(exc).__name__})") from None
     doc = report_dict(rep.report)
     doc.get("source", {}).pop("tlog", None)  # a server path
-    return public_doc(doc, {out: "", str(Path(out).resolve()): ""})
+    public: dict[str, Any] = public_doc(doc, {out: "", str(Path(out).resolve()): ""})
+    return public
 
 
 @router.get("", response_model=ReplayList, responses=ERRORS, summary="replays, newest first")

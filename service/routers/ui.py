@@ -14,6 +14,7 @@ import gzip
 import json
 from functools import lru_cache
 from pathlib import Path
+from typing import Any
 
 import fastapi_offline
 import plotly
@@ -65,7 +66,7 @@ def _complete_openapi(app: FastAPI) -> None:
 
     build = app.openapi
 
-    def openapi() -> dict:
+    def openapi() -> dict[str, Any]:
         if app.openapi_schema:
             return app.openapi_schema
         doc = build()
