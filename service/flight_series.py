@@ -38,7 +38,8 @@ class SeriesOut(BaseModel):
     window: list[list[float]] = Field([], description="map-frame position of each xte sample (for colouring the track by error)")
     leg: list[int] = Field([], description="leg index per sample")
     threshold_m: float | None = Field(None, description="the report's max cross-track target")
-    inspection: list[dict[str, Any]] = Field([], description="start, inspection and end points: kind, index, t_closest_s, closest_3d_m")
+    inspection: list[dict[str, Any]] = Field([], description="start, inspection and end points: kind, index, "
+                                                         "t_closest_s, closest_3d_m")
     note: str = ""
 
 
@@ -131,7 +132,8 @@ def _profile(row: dict[str, Any]) -> Profile:
     return Profile.from_json((row.get("request") or {}).get("profile"))
 
 
-def _done_series(row: dict[str, Any], plan: dict[str, Any], m: CorridorMap | None, d: Path, max_points: int | None) -> SeriesOut:
+def _done_series(row: dict[str, Any], plan: dict[str, Any], m: CorridorMap | None, d: Path,
+                 max_points: int | None) -> SeriesOut:
 
     try:
         res = replay_tlog(d / "flight.tlog", plan["result"], map=m, profile=_profile(row),
@@ -154,7 +156,8 @@ def _done_series(row: dict[str, Any], plan: dict[str, Any], m: CorridorMap | Non
                      leg=a.leg[idx].astype(int).tolist(), threshold_m=TARGET_MAX_XTE_M, inspection=insp)
 
 
-def _live_series(row: dict[str, Any], plan: dict[str, Any], m: CorridorMap | None, d: Path, max_points: int) -> SeriesOut:
+def _live_series(row: dict[str, Any], plan: dict[str, Any], m: CorridorMap | None, d: Path,
+                 max_points: int) -> SeriesOut:
     """The track so far, read from the tlog the flight is writing (a partial last message is
     skipped by pymavlink's robust parsing)."""
 

@@ -28,7 +28,8 @@ DEFAULT_HOME = {"lat": 47.397742, "lon": 8.545594, "alt": 488.0}
 
 
 def _profile_query_model() -> type[BaseModel]:
-    fields: dict[str, Any] = {"format": (MissionFormat, Field("mavlink", description="mavlink (items JSON) | plan (QGroundControl) | wpl (QGC WPL 110)"))}
+    fields: dict[str, Any] = {"format": (MissionFormat, Field(
+        "mavlink", description="mavlink (items JSON) | plan (QGroundControl) | wpl (QGC WPL 110)"))}
     for name, f in Profile.model_fields.items():
         if name == "extra_params":
             continue

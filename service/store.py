@@ -219,8 +219,9 @@ class Store:
                            [_enc(v) for v in fields.values()] + [id_], durable)
 
     # -- maps -----------------------------------------------------------------------------
-    def add_map(self, id_: str, name: str, kind: str, path: str, summary: dict[str, Any], scene: dict[str, Any] | None = None,
-                octree: dict[str, Any] | None = None, replace: bool = False) -> None:
+    def add_map(self, id_: str, name: str, kind: str, path: str, summary: dict[str, Any],
+                scene: dict[str, Any] | None = None, octree: dict[str, Any] | None = None,
+                replace: bool = False) -> None:
         if replace:
             self._write("DELETE FROM maps WHERE id = ?", (id_,))
         self._insert("maps", {"id": id_, "name": name, "kind": kind, "path": path, "summary": summary, "scene": scene,

@@ -135,7 +135,8 @@ class ServerProcess:
         """A client without the token."""
         return httpx.Client(base_url=self.base, timeout=kw.pop("timeout", 30), **kw)
 
-    def wait_plan(self, plan_id: str, timeout: float = 120.0, until: tuple[str, ...] = ("done", "failed", "cancelled")) -> dict[str, Any]:
+    def wait_plan(self, plan_id: str, timeout: float = 120.0,
+                  until: tuple[str, ...] = ("done", "failed", "cancelled")) -> dict[str, Any]:
         t0 = time.time()
         with self.client() as c:
             while time.time() - t0 < timeout:
