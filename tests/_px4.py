@@ -1,7 +1,7 @@
 """What the ``px4`` test files share: their marks (the group, and the skip without a PX4 build)
-and scene 2 planned as ``corridor fly`` plans a scene. The group is split into files so that
-pytest-xdist (one file per worker) flies two PX4s at once: each file boots its own PX4 (the
-product picks a free instance), and the group stays under 8 minutes."""
+and scene 2 planned as ``corridor fly`` plans a scene. The group runs in a process of its own
+(scripts/test.sh, ``-n 0``); a file that flies two PX4s at once does it in two threads, one PX4
+per core (the product picks a free instance for each)."""
 from __future__ import annotations
 
 import argparse

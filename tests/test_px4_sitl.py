@@ -1,10 +1,13 @@
-"""The ``px4`` group, mission starts on a real PX4 SITL SIH in real time: ten consecutive starts
-on one PX4, each right after a fresh upload, and a flight started the moment PX4 is ready. It
+"""The ``px4`` group, mission starts on a real PX4 SITL SIH in real time: ten starts, five
+consecutive on each of two PX4s, each right after a fresh upload, and a flight started the
+moment PX4 is ready. It
 runs whenever ``CORRIDOR_PX4_SITL`` names a PX4 build folder (``.ci/run`` points it at the
 shared build) and skips, saying why, on a machine without one. The group's other files:
 ``test_px4_gps_denied.py`` (a full scene flight GPS-denied and its targets), ``test_px4_ctrl_c.py`` (the
 stop path through ``corridor fly``)."""
 from __future__ import annotations
+
+from concurrent.futures import ThreadPoolExecutor
 
 import numpy as np
 from _px4 import PX4_MARKS
@@ -28,19 +31,29 @@ def _hop_mission(k: int) -> list[dict]:
             make_item(2, 21, 6, deg_to_e7(float(lat)), deg_to_e7(float(lon)), 0.0, param4=float("nan"))]
 
 
-def test_ten_consecutive_mission_starts_are_accepted():
-    """Each start follows a fresh upload at once: PX4 validates an upload for about a second and
-    refused half of such starts before the client waited for mission mode to be accepted."""
+def _consecutive_starts(ks: range) -> list[int | None]:
+    """One PX4, a start right after a fresh upload for each ``k``: the mission-mode attempts of each."""
     from flight.client import Timeouts, fly_mission
 
     attempts = []
     with launch_px4_sitl() as sitl:
-        for k in range(10):
+        for k in ks:
             res = fly_mission(_hop_mission(k), sitl.url, params={"MIS_TAKEOFF_ALT": 1.5},
                               timeouts=Timeouts(flight=120.0), stall_s=30.0)
             assert not res.aborted and res.reached, f"start {k}: {res.statustexts[-5:]}"
             assert np.max(res.track.pos[:, 2]) > 1.0, f"start {k} never climbed"
             attempts.append(res.meta["events"].get("mission_mode_attempts"))
+    return attempts
+
+
+def test_ten_consecutive_mission_starts_are_accepted():
+    """Each start follows a fresh upload at once: PX4 validates an upload for about a second and
+    refused half of such starts before the client waited for mission mode to be accepted. Two
+    PX4s at once (one per core, as the GPS-denied file flies), five consecutive starts on each,
+    so the ten take five starts' time."""
+    with ThreadPoolExecutor(2, thread_name_prefix="px4-starts") as pool:
+        runs = [pool.submit(_consecutive_starts, range(i, 10, 2)) for i in (0, 1)]
+        attempts = [a for f in runs for a in f.result()]
     assert len(attempts) == 10 and all(a is not None for a in attempts)
     # the waits are real: PX4 refused mission mode right after some uploads
     print("mission-mode attempts per start:", attempts)
