@@ -14,6 +14,8 @@ from pathlib import Path
 
 import httpx
 
+from service.store import TERMINAL
+
 _LIBC: ctypes.CDLL | None  # None off Linux: no parent-death signal
 try:
     _LIBC = ctypes.CDLL("libc.so.6", use_errno=True)
@@ -133,15 +135,24 @@ class ServerProcess:
         """A client without the token."""
         return httpx.Client(base_url=self.base, timeout=kw.pop("timeout", 30), **kw)
 
-    def wait_plan(self, plan_id: str, timeout: float = 120.0, until=("done", "failed", "cancelled")) -> dict:
+    def wait_plan(self, plan_id: str, timeout: float = 120.0, until: tuple[str, ...] = TERMINAL) -> dict:
+        """The plan's row once its status is one of ``until`` (a final state by default)."""
+        return self._wait("plans", plan_id, timeout, until)
+
+    def wait_flight(self, flight_id: str, timeout: float = 300.0, until: tuple[str, ...] = TERMINAL) -> dict:
+        """The flight's row once its status is one of ``until`` (a final state by default)."""
+        return self._wait("flights", flight_id, timeout, until)
+
+    def _wait(self, kind: str, job_id: str, timeout: float, until: tuple[str, ...]) -> dict:
         t0 = time.time()
+        d: dict = {"status": "unknown"}
         with self.client() as c:
             while time.time() - t0 < timeout:
-                r = c.get(f"/plans/{plan_id}")
+                r = c.get(f"/{kind}/{job_id}")
                 if r.status_code == 404:
-                    raise LookupError(f"plan {plan_id} is gone (404) while waiting for {until}")
+                    raise LookupError(f"{kind[:-1]} {job_id} is gone (404) while waiting for {until}")
                 d = r.json()
                 if d["status"] in until:
                     return d
                 time.sleep(0.2)
-        raise TimeoutError(f"plan {plan_id} still {d['status']} after {timeout} s")
+        raise TimeoutError(f"{kind[:-1]} {job_id} still {d['status']} after {timeout} s")

@@ -71,16 +71,6 @@ def fill(folder: Path, leave: int = 0) -> Path:
     return filler
 
 
-def wait_flight(c, fid: str, until=FINAL, timeout: float = 240.0) -> dict:
-    t0 = time.time()
-    while time.time() - t0 < timeout:
-        d = c.get(f"/flights/{fid}").json()
-        if d["status"] in until:
-            return d
-        time.sleep(0.2)
-    raise TimeoutError(f"flight {fid} still {d['status']} after {timeout} s")
-
-
 def _problem_507(r) -> str:
     assert r.status_code == 507, (r.status_code, r.text)
     assert r.headers["content-type"] == "application/problem+json"
@@ -101,13 +91,13 @@ def test_a_full_disk_during_a_flight_then_every_write_then_freeing_space(server,
 
         # item 3: the disk fills while the vehicle flies
         fid = c.post("/flights", json={"plan_id": plan["id"], "vehicle": "sim"}).json()["id"]
-        wait_flight(c, fid, until=("running",))
+        server.wait_flight(fid, until=("running",))
         tlog = data / "flights" / fid / "flight.tlog"
         t0 = time.time()
         while not (tlog.is_file() and tlog.stat().st_size > 20_000) and time.time() - t0 < 60:
             time.sleep(0.1)
         fillers.append(fill(tmpfs))
-        f = wait_flight(c, fid)
+        f = server.wait_flight(fid, timeout=240)
         assert f["status"] == "failed" and "disk" in f["error"] and "landed" in f["error"], f
         health = c.get("/health").json()
         assert health["status"] == "degraded" and "store full" in health["problem"], health

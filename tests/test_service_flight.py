@@ -6,7 +6,6 @@ from __future__ import annotations
 
 import csv
 import io
-import time
 
 import pytest
 
@@ -21,17 +20,6 @@ def server(tmp_path_factory):
     with ServerProcess(tmp_path_factory.mktemp("serve-fly"), workers=2,
                        env={"CORRIDOR_SIM_SPEEDUP": "10"}) as s:
         yield s
-
-
-def wait_flight(server, fid: str, timeout: float = 400.0) -> dict:
-    t0 = time.time()
-    with server.client() as c:
-        while time.time() - t0 < timeout:
-            d = c.get(f"/flights/{fid}").json()
-            if d["status"] in ("done", "failed", "interrupted", "cancelled"):
-                return d
-            time.sleep(0.5)
-    raise TimeoutError(f"flight {fid} still {d['status']} after {timeout} s")
 
 
 @pytest.mark.slow
@@ -56,7 +44,7 @@ def test_scene1_plan_mission_flight_report(server, tmp_path):
         busy = c.post("/flights", json={"plan_id": plan["id"], "vehicle": "sim"})
         assert busy.status_code == 409 and "busy" in busy.json()["detail"]
 
-        f = wait_flight(server, fid)
+        f = server.wait_flight(fid, timeout=400)
         assert f["status"] == "done", f
         rep = f["report"]
         assert rep["inspection_points_reached"], rep["inspection_points_missed"]

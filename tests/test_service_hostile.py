@@ -47,16 +47,6 @@ def c(server):
         yield client
 
 
-def wait_flight(c: httpx.Client, fid: str, timeout: float = 300.0, until=("done", "failed", "cancelled")) -> dict:
-    t0 = time.time()
-    while time.time() - t0 < timeout:
-        d = c.get(f"/flights/{fid}").json()
-        if d["status"] in until:
-            return d
-        time.sleep(0.2)
-    raise TimeoutError(f"flight {fid} still {d['status']}")
-
-
 @pytest.fixture(scope="module")
 def flown(server, c):
     """A done plan on a box map and one done flight of it (F1)."""
@@ -64,7 +54,7 @@ def flown(server, c):
     assert m.status_code == 201, m.text
     plan = server.wait_plan(c.post("/plans", json={"map_id": m.json()["id"], **MISSION}).json()["id"])
     assert plan["status"] == "done", plan
-    f1 = wait_flight(c, c.post("/flights", json={"plan_id": plan["id"], "vehicle": "sim"}).json()["id"])
+    f1 = server.wait_flight(c.post("/flights", json={"plan_id": plan["id"], "vehicle": "sim"}).json()["id"])
     assert f1["status"] == "done", f1
     return {"plan": plan, "f1": f1}
 
@@ -290,7 +280,7 @@ def test_a_running_flights_tlog_is_a_consistent_snapshot_and_its_series_names_no
     the live series' note named the server's data folder."""
     fid = c.post("/flights", json={"plan_id": flown["plan"]["id"], "vehicle": "sim"}).json()["id"]
     flown["f2"] = fid
-    wait_flight(c, fid, until=("running",), timeout=120)
+    server.wait_flight(fid, until=("running",), timeout=120)
     bodies, notes = [], []
     while c.get(f"/flights/{fid}").json()["status"] == "running":
         r = c.get(f"/flights/{fid}/tlog")
@@ -302,7 +292,7 @@ def test_a_running_flights_tlog_is_a_consistent_snapshot_and_its_series_names_no
         notes.append(s.json()["note"])
         assert str(server.data_dir) not in s.text and "/flights/" not in s.json()["note"], s.text
         time.sleep(0.5)  # a page polling: the live series is read in the API process, beside the flight's relay
-    final = wait_flight(c, fid)
+    final = server.wait_flight(fid)
     assert final["status"] == "done", (final["error"], final["progress"])
     assert str(server.data_dir) not in json.dumps(final) and "/flights/" not in json.dumps(final["report"]["files"])
     assert final["report"]["files"]["tlog"] == "flight.tlog"  # the flight's files by their names

@@ -9,7 +9,6 @@ whose bounding box is too large for a dense grid, so ``mapping.scenes`` stores i
 from __future__ import annotations
 
 import shutil
-import time
 from pathlib import Path
 
 import pytest
@@ -55,17 +54,6 @@ def server(tmp_path_factory):
         yield s
 
 
-def wait_flight(server, fid: str, timeout: float = 600.0) -> dict:
-    t0 = time.time()
-    with server.client(headers=server.auth) as c:
-        while time.time() - t0 < timeout:
-            d = c.get(f"/flights/{fid}").json()
-            if d["status"] in ("done", "failed", "interrupted", "cancelled"):
-                return d
-            time.sleep(0.5)
-    raise TimeoutError(f"flight {fid} still running after {timeout} s")
-
-
 def plan_request(kind: str, server, tmp_path: Path) -> dict:
     base = {"population": 20, "iterations": 20, "waypoints": 8, "seed": 1}
     if kind == "dense":
@@ -105,7 +93,7 @@ def test_plan_mission_fly_report_replay_through_the_api(kind, server, tmp_path):
 
         r = c.post("/flights", json={"plan_id": plan["id"], "vehicle": "sim"})
         assert r.status_code == 202, r.text
-        f = wait_flight(server, r.json()["id"])
+        f = server.wait_flight(r.json()["id"], timeout=600)
         assert f["status"] == "done", {k: f.get(k) for k in ("status", "error", "detail")} | {
             "end": (f.get("report") or {}).get("end")}
         rep = f["report"]

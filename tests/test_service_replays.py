@@ -26,17 +26,6 @@ def server(tmp_path_factory):
         yield s
 
 
-def wait_flight(s: ServerProcess, fid: str, timeout: float = 300.0) -> dict:
-    t0 = time.time()
-    with s.client() as c:
-        while time.time() - t0 < timeout:
-            d = c.get(f"/flights/{fid}").json()
-            if d["status"] in ("done", "failed", "cancelled"):
-                return d
-            time.sleep(0.3)
-    raise TimeoutError(f"flight {fid} still {d['status']}")
-
-
 @pytest.fixture(scope="module")
 def flown(server):
     with server.client() as c:
@@ -45,7 +34,7 @@ def flown(server):
         plan = server.wait_plan(c.post("/plans", json={"map_id": m.json()["id"], **MISSION}).json()["id"])
         assert plan["status"] == "done", plan
         fid = c.post("/flights", json={"plan_id": plan["id"], "vehicle": "sim"}).json()["id"]
-        f = wait_flight(server, fid)
+        f = server.wait_flight(fid)
         assert f["status"] == "done", f
         tlog = c.get(f"/flights/{fid}/tlog")
         assert tlog.status_code == 200
@@ -114,7 +103,7 @@ def test_a_running_flight_is_stopped_and_lands(server, flown):
             time.sleep(0.1)
         r = c.post(f"/flights/{fid}/abort")
         assert r.status_code == 200
-        f = wait_flight(server, fid)
+        f = server.wait_flight(fid)
         assert f["status"] == "cancelled" and "landed" in f["error"], f
         assert f["report"]["aborted"] is True
         assert [v for v in c.get("/vehicles").json()["vehicles"] if v["name"] == "sim"][0]["busy"] is False
