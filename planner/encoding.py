@@ -21,8 +21,11 @@ segment leave the corridor; a tighter bound is what makes the encoding useful.
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
+from typing import Any, TypeVar, cast
 
 import numpy as np
+import numpy.typing as npt
 
 try:
     import numba
@@ -38,7 +41,7 @@ PSI_RANGE = np.pi / 3
 RHO_FACTOR = 2.0
 
 
-def spherical_bounds(a, b, n: int, phi_range: float = PHI_RANGE, psi_range: float = PSI_RANGE,
+def spherical_bounds(a: npt.ArrayLike, b: npt.ArrayLike, n: int, phi_range: float = PHI_RANGE, psi_range: float = PSI_RANGE,
                      rho_factor: float = RHO_FACTOR) -> tuple[np.ndarray, np.ndarray]:
     """(N, 3) lower and upper bounds of (rho, psi, phi) for a leg a -> b."""
     d = np.asarray(b, float) - np.asarray(a, float)
@@ -50,7 +53,7 @@ def spherical_bounds(a, b, n: int, phi_range: float = PHI_RANGE, psi_range: floa
     return np.tile(lo, (n, 1)), np.tile(hi, (n, 1))
 
 
-def spherical_to_cartesian(S: np.ndarray, a) -> np.ndarray:
+def spherical_to_cartesian(S: npt.ArrayLike, a: npt.ArrayLike) -> np.ndarray:
     """(..., N, 3) spherical (rho, psi, phi) -> (..., N, 3) waypoints, chained from ``a``.
 
     Computed by the same numba routine (``sph_step``, sequential sums) that the cost kernel
@@ -63,8 +66,14 @@ def spherical_to_cartesian(S: np.ndarray, a) -> np.ndarray:
     return out.reshape(lead + S.shape[-2:])
 
 
-def _jit(f):
-    return numba.njit(cache=True, nogil=True)(f) if numba is not None else f
+F = TypeVar("F", bound=Callable[..., Any])
+
+
+def _jit(f: F) -> F:
+    """``f`` compiled by numba (``njit``, cached, GIL released), or ``f`` itself without numba.
+    Typed as ``f``: the compiled dispatcher takes and returns what ``f`` does (numba is untyped,
+    hence the cast)."""
+    return cast(F, numba.njit(cache=True, nogil=True)(f)) if numba is not None else f
 
 
 _PIO2 = math.pi / 2
@@ -102,7 +111,7 @@ def sph_step(rho: float, psi: float, phi: float) -> tuple[float, float, float]:
 
 
 @_jit
-def _sph2cart(S, a, out):
+def _sph2cart(S: np.ndarray, a: np.ndarray, out: np.ndarray) -> None:
     for p in range(S.shape[0]):
         x = a[0]
         y = a[1]
@@ -117,7 +126,7 @@ def _sph2cart(S, a, out):
             out[p, j, 2] = z
 
 
-def cartesian_to_spherical(W: np.ndarray, a) -> np.ndarray:
+def cartesian_to_spherical(W: npt.ArrayLike, a: npt.ArrayLike) -> np.ndarray:
     """Inverse of ``spherical_to_cartesian`` (angles of zero-length steps are 0)."""
     W = np.asarray(W, dtype=np.float64)
     prev = np.concatenate([np.broadcast_to(np.asarray(a, float), W[..., :1, :].shape), W[..., :-1, :]], axis=-2)

@@ -66,8 +66,10 @@ from __future__ import annotations
 
 import math
 from dataclasses import asdict, dataclass, replace
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
+import numpy.typing as npt
 from scipy import ndimage
 
 from mapping.interface import CorridorMap, LegField
@@ -75,10 +77,8 @@ from mapping.sparse_map import BRICK, brick_cell_index, brick_slot_index
 from planner.encoding import _jit, cartesian_to_spherical, sph_step, spherical_bounds, spherical_to_cartesian
 from planner.errors import PlanError
 
-try:  # numba is a dependency; the numpy reference still works without it
-    import numba
-except ImportError:  # pragma: no cover
-    numba = None  # type: ignore[assignment]
+if TYPE_CHECKING:  # a scene's file reading (yaml, the map loaders) is not the cost's to import
+    from mapping.scenes import Scene
 
 #: Cost given to a path with a non-finite coordinate (NaN/inf from a broken update).
 NONFINITE_COST = 1e15
@@ -118,7 +118,7 @@ class CostWeights:
             if not (isinstance(val, (int, float)) and math.isfinite(val) and val >= 0):
                 raise PlanError(f"CostWeights.{name} must be a finite number >= 0, got {val!r}")
 
-    def as_dict(self) -> dict:
+    def as_dict(self) -> dict[str, float]:
         return asdict(self)
 
 
@@ -149,8 +149,11 @@ def fast_atan2(y: float, x: float) -> float:
     return -r if y < 0.0 else r
 
 
-def _leg_terms_py(W, sph, a, b, pd, has_pd, nd, has_nd, field, shape, strides, origin, inv_res, res,
-                  lo, hi, l, r, q, spacing, skip, bricked, btab, bstr, out):
+def _leg_terms_py(W: np.ndarray, sph: bool, a: np.ndarray, b: np.ndarray, pd: np.ndarray, has_pd: bool,
+                  nd: np.ndarray, has_nd: bool, field: np.ndarray, shape: np.ndarray, strides: np.ndarray,
+                  origin: np.ndarray, inv_res: float, res: float, lo: np.ndarray, hi: np.ndarray, l: float,
+                  r: float, q: float, spacing: float, skip: bool, bricked: bool, btab: np.ndarray,
+                  bstr: np.ndarray, out: np.ndarray) -> None:
     """Per path of W (P, N, 3): F1, F2 (unweighted by b2, with k), turn sum, climb sum,
     violation V, min clearance, number of infeasible samples, shortfall Q below the required
     clearance ``q``. Written for numba. With ``sph`` W holds spherical vectors (rho, psi, phi),
@@ -337,7 +340,7 @@ def _leg_terms_py(W, sph, a, b, pd, has_pd, nd, has_nd, field, shape, strides, o
 
 
 @_jit
-def _combine(T, wv, out):
+def _combine(T: np.ndarray, wv: np.ndarray, out: np.ndarray) -> None:
     """Cost per row of terms T with weight vector (b1, b2 k, b3 a1, b3 a2, base, scale,
     clearance scale or 0 without a required clearance)."""
     for p in range(T.shape[0]):
@@ -349,10 +352,7 @@ def _combine(T, wv, out):
         out[p] = c
 
 
-if numba is not None:
-    _leg_terms_nb = numba.njit(cache=True, nogil=True)(_leg_terms_py)
-else:  # pragma: no cover
-    _leg_terms_nb = _leg_terms_py
+_leg_terms_nb = _jit(_leg_terms_py)
 
 
 # ---------------------------------------------------------------------------------------------
@@ -360,7 +360,9 @@ else:  # pragma: no cover
 
 
 @_jit
-def _nearest_clearance(X, field, shape, strides, bricked, btab, bstr, origin, inv_res, half):
+def _nearest_clearance(X: np.ndarray, field: np.ndarray, shape: np.ndarray, strides: np.ndarray, bricked: bool,
+                       btab: np.ndarray, bstr: np.ndarray, origin: np.ndarray, inv_res: float,
+                       half: float) -> np.ndarray:
     """``LegProblem.clearance`` in one compiled pass: the nearest voxel's centre distance minus
     half a voxel (never below 0), 0 outside the region or in a brick with no free voxel (the
     reference search reads it thousands of times a plan, a few points each)."""
@@ -408,8 +410,9 @@ class LegProblem:
     direction. Picklable (the service runs legs in worker processes).
     """
 
-    def __init__(self, a, b, n_waypoints: int, region: LegField, resolution: float, scoring: Scoring, *,
-                 prev_dir=None, next_dir=None, index: int = 0) -> None:
+    def __init__(self, a: npt.ArrayLike, b: npt.ArrayLike, n_waypoints: int, region: LegField, resolution: float,
+                 scoring: Scoring, *, prev_dir: npt.ArrayLike | None = None, next_dir: npt.ArrayLike | None = None,
+                 index: int = 0) -> None:
         """``region``: the leg region's clearance field (``CorridorMap.leg_field``) on the map's
         grid of ``resolution`` metres; ``scoring``: how paths are scored; ``prev_dir``,
         ``next_dir``: the neighbouring legs' directions (the smoothness at the fixed points);
@@ -479,11 +482,12 @@ class LegProblem:
             raise PlanError(f"leg {self.index}: a bricked (sparse map) leg, not a dense field")
         return self._field3
 
-    def brick_field(self) -> tuple[np.ndarray, np.ndarray, tuple]:
+    def brick_field(self) -> tuple[np.ndarray, np.ndarray, tuple[int, int, int]]:
         """(table, blocks, shape) of a bricked leg (a sparse map's), to build another problem on it."""
         if self._btab3 is None:
             raise PlanError(f"leg {self.index}: not a bricked (sparse map) leg")
-        return self._btab3, self._bdata, tuple(int(v) for v in self._shape)
+        nx, ny, nz = (int(v) for v in self._shape)
+        return self._btab3, self._bdata, (nx, ny, nz)
 
     @property
     def region(self) -> LegField:
@@ -533,13 +537,13 @@ class LegProblem:
         """The kernel's required clearance (the UAV radius when none is set: its term is then unweighted)."""
         return self.uav_radius if self.required_clearance is None else self.required_clearance
 
-    def __getstate__(self):
+    def __getstate__(self) -> dict[str, Any]:
         d = self.__dict__.copy()
         for k in ("_field", "_kern_flat", "_kern_sr"):
             d.pop(k, None)
         return d
 
-    def __setstate__(self, d):
+    def __setstate__(self, d: dict[str, Any]) -> None:
         self.__dict__.update(d)
         self._init_views()
 
@@ -605,7 +609,7 @@ class LegProblem:
         c = self.evaluate(X.reshape(X.shape[:-1] + (self.n_waypoints, 3)))
         return float(c) if X.ndim == 1 else c
 
-    def scipy_objective(self, x: np.ndarray):
+    def scipy_objective(self, x: np.ndarray) -> np.ndarray | float:
         """For ``scipy.optimize`` (``differential_evolution(vectorized=True)`` passes (D, S))."""
         x = np.asarray(x, dtype=np.float64)
         return self.evaluate_flat(x) if x.ndim == 1 else self.evaluate_flat(x.T)
@@ -614,7 +618,7 @@ class LegProblem:
     def scipy_bounds(self) -> list[tuple[float, float]]:
         return list(zip(self.xl.tolist(), self.xu.tolist(), strict=True))
 
-    def _evaluate(self, x, out, *args, **kwargs) -> None:
+    def _evaluate(self, x: np.ndarray, out: dict[str, Any], *args: Any, **kwargs: Any) -> None:
         """pymoo ``Problem._evaluate`` signature: x (P, D) -> out["F"] (P, 1)."""
         out["F"] = np.asarray(self.evaluate_flat(np.atleast_2d(x))).reshape(-1, 1)
 
@@ -669,12 +673,12 @@ class LegProblem:
         """(P, N, 3) spherical vectors uniform in ``sph_lo``/``sph_hi``."""
         return rng.uniform(self.sph_lo, self.sph_hi, size=(population, self.n_waypoints, 3))
 
-    def breakdown(self, w: np.ndarray) -> dict:
+    def breakdown(self, w: np.ndarray) -> dict[str, Any]:
         """Cost breakdown of one path (N, 3), from the dense numpy reference (no skipping)."""
         T = self.terms(np.asarray(w, dtype=np.float64)[None], backend="numpy")
         return _breakdown(T[0], self.cost_from_terms(T)[0], self.weights, self.required_clearance)
 
-    def polyline_breakdown(self, poly: np.ndarray) -> dict:
+    def polyline_breakdown(self, poly: np.ndarray) -> dict[str, Any]:
         """Cost breakdown of a polyline a -> ... -> b with any number of corners (a reference
         path, say) as this leg's cost scores it: the leg's own field, neighbours' directions,
         weights and clearances, dense sampling; no resampling to N waypoints."""
@@ -717,7 +721,7 @@ def safe_radius(field: np.ndarray, resolution: float, safety_distance: float) ->
     return sr
 
 
-def safe_radius_bricks(table: np.ndarray, blocks: np.ndarray, shape, resolution: float,
+def safe_radius_bricks(table: np.ndarray, blocks: np.ndarray, shape: np.ndarray | tuple[int, ...], resolution: float,
                        safety_distance: float) -> np.ndarray:
     """``safe_radius`` of a bricked field: (K, 8, 8, 8) float32, the same values per voxel."""
     res = float(resolution)
@@ -736,7 +740,8 @@ def safe_radius_bricks(table: np.ndarray, blocks: np.ndarray, shape, resolution:
     return sr
 
 
-def sparse_region_field(m: CorridorMap, lo, hi, safety_distance: float) -> tuple[tuple[np.ndarray, np.ndarray, tuple], np.ndarray]:
+def sparse_region_field(m: CorridorMap, lo: npt.ArrayLike, hi: npt.ArrayLike, safety_distance: float,
+                        ) -> tuple[tuple[np.ndarray, np.ndarray, tuple[int, int, int]], np.ndarray]:
     """A bricked map's leg field (``CorridorMap.leg_field``) as ((table, blocks, shape), origin)."""
     lf = m.leg_field(np.asarray(lo), np.asarray(hi), safety_distance)
     if lf.bricks is None:
@@ -744,7 +749,8 @@ def sparse_region_field(m: CorridorMap, lo, hi, safety_distance: float) -> tuple
     return lf.bricks, lf.origin
 
 
-def region_field(m: CorridorMap, lo=None, hi=None) -> tuple[np.ndarray, np.ndarray]:
+def region_field(m: CorridorMap, lo: npt.ArrayLike | None = None, hi: npt.ArrayLike | None = None,
+                 ) -> tuple[np.ndarray, np.ndarray]:
     """A dense map's leg field (``CorridorMap.leg_field``) of [lo, hi] (default the whole map) as
     (field (nx, ny, nz) float32, origin (3,))."""
     lo = m.bounds[0] if lo is None else np.asarray(lo)
@@ -755,7 +761,7 @@ def region_field(m: CorridorMap, lo=None, hi=None) -> tuple[np.ndarray, np.ndarr
     return lf.dense, lf.origin
 
 
-def _breakdown(t: np.ndarray, cost: float, w: CostWeights, required: float | None = None) -> dict:
+def _breakdown(t: np.ndarray, cost: float, w: CostWeights, required: float | None = None) -> dict[str, Any]:
     """``cost`` = b1 F1 + b2 F2 + b3 F3 (+ ``clearance_penalty`` with a required clearance, + the
     infeasibility penalty); ``clearance_shortfall``: metres x metres of path below the required
     clearance (0 without one)."""
@@ -781,7 +787,7 @@ def check_required_clearance(required: float | None, uav_radius: float) -> float
     return q
 
 
-def _unit(v) -> np.ndarray:
+def _unit(v: npt.ArrayLike) -> np.ndarray:
     v = np.asarray(v, dtype=np.float64).reshape(3)
     n = np.linalg.norm(v)
     return v / n if n > 0 else v
@@ -845,7 +851,7 @@ def leg_terms_numpy(leg: LegProblem, W: np.ndarray) -> np.ndarray:
 class RouteProblem:
     """Start -> inspection points (in order) -> end on a map: one ``LegProblem`` per leg."""
 
-    def __init__(self, map: CorridorMap, fixed_points, n_waypoints: int = 25, weights: CostWeights | None = None,
+    def __init__(self, map: CorridorMap, fixed_points: npt.ArrayLike, n_waypoints: int = 25, weights: CostWeights | None = None,
                  safety_distance: float = 0.5, uav_radius: float = 0.25, *, name: str | None = None,
                  scene: str | None = None, sample_spacing: float | None = None,
                  search_margin: float | str | None = "auto", skip: bool = True,
@@ -879,7 +885,7 @@ class RouteProblem:
                                   fp, names, r)
 
     @staticmethod
-    def check(map: CorridorMap, fixed_points, n_waypoints: int = 25, safety_distance: float = 0.5,
+    def check(map: CorridorMap, fixed_points: npt.ArrayLike, n_waypoints: int = 25, safety_distance: float = 0.5,
               uav_radius: float = 0.25, sample_spacing: float | None = None) -> tuple[np.ndarray, CorridorMap]:
         """Every check of a route that needs no leg region (``POST /plans`` runs it before it
         queues a plan; the job builds the legs): the arguments, and the fixed points against the
@@ -926,7 +932,7 @@ class RouteProblem:
             idx.append(idx[-1] + len(parts[-2]) + 1)
         return np.vstack(parts), idx
 
-    def breakdown(self, path: np.ndarray) -> dict:
+    def breakdown(self, path: np.ndarray) -> dict[str, Any]:
         """Cost breakdown of a whole joined path (M, 3) including its fixed points: the true
         turns at the fixed points, dense sampling. ``cost`` is F of the joined path."""
         path = np.asarray(path, dtype=np.float64)
@@ -941,7 +947,7 @@ class RouteProblem:
                            replace(self.scoring, skip=False))
         return whole.breakdown(path[1:-1]) if len(path) > 2 else whole.breakdown(np.zeros((0, 3)))
 
-    def _breakdown_by_leg(self, path: np.ndarray) -> dict:
+    def _breakdown_by_leg(self, path: np.ndarray) -> dict[str, Any]:
         """``breakdown`` on a sparse map (no whole-map field): the joined path is cut at its fixed
         points and each piece scored on its leg's region, with the previous piece's last segment
         as the incoming direction (so each turn at a fixed point is counted once, as on the
@@ -974,13 +980,13 @@ class RouteProblem:
             j += 1
         return out
 
-    def describe(self) -> dict:
+    def describe(self) -> dict[str, Any]:
         return {"name": self.name, "scene": self.scene, "fixed_points": self.fixed_points.tolist(),
                 "n_waypoints": self.n_waypoints, "safety_distance": self.safety_distance,
                 "uav_radius": self.uav_radius, "required_clearance": self.required_clearance, "weights": self.weights.as_dict(), "legs": self.n_legs}
 
     @classmethod
-    def from_scene(cls, scene, **kw) -> RouteProblem:
+    def from_scene(cls, scene: Scene, **kw: Any) -> RouteProblem:
         kw.setdefault("safety_distance", scene.safety_distance)
         kw.setdefault("uav_radius", scene.uav_radius)
         return cls(scene.map, scene.fixed_points, name=scene.name, scene=scene.name, **kw)
@@ -1017,7 +1023,7 @@ def leg_problems(map: CorridorMap, fp: np.ndarray, n_waypoints: int, scoring: Sc
     return legs
 
 
-def _ends_joined(lf, a: np.ndarray, b: np.ndarray, resolution: float, safety_distance: float) -> bool:
+def _ends_joined(lf: LegField, a: np.ndarray, b: np.ndarray, resolution: float, safety_distance: float) -> bool:
     """Whether a dense leg field's voxels of clearance >= the safety distance (or the lesser
     clearance of an end point) join ``a`` and ``b`` (face-connected, so a conservative answer);
     True for a bricked field (a sparse map's regions are checked by ``check_mission_points``)."""
