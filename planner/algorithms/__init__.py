@@ -9,8 +9,12 @@ from __future__ import annotations
 
 import importlib
 from dataclasses import dataclass
+from typing import TYPE_CHECKING, cast
 
 from planner.errors import PlanError
+
+if TYPE_CHECKING:  # the registry stays import-light: base is loaded with the first algorithm
+    from planner.algorithms.base import Run
 
 #: the smallest population an optimiser accepts: DE rand/1 needs 4 distinct vectors, and the
 #: PSOs and GA are held to the same floor so every algorithm runs on the same budgets
@@ -45,7 +49,7 @@ def _entry(name: str) -> tuple[str, AlgorithmEntry]:
     return key, ALGORITHMS[key]
 
 
-def get_algorithm(name: str):
+def get_algorithm(name: str) -> Run:
     """The ``run`` of algorithm ``name`` (case-insensitive); PlanError if unknown."""
     key, entry = _entry(name)
     module, attr = entry.target.split(":")
@@ -55,7 +59,7 @@ def get_algorithm(name: str):
         if exc.name == module:
             raise PlanError(f"algorithm {key!r} is not available in this build ({module} missing)") from exc
         raise
-    return getattr(mod, attr)
+    return cast("Run", getattr(mod, attr))  # the registry's targets are runs (the common signature)
 
 
 def min_population(name: str) -> int:

@@ -39,12 +39,14 @@ infeasible on the stair legs.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 
 from planner.algorithms.base import Algorithm, AlgorithmParams, Tracker, mirror
 from planner.algorithms.pso import seeded_paths
 from planner.errors import PlanError
+from planner.problem import LegProblem
 
 
 @dataclass(frozen=True)
@@ -74,7 +76,7 @@ DEFAULTS = ACOParams().as_dict()
 class ACOArchive:
     """The archive of the k best paths (the pheromone); ``step`` is one iteration of n ants."""
 
-    def __init__(self, problem, tracker: Tracker, n: int, rng: np.random.Generator, params: ACOParams,
+    def __init__(self, problem: LegProblem, tracker: Tracker, n: int, rng: np.random.Generator, params: ACOParams,
                  seeds: np.ndarray | None = None) -> None:
         self.tracker, self.n, self.rng, self.p = tracker, n, rng, params
         self.k = min(n, int(params.archive)) if params.archive is not None else n
@@ -100,7 +102,7 @@ class ACOArchive:
         keep = np.argsort(pool_cost, kind="stable")[:k]
         self.arch, self.arch_cost = pool[keep], pool_cost[keep]
 
-    def finish(self) -> dict:
+    def finish(self) -> dict[str, Any]:
         return {}
 
 
@@ -116,7 +118,8 @@ def guide_probabilities(cost_sorted: np.ndarray, alpha: float, beta: float, q: f
     log_eta = -np.log(np.maximum(cost_sorted, 1e-12))
     lp = alpha * log_tau + beta * log_eta
     p = np.exp(lp - lp.max())
-    return p / p.sum()
+    prob: np.ndarray = p / p.sum()
+    return prob
 
 
 def _spread(archive: np.ndarray, rows: np.ndarray, chunk: int = 64) -> np.ndarray:

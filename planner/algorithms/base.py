@@ -37,12 +37,13 @@ import math
 import time
 from collections.abc import Callable, Mapping
 from dataclasses import asdict, dataclass, field, fields
-from typing import Any, ClassVar, Generic, Protocol, TypeVar
+from typing import Any, ClassVar, Generic, Protocol, TypeVar, overload
 
 import numpy as np
 
 from planner.algorithms import min_population
 from planner.errors import PlanError
+from planner.problem import LegProblem
 
 Callback = Callable[[int, float], "bool | None"]
 
@@ -56,11 +57,11 @@ class AlgorithmResult:
     wall_s: float
     stopped: bool = False  # True if the callback stopped the run early
     algorithm: str = ""
-    extra: dict = field(default_factory=dict)
+    extra: dict[str, Any] = field(default_factory=dict)
     message: str = ""  # why the run ended: budget used, no improvement (``stall``), stopped by request
 
 
-def check_run_args(population, iterations, smallest_population: int) -> tuple[int, int]:
+def check_run_args(population: int, iterations: int, smallest_population: int) -> tuple[int, int]:
     """``population`` (at least ``smallest_population``) and ``iterations`` (at least 1) as ints."""
     for name, val, lo in (("population", population, smallest_population), ("iterations", iterations, 1)):
         if isinstance(val, bool) or not isinstance(val, (int, np.integer)) or val < lo:
@@ -101,7 +102,7 @@ class AlgorithmParams:
         return asdict(self)
 
 
-def _checked(algorithm: str, name: str, value: Any, kind: str, choices) -> Any:
+def _checked(algorithm: str, name: str, value: Any, kind: str, choices: tuple[str, ...] | None) -> Any:
     """``value`` as the parameter's type (``float``, ``int``, ``str``; ``| None`` allows None)."""
     if value is None and "None" in kind:
         return None
@@ -131,7 +132,7 @@ class SeedParams(AlgorithmParams):
 class Tracker:
     """Counts evaluations against the budget, keeps the best path, the curve and the clock."""
 
-    def __init__(self, problem, population: int, iterations: int, callback: Callback | None = None,
+    def __init__(self, problem: LegProblem, population: int, iterations: int, callback: Callback | None = None,
                  algorithm: str = "", seeds: np.ndarray | None = None, stall: int | None = None) -> None:
         """``seeds``: (K, N, 3) Cartesian seed paths (``planner.seeding``), scored first, outside
         the P x I budget (counted as ``seed_evaluations``, not in ``evaluations``), so the run's
@@ -155,7 +156,7 @@ class Tracker:
         self.curve: list[float] = []
         self.stopped = False
         self.t0 = time.perf_counter()
-        self.seed_cost = None
+        self.seed_cost: np.ndarray | None = None
         self.seed_evaluations = 0
         if n_seeds:
             self.seed_cost = self._score_seeds(np.asarray(seeds, dtype=np.float64))
@@ -213,7 +214,7 @@ class Tracker:
     def _budget_message(self) -> str:
         return f"evaluation budget used ({self.population} x {self.iterations})"
 
-    def result(self, **extra) -> AlgorithmResult:
+    def result(self, **extra: Any) -> AlgorithmResult:
         if self.seed_cost is not None:
             extra.setdefault("seed_costs", [float(c) for c in self.seed_cost])
             extra.setdefault("seed_evaluations", self.seed_evaluations)
@@ -240,11 +241,11 @@ class PlayerFactory(Protocol[Pc]):
     """Builds a player (usually the player class itself) from the leg, the run's tracker, the
     population size, the run's generator, the checked parameters and the seed paths."""
 
-    def __call__(self, problem: Any, tracker: Tracker, n: int, rng: np.random.Generator, params: Pc,
+    def __call__(self, problem: LegProblem, tracker: Tracker, n: int, rng: np.random.Generator, params: Pc,
                  seeds: np.ndarray | None, /) -> Player: ...
 
 
-def drive(name: str, player_factory: PlayerFactory[P], params_cls: type[P], problem, population: int, iterations: int,
+def drive(name: str, player_factory: PlayerFactory[P], params_cls: type[P], problem: LegProblem, population: int, iterations: int,
           rng: np.random.Generator, params: Mapping[str, Any] | AlgorithmParams | None = None,
           callback: Callback | None = None, seeds: np.ndarray | None = None,
           stall: int | None = None) -> AlgorithmResult:
@@ -270,7 +271,7 @@ class Algorithm(Generic[P]):
     player: PlayerFactory[P]
     params: type[P]
 
-    def __call__(self, problem, population: int, iterations: int, rng: np.random.Generator,
+    def __call__(self, problem: LegProblem, population: int, iterations: int, rng: np.random.Generator,
                  params: Mapping[str, Any] | AlgorithmParams | None = None, callback: Callback | None = None,
                  seeds: np.ndarray | None = None, stall: int | None = None) -> AlgorithmResult:
         """``seeds``: (K, N, 3) Cartesian seed paths, scored first outside the budget and put in
@@ -279,7 +280,16 @@ class Algorithm(Generic[P]):
                      callback, seeds, stall)
 
 
-def seeded_spherical(problem, seeds: np.ndarray | None, n: int, rng: np.random.Generator,
+class Run(Protocol):
+    """The common run signature (module docstring) of every registry entry: an ``Algorithm``, or
+    a plain function (``grid``)."""
+
+    def __call__(self, problem: LegProblem, population: int, iterations: int, rng: np.random.Generator,
+                 params: Mapping[str, Any] | AlgorithmParams | None = None, callback: Callback | None = None,
+                 seeds: np.ndarray | None = None, stall: int | None = None) -> AlgorithmResult: ...
+
+
+def seeded_spherical(problem: LegProblem, seeds: np.ndarray | None, n: int, rng: np.random.Generator,
                      frac: float = SeedParams.seed_frac, sigma: float = SeedParams.seed_sigma,
                      ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Initial spherical population of ``n`` members and its bounds (x, lo, hi).
@@ -308,16 +318,26 @@ def seeded_spherical(problem, seeds: np.ndarray | None, n: int, rng: np.random.G
     return x, lo, hi
 
 
-def mirror(x: np.ndarray, lo: np.ndarray, hi: np.ndarray, v: np.ndarray | None = None):
+@overload
+def mirror(x: np.ndarray, lo: np.ndarray, hi: np.ndarray, v: None = None) -> np.ndarray: ...
+
+
+@overload
+def mirror(x: np.ndarray, lo: np.ndarray, hi: np.ndarray, v: np.ndarray) -> tuple[np.ndarray, np.ndarray]: ...
+
+
+def mirror(x: np.ndarray, lo: np.ndarray, hi: np.ndarray,
+           v: np.ndarray | None = None) -> np.ndarray | tuple[np.ndarray, np.ndarray]:
     """Reflect positions that left [lo, hi] back inside (x -> 2 lo - x), flip the velocity of
     those components, and clip what is still out (a step longer than the box). Returns x (and v)."""
     below, above = x < lo, x > hi
     x = np.where(below, 2 * lo - x, np.where(above, 2 * hi - x, x))
-    x = np.clip(x, lo, hi)
+    inside: np.ndarray = np.clip(x, lo, hi)
     if v is None:
-        return x
-    return x, np.where(below | above, -v, v)
+        return inside
+    return inside, np.where(below | above, -v, v)
 
 
 def clamp_velocity(v: np.ndarray, vmax: np.ndarray) -> np.ndarray:
-    return np.clip(v, -vmax, vmax)
+    clamped: np.ndarray = np.clip(v, -vmax, vmax)
+    return clamped

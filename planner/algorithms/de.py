@@ -13,12 +13,14 @@ GSPSODE passes ``base`` (the bargained x1*) to replace X_r1 (Eq. 19).
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 
 from planner.algorithms.base import Algorithm, SeedParams, Tracker, seeded_spherical
 from planner.encoding import _jit
 from planner.errors import PlanError
+from planner.problem import LegProblem
 
 
 @dataclass(frozen=True)
@@ -48,7 +50,7 @@ def distinct_indices(n: int, k: int, rng: np.random.Generator) -> np.ndarray:
 
 
 @_jit
-def _distinct(u, out):
+def _distinct(u: np.ndarray, out: np.ndarray) -> None:
     n, k = out.shape
     excl = np.empty(k + 1, dtype=np.int64)
     for i in range(n):
@@ -69,7 +71,8 @@ def _distinct(u, out):
 
 
 @_jit
-def de_trial(x, r, base, use_base, F, ucross, CR, jrand, lo, hi, out):
+def de_trial(x: np.ndarray, r: np.ndarray, base: np.ndarray, use_base: bool, F: float, ucross: np.ndarray,
+             CR: np.float32, jrand: np.ndarray, lo: np.ndarray, hi: np.ndarray, out: np.ndarray) -> None:
     """Trial vectors (Eqs. 13-14, or 19 with ``use_base``), mirrored into the bounds. Component
     (j, k) of trial i comes from the mutant if ucross[i, 3j + k] <= CR or 3j + k == jrand[i]."""
     n, N, K = x.shape
@@ -97,7 +100,7 @@ def de_trial(x, r, base, use_base, F, ucross, CR, jrand, lo, hi, out):
 class DEPlayer:
     """One DE population; ``step`` is one generation (n evaluations). Used by DE and GSPSODE."""
 
-    def __init__(self, problem, tracker: Tracker, n: int, rng: np.random.Generator, params: DEParams,
+    def __init__(self, problem: LegProblem, tracker: Tracker, n: int, rng: np.random.Generator, params: DEParams,
                  seeds: np.ndarray | None = None) -> None:
         """``seeds``: (K, N, 3) Cartesian seed paths for the initial population."""
         self.problem, self.tracker, self.n, self.rng, self.p = problem, tracker, n, rng, params
@@ -141,7 +144,7 @@ class DEPlayer:
         self.last_best = (self.x[i].copy(), float(self.cost[i]))
         return self.last_best
 
-    def finish(self) -> dict:
+    def finish(self) -> dict[str, Any]:
         return {}
 
 

@@ -31,12 +31,14 @@ start, ~40 % worse; 0.01 good on scene 1 but never feasible on scene 2, whose le
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 
 from planner.algorithms.base import Algorithm, AlgorithmParams, Tracker, mirror
 from planner.algorithms.pso import box_bounds, seeded_paths
 from planner.errors import PlanError
+from planner.problem import LegProblem
 
 
 @dataclass(frozen=True)
@@ -63,7 +65,8 @@ DEFAULTS = GAParams().as_dict()
 def tournament_select(cost: np.ndarray, n: int, size: int, rng: np.random.Generator) -> np.ndarray:
     """Indices of ``n`` winners of ``size``-way tournaments (lowest cost wins)."""
     entrants = rng.integers(0, len(cost), size=(n, size))
-    return entrants[np.arange(n), np.argmin(cost[entrants], axis=1)]
+    winners: np.ndarray = entrants[np.arange(n), np.argmin(cost[entrants], axis=1)]
+    return winners
 
 
 def sbx(p1: np.ndarray, p2: np.ndarray, eta: float, rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray]:
@@ -81,7 +84,7 @@ def sbx(p1: np.ndarray, p2: np.ndarray, eta: float, rng: np.random.Generator) ->
 class GAPopulation:
     """The population; ``step`` is one generation (n offspring, n evaluations)."""
 
-    def __init__(self, problem, tracker: Tracker, n: int, rng: np.random.Generator, params: GAParams,
+    def __init__(self, problem: LegProblem, tracker: Tracker, n: int, rng: np.random.Generator, params: GAParams,
                  seeds: np.ndarray | None = None) -> None:
         self.tracker, self.n, self.rng, self.p = tracker, n, rng, params
         self.lo, self.hi = box_bounds(problem)
@@ -116,7 +119,7 @@ class GAPopulation:
         self.x, self.cost = pool[keep], pool_cost[keep]
         self.gen += 1
 
-    def finish(self) -> dict:
+    def finish(self) -> dict[str, Any]:
         return {}
 
 

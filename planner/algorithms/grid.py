@@ -8,13 +8,17 @@ reference path (no way at either clearance) gets the straight chord.
 """
 from __future__ import annotations
 
+from collections.abc import Mapping
+from typing import Any
+
 import numpy as np
 
-from planner.algorithms.base import AlgorithmResult, Tracker
+from planner.algorithms.base import AlgorithmParams, AlgorithmResult, Callback, Tracker
+from planner.problem import LegProblem
 
 
-def run(problem, population: int, iterations: int, rng: np.random.Generator,  # noqa: ARG001 (the algorithms' run signature)
-        params: dict | None = None, callback=None, seeds: np.ndarray | None = None,  # noqa: ARG001
+def run(problem: LegProblem, population: int, iterations: int, rng: np.random.Generator,  # noqa: ARG001 (the algorithms' run signature)
+        params: Mapping[str, Any] | AlgorithmParams | None = None, callback: Callback | None = None, seeds: np.ndarray | None = None,  # noqa: ARG001
         stall: int | None = None) -> AlgorithmResult:  # noqa: ARG001
     """The first seed (the reference path), or the chord without seeds."""
     w = problem.straight_line()[None] if seeds is None or not len(seeds) else np.asarray(seeds[:1], dtype=np.float64)

@@ -51,6 +51,7 @@ Interpretations of the paper's text (it leaves these open):
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 
@@ -58,6 +59,7 @@ from planner.algorithms import de as de_mod
 from planner.algorithms import spso as spso_mod
 from planner.algorithms.base import Algorithm, Tracker
 from planner.errors import PlanError
+from planner.problem import LegProblem
 
 
 @dataclass(frozen=True)
@@ -115,7 +117,7 @@ class Game:
     """The two players and their bargaining (steps I-VI of the module docstring); ``step`` is
     one iteration of both players (P evaluations), and a round's last step bargains."""
 
-    def __init__(self, problem, tracker: Tracker, n: int, rng: np.random.Generator, params: GSPSODEParams,
+    def __init__(self, problem: LegProblem, tracker: Tracker, n: int, rng: np.random.Generator, params: GSPSODEParams,
                  seeds: np.ndarray | None = None) -> None:
         """``seeds``: (K, N, 3) Cartesian seed paths for both players (None: the paper's random
         initialisation)."""
@@ -152,7 +154,7 @@ class Game:
         self.history.append((i, j, x1[1], x2[1]))
         self.M1, self.M2 = [], []
 
-    def finish(self) -> dict:
+    def finish(self) -> dict[str, Any]:
         """A round cut short by the budget, a stall or a stop request is bargained too, so
         ``bargains`` records every round played."""
         if self.M1:

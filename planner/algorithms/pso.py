@@ -25,12 +25,14 @@ default small budgets the Cartesian methods then often end infeasible.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 
 from planner.algorithms.base import Algorithm, AlgorithmParams, Tracker, clamp_velocity, mirror
 from planner.algorithms.spso import SPSOParams
 from planner.errors import PlanError
+from planner.problem import LegProblem
 
 
 @dataclass(frozen=True)
@@ -53,13 +55,13 @@ DEFAULTS = PSOParams().as_dict()
 INITS = ("spherical", "box")
 
 
-def box_bounds(problem) -> tuple[np.ndarray, np.ndarray]:
+def box_bounds(problem: LegProblem) -> tuple[np.ndarray, np.ndarray]:
     """(N, 3) lower and upper bounds of the waypoints: the leg's Cartesian search box."""
     N = problem.n_waypoints
     return np.tile(problem.box[0], (N, 1)), np.tile(problem.box[1], (N, 1))
 
 
-def initial_paths(problem, population: int, rng: np.random.Generator, init: str) -> np.ndarray:
+def initial_paths(problem: LegProblem, population: int, rng: np.random.Generator, init: str) -> np.ndarray:
     """(P, N, 3) initial waypoints of the Cartesian methods (see the module docstring)."""
     if init == "spherical":
         lo, hi = box_bounds(problem)
@@ -69,7 +71,7 @@ def initial_paths(problem, population: int, rng: np.random.Generator, init: str)
     raise PlanError(f"init must be one of {', '.join(INITS)}, got {init!r}")
 
 
-def seeded_paths(problem, n: int, rng: np.random.Generator, init: str, seeds: np.ndarray | None) -> np.ndarray:
+def seeded_paths(problem: LegProblem, n: int, rng: np.random.Generator, init: str, seeds: np.ndarray | None) -> np.ndarray:
     """(n, N, 3) initial waypoints of the Cartesian methods: ``initial_paths`` with the first
     members replaced by the (K, N, 3) Cartesian seed paths, if any."""
     x = initial_paths(problem, n, rng, init)
@@ -81,7 +83,7 @@ def seeded_paths(problem, n: int, rng: np.random.Generator, init: str, seeds: np
 class PSOSwarm:
     """The swarm; ``step`` is one iteration (n evaluations)."""
 
-    def __init__(self, problem, tracker: Tracker, n: int, rng: np.random.Generator, params: PSOParams,
+    def __init__(self, problem: LegProblem, tracker: Tracker, n: int, rng: np.random.Generator, params: PSOParams,
                  seeds: np.ndarray | None = None) -> None:
         self.tracker, self.rng, self.p = tracker, rng, params
         self.lo, self.hi = box_bounds(problem)
@@ -106,7 +108,7 @@ class PSOSwarm:
         self.pbest[better] = self.x[better]
         self.pbest_cost[better] = cost[better]
 
-    def finish(self) -> dict:
+    def finish(self) -> dict[str, Any]:
         return {}
 
 

@@ -16,11 +16,13 @@ geometrically: w_k = w * w_damp^k with w_damp = 0.98 (set ``w_damp=1`` for the l
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 
 from planner.algorithms.base import Algorithm, SeedParams, Tracker, seeded_spherical
 from planner.encoding import _jit
+from planner.problem import LegProblem
 
 
 @dataclass(frozen=True)
@@ -39,7 +41,8 @@ DEFAULTS = SPSOParams().as_dict()
 
 
 @_jit
-def spso_move(x, v, pbest, lead, r1, r2, w, eta1, eta2, vmax, lo, hi):
+def spso_move(x: np.ndarray, v: np.ndarray, pbest: np.ndarray, lead: np.ndarray, r1: np.ndarray, r2: np.ndarray,
+              w: float, eta1: float, eta2: float, vmax: np.ndarray, lo: np.ndarray, hi: np.ndarray) -> None:
     """In place: Eq. 10 velocity update, clamp to +-vmax, move, mirror at the bounds (the same
     rule as ``base.mirror``: reflect, reverse that velocity component, clip). One pass instead
     of a dozen numpy temporaries: the swarm update is a large share of a run's time."""
@@ -75,7 +78,7 @@ def spso_move(x, v, pbest, lead, r1, r2, w, eta1, eta2, vmax, lo, hi):
 class SPSOPlayer:
     """One swarm; ``step`` is one iteration (n evaluations). Used by SPSO and GSPSODE."""
 
-    def __init__(self, problem, tracker: Tracker, n: int, rng: np.random.Generator, params: SPSOParams,
+    def __init__(self, problem: LegProblem, tracker: Tracker, n: int, rng: np.random.Generator, params: SPSOParams,
                  seeds: np.ndarray | None = None) -> None:
         """``seeds``: (K, N, 3) Cartesian seed paths for the initial swarm (``base.seeded_spherical``)."""
         self.problem, self.tracker, self.n, self.rng, self.p = problem, tracker, n, rng, params
@@ -109,7 +112,7 @@ class SPSOPlayer:
         self.last_best = (self.x[i].copy(), float(cost[i]))
         return self.last_best
 
-    def finish(self) -> dict:
+    def finish(self) -> dict[str, Any]:
         return {}
 
 
