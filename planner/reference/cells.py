@@ -22,6 +22,8 @@ from planner.encoding import _jit
 
 #: (point (3,), radius metres) pairs within which a cell needs only the relaxed threshold
 Relax = list[tuple[np.ndarray, float]]
+#: (lo, hi) fine voxel index corners of a crop of a grid
+Box = tuple[np.ndarray, np.ndarray]
 
 
 class FreeCells:
@@ -39,7 +41,8 @@ class FreeCells:
 
     def centres(self, cells: np.ndarray) -> np.ndarray:
         """Metres of the centres of coarse cells (K, 3)."""
-        return self.origin + (cells + 0.5) * self.h
+        centres: np.ndarray = self.origin + (cells + 0.5) * self.h
+        return centres
 
     def node(self, cells: np.ndarray) -> np.ndarray:
         """Node index of each coarse cell (K, 3); -1 where the cell is not free (or off the grid)."""
@@ -97,7 +100,7 @@ class BrickCells(FreeCells):
 
 
 def dense_free_cells(centre_distance: np.ndarray, origin: np.ndarray, resolution: float, thr: float, f: int,
-                     seed_points: np.ndarray, box: tuple | None = None, relax: Relax | None = None,
+                     seed_points: np.ndarray, box: Box | None = None, relax: Relax | None = None,
                      relaxed_thr: float | None = None) -> DenseCells:
     """Free cells of a dense centre-distance grid (first voxel's corner at ``origin``) at
     clearance ``thr`` in the components that contain the cells within two cells of
@@ -123,7 +126,7 @@ def dense_free_cells(centre_distance: np.ndarray, origin: np.ndarray, resolution
     return DenseCells(f, h, origin, node_of)
 
 
-def block_min_clearance(centre_distance: np.ndarray, resolution: float, f: int, box: tuple | None = None) -> np.ndarray:
+def block_min_clearance(centre_distance: np.ndarray, resolution: float, f: int, box: Box | None = None) -> np.ndarray:
     """Minimum fine-voxel clearance inside each f x f x f block (padding counts as 0 = unsafe);
     ``box``: (lo, hi) fine index corners of the crop to use (default: the whole grid). One
     compiled pass over the grid (``_block_min``): numpy's reshape-and-reduce over the strided
@@ -133,7 +136,8 @@ def block_min_clearance(centre_distance: np.ndarray, resolution: float, f: int, 
     if f == 1:
         if box is not None:
             cd = cd[tuple(slice(int(a), int(b)) for a, b in zip(*box, strict=True))]
-        return cd.astype(np.float32) - half
+        fine: np.ndarray = cd.astype(np.float32) - half
+        return fine
     # the crop as numpy slicing would take it (clipped to the grid)
     span = [(0, s, 1) if box is None else slice(int(box[0][i]), int(box[1][i])).indices(s)
             for i, s in enumerate(cd.shape)]
@@ -147,11 +151,12 @@ def block_min_clearance(centre_distance: np.ndarray, resolution: float, f: int, 
         np.minimum(out[:, -1], half, out=out[:, -1])
     if n[2] % f:
         np.minimum(out[:, :, -1], half, out=out[:, :, -1])
-    return out - half
+    coarse: np.ndarray = out - half
+    return coarse
 
 
 @_jit
-def _block_min(cd, lo0, lo1, lo2, n0, n1, n2, f):
+def _block_min(cd: np.ndarray, lo0: int, lo1: int, lo2: int, n0: int, n1: int, n2: int, f: int) -> np.ndarray:
     """Minimum of ``cd`` (float32) over each f^3 block of the crop [lo, lo + n) (partial blocks at the far ends)."""
     out = np.full((-(-n0 // f), -(-n1 // f), -(-n2 // f)), np.inf, dtype=np.float32)
     for i in range(n0):
@@ -166,11 +171,12 @@ def _block_min(cd, lo0, lo1, lo2, n0, n1, n2, f):
     return out
 
 
-def _cells_within(origin: np.ndarray, h: float, shape: tuple, p: np.ndarray, rad: float) -> np.ndarray:
+def _cells_within(origin: np.ndarray, h: float, shape: tuple[int, ...], p: np.ndarray, rad: float) -> np.ndarray:
     """Mask of the coarse cells (size ``h``, grid ``shape`` from ``origin``) whose centre lies
     within ``rad`` metres of ``p``."""
     axes = [origin[i] + (np.arange(shape[i]) + 0.5) * h - p[i] for i in range(3)]
-    return (axes[0][:, None, None] ** 2 + axes[1][None, :, None] ** 2 + axes[2][None, None, :] ** 2) < rad * rad
+    within: np.ndarray = (axes[0][:, None, None] ** 2 + axes[1][None, :, None] ** 2 + axes[2][None, None, :] ** 2) < rad * rad
+    return within
 
 
 def brick_free_cells(table: np.ndarray, blocks: np.ndarray, origin: np.ndarray, resolution: float, thr: float,

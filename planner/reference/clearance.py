@@ -16,6 +16,7 @@ import numpy as np
 
 from mapping.interface import ClearanceMethod
 from planner.encoding import _jit
+from planner.problem import LegProblem
 
 
 class ClearanceSource(Protocol):
@@ -30,11 +31,21 @@ class ClearanceSource(Protocol):
     def clearance(self, points: np.ndarray, method: ClearanceMethod = "nearest") -> np.ndarray: ...
 
 
+class DenseSpace(ClearanceSource, Protocol):
+    """What the dense search reads besides the clearance: the grid's shape and its centre
+    distances (a dense map, or a dense leg's ``DenseLegSpace``)."""
+
+    @property
+    def shape(self) -> tuple[int, ...]: ...
+
+    def distance_grid(self) -> np.ndarray | None: ...
+
+
 class LegClearance:
     """A leg's region as a ``ClearanceSource``: clearance is the leg's own field (its region's
     border is an obstacle), exactly what the leg's cost sees."""
 
-    def __init__(self, leg) -> None:
+    def __init__(self, leg: LegProblem) -> None:
         self.leg = leg
         self.resolution = float(leg.resolution)
         self.origin = leg.origin
@@ -48,7 +59,7 @@ class DenseLegSpace(LegClearance):
     """A dense leg's region as the dense search reads a map: its centre-distance grid (the
     leg's own field, border folded in), shape, origin and clearance."""
 
-    def __init__(self, leg) -> None:
+    def __init__(self, leg: LegProblem) -> None:
         super().__init__(leg)
         self._field = leg.dense_field()
         self.shape = tuple(int(v) for v in self._field.shape)
@@ -75,7 +86,7 @@ def segment_min_clearance(m: ClearanceSource, a: np.ndarray, b: np.ndarray) -> n
 
 
 @_jit
-def _crossing_points(a, b, o, res):
+def _crossing_points(a: np.ndarray, b: np.ndarray, o: np.ndarray, res: float) -> tuple[np.ndarray, np.ndarray]:
     """The points ``segment_min_clearance`` reads, segment by segment: the midpoints of the
     pieces between consecutive voxel-boundary crossings (and the ends, t = 0 and 1), then both
     end points exactly; and the index of each segment's first point (for ``reduceat``)."""

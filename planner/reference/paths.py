@@ -21,12 +21,14 @@ at ``r``.
 from __future__ import annotations
 
 import numpy as np
+import numpy.typing as npt
 
+from mapping.interface import CorridorMap
 from mapping.sparse_map import BRICK
 from planner.errors import PlanError
 from planner.problem import CostWeights, LegProblem, RouteProblem, Scoring, leg_problems
-from planner.reference.cells import brick_free_cells, dense_free_cells
-from planner.reference.clearance import ClearanceSource, DenseLegSpace, LegClearance, segment_min_clearance
+from planner.reference.cells import Box, Relax, brick_free_cells, dense_free_cells
+from planner.reference.clearance import ClearanceSource, DenseLegSpace, DenseSpace, LegClearance, segment_min_clearance
 from planner.reference.result import LegReference, no_path
 from planner.reference.search import NO_ATTACH, Ends, shortest_polylines
 from planner.reference.shortcut import any_angle
@@ -61,12 +63,12 @@ def problem_reference_paths(problem: RouteProblem, clearance: float) -> list[Leg
                         auto_coarsen(problem.map.shape), None)
 
 
-def route_reference_lengths(map, fixed_points, safety_distance: float, uav_radius: float = 0.25) -> list[float | None]:
+def route_reference_lengths(map: CorridorMap, fixed_points: npt.ArrayLike, safety_distance: float, uav_radius: float = 0.25) -> list[float | None]:
     """Reference length of each leg in metres (None: no path found)."""
     return [r.length for r in route_reference_paths(map, fixed_points, safety_distance, uav_radius)]
 
 
-def route_reference_paths(map, fixed_points, safety_distance: float, uav_radius: float = 0.25, *,
+def route_reference_paths(map: CorridorMap, fixed_points: npt.ArrayLike, safety_distance: float, uav_radius: float = 0.25, *,
                           coarsen: int | None = None) -> list[LegReference]:
     """Reference shortest path of every leg (see the package docstring for what it is).
 
@@ -94,7 +96,7 @@ def route_reference_paths(map, fixed_points, safety_distance: float, uav_radius:
     return _dense_route(map, legs, fixed, float(safety_distance), float(uav_radius), f, coarsen)
 
 
-def _dense_route(m, legs: list[LegProblem], fixed: np.ndarray, l: float, r: float, f: int,
+def _dense_route(m: CorridorMap, legs: list[LegProblem], fixed: np.ndarray, l: float, r: float, f: int,
                  coarsen: int | None) -> list[LegReference]:
     """The dense map's searches, in order of cost (see the module docstring)."""
     n_legs = len(legs)
@@ -166,8 +168,8 @@ def _on_the_legs_field(space: DenseLegSpace, fixed: np.ndarray, k: int, ref: Leg
     return again
 
 
-def _dense_legs(m, fixed: np.ndarray, legs: list[int], thr: float, f: int,
-                box: tuple | None = None, relaxed_thr: float | None = None) -> dict[int, LegReference]:
+def _dense_legs(m: DenseSpace, fixed: np.ndarray, legs: list[int], thr: float, f: int,
+                box: Box | None = None, relaxed_thr: float | None = None) -> dict[int, LegReference]:
     """One search for legs ``legs`` at clearance ``thr`` on the map's grid coarsened by ``f``
     (cropped to ``box``). ``relaxed_thr``: an end point closer than ``thr`` to an obstacle may be
     left and reached at ``relaxed_thr`` within ``NEAR_END_SAFETY_FACTOR`` x ``thr`` of itself
@@ -176,7 +178,10 @@ def _dense_legs(m, fixed: np.ndarray, legs: list[int], thr: float, f: int,
     tight = ([] if relaxed_thr is None else
              [p for p in pts if float(m.clearance(p[None])[0]) < thr])
     relax = [(p, NEAR_END_SAFETY_FACTOR * thr) for p in tight]
-    cells = dense_free_cells(m.distance_grid(), m.origin, m.resolution, thr, f, pts, box, relax, relaxed_thr)
+    grid = m.distance_grid()
+    if grid is None:
+        raise PlanError("the dense reference search needs a whole grid of centre distances")
+    cells = dense_free_cells(grid, m.origin, m.resolution, thr, f, pts, box, relax, relaxed_thr)
 
     def need(p: np.ndarray) -> float:
         return relaxed_thr if relaxed_thr is not None and any(np.array_equal(p, t) for t in tight) else thr
@@ -231,7 +236,7 @@ def _chord_or_region(space: DenseLegSpace, fixed: np.ndarray, k: int, thr: float
     return ref if ref.length is not None else None
 
 
-def _crop_box(m, pts: np.ndarray, margin: float) -> tuple[np.ndarray, np.ndarray]:
+def _crop_box(m: DenseSpace, pts: np.ndarray, margin: float) -> Box:
     """Fine index corners (lo, hi) of the box around ``pts`` grown by ``margin`` metres."""
     lo = np.floor((pts.min(axis=0) - margin - m.origin) / m.resolution).astype(np.int64)
     hi = np.ceil((pts.max(axis=0) + margin - m.origin) / m.resolution).astype(np.int64)
@@ -270,7 +275,7 @@ def leg_reference(leg: LegProblem, safety_distance: float, uav_radius: float, co
     return no_path(int(coarsen), "; ".join(notes))
 
 
-def _bricked_leg(view: LegClearance, leg: LegProblem, thr: float, f: int, *, relax: list | None = None,
+def _bricked_leg(view: LegClearance, leg: LegProblem, thr: float, f: int, *, relax: Relax | None = None,
                  relaxed_thr: float | None = None) -> LegReference:
     """One search of a bricked leg at ``thr``. ``relax``: (point, radius) pairs within which
     cells and attachments need only ``relaxed_thr`` (an end point that is itself closer than ``thr``)."""

@@ -2,6 +2,7 @@
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 
@@ -18,7 +19,7 @@ class LegReference:
     note: str = ""  # why the fallback was used / why there is no path
     min_clearance: float | None = None  # along the final path, every voxel it crosses, on the leg's own field
 
-    def as_dict(self) -> dict:
+    def as_dict(self) -> dict[str, Any]:
         return {"length": self.length, "clearance_used": self.clearance_used, "grid_length": self.grid_length,
                 "coarsen": self.coarsen, "note": self.note, "min_clearance": self.min_clearance,
                 "path": np.asarray(self.path).tolist()}

@@ -10,7 +10,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-from scipy.sparse import coo_matrix
+from scipy.sparse import coo_matrix, csr_matrix
 from scipy.sparse.csgraph import dijkstra
 
 from planner.reference.cells import FreeCells
@@ -59,7 +59,7 @@ def shortest_polylines(cells: FreeCells, clear: ClearanceSource, ends: list[Ends
     return out
 
 
-def graph(cells: FreeCells):
+def graph(cells: FreeCells) -> csr_matrix:
     """CSR adjacency of the free cells: 26-neighbours, weight the centres' distance."""
     rows, cols, wts = [], [], []
     for off in _OFFSETS:
