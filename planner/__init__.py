@@ -3,6 +3,8 @@ baselines (SPSO, DE, PSO, GA, ACO), a grid lower bound, and the path file.
 
 ``plan_route`` and ``PlanResult`` are imported lazily (they pull in the algorithm registry).
 """
+from typing import Any
+
 from planner.algorithms import ALGORITHMS, get_algorithm
 from planner.errors import PlanError
 from planner.problem import CostWeights, LegProblem, RouteProblem
@@ -11,7 +13,7 @@ __all__ = ["PlanError", "CostWeights", "LegProblem", "RouteProblem", "ALGORITHMS
            "plan_route", "PlanResult"]
 
 
-def __getattr__(name):
+def __getattr__(name: str) -> Any:  # PEP 562: the lazy attributes' types differ by name
     if name == "plan_route":
         from planner.route import plan_route  # lazy package attribute (PEP 562): `import planner` stays light
 

@@ -17,9 +17,10 @@ from __future__ import annotations
 
 import json
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -30,7 +31,7 @@ from planner.algorithms import ALGORITHMS
 from planner.errors import PlanError
 from planner.reference import ReferenceCache, segment_min_clearance
 
-PRESETS: dict[str, dict] = {
+PRESETS: dict[str, dict[str, int]] = {
     # finishes in a few minutes on a 2-core machine (all 6 algorithms x 3 scenes x 10 runs)
     "default": {"population": 100, "iterations": 100, "waypoints": 25, "runs": 10},
     # the paper's Section 4.1 setting
@@ -52,12 +53,13 @@ class BenchConfig:
     preset: str = "default"
     init: str = "random"  # the paper's protocol: random initial populations (Table 3)
 
-    def as_dict(self) -> dict:
+    def as_dict(self) -> dict[str, Any]:
         return dict(self.__dict__)
 
 
-def make_config(preset: str = "default", scenes=None, algorithms=None, runs=None, population=None,
-                iterations=None, waypoints=None, seed: int = 0, init: str = "random") -> BenchConfig:
+def make_config(preset: str = "default", scenes: Sequence[str] | None = None, algorithms: Sequence[str] | None = None,
+                runs: int | None = None, population: int | None = None, iterations: int | None = None,
+                waypoints: int | None = None, seed: int = 0, init: str = "random") -> BenchConfig:
     """A preset with overrides; PlanError for unknown presets, scenes or algorithms."""
 
     if preset not in PRESETS:
@@ -90,7 +92,7 @@ def make_config(preset: str = "default", scenes=None, algorithms=None, runs=None
 
 
 def run_benchmark(cfg: BenchConfig, out_dir: str | Path | None = None,
-                  log: Callable[[str], None] | None = None) -> dict:
+                  log: Callable[[str], None] | None = None) -> dict[str, Any]:
     """Run the protocol; returns {"config", "scenes": {name: scene info}, "records": [...],
     "summary": {...}}. With ``out_dir`` it writes results.json after every run (so a long run
     that is interrupted keeps what it did), and at the end table.md and convergence-<scene>.png."""
@@ -98,8 +100,8 @@ def run_benchmark(cfg: BenchConfig, out_dir: str | Path | None = None,
     out = Path(out_dir) if out_dir is not None else None
     if out is not None:
         out.mkdir(parents=True, exist_ok=True)
-    records: list[dict] = []
-    scenes_info: dict[str, dict] = {}
+    records: list[dict[str, Any]] = []
+    scenes_info: dict[str, dict[str, Any]] = {}
     t_all = time.perf_counter()
     for scene_name in cfg.scenes:
         sc = load_scene(scene_name)
@@ -154,21 +156,21 @@ def run_benchmark(cfg: BenchConfig, out_dir: str | Path | None = None,
     return result
 
 
-def _write_json(path: Path, obj) -> None:
+def _write_json(path: Path, obj: object) -> None:
     tmp = path.with_suffix(".tmp")
     tmp.write_text(json.dumps(obj, indent=1))
     tmp.replace(path)
 
 
-def summarise(records: list[dict], algorithms: list[str] | None = None) -> dict:
+def summarise(records: list[dict[str, Any]], algorithms: list[str] | None = None) -> dict[str, Any]:
     """{scene: {algorithm: stats}} with best, mean, std (sample, ddof=1), runtime, feasible
     count, min clearance (both measures), mean length, evaluations/s; plus per scene which
     algorithm has the lowest mean cost."""
-    out: dict[str, dict] = {}
+    out: dict[str, dict[str, Any]] = {}
     scenes = list(dict.fromkeys(r["scene"] for r in records))
     algs = algorithms or list(dict.fromkeys(r["algorithm"] for r in records))
     for s in scenes:
-        per: dict[str, dict] = {}
+        per: dict[str, dict[str, Any]] = {}
         for a in algs:
             rs = [r for r in records if r["scene"] == s and r["algorithm"] == a]
             if not rs:
@@ -192,7 +194,7 @@ def summarise(records: list[dict], algorithms: list[str] | None = None) -> dict:
     return out
 
 
-def markdown_table(result: dict) -> str:
+def markdown_table(result: dict[str, Any]) -> str:
     """One Markdown table per scene (Table 3's best / mean / std / runtime, plus feasibility,
     clearance, length against the reference and throughput)."""
     cfg = result["config"]
@@ -241,7 +243,7 @@ def markdown_table(result: dict) -> str:
     return "\n".join(lines)
 
 
-def save_convergence_plot(records: list[dict], scene: str, path: str | Path,
+def save_convergence_plot(records: list[dict[str, Any]], scene: str, path: str | Path,
                           algorithms: list[str] | None = None) -> Path:
     """Mean best-cost curve of each algorithm on one scene (log cost axis: infeasible costs
     are orders of magnitude above feasible ones)."""

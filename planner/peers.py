@@ -30,11 +30,15 @@ imports them.
 from __future__ import annotations
 
 import time
+from collections.abc import Callable, Sequence
+from typing import Any
 
 import numpy as np
 from scipy.optimize import differential_evolution
 
+from mapping.interface import CorridorMap
 from planner.errors import PlanError
+from planner.problem import LegProblem, RouteProblem
 from planner.reference import ReferenceCache, route_reference_paths
 from planner.route import plan_route
 from planner.seeding import resample_polyline
@@ -43,15 +47,15 @@ from planner.thirdparty import TubeEncoding
 METHODS = ("plan", "grid", "bitstar", "cma", "cma-plan", "de")
 
 
-def _cma_leg(enc, cpu: float, seed: int, sigma: float = 0.3) -> np.ndarray:
+def _cma_leg(enc: TubeEncoding, cpu: float, seed: int, sigma: float = 0.3) -> np.ndarray:
     import cma  # optional extra (peers)
 
     es = cma.CMAEvolutionStrategy(np.zeros(enc.dim), sigma, {"bounds": [-1, 1], "verbose": -9, "seed": seed + 1})
     t0 = time.process_time()
-    best_x, best_f = np.zeros(enc.dim), enc.objective(np.zeros(enc.dim))
+    best_x, best_f = np.zeros(enc.dim), float(enc.objective(np.zeros(enc.dim)))
     while time.process_time() - t0 < cpu and not es.stop():
         X = np.asarray(es.ask())
-        f = enc.objective(X)
+        f = np.asarray(enc.objective(X))  # (P,) costs of the (P, D) population
         es.tell(list(X), f.tolist())
         i = int(np.argmin(f))
         if f[i] < best_f:
@@ -59,7 +63,7 @@ def _cma_leg(enc, cpu: float, seed: int, sigma: float = 0.3) -> np.ndarray:
     return enc.decode(best_x)
 
 
-def _de_leg(enc, cpu: float, seed: int) -> np.ndarray:
+def _de_leg(enc: TubeEncoding, cpu: float, seed: int) -> np.ndarray:
 
     t0 = time.process_time()
     res = differential_evolution(enc.scipy_objective, enc.scipy_bounds, vectorized=True, updating="deferred",
@@ -68,14 +72,14 @@ def _de_leg(enc, cpu: float, seed: int) -> np.ndarray:
     return enc.decode(res.x)
 
 
-def end_ball(leg) -> float:
+def end_ball(leg: LegProblem) -> float:
     """Radius around an end point closer than l to an obstacle within which BIT* accepts states
     that keep only the UAV radius: far enough to climb from the end's clearance to l (the
     clearance grows at most 1 m per metre) plus two voxels."""
     return 2.0 * (leg.safety_distance - leg.uav_radius) + 2.0 * leg.resolution
 
 
-def bitstar_validity(m, leg):
+def bitstar_validity(m: CorridorMap, leg: LegProblem) -> Callable[[np.ndarray], bool]:
     """The BIT* state validity of ``_bitstar_leg``: clearance >= l, or >= r near an end point that
     has less than l (``end_ball``)."""
     l, r = leg.safety_distance, leg.uav_radius
@@ -91,7 +95,7 @@ def bitstar_validity(m, leg):
     return valid
 
 
-def _bitstar_leg(m, leg, cpu: float, seed: int) -> np.ndarray:
+def _bitstar_leg(m: CorridorMap, leg: LegProblem, cpu: float, seed: int) -> np.ndarray:
     """BIT* from a to b in the leg's region (validity: ``bitstar_validity``), one ``solve`` under
     a CPU-time termination condition (module docstring). The chord when it finds nothing in time
     (scored like any path: usually infeasible)."""
@@ -112,7 +116,7 @@ def _bitstar_leg(m, leg, cpu: float, seed: int) -> np.ndarray:
     si = ob.SpaceInformation(space)
     check = bitstar_validity(m, leg)
 
-    def valid(s) -> bool:
+    def valid(s: Any) -> bool:  # an OMPL state (OMPL is untyped), indexed by coordinate
         return check(np.array([s[0], s[1], s[2]]))
 
     si.setStateValidityChecker(valid)
@@ -146,7 +150,7 @@ def _bitstar_leg(m, leg, cpu: float, seed: int) -> np.ndarray:
 _bitstar_leg.unsolved = 0  # type: ignore[attr-defined]  # legs without an exact solution in time
 
 
-def _warm_up(problem, methods, references: ReferenceCache) -> None:
+def _warm_up(problem: RouteProblem, methods: Sequence[str], references: ReferenceCache) -> None:
     """Imports, the numba kernels, every leg's kernel grid and the reference paths before any
     clock starts: what is left is each method's own work (the reference paths, which ``plan``,
     ``grid``, ``cma`` and ``de`` share, are timed by ``reference_seconds``)."""
@@ -164,7 +168,8 @@ def _warm_up(problem, methods, references: ReferenceCache) -> None:
 PLAN_SIGMA = 0.1
 
 
-def plan_tubes(problem, population: int = 100, iterations: int = 100, references: ReferenceCache | None = None) -> list:
+def plan_tubes(problem: RouteProblem, population: int = 100, iterations: int = 100,
+               references: ReferenceCache | None = None) -> list[TubeEncoding]:
     """Per leg, the tube encoding around the product's default plan (seed 0) of ``problem``."""
 
     res = plan_route(problem, "gspsode", population, iterations, seed=0, lower_bound=False, stall="auto",
@@ -173,16 +178,16 @@ def plan_tubes(problem, population: int = 100, iterations: int = 100, references
     return [TubeEncoding(leg, res.path[fi[k] + 1:fi[k + 1]]) for k, leg in enumerate(problem.legs)]
 
 
-def reference_seconds(problem) -> float:
+def reference_seconds(problem: RouteProblem) -> float:
     """CPU seconds of the grid reference paths of ``problem`` computed afresh."""
     c0 = time.process_time()
     route_reference_paths(problem.map, problem.fixed_points, problem.safety_distance, problem.uav_radius)
     return time.process_time() - c0
 
 
-def run_peers(problem, methods=METHODS, runs: int = 5, cpu_per_leg: float = 0.5, seed: int = 0,
-              population: int = 100, iterations: int = 100, log=None,
-              references: ReferenceCache | None = None) -> list[dict]:
+def run_peers(problem: RouteProblem, methods: Sequence[str] = METHODS, runs: int = 5, cpu_per_leg: float = 0.5,
+              seed: int = 0, population: int = 100, iterations: int = 100, log: Callable[[str], object] | None = None,
+              references: ReferenceCache | None = None) -> list[dict[str, Any]]:
     """Every method on ``problem`` (a ``RouteProblem``), ``runs`` times (seeds seed..), one
     record per run: cost (F of the joined path), feasible, length, min clearance, CPU seconds.
     ``references``: the problem's reference paths (computed once, before the timed runs: the
@@ -234,7 +239,7 @@ def run_peers(problem, methods=METHODS, runs: int = 5, cpu_per_leg: float = 0.5,
     return records
 
 
-def peers_table(records: list[dict], reference_length: float | None) -> str:
+def peers_table(records: list[dict[str, Any]], reference_length: float | None) -> str:
     """Markdown table of one scene: mean and best cost, feasible runs, length / reference, CPU."""
     lines = ["| method | mean cost | best | feasible | min clearance (m) | length (m) / reference | CPU per plan (s) |",
              "|---|---:|---:|---:|---:|---:|---:|"]

@@ -25,6 +25,7 @@ from __future__ import annotations
 
 import functools
 import math
+from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
@@ -40,7 +41,8 @@ _EMPTY_STR = np.zeros(2, dtype=np.int64)
 
 
 @_jit
-def _voxel(field, shape, strides, bricked, btab, bstr, ix, iy, iz):
+def _voxel(field: np.ndarray, shape: np.ndarray, strides: np.ndarray, bricked: bool, btab: np.ndarray,
+           bstr: np.ndarray, ix: int, iy: int, iz: int) -> float:
     """Centre distance of voxel (ix, iy, iz) of a leg's field (dense or bricked), 0 outside."""
     if ix < 0 or iy < 0 or iz < 0 or ix >= shape[0] or iy >= shape[1] or iz >= shape[2]:
         return 0.0
@@ -48,12 +50,16 @@ def _voxel(field, shape, strides, bricked, btab, bstr, ix, iy, iz):
         slot = btab[jit_brick_slot(ix, iy, iz, bstr)]
         if slot < 0:
             return 0.0
-        return field[jit_brick_cell(slot, ix, iy, iz)]
-    return field[ix * strides[0] + iy * strides[1] + iz]
+        brick_value: float = field[jit_brick_cell(slot, ix, iy, iz)]
+        return brick_value
+    dense_value: float = field[ix * strides[0] + iy * strides[1] + iz]
+    return dense_value
 
 
 @_jit
-def _trilinear(field, shape, strides, bricked, btab, bstr, origin, res, X, val, grad):
+def _trilinear(field: np.ndarray, shape: np.ndarray, strides: np.ndarray, bricked: bool, btab: np.ndarray,
+               bstr: np.ndarray, origin: np.ndarray, res: float, X: np.ndarray, val: np.ndarray,
+               grad: np.ndarray) -> None:
     """Trilinear centre distance at points X (S, 3) and its gradient (metres per metre)."""
     for s in range(X.shape[0]):
         gx = (X[s, 0] - origin[0]) / res - 0.5
@@ -90,8 +96,10 @@ def _trilinear(field, shape, strides, bricked, btab, bstr, origin, res, X, val, 
 
 
 @_jit
-def _clearance_terms(P, S, L, Ls, t, field, shape, strides, bricked, btab, bstr, origin, res,
-                     l, r, q, k2, kr, kq, gP, gS):
+def _clearance_terms(P: np.ndarray, S: np.ndarray, L: np.ndarray, Ls: np.ndarray, t: np.ndarray, field: np.ndarray,
+                     shape: np.ndarray, strides: np.ndarray, bricked: bool, btab: np.ndarray, bstr: np.ndarray,
+                     origin: np.ndarray, res: float, l: float, r: float, q: float, k2: float, kr: float,
+                     kq: float, gP: np.ndarray, gS: np.ndarray) -> float:
     """F2 + the required-clearance and violation penalties, integrated over the samples at
     fractions ``t`` of every segment S_j = P_j+1 - P_j (weight L_j / M each), on the trilinear
     clearance; adds d/dP (through the sample positions) to ``gP`` and d/dS (positions and
@@ -125,10 +133,10 @@ def _clearance_terms(P, S, L, Ls, t, field, shape, strides, bricked, btab, bstr,
                 for b in range(2):
                     wy = fy if b else 1.0 - fy
                     sy = 1.0 if b else -1.0
-                    for c in range(2):
-                        wz = fz if c else 1.0 - fz
-                        sz = 1.0 if c else -1.0
-                        vx, vy, vz = ix + a, iy + b, iz + c
+                    for e in range(2):
+                        wz = fz if e else 1.0 - fz
+                        sz = 1.0 if e else -1.0
+                        vx, vy, vz = ix + a, iy + b, iz + e
                         f = 0.0
                         if vx >= 0 and vy >= 0 and vz >= 0 and vx < shape[0] and vy < shape[1] and vz < shape[2]:
                             if bricked:
@@ -237,8 +245,10 @@ class SmoothLeg:
 
 
 @_jit
-def _value_grad(x, a, b, prev_dir, next_dir, b1, ta, ca, t, field, shape, strides, bricked, btab, bstr,
-                origin, res, l, r, q, k2, kr, kq, g):
+def _value_grad(x: np.ndarray, a: np.ndarray, b: np.ndarray, prev_dir: np.ndarray, next_dir: np.ndarray, b1: float,
+                ta: float, ca: float, t: np.ndarray, field: np.ndarray, shape: np.ndarray, strides: np.ndarray,
+                bricked: bool, btab: np.ndarray, bstr: np.ndarray, origin: np.ndarray, res: float, l: float,
+                r: float, q: float, k2: float, kr: float, kq: float, g: np.ndarray) -> float:
     """``SmoothLeg.value_grad``: b1 F1 + the clearance terms (``_clearance_terms``) + the angle
     terms (``_angle_terms``, with the neighbouring legs' directions ``prev_dir`` / ``next_dir``
     when they have rows) of the path a -> x -> b; writes the gradient to ``g`` (3N,)."""
@@ -252,7 +262,7 @@ def _value_grad(x, a, b, prev_dir, next_dir, b1, ta, ca, t, field, shape, stride
     Ls = np.maximum(L, 1e-12)
     gS = np.zeros_like(S)  # dF/dsegment
     gP = np.zeros_like(P)  # dF/dpoint (direct terms)
-    F = b1 * L.sum()
+    F: float = b1 * L.sum()
     for j in range(S.shape[0]):
         for d in range(3):
             gS[j, d] += b1 * S[j, d] / Ls[j]
@@ -273,7 +283,7 @@ def _value_grad(x, a, b, prev_dir, next_dir, b1, ta, ca, t, field, shape, stride
 
 
 @_jit
-def _angle_terms(D, ta, ca, g):
+def _angle_terms(D: np.ndarray, ta: float, ca: float, g: np.ndarray) -> float:
     """b3 (a1 sum of horizontal turns + a2 sum of climb-angle changes) of direction vectors D
     (K, 3), smoothed, in one compiled pass over the joints (adds the gradient (K, 3) to ``g``)."""
     K = D.shape[0]
@@ -313,7 +323,7 @@ def _angle_terms(D, ta, ca, g):
     return total
 
 
-def lbfgs(fun, x0: np.ndarray, lo: np.ndarray, hi: np.ndarray, max_iterations: int = 150,
+def lbfgs(fun: Callable[[np.ndarray], tuple[float, np.ndarray]], x0: np.ndarray, lo: np.ndarray, hi: np.ndarray, max_iterations: int = 150,
           tol: float = 1e-7) -> tuple[np.ndarray, float]:
     """Minimise ``fun`` (x -> (value, gradient)) from ``x0`` within the box [lo, hi] with
     ``scipy.optimize.minimize(method="L-BFGS-B")``.
@@ -330,7 +340,7 @@ def lbfgs(fun, x0: np.ndarray, lo: np.ndarray, hi: np.ndarray, max_iterations: i
 
 
 @functools.cache
-def _blas_controller():
+def _blas_controller() -> ThreadpoolController:
     """One ``threadpoolctl.ThreadpoolController`` per process (it scans the loaded libraries once)."""
 
     return ThreadpoolController()

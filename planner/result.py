@@ -23,6 +23,7 @@ import json
 import math
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -40,7 +41,7 @@ class PlanResult:
     fixed_index: list[int]  # index in path of each fixed point
     fixed_points: np.ndarray  # (K + 2, 3)
     cost: float  # F of the joined path
-    breakdown: dict
+    breakdown: dict[str, Any]
     curve: list[float]
     evaluations: int
     wall_s: float  # wall time of the optimisation (legs), without the lower bound
@@ -51,13 +52,13 @@ class PlanResult:
     safety_distance: float = 0.5
     uav_radius: float = 0.25
     lower_bound: float | None = None
-    leg_lower_bounds: list | None = None
+    leg_lower_bounds: list[float | None] | None = None  # per leg; None for a leg without a reference path
     #: per leg, the grid reference path whose length is its lower bound (``LegReference.as_dict``),
     #: None when the lower bound was not computed
-    reference: list[dict] | None = None
-    legs: list[dict] = field(default_factory=list)  # per leg: cost, evaluations, wall_s, feasible
+    reference: list[dict[str, Any]] | None = None
+    legs: list[dict[str, Any]] = field(default_factory=list)  # per leg: cost, evaluations, wall_s, feasible
     stopped: bool = False
-    settings: dict = field(default_factory=dict)  # population, iterations, n_waypoints, weights, init
+    settings: dict[str, Any] = field(default_factory=dict)  # population, iterations, n_waypoints, weights, init
     cost_legs: float | None = None  # sum of the legs' objectives (what the optimisers minimised)
     required_clearance: float | None = None  # clearance kept wherever the corridor has room (a plan for flight)
     low_clearance: list[Place] = field(default_factory=list)  # stretches below required_clearance
@@ -73,14 +74,14 @@ class PlanResult:
     def length(self) -> float:
         return float(self.breakdown.get("length", float("nan")))
 
-    def summary(self) -> dict:
+    def summary(self) -> dict[str, Any]:
         """The ``corridor plan --json`` summary."""
         return {"cost": self.cost, "cost_legs": self.cost_legs, "breakdown": self.breakdown, "feasible": self.feasible,
                 "length": self.length, "lower_bound": self.lower_bound,
                 "min_clearance": self.breakdown.get("min_clearance"), "evaluations": self.evaluations,
                 "wall_s": self.wall_s}
 
-    def to_json(self) -> dict:
+    def to_json(self) -> dict[str, Any]:
         return {"format": FORMAT, "map": self.map, "scene": self.scene, "frame": "ENU",
                 "algorithm": self.algorithm, "seed": self.seed,
                 "fixed_points": np.asarray(self.fixed_points, float).tolist(),
@@ -99,7 +100,7 @@ class PlanResult:
                 **({"map_file": self.map_file} if self.map_file else {})}
 
     @classmethod
-    def from_json(cls, d: dict) -> PlanResult:
+    def from_json(cls, d: dict[str, Any]) -> PlanResult:
         """Read a ``path.json`` document as a plan result: ``read_path_points``' rules, and the
         result's own fields (format, fixed points, cost, breakdown) required; PlanError saying
         which field is wrong."""
@@ -187,7 +188,7 @@ def _fixed_index(v: object, n: int, name: str) -> list[int]:
     return list(v)
 
 
-def _optional_float(v, name: str) -> float | None:
+def _optional_float(v: object, name: str) -> float | None:
     if v is None:
         return None
     if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v):
@@ -195,7 +196,7 @@ def _optional_float(v, name: str) -> float | None:
     return float(v)
 
 
-def _places(v) -> list[Place]:
+def _places(v: object) -> list[Place]:
     if not isinstance(v, list):
         raise PlanError("path document: low_clearance must be a list of places")
     try:
@@ -205,7 +206,7 @@ def _places(v) -> list[Place]:
                         f"required_m, narrow ({exc})") from exc
 
 
-def _points(v, name: str) -> np.ndarray:
+def _points(v: object, name: str) -> np.ndarray:
     try:
         a = np.asarray(v, dtype=np.float64)
     except (TypeError, ValueError) as exc:

@@ -30,16 +30,17 @@ quantity the optimisers minimise and ``curve`` follows).
 from __future__ import annotations
 
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Iterable
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 
 from planner.algorithms import get_algorithm, min_population
-from planner.algorithms.base import AlgorithmResult, check_run_args
+from planner.algorithms.base import AlgorithmResult, Callback, check_run_args
 from planner.errors import PlanError
 from planner.problem import LegProblem, RouteProblem
-from planner.reference import ReferenceCache
+from planner.reference import LegReference, ReferenceCache
 from planner.refine import refine_leg
 from planner.result import PlanResult
 from planner.safety import low_clearance_places
@@ -55,11 +56,15 @@ class LegTask:
     population: int
     iterations: int
     seed: np.random.SeedSequence
-    params: dict | None = None
+    params: dict[str, Any] | None = None
     seeds: np.ndarray | None = None  # (K, N, 3) Cartesian seed paths (init="seeded")
     stall: int | None = None  # end the leg after this many iterations without improvement
     refine: bool = False  # polish the algorithm's best path on the smooth cost (planner.refine)
 
+
+#: runs ``solve_leg`` over the legs' tasks somewhere else (``Executor.map``, the service's pool),
+#: yielding the results in leg order
+LegMap = Callable[[Callable[[LegTask], AlgorithmResult], list[LegTask]], Iterable[AlgorithmResult]]
 
 INITS = ("seeded", "random")
 #: ``stall="auto"`` (``corridor plan``'s default) ends a seeded leg after this many iterations
@@ -68,7 +73,7 @@ INITS = ("seeded", "random")
 SEEDED_STALL = 20
 
 
-def solve_leg(task: LegTask, callback=None) -> AlgorithmResult:
+def solve_leg(task: LegTask, callback: Callback | None = None) -> AlgorithmResult:
     """Run ``task.algorithm`` on one leg with the leg's own generator."""
     run = get_algorithm(task.algorithm)
     rng = np.random.Generator(np.random.PCG64(task.seed))
@@ -108,12 +113,12 @@ class RoutePlan:
 
     tasks: list[LegTask]
     seed_paths: list[np.ndarray | None]
-    references: list | None  # the lower bound's reference paths (LegReference; None: not asked)
+    references: list[LegReference] | None  # the lower bound's reference paths (LegReference; None: not asked)
     algorithm: str
     population: int
     iterations: int
     seed: int
-    params: dict | None
+    params: dict[str, Any] | None
     init: str
     stall: int | None
     refine: bool
@@ -122,7 +127,8 @@ class RoutePlan:
 
 def plan_route(problem: RouteProblem, algorithm: str = "gspsode", population: int = 100,
                iterations: int = 100, seed: int = 0, progress: Callable[[float, float], None] | None = None,
-               should_stop: Callable[[], bool] | None = None, leg_map=None, params: dict | None = None,
+               should_stop: Callable[[], bool] | None = None, leg_map: LegMap | None = None,
+               params: dict[str, Any] | None = None,
                lower_bound: bool = True, init: str = "seeded", stall: int | None | str = None,
                refine: bool | str = "auto", references: ReferenceCache | None = None) -> PlanResult:
     """Plan the route: one optimisation per leg, joined. ``lower_bound=False`` skips reporting
@@ -148,7 +154,7 @@ def plan_route(problem: RouteProblem, algorithm: str = "gspsode", population: in
 
 
 def prepare_route(problem: RouteProblem, algorithm: str = "gspsode", population: int = 100, iterations: int = 100,
-                  seed: int = 0, *, params: dict | None = None, lower_bound: bool = True, init: str = "seeded",
+                  seed: int = 0, *, params: dict[str, Any] | None = None, lower_bound: bool = True, init: str = "seeded",
                   stall: int | None | str = None, refine: bool | str = "auto",
                   references: ReferenceCache | None = None) -> RoutePlan:
     """The arguments checked, the seeds searched (``route_seeds``) and the legs' tasks made; with
@@ -242,7 +248,7 @@ def _run_serially(tasks: list[LegTask], iterations: int, progress: Callable[[flo
         if should_stop is not None and should_stop():
             return results, True
 
-        def cb(it, best, k=k, base=done_cost):
+        def cb(it: int, best: float, k: int = k, base: float = done_cost) -> bool:
             if progress is not None:
                 progress((k + it / iterations) / n, base + best)
             return bool(should_stop()) if should_stop is not None else False
@@ -254,7 +260,7 @@ def _run_serially(tasks: list[LegTask], iterations: int, progress: Callable[[flo
     return results, False
 
 
-def collect_legs(results, n: int, progress: Callable[[float, float], None] | None = None,
+def collect_legs(results: Iterable[AlgorithmResult], n: int, progress: Callable[[float, float], None] | None = None,
                  should_stop: Callable[[], bool] | None = None) -> tuple[list[AlgorithmResult | None], bool]:
     """The legs' results as they arrive from a ``leg_map`` (in leg order; workers cannot call
     back: progress and the stop check run as each leg's result arrives); (results, stopped),
@@ -271,7 +277,7 @@ def collect_legs(results, n: int, progress: Callable[[float, float], None] | Non
     return out, False
 
 
-def _leg_info(leg: LegProblem, w: np.ndarray, r: AlgorithmResult | None) -> dict:
+def _leg_info(leg: LegProblem, w: np.ndarray, r: AlgorithmResult | None) -> dict[str, Any]:
     """A leg's entry of ``PlanResult.legs``: its cost and how its run went (``ran=False`` and the
     chord's cost for a leg that did not run)."""
     if r is None:
@@ -283,7 +289,8 @@ def _leg_info(leg: LegProblem, w: np.ndarray, r: AlgorithmResult | None) -> dict
 
 
 def _keep_seeds_that_lower_the_joined_cost(problem: RouteProblem, leg_w: list[np.ndarray],
-                                           seeds: list[np.ndarray | None], results) -> tuple[list[np.ndarray], list[int]]:
+                                           seeds: list[np.ndarray | None],
+                                           results: list[AlgorithmResult | None]) -> tuple[list[np.ndarray], list[int]]:
     """Per leg (in order), try each seed in place of the leg's result and keep it when the
     joined path's F drops. Each leg already beats its seeds on its own objective; this settles
     the turns at the fixed points, which the legs see only against the neighbouring chords."""

@@ -34,8 +34,11 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
+
+from mapping.interface import CorridorMap
 
 #: half a voxel diagonal, in voxels: how much a nearest-voxel clearance may overstate the exact one
 NEAREST_BOUND_FACTOR = 0.5 * math.sqrt(3.0)
@@ -55,12 +58,12 @@ class Place:
     required_m: float
     narrow: bool  #: True: the corridor has no room for required_m there; False: the plan could have kept it
 
-    def as_dict(self) -> dict:
+    def as_dict(self) -> dict[str, Any]:
         return {"segment": self.segment, "start": list(self.start), "end": list(self.end),
                 "clearance_m": self.clearance_m, "required_m": self.required_m, "narrow": self.narrow}
 
     @classmethod
-    def from_dict(cls, d: dict) -> Place:
+    def from_dict(cls, d: dict[str, Any]) -> Place:
         return cls(segment=int(d["segment"]), start=_triple(d["start"]), end=_triple(d["end"]),
                    clearance_m=float(d["clearance_m"]), required_m=float(d["required_m"]), narrow=bool(d["narrow"]))
 
@@ -74,36 +77,36 @@ class Samples:
     clearance: np.ndarray  # (S,) metres
 
 
-def _triple(v) -> tuple[float, float, float]:
+def _triple(v: Any) -> tuple[float, float, float]:  # any iterable of three numbers
     a = [float(x) for x in v]
     return (a[0], a[1], a[2])
 
 
-def sample_spacing(m) -> float:
+def sample_spacing(m: CorridorMap) -> float:
     """The cost's sample spacing on map ``m``: half a voxel."""
-    return 0.5 * float(m.grid.resolution)
+    return 0.5 * float(m.resolution)
 
 
-def nearest_bound(m) -> float:
+def nearest_bound(m: CorridorMap) -> float:
     """Metres by which the product's clearance may overstate the exact distance to an obstacle on ``m``."""
-    return NEAREST_BOUND_FACTOR * float(m.grid.resolution)
+    return NEAREST_BOUND_FACTOR * float(m.resolution)
 
 
-def clearance(m, points: np.ndarray) -> np.ndarray:
+def clearance(m: CorridorMap, points: np.ndarray) -> np.ndarray:
     """The product's clearance (module docstring) at points (..., 3): nearest voxel, minus half a
     voxel, capped by the distance to the map's border, 0 outside."""
     pts = np.asarray(points, dtype=np.float64)
     flat = pts.reshape(-1, 3)
-    g = m.grid
-    res = float(g.resolution)
+    res = float(m.resolution)
     c = np.asarray(m.clearance(flat, method="nearest"), dtype=np.float64).reshape(-1)
-    k = np.floor((flat - np.asarray(g.origin)) * (1.0 / res))
-    n = np.asarray(g.shape, dtype=np.float64)
+    k = np.floor((flat - np.asarray(m.origin)) * (1.0 / res))
+    n = np.asarray(m.shape, dtype=np.float64)
     border = (np.minimum(k, n - 1 - k).min(axis=1) + 0.5) * res  # centre -> border, as region_field
-    return np.maximum(np.minimum(c, border), 0.0).reshape(pts.shape[:-1])
+    kept: np.ndarray = np.maximum(np.minimum(c, border), 0.0).reshape(pts.shape[:-1])
+    return kept
 
 
-def clearance_along(m, waypoints: np.ndarray, spacing: float | None = None) -> Samples:
+def clearance_along(m: CorridorMap, waypoints: np.ndarray, spacing: float | None = None) -> Samples:
     """The path's samples (the cost's sampling, see the module docstring) and their clearance."""
     w = np.asarray(waypoints, dtype=np.float64).reshape(-1, 3)
     h = sample_spacing(m) if spacing is None else float(spacing)
@@ -120,12 +123,12 @@ def clearance_along(m, waypoints: np.ndarray, spacing: float | None = None) -> S
     return Samples(points=P, segment=np.concatenate(seg).astype(np.int64), clearance=clearance(m, P))
 
 
-def min_clearance(m, waypoints: np.ndarray) -> float:
+def min_clearance(m: CorridorMap, waypoints: np.ndarray) -> float:
     """The path's lowest clearance (the plan's ``min_clearance``, its end point included)."""
     return float(clearance_along(m, waypoints).clearance.min())
 
 
-def low_clearance_places(m, waypoints: np.ndarray, required_m: float,
+def low_clearance_places(m: CorridorMap, waypoints: np.ndarray, required_m: float,
                          fixed_points: np.ndarray | None = None) -> list[Place]:
     """Every stretch of the path ``waypoints`` (M, 3) whose clearance is below ``required_m``, one
     ``Place`` per run of consecutive low samples within a segment, in path order.
@@ -153,7 +156,7 @@ def low_clearance_places(m, waypoints: np.ndarray, required_m: float,
     return places
 
 
-def _forced_near_fixed_points(m, points: np.ndarray, req: float, fixed_points: np.ndarray | None) -> np.ndarray:
+def _forced_near_fixed_points(m: CorridorMap, points: np.ndarray, req: float, fixed_points: np.ndarray | None) -> np.ndarray:
     """(S,) bool: samples that no path through the fixed points could keep ``req`` at (see
     ``low_clearance_places``)."""
     out = np.zeros(len(points), dtype=bool)
@@ -161,19 +164,19 @@ def _forced_near_fixed_points(m, points: np.ndarray, req: float, fixed_points: n
         return out
     fp = np.asarray(fixed_points, dtype=np.float64).reshape(-1, 3)
     cf = clearance(m, fp)
-    res = float(m.grid.resolution)
+    res = float(m.resolution)
     for p, c in zip(fp[cf < req], cf[cf < req], strict=True):
         out |= np.linalg.norm(points - p, axis=1) <= (req - c) + res
     return out
 
 
-def _cross_section_room(m, points: np.ndarray, direction: np.ndarray) -> np.ndarray:
+def _cross_section_room(m: CorridorMap, points: np.ndarray, direction: np.ndarray) -> np.ndarray:
     """Per point (K, 3): the largest clearance seen along rays in the plane perpendicular to
     ``direction`` (up to ``NARROW_SEARCH_M``, each ray stopping at the first occupied voxel)."""
     u = _perpendicular_basis(direction)
     ang = np.arange(_RAYS) * (2 * math.pi / _RAYS)
     dirs = np.cos(ang)[:, None] * u[0] + np.sin(ang)[:, None] * u[1]  # (R, 3)
-    step = 0.25 * float(m.grid.resolution)
+    step = 0.25 * float(m.resolution)
     t = np.arange(0.0, NARROW_SEARCH_M + step, step)  # (T,)
     out = np.empty(len(points))
     for k, p in enumerate(points):

@@ -16,6 +16,8 @@ from __future__ import annotations
 
 import numpy as np
 
+from planner.problem import LegProblem
+
 
 def resample_polyline(poly: np.ndarray, n: int) -> np.ndarray:
     """(M, 3) polyline from a to b -> (n, 3) interior waypoints on it (see the module docstring)."""
@@ -45,7 +47,7 @@ def resample_polyline(poly: np.ndarray, n: int) -> np.ndarray:
     return np.vstack(out)
 
 
-def leg_seeds(leg, reference=None, chord_clearance: float | None = None) -> np.ndarray:
+def leg_seeds(leg: LegProblem, reference: np.ndarray | None = None, chord_clearance: float | None = None) -> np.ndarray:
     """(K, N, 3) Cartesian seed paths of ``leg`` (a ``LegProblem``): the reference polyline
     resampled (when there is one), then the straight chord when it keeps the UAV radius
     (``chord_clearance`` >= ``leg.uav_radius``, or measured on the leg's field when None) and

@@ -21,16 +21,19 @@ works; ``encoding="box"`` gives the plain Cartesian box instead.
 """
 from __future__ import annotations
 
+from typing import Any
+
 import numpy as np
 
 from planner.errors import PlanError
+from planner.problem import LegProblem
 from planner.seeding import resample_polyline
 
 
 class TubeEncoding:
     """Flat decision vectors in [-1, 1]^(3N) around a guide path of ``leg`` (module docstring)."""
 
-    def __init__(self, leg, guide: np.ndarray | None = None, min_halfwidth: float | None = None) -> None:
+    def __init__(self, leg: LegProblem, guide: np.ndarray | None = None, min_halfwidth: float | None = None) -> None:
         self.leg = leg
         g = leg.straight_line() if guide is None else np.asarray(guide, dtype=np.float64)
         if g.shape != (leg.n_waypoints, 3):
@@ -46,7 +49,7 @@ class TubeEncoding:
         self.xu = np.ones(self.dim)
 
     @classmethod
-    def around_reference(cls, leg, reference_path: np.ndarray | None) -> TubeEncoding:
+    def around_reference(cls, leg: LegProblem, reference_path: np.ndarray | None) -> TubeEncoding:
         """The tube around a reference polyline (``planner.reference``) resampled to N."""
 
         guide = None if reference_path is None or len(reference_path) < 2 else resample_polyline(reference_path, leg.n_waypoints)
@@ -57,16 +60,16 @@ class TubeEncoding:
         X = np.asarray(X, dtype=np.float64)
         if X.shape[-1] != self.dim or X.ndim > 2:
             raise PlanError(f"decision vectors must have shape (P, {self.dim}) or ({self.dim},), got {X.shape}")
-        W = self.guide + X.reshape(X.shape[:-1] + (self.leg.n_waypoints, 3)) * self.halfwidth
+        W: np.ndarray = self.guide + X.reshape(X.shape[:-1] + (self.leg.n_waypoints, 3)) * self.halfwidth
         return W
 
-    def objective(self, X: np.ndarray):
+    def objective(self, X: np.ndarray) -> np.ndarray | float:
         """(P, 3N) -> (P,) costs F; (3N,) -> float."""
         X = np.asarray(X, dtype=np.float64)
         c = self.leg.evaluate(self.decode(np.atleast_2d(X)))
         return float(c[0]) if X.ndim == 1 else c
 
-    def scipy_objective(self, x: np.ndarray):
+    def scipy_objective(self, x: np.ndarray) -> np.ndarray | float:
         """For ``scipy.optimize.differential_evolution(..., vectorized=True)``: (D, S) -> (S,)."""
         x = np.asarray(x, dtype=np.float64)
         return self.objective(x) if x.ndim == 1 else self.objective(x.T)
@@ -76,7 +79,8 @@ class TubeEncoding:
         return [(-1.0, 1.0)] * self.dim
 
 
-def pymoo_problem(leg, encoding: str | TubeEncoding = "tube", reference_path: np.ndarray | None = None):
+def pymoo_problem(leg: LegProblem, encoding: str | TubeEncoding = "tube",
+                  reference_path: np.ndarray | None = None) -> Any:  # a pymoo Problem (pymoo is untyped)
     """The leg as a ``pymoo.core.problem.Problem`` (one objective, box bounds, vectorised).
 
     ``encoding``: ``"tube"`` (default; around ``reference_path`` or the chord), ``"box"`` (the
@@ -93,7 +97,7 @@ def pymoo_problem(leg, encoding: str | TubeEncoding = "tube", reference_path: np
     else:
         raise PlanError(f"encoding must be 'tube', 'box' or a TubeEncoding, got {encoding!r}")
 
-    class LegPymooProblem(Problem):
+    class LegPymooProblem(Problem):  # type: ignore[misc]  # pymoo ships no type information: Problem is Any
         """One leg of a route: minimise F of N waypoints (``planner.problem``)."""
 
         def __init__(self) -> None:
@@ -106,7 +110,7 @@ def pymoo_problem(leg, encoding: str | TubeEncoding = "tube", reference_path: np
             x = np.asarray(x, dtype=np.float64)
             return enc.decode(x) if enc is not None else x.reshape(x.shape[:-1] + (leg.n_waypoints, 3))
 
-        def _evaluate(self, x, out, *args, **kwargs) -> None:
+        def _evaluate(self, x: np.ndarray, out: dict[str, Any], *args: Any, **kwargs: Any) -> None:
             out["F"] = leg.evaluate(self.decode(np.atleast_2d(x))).reshape(-1, 1)
 
     return LegPymooProblem()
