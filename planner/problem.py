@@ -66,7 +66,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import asdict, dataclass, replace
-from typing import TYPE_CHECKING, Any
+from typing import TYPE_CHECKING, Any, NamedTuple
 
 import numpy as np
 import numpy.typing as npt
@@ -89,6 +89,19 @@ jit_brick_slot = _jit(brick_slot_index)
 jit_brick_cell = _jit(brick_cell_index)
 _EMPTY_TABLE = np.zeros(0, dtype=np.int32)
 _EMPTY_STR = np.zeros(2, dtype=np.int64)
+
+
+class FieldArrays(NamedTuple):
+    """A leg's clearance field as the compiled kernels take it, in their argument order (here and
+    in planner.refine): a dense grid or a sparse map's bricks, flat, with the strides to index it."""
+
+    field: np.ndarray     # float32 centre distances, flat (the dense cells, or the bricks' cells)
+    shape: np.ndarray     # (3,) int64 cells of the region
+    strides: np.ndarray   # (3,) int64 of the dense cell index
+    bricked: bool
+    btab: np.ndarray      # int32 brick table, flat (empty when dense)
+    bstr: np.ndarray      # (2,) int64 strides of the brick table
+    origin: np.ndarray    # (3,) float64 corner of cell (0, 0, 0)
 
 # columns of the per-path terms array
 T_F1, T_F2, T_TURN, T_CLIMB, T_VIOL, T_MINC, T_NBAD, T_REQ = range(8)
@@ -508,6 +521,10 @@ class LegProblem:
     def _init_views(self) -> None:
         # centre distance per voxel, flat (a view); bricked: the blocks, flat
         self._field = self._bdata.ravel() if self._field3 is None else self._field3.ravel()
+        bt = self._btab3
+        self.field_arrays = FieldArrays(self._field, self._shape, self._strides, bt is not None,
+                                        _EMPTY_TABLE if bt is None else bt.ravel(),
+                                        _EMPTY_STR if bt is None else self._bstr, self._origin)
         self._kern_flat: np.ndarray | None = None  # (centre distance, safe radius) interleaved, built on first use
         self._kern_sr = False
 
@@ -539,7 +556,7 @@ class LegProblem:
 
     def __getstate__(self) -> dict[str, Any]:
         d = self.__dict__.copy()
-        for k in ("_field", "_kern_flat", "_kern_sr"):
+        for k in ("_field", "field_arrays", "_kern_flat", "_kern_sr"):  # views, made again on load
             d.pop(k, None)
         return d
 
@@ -650,10 +667,7 @@ class LegProblem:
         region field (border included), 0 outside the region."""
         pts = np.asarray(points, dtype=np.float64)
         flat = np.ascontiguousarray(pts.reshape(-1, 3))
-        bt = self._btab3
-        c = _nearest_clearance(flat, self._field, self._shape, self._strides, bt is not None,
-                               _EMPTY_TABLE if bt is None else bt.ravel(), _EMPTY_STR if bt is None else self._bstr,
-                               self._origin, 1.0 / self.resolution, 0.5 * self.resolution)
+        c = _nearest_clearance(flat, *self.field_arrays, 1.0 / self.resolution, 0.5 * self.resolution)
         return c.reshape(pts.shape[:-1])
 
     def straight_line(self) -> np.ndarray:

@@ -36,8 +36,6 @@ from planner.encoding import _jit
 from planner.problem import LegProblem, jit_brick_cell, jit_brick_slot
 
 _EPS = 1e-4
-_EMPTY_TABLE = np.zeros(0, dtype=np.int32)
-_EMPTY_STR = np.zeros(2, dtype=np.int64)
 
 
 @_jit
@@ -221,10 +219,7 @@ class SmoothLeg:
         X = np.ascontiguousarray(X, dtype=np.float64)
         val = np.empty(len(X))
         grad = np.empty((len(X), 3))
-        bt = leg._btab3
-        _trilinear(leg._field, leg._shape, leg._strides, bt is not None,
-                   _EMPTY_TABLE if bt is None else bt.ravel(), _EMPTY_STR if bt is None else leg._bstr,
-                   leg._origin, self.res, X, val, grad)
+        _trilinear(*leg.field_arrays, self.res, X, val, grad)
         return val - 0.5 * self.res, grad
 
     # -- the cost --------------------------------------------------------------------------
@@ -234,13 +229,10 @@ class SmoothLeg:
         numpy glue around the compiled terms was half of the refinement's CPU."""
         self.evaluations += 1
         leg = self.leg
-        bt = leg._btab3
         g = np.empty(3 * self.N)
         F = _value_grad(np.ascontiguousarray(x, dtype=np.float64), leg.a, leg.b, self._prev, self._next,
-                        self.b1, self.ta, self.ca, self.t, leg._field, leg._shape, leg._strides, bt is not None,
-                        _EMPTY_TABLE if bt is None else bt.ravel(), _EMPTY_STR if bt is None else leg._bstr,
-                        leg._origin, self.res, self.l, self.r, -1.0 if self.q is None else self.q,
-                        self.k2, self.kr, self.kq, g)
+                        self.b1, self.ta, self.ca, self.t, *leg.field_arrays, self.res, self.l, self.r,
+                        -1.0 if self.q is None else self.q, self.k2, self.kr, self.kq, g)
         return F, g
 
 
