@@ -15,6 +15,8 @@ from typing import Any
 
 import httpx
 
+from service.store import TERMINAL
+
 _LIBC: ctypes.CDLL | None  # None off Linux: no parent-death signal
 try:
     _LIBC = ctypes.CDLL("libc.so.6", use_errno=True)
@@ -135,16 +137,26 @@ class ServerProcess:
         """A client without the token."""
         return httpx.Client(base_url=self.base, timeout=kw.pop("timeout", 30), **kw)
 
-    def wait_plan(self, plan_id: str, timeout: float = 120.0,
-                  until: tuple[str, ...] = ("done", "failed", "cancelled")) -> dict[str, Any]:
+    def wait_plan(self, plan_id: str, timeout: float = 120.0, until: tuple[str, ...] = TERMINAL) -> dict[str, Any]:
+        """The plan's row once its status is one of ``until`` (a final state by default)."""
+        return self._wait("plans", plan_id, timeout, until)
+
+    def wait_flight(self, flight_id: str, timeout: float = 300.0,
+                    until: tuple[str, ...] = TERMINAL) -> dict[str, Any]:
+        """The flight's row once its status is one of ``until`` (a final state by default)."""
+        return self._wait("flights", flight_id, timeout, until)
+
+    def _wait(self, kind: str, job_id: str, timeout: float, until: tuple[str, ...]) -> dict[str, Any]:
         t0 = time.time()
+        d: dict[str, Any] = {"status": "unknown"}
         with self.client() as c:
             while time.time() - t0 < timeout:
-                r = c.get(f"/plans/{plan_id}")
+                r = c.get(f"/{kind}/{job_id}")
                 if r.status_code == 404:
-                    raise LookupError(f"plan {plan_id} is gone (404) while waiting for {until}")
-                d: dict[str, Any] = r.json()
+                    raise LookupError(f"{kind[:-1]} {job_id} is gone (404) while waiting for {until}")
+                row: dict[str, Any] = r.json()
+                d = row
                 if d["status"] in until:
                     return d
                 time.sleep(0.2)
-        raise TimeoutError(f"plan {plan_id} still {d['status']} after {timeout} s")
+        raise TimeoutError(f"{kind[:-1]} {job_id} still {d['status']} after {timeout} s")
