@@ -85,7 +85,7 @@ class MapRegistry:
         with self._lock:
             self._cache[map_id] = m
             self._trim()
-        return self.store.get_map(map_id)  # type: ignore[return-value]
+        return self.store.get_map(map_id)  # type: ignore[return-value]  # the row written just above
 
     # -- access ---------------------------------------------------------------------------
     def path(self, map_id: str) -> Path | None:
@@ -120,7 +120,7 @@ class MapRegistry:
     def add_file(self, map_id: str, path: Path, name: str, kind: str, summary: dict[str, Any]) -> dict[str, Any]:
         """Register a map file a worker built (``build_points_map``) without loading it here."""
         self.store.add_map(map_id, name, kind, str(path), summary)
-        return self.store.get_map(map_id)  # type: ignore[return-value]
+        return self.store.get_map(map_id)  # type: ignore[return-value]  # the row written just above
 
     def octree(self, map_id: str, run: Callable[..., Any] | None = None) -> dict[str, Any] | None:
         """Octree statistics (None for a map without an octree), computed once and stored. ``run(fn, *args)`` runs the work (the

@@ -42,7 +42,7 @@ def _algorithms() -> tuple[str, ...]:
 
 
 ALGORITHM_NAMES = _algorithms()
-Algorithm = Literal[ALGORITHM_NAMES]  # type: ignore[valid-type]
+Algorithm = Literal[ALGORITHM_NAMES]  # type: ignore[valid-type]  # a Literal of names known at import (the registry)
 
 
 class Strict(BaseModel):

@@ -252,7 +252,7 @@ class Store:
                             "(SELECT COUNT(*) FROM plans WHERE status = 'queued') < ?", params + [int(max_queued)])
             if n == 0:
                 raise QueueFull(max_queued)
-        return self.get_plan(id_)  # type: ignore[return-value]
+        return self.get_plan(id_)  # type: ignore[return-value]  # the row inserted just above
 
     def get_plan(self, id_: str) -> dict[str, Any] | None:
         return self._one("SELECT * FROM plans WHERE id = ?", (id_,))
@@ -293,7 +293,7 @@ class Store:
         now = time.time()
         self._insert("flights", {"id": id_, "plan_id": plan_id, "vehicle": vehicle, "status": "queued", "request": request,
                                      "created": now, "updated": now})
-        return self.get_flight(id_)  # type: ignore[return-value]
+        return self.get_flight(id_)  # type: ignore[return-value]  # the row inserted just above
 
     def get_flight(self, id_: str) -> dict[str, Any] | None:
         return self._one("SELECT * FROM flights WHERE id = ?", (id_,))

@@ -34,7 +34,7 @@ class PointsForm(BaseModel):
     model_config = ConfigDict(extra="forbid")
     resolution: Resolution = 0.1
     name: str | None = Field(None, min_length=1, max_length=80, pattern=r"^[A-Za-z0-9_.\- ]+$")
-    format: Literal[FORMATS] | None = Field(None, description="overrides the file name's suffix")  # type: ignore[valid-type]
+    format: Literal[FORMATS] | None = Field(None, description="overrides the file name's suffix")  # type: ignore[valid-type]  # a Literal of the FORMATS tuple
     dust_filter: bool = Field(True, description="remove isolated points (dust in the air) before voxelising "
                                                 "(mapping.loaders.remove_dust); the map says how many")
 

@@ -585,7 +585,7 @@ def _ray_task(fn: Callable[..., Any], args: tuple[Any, ...], nice: int) -> tuple
     ``ray list nodes`` / ``ray list workers`` name them)."""
     if not getattr(_ray_task, "_niced", False):
         init_worker(nice)
-        _ray_task._niced = True  # type: ignore[attr-defined]
+        _ray_task._niced = True  # type: ignore[attr-defined]  # a flag on the function: once per Ray worker process
     import ray  # optional extra (ray backend)
 
     ctx = ray.get_runtime_context()

@@ -82,7 +82,7 @@ def _complete_openapi(app: FastAPI) -> None:
         app.openapi_schema = doc
         return doc
 
-    app.openapi = openapi  # type: ignore[method-assign]
+    app.openapi = openapi  # type: ignore[method-assign]  # FastAPI's way to customise the schema
 
 
 def install(app: FastAPI) -> None:
