@@ -8,11 +8,11 @@ machine's timing: the old wait timed out on it every time."""
 from __future__ import annotations
 
 import asyncio
+import socket
 import threading
 import time
 
 import pytest
-from pymavlink import mavutil
 from pymavlink.dialects.v20 import common as mavlink
 
 from flight.client import FlightSession, Timeouts
@@ -31,15 +31,23 @@ SENSORS = (M.MAV_SYS_STATUS_SENSOR_3D_GYRO | M.MAV_SYS_STATUS_SENSOR_3D_ACCEL | 
 class GpsDeniedVehicle:
     """Sends to ``port`` once a second: SYS_STATUS then HEARTBEAT back to back, then (when
     ``local_position``) LOCAL_POSITION_NED nine times 0.1 s apart, and HOME_POSITION mid-cycle;
-    every command is accepted."""
+    every command is accepted. A plain socket and pymavlink's encoder of the common dialect:
+    ``mavutil.mavlink_connection(dialect=...)`` would switch pymavlink's dialect for the whole
+    process (later tlog reads in it then see ``UNKNOWN_436``)."""
 
     def __init__(self, port: int, *, local_position: bool = True):
-        self.conn = mavutil.mavlink_connection(f"udpout:127.0.0.1:{port}", source_system=1, source_component=1,
-                                               dialect="common")
+        self.sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+        self.sock.bind(("127.0.0.1", 0))
+        self.sock.settimeout(0.1)
+        self.addr = ("127.0.0.1", port)
+        self.mav = M.MAVLink(self, srcSystem=1, srcComponent=1)
         self.local_position = local_position
         self._stop = threading.Event()
         self._thread = threading.Thread(target=self._run, daemon=True)
         self.t0 = time.monotonic()
+
+    def write(self, buf: bytes) -> None:  # pymavlink's MAVLink sends through its file's write
+        self.sock.sendto(buf, self.addr)
 
     def __enter__(self) -> GpsDeniedVehicle:
         self._thread.start()
@@ -48,34 +56,40 @@ class GpsDeniedVehicle:
     def __exit__(self, *exc) -> None:
         self._stop.set()
         self._thread.join(5.0)
-        self.conn.close()
+        self.sock.close()
 
     def _boot_ms(self) -> int:
         return int((time.monotonic() - self.t0) * 1000)
 
     def _run(self) -> None:
-        mav = self.conn.mav
+        mav = self.mav
         while not self._stop.is_set():
             mav.sys_status_send(SENSORS, SENSORS, SENSORS, 200, 16200, 500, 90, 0, 0, 0, 0, 0, 0)
             mav.heartbeat_send(M.MAV_TYPE_QUADROTOR, M.MAV_AUTOPILOT_PX4, M.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED,
                                0, M.MAV_STATE_STANDBY)
             for i in range(1, 10):
-                if self._stop.wait(0.1):
+                self._answer_until(time.monotonic() + 0.1)
+                if self._stop.is_set():
                     return
                 if self.local_position:
                     mav.local_position_ned_send(self._boot_ms(), 0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
                 if i == 5:
                     mav.home_position_send(HOME_E7[0], HOME_E7[1], 0, 0.0, 0.0, 0.0, [1.0, 0.0, 0.0, 0.0],
                                            0.0, 0.0, 0.0)
-                self._drain()
-            if self._stop.wait(0.1):
-                return
+            self._answer_until(time.monotonic() + 0.1)
 
-    def _drain(self) -> None:
-        """Commands (the stream rates the start asks for after the wait) are acknowledged."""
-        while (m := self.conn.recv_match(blocking=False)) is not None:
-            if m.get_type() == "COMMAND_LONG":
-                self.conn.mav.command_ack_send(m.command, M.MAV_RESULT_ACCEPTED)
+    def _answer_until(self, end: float) -> None:
+        """Read the client's messages until ``end`` (monotonic): commands (the stream rates the
+        start asks for after the wait) are acknowledged."""
+        while not self._stop.is_set() and (left := end - time.monotonic()) > 0:
+            self.sock.settimeout(left)
+            try:
+                data = self.sock.recv(4096)
+            except (TimeoutError, OSError):
+                return
+            for m in self.mav.parse_buffer(data) or []:
+                if m.get_type() == "COMMAND_LONG":
+                    self.mav.command_ack_send(m.command, M.MAV_RESULT_ACCEPTED)
 
 
 async def _wait_healthy(url: str, health_s: float) -> None:
