@@ -16,6 +16,7 @@ import subprocess
 import sys
 import time
 from dataclasses import dataclass, field
+from typing import Any
 
 from flight.errors import FlightError
 from flight.sim.faults import Faults
@@ -25,7 +26,7 @@ def free_udp_port(host: str = "127.0.0.1") -> int:
     s = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
     try:
         s.bind((host, 0))
-        return s.getsockname()[1]
+        return int(s.getsockname()[1])
     finally:
         s.close()
 
@@ -34,11 +35,11 @@ def free_udp_port(host: str = "127.0.0.1") -> int:
 class VehicleHandle:
     """A running built-in vehicle. ``url`` is what a MAVSDK client connects with."""
 
-    process: subprocess.Popen
+    process: subprocess.Popen[str]
     gcs_port: int
     vehicle_port: int
     speedup: float
-    options: dict = field(default_factory=dict)
+    options: dict[str, Any] = field(default_factory=dict)
 
     @property
     def url(self) -> str | None:
@@ -69,12 +70,12 @@ class VehicleHandle:
     def __enter__(self) -> VehicleHandle:
         return self
 
-    def __exit__(self, *exc) -> None:
+    def __exit__(self, *exc: object) -> None:
         self.stop()
 
 
 def launch_vehicle(gcs_port: int | None = None, speedup: float = 1.0, noise: float = 0.0, seed: int = 0,
-                   home: tuple[float, float, float] | None = None, params: dict | None = None,
+                   home: tuple[float, float, float] | None = None, params: dict[str, float] | None = None,
                    faults: Faults | None = None, gcs_host: str = "127.0.0.1", timeout_s: float = 20.0, link: str | None = None,
                    boot_checks_s: float | None = None, mission_mode_checks_s: float | None = None) -> VehicleHandle:
     """Start the built-in vehicle in a subprocess that sends to ``gcs_host:gcs_port`` (a free

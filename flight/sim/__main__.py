@@ -59,7 +59,7 @@ def run(args: argparse.Namespace) -> int:
         return 2
     stop = {"flag": False}
 
-    def on_signal(*_):
+    def on_signal(*_: object) -> None:
         stop["flag"] = True
 
     signal.signal(signal.SIGTERM, on_signal)
@@ -81,7 +81,7 @@ def run(args: argparse.Namespace) -> int:
     return 0
 
 
-def main(argv=None) -> int:
+def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(prog="python -m flight.sim", description="built-in MAVLink multicopter (PX4-like)")
     add_arguments(p)
     return run(p.parse_args(argv))

@@ -52,12 +52,15 @@ from __future__ import annotations
 
 import csv
 import json
+from collections.abc import Iterable
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import Any
 
 import numpy as np
+import numpy.typing as npt
 
-from flight.client import Timeouts, fly_mission
+from flight.client import FlightResult, Timeouts, fly_mission
 from flight.geo import GeoPoint, MapProjection
 from flight.mission_items import item_positions, normalize_items
 from flight.sim import launch_vehicle
@@ -67,6 +70,8 @@ from flight.sim.vocabulary import DO_CHANGE_SPEED, MODE_AUTO, NAV_LAND, NAV_WAYP
 from flight.tlog import read_tlog
 
 RECORDINGS = Path(__file__).resolve().parents[2] / "missions" / "flights" / "px4-sih"
+#: a flight as ``fly_offline`` returns it: (t s since arming, pos ENU rel. home, seq, reached, land_t)
+FlownTrack = tuple[np.ndarray, np.ndarray, np.ndarray, dict[int, float], float]
 #: the recorded missions the vehicle is calibrated on (the repeat is a second, noisier run)
 CALIBRATION_FLIGHTS = ("zigzag_1p5", "stairs_1p0", "dense_curve_2p0", "corner_5p0_stock")
 
@@ -74,7 +79,7 @@ CALIBRATION_FLIGHTS = ("zigzag_1p5", "stairs_1p0", "dense_curve_2p0", "corner_5p
 @dataclass
 class Recording:
     name: str
-    items: list[dict]
+    items: list[dict[str, Any]]
     home: GeoPoint
     t: np.ndarray            # s since arming
     pos: np.ndarray          # (T, 3) ENU relative to home
@@ -83,11 +88,11 @@ class Recording:
     reached: dict[int, float]
     land_t: float
     cruise: float
-    summary: dict = field(repr=False, default_factory=dict)
+    summary: dict[str, Any] = field(repr=False, default_factory=dict)
     #: PX4 parameters the flight set (the corridor recordings: the profile's, read back)
-    params: dict = field(default_factory=dict)
+    params: dict[str, float] = field(default_factory=dict)
     #: what PX4 said (s since arming, text), and its answer to the first mission-mode request
-    statustext: list = field(default_factory=list, repr=False)
+    statustext: list[tuple[float, str]] = field(default_factory=list, repr=False)
     start_refusal: str | None = None
 
     @property
@@ -95,7 +100,7 @@ class Recording:
         return max(self.reached.values())
 
     @property
-    def vehicle_params(self) -> dict:
+    def vehicle_params(self) -> dict[str, float]:
         """Parameters to give the built-in vehicle to fly this recording."""
         return self.params or {"MPC_XY_CRUISE": self.cruise}
 
@@ -141,12 +146,12 @@ def corridor_flights(root: Path = CORRIDOR_ROOT) -> tuple[str, ...]:
 REFUSAL_MARKERS = ("not available", "rejected", "denied", "refused")
 
 
-def first_refusal(texts) -> str | None:
+def first_refusal(texts: Iterable[tuple[float, str]]) -> str | None:
     """The first refusal STATUSTEXT before arming (``texts``: (t since arming, text))."""
     return next((txt for t, txt in texts if t <= 0.0 and any(m in txt.lower() for m in REFUSAL_MARKERS)), None)
 
 
-def start_figures(res) -> dict:
+def start_figures(res: FlightResult) -> dict[str, Any]:
     """How our flight through the client started: the first refusal STATUSTEXT (None: mission
     mode accepted at once) and the mission-mode attempts the client needed."""
     texts = [(t, txt) for t, _, txt in res.statustexts]
@@ -154,7 +159,7 @@ def start_figures(res) -> dict:
             "mission_mode_attempts": res.track.meta.get("events", {}).get("mission_mode_attempts")}
 
 
-def with_start(fig: dict, res, rec: Recording) -> dict:
+def with_start(fig: dict[str, Any], res: FlightResult, rec: Recording) -> dict[str, Any]:
     """``fig`` plus the start figures of our flight (``res``) and of PX4's (``rec``)."""
     ours = start_figures(res)
     px4 = {"start_refusal": rec.start_refusal,
@@ -202,7 +207,7 @@ def _point_to_polyline(p: np.ndarray, line: np.ndarray) -> float:
     return float(np.min(np.linalg.norm(q - p, axis=1)))
 
 
-def track_distances(t, pos, seq, rec: Recording, t_end: float) -> np.ndarray:
+def track_distances(t: np.ndarray, pos: np.ndarray, seq: np.ndarray, rec: Recording, t_end: float) -> np.ndarray:
     """Progress-aware distance of each of our samples (0 <= t <= t_end) to PX4's track."""
     m_px = (rec.t >= 0.0) & (rec.t <= rec.last_reached_t)
     px_pos, px_seq = rec.pos[m_px], rec.seq[m_px]
@@ -218,7 +223,7 @@ def track_distances(t, pos, seq, rec: Recording, t_end: float) -> np.ndarray:
     return np.array(out)
 
 
-def closest_approaches(t, pos, wps: dict[int, np.ndarray], t_land: float) -> dict[int, float]:
+def closest_approaches(t: np.ndarray, pos: np.ndarray, wps: dict[int, np.ndarray], t_land: float) -> dict[int, float]:
     m = (t >= 0.0) & (t <= t_land)
     return {s: float(np.min(np.linalg.norm(pos[m] - w, axis=1))) for s, w in wps.items()}
 
@@ -229,7 +234,7 @@ DEPARTURE_M = 0.5
 TAKEOFF_ALT_TOL_M = 0.2
 
 
-def takeoff_figures(t, pos, reached: dict[int, float]) -> dict:
+def takeoff_figures(t: npt.ArrayLike, pos: npt.ArrayLike, reached: dict[int, float]) -> dict[str, Any]:
     """Altitude above home when the takeoff is reported reached (the first MISSION_ITEM_REACHED)
     and when the vehicle first leaves the takeoff point horizontally (``DEPARTURE_M``): together
     they show where PX4 stops the takeoff and how far it climbs on the spot before flying."""
@@ -239,14 +244,15 @@ def takeoff_figures(t, pos, reached: dict[int, float]) -> dict:
     out = {}
     if reached:
         t_to = min(reached.values())
-        out["takeoff_alt_m"] = float(pos[min(np.searchsorted(t, t_to), len(t) - 1), 2])
+        out["takeoff_alt_m"] = float(pos[min(int(np.searchsorted(t, t_to)), len(t) - 1), 2])
     away = np.flatnonzero(np.hypot(*(pos[:, :2] - pos[0, :2]).T) > DEPARTURE_M)
     if away.size:
         out["departure_alt_m"] = float(pos[away[0], 2])
     return out
 
 
-def compare(t, pos, seq, reached: dict[int, float], land_t: float, rec: Recording) -> dict:
+def compare(t: npt.ArrayLike, pos: npt.ArrayLike, seq: npt.ArrayLike, reached: dict[int, float], land_t: float,
+            rec: Recording) -> dict[str, Any]:
     """Figures of one flown track against the recording (see module docstring)."""
     t = np.asarray(t, float)
     pos = np.asarray(pos, float)
@@ -287,7 +293,7 @@ def limits_for(rec: Recording) -> tuple[float, float]:
     return (0.25, 0.6) if rec.cruise <= 2.0 + 1e-9 else (0.5, 1.2)
 
 
-def passes(fig: dict, rec: Recording) -> list[str]:
+def passes(fig: dict[str, Any], rec: Recording) -> list[str]:
     """Which targets a comparison misses (empty list: all met)."""
     if "error" in fig:
         return [fig["error"]]
@@ -309,7 +315,8 @@ def passes(fig: dict, rec: Recording) -> list[str]:
     return bad
 
 
-def fly_offline(rec: Recording, noise_level: float = 0.0, seed: int = 0, dt: float = 0.02, max_s: float = 400.0):
+def fly_offline(rec: Recording, noise_level: float = 0.0, seed: int = 0, dt: float = 0.02,
+                max_s: float = 400.0) -> FlownTrack:
     """Fly the recording's items on the model directly (no MAVLink): the same sequence the
     recorded flights used (arm, mission start, land command once the mission is finished).
     Returns (t, pos ENU rel. home, seq, reached, land_t)."""
@@ -349,7 +356,7 @@ def fly_offline(rec: Recording, noise_level: float = 0.0, seed: int = 0, dt: flo
 NOISY_SEEDS = tuple(range(8))
 
 
-def noisy_durations(rec: Recording, seeds=NOISY_SEEDS, noise_level: float = 1.0) -> np.ndarray:
+def noisy_durations(rec: Recording, seeds: Iterable[int] = NOISY_SEEDS, noise_level: float = 1.0) -> np.ndarray:
     """Mission durations (arming -> last waypoint reached) of the noisy vehicle, one per seed
     (offline; a flight that never reaches its last waypoint counts as ``max_s`` = 400 s)."""
     last_wp = max(waypoint_positions(rec))
@@ -360,7 +367,9 @@ def noisy_durations(rec: Recording, seeds=NOISY_SEEDS, noise_level: float = 1.0)
     return np.array(out)
 
 
-def fly_through_client(rec: Recording, speedup: float = 20.0, noise: float = 0.0, seed: int = 0, tlog_path=None):
+def fly_through_client(rec: Recording, speedup: float = 20.0, noise: float = 0.0, seed: int = 0,
+                       tlog_path: str | Path | None = None) -> tuple[np.ndarray, np.ndarray, np.ndarray, dict[int, float],
+                                                                     float, FlightResult]:
     """Fly the recording's items on the built-in vehicle *through the MAVSDK client* (the same
     code that flies PX4), with the cruise speed set as a PX4 parameter as the recordings did.
     Returns (t, pos, seq, reached, land_t, FlightResult)."""

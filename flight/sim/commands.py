@@ -24,7 +24,7 @@ def ack(srv: VehicleServer, cmd: int, ok: bool, refused: int = M.MAV_RESULT_TEMP
     srv.command_ack(cmd, M.MAV_RESULT_ACCEPTED if ok else refused)
 
 
-def arm_disarm(srv: VehicleServer, cmd: int, p: list) -> None:
+def arm_disarm(srv: VehicleServer, cmd: int, p: list[float]) -> None:
     m = srv.model
     if p[0] >= 0.5:
         if srv.faults.deny_arming:
@@ -56,46 +56,46 @@ def report_checks(srv: VehicleServer, failing: list[str]) -> None:
         srv.statustext(why, M.MAV_SEVERITY_WARNING)
 
 
-def run_prearm_checks(srv: VehicleServer, cmd: int, _p: list) -> None:
+def run_prearm_checks(srv: VehicleServer, cmd: int, _p: list[float]) -> None:
     """PX4 runs its checks and reports every failing one (commander ``update(true)``)."""
     srv.command_ack(cmd, M.MAV_RESULT_ACCEPTED)
     report_checks(srv, srv.checks.failures(srv.model.state.t))
 
 
-def set_mode(srv: VehicleServer, cmd: int, p: list) -> None:
+def set_mode(srv: VehicleServer, cmd: int, p: list[float]) -> None:
     ok = srv.model.set_mode(int(p[1]), int(p[2])) if int(p[0]) & M.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED else False
     srv.flush_events()
     ack(srv, cmd, ok, M.MAV_RESULT_DENIED)
 
 
-def mission_start(srv: VehicleServer, cmd: int, p: list) -> None:
+def mission_start(srv: VehicleServer, cmd: int, p: list[float]) -> None:
     ok = srv.model.start_mission(int(p[0]) if p[0] and p[0] > 0 else None)
     srv.flush_events()
     ack(srv, cmd, ok, M.MAV_RESULT_DENIED)
 
 
-def takeoff(srv: VehicleServer, cmd: int, p: list) -> None:
+def takeoff(srv: VehicleServer, cmd: int, p: list[float]) -> None:
     m = srv.model
     ack(srv, cmd, m.takeoff(p[6] - m.home.alt if math.isfinite(p[6]) else None))
 
 
-def land(srv: VehicleServer, cmd: int, _p: list) -> None:
+def land(srv: VehicleServer, cmd: int, _p: list[float]) -> None:
     ok = srv.model.land()
     srv.flush_events()
     ack(srv, cmd, ok)
 
 
-def rtl(srv: VehicleServer, cmd: int, _p: list) -> None:
+def rtl(srv: VehicleServer, cmd: int, _p: list[float]) -> None:
     ack(srv, cmd, srv.model.rtl())
 
 
-def change_speed(srv: VehicleServer, cmd: int, p: list) -> None:
+def change_speed(srv: VehicleServer, cmd: int, p: list[float]) -> None:
     if p[1] > 0:
         srv.model.cruise = float(p[1])
     srv.command_ack(cmd, M.MAV_RESULT_ACCEPTED)
 
 
-def message_interval(srv: VehicleServer, cmd: int, p: list) -> None:
+def message_interval(srv: VehicleServer, cmd: int, p: list[float]) -> None:
     mid, us = int(p[0]), p[1]
     if mid not in STREAMABLE:
         srv.command_ack(cmd, M.MAV_RESULT_UNSUPPORTED if mid not in (M.MAVLINK_MSG_ID_AUTOPILOT_VERSION,) else M.MAV_RESULT_ACCEPTED)
@@ -104,13 +104,13 @@ def message_interval(srv: VehicleServer, cmd: int, p: list) -> None:
     srv.command_ack(cmd, M.MAV_RESULT_ACCEPTED)
 
 
-def request_message(srv: VehicleServer, cmd: int, p: list) -> None:
+def request_message(srv: VehicleServer, cmd: int, p: list[float]) -> None:
     mid = int(p[0]) if cmd == M.MAV_CMD_REQUEST_MESSAGE else M.MAVLINK_MSG_ID_AUTOPILOT_VERSION
     ack(srv, cmd, mid in STREAMABLE or mid == M.MAVLINK_MSG_ID_AUTOPILOT_VERSION, M.MAV_RESULT_UNSUPPORTED)
     srv.send_message(mid)
 
 
-def set_home(srv: VehicleServer, cmd: int, _p: list) -> None:
+def set_home(srv: VehicleServer, cmd: int, _p: list[float]) -> None:
     srv.command_ack(cmd, M.MAV_RESULT_DENIED)
 
 
@@ -131,16 +131,16 @@ COMMAND_HANDLERS = {
 }
 
 
-def on_command_long(srv: VehicleServer, msg) -> None:
+def on_command_long(srv: VehicleServer, msg: mavlink.MAVLink_message) -> None:
     run_command(srv, msg.command, [msg.param1, msg.param2, msg.param3, msg.param4, msg.param5, msg.param6, msg.param7])
 
 
-def on_command_int(srv: VehicleServer, msg) -> None:
+def on_command_int(srv: VehicleServer, msg: mavlink.MAVLink_message) -> None:
     """COMMAND_INT: x / y are degrees * 1e7, given to the handlers as degrees as in COMMAND_LONG."""
     run_command(srv, msg.command, [msg.param1, msg.param2, msg.param3, msg.param4, msg.x * 1e-7, msg.y * 1e-7, msg.z])
 
 
-def _mission_not_validated(srv: VehicleServer, cmd: int, p: list) -> bool:
+def _mission_not_validated(srv: VehicleServer, cmd: int, p: list[float]) -> bool:
     """PX4's navigator checks a new upload (feasibility) before commander offers mission mode:
     about 1.2 s after the upload's MISSION_ACK a switch to mission is refused with
     TEMPORARILY_REJECTED ("Switching to Mission is currently not available"). A client that
@@ -149,7 +149,7 @@ def _mission_not_validated(srv: VehicleServer, cmd: int, p: list) -> bool:
     return to_mission and not srv.mission.mission_mode_available(srv.model.state.t)
 
 
-def run_command(srv: VehicleServer, cmd: int, p: list) -> None:
+def run_command(srv: VehicleServer, cmd: int, p: list[float]) -> None:
     """Answer command ``cmd`` with params ``p`` (UNSUPPORTED: not one of ``COMMAND_HANDLERS``)."""
     if cmd in (M.MAV_CMD_DO_SET_MODE, M.MAV_CMD_MISSION_START) and _mission_not_validated(srv, cmd, p):
         srv.statustext("Switching to Mission is currently not available", M.MAV_SEVERITY_CRITICAL)

@@ -38,17 +38,17 @@ class _Transfer:
     count: int
     mission_type: int
     peer: Any
-    items: list[dict] = field(default_factory=list)
+    items: list[dict[str, Any]] = field(default_factory=list)
     last_request_wall: float = 0.0
     retries: int = 0
 
 
-def _mission_type(msg) -> int:
+def _mission_type(msg: mavlink.MAVLink_message) -> int:
     """MAVLink 1 messages have no ``mission_type``: they are about the mission."""
-    return getattr(msg, "mission_type", 0)
+    return int(getattr(msg, "mission_type", 0))
 
 
-def item_dict(msg, int_frame: bool) -> dict:
+def item_dict(msg: mavlink.MAVLink_message, int_frame: bool) -> dict[str, Any]:
     """A MISSION_ITEM(_INT) as the navigator's item: degrees * 1e7 and the _INT frames."""
     x, y = msg.x, msg.y
     if not int_frame:
@@ -84,7 +84,7 @@ class MissionProtocol:
         if self.upload is not None:
             self.upload.last_request_wall = time.monotonic()
 
-    def on_count(self, msg) -> None:
+    def on_count(self, msg: mavlink.MAVLink_message) -> None:
         """MISSION_COUNT: start an upload (an empty one clears the mission)."""
         mtype = _mission_type(msg)
         if self._counts_ignored < self.srv.faults.ignore_mission_counts:
@@ -118,14 +118,14 @@ class MissionProtocol:
                 return
             self._request(len(u.items), u.mission_type)
 
-    def on_item_int(self, msg) -> None:
+    def on_item_int(self, msg: mavlink.MAVLink_message) -> None:
         self._on_item(msg, int_frame=True)
 
-    def on_item(self, msg) -> None:
+    def on_item(self, msg: mavlink.MAVLink_message) -> None:
         """MISSION_ITEM (float degrees, MAVLink 1 ground stations)."""
         self._on_item(msg, int_frame=False)
 
-    def _on_item(self, msg, int_frame: bool) -> None:
+    def _on_item(self, msg: mavlink.MAVLink_message, int_frame: bool) -> None:
         u = self.upload
         mtype = _mission_type(msg)
         if u is None or mtype != u.mission_type:
@@ -144,7 +144,7 @@ class MissionProtocol:
         self.upload = None
         self._finish_upload(u.items, mtype)
 
-    def _finish_upload(self, items: list[dict], mtype: int) -> None:
+    def _finish_upload(self, items: list[dict[str, Any]], mtype: int) -> None:
         """Validate the complete upload, hand it to the navigator, acknowledge."""
         srv = self.srv
         result = self._validate(items)
@@ -157,32 +157,32 @@ class MissionProtocol:
             self._valid_from_t = srv.model.state.t + MISSION_VALIDATION_S
         self._ack(mtype, result)
 
-    def _validate(self, items: list[dict]) -> int:
+    def _validate(self, items: list[dict[str, Any]]) -> int:
         """PX4's feasibility checks the vehicle can answer: known commands, global frames, lat/lon
         in range, a finite altitude."""
         for it in items:
             if it["command"] not in SUPPORTED_CMDS:
                 self.srv.statustext(f"Mission item {it['seq']}: unsupported command {it['command']}",
                                     M.MAV_SEVERITY_ERROR)
-                return M.MAV_MISSION_UNSUPPORTED
+                return int(M.MAV_MISSION_UNSUPPORTED)
             if it["command"] in POSITION_CMDS:
                 if it["frame"] not in GLOBAL_FRAMES:
-                    return M.MAV_MISSION_UNSUPPORTED_FRAME
+                    return int(M.MAV_MISSION_UNSUPPORTED_FRAME)
                 if not -90e7 <= it["x"] <= 90e7:
-                    return M.MAV_MISSION_INVALID_PARAM5_X
+                    return int(M.MAV_MISSION_INVALID_PARAM5_X)
                 if not -180e7 <= it["y"] <= 180e7:
-                    return M.MAV_MISSION_INVALID_PARAM6_Y
+                    return int(M.MAV_MISSION_INVALID_PARAM6_Y)
                 if not math.isfinite(it["z"]):
-                    return M.MAV_MISSION_INVALID_PARAM7
-        return M.MAV_MISSION_ACCEPTED
+                    return int(M.MAV_MISSION_INVALID_PARAM7)
+        return int(M.MAV_MISSION_ACCEPTED)
 
     # ---- download, clear, set current -------------------------------------------------------------
-    def on_request_list(self, msg) -> None:
+    def on_request_list(self, msg: mavlink.MAVLink_message) -> None:
         mtype = _mission_type(msg)
         n = len(self.srv.model.items) if mtype == M.MAV_MISSION_TYPE_MISSION else 0
         self.srv.send(M.MAVLink_mission_count_message(*self.srv.gcs, n, mtype))
 
-    def on_request(self, msg) -> None:
+    def on_request(self, msg: mavlink.MAVLink_message) -> None:
         """MISSION_REQUEST_INT or MISSION_REQUEST: both are answered with MISSION_ITEM_INT, as PX4 does."""
         self._send_item(msg.seq, _mission_type(msg))
 
@@ -198,12 +198,12 @@ class MissionProtocol:
             *self.srv.gcs, seq, it["frame"], it["command"], cur, it["autocontinue"], it["param1"], it["param2"],
             it["param3"], it["param4"], it["x"], it["y"], it["z"], mtype))
 
-    def on_clear_all(self, msg) -> None:
+    def on_clear_all(self, msg: mavlink.MAVLink_message) -> None:
         mtype = _mission_type(msg)
         if mtype in (M.MAV_MISSION_TYPE_MISSION, M.MAV_MISSION_TYPE_ALL):
             self.srv.model.set_mission([])
         self._ack(mtype, M.MAV_MISSION_ACCEPTED)
 
-    def on_set_current(self, msg) -> None:
+    def on_set_current(self, msg: mavlink.MAVLink_message) -> None:
         if self.srv.model.set_current(msg.seq):
             self.srv.send_message(M.MAVLINK_MSG_ID_MISSION_CURRENT)

@@ -27,6 +27,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from typing import Any
 
 from flight.geo import GeoPoint, MapProjection
 from flight.sim.control import PositionControl
@@ -111,7 +112,7 @@ class Multicopter:
 
     # ---- what the server reads ----------------------------------------------------------------
     @property
-    def items(self) -> list[dict]:
+    def items(self) -> list[dict[str, Any]]:
         return self.nav.items
 
     @property
@@ -140,7 +141,7 @@ class Multicopter:
         self.events.emit("mode")
 
     # ---- mission management ----------------------------------------------------------------
-    def set_mission(self, items: list[dict]) -> None:
+    def set_mission(self, items: list[dict[str, Any]]) -> None:
         self.nav.set_mission(items)
         if self.status.in_mission_mode and not self.status.landed:
             self.nav.set_mission_item(self.state, self.status)

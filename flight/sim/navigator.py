@@ -13,7 +13,7 @@ from __future__ import annotations
 import enum
 import math
 from dataclasses import dataclass
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Any
 
 from flight.sim.topics import EventQueue, VehicleState, VehicleStatus
 from flight.sim.vocabulary import (
@@ -98,7 +98,7 @@ class Navigator:
         self.events = events
         self.proj = proj
         self.origin = origin
-        self.items: list[dict] = []
+        self.items: list[dict[str, Any]] = []
         self.cur_seq = 0
         self.mission_finished = False
         self.trip = Triplet()
@@ -112,7 +112,7 @@ class Navigator:
         return NavigatorOutput(self.trip, self.takeoff, self.landing, self.cruise)
 
     # ---- items ----------------------------------------------------------------------------------
-    def item_local(self, it: dict, state: VehicleState, status: VehicleStatus) -> Point:
+    def item_local(self, it: dict[str, Any], state: VehicleState, status: VehicleStatus) -> Point:
         """Local NED of a position item (x/y 0/0 or NaN: here; relative frames: heights above home)."""
         frame = it["frame"]
         if frame in INT_FRAMES:
@@ -131,11 +131,11 @@ class Navigator:
             d = -(z - self.origin.alt)
         return (n, e, d)
 
-    def accept_radius(self, it: dict) -> float:
+    def accept_radius(self, it: dict[str, Any]) -> float:
         r = float(it.get("param2", 0.0)) if it["command"] == NAV_WAYPOINT else 0.0
         return r if math.isfinite(r) and r > 1e-6 else self.params["NAV_ACC_RAD"]
 
-    def next_position_item(self, after: int) -> dict | None:
+    def next_position_item(self, after: int) -> dict[str, Any] | None:
         for j in range(after + 1, len(self.items)):
             if self.items[j]["command"] in POSITION_CMDS:
                 return self.items[j]
@@ -143,7 +143,7 @@ class Navigator:
                 return None
         return None
 
-    def set_mission(self, items: list[dict]) -> None:
+    def set_mission(self, items: list[dict[str, Any]]) -> None:
         self.items = [dict(it) for it in items]
         self.cur_seq = 0
         self.mission_finished = False
@@ -159,7 +159,7 @@ class Navigator:
         return True
 
     # ---- triplet --------------------------------------------------------------------------------
-    def set_triplet(self, prev, cur, nxt, kind: str, accept: float) -> None:
+    def set_triplet(self, prev: Point | None, cur: Point | None, nxt: Point | None, kind: str, accept: float) -> None:
         self.trip = Triplet(prev, cur, nxt, kind, accept, self.trip.version + 1)
 
     def hold_here(self, setpoint_pos: list[float]) -> None:
@@ -278,7 +278,7 @@ class Navigator:
         self.set_triplet(here, here, here, "loiter", self.params["NAV_ACC_RAD"])
 
     # ---- takeoff / landing work items -------------------------------------------------------------
-    def begin_takeoff(self, alt_rel: float, xy, seq: int | None, state: VehicleState, status: VehicleStatus) -> None:
+    def begin_takeoff(self, alt_rel: float, xy: tuple[float, float], seq: int | None, state: VehicleState, status: VehicleStatus) -> None:
         """A vertical takeoff to ``alt_rel`` above home over ``xy``; ``seq`` the takeoff item
         (None: inserted before the first item, or commanded)."""
         target = (xy[0], xy[1], status.home_local[2] - alt_rel)
@@ -298,13 +298,13 @@ class Navigator:
             self.begin_land((target[0], target[1]), state, status, mission=True)
 
     @staticmethod
-    def _landing_ground(xy, status: VehicleStatus) -> float:  # noqa: ARG004 (SIH's ground is flat: xy kept for a terrain)
+    def _landing_ground(xy: tuple[float, float], status: VehicleStatus) -> float:  # noqa: ARG004 (SIH's ground is flat: xy kept for a terrain)
         """Local NED down of the ground where the vehicle lands: like PX4 SIH, the vehicle has no
         terrain, its ground is a flat plane at the home altitude everywhere (a NAV_LAND item's
         altitude is ignored, as PX4 lands on its land detector)."""
         return status.home_local[2]
 
-    def begin_land(self, xy, state: VehicleState, status: VehicleStatus, mission: bool = False) -> None:
+    def begin_land(self, xy: tuple[float, float], state: VehicleState, status: VehicleStatus, mission: bool = False) -> None:
         status.ground_z = self._landing_ground(xy, status)
         self.takeoff = None
         self.landing = LandState((float(xy[0]), float(xy[1])), mission=mission, vz=max(state.vel[2], 0.0))

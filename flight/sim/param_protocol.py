@@ -14,9 +14,9 @@ if TYPE_CHECKING:
 M = mavlink
 
 
-def _param_id(msg) -> str:
+def _param_id(msg: mavlink.MAVLink_message) -> str:
     """PARAM_*'s ``param_id``: pymavlink gives str or bytes, NUL-padded to 16."""
-    raw = msg.param_id
+    raw: str | bytes = msg.param_id
     return raw.rstrip("\x00") if isinstance(raw, str) else raw.decode().rstrip("\x00")
 
 
@@ -32,11 +32,11 @@ class ParamProtocol:
         self.srv.send(M.MAVLink_param_value_message(name.encode(), p.encode(name), p.type_of(name), len(p.names),
                                                     p.names.index(name)))
 
-    def on_request_list(self, _msg) -> None:
+    def on_request_list(self, _msg: mavlink.MAVLink_message) -> None:
         for name in self.params.names:
             self._send_value(name)
 
-    def on_request_read(self, msg) -> None:
+    def on_request_read(self, msg: mavlink.MAVLink_message) -> None:
         """By index when ``param_index`` >= 0 (an index out of range: no answer), else by name."""
         p = self.params
         name = _param_id(msg)
@@ -47,7 +47,7 @@ class ParamProtocol:
         if name in p:
             self._send_value(name)
 
-    def on_set(self, msg) -> None:
+    def on_set(self, msg: mavlink.MAVLink_message) -> None:
         """An unknown name is refused with a warning; a non-finite value leaves the parameter as it
         was; either way the answer is the value the vehicle now holds."""
         p = self.params

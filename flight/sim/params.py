@@ -99,7 +99,7 @@ class ParamStore:
         """The float PARAM_VALUE carries: the value for REAL32, the int's bytes for INT32."""
         v = self._values[name]
         if self._types[name] == INT:
-            return struct.unpack("<f", struct.pack("<i", int(v)))[0]
+            return float(struct.unpack("<f", struct.pack("<i", int(v)))[0])
         return v
 
     def decode(self, name: str, raw: float, param_type: int) -> float:  # noqa: ARG002 (encode's twin)

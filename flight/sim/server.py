@@ -37,7 +37,7 @@ from pymavlink.dialects.v20 import common as mavlink
 
 from flight.errors import FlightError
 from flight.geo import GeoPoint
-from flight.links import UdpLink, link_filenos, open_link, parse_link_url
+from flight.links import Link, UdpLink, link_filenos, open_link, parse_link_url
 from flight.sim.arming_checks import ArmingChecks
 from flight.sim.commands import on_command_int, on_command_long
 from flight.sim.faults import Faults
@@ -66,7 +66,7 @@ class _Sock:
 class VehicleServer:
     def __init__(self, bind: tuple[str, int] = ("127.0.0.1", 0), target: tuple[str, int] = ("127.0.0.1", 14540),
                  home: GeoPoint = DEFAULT_HOME, speedup: float = 1.0, noise: float = 0.0, seed: int = 0,
-                 dt: float = 0.02, params: dict | None = None, faults: Faults | None = None, log=None,
+                 dt: float = 0.02, params: dict[str, float] | None = None, faults: Faults | None = None, log: object = None,
                  link: str | None = None, arming_checks: ArmingChecks | None = None):
         self.checks = arming_checks or ArmingChecks()
         self.model = Multicopter(home, ParamStore(params), dt=dt, noise=Noise(level=noise, seed=seed))
@@ -114,7 +114,7 @@ class VehicleServer:
         }
 
     @staticmethod
-    def _open_link(link: str | None, bind: tuple[str, int], target: tuple[str, int]):
+    def _open_link(link: str | None, bind: tuple[str, int], target: tuple[str, int]) -> Link:
         """UDP to ``target`` (answering whoever talks) by default; ``link`` a ``tcpin://`` or
         ``serial://`` URL (ValueError for another form: the vehicle does not dial out)."""
         if link is None:
@@ -134,8 +134,9 @@ class VehicleServer:
         return int(getattr(self.link, "local_port", 0))
 
     @property
-    def peer(self):
-        return getattr(self.link, "peer", None)
+    def peer(self) -> tuple[str, int] | None:
+        peer: tuple[str, int] | None = getattr(self.link, "peer", None)  # a UDP link's; a stream has none
+        return peer
 
     # ---- I/O --------------------------------------------------------------------------------
     def _send_raw(self, buf: bytes) -> None:
@@ -144,7 +145,7 @@ class VehicleServer:
         self.link.write(buf)
         self.stats["tx"] += 1
 
-    def send(self, msg) -> None:
+    def send(self, msg: mavlink.MAVLink_message) -> None:
         self.mav.send(msg)
 
     @property
@@ -180,7 +181,7 @@ class VehicleServer:
                     self.statustext(f"internal error handling {msg.get_type()}: {exc}", M.MAV_SEVERITY_ERROR)
 
     # ---- main loop --------------------------------------------------------------------------
-    def run(self, duration_s: float | None = None, stop=None) -> None:
+    def run(self, duration_s: float | None = None, stop: Callable[[], bool] | None = None) -> None:
         """Step the simulation until ``stop()`` is true or ``duration_s`` simulated seconds pass."""
         self.running = True
         dt = self.model.dt
@@ -267,12 +268,12 @@ class VehicleServer:
         return self.checks.can_arm(self.model.state.t)
 
     # ---- incoming messages ------------------------------------------------------------------
-    def _for_us(self, msg) -> bool:
+    def _for_us(self, msg: mavlink.MAVLink_message) -> bool:
         ts = getattr(msg, "target_system", 1)
         tc = getattr(msg, "target_component", 1)
         return ts in (0, 1) and tc in (0, 1)
 
-    def handle(self, msg, addr) -> None:  # noqa: ARG002 (the link's callback signature)
+    def handle(self, msg: mavlink.MAVLink_message, addr: tuple[str, int] | None) -> None:  # noqa: ARG002 (the link's callback signature)
         """Route ``msg`` through the dispatch table; the last sender (not our own heartbeat echo)
         is the ground station answers go to."""
         t = msg.get_type()
@@ -285,7 +286,7 @@ class VehicleServer:
             return
         handler(msg)
 
-    def _on_timesync(self, msg) -> None:
+    def _on_timesync(self, msg: mavlink.MAVLink_message) -> None:
         if msg.tc1 == 0:
             self.send(M.MAVLink_timesync_message(int(self.model.state.t * 1e9), msg.ts1))
 
@@ -293,5 +294,5 @@ class VehicleServer:
         self.send(M.MAVLink_command_ack_message(cmd, result, 0, 0, *self.gcs))
 
 
-def _ignore(_msg) -> None:
+def _ignore(_msg: mavlink.MAVLink_message) -> None:
     """A message the vehicle reads and has nothing to answer (HEARTBEAT, MISSION_ACK)."""

@@ -17,8 +17,13 @@ Everything is plain Python floats: three axes, 50 Hz, called a few thousand time
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 
 EPS = 1e-6
+#: a point or vector in local NED (a tuple, or a state's list)
+Vec3 = Sequence[float]
+#: FlightTaskAuto's waypoints (previous, target, next)
+Waypoints = tuple[Vec3, Vec3, Vec3]
 
 
 def max_speed_from_distance(jerk: float, accel: float, distance: float, final_speed: float) -> float:
@@ -188,7 +193,7 @@ class PositionSmoother:
 
     L1_MIN = 5.0
 
-    def __init__(self):
+    def __init__(self) -> None:
         self.ax = [Axis(), Axis(), Axis()]
         self.cruise_speed = 5.0
         self.accept_radius = 2.0
@@ -197,7 +202,7 @@ class PositionSmoother:
         self.max_err = 2.0
         self._max_speed_prev = 0.0
 
-    def reset(self, acc, vel, pos) -> None:
+    def reset(self, acc: Vec3, vel: Vec3, pos: Vec3) -> None:
         for i in range(3):
             self.ax[i].reset(acc[i], vel[i], pos[i])
 
@@ -224,7 +229,7 @@ class PositionSmoother:
         self.ax[2].update_durations(self.ax[2].vel_sp)
 
     # -- velocity target ------------------------------------------------------------------------
-    def _is_turning(self, target) -> bool:
+    def _is_turning(self, target: Vec3) -> bool:
         vx, vy = self.ax[0].v, self.ax[1].v
         px, py = self.ax[0].x, self.ax[1].x
         dx, dy = target[0] - px, target[1] - py
@@ -234,7 +239,7 @@ class PositionSmoother:
         cos_align = (vx * dx + vy * dy) / (vn * dn)
         return cos_align < 0.98
 
-    def _l1_point(self, prev, target) -> tuple[float, float]:
+    def _l1_point(self, prev: Vec3, target: Vec3) -> tuple[float, float]:
         px, py = self.ax[0].x, self.ax[1].x
         ux, uy = target[0] - prev[0], target[1] - prev[1]
         n = _norm2(ux, uy)
@@ -248,7 +253,7 @@ class PositionSmoother:
         along = math.sqrt(l1 * l1 - cte * cte) if l1 > cte else 0.0
         return (cx + along * ux, cy + along * uy)
 
-    def _start_speed(self, start, target, nxt, exit_speed: float) -> float:
+    def _start_speed(self, start: Vec3, target: Vec3, nxt: Vec3, exit_speed: float) -> float:
         d_tn = _norm2(target[0] - nxt[0], target[1] - nxt[1])
         speed_at_target = 0.0
         if (d_tn > 0.001 and d_tn >= self.accept_radius and abs(target[2] - start[2]) < self.vertical_accept
@@ -267,14 +272,14 @@ class PositionSmoother:
         v = max_speed_from_distance(self.ax[0].max_jerk, self.ax[0].max_accel, dist, speed_at_target)
         return min(self.cruise_speed, v)
 
-    def max_xy_speed(self, waypoints) -> float:
+    def max_xy_speed(self, waypoints: Waypoints) -> float:
         pts = [self.position, waypoints[1], waypoints[2]]
         speed = 0.0
         for i in (2, 1):
             speed = self._start_speed(pts[i - 1], pts[i], pts[min(i + 1, 2)], speed)
         return speed
 
-    def max_z_speed(self, waypoints) -> float:
+    def max_z_speed(self, waypoints: Waypoints) -> float:
         """Vertical speed limit: brake to the speed allowed at the target; that speed is not zero
         when the next waypoint has another altitude (a 'vertical corner' inside the vertical
         acceptance radius), which is what lets PX4 overshoot a climb."""
@@ -295,12 +300,12 @@ class PositionSmoother:
         v = max_speed_from_distance(self.ax[2].max_jerk, self.ax[2].max_accel, dist, arrival)
         return max(min(self.ax[2].max_vel, v), 0.0)
 
-    def velocity_target(self, waypoints) -> tuple[float, float, float]:
+    def velocity_target(self, waypoints: Waypoints) -> tuple[float, float, float]:
         prev, target, _ = waypoints
         turning = self._is_turning(target)
         if turning:
             lx, ly = self._l1_point(prev, target)
-            cross = (lx, ly, target[2])
+            cross: Vec3 = (lx, ly, target[2])
         else:
             cross = target
         p = self.position
@@ -329,7 +334,7 @@ class PositionSmoother:
         return (v[0], v[1], v[2])
 
     # -- one step -------------------------------------------------------------------------------
-    def step(self, vehicle_pos, waypoints, dt: float, zero_velocity: bool = False,
+    def step(self, vehicle_pos: Vec3, waypoints: Waypoints, dt: float, zero_velocity: bool = False,
              velocity_override: tuple[float, float, float] | None = None) -> tuple[float, float, float]:
         """Advance one control step; returns the (unsmoothed) velocity target used."""
         if velocity_override is not None:

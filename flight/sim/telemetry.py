@@ -14,6 +14,7 @@ from flight.sim.vocabulary import MODE_AUTO, SUB_MISSION
 
 if TYPE_CHECKING:
     from flight.sim.server import VehicleServer
+    from flight.sim.topics import VehicleState
 
 M = mavlink
 
@@ -85,7 +86,7 @@ class StreamScheduler:
         return out
 
 
-def _heartbeat(srv: VehicleServer):
+def _heartbeat(srv: VehicleServer) -> mavlink.MAVLink_message:
     m = srv.model
     base = M.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED
     if m.status.armed:
@@ -98,7 +99,7 @@ def _heartbeat(srv: VehicleServer):
     return M.MAVLink_heartbeat_message(M.MAV_TYPE_QUADROTOR, M.MAV_AUTOPILOT_PX4, base, custom, state, 3)
 
 
-def _sys_status(srv: VehicleServer):
+def _sys_status(srv: VehicleServer) -> mavlink.MAVLink_message:
     health = SENSORS
     if srv.faults.no_home:
         health &= ~(M.MAV_SYS_STATUS_SENSOR_GPS | M.MAV_SYS_STATUS_PREARM_CHECK)
@@ -107,11 +108,11 @@ def _sys_status(srv: VehicleServer):
     return M.MAVLink_sys_status_message(SENSORS, SENSORS, health, 200, 16200, 500, 90, 0, 0, 0, 0, 0, 0)
 
 
-def _extended_sys_state(srv: VehicleServer):
+def _extended_sys_state(srv: VehicleServer) -> mavlink.MAVLink_message:
     return M.MAVLink_extended_sys_state_message(M.MAV_VTOL_STATE_UNDEFINED, srv.model.status.landed_state)
 
 
-def _gps_raw_int(srv: VehicleServer):
+def _gps_raw_int(srv: VehicleServer) -> mavlink.MAVLink_message:
     m, s, no_home = srv.model, srv.model.state, srv.faults.no_home
     lat, lon, alt = m.global_position()
     return M.MAVLink_gps_raw_int_message(int(s.t * 1e6), 0 if no_home else 3, int(round(lat * 1e7)), int(round(lon * 1e7)),
@@ -119,7 +120,7 @@ def _gps_raw_int(srv: VehicleServer):
                                          65535, 0 if no_home else 12)
 
 
-def _global_position_int(srv: VehicleServer):
+def _global_position_int(srv: VehicleServer) -> mavlink.MAVLink_message:
     if srv.faults.no_home:
         return None
     m, s = srv.model, srv.model.state
@@ -131,12 +132,12 @@ def _global_position_int(srv: VehicleServer):
         int(round(s.vel[2] * 100)), hdg)
 
 
-def _local_position_ned(srv: VehicleServer):
+def _local_position_ned(srv: VehicleServer) -> mavlink.MAVLink_message:
     s = srv.model.state
     return M.MAVLink_local_position_ned_message(srv.boot_ms, s.pos[0], s.pos[1], s.pos[2], s.vel[0], s.vel[1], s.vel[2])
 
 
-def _roll_pitch(s) -> tuple[float, float]:
+def _roll_pitch(s: VehicleState) -> tuple[float, float]:
     """Tilt from the achieved acceleration (small-angle multicopter)."""
     c, sn = math.cos(s.yaw), math.sin(s.yaw)
     ax, ay = s.acc[0], s.acc[1]
@@ -144,13 +145,13 @@ def _roll_pitch(s) -> tuple[float, float]:
     return math.atan2(right, 9.81), -math.atan2(fwd, 9.81)
 
 
-def _attitude(srv: VehicleServer):
+def _attitude(srv: VehicleServer) -> mavlink.MAVLink_message:
     s = srv.model.state
     roll, pitch = _roll_pitch(s)
     return M.MAVLink_attitude_message(srv.boot_ms, roll, pitch, s.yaw, 0.0, 0.0, 0.0)
 
 
-def _attitude_quaternion(srv: VehicleServer):
+def _attitude_quaternion(srv: VehicleServer) -> mavlink.MAVLink_message:
     s = srv.model.state
     roll, pitch = _roll_pitch(s)
     cr, sr = math.cos(roll / 2), math.sin(roll / 2)
@@ -161,7 +162,7 @@ def _attitude_quaternion(srv: VehicleServer):
     return M.MAVLink_attitude_quaternion_message(srv.boot_ms, *q, 0.0, 0.0, 0.0)
 
 
-def _hil_state_quaternion(srv: VehicleServer):
+def _hil_state_quaternion(srv: VehicleServer) -> mavlink.MAVLink_message:
     """The vehicle's true state, as PX4 SITL sends its simulator's ground truth (streams/
     HIL_STATE_QUATERNION.hpp: time_usec 0, global position, local velocity). The built-in
     vehicle has no estimator: its truth is what it reports, so its estimator error is zero."""
@@ -174,7 +175,7 @@ def _hil_state_quaternion(srv: VehicleServer):
         int(s.acc[0] * 1000 / 9.81), int(s.acc[1] * 1000 / 9.81), int(s.acc[2] * 1000 / 9.81))
 
 
-def _position_target_local_ned(srv: VehicleServer):
+def _position_target_local_ned(srv: VehicleServer) -> mavlink.MAVLink_message:
     m = srv.model
     if not m.status.armed:
         return None
@@ -182,7 +183,7 @@ def _position_target_local_ned(srv: VehicleServer):
                                                        *m.setpoint.acc, 0.0, 0.0)
 
 
-def _home_position(srv: VehicleServer):
+def _home_position(srv: VehicleServer) -> mavlink.MAVLink_message:
     if srv.faults.no_home:
         return None
     h, hl = srv.model.home, srv.model.status.home_local
@@ -191,7 +192,7 @@ def _home_position(srv: VehicleServer):
                                            int(srv.model.state.t * 1e6))
 
 
-def _gps_global_origin(srv: VehicleServer):
+def _gps_global_origin(srv: VehicleServer) -> mavlink.MAVLink_message:
     if srv.faults.no_home:
         return None
     o = srv.model.origin
@@ -199,7 +200,7 @@ def _gps_global_origin(srv: VehicleServer):
                                                int(srv.model.state.t * 1e6))
 
 
-def _mission_current(srv: VehicleServer):
+def _mission_current(srv: VehicleServer) -> mavlink.MAVLink_message:
     m = srv.model
     n = len(m.items)
     st = (M.MISSION_STATE_NO_MISSION if n == 0 else
@@ -208,25 +209,25 @@ def _mission_current(srv: VehicleServer):
     return M.MAVLink_mission_current_message(min(m.cur_seq, max(n - 1, 0)), n, st, 0)
 
 
-def _battery_status(_srv: VehicleServer):
+def _battery_status(_srv: VehicleServer) -> mavlink.MAVLink_message:
     return M.MAVLink_battery_status_message(0, M.MAV_BATTERY_FUNCTION_ALL, M.MAV_BATTERY_TYPE_LIPO, 2500,
                                             [4050] * 4 + [65535] * 6, 500, -1, -1, 90)
 
 
-def _vfr_hud(srv: VehicleServer):
+def _vfr_hud(srv: VehicleServer) -> mavlink.MAVLink_message:
     m, s = srv.model, srv.model.state
     gs = math.hypot(s.vel[0], s.vel[1])
     return M.MAVLink_vfr_hud_message(gs, gs, int(math.degrees(s.yaw) % 360), 50 if m.status.armed else 0,
                                      m.global_position()[2], -s.vel[2])
 
 
-def _altitude(srv: VehicleServer):
+def _altitude(srv: VehicleServer) -> mavlink.MAVLink_message:
     m = srv.model
     a = m.global_position()[2]
     return M.MAVLink_altitude_message(int(m.state.t * 1e6), a, a, -m.state.pos[2], m.status.alt_rel(m.state), m.status.alt_rel(m.state), float("nan"))
 
 
-def _autopilot_version(srv: VehicleServer):
+def _autopilot_version(srv: VehicleServer) -> mavlink.MAVLink_message:
     return M.MAVLink_autopilot_version_message(CAPABILITIES, (1 << 24) | (16 << 16), 0, 0, 0, list(b"corridor"),
                                                [0] * 8, [0] * 8, 0, 0, srv.uid)
 
