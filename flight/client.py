@@ -30,9 +30,10 @@ from __future__ import annotations
 import asyncio
 import json
 import time
-from collections.abc import Callable
+from collections.abc import Awaitable, Callable
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import Any, Protocol, TypeVar
 
 import numpy as np
 from mavsdk import LogLevel, log_subscribe
@@ -43,6 +44,7 @@ from mavsdk.asyncio.plugins.mavlink_direct import MavlinkDirectAsync, MavlinkDir
 from mavsdk.asyncio.plugins.mission_raw import MissionItem, MissionRawAsync, MissionRawError, MissionRawResult
 from mavsdk.asyncio.plugins.param import ParamAsync, ParamError, ParamResult
 from mavsdk.asyncio.plugins.telemetry import TelemetryAsync
+from mavsdk.plugins.telemetry import Health
 from pymavlink.dialects.v20 import common as mavlink
 
 from flight.errors import (
@@ -65,6 +67,8 @@ from flight.recorder import enum_label as enum_name
 from flight.track import Track
 
 MAV = mavlink
+T = TypeVar("T")
+
 #: PX4's custom mode of AUTO / MISSION as HEARTBEAT carries it (main mode 4 << 16, sub mode 4 << 24)
 PX4_MISSION_MODE = (4 << 16) | (4 << 24)
 #: how often the health report is asked for while waiting (PX4 streams HEARTBEAT at 1 Hz)
@@ -87,6 +91,12 @@ LOCAL_POSITION_FRESH_S = 1.0
 MODE_COMMANDS = (MAV.MAV_CMD_DO_SET_MODE, MAV.MAV_CMD_MISSION_START)
 
 
+class StopEvent(Protocol):
+    """What ``follow`` asks of a stop request: ``threading.Event`` and ``asyncio.Event`` fit."""
+
+    def is_set(self) -> bool: ...
+
+
 @dataclass
 class Timeouts:
     """Seconds. ``connect``/``health``/``link``/``mission_start`` are wall time; ``flight`` is
@@ -105,7 +115,7 @@ class Timeouts:
 @dataclass
 class FlightResult:
     track: Track
-    items: list[dict]
+    items: list[dict[str, Any]]
     home: GeoPoint
     tlog: Path | None
     params_set: dict[str, float]
@@ -115,7 +125,7 @@ class FlightResult:
     wall_s: float = 0.0
     vehicle_s: float = 0.0
     aborted: bool = False
-    meta: dict = field(default_factory=dict)
+    meta: dict[str, Any] = field(default_factory=dict)
 
 
 def _quiet_mavsdk_logs() -> None:
@@ -126,7 +136,7 @@ def _quiet_mavsdk_logs() -> None:
         pass
 
 
-async def _answer(coro, seconds: float, what: str):
+async def _answer(coro: Awaitable[T], seconds: float, what: str) -> T:
     try:
         return await asyncio.wait_for(coro, seconds)
     except TimeoutError:
@@ -140,15 +150,15 @@ class ParamTimeout(Exception):
 class FlightSession:
     """One flight on one vehicle, as a sequence of named steps (see module doc)."""
     def __init__(self, url: str, timeouts: Timeouts, tlog_path: str | Path | None, record_uplink: bool,
-                 progress: Callable[[dict], None] | None, require_gps: bool = True):
+                 progress: Callable[[dict[str, Any]], None] | None, require_gps: bool = True):
         self.url = url
         self.require_gps = require_gps
         self.to = timeouts
         self.tlog_path = Path(tlog_path) if tlog_path else None
         self.progress = progress or (lambda _ev: None)
         self.proxy = MavlinkProxy(url, tlog_path, record_uplink=record_uplink)
-        self.queue: asyncio.Queue = asyncio.Queue()
-        self.tasks: list[asyncio.Task] = []
+        self.queue: asyncio.Queue[tuple[str, dict[str, Any]]] = asyncio.Queue()
+        self.tasks: list[asyncio.Task[None]] = []
         self.rec = TrackRecorder([])
         self.wall0 = time.monotonic()
         self.mav: Mavsdk | None = None
@@ -223,17 +233,18 @@ class FlightSession:
         is what the flag means without the race."""
         tel = self.tel
         need_gps = self.require_gps
-        last: list = []
+        last: list[Health] = []
 
-        def ready(h) -> bool:
+        def ready(h: Health) -> bool:
             return bool((h.is_global_position_ok or not need_gps) and h.is_home_position_ok
                         and self._local_position_streamed())
 
-        async def healthy():
+        async def healthy() -> Health | None:
             async for h in tel.subscribe_health():
                 last[:] = [h]
                 if ready(h):
                     return h
+            return None
         try:
             await asyncio.wait_for(healthy(), self.to.health)
         except TimeoutError:
@@ -278,7 +289,7 @@ class FlightSession:
         except (TimeoutError, ParamError):
             return None
 
-    def use_items(self, items: list[dict]) -> None:
+    def use_items(self, items: list[dict[str, Any]]) -> None:
         old = self.rec
         self.rec = TrackRecorder(items)
         self.rec.home, self.rec.home_local, self.rec.statustexts = old.home, old.home_local, old.statustexts
@@ -335,7 +346,7 @@ class FlightSession:
                 raise FlightTimeout(f"parameter {name}: no answer within {self.to.param:.0f} s") from None
         raise FlightError(f"vehicle did not accept parameter {name}={value}")
 
-    async def upload_mission(self, items: list[dict]) -> None:
+    async def upload_mission(self, items: list[dict[str, Any]]) -> None:
         """Upload with the mission protocol, then download it back and compare field by field.
         A transfer that timed out with no refusal from the vehicle (MAVSDK's per-item timeout on a
         starved machine: the built-in vehicle at speed-up 40 beside two PX4s, load average 10) is
@@ -371,7 +382,7 @@ class FlightSession:
                                  + (f"; vehicle says: {texts[-1]}" if texts else ""),
                              code if code is not None else exc.result) from None
 
-    async def _verify_upload(self, items: list[dict], budget: float) -> None:
+    async def _verify_upload(self, items: list[dict[str, Any]], budget: float) -> None:
         mr = self.mission_raw
         try:
             down = await asyncio.wait_for(mr.download_mission(), budget)
@@ -550,7 +561,8 @@ class FlightSession:
         self.rec.events.setdefault("land_command", self.rec.rel_t())
         self.rec.events.setdefault("land_reason", why)
 
-    async def follow(self, items: list[dict], home: GeoPoint, *, stop_event=None, stall_s: float | None = None) -> None:
+    async def follow(self, items: list[dict[str, Any]], home: GeoPoint, *, stop_event: StopEvent | None = None,
+                     stall_s: float | None = None) -> None:
         """Record until the vehicle disarms after the flight. Lands after the last waypoint
         (unless the mission lands itself), on a stop request (``stop_event.is_set()``) and on a
         stall; raises on a stall, a lost link and the time limit (with the partial track)."""
@@ -591,7 +603,7 @@ class FlightSession:
         if stall_msg:
             raise FlightStalled(f"flight stalled: {stall_msg}; landed there", rec.track())
 
-    def result(self, items: list[dict], home: GeoPoint, mission: Mission | None) -> FlightResult:
+    def result(self, items: list[dict[str, Any]], home: GeoPoint, mission: Mission | None) -> FlightResult:
         track = self.rec.track()
         air = track.airborne()
         if air.sum() > 2:
@@ -615,10 +627,11 @@ class FlightSession:
         self.proxy.close()
 
 
-async def fly_mission_async(mission: Mission | list | Callable[[GeoPoint, VehicleIdentity], Mission], url: str, *,
+async def fly_mission_async(mission: Mission | list[dict[str, Any]] | Callable[[GeoPoint, VehicleIdentity], Mission],
+                            url: str, *,
                             params: dict[str, float] | None = None, tlog_path: str | Path | None = None,
-                            timeouts: Timeouts | None = None, progress: Callable[[dict], None] | None = None,
-                            record_uplink: bool = False, stop_event=None, stall_s: float | None = None,
+                            timeouts: Timeouts | None = None, progress: Callable[[dict[str, Any]], None] | None = None,
+                            record_uplink: bool = False, stop_event: StopEvent | None = None, stall_s: float | None = None,
                             require_gps: bool = True) -> FlightResult:
     """Fly ``mission`` (or ``mission(home, identity)``: built once the vehicle's home and kind are
     known) on the vehicle at ``url`` (see module docstring).
@@ -653,7 +666,7 @@ async def fly_mission_async(mission: Mission | list | Callable[[GeoPoint, Vehicl
         await session.close()
 
 
-def _with_takeoff_altitude(params: dict[str, float], mission) -> dict[str, float]:
+def _with_takeoff_altitude(params: dict[str, float], mission: Mission | list[dict[str, Any]]) -> dict[str, float]:
     """PX4 raises a takeoff below ``MIS_TAKEOFF_ALT`` (2.5 m) to it whenever it plans the takeoff
     itself (takeoff mode, a climb inserted before the first item): under a 3.5 m ceiling that
     is a collision. So the mission's own takeoff altitude is set as ``MIS_TAKEOFF_ALT`` too."""
@@ -663,6 +676,7 @@ def _with_takeoff_altitude(params: dict[str, float], mission) -> dict[str, float
     return out
 
 
-def fly_mission(mission, url: str, **kw) -> FlightResult:
+def fly_mission(mission: Mission | list[dict[str, Any]] | Callable[[GeoPoint, VehicleIdentity], Mission], url: str,
+                **kw: Any) -> FlightResult:
     """Synchronous wrapper of ``fly_mission_async``."""
     return asyncio.run(fly_mission_async(mission, url, **kw))

@@ -124,7 +124,7 @@ class UdpLink:
 
     @property
     def local_port(self) -> int:
-        return self.sock.getsockname()[1]
+        return int(self.sock.getsockname()[1])
 
     def fileno(self) -> int | None:
         return self.sock.fileno()
@@ -158,7 +158,7 @@ class _StreamSocket:
 
     stream = True
 
-    def __init__(self):
+    def __init__(self) -> None:
         self.conn: socket.socket | None = None
         self.error: str | None = None
 
@@ -256,7 +256,7 @@ class TcpServerLink(_StreamSocket):
 
     @property
     def local_port(self) -> int:
-        return self.listener.getsockname()[1]
+        return int(self.listener.getsockname()[1])
 
     def fileno(self) -> int | None:
         return self.conn.fileno() if self.conn is not None else self.listener.fileno()
@@ -314,7 +314,8 @@ class SerialLink:
         if self.port is None:
             return b""
         try:
-            return self.port.read(max(self.port.in_waiting, 1))
+            data: bytes = self.port.read(max(self.port.in_waiting, 1))  # pyserial is untyped
+            return data
         except (self._serial_error, OSError) as exc:
             self.error = f"serial device {self.device}: {exc}"
             self._close()
@@ -340,7 +341,11 @@ class SerialLink:
         self._close()
 
 
-def open_link(spec: LinkSpec):
+#: every link ``open_link`` makes (the surface the module docstring describes)
+Link = UdpLink | TcpClientLink | TcpServerLink | SerialLink
+
+
+def open_link(spec: LinkSpec) -> Link:
     """Open the vehicle side of ``spec`` (FlightError saying what failed, e.g. a port in use or
     a missing serial device)."""
     try:
@@ -357,7 +362,7 @@ def open_link(spec: LinkSpec):
         raise FlightError(f"cannot open the vehicle link {spec.url}: {exc}") from exc
 
 
-def link_filenos(link) -> list[int]:
+def link_filenos(link: Link) -> list[int]:
     """The descriptors to select on for ``link`` (a listening TCP link waits on two)."""
     if hasattr(link, "filenos"):
         return link.filenos()

@@ -37,7 +37,7 @@ class _Splitter:
     """Splits datagrams or a byte stream into MAVLink packets (v1 and v2; messages outside the
     common dialect pass as pymavlink's unknown messages with their bytes)."""
 
-    def __init__(self):
+    def __init__(self) -> None:
         self.mav = mavlink.MAVLink(None)
         self.mav.robust_parsing = True
 
@@ -92,7 +92,7 @@ class MavlinkProxy:
         return getattr(self._link, "error", None)
 
     @property
-    def vehicle_addr(self):
+    def vehicle_addr(self) -> tuple[str, int] | None:
         """Where a UDP vehicle was heard from / is sent to (None before it spoke)."""
         return getattr(self._link, "peer", None)
 
@@ -192,5 +192,5 @@ class MavlinkProxy:
     def __enter__(self) -> MavlinkProxy:
         return self.start()
 
-    def __exit__(self, *exc) -> None:
+    def __exit__(self, *exc: object) -> None:
         self.close()

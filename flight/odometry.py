@@ -128,7 +128,7 @@ class _Log:
     sent_latency: list[float] = field(default_factory=list)
     sent_rx: list[float] = field(default_factory=list)
     dropped: int = 0
-    dropout_spans: list[list] = field(default_factory=list)
+    dropout_spans: list[list[float | str | None]] = field(default_factory=list)
     arm_rx: float | None = None
     disarm_rx: float | None = None
 
@@ -154,14 +154,14 @@ class OdometryFeed:
         self.origin: tuple[float, float, float] | None = None    # lat, lon (deg), alt AMSL (m)
         self.origin_confirmed = False
         self.proj: MapProjection | None = None
-        self.failsafe: dict | None = None
+        self.failsafe: dict[str, Any] | None = None
         self._queue: list[tuple[float, bytes, float]] = []       # (due monotonic, packet, latency)
         self._last_due = 0.0
         self._last_truth: tuple[float, np.ndarray] | None = None
         self._t0 = time.monotonic()
         self._armed_mono: float | None = None
         self._last_sent_mono: float | None = None
-        self._gap: list | None = None
+        self._gap: list[float | str | None] | None = None
         self._rates_ok = {115: 0, 32: 0}
         self._next_request = 0.0
         self._land_acked = False
@@ -196,11 +196,11 @@ class OdometryFeed:
     #: what ``state()`` carries from the feed's process to the flight's (see ``FeedProcess``)
     STATE = ("log", "origin", "origin_confirmed", "proj", "failsafe", "error", "commands_sent")
 
-    def state(self) -> dict:
+    def state(self) -> dict[str, Any]:
         return {**{k: getattr(self, k) for k in self.STATE}, "distance_m": self.errors.distance_m}
 
     @classmethod
-    def from_state(cls, instance: int, model: OdometryErrorModel, send: bool, state: dict) -> OdometryFeed:
+    def from_state(cls, instance: int, model: OdometryErrorModel, send: bool, state: dict[str, Any]) -> OdometryFeed:
         """A stopped feed holding the record ``state()`` of one that ran elsewhere."""
         feed = cls(instance, model, send=send)
         for k in cls.STATE:
@@ -225,7 +225,7 @@ class OdometryFeed:
             self.error = f"{type(exc).__name__}: {exc}"
 
     # ---- MAVLink out --------------------------------------------------------------------------
-    def _write(self, msg) -> None:
+    def _write(self, msg: mavlink.MAVLink_message) -> None:
         try:
             self._udp.sendto(msg.pack(self.mav), self.px4_addr)
         except OSError:
@@ -271,7 +271,7 @@ class OdometryFeed:
                 if handler is not None:
                     handler(m)
 
-    def _on_heartbeat(self, m) -> None:
+    def _on_heartbeat(self, m: mavlink.MAVLink_message) -> None:
         if m.get_srcComponent() != 1 or m.type == MAV.MAV_TYPE_GCS:
             return
         self.px4_sysid = m.get_srcSystem()
@@ -281,7 +281,7 @@ class OdometryFeed:
         elif not armed and self._armed_mono is not None and self.log.disarm_rx is None:
             self.log.disarm_rx = time.monotonic()
 
-    def _on_gps_global_origin(self, m) -> None:
+    def _on_gps_global_origin(self, m: mavlink.MAVLink_message) -> None:
         got = (m.latitude / 1e7, m.longitude / 1e7, m.altitude / 1000.0)
         if self.send and self.origin is not None:
             want = self.origin
@@ -291,19 +291,19 @@ class OdometryFeed:
             self.origin, self.origin_confirmed = got, True
             self.proj = MapProjection(got[0], got[1])
 
-    def _on_local_position_ned(self, m) -> None:
+    def _on_local_position_ned(self, m: mavlink.MAVLink_message) -> None:
         self._rates_ok[32] += 1
         self.log.est_t.append(m.time_boot_ms / 1000.0)
         self.log.est_rx.append(time.monotonic())
         self.log.est_ned.append((m.x, m.y, m.z))
 
-    def _on_command_ack(self, m) -> None:
+    def _on_command_ack(self, m: mavlink.MAVLink_message) -> None:
         if m.command == MAV.MAV_CMD_NAV_LAND and m.result == MAV.MAV_RESULT_ACCEPTED:
             self._land_acked = True
             if self.failsafe is not None:
                 self.failsafe["land_acked"] = True
 
-    def _on_hil_state_quaternion(self, m) -> None:
+    def _on_hil_state_quaternion(self, m: mavlink.MAVLink_message) -> None:
         self._rates_ok[115] += 1
         llh = (m.lat / 1e7, m.lon / 1e7, m.alt / 1000.0)
         now = time.monotonic()
@@ -322,7 +322,7 @@ class OdometryFeed:
             moved = float(np.linalg.norm(ned - prev[1])) if prev else 0.0
             self._measure(ned, np.array([m.vx, m.vy, m.vz], dtype=float) / 100.0, dt, moved, now)
 
-    def _ned(self, llh) -> np.ndarray:
+    def _ned(self, llh: tuple[float, float, float]) -> np.ndarray:
         if self.proj is None or self.origin is None:  # set together with the origin, before any truth is used
             raise RuntimeError("odometry feed: no origin yet")
         n, e = self.proj.project(llh[0], llh[1])
@@ -391,7 +391,7 @@ class OdometryFeed:
             self._command(MAV.MAV_CMD_NAV_LAND, 0, 0, 0, nan, nan, nan, nan)
 
     # ---- figures ------------------------------------------------------------------------------
-    def summary(self) -> dict:
+    def summary(self) -> dict[str, Any]:
         out: dict[str, Any] = {"gps": "on" if not self.send else "off",
                "source": "simulated LiDAR localisation (flight.odometry)" if self.send else "PX4's GPS/baro EKF",
                "origin": dict(zip(("lat", "lon", "alt_m"), self.origin, strict=True)) if self.origin else None,
@@ -433,7 +433,7 @@ class FeedProcess:
 
         self.instance, self.model, self.send = instance, model or OdometryErrorModel(), send
         self._dir = Path(tempfile.mkdtemp(prefix="odometry-feed-"))
-        self.proc: subprocess.Popen | None = None
+        self.proc: subprocess.Popen[bytes] | None = None
         self.feed: OdometryFeed | None = None
 
     def start(self) -> FeedProcess:
@@ -482,7 +482,7 @@ class FeedProcess:
         assert self.feed is not None
         return self.feed
 
-    def summary(self) -> dict:
+    def summary(self) -> dict[str, Any]:
         return self._stopped().summary()
 
 

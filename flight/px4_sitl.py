@@ -27,6 +27,7 @@ import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import Any
 
 from flight.errors import FlightError
 
@@ -52,7 +53,7 @@ class Px4SitlError(FlightError):
     """PX4 SITL could not be found or started."""
 
 
-def px4_sitl_dir(setting: str | os.PathLike | None = None) -> Path | None:
+def px4_sitl_dir(setting: str | os.PathLike[str] | None = None) -> Path | None:
     """The configured PX4 build folder (``setting``, else ``$CORRIDOR_PX4_SITL``), or None."""
     value = setting if setting is not None else os.environ.get(PX4_SITL_ENV)
     return Path(value).expanduser().resolve() if value else None
@@ -93,14 +94,14 @@ class Px4Sitl:
     """A running PX4 SITL SIH. ``url`` is what MAVSDK connects with; ``flat_ground``: SIH's
     ground is a plane at the home altitude (no terrain), which mission anchoring must respect."""
 
-    process: subprocess.Popen
+    process: subprocess.Popen[bytes]
     instance: int
     workdir: Path
     lock_fd: int
     keep_workdir: bool = False
     flat_ground: bool = True
     kind: str = "px4-sitl"
-    options: dict = field(default_factory=dict)
+    options: dict[str, Any] = field(default_factory=dict)
 
     @property
     def url(self) -> str:
@@ -116,7 +117,7 @@ class Px4Sitl:
     def ulogs(self) -> list[Path]:
         return sorted((self.workdir / "rootfs" / "log").glob("*/*.ulg"))
 
-    def collect_logs(self, out_dir: str | os.PathLike) -> dict[str, str]:
+    def collect_logs(self, out_dir: str | os.PathLike[str]) -> dict[str, str]:
         """Copy PX4's console log and the newest ULog into ``out_dir``; name -> path."""
         out = Path(out_dir)
         out.mkdir(parents=True, exist_ok=True)
@@ -152,7 +153,7 @@ class Px4Sitl:
     def __enter__(self) -> Px4Sitl:
         return self
 
-    def __exit__(self, *exc) -> None:
+    def __exit__(self, *exc: object) -> None:
         self.stop()
 
 
@@ -187,7 +188,7 @@ def _niceness(pid: int) -> int | None:
         return None
 
 
-def _wait_ready(proc: subprocess.Popen, log: Path, timeout_s: float) -> None:
+def _wait_ready(proc: subprocess.Popen[bytes], log: Path, timeout_s: float) -> None:
     deadline = time.monotonic() + timeout_s
     while time.monotonic() < deadline:
         if proc.poll() is not None:
@@ -215,9 +216,9 @@ def _boot_params_dir(workdir: Path, params: dict[str, float]) -> Path:
     return d
 
 
-def launch_px4_sitl(build: str | os.PathLike | None = None, *, workdir: str | os.PathLike | None = None,
+def launch_px4_sitl(build: str | os.PathLike[str] | None = None, *, workdir: str | os.PathLike[str] | None = None,
                     keep_workdir: bool = False, timeout_s: float = 60.0,
-                    lock_dir: str | os.PathLike | None = None, boot_params: dict[str, float] | None = None,
+                    lock_dir: str | os.PathLike[str] | None = None, boot_params: dict[str, float] | None = None,
                     before_ready: Callable[[Px4Sitl], None] | None = None) -> Px4Sitl:
     """Start a fresh PX4 SITL SIH from ``build`` (default ``$CORRIDOR_PX4_SITL``) on the lowest
     free instance and wait for "Ready for takeoff" (about 5 s). ``boot_params`` are set before

@@ -4,6 +4,7 @@ the stall watch that notices a vehicle making no progress towards its active ite
 from __future__ import annotations
 
 import time
+from typing import Any
 
 import numpy as np
 from pymavlink.dialects.v20 import common as mavlink
@@ -37,7 +38,7 @@ class ArmingReadiness:
     and no SYS_STATUS after it clearing the pre-arm bit. The mode is compared on a PX4 only
     (``custom_mode`` is autopilot-specific)."""
 
-    def __init__(self):
+    def __init__(self) -> None:
         self.heartbeats = 0
         self.state: int | None = None
         self.custom_mode: int | None = None
@@ -66,7 +67,7 @@ class ArmingReadiness:
         return f"{state}{prearm}"
 
 
-def enum_label(enum: str, value) -> str:
+def enum_label(enum: str, value: int) -> str:
     """pymavlink's name of a MAVLink enum value (``MAV_STATE_STANDBY``), or the number."""
     entry = MAV.enums.get(enum, {}).get(value)
     return entry.name if entry is not None else str(value)
@@ -74,13 +75,13 @@ def enum_label(enum: str, value) -> str:
 
 class TrackRecorder:
     """Builds the track from raw messages (vehicle time from ``time_boot_ms``)."""
-    def __init__(self, items: list[dict]):
+    def __init__(self, items: list[dict[str, Any]]):
         self.items = items
         wps = [it["seq"] for it in items if it["command"] == MAV.MAV_CMD_NAV_WAYPOINT]
         self.last_wp = max(wps) if wps else len(items) - 1
         self.t: list[float] = []
-        self.pos: list[tuple] = []
-        self.vel: list[tuple] = []
+        self.pos: list[tuple[float, float, float]] = []
+        self.vel: list[tuple[float, float, float]] = []
         self.seq: list[int] = []
         self.phase: list[str] = []
         self.home_local = (0.0, 0.0, 0.0)
@@ -102,8 +103,8 @@ class TrackRecorder:
         self.disarmed_after_flight = False
         self.events: dict[str, float | str] = {}  # times (s since arming) and a few names (mission_complete_from)
         self.readiness = ArmingReadiness()
-        self.truth: list[tuple] = []     # HIL_STATE_QUATERNION (flight.truth)
-        self.gpi: list[tuple] = []       # GLOBAL_POSITION_INT (boot ms, lat, lon, relative alt m)
+        self.truth: list[tuple[float, float, float, float]] = []     # HIL_STATE_QUATERNION (flight.truth)
+        self.gpi: list[tuple[float, float, float, float]] = []       # GLOBAL_POSITION_INT (boot ms, lat, lon, relative alt m)
         self.boot_ms: list[float] = []   # each sample's vehicle boot time
         self.wall_s: list[float] = []    # each sample's arrival (monotonic wall clock)
         self._chunks: dict[int, list[str]] = {}
@@ -149,19 +150,19 @@ class TrackRecorder:
             return "loiter"
         return "mission"
 
-    def on(self, name: str, f: dict) -> None:
+    def on(self, name: str, f: dict[str, Any]) -> None:
         self.last_rx = time.monotonic()
         handler = getattr(self, "_on_" + name.lower(), None)
         if handler is not None:
             handler(f)
 
-    def _on_hil_state_quaternion(self, f: dict) -> None:
+    def _on_hil_state_quaternion(self, f: dict[str, Any]) -> None:
         self.truth.append(truth_sample(self.last_boot_s * 1000.0, f["lat"], f["lon"], f["alt"]))
 
-    def _on_global_position_int(self, f: dict) -> None:
+    def _on_global_position_int(self, f: dict[str, Any]) -> None:
         self.gpi.append((float(f["time_boot_ms"]), f["lat"] * 1e-7, f["lon"] * 1e-7, f["relative_alt"] * 1e-3))
 
-    def _on_local_position_ned(self, f: dict) -> None:
+    def _on_local_position_ned(self, f: dict[str, Any]) -> None:
         self.last_boot_s = f["time_boot_ms"] / 1000.0
         self.boot_ms.append(float(f["time_boot_ms"]))
         self.wall_s.append(self.last_rx)
@@ -172,7 +173,7 @@ class TrackRecorder:
         self.seq.append(self.cur_seq)
         self.phase.append(self.current_phase())
 
-    def _on_heartbeat(self, f: dict) -> None:
+    def _on_heartbeat(self, f: dict[str, Any]) -> None:
         if f.get("autopilot") == MAV.MAV_AUTOPILOT_INVALID or f.get("type") in (MAV.MAV_TYPE_GCS,
                                                                                  MAV.MAV_TYPE_ONBOARD_CONTROLLER):
             return  # a GCS / onboard peer, not the vehicle
@@ -187,24 +188,24 @@ class TrackRecorder:
             self.events["disarm"] = self.rel_t()
         self.armed = armed
 
-    def _on_sys_status(self, f: dict) -> None:
+    def _on_sys_status(self, f: dict[str, Any]) -> None:
         self.readiness.on_sys_status(int(f["onboard_control_sensors_health"]))
 
-    def _on_home_position(self, f: dict) -> None:
+    def _on_home_position(self, f: dict[str, Any]) -> None:
         self.home_local = (f["x"], f["y"], f["z"])
         self.home = GeoPoint(f["latitude"] * 1e-7, f["longitude"] * 1e-7, f["altitude"] * 1e-3)
 
-    def _on_gps_global_origin(self, f: dict) -> None:
+    def _on_gps_global_origin(self, f: dict[str, Any]) -> None:
         self.origin = GeoPoint(f["latitude"] * 1e-7, f["longitude"] * 1e-7, f["altitude"] * 1e-3)
 
-    def _on_mission_current(self, f: dict) -> None:
+    def _on_mission_current(self, f: dict[str, Any]) -> None:
         self.cur_seq = int(f["seq"])
         # a lost MISSION_ITEM_REACHED must not leave us waiting: MISSION_STATE_COMPLETE
         if (int(f.get("mission_state", 0) or 0) == MAV.MISSION_STATE_COMPLETE and self.ever_armed and self.reached
                 and not self.mission_done):
             self._mission_complete("MISSION_CURRENT")
 
-    def _on_mission_item_reached(self, f: dict) -> None:
+    def _on_mission_item_reached(self, f: dict[str, Any]) -> None:
         s = int(f["seq"])
         if self.ever_armed:
             self.reached.setdefault(s, self.rel_t())
@@ -217,10 +218,10 @@ class TrackRecorder:
         self.events["mission_complete_from"] = source
         self.reached.setdefault(self.last_wp, self.rel_t())
 
-    def _on_extended_sys_state(self, f: dict) -> None:
+    def _on_extended_sys_state(self, f: dict[str, Any]) -> None:
         self.landed_state = int(f["landed_state"])
 
-    def _on_statustext(self, f: dict) -> None:
+    def _on_statustext(self, f: dict[str, Any]) -> None:
         """One text per STATUSTEXT, or per chunked text: PX4 sends a text longer than 50
         characters as chunks with the same ``id`` (``chunk_seq`` 0, 1, ...), the last one shorter."""
         txt = f.get("text", "")
@@ -238,10 +239,10 @@ class TrackRecorder:
             txt = "".join(self._chunks.pop(text_id))
         self.statustexts.append((self.rel_t(), int(f.get("severity", 6)), txt.strip()))
 
-    def _on_mission_ack(self, f: dict) -> None:
+    def _on_mission_ack(self, f: dict[str, Any]) -> None:
         self.mission_acks.append(int(f["type"]))
 
-    def _on_command_ack(self, f: dict) -> None:
+    def _on_command_ack(self, f: dict[str, Any]) -> None:
         self.command_acks.append((int(f["command"]), int(f["result"])))
 
     def warnings_since(self, n: int) -> list[str]:
@@ -275,7 +276,7 @@ class StallWatch:
     vehicle time: the vehicle is stuck (on a simulator's ground below the item, against a wall,
     circling a missed acceptance circle)."""
 
-    def __init__(self, items: list[dict], home: GeoPoint, stall_s: float):
+    def __init__(self, items: list[dict[str, Any]], home: GeoPoint, stall_s: float):
         self.targets = item_positions(items, home)
         self.holds = {it["seq"]: float(it["param1"]) for it in items
                       if it["command"] == MAV.MAV_CMD_NAV_WAYPOINT and np.isfinite(it["param1"])}

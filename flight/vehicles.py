@@ -24,7 +24,7 @@ from __future__ import annotations
 import contextlib
 from collections.abc import Callable, Iterator
 from dataclasses import dataclass, field
-from typing import Literal
+from typing import Any, Literal
 
 from flight.errors import FlightError
 from flight.links import LINK_FORMS, parse_link_url
@@ -46,8 +46,8 @@ class Vehicle:
     flat_ground: bool | None        # ground = plane at home altitude (SITL without terrain); None: ask the
                                     # vehicle once connected (a URL vehicle: PX4 SIH or not, flight.identity)
     description: str
-    collect_logs: Callable[[str], dict] = field(default=lambda _out_dir: {})
-    options: dict = field(default_factory=dict)
+    collect_logs: Callable[[str], dict[str, str]] = field(default=lambda _out_dir: {})
+    options: dict[str, Any] = field(default_factory=dict)
     odometry: FeedProcess | None = None   # px4-sitl: truth recorder, and the position feed without GPS
 
 
@@ -68,7 +68,7 @@ class VehicleSpec:
     speedup: float = 1.0
     noise: float = 0.0
     seed: int = 0
-    options: dict | None = None
+    options: dict[str, Any] | None = None
     px4_sitl: str | None = None
     flat_ground: bool | None = None
     gps: Literal["on", "off"] = "on"
