@@ -23,7 +23,7 @@ from __future__ import annotations
 
 from collections.abc import Iterable
 from dataclasses import dataclass
-from typing import Literal
+from typing import Any, Literal
 
 import numpy as np
 
@@ -59,7 +59,7 @@ class ClearanceCheck:
     def accepted(self) -> list[Place]:
         return [p for p in self.places if p.segment in self.accepted_segments]
 
-    def as_dict(self) -> dict:
+    def as_dict(self) -> dict[str, Any]:
         """What the flight report records: the requirement, every place, which were accepted."""
         return {"required_m": self.required_m, "min_clearance_m": self.min_clearance_m,
                 "localisation_margin_m": self.localisation_margin_m,

@@ -11,7 +11,7 @@ class FlightError(RuntimeError):
     #: what was flown before the failure (a ``flight.track.Track``), when a flight was under way
     track: Any = None
     #: the tracking report of that partial flight, once written
-    report: dict | None = None
+    report: dict[str, Any] | None = None
 
 
 class MissionError(FlightError, ValueError):

@@ -40,21 +40,21 @@ MAV_TYPE_QUADROTOR = mavlink.MAV_TYPE_QUADROTOR
 class MissionFile:
     """What a mission file holds: the items and the planned home position (if any)."""
 
-    items: list[dict]
+    items: list[dict[str, Any]]
     home: GeoPoint | None
 
 
-def _items_and_home(mission: Mission | list[dict], home: GeoPoint | None) -> tuple[list[dict], GeoPoint | None]:
+def _items_and_home(mission: Mission | list[dict[str, Any]], home: GeoPoint | None) -> tuple[list[dict[str, Any]], GeoPoint | None]:
     if isinstance(mission, Mission):
         return mission.items, home or mission.home
     return normalize_items(mission), home
 
 
-def _nan_to_none(v: float):
+def _nan_to_none(v: float) -> float | None:
     return None if isinstance(v, float) and math.isnan(v) else v
 
 
-def _latlon(it: dict) -> tuple[float, float]:
+def _latlon(it: dict[str, Any]) -> tuple[float, float]:
     if it["frame"] in _INT_FRAMES:
         return float(e7_to_deg(it["x"])), float(e7_to_deg(it["y"]))
     return float(it["x"]), float(it["y"])
@@ -82,8 +82,8 @@ def _read(source: str | Path, what: str) -> tuple[str, str]:
 
 
 # ---- QGroundControl .plan -----------------------------------------------------------------
-def export_plan(mission: Mission | list[dict], path: str | Path | None = None, *, home: GeoPoint | None = None,
-                cruise_speed: float | None = None) -> dict:
+def export_plan(mission: Mission | list[dict[str, Any]], path: str | Path | None = None, *, home: GeoPoint | None = None,
+                cruise_speed: float | None = None) -> dict[str, Any]:
     """The ``.plan`` document of a mission (written to ``path`` when given)."""
     items, home = _items_and_home(mission, home)
     if home is None:
@@ -118,7 +118,7 @@ def export_plan(mission: Mission | list[dict], path: str | Path | None = None, *
     return doc
 
 
-def import_plan(source: str | Path | dict) -> MissionFile:
+def import_plan(source: str | Path | dict[str, Any]) -> MissionFile:
     """Read a ``.plan`` (path, JSON text or parsed dict) into items + planned home."""
     if isinstance(source, dict):
         doc, name = source, ".plan"
@@ -173,7 +173,7 @@ def import_plan(source: str | Path | dict) -> MissionFile:
 
 
 # ---- QGC WPL 110 --------------------------------------------------------------------------
-def export_wpl(mission: Mission | list[dict], path: str | Path | None = None, *, home: GeoPoint | None = None) -> str:
+def export_wpl(mission: Mission | list[dict[str, Any]], path: str | Path | None = None, *, home: GeoPoint | None = None) -> str:
     """``QGC WPL 110`` text: line 0 home (frame 0, AMSL), then one line per item."""
     items, home = _items_and_home(mission, home)
     if home is None:
@@ -240,7 +240,7 @@ def import_wpl(source: str | Path) -> MissionFile:
     return MissionFile(items, home)
 
 
-def export_items_json(mission: Mission | list[dict], path: str | Path | None = None) -> dict:
+def export_items_json(mission: Mission | list[dict[str, Any]], path: str | Path | None = None) -> dict[str, Any]:
     """``mission_items.json`` as in the PX4 recordings (NaN as null)."""
 
     items, _ = _items_and_home(mission, None)
@@ -249,7 +249,7 @@ def export_items_json(mission: Mission | list[dict], path: str | Path | None = N
     return doc
 
 
-def import_plan_with_mavsdk(plan: str | Path | dict) -> list[dict]:
+def import_plan_with_mavsdk(plan: str | Path | dict[str, Any]) -> list[dict[str, Any]]:
     """Parse a ``.plan`` with MAVSDK's own importer (``MissionRaw.import_qgroundcontrol_mission_
     from_string``), with no vehicle: a MAVSDK instance on a ``raw://`` connection is shown one
     autopilot HEARTBEAT so that it hands out a System to attach the plugin to. Returns the items

@@ -9,8 +9,10 @@
 from __future__ import annotations
 
 from dataclasses import asdict, dataclass
+from typing import Any
 
 import numpy as np
+import numpy.typing as npt
 
 from flight.errors import MissionError
 
@@ -35,11 +37,11 @@ class GeoPoint:
         if not -180.0 <= self.lon <= 180.0:
             raise MissionError(f"longitude {self.lon} is outside [-180, 180] degrees")
 
-    def as_dict(self) -> dict:
+    def as_dict(self) -> dict[str, Any]:
         return asdict(self)
 
     @classmethod
-    def from_dict(cls, d: dict) -> GeoPoint:
+    def from_dict(cls, d: dict[str, Any]) -> GeoPoint:
         """Accept ``{lat, lon, alt}`` or the recordings' ``{lat_deg, lon_deg, abs_alt_m|alt_amsl_m}``."""
         try:
             lat = d["lat"] if "lat" in d else d["lat_deg"]
@@ -59,7 +61,7 @@ class MapProjection:
         self._sin = np.sin(self.ref_lat)
         self._cos = np.cos(self.ref_lat)
 
-    def project(self, lat_deg, lon_deg) -> tuple[np.ndarray, np.ndarray]:
+    def project(self, lat_deg: npt.ArrayLike, lon_deg: npt.ArrayLike) -> tuple[np.ndarray, np.ndarray]:
         """lat/lon (degrees) -> (north, east) metres from the reference."""
         lat = np.radians(np.asarray(lat_deg, dtype=np.float64))
         lon = np.radians(np.asarray(lon_deg, dtype=np.float64))
@@ -73,7 +75,7 @@ class MapProjection:
         east = k * cos_lat * np.sin(lon - self.ref_lon) * EARTH_RADIUS_M
         return north, east
 
-    def reproject(self, north, east) -> tuple[np.ndarray, np.ndarray]:
+    def reproject(self, north: npt.ArrayLike, east: npt.ArrayLike) -> tuple[np.ndarray, np.ndarray]:
         """(north, east) metres from the reference -> lat/lon degrees."""
         x = np.asarray(north, dtype=np.float64) / EARTH_RADIUS_M
         y = np.asarray(east, dtype=np.float64) / EARTH_RADIUS_M
@@ -85,37 +87,37 @@ class MapProjection:
         return np.degrees(lat), np.degrees(lon)
 
 
-def enu_to_ned(p) -> np.ndarray:
+def enu_to_ned(p: npt.ArrayLike) -> np.ndarray:
     """(..., 3) ENU -> NED (the project's single frame swap)."""
     a = np.asarray(p, dtype=np.float64)
     return np.stack([a[..., 1], a[..., 0], -a[..., 2]], axis=-1)
 
 
-def ned_to_enu(p) -> np.ndarray:
+def ned_to_enu(p: npt.ArrayLike) -> np.ndarray:
     """(..., 3) NED -> ENU (the same swap; it is its own inverse)."""
     return enu_to_ned(p)
 
 
-def enu_to_geodetic(ref: GeoPoint, enu) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+def enu_to_geodetic(ref: GeoPoint, enu: npt.ArrayLike) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """ENU metres relative to ``ref`` -> (lat deg, lon deg, alt AMSL m)."""
     a = np.asarray(enu, dtype=np.float64)
     lat, lon = MapProjection(ref.lat, ref.lon).reproject(a[..., 1], a[..., 0])
     return lat, lon, ref.alt + a[..., 2]
 
 
-def geodetic_to_enu(ref: GeoPoint, lat, lon, alt=None) -> np.ndarray:
+def geodetic_to_enu(ref: GeoPoint, lat: npt.ArrayLike, lon: npt.ArrayLike, alt: npt.ArrayLike | None = None) -> np.ndarray:
     """(lat, lon[, alt AMSL]) -> ENU metres relative to ``ref`` (up = 0 when alt is None)."""
     north, east = MapProjection(ref.lat, ref.lon).project(lat, lon)
     up = np.zeros_like(north) if alt is None else np.asarray(alt, dtype=np.float64) - ref.alt
     return np.stack([east, north, up], axis=-1)
 
 
-def deg_to_e7(deg) -> np.ndarray | int:
+def deg_to_e7(deg: npt.ArrayLike) -> np.ndarray | int:
     """Degrees -> MAVLink ``int32`` 1e-7 degrees (rounded, as PX4 and QGC do)."""
     v = np.rint(np.asarray(deg, dtype=np.float64) * 1e7).astype(np.int64)
     return int(v) if v.ndim == 0 else v
 
 
-def e7_to_deg(v) -> np.ndarray | float:
+def e7_to_deg(v: npt.ArrayLike) -> np.ndarray | float:
     d = np.asarray(v, dtype=np.float64) / 1e7
     return float(d) if d.ndim == 0 else d

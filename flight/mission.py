@@ -30,6 +30,7 @@ from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
+import numpy.typing as npt
 
 from flight.errors import AnchorMismatch, MissionError
 from flight.geo import GeoPoint, deg_to_e7, enu_to_geodetic, geodetic_to_enu
@@ -64,7 +65,7 @@ class PlannedPath:
     waypoints: np.ndarray
     fixed_index: list[int]
     name: str = "path"
-    meta: dict = field(default_factory=dict)
+    meta: dict[str, Any] = field(default_factory=dict)
 
     def __post_init__(self) -> None:
         w = np.asarray(self.waypoints, dtype=np.float64)
@@ -100,11 +101,11 @@ class PlannedPath:
 
     @property
     def start(self) -> np.ndarray:
-        return self.waypoints[0]
+        return self.waypoints[0, :]
 
     @property
     def end(self) -> np.ndarray:
-        return self.waypoints[-1]
+        return self.waypoints[-1, :]
 
     def kind(self, i: int) -> str:
         """``start``, ``inspection``, ``end`` for fixed points, else ``waypoint``."""
@@ -115,7 +116,7 @@ class PlannedPath:
         return "inspection" if i in self.fixed_index else "waypoint"
 
 
-def floor_below(m: CorridorMap, point) -> float:
+def floor_below(m: CorridorMap, point: npt.ArrayLike) -> float:
     """Height of the floor under ``point`` (``CorridorMap.floor_below``: the top of the highest
     occupied voxel below it, the median over the 3 x 3 columns around it), as a MissionError
     when the map cannot tell (outside it, in an obstacle, no floor: then give ground_z)."""
@@ -130,15 +131,15 @@ class Mission:
     """MAVLink mission of a planned path: ``items``, the ``home`` it was anchored to, the plan,
     home's position in the map frame (``home_map``), and which item flies which waypoint."""
 
-    items: list[dict]
+    items: list[dict[str, Any]]
     home: GeoPoint
     plan: PlannedPath
-    home_map: np.ndarray
+    home_map: npt.NDArray[np.float64]
     waypoint_seq: list[int]
     takeoff_alt: float
     profile: Profile = field(default_factory=Profile)
     georeference: GeoPoint | None = None
-    anchor: dict = field(default_factory=dict)
+    anchor: dict[str, Any] = field(default_factory=dict)
 
     def __post_init__(self) -> None:
         self.home_map = np.asarray(self.home_map, dtype=np.float64).reshape(3)
@@ -146,7 +147,7 @@ class Mission:
             raise MissionError(f"waypoint_seq has {len(self.waypoint_seq)} entries for {len(self.plan.waypoints)} waypoints")
 
     # frames -----------------------------------------------------------------------------------
-    def map_to_local(self, p) -> np.ndarray:
+    def map_to_local(self, p: npt.ArrayLike) -> np.ndarray:
         """Map ENU -> ENU relative to home."""
         a = np.asarray(p, dtype=np.float64)
         if self.georeference is None:
@@ -156,7 +157,7 @@ class Mission:
         loc[..., 2] = a[..., 2] - self.home_map[2]
         return loc
 
-    def local_to_map(self, p, home: GeoPoint | None = None) -> np.ndarray:
+    def local_to_map(self, p: npt.ArrayLike, home: GeoPoint | None = None) -> np.ndarray:
         """ENU relative to ``home`` (default the mission's home) -> map ENU. A different home (PX4
         re-sets home at arming) shifts horizontally; heights stay relative to the floor."""
         a = np.array(p, dtype=np.float64)
@@ -190,7 +191,7 @@ class Mission:
         return self.waypoint_seq[-1]
 
     # json -------------------------------------------------------------------------------------
-    def to_json(self) -> dict:
+    def to_json(self) -> dict[str, Any]:
         return {"format": "corridor-mission/1", "items": items_to_json(self.items), "home": self.home.as_dict(),
                 "home_map": self.home_map.tolist(), "waypoint_seq": list(self.waypoint_seq),
                 "takeoff_alt": self.takeoff_alt, "profile": self.profile.to_json(),
@@ -200,7 +201,7 @@ class Mission:
                          "name": self.plan.name, "meta": self.plan.meta}}
 
     @classmethod
-    def from_json(cls, d: dict) -> Mission:
+    def from_json(cls, d: dict[str, Any]) -> Mission:
         try:
             plan = PlannedPath(d["plan"]["waypoints"], d["plan"]["fixed_index"], d["plan"].get("name", "path"),
                                d["plan"].get("meta", {}))
@@ -212,7 +213,7 @@ class Mission:
             raise MissionError(f"not a corridor mission document: missing {exc}") from exc
 
 
-def _accept(item: dict, profile: Profile) -> float:
+def _accept(item: dict[str, Any], profile: Profile) -> float:
     if item["command"] == MAV_CMD_NAV_WAYPOINT and item["param2"] > 0:
         return float(item["param2"])
     return float(profile.acceptance_radius_m)
@@ -299,8 +300,8 @@ def _clearance_to_keep(map: CorridorMap, span: np.ndarray, uav_r: float, profile
     return max(uav_r, min(planned, uav_r + profile.clearance_margin_m)) - 1e-3
 
 
-def build_mission(plan: Any, profile: Profile | None = None, home: GeoPoint | dict | None = None, *,
-                  map: CorridorMap | None = None, ground_z: float | None = None, georeference: GeoPoint | dict | None = None,
+def build_mission(plan: Any, profile: Profile | None = None, home: GeoPoint | dict[str, Any] | None = None, *,
+                  map: CorridorMap | None = None, ground_z: float | None = None, georeference: GeoPoint | dict[str, Any] | None = None,
                   anchor_tolerance_m: float = 1.0, flat_ground: bool = False) -> Mission:
     """Planned path (``path.json`` dict, ``PlanResult`` or ``PlannedPath``) -> ``Mission``.
 
@@ -398,7 +399,7 @@ def build_mission(plan: Any, profile: Profile | None = None, home: GeoPoint | di
 MIN_HEIGHT_ABOVE_FLAT_GROUND_M = 0.3
 
 
-def anchor_floor(path: PlannedPath, start_floor_z: float, map: CorridorMap | None, flat_ground: bool) -> tuple[float, dict]:
+def anchor_floor(path: PlannedPath, start_floor_z: float, map: CorridorMap | None, flat_ground: bool) -> tuple[float, dict[str, Any]]:
     """The map height of the vehicle's home and a record of why (the report shows it).
 
     A real vehicle stands on the floor under the start point, and so does its home. A simulator
@@ -445,7 +446,7 @@ def simplified_path(path: PlannedPath, profile: Profile, map: CorridorMap | None
     return PlannedPath(w, fixed, name=path.name, meta=meta)
 
 
-def mission_from_items(items: Any, home: GeoPoint | dict, profile: Profile | None = None, name: str = "mission",
+def mission_from_items(items: Any, home: GeoPoint | dict[str, Any], profile: Profile | None = None, name: str = "mission",
                        altitude_acceptance_m: float | None = 0.8) -> Mission:
     """A ``Mission`` for items flown by someone else (e.g. PX4's ``mission_items.json``). The map
     frame is then home's local ENU frame; the planned path is the takeoff point followed by every

@@ -39,14 +39,14 @@ ITEM_KEYS = ("seq", "frame", "command", "current", "autocontinue", "param1", "pa
 
 def make_item(seq: int, command: int, frame: int, x: SupportsInt = 0, y: SupportsInt = 0, z: float = 0.0,
               param1: float = 0.0, param2: float = 0.0, param3: float = 0.0, param4: float = 0.0,
-              current: int = 0, autocontinue: int = 1, mission_type: int = 0) -> dict:
+              current: int = 0, autocontinue: int = 1, mission_type: int = 0) -> dict[str, Any]:
     return {"seq": int(seq), "frame": int(frame), "command": int(command), "current": int(current),
             "autocontinue": int(autocontinue), "param1": float(param1), "param2": float(param2),
             "param3": float(param3), "param4": float(param4), "x": int(x), "y": int(y), "z": float(z),
             "mission_type": int(mission_type)}
 
 
-def normalize_items(items: Any, source: str = "mission") -> list[dict]:
+def normalize_items(items: Any, source: str = "mission") -> list[dict[str, Any]]:
     """Check a list of item dicts (``null`` -> NaN, missing ``mission_type`` -> 0) and return copies."""
     if isinstance(items, dict) and "items" in items:
         items = items["items"]
@@ -73,7 +73,7 @@ def normalize_items(items: Any, source: str = "mission") -> list[dict]:
     return out
 
 
-def items_equal(a: list[dict], b: list[dict], tol: float = 1e-4) -> list[str]:
+def items_equal(a: list[dict[str, Any]], b: list[dict[str, Any]], tol: float = 1e-4) -> list[str]:
     """Field-by-field differences between two item lists (empty when equal; NaN equals NaN)."""
     diffs = []
     if len(a) != len(b):
@@ -92,13 +92,13 @@ def items_equal(a: list[dict], b: list[dict], tol: float = 1e-4) -> list[str]:
     return diffs
 
 
-def items_to_json(items: list[dict]) -> list[dict]:
+def items_to_json(items: list[dict[str, Any]]) -> list[dict[str, Any]]:
     """Items with NaN as ``None`` (what ``mission_items.json`` holds)."""
     return [{k: (None if isinstance(v, float) and math.isnan(v) else v) for k, v in it.items()} for it in items]
 
 
 # ---- inverse: items -> local points ----------------------------------------------------------
-def item_positions(items: list[dict], home: GeoPoint, *, origin: GeoPoint | None = None,
+def item_positions(items: list[dict[str, Any]], home: GeoPoint, *, origin: GeoPoint | None = None,
                    home_offset: np.ndarray | None = None) -> dict[int, np.ndarray]:
     """seq -> ENU position relative to ``home`` of every position item. Frame 6/3 heights are
     relative to home, frames 5/0 are AMSL; ``x``/``y`` are 1e-7 degrees for ``*_INT`` frames.

@@ -16,7 +16,7 @@ where the vehicle is).
 from __future__ import annotations
 
 import math
-from typing import Literal
+from typing import Any, Literal
 
 import numpy as np
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, model_validator
@@ -92,7 +92,7 @@ class OdometryErrorModel(BaseModel):
     seed: int = Field(0, ge=0, le=2**31 - 1)
 
     @classmethod
-    def preset(cls, name: Literal["map", "odometry"], **changes) -> OdometryErrorModel:
+    def preset(cls, name: Literal["map", "odometry"], **changes: Any) -> OdometryErrorModel:
         """``map``: the defaults; ``odometry``: 1 % drift per 100 m, no bias (see the docs)."""
         base = {"map": {}, "odometry": {"drift_pct": 1.0, "bias_sigma_m": 0.0, "bias_max_m": 0.0}}
         if name not in base:
@@ -100,7 +100,7 @@ class OdometryErrorModel(BaseModel):
         return cls.create(**{**base[name], **changes})
 
     @classmethod
-    def create(cls, **fields) -> OdometryErrorModel:
+    def create(cls, **fields: Any) -> OdometryErrorModel:
         """Build one, turning pydantic's error into one ``ProfileError`` line naming the field."""
         try:
             return cls(**fields)
@@ -163,7 +163,8 @@ class ErrorProcess:
             self.drift = self.drift + rng.normal(0.0, m.drift_axis_std(moved_m), 3)
         self.distance_m += moved_m
         noise = rng.normal(0.0, 1.0, 3) * np.array([m.noise_m, m.noise_m, m.noise_z_m])
-        return self.bias + self.drift + noise
+        error: np.ndarray = self.bias + self.drift + noise
+        return error
 
     def velocity_noise(self) -> np.ndarray:
         """The velocity error (NED, m/s) of this measurement: white noise only (a LiDAR-inertial

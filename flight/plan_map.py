@@ -9,6 +9,7 @@ and the caller falls back to the profile's takeoff altitude."""
 from __future__ import annotations
 
 from pathlib import Path
+from typing import Any
 
 from flight.errors import FlightError
 from mapping import Map, MapError, load_scene
@@ -29,7 +30,7 @@ def load_map_ref(ref: str | Path) -> CorridorMap:
     raise FlightError(f"map {str(ref)!r} is neither a scene name nor a map file")
 
 
-def plan_map(ref: CorridorMap | str | Path | None, plan: dict | None,
+def plan_map(ref: CorridorMap | str | Path | None, plan: dict[str, Any] | None,
              base_dir: str | Path | None = None) -> CorridorMap | None:
     """The plan's map (see the module docstring); None when neither names one available here."""
     if ref is not None:

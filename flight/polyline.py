@@ -30,7 +30,8 @@ def point_at(w: np.ndarray, s_w: np.ndarray, s: float) -> np.ndarray:
     j = int(np.clip(np.searchsorted(s_w, s, "right") - 1, 0, len(w) - 2))
     L = s_w[j + 1] - s_w[j]
     t = 0.0 if L <= 0 else (s - s_w[j]) / L
-    return w[j] + (w[j + 1] - w[j]) * float(np.clip(t, 0.0, 1.0))
+    point: np.ndarray = w[j] + (w[j + 1] - w[j]) * float(np.clip(t, 0.0, 1.0))
+    return point
 
 
 def segment_distances(p: np.ndarray, a: np.ndarray, b: np.ndarray, horizontal: bool = False,
@@ -59,7 +60,8 @@ def point_line_distance(p: np.ndarray, a: np.ndarray, b: np.ndarray) -> np.ndarr
     q = p - a
     cr = np.linalg.norm(np.cross(q, ab), axis=1)
     with np.errstate(invalid="ignore", divide="ignore"):
-        return np.where(n > 1e-9, cr / np.where(n > 1e-9, n, 1.0), np.linalg.norm(q, axis=1))
+        d: np.ndarray = np.where(n > 1e-9, cr / np.where(n > 1e-9, n, 1.0), np.linalg.norm(q, axis=1))
+    return d
 
 
 def polyline_distance(points: np.ndarray, line: np.ndarray) -> np.ndarray:

@@ -31,7 +31,7 @@ PX4 SITL recordings in ``missions/flights/px4-sih/``:
 from __future__ import annotations
 
 import math
-from typing import Literal
+from typing import Any, Literal
 
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, model_validator
 
@@ -190,7 +190,7 @@ class Profile(BaseModel):
         return self
 
     @classmethod
-    def create(cls, **fields) -> Profile:
+    def create(cls, **fields: Any) -> Profile:
         """Build a profile, turning pydantic's validation error into one ``ProfileError`` line."""
         try:
             return cls(**{k: v for k, v in fields.items() if v is not None or k == "takeoff_alt_m"})
@@ -199,17 +199,17 @@ class Profile(BaseModel):
                 f"{'.'.join(str(p) for p in e['loc']) or 'profile'}: {e['msg']}" for e in exc.errors())) from None
 
     @classmethod
-    def from_json(cls, d: dict | None) -> Profile:
+    def from_json(cls, d: dict[str, Any] | None) -> Profile:
         if d is None:
             return cls()
         if not isinstance(d, dict):
             raise ProfileError(f"flight profile must be a JSON object, got {type(d).__name__}")
         return cls.create(**d)
 
-    def to_json(self) -> dict:
+    def to_json(self) -> dict[str, Any]:
         return self.model_dump()
 
-    def with_changes(self, **changes) -> Profile:
+    def with_changes(self, **changes: Any) -> Profile:
         return Profile.create(**{**self.model_dump(), **{k: v for k, v in changes.items() if v is not None}})
 
     def px4_params(self) -> dict[str, float]:

@@ -24,7 +24,8 @@ def _distances_to_chord(p: np.ndarray, a: np.ndarray, b: np.ndarray) -> np.ndarr
     ab = b - a
     L2 = float(ab @ ab)
     u = np.zeros(len(p)) if L2 < 1e-12 else np.clip((p - a) @ ab / L2, 0.0, 1.0)
-    return np.linalg.norm(p - (a + u[:, None] * ab), axis=1)
+    d: np.ndarray = np.linalg.norm(p - (a + u[:, None] * ab), axis=1)
+    return d
 
 
 def _chord_keeps_clearance(w: np.ndarray, i: int, j: int, map: CorridorMap, safety_distance: float) -> bool:
