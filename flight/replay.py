@@ -13,6 +13,7 @@ from __future__ import annotations
 import json
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -39,7 +40,7 @@ from mapping.interface import CorridorMap
 
 @dataclass
 class ReplayResult:
-    report: dict
+    report: dict[str, Any]
     passed: bool
     failures: list[str]
     analysis: TrackingAnalysis
@@ -49,16 +50,17 @@ class ReplayResult:
     notes: list[str] = field(default_factory=list)
 
 
-def _load_json(path: Path) -> dict | list:
+def _load_json(path: Path) -> dict[str, Any] | list[Any]:
     try:
-        return json.loads(path.read_text())
+        doc: dict[str, Any] | list[Any] = json.loads(path.read_text())  # the callers check which
+        return doc
     except OSError as exc:
         raise FlightFileError(f"cannot read plan {path}: {exc}") from exc
     except (json.JSONDecodeError, UnicodeDecodeError) as exc:
         raise FlightFileError(f"{path}: not JSON ({exc})") from exc
 
 
-def _resolve_map(ref, plan_doc: dict | None, base_dir: Path | None = None) -> CorridorMap | None:
+def _resolve_map(ref: CorridorMap | str | Path | None, plan_doc: dict[str, Any] | None, base_dir: Path | None = None) -> CorridorMap | None:
     """The plan's map (``flight.plan_map.plan_map``)."""
     return plan_map(ref, plan_doc, base_dir)
 
@@ -69,7 +71,7 @@ def _known_home(home: GeoPoint | None) -> GeoPoint:
     return home
 
 
-def _items_from_mission_json(doc: dict, name: str) -> list[dict]:
+def _items_from_mission_json(doc: dict[str, Any], name: str) -> list[dict[str, Any]]:
     """The PX4 recordings' ``mission.json`` -> items (takeoff, speed, waypoints)."""
     home = GeoPoint.from_dict(doc["home"])
     items = [make_item(0, MAV_CMD_NAV_TAKEOFF, 6, round(home.lat * 1e7), round(home.lon * 1e7),
@@ -86,7 +88,7 @@ def _items_from_mission_json(doc: dict, name: str) -> list[dict]:
     return items
 
 
-def load_mission_for_replay(plan: str | Path | dict, flight: TlogFlight, *, map: CorridorMap | str | Path | None = None,
+def load_mission_for_replay(plan: str | Path | dict[str, Any], flight: TlogFlight, *, map: CorridorMap | str | Path | None = None,
                             profile: Profile | None = None) -> tuple[Mission, CorridorMap | None, list[str]]:
     """(mission, map, notes) for replaying ``flight`` against ``plan``."""
     notes: list[str] = []
@@ -153,7 +155,8 @@ def load_mission_for_replay(plan: str | Path | dict, flight: TlogFlight, *, map:
     raise FlightFileError(f"{name}: not a plan this tool knows (path.json, mission_items.json, mission.json, .plan)")
 
 
-def _mission_as_flown(doc: dict, prof: Profile, home: GeoPoint, m, logged: list[dict] | None) -> Mission:
+def _mission_as_flown(doc: dict[str, Any], prof: Profile, home: GeoPoint, m: CorridorMap | None,
+                      logged: list[dict[str, Any]] | None) -> Mission:
     """The plan's mission as it was built for the flight: the flight may have been anchored for a
     flat-ground simulator, and recorded before the straight-path simplification and the slow
     segments existed, so the variant whose items match the logged upload is the one flown (the
@@ -180,7 +183,7 @@ def _mission_as_flown(doc: dict, prof: Profile, home: GeoPoint, m, logged: list[
     return (same_count or built or [build_mission(doc, prof, home, map=m)])[0]
 
 
-def _check_same_mission(mission: Mission, logged: list[dict], home: GeoPoint, tol_m: float = 0.5) -> None:
+def _check_same_mission(mission: Mission, logged: list[dict[str, Any]], home: GeoPoint, tol_m: float = 0.5) -> None:
     if len(logged) != len(mission.items):
         raise MissionError(f"the tlog's uploaded mission has {len(logged)} items but the plan gives {len(mission.items)}: "
                            "is this the plan that was flown?")
@@ -205,7 +208,7 @@ class Thresholds:
     require_reached: bool = True
 
 
-def check_report(rep: dict, th: Thresholds) -> list[str]:
+def check_report(rep: dict[str, Any], th: Thresholds) -> list[str]:
     """Threshold failures, each saying where."""
     max_xte, max_xte_rms, max_xte_horizontal = th.max_xte, th.max_xte_rms, th.max_xte_horizontal
     min_clearance, require_reached = th.min_clearance, th.require_reached
@@ -235,7 +238,7 @@ def check_report(rep: dict, th: Thresholds) -> list[str]:
     return out
 
 
-def replay_tlog(tlog: str | Path, plan: str | Path | dict, *, map: CorridorMap | str | Path | None = None,
+def replay_tlog(tlog: str | Path, plan: str | Path | dict[str, Any], *, map: CorridorMap | str | Path | None = None,
                 profile: Profile | None = None, thresholds: Thresholds | None = None, uav_radius: float | None = None,
                 mode: str = "progress", out_dir: str | Path | None = None,
                 ulog: str | Path | None = None) -> ReplayResult:

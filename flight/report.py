@@ -20,11 +20,14 @@ closest approaches use arming to the land command.
 from __future__ import annotations
 
 import dataclasses
+from collections.abc import Callable
 from dataclasses import dataclass, field
+from typing import Any
 
 import numpy as np
 
 from flight.errors import FlightError
+from flight.geo import GeoPoint
 from flight.mission import Mission
 from flight.mission_items import MAV_CMD_NAV_TAKEOFF, item_positions
 from flight.polyline import point_line_distance, segment_distances
@@ -77,7 +80,7 @@ def _seq_window(t: np.ndarray, active: np.ndarray, vertex_seq: list[int], n_seg:
     return out
 
 
-def _stats(x: np.ndarray) -> dict:
+def _stats(x: np.ndarray) -> dict[str, Any]:
     if x.size == 0:
         return {"max_m": None, "rms_m": None, "p95_m": None, "mean_m": None}
     return {"max_m": float(np.max(x)), "rms_m": float(np.sqrt(np.mean(x * x))),
@@ -89,7 +92,7 @@ def _stats(x: np.ndarray) -> dict:
 class TrackingAnalysis:
     """The report (``report``, a JSON-ready dict) plus the series its PNG is drawn from."""
 
-    report: dict
+    report: dict[str, Any]
     t: np.ndarray                 # window sample times
     xte: np.ndarray               # 3-D cross-track per window sample
     xte_h: np.ndarray             # horizontal cross-track per window sample
@@ -117,7 +120,7 @@ def analyse(track: Track, mission: Mission, *, map: CorridorMap | None = None, u
     line = _planned_polyline(mission, pos_items)
     x = _cross_track(track, line, mode, lag_s)
 
-    def to_map(p):
+    def to_map(p: np.ndarray) -> np.ndarray:
         return mission.local_to_map(p, home=track.home)
 
     P_map, wps_map = to_map(x.P), to_map(line.waypoints)
@@ -156,7 +159,7 @@ def analyse(track: Track, mission: Mission, *, map: CorridorMap | None = None, u
                             list(mission.plan.fixed_index), px4_t, px4_d, window_map=P_map)
 
 
-def _unless_unusable(figures, *args) -> dict:
+def _unless_unusable(figures: Callable[..., dict[str, Any]], *args: Any) -> dict[str, Any]:
     """A series' figures, or why there are none (a series with no sample in the mission window)."""
     try:
         return figures(*args)
@@ -170,8 +173,8 @@ def _series_track(track: Track, series: np.ndarray) -> Track:
     return dataclasses.replace(track, pos=series, truth=None, global_pos=None).select(ok)
 
 
-def _truth_figures(track: Track, mission: Mission, map, uav_radius: float | None, line: _Polyline, mode: str,
-                   lag_s: float, ulog_truth: UlogTruth | None) -> dict:
+def _truth_figures(track: Track, mission: Mission, map: CorridorMap | None, uav_radius: float | None, line: _Polyline, mode: str,
+                   lag_s: float, ulog_truth: UlogTruth | None) -> dict[str, Any]:
     """The true track's cross-track and flown clearance beside the estimate's, and the estimator
     error (estimate - truth, ``flight.truth``'s frame) over the airborne samples: from PX4's ULog
     when there is one (both stamped when sampled), else from the tlog's series."""
@@ -192,7 +195,7 @@ def _truth_figures(track: Track, mission: Mission, map, uav_radius: float | None
             "estimator_error": _estimator_error(track, track.truth, air, ulog_truth)}
 
 
-def _estimator_error(track: Track, truth: np.ndarray, air: np.ndarray, ulog_truth: UlogTruth | None) -> dict:
+def _estimator_error(track: Track, truth: np.ndarray, air: np.ndarray, ulog_truth: UlogTruth | None) -> dict[str, Any]:
     """``estimator_error`` at the track's airborne instants, and which log it was read from."""
     if ulog_truth is not None:
         est, true = ulog_truth.relative_at(track.t[air])
@@ -201,7 +204,7 @@ def _estimator_error(track: Track, truth: np.ndarray, air: np.ndarray, ulog_trut
             "source": "the tlog: LOCAL_POSITION_NED - HIL_STATE_QUATERNION (truth timed by the message before it)"}
 
 
-def _frame_figures(track: Track, mission: Mission, home, use_origin: bool, mode: str, lag_s: float) -> dict:
+def _frame_figures(track: Track, mission: Mission, home: GeoPoint, use_origin: bool, mode: str, lag_s: float) -> dict[str, Any]:
     """Which frame the report measures, why, and the cross-track in the other one: PX4's global
     estimate (GLOBAL_POSITION_INT, what a ground station on the GCS link alone sees) against the
     items projected around home, and how far the two estimates differ."""
@@ -209,7 +212,7 @@ def _frame_figures(track: Track, mission: Mission, home, use_origin: bool, mode:
                 "projected around the EKF origin (GPS_GLOBAL_ORIGIN) as PX4 places them" if use_origin else
                 "PX4's local frame: LOCAL_POSITION_NED relative to its home (HOME_POSITION x/y/z), the items "
                 "projected around home (no GPS_GLOBAL_ORIGIN in the telemetry)")
-    out: dict = {"measured": measured,
+    out: dict[str, Any] = {"measured": measured,
                  "why": "PX4's position controller flies its local frame: the local setpoints and the local "
                         "estimate are what it tracks, so the local frame shows the tracking itself; the global "
                         "estimate is the same estimate through the EKF's origin and projection, with its own offsets"}
@@ -255,7 +258,7 @@ class _Polyline:
     seg_leg: np.ndarray  # leg of every segment
 
 
-def _planned_polyline(mission: Mission, pos_items: dict) -> _Polyline:
+def _planned_polyline(mission: Mission, pos_items: dict[int, np.ndarray]) -> _Polyline:
     wps = np.array([pos_items[s] for s in mission.waypoint_seq])
     takeoff_seq = next((it["seq"] for it in mission.items if it["command"] == MAV_CMD_NAV_TAKEOFF), None)
     takeoff = pos_items[takeoff_seq] if takeoff_seq is not None else wps[0]
@@ -319,12 +322,12 @@ def _cross_track(track: Track, line: _Polyline, mode: str, lag_s: float) -> _Cro
     return _CrossTrack(win, t, P, seg, xte, xte_h, alt_err, line.seg_leg[seg])
 
 
-def _altitude_stats(alt_err: np.ndarray) -> dict:
+def _altitude_stats(alt_err: np.ndarray) -> dict[str, Any]:
     return {"max_abs_m": float(np.abs(alt_err).max()), "rms_m": float(np.sqrt(np.mean(alt_err ** 2))),
             "min_m": float(alt_err.min()), "max_m": float(alt_err.max())}
 
 
-def _worst_sample(track: Track, x: _CrossTrack, names: list[str], P_map: np.ndarray) -> dict:
+def _worst_sample(track: Track, x: _CrossTrack, names: list[str], P_map: np.ndarray) -> dict[str, Any]:
     i = int(np.argmax(x.xte))
     return {"t_s": float(x.t[i]), "xte_m": float(x.xte[i]), "xte_horizontal_m": float(x.xte_h[i]),
             "leg": int(x.leg[i]), "leg_name": names[int(x.leg[i])], "segment": int(x.seg[i]),
@@ -332,7 +335,7 @@ def _worst_sample(track: Track, x: _CrossTrack, names: list[str], P_map: np.ndar
             "position_local": x.P[i].round(3).tolist()}
 
 
-def _leg_rows(x: _CrossTrack, names: list[str], n_legs: int) -> list[dict]:
+def _leg_rows(x: _CrossTrack, names: list[str], n_legs: int) -> list[dict[str, Any]]:
     rows = []
     for k in range(n_legs):
         m = x.leg == k
@@ -342,7 +345,7 @@ def _leg_rows(x: _CrossTrack, names: list[str], n_legs: int) -> list[dict]:
     return rows
 
 
-def _waypoint_rows(track: Track, mission: Mission, wps: np.ndarray, wps_map: np.ndarray) -> list[dict]:
+def _waypoint_rows(track: Track, mission: Mission, wps: np.ndarray, wps_map: np.ndarray) -> list[dict[str, Any]]:
     """Per waypoint: the closest approach from arming to the land command, whether the vehicle
     was inside its acceptance (radius, altitude), when, and whether the vehicle reported it."""
     ca = track.mask("takeoff", "mission", "loiter")
@@ -373,14 +376,14 @@ def _waypoint_rows(track: Track, mission: Mission, wps: np.ndarray, wps_map: np.
     return rows
 
 
-def _times(track: Track, air: np.ndarray, t: np.ndarray, ev: dict) -> dict:
+def _times(track: Track, air: np.ndarray, t: np.ndarray, ev: dict[str, Any]) -> dict[str, Any]:
     t_air = track.t[air]
     flight = float(ev.get("disarm", t_air[-1]) - 0.0) if "disarm" in ev else float(t_air[-1] - min(0.0, t_air[0]))
     mission = float(t[-1] - max(0.0, t[0])) if "last_waypoint_reached" not in ev else float(ev["last_waypoint_reached"])
     return {"flight_time_s": flight, "mission_time_s": mission}
 
 
-def _track_clearance(track: Track, mission: Mission, map: CorridorMap, uav_radius: float | None, air: np.ndarray) -> dict:
+def _track_clearance(track: Track, mission: Mission, map: CorridorMap, uav_radius: float | None, air: np.ndarray) -> dict[str, Any]:
     """Clearance of the flown track from the moment the climb passes half the takeoff altitude
     to the land command (on the floor, before and after, the distance to it is ~0 by nature)."""
     up_ok = np.flatnonzero(air & (track.pos[:, 2] >= clearance_start_height(mission)))
@@ -402,7 +405,7 @@ def _track_clearance(track: Track, mission: Mission, map: CorridorMap, uav_radiu
             "ok": None if r is None else bool(cl[k] > float(r))}
 
 
-def _px4_figures(px4_t: np.ndarray, px4_d: np.ndarray) -> dict:
+def _px4_figures(px4_t: np.ndarray, px4_d: np.ndarray) -> dict[str, Any]:
     """PX4's own test metric: distance to the line prev item -> active item while 0 < current < total."""
     return {**_stats(px4_d), "samples": int(px4_d.size),
             "worst_t_s": float(px4_t[np.argmax(px4_d)]) if px4_d.size else None,
@@ -433,7 +436,7 @@ def _leg_names(mission: Mission, fixed_v: list[int], vertex_of: list[int]) -> li
     return [f"{vname.get(a, f'vertex {a}')} -> {vname.get(b, f'vertex {b}')}" for a, b in zip(fixed_v, fixed_v[1:], strict=False)]
 
 
-def _px4_metric(track: Track, mission: Mission, pos_items: dict) -> tuple[np.ndarray, np.ndarray]:
+def _px4_metric(track: Track, mission: Mission, pos_items: dict[int, np.ndarray]) -> tuple[np.ndarray, np.ndarray]:
     total = len(mission.items)
     m = track.mask("takeoff", "mission") & (track.mission_seq > 0) & (track.mission_seq < total)
     idx = np.flatnonzero(m)
@@ -454,12 +457,12 @@ def _px4_metric(track: Track, mission: Mission, pos_items: dict) -> tuple[np.nda
 
 
 def tracking_report(track: Track, mission: Mission, *, map: CorridorMap | None = None, uav_radius: float | None = None,
-                    mode: str = "progress") -> dict:
+                    mode: str = "progress") -> dict[str, Any]:
     """The tracking report as a JSON-ready dict (see ``analyse``)."""
     return analyse(track, mission, map=map, uav_radius=uav_radius, mode=mode).report
 
 
-def summary_figures(track: Track, mission: Mission) -> dict:
+def summary_figures(track: Track, mission: Mission) -> dict[str, Any]:
     """The figures of ``summary.json``'s ``deviation_from_planned_path.mission_window``, computed
     its way (plain minimum over the planned polyline), for comparison with PX4's recordings."""
     rep = analyse(track, mission, mode="summary").report

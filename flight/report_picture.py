@@ -5,6 +5,7 @@ time with the threshold line and the inspection points marked. Drawn with matplo
 from __future__ import annotations
 
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
 
@@ -12,6 +13,11 @@ from flight.errors import FlightError
 from flight.report import TrackingAnalysis
 from mapping.interface import CorridorMap
 from mapping.render import draw_map, draw_path
+
+if TYPE_CHECKING:  # matplotlib itself is imported lazily (see report_figure)
+    from matplotlib.axes import Axes
+    from matplotlib.collections import PathCollection
+    from matplotlib.figure import Figure
 
 #: colour map of the flown track by cross-track error (perceptually uniform, readable in grey)
 ERROR_CMAP = "viridis"
@@ -33,11 +39,12 @@ def zoom_window(max_err_m: float) -> float:
     return max(3.0 * float(max_err_m), 0.05)
 
 
-def _scatter_by_error(ax, xy: np.ndarray, err_cm: np.ndarray, vmax: float, size: float = 4.0):
+def _scatter_by_error(ax: Axes, xy: np.ndarray, err_cm: np.ndarray, vmax: float, size: float = 4.0) -> PathCollection:
     return ax.scatter(xy[:, 0], xy[:, 1], c=err_cm, cmap=ERROR_CMAP, vmin=0.0, vmax=vmax, s=size, lw=0, zorder=4)
 
 
-def report_figure(analysis: TrackingAnalysis, map: CorridorMap | None = None, title: str | None = None, threshold_m: float | None = None):
+def report_figure(analysis: TrackingAnalysis, map: CorridorMap | None = None, title: str | None = None,
+                  threshold_m: float | None = None) -> tuple[Figure, dict[str, Axes]]:
     """The report picture as a matplotlib figure and its named axes (``top``, ``side``: the whole
     corridor, flown track coloured by cross-track error with a colour bar; ``zoom_top``,
     ``zoom_side``: a close-up in cm around the worst deviation; ``err``: cross-track error over
@@ -80,7 +87,7 @@ def report_figure(analysis: TrackingAnalysis, map: CorridorMap | None = None, ti
     return fig, ax
 
 
-def _draw_overview(top, side, analysis: TrackingAnalysis, win: np.ndarray, err_cm: np.ndarray, vmax: float) -> None:
+def _draw_overview(top: Axes, side: Axes, analysis: TrackingAnalysis, win: np.ndarray, err_cm: np.ndarray, vmax: float) -> None:
 
     fl, pl, wp = analysis.flown_map, analysis.planned_map, analysis.waypoints_map
     draw_path(top, side, pl, "planned", color="tab:blue")
@@ -95,7 +102,8 @@ def _draw_overview(top, side, analysis: TrackingAnalysis, win: np.ndarray, err_c
         a.plot(w[i], w[j], "x", color="black", ms=10, mew=2)
 
 
-def _draw_zoom(zt, zs, analysis: TrackingAnalysis, win: np.ndarray, err_cm: np.ndarray, vmax: float):
+def _draw_zoom(zt: Axes, zs: Axes, analysis: TrackingAnalysis, win: np.ndarray, err_cm: np.ndarray,
+               vmax: float) -> PathCollection:
     """Top and side close-ups centred on the worst sample, in cm from it: at corridor scale a 3 cm
     deviation is a fraction of a pixel."""
     rep = analysis.report
@@ -103,7 +111,9 @@ def _draw_zoom(zt, zs, analysis: TrackingAnalysis, win: np.ndarray, err_cm: np.n
     half = zoom_window(rep["worst"]["xte_m"])
     sc = None
     for a, (i, j), name in ((zt, (0, 1), ("x east", "y north")), (zs, (0, 2), ("x east", "z up"))):
-        d = lambda p, i=i, j=j: 100.0 * (np.asarray(p)[:, [i, j]] - c[[i, j]])  # noqa: E731
+        def d(p: np.ndarray, i: int = i, j: int = j) -> np.ndarray:
+            cm: np.ndarray = 100.0 * (np.asarray(p)[:, [i, j]] - c[[i, j]])
+            return cm
         a.plot(*d(analysis.planned_map).T, "-", color="tab:blue", lw=2.0, label="planned")
         a.plot(*d(analysis.flown_map).T, "-", color="0.6", lw=0.8, label="flown (grey: outside the mission window)")
         sc = _scatter_by_error(a, d(win), err_cm, vmax, size=10.0)
@@ -118,14 +128,15 @@ def _draw_zoom(zt, zs, analysis: TrackingAnalysis, win: np.ndarray, err_cm: np.n
     zt.set_title(f"close-up at the worst cross-track error: {100 * rep['worst']['xte_m']:.1f} cm at "
                  f"t={rep['worst']['t_s']:.1f} s ({rep['worst']['leg_name']})", fontsize=9)
     zt.legend(loc="upper left", fontsize=7)
+    assert sc is not None, "both close-ups are drawn"
     return sc
 
 
-def _draw_error_over_time(err, analysis: TrackingAnalysis, threshold_m: float | None) -> None:
+def _draw_error_over_time(err: Axes, analysis: TrackingAnalysis, threshold_m: float | None) -> None:
     e3, eh = 100.0 * analysis.xte, 100.0 * analysis.xte_h
     err.plot(analysis.t, e3, "-", color="tab:red", lw=1, label="cross-track 3-D")
     err.plot(analysis.t, eh, "-", color="tab:orange", lw=0.8, alpha=0.8, label="cross-track horizontal")
-    if analysis.px4_metric is not None and analysis.px4_metric.size:
+    if analysis.px4_t is not None and analysis.px4_metric is not None and analysis.px4_metric.size:
         err.plot(analysis.px4_t, 100.0 * analysis.px4_metric, ":", color="tab:gray", lw=0.8, label="PX4 test metric")
     thr_cm = None if threshold_m is None else 100.0 * float(threshold_m)
     top = error_axis_top_cm(float(e3.max()), thr_cm)

@@ -15,11 +15,12 @@ import json
 import math
 from collections.abc import Callable
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
 from flight.clearance_gate import Accept, ClearanceCheck, check_clearance, require_accepted
-from flight.client import FlightResult, Timeouts, fly_mission
+from flight.client import FlightResult, StopEvent, Timeouts, fly_mission
 from flight.errors import FlightError, FlightStalled, LocalisationLost
 from flight.files import export_plan
 from flight.geo import GeoPoint
@@ -69,7 +70,7 @@ def _recorded_track(tlog: Path, mission: Mission, live: Track) -> tuple[Track, s
     return flown.track, "tlog", flown.arm_boot_ms / 1000.0
 
 
-def targets(rep: dict) -> dict:
+def targets(rep: dict[str, Any]) -> dict[str, Any]:
     """Which of a corridor flight's targets the report meets."""
     ct, clear = rep["cross_track"], rep.get("clearance") or {}
     t = {"completed": bool(rep.get("completed", True)),
@@ -94,7 +95,7 @@ def plan_warnings(check: ClearanceCheck | None) -> list[str]:
             f"track may come within the UAV radius there: " + "; ".join(check.describe(check.accepted))]
 
 
-def clearance_check(path: PlannedPath, plan: dict, map, profile: Profile, accept: Accept,
+def clearance_check(path: PlannedPath, plan: dict[str, Any], map: CorridorMap | None, profile: Profile, accept: Accept,
                     odometry: OdometryErrorModel | None = None) -> ClearanceCheck | None:
     """The plan's low-clearance places on ``map`` (None without a map: nothing to check against);
     ``odometry``: a GPS-denied flight's error model (None with GPS)."""
@@ -104,10 +105,10 @@ def clearance_check(path: PlannedPath, plan: dict, map, profile: Profile, accept
     return check_clearance(map, path.waypoints, path.waypoints[path.fixed_index], r, profile, accept, odometry)
 
 
-def fly_plan(plan: dict, vehicle_spec: VehicleSpec, profile: Profile | None, out_dir: str | Path,
-             progress: Callable[[dict], None] | None = None, map: CorridorMap | None = None, *,
-             timeouts: Timeouts | None = None, max_flight_s: float | None = None, stop_event=None,
-             accept_places: Accept = ()) -> dict:
+def fly_plan(plan: dict[str, Any], vehicle_spec: VehicleSpec, profile: Profile | None, out_dir: str | Path,
+             progress: Callable[[dict[str, Any]], None] | None = None, map: CorridorMap | None = None, *,
+             timeouts: Timeouts | None = None, max_flight_s: float | None = None, stop_event: StopEvent | None = None,
+             accept_places: Accept = ()) -> dict[str, Any]:
     """Fly ``plan`` on the vehicle of ``vehicle_spec`` (``flight.vehicles.VehicleSpec``) and
     return the tracking report (a dict; also written to ``out_dir``).
 
@@ -128,7 +129,7 @@ def fly_plan(plan: dict, vehicle_spec: VehicleSpec, profile: Profile | None, out
     if check is not None:
         require_accepted(check)
     note = progress or (lambda _ev: None)
-    holder: dict = {}
+    holder: dict[str, Mission] = {}
     with open_vehicle(vehicle_spec) as vehicle:
         note({"event": "vehicle", "url": vehicle.url, "kind": vehicle.kind, "builtin": vehicle.kind == "builtin",
               "speedup": vehicle_spec.speedup, "noise": vehicle_spec.noise, "description": vehicle.description})
@@ -188,7 +189,7 @@ def ground_of(vehicle: Vehicle, identity: VehicleIdentity) -> tuple[bool, str]:
     return False, f"the vehicle is {identity.describe()}: it stands on the real floor under the start"
 
 
-def _localisation(feed: FeedProcess | None) -> dict | None:
+def _localisation(feed: FeedProcess | None) -> dict[str, Any] | None:
     """Stop the vehicle's feed and take its record (what it sent, dropouts, fail-safe)."""
     if feed is None:
         return None
@@ -196,7 +197,7 @@ def _localisation(feed: FeedProcess | None) -> dict | None:
     return feed.summary()
 
 
-def _localisation_figures(truth: dict) -> dict:
+def _localisation_figures(truth: dict[str, Any]) -> dict[str, Any]:
     """The localisation section's estimator error and true track: read from the report's
     ``truth`` section (``flight.report``: SIH's truth at the flight's own tlog samples, the
     estimator error defined once in ``flight.truth.estimator_error``), never computed again."""
@@ -221,17 +222,17 @@ def _flat_ground_hint(mission: Mission, vehicle: Vehicle, failure: FlightError) 
     return None
 
 
-def _start_figures(events: dict) -> dict:
+def _start_figures(events: dict[str, Any]) -> dict[str, Any]:
     """How the start went: the waits for PX4's health report (s), the arm attempts, which vehicle."""
     keys = ("armable_after_params_s", "mission_mode_attempts", "armable_in_mission_mode_s",
             "armable_after_refused_arm_s", "arm_attempts", "vehicle_identity")
     return {k: events[k] for k in keys if k in events}
 
 
-def write_report(out: Path, mission: Mission, vehicle: Vehicle, logs: dict, *, res: FlightResult | None = None,
-                 failure: FlightError | None = None, map: CorridorMap | None = None, plan: dict | None = None,
+def write_report(out: Path, mission: Mission, vehicle: Vehicle, logs: dict[str, str], *, res: FlightResult | None = None,
+                 failure: FlightError | None = None, map: CorridorMap | None = None, plan: dict[str, Any] | None = None,
                  speedup: float = 1.0, noise: float = 0.0, check: ClearanceCheck | None = None,
-                 localisation: dict | None = None) -> dict:
+                 localisation: dict[str, Any] | None = None) -> dict[str, Any]:
     """The flight's files and ``report.json`` in ``out``, from its result or from the failure
     that ended it (its partial track): the track re-read from the tlog, the QGroundControl
     ``.plan``, the analysis against ``map`` (none for a ``.plan`` file flown as it is), targets,
@@ -281,6 +282,6 @@ def write_report(out: Path, mission: Mission, vehicle: Vehicle, logs: dict, *, r
     rep["files"] = {"report": str(out / "report.json"), "tlog": str(tlog), "mission_plan": str(out / "mission.plan"),
                     "mission_items": str(out / "mission_items.json"), "png": str(png), **logs,
                     "track": str(out / ("track.csv" if failure is None else "track_partial.csv"))}
-    rep = json_safe(rep)
-    (out / "report.json").write_text(json.dumps(rep, indent=1))
-    return rep
+    safe: dict[str, Any] = json_safe(rep)  # the same dict, JSON values only
+    (out / "report.json").write_text(json.dumps(safe, indent=1))
+    return safe

@@ -21,6 +21,7 @@ import gzip
 import re
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 from pymavlink.dialects.v20 import common as mavlink
@@ -58,7 +59,7 @@ class TlogFlight:
     """What a tlog tells about one flight."""
 
     track: Track
-    items: list[dict] | None  # the uploaded mission, when the tlog holds the MISSION_ITEM_INT exchange
+    items: list[dict[str, Any]] | None  # the uploaded mission, when the tlog holds the MISSION_ITEM_INT exchange
     home_before_arming: GeoPoint | None
     events: dict[str, float]  # name -> s since arming
     statustext: list[tuple[float, str]] = field(default_factory=list)
@@ -66,14 +67,14 @@ class TlogFlight:
     arm_boot_ms: float = 0.0
     raw: TlogStreams | None = field(default=None, repr=False)
 
-    def with_mission(self, items: list[dict]) -> TlogFlight:
+    def with_mission(self, items: list[dict[str, Any]]) -> TlogFlight:
         """The same log re-read knowing the mission flown (phases depend on which seq is the
         last waypoint), without parsing the file again."""
         assert self.raw is not None
         return _build(self.raw, items)
 
 
-def _geo_from_msg(msg) -> GeoPoint:
+def _geo_from_msg(msg: mavlink.MAVLink_message) -> GeoPoint:
     return GeoPoint(msg.latitude / 1e7, msg.longitude / 1e7, msg.altitude / 1e3)
 
 
@@ -104,23 +105,23 @@ class TlogStreams:
     path: Path
     system: int
     component: int
-    lpn: list = field(default_factory=list)  # (boot_ms, x, y, z, vx, vy, vz) LOCAL_POSITION_NED
-    gpi: list = field(default_factory=list)  # (boot_ms, lat, lon, rel_alt, vx, vy, vz) GLOBAL_POSITION_INT
-    heartbeats: list = field(default_factory=list)  # (boot_ms, armed, custom_mode)
-    texts: list = field(default_factory=list)  # (boot_ms, STATUSTEXT)
-    homes: list = field(default_factory=list)  # (boot_ms set, HOME_POSITION message)
+    lpn: list[tuple[float, ...]] = field(default_factory=list)  # (boot_ms, x, y, z, vx, vy, vz) LOCAL_POSITION_NED
+    gpi: list[tuple[float, ...]] = field(default_factory=list)  # (boot_ms, lat, lon, rel_alt, vx, vy, vz) GLOBAL_POSITION_INT
+    heartbeats: list[tuple[float, bool, int]] = field(default_factory=list)  # (boot_ms, armed, custom_mode)
+    texts: list[tuple[float, str]] = field(default_factory=list)  # (boot_ms, STATUSTEXT)
+    homes: list[tuple[float, mavlink.MAVLink_message]] = field(default_factory=list)  # (boot_ms set, HOME_POSITION message)
     origin: GeoPoint | None = None  # GPS_GLOBAL_ORIGIN
-    current: list = field(default_factory=list)  # (boot_ms, seq, total) MISSION_CURRENT
-    reached: dict = field(default_factory=dict)  # seq -> first boot_ms MISSION_ITEM_REACHED
-    landed: list = field(default_factory=list)  # (boot_ms, landed_state) EXTENDED_SYS_STATE
-    acks: list = field(default_factory=list)  # (boot_ms, command, result) COMMAND_ACK
-    counts: dict = field(default_factory=dict)  # message type -> count (every source)
-    mission_sets: list = field(default_factory=list)  # {"count", "items", "from_vehicle"}
-    truth: list = field(default_factory=list)  # (boot_ms, lat, lon, alt m) HIL_STATE_QUATERNION (flight.truth)
+    current: list[tuple[float, int, int]] = field(default_factory=list)  # (boot_ms, seq, total) MISSION_CURRENT
+    reached: dict[int, float] = field(default_factory=dict)  # seq -> first boot_ms MISSION_ITEM_REACHED
+    landed: list[tuple[float, int]] = field(default_factory=list)  # (boot_ms, landed_state) EXTENDED_SYS_STATE
+    acks: list[tuple[float, int, int]] = field(default_factory=list)  # (boot_ms, command, result) COMMAND_ACK
+    counts: dict[str, int] = field(default_factory=dict)  # message type -> count (every source)
+    mission_sets: list[dict[str, Any]] = field(default_factory=list)  # {"count", "items", "from_vehicle"}
+    truth: list[tuple[float, float, float, float]] = field(default_factory=list)  # (boot_ms, lat, lon, alt m) HIL_STATE_QUATERNION (flight.truth)
 
 
 def read_tlog(path: str | Path, *, system: int | None = None, component: int | None = None,
-              items: list[dict] | None = None) -> TlogFlight:
+              items: list[dict[str, Any]] | None = None) -> TlogFlight:
     """Parse ``path``. ``items``: the mission flown, when known from elsewhere (the plan); the
     tlog's own MISSION_ITEM_INT exchange wins. The mission tells which MISSION_ITEM_REACHED ends
     the takeoff (the first one below the first NAV_WAYPOINT; PX4 reports the takeoff as seq 1)
@@ -186,7 +187,7 @@ def _scan(data: bytes, s: TlogStreams) -> None:
         s.counts["BAD_DATA"] = walk.bad_records
 
 
-def _collect_event(s: TlogStreams, typ: str, msg, boot_ms: float) -> None:
+def _collect_event(s: TlogStreams, typ: str, msg: mavlink.MAVLink_message, boot_ms: float) -> None:
     if typ == "HEARTBEAT":
         if msg.type not in NOT_A_VEHICLE:
             s.heartbeats.append((boot_ms, bool(msg.base_mode & mavlink.MAV_MODE_FLAG_SAFETY_ARMED), int(msg.custom_mode)))
@@ -212,13 +213,13 @@ def _collect_event(s: TlogStreams, typ: str, msg, boot_ms: float) -> None:
 class _MissionLayout:
     """Which sequence numbers matter for the phases."""
 
-    logged: list[dict] | None  # the mission transfer found in the log
+    logged: list[dict[str, Any]] | None  # the mission transfer found in the log
     waypoints: list[int]  # seqs of NAV_WAYPOINT items
     last_waypoint_seq: int | None
     land_seqs: set[int]
 
 
-def _build(s: TlogStreams, items: list[dict] | None) -> TlogFlight:
+def _build(s: TlogStreams, items: list[dict[str, Any]] | None) -> TlogFlight:
     """The flight the streams describe: arming, the mission's phases, home and the track."""
     _check_usable(s)
     arm, disarm = _arming_times(s)
@@ -276,7 +277,7 @@ def _arming_times(s: TlogStreams) -> tuple[float, float | None]:
     return arm, disarm
 
 
-def _mission_layout(s: TlogStreams, items: list[dict] | None) -> _MissionLayout:
+def _mission_layout(s: TlogStreams, items: list[dict[str, Any]] | None) -> _MissionLayout:
     logged = _pick_mission(s.mission_sets)
     mission = logged or (normalize_items(items, "mission") if items else None)
     wp = [it["seq"] for it in mission or [] if it["command"] == MAV_CMD_NAV_WAYPOINT]
@@ -287,7 +288,8 @@ def _mission_layout(s: TlogStreams, items: list[dict] | None) -> _MissionLayout:
     return _MissionLayout(logged, wp, last, {it["seq"] for it in mission or [] if it["command"] == MAV_CMD_NAV_LAND})
 
 
-def _home_during_flight(s: TlogStreams, arm: float, disarm: float | None, layout: _MissionLayout):
+def _home_during_flight(s: TlogStreams, arm: float, disarm: float | None,
+                        layout: _MissionLayout) -> tuple[mavlink.MAVLink_message | None, GeoPoint | None]:
     """(home message, home before arming): the latest HOME_POSITION set between arming and the
     end of the mission (PX4 sets it at arming and at takeoff, and again at landing), else the
     latest before arming."""
@@ -326,7 +328,8 @@ def _landing_time(s: TlogStreams, arm: float, disarm: float | None, t_takeoff: f
     return min(cands) if cands and (disarm is None or min(cands) < disarm) else None
 
 
-def _samples(s: TlogStreams, home: GeoPoint | None, home_offset):
+def _samples(s: TlogStreams, home: GeoPoint | None, home_offset: np.ndarray | None
+             ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray | None, GeoPoint | None]:
     """(boot_ms, ENU position relative to home, ENU velocity, home offset, origin), sorted by
     boot time without repeats. LOCAL_POSITION_NED unless GLOBAL_POSITION_INT is much denser (a
     GCS's default streams: PX4 sends LOCAL_POSITION_NED at 1 Hz and GLOBAL_POSITION_INT at 5 Hz
@@ -359,7 +362,8 @@ def _current_seq_at(s: TlogStreams, tb_ms: np.ndarray) -> np.ndarray:
     return seq
 
 
-def _phases(tb_ms: np.ndarray, arm: float, t_takeoff, t_last, t_land, disarm) -> np.ndarray:
+def _phases(tb_ms: np.ndarray, arm: float, t_takeoff: float | None, t_last: float | None, t_land: float | None,
+            disarm: float | None) -> np.ndarray:
     phase = np.empty(tb_ms.size, dtype=object)
     phase[:] = "pre_arm"
     for name, t in (("takeoff", arm), ("mission", t_takeoff), ("loiter", t_last), ("land", t_land), ("disarmed", disarm)):
@@ -368,7 +372,7 @@ def _phases(tb_ms: np.ndarray, arm: float, t_takeoff, t_last, t_land, disarm) ->
     return phase
 
 
-def _collect_mission(sets: list[dict], typ: str, msg, from_vehicle: bool) -> None:
+def _collect_mission(sets: list[dict[str, Any]], typ: str, msg: mavlink.MAVLink_message, from_vehicle: bool) -> None:
     if getattr(msg, "mission_type", 0) != 0:
         return
     if typ == "MISSION_COUNT":
@@ -384,7 +388,7 @@ def _collect_mission(sets: list[dict], typ: str, msg, from_vehicle: bool) -> Non
         "z": float(msg.z), "mission_type": int(getattr(msg, "mission_type", 0))}
 
 
-def _pick_mission(sets: list[dict]) -> list[dict] | None:
+def _pick_mission(sets: list[dict[str, Any]]) -> list[dict[str, Any]] | None:
     """The last complete mission transfer, preferring a download (items sent by the vehicle)."""
     complete = [s for s in sets if s["count"] > 0 and sorted(s["items"]) == list(range(s["count"]))]
     if not complete:

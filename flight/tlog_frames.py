@@ -22,6 +22,7 @@ import re
 import struct
 from collections.abc import Iterator
 from dataclasses import dataclass
+from typing import Any
 
 # the dialect pymavlink's own log reader decodes with (``mavutil``'s default ``all``, MAVLink 2):
 # it knows PX4's and ArduPilot's messages beside common's, so their checksums are checked too
@@ -140,7 +141,7 @@ class Decoder:
         p = self.data[f.payload_start:f.payload_end]
         return p + bytes(size - len(p)) if len(p) < size else p[:size]
 
-    def fields(self, f: Frame, names: tuple[str, ...]) -> tuple:
+    def fields(self, f: Frame, names: tuple[str, ...]) -> tuple[Any, ...]:
         """The values of ``names`` (scalar fields) of ``f``'s message, as pymavlink gives them."""
         key = (f.msgid, names)
         if key not in self._layouts:

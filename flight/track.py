@@ -12,6 +12,7 @@ import io
 import math
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -50,7 +51,7 @@ class Track:
     origin: GeoPoint | None = None
     home_offset: np.ndarray | None = None
     reached: dict[int, float] = field(default_factory=dict)
-    meta: dict = field(default_factory=dict)
+    meta: dict[str, Any] = field(default_factory=dict)
     truth: np.ndarray | None = None
     global_pos: np.ndarray | None = None
 
@@ -163,7 +164,7 @@ class Track:
             series = {name: np.array([[float(r[c]) if r[c] else np.nan for c in cols] for r in rows])
                       for name, cols in _SERIES if cols[0] in rows[0]} if rows else {}
 
-            def geo(key):
+            def geo(key: str) -> GeoPoint | None:
                 if key not in header:
                     return None
                 a, b, c = (float(v) for v in header[key].split())

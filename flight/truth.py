@@ -20,8 +20,10 @@ time of the latest timed message before it (LOCAL_POSITION_NED at 50 Hz: within 
 from __future__ import annotations
 
 import gzip
+from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 from pyulog import ULog
@@ -38,7 +40,7 @@ def truth_sample(boot_ms: float, lat_e7: int, lon_e7: int, alt_mm: int) -> tuple
     return float(boot_ms), lat_e7 * 1e-7, lon_e7 * 1e-7, alt_mm * 1e-3
 
 
-def truth_track(samples: list | np.ndarray, at_boot_ms: np.ndarray, arm_boot_ms: float | None) -> np.ndarray | None:
+def truth_track(samples: Sequence[tuple[float, ...]] | np.ndarray, at_boot_ms: np.ndarray, arm_boot_ms: float | None) -> np.ndarray | None:
     """The truth at each of ``at_boot_ms`` as (T, 3) ENU metres relative to the truth at arming
     (NaN where no truth sample is within ``MAX_GAP_MS``), or None without any truth."""
     if len(samples) < 2 or len(at_boot_ms) == 0:
@@ -58,7 +60,7 @@ def truth_track(samples: list | np.ndarray, at_boot_ms: np.ndarray, arm_boot_ms:
     return out
 
 
-def global_track(samples: list | np.ndarray, at_boot_ms: np.ndarray, home: GeoPoint | None) -> np.ndarray | None:
+def global_track(samples: Sequence[tuple[float, ...]] | np.ndarray, at_boot_ms: np.ndarray, home: GeoPoint | None) -> np.ndarray | None:
     """PX4's *global* estimate (GLOBAL_POSITION_INT: boot ms, lat, lon, relative altitude m) at
     ``at_boot_ms`` as ENU relative to home's latitude / longitude: what a ground station that
     reads only the GCS link sees, the other frame the report gives. None without samples or home."""
@@ -76,7 +78,7 @@ def global_track(samples: list | np.ndarray, at_boot_ms: np.ndarray, home: GeoPo
 AXES = ("east", "north", "up")
 
 
-def estimator_error(estimate: np.ndarray, truth: np.ndarray, t_s: np.ndarray) -> dict:
+def estimator_error(estimate: np.ndarray, truth: np.ndarray, t_s: np.ndarray) -> dict[str, Any]:
     """The estimator error of a flight, defined once: ``estimate - truth`` at the same PX4 times
     (``t_s``, seconds after arming), both in the track's frame (ENU relative to home / to where
     the vehicle truly stood at arming, so the error is the one grown since arming: the corridor's
@@ -88,7 +90,7 @@ def estimator_error(estimate: np.ndarray, truth: np.ndarray, t_s: np.ndarray) ->
         return {"samples": 0}
     h, d3 = np.linalg.norm(err[:, :2], axis=1), np.linalg.norm(err, axis=1)
     k = int(np.argmax(d3))
-    out: dict = {"definition": "estimate - truth, airborne samples, ENU relative to the arming position",
+    out: dict[str, Any] = {"definition": "estimate - truth, airborne samples, ENU relative to the arming position",
                  "samples": int(len(err))}
     for i, name in enumerate(AXES):
         e = err[:, i]
