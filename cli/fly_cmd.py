@@ -136,7 +136,7 @@ def fly_cmd(args: argparse.Namespace) -> int:
                 rep = fly_extras.fly_plan_file(Path(src), args.vehicle, profile, out, progress, speedup=args.speedup,
                                                noise=args.noise, seed=args.seed, stop_event=stop)
             else:
-                rep = fly_plan(plan, spec, profile, out, progress=progress, map=m, stop_event=stop,
+                rep = fly_plan(plan, spec, profile, out, progress=progress, corridor_map=m, stop_event=stop,
                                accept_places=accept)
         except LowClearanceRefused as exc:
             progress.close()

@@ -76,7 +76,7 @@ def mission_for_path(doc: dict, home_arg: str | None, map_ref: str | None, profi
         source = "the map's georeference"
         if home is None:
             home, source = GeoPoint(**DEFAULT_HOME), "PX4 SITL's default home (the map has no georeference)"
-    return build_mission(doc, profile, home, map=m, georeference=geo), source
+    return build_mission(doc, profile, home, corridor_map=m, georeference=geo), source
 
 
 def export_cmd(args: argparse.Namespace) -> int:

@@ -49,7 +49,7 @@ def replay_cmd(args: argparse.Namespace) -> int:
     t0 = time.time()
     th = Thresholds(max_xte=args.max_xte, max_xte_rms=args.max_xte_rms, max_xte_horizontal=args.max_xte_horizontal,
                     min_clearance=args.min_clearance, require_reached=not args.allow_missed)
-    res = replay_tlog(args.tlog, args.plan, map=args.map, profile=profile, thresholds=th,
+    res = replay_tlog(args.tlog, args.plan, corridor_map=args.map, profile=profile, thresholds=th,
                       mode="summary" if args.summary_mode else "progress", out_dir=args.out, ulog=args.ulog)
     rep = dict(res.report)
     rep["files"] = res.files

@@ -111,12 +111,12 @@ def localisation_margin(odometry: OdometryErrorModel | None, waypoints: np.ndarr
     return round(HORIZONTAL_95_SIGMAS * odometry.drift_axis_std(length), 3)
 
 
-def check_clearance(map: CorridorMap, waypoints: np.ndarray, fixed_points: np.ndarray, uav_radius: float,
+def check_clearance(corridor_map: CorridorMap, waypoints: np.ndarray, fixed_points: np.ndarray, uav_radius: float,
                     profile: Profile, accept: Accept = (), odometry: OdometryErrorModel | None = None) -> ClearanceCheck:
-    """The plan's places below the requirement on ``map`` restricted as the planner restricts
+    """The plan's places below the requirement on ``corridor_map`` restricted as the planner restricts
     it (the free space of the mission points), and which of them ``accept`` covers. ``odometry``:
     the error model of a GPS-denied flight (its drift raises the requirement)."""
-    m = map if map.restricted else map.for_mission(fixed_points)
+    m = corridor_map if corridor_map.restricted else corridor_map.for_mission(fixed_points)
     extra = localisation_margin(odometry, waypoints)
     req = required_clearance(uav_radius, profile) + extra
     places = tuple(low_clearance_places(m, waypoints, req, fixed_points=fixed_points))

@@ -219,7 +219,7 @@ def _accept(item: dict[str, Any], profile: Profile) -> float:
     return float(profile.acceptance_radius_m)
 
 
-def acceptance_radii(path: PlannedPath, profile: Profile, map: CorridorMap | None = None) -> np.ndarray:
+def acceptance_radii(path: PlannedPath, profile: Profile, corridor_map: CorridorMap | None = None) -> np.ndarray:
     """Acceptance radius (param2) of every waypoint.
 
     PX4 switches to the next item as soon as the vehicle is inside the circle (several at once
@@ -236,13 +236,13 @@ def acceptance_radii(path: PlannedPath, profile: Profile, map: CorridorMap | Non
     n = len(path.waypoints)
     acc = profile.acceptance_radius_m
     radii = np.full(n, acc)
-    if map is None or profile.min_acceptance_radius_m is None:
+    if corridor_map is None or profile.min_acceptance_radius_m is None:
         return radii
     w = path.waypoints
     uav_r = float(path.meta.get("uav_radius") or DEFAULT_UAV_RADIUS_M)
     lo = profile.min_acceptance_radius_m
     fixed = sorted(int(i) for i in path.fixed_index)
-    room = np.asarray(map.clearance(w, method="linear"), dtype=np.float64) - uav_r
+    room = np.asarray(corridor_map.clearance(w, method="linear"), dtype=np.float64) - uav_r
     radii[fixed] = np.clip(room[fixed], lo, acc)
     hi = max(profile.pass_radius_m if profile.pass_radius_m is not None else acc, acc)
     if hi <= lo or n < 3:
@@ -264,7 +264,7 @@ def acceptance_radii(path: PlannedPath, profile: Profile, map: CorridorMap | Non
             j0, j1 = int(np.searchsorted(s_w, a_s, "right")) - 1, int(np.searchsorted(s_w, b_s, "left"))
             poly = w[max(j0, 0):min(j1, n - 1) + 1]
             span = np.concatenate([a[None], poly, b[None]])
-            if np.min(map.clearance(chord, method="linear")) < _clearance_to_keep(map, span, uav_r, profile):
+            if np.min(corridor_map.clearance(chord, method="linear")) < _clearance_to_keep(corridor_map, span, uav_r, profile):
                 continue
             if segment_distances(chord, poly[:-1], poly[1:]).min(axis=1).max() > profile.max_corner_cut_m:
                 continue
@@ -273,7 +273,7 @@ def acceptance_radii(path: PlannedPath, profile: Profile, map: CorridorMap | Non
     return radii
 
 
-def segment_speeds(path: PlannedPath, profile: Profile, map: CorridorMap | None = None) -> np.ndarray:
+def segment_speeds(path: PlannedPath, profile: Profile, corridor_map: CorridorMap | None = None) -> np.ndarray:
     """Cruise speed of every segment (waypoint i to i + 1): ``profile.tight_speed_m_s`` where the
     planned segment passes closer to obstacles than the UAV radius + ``tight_clearance_m``, the
     cruise speed elsewhere. PX4 SIH's worst tracking errors come where it brakes into a hold or
@@ -281,31 +281,31 @@ def segment_speeds(path: PlannedPath, profile: Profile, map: CorridorMap | None 
     0.5 m/s, same plan), while straight open sections track as well at cruise speed."""
     n = len(path.waypoints) - 1
     speeds = np.full(max(n, 0), profile.cruise_speed_m_s)
-    if map is None or profile.tight_speed_m_s is None or n < 1:
+    if corridor_map is None or profile.tight_speed_m_s is None or n < 1:
         return speeds
     uav_r = float(path.meta.get("uav_radius") or DEFAULT_UAV_RADIUS_M)
     for i in range(n):
-        c = float(np.min(map.clearance(polyline_samples(path.waypoints[i:i + 2]), method="linear")))
+        c = float(np.min(corridor_map.clearance(polyline_samples(path.waypoints[i:i + 2]), method="linear")))
         if c < uav_r + profile.tight_clearance_m:
             speeds[i] = min(profile.tight_speed_m_s, profile.cruise_speed_m_s)
     return speeds
 
 
-def _clearance_to_keep(map: CorridorMap, span: np.ndarray, uav_r: float, profile: Profile) -> float:
+def _clearance_to_keep(corridor_map: CorridorMap, span: np.ndarray, uav_r: float, profile: Profile) -> float:
     """The clearance a chord PX4 flies instead of the planned ``span`` must keep: the UAV radius
     plus ``profile.clearance_margin_m`` (PX4's tracking error comes on top of the chord), but
     never more than the plan itself had along the span (a chord cannot be asked to do better
     than the path it replaces)."""
-    planned = float(np.min(map.clearance(polyline_samples(span), method="linear")))
+    planned = float(np.min(corridor_map.clearance(polyline_samples(span), method="linear")))
     return max(uav_r, min(planned, uav_r + profile.clearance_margin_m)) - 1e-3
 
 
 def build_mission(plan: Any, profile: Profile | None = None, home: GeoPoint | dict[str, Any] | None = None, *,
-                  map: CorridorMap | None = None, ground_z: float | None = None, georeference: GeoPoint | dict[str, Any] | None = None,
+                  corridor_map: CorridorMap | None = None, ground_z: float | None = None, georeference: GeoPoint | dict[str, Any] | None = None,
                   anchor_tolerance_m: float = 1.0, flat_ground: bool = False) -> Mission:
     """Planned path (``path.json`` dict, ``PlanResult`` or ``PlannedPath``) -> ``Mission``.
 
-    ``home``: the vehicle's reported home (lat, lon, alt AMSL). ``map`` (a ``mapping.Map``) gives
+    ``home``: the vehicle's reported home (lat, lon, alt AMSL). ``corridor_map`` (a ``mapping.Map``) gives
     the floor under the start; else ``ground_z`` (map z of the floor); else the floor is taken
     ``profile.takeoff_alt_m`` below the start. ``georeference``: lat/lon/alt of the map origin, to
     fly the map's own georeference (home must then be within ``anchor_tolerance_m`` of the floor
@@ -317,7 +317,7 @@ def build_mission(plan: Any, profile: Profile | None = None, home: GeoPoint | di
     waypoints where the path is straight (``flight.simplify``)."""
     profile = profile or Profile()
     path = plan if isinstance(plan, PlannedPath) else PlannedPath.from_json(plan)
-    path = simplified_path(path, profile, map)
+    path = simplified_path(path, profile, corridor_map)
     if home is None:
         raise MissionError("no home position: the vehicle must report one before the mission can be anchored")
     home = home if isinstance(home, GeoPoint) else GeoPoint.from_dict(home)
@@ -325,8 +325,8 @@ def build_mission(plan: Any, profile: Profile | None = None, home: GeoPoint | di
     start = path.start
     if ground_z is not None:
         start_floor_z = float(ground_z)
-    elif map is not None:
-        start_floor_z = floor_below(map, start)
+    elif corridor_map is not None:
+        start_floor_z = floor_below(corridor_map, start)
     elif profile.takeoff_alt_m is not None:
         start_floor_z = float(start[2] - profile.takeoff_alt_m)
     else:
@@ -334,7 +334,7 @@ def build_mission(plan: Any, profile: Profile | None = None, home: GeoPoint | di
     start_height = float(start[2] - start_floor_z)
     if start_height < 0.3:
         raise MissionError(f"the start point is {start_height:.2f} m above the floor (z {start_floor_z:.2f}); need at least 0.3 m to take off")
-    floor_z, anchor = anchor_floor(path, start_floor_z, map, flat_ground)
+    floor_z, anchor = anchor_floor(path, start_floor_z, corridor_map, flat_ground)
     takeoff_alt = float(start[2] - floor_z)
     if profile.takeoff_alt_m is not None and floor_z == start_floor_z:
         takeoff_alt = float(profile.takeoff_alt_m)
@@ -358,14 +358,14 @@ def build_mission(plan: Any, profile: Profile | None = None, home: GeoPoint | di
         i = int(np.argmin(rel_alt))
         raise MissionError(f"waypoint {i} ({path.waypoints[i].round(2).tolist()}) is {rel_alt[i]:.2f} m above the "
                            f"simulator's flat ground at home altitude; it needs {MIN_HEIGHT_ABOVE_FLAT_GROUND_M} m")
-    radii = acceptance_radii(path, profile, map)
+    radii = acceptance_radii(path, profile, corridor_map)
 
     nan = float("nan")
     items = [make_item(0, MAV_CMD_NAV_TAKEOFF, MAV_FRAME_GLOBAL_RELATIVE_ALT_INT, deg_to_e7(home.lat), deg_to_e7(home.lon),
                        takeoff_alt, param4=nan, current=1),
              make_item(1, MAV_CMD_DO_CHANGE_SPEED, MAV_FRAME_MISSION, param1=1.0, param2=profile.cruise_speed_m_s, param3=-1.0)]
     seqs = []
-    speeds = segment_speeds(path, profile, map)
+    speeds = segment_speeds(path, profile, corridor_map)
     current_speed = profile.cruise_speed_m_s
     for i in range(len(path.waypoints)):
         kind = path.kind(i)
@@ -382,9 +382,9 @@ def build_mission(plan: Any, profile: Profile | None = None, home: GeoPoint | di
         # z: the floor under the end point relative to home (PX4 ignores it and lands on its
         # land detector; a vehicle without terrain data takes it as the ground there)
         land_z = 0.0
-        if map is not None:
+        if corridor_map is not None:
             try:
-                land_z = floor_below(map, path.end) - floor_z
+                land_z = floor_below(corridor_map, path.end) - floor_z
             except MissionError:
                 land_z = 0.0
         items.append(make_item(len(items), MAV_CMD_NAV_LAND, MAV_FRAME_GLOBAL_RELATIVE_ALT_INT, deg_to_e7(lat[-1]),
@@ -399,7 +399,7 @@ def build_mission(plan: Any, profile: Profile | None = None, home: GeoPoint | di
 MIN_HEIGHT_ABOVE_FLAT_GROUND_M = 0.3
 
 
-def anchor_floor(path: PlannedPath, start_floor_z: float, map: CorridorMap | None, flat_ground: bool) -> tuple[float, dict[str, Any]]:
+def anchor_floor(path: PlannedPath, start_floor_z: float, corridor_map: CorridorMap | None, flat_ground: bool) -> tuple[float, dict[str, Any]]:
     """The map height of the vehicle's home and a record of why (the report shows it).
 
     A real vehicle stands on the floor under the start point, and so does its home. A simulator
@@ -414,10 +414,10 @@ def anchor_floor(path: PlannedPath, start_floor_z: float, map: CorridorMap | Non
     if not flat_ground:
         return float(start_floor_z), record
     floors = [start_floor_z]
-    if map is not None:
+    if corridor_map is not None:
         for w in path.waypoints:
             try:
-                floors.append(floor_below(map, w))
+                floors.append(floor_below(corridor_map, w))
             except MissionError:
                 pass
     lowest = float(min(floors))
@@ -432,7 +432,7 @@ def anchor_floor(path: PlannedPath, start_floor_z: float, map: CorridorMap | Non
     return lowest, record
 
 
-def simplified_path(path: PlannedPath, profile: Profile, map: CorridorMap | None = None) -> PlannedPath:
+def simplified_path(path: PlannedPath, profile: Profile, corridor_map: CorridorMap | None = None) -> PlannedPath:
     """``path`` with the waypoints dropped where it is straight (``profile.simplify_tolerance_m``;
     None keeps every waypoint); ``meta["simplified"]`` says how many and by how much."""
     tol = profile.simplify_tolerance_m
@@ -440,7 +440,7 @@ def simplified_path(path: PlannedPath, profile: Profile, map: CorridorMap | None
         return path
 
     safety = float(path.meta.get("safety_distance") or DEFAULT_SAFETY_DISTANCE_M)
-    w, fixed, kept = simplify_waypoints(path.waypoints, path.fixed_index, tol, map=map, safety_distance=safety)
+    w, fixed, kept = simplify_waypoints(path.waypoints, path.fixed_index, tol, corridor_map=corridor_map, safety_distance=safety)
     meta = {**path.meta, "simplified": {"tolerance_m": tol, "waypoints_before": len(path.waypoints),
                                         "waypoints_after": len(w), "kept_index": kept}}
     return PlannedPath(w, fixed, name=path.name, meta=meta)

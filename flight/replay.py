@@ -88,7 +88,7 @@ def _items_from_mission_json(doc: dict[str, Any], name: str) -> list[dict[str, A
     return items
 
 
-def load_mission_for_replay(plan: str | Path | dict[str, Any], flight: TlogFlight, *, map: CorridorMap | str | Path | None = None,
+def load_mission_for_replay(plan: str | Path | dict[str, Any], flight: TlogFlight, *, corridor_map: CorridorMap | str | Path | None = None,
                             profile: Profile | None = None) -> tuple[Mission, CorridorMap | None, list[str]]:
     """(mission, map, notes) for replaying ``flight`` against ``plan``."""
     notes: list[str] = []
@@ -100,7 +100,7 @@ def load_mission_for_replay(plan: str | Path | dict[str, Any], flight: TlogFligh
 
             mf = import_plan(p)
             plan_home = _known_home(mf.home or flight.home_before_arming or flight.track.home)
-            return mission_from_items(mf.items, plan_home, profile, name=p.stem), _resolve_map(map, None), notes
+            return mission_from_items(mf.items, plan_home, profile, name=p.stem), _resolve_map(corridor_map, None), notes
         doc = _load_json(p)
         sibling = p.with_name("mission_items.json")
     else:
@@ -110,7 +110,7 @@ def load_mission_for_replay(plan: str | Path | dict[str, Any], flight: TlogFligh
         raise FlightError("the tlog has no HOME_POSITION and the plan gives no home: cannot anchor the mission")
 
     if isinstance(doc, dict) and str(doc.get("format", "")).startswith("corridor-mission/"):
-        return Mission.from_json(doc), _resolve_map(map, doc.get("plan", {}).get("meta")), notes
+        return Mission.from_json(doc), _resolve_map(corridor_map, doc.get("plan", {}).get("meta")), notes
     if isinstance(doc, list) or (isinstance(doc, dict) and "items" in doc and "waypoints" not in doc):
         items = normalize_items(doc, name)
         home: GeoPoint | None = home_rec
@@ -121,7 +121,7 @@ def load_mission_for_replay(plan: str | Path | dict[str, Any], flight: TlogFligh
                 raise FlightFileError(f"{mj.name}: no 'home' object")
             home = GeoPoint.from_dict(mdoc["home"])
             notes.append("home from mission.json next to the items (the home the items were projected around)")
-        return mission_from_items(items, _known_home(home), profile, name=name), _resolve_map(map, None), notes
+        return mission_from_items(items, _known_home(home), profile, name=name), _resolve_map(corridor_map, None), notes
     if isinstance(doc, dict) and "waypoints" in doc and "home" in doc and doc["waypoints"] and \
             isinstance(doc["waypoints"][0], dict):
         if sibling is not None and sibling.is_file():
@@ -130,9 +130,9 @@ def load_mission_for_replay(plan: str | Path | dict[str, Any], flight: TlogFligh
         else:
             items = _items_from_mission_json(doc, name)
         return mission_from_items(items, GeoPoint.from_dict(doc["home"]), profile, name=doc.get("name", name)), \
-            _resolve_map(map, None), notes
+            _resolve_map(corridor_map, None), notes
     if isinstance(doc, dict) and "waypoints" in doc:
-        m = _resolve_map(map, doc, Path(plan).parent if isinstance(plan, (str, Path)) else None)
+        m = _resolve_map(corridor_map, doc, Path(plan).parent if isinstance(plan, (str, Path)) else None)
         if m is None:
             notes.append("no map for the plan: floor under the start assumed at the start's height minus the takeoff altitude")
         prof = profile or Profile()
@@ -168,7 +168,7 @@ def _mission_as_flown(doc: dict[str, Any], prof: Profile, home: GeoPoint, m: Cor
     built = []
     for p, flat in variants:
         try:
-            mission = build_mission(doc, p, home, map=m, flat_ground=flat)
+            mission = build_mission(doc, p, home, corridor_map=m, flat_ground=flat)
         except MissionError:
             continue
         if not logged:
@@ -180,7 +180,7 @@ def _mission_as_flown(doc: dict[str, Any], prof: Profile, home: GeoPoint, m: Cor
             built.append(mission)
     # none matches: the closest one (same item count) makes the mismatch error say where
     same_count = [b for b in built if logged and len(b.items) == len(logged)]
-    return (same_count or built or [build_mission(doc, prof, home, map=m)])[0]
+    return (same_count or built or [build_mission(doc, prof, home, corridor_map=m)])[0]
 
 
 def _check_same_mission(mission: Mission, logged: list[dict[str, Any]], home: GeoPoint, tol_m: float = 0.5) -> None:
@@ -238,7 +238,7 @@ def check_report(rep: dict[str, Any], th: Thresholds) -> list[str]:
     return out
 
 
-def replay_tlog(tlog: str | Path, plan: str | Path | dict[str, Any], *, map: CorridorMap | str | Path | None = None,
+def replay_tlog(tlog: str | Path, plan: str | Path | dict[str, Any], *, corridor_map: CorridorMap | str | Path | None = None,
                 profile: Profile | None = None, thresholds: Thresholds | None = None, uav_radius: float | None = None,
                 mode: str = "progress", out_dir: str | Path | None = None,
                 ulog: str | Path | None = None) -> ReplayResult:
@@ -246,10 +246,10 @@ def replay_tlog(tlog: str | Path, plan: str | Path | dict[str, Any], *, map: Cor
     ``ulog``: the flight's PX4 ULog (``px4.ulg`` beside the tlog of a PX4 SITL flight), whose
     estimate and truth give the estimator error as ``corridor fly`` reported it."""
     flight = read_tlog(tlog)
-    mission, m, notes = load_mission_for_replay(plan, flight, map=map, profile=profile)
+    mission, m, notes = load_mission_for_replay(plan, flight, corridor_map=corridor_map, profile=profile)
     if not flight.items:  # phases depend on which item is the last waypoint
         flight = flight.with_mission(mission.items)
-    analysis = analyse(flight.track, mission, map=m, uav_radius=uav_radius, mode=mode,
+    analysis = analyse(flight.track, mission, corridor_map=m, uav_radius=uav_radius, mode=mode,
                        ulog_truth=read_ulog_truth(ulog, flight.arm_boot_ms))
     rep = analysis.report
     rep["source"] = {"tlog": str(tlog), "ulog": str(ulog) if ulog is not None else None, "plan": str(plan) if not isinstance(plan, dict) else "(dict)", "notes": notes}
@@ -266,6 +266,6 @@ def replay_tlog(tlog: str | Path, plan: str | Path | dict[str, Any], *, map: Cor
         d.mkdir(parents=True, exist_ok=True)
         (d / "report.json").write_text(json.dumps(rep, indent=1))
         flight.track.to_csv(d / "track.csv")
-        save_report_png(analysis, d / "report.png", map=m, threshold_m=th.max_xte)
+        save_report_png(analysis, d / "report.png", corridor_map=m, threshold_m=th.max_xte)
         files = {"report": str(d / "report.json"), "track": str(d / "track.csv"), "png": str(d / "report.png")}
     return ReplayResult(rep, not failures, failures, analysis, flight, mission, files, notes)

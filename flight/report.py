@@ -106,7 +106,7 @@ class TrackingAnalysis:
     window_map: np.ndarray | None = None   # (len(t), 3) the window samples in the map frame (xte's positions)
 
 
-def analyse(track: Track, mission: Mission, *, map: CorridorMap | None = None, uav_radius: float | None = None,
+def analyse(track: Track, mission: Mission, *, corridor_map: CorridorMap | None = None, uav_radius: float | None = None,
             mode: str = "progress", lag_s: float = 2.0, ulog_truth: UlogTruth | None = None) -> TrackingAnalysis:
     """Compute the tracking report of ``track`` flown for ``mission`` (see module doc).
     ``lag_s``: in progress mode, a sample may match the legs of the mission items active within
@@ -133,7 +133,7 @@ def analyse(track: Track, mission: Mission, *, map: CorridorMap | None = None, u
         "format": "corridor-flight-report/1",
         "mode": mode,
         "plan": mission.plan.name,
-        "frame": "map ENU" if map is not None or mission.plan.meta.get("from") != "mission items" else "home ENU",
+        "frame": "map ENU" if corridor_map is not None or mission.plan.meta.get("from") != "mission items" else "home ENU",
         "window": {"name": "mission", "definition": "arming to the last waypoint reported reached",
                    "t_start_s": float(x.t[0]), "t_end_s": float(x.t[-1]), "samples": int(len(x.t)),
                    "last_waypoint_reached": "last_waypoint_reached" in ev},
@@ -147,12 +147,12 @@ def analyse(track: Track, mission: Mission, *, map: CorridorMap | None = None, u
         "flown_length_m": track.flown_length(air),
         "flown_length_mission_m": float(np.linalg.norm(np.diff(x.P, axis=0), axis=1).sum()) if len(x.P) > 1 else 0.0,
         "planned_length_m": float(np.linalg.norm(np.diff(line.vertices, axis=0), axis=1).sum()),
-        "clearance": _track_clearance(track, mission, map, uav_radius, air) if map is not None else None,
+        "clearance": _track_clearance(track, mission, corridor_map, uav_radius, air) if corridor_map is not None else None,
         "px4_metric": _px4_figures(px4_t, px4_d),
         "samples": {"total": len(track), "airborne": int(air.sum()),
                     "rate_hz": float((len(x.t) - 1) / (x.t[-1] - x.t[0])) if len(x.t) > 1 and x.t[-1] > x.t[0] else None},
         "frame_note": "PX4 local frame (EKF origin)" if use_origin else "projection around home",
-        "truth": _unless_unusable(_truth_figures, track, mission, map, uav_radius, line, mode, lag_s, ulog_truth),
+        "truth": _unless_unusable(_truth_figures, track, mission, corridor_map, uav_radius, line, mode, lag_s, ulog_truth),
         "frames": _unless_unusable(_frame_figures, track, mission, home, use_origin, mode, lag_s),
     }
     return TrackingAnalysis(rep, x.t, x.xte, x.xte_h, x.leg, to_map(track.pos[air]), to_map(line.vertices), wps_map,
@@ -173,7 +173,7 @@ def _series_track(track: Track, series: np.ndarray) -> Track:
     return dataclasses.replace(track, pos=series, truth=None, global_pos=None).select(ok)
 
 
-def _truth_figures(track: Track, mission: Mission, map: CorridorMap | None, uav_radius: float | None, line: _Polyline, mode: str,
+def _truth_figures(track: Track, mission: Mission, corridor_map: CorridorMap | None, uav_radius: float | None, line: _Polyline, mode: str,
                    lag_s: float, ulog_truth: UlogTruth | None) -> dict[str, Any]:
     """The true track's cross-track and flown clearance beside the estimate's, and the estimator
     error (estimate - truth, ``flight.truth``'s frame) over the airborne samples: from PX4's ULog
@@ -191,7 +191,7 @@ def _truth_figures(track: Track, mission: Mission, map: CorridorMap | None, uav_
             "cross_track": {**_stats(x.xte), "horizontal": _stats(x.xte_h), "altitude_error": _altitude_stats(x.alt_err)},
             "worst": {"t_s": float(x.t[int(np.argmax(x.xte))]), "xte_m": float(x.xte.max()),
                       "position_local": x.P[int(np.argmax(x.xte))].round(3).tolist()},
-            "clearance": _track_clearance(true, mission, map, uav_radius, true.airborne()) if map is not None else None,
+            "clearance": _track_clearance(true, mission, corridor_map, uav_radius, true.airborne()) if corridor_map is not None else None,
             "estimator_error": _estimator_error(track, track.truth, air, ulog_truth)}
 
 
@@ -383,7 +383,7 @@ def _times(track: Track, air: np.ndarray, t: np.ndarray, ev: dict[str, Any]) -> 
     return {"flight_time_s": flight, "mission_time_s": mission}
 
 
-def _track_clearance(track: Track, mission: Mission, map: CorridorMap, uav_radius: float | None, air: np.ndarray) -> dict[str, Any]:
+def _track_clearance(track: Track, mission: Mission, corridor_map: CorridorMap, uav_radius: float | None, air: np.ndarray) -> dict[str, Any]:
     """Clearance of the flown track from the moment the climb passes half the takeoff altitude
     to the land command (on the floor, before and after, the distance to it is ~0 by nature)."""
     up_ok = np.flatnonzero(air & (track.pos[:, 2] >= clearance_start_height(mission)))
@@ -393,8 +393,8 @@ def _track_clearance(track: Track, mission: Mission, map: CorridorMap, uav_radiu
     cw_pts = mission.local_to_map(track.pos[cw], home=track.home)
     if not len(cw_pts):
         raise FlightError("the track never climbed to half the takeoff altitude: no clearance to report")
-    cl = np.asarray(map.clearance(cw_pts, method="linear"), dtype=np.float64)
-    inside_map = np.asarray(map.contains(cw_pts), dtype=bool)
+    cl = np.asarray(corridor_map.clearance(cw_pts, method="linear"), dtype=np.float64)
+    inside_map = np.asarray(corridor_map.contains(cw_pts), dtype=bool)
     k = int(np.argmin(cl))
     r = uav_radius if uav_radius is not None else mission.plan.meta.get("uav_radius")
     return {"min_m": float(cl[k]), "t_s": float(track.t[cw][k]), "position_map": cw_pts[k].round(3).tolist(),
@@ -456,10 +456,10 @@ def _px4_metric(track: Track, mission: Mission, pos_items: dict[int, np.ndarray]
     return track.t[keep_idx], point_line_distance(track.pos[keep_idx], a, b)
 
 
-def tracking_report(track: Track, mission: Mission, *, map: CorridorMap | None = None, uav_radius: float | None = None,
+def tracking_report(track: Track, mission: Mission, *, corridor_map: CorridorMap | None = None, uav_radius: float | None = None,
                     mode: str = "progress") -> dict[str, Any]:
     """The tracking report as a JSON-ready dict (see ``analyse``)."""
-    return analyse(track, mission, map=map, uav_radius=uav_radius, mode=mode).report
+    return analyse(track, mission, corridor_map=corridor_map, uav_radius=uav_radius, mode=mode).report
 
 
 def summary_figures(track: Track, mission: Mission) -> dict[str, Any]:

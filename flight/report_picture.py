@@ -43,7 +43,7 @@ def _scatter_by_error(ax: Axes, xy: np.ndarray, err_cm: np.ndarray, vmax: float,
     return ax.scatter(xy[:, 0], xy[:, 1], c=err_cm, cmap=ERROR_CMAP, vmin=0.0, vmax=vmax, s=size, lw=0, zorder=4)
 
 
-def report_figure(analysis: TrackingAnalysis, map: CorridorMap | None = None, title: str | None = None,
+def report_figure(analysis: TrackingAnalysis, corridor_map: CorridorMap | None = None, title: str | None = None,
                   threshold_m: float | None = None) -> tuple[Figure, dict[str, Axes]]:
     """The report picture as a matplotlib figure and its named axes (``top``, ``side``: the whole
     corridor, flown track coloured by cross-track error with a colour bar; ``zoom_top``,
@@ -60,7 +60,7 @@ def report_figure(analysis: TrackingAnalysis, map: CorridorMap | None = None, ti
     win = analysis.window_map
     err_cm = 100.0 * np.asarray(analysis.xte)
     vmax = max(float(err_cm.max()), 0.5)
-    lo, hi = (map.bounds[0], map.bounds[1]) if map is not None else (np.minimum(fl.min(0), pl.min(0)) - 1,
+    lo, hi = (corridor_map.bounds[0], corridor_map.bounds[1]) if corridor_map is not None else (np.minimum(fl.min(0), pl.min(0)) - 1,
                                                                     np.maximum(fl.max(0), pl.max(0)) + 1)
     ext = np.maximum(hi - lo, 1e-3)
     width = 14.0
@@ -69,9 +69,9 @@ def report_figure(analysis: TrackingAnalysis, map: CorridorMap | None = None, ti
     gs = fig.add_gridspec(4, 2, height_ratios=heights)
     ax = {"top": fig.add_subplot(gs[0, :]), "side": fig.add_subplot(gs[1, :]),
           "zoom_top": fig.add_subplot(gs[2, 0]), "zoom_side": fig.add_subplot(gs[2, 1]), "err": fig.add_subplot(gs[3, :])}
-    if map is not None:
+    if corridor_map is not None:
 
-        draw_map(ax["top"], ax["side"], map)
+        draw_map(ax["top"], ax["side"], corridor_map)
     else:
         ax["top"].set_aspect("equal")
         ax["top"].set_ylabel("y north (m)")
@@ -162,12 +162,12 @@ def _draw_error_over_time(err: Axes, analysis: TrackingAnalysis, threshold_m: fl
     err.legend(loc="upper left", fontsize=7)
 
 
-def save_report_png(analysis: TrackingAnalysis, path: str | Path, map: CorridorMap | None = None, title: str | None = None,
+def save_report_png(analysis: TrackingAnalysis, path: str | Path, corridor_map: CorridorMap | None = None, title: str | None = None,
                     threshold_m: float | None = None) -> Path:
     """``report_figure`` written as a PNG."""
     import matplotlib.pyplot as plt  # lazy, with matplotlib above
 
-    fig, _ = report_figure(analysis, map=map, title=title, threshold_m=threshold_m)
+    fig, _ = report_figure(analysis, corridor_map=corridor_map, title=title, threshold_m=threshold_m)
     fig.savefig(path, dpi=100)
     plt.close(fig)
     return Path(path)

@@ -95,18 +95,18 @@ def plan_warnings(check: ClearanceCheck | None) -> list[str]:
             f"track may come within the UAV radius there: " + "; ".join(check.describe(check.accepted))]
 
 
-def clearance_check(path: PlannedPath, plan: dict[str, Any], map: CorridorMap | None, profile: Profile, accept: Accept,
+def clearance_check(path: PlannedPath, plan: dict[str, Any], corridor_map: CorridorMap | None, profile: Profile, accept: Accept,
                     odometry: OdometryErrorModel | None = None) -> ClearanceCheck | None:
-    """The plan's low-clearance places on ``map`` (None without a map: nothing to check against);
+    """The plan's low-clearance places on ``corridor_map`` (None without a map: nothing to check against);
     ``odometry``: a GPS-denied flight's error model (None with GPS)."""
-    if map is None:
+    if corridor_map is None:
         return None
     r = float(plan.get("uav_radius") or path.meta.get("uav_radius") or DEFAULT_UAV_RADIUS_M)
-    return check_clearance(map, path.waypoints, path.waypoints[path.fixed_index], r, profile, accept, odometry)
+    return check_clearance(corridor_map, path.waypoints, path.waypoints[path.fixed_index], r, profile, accept, odometry)
 
 
 def fly_plan(plan: dict[str, Any], vehicle_spec: VehicleSpec, profile: Profile | None, out_dir: str | Path,
-             progress: Callable[[dict[str, Any]], None] | None = None, map: CorridorMap | None = None, *,
+             progress: Callable[[dict[str, Any]], None] | None = None, corridor_map: CorridorMap | None = None, *,
              timeouts: Timeouts | None = None, max_flight_s: float | None = None, stop_event: StopEvent | None = None,
              accept_places: Accept = ()) -> dict[str, Any]:
     """Fly ``plan`` on the vehicle of ``vehicle_spec`` (``flight.vehicles.VehicleSpec``) and
@@ -122,9 +122,9 @@ def fly_plan(plan: dict[str, Any], vehicle_spec: VehicleSpec, profile: Profile |
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     path = PlannedPath.from_json(plan)
-    if map is None:
-        map = plan_map(None, plan if isinstance(plan, dict) else {})
-    check = clearance_check(path, plan if isinstance(plan, dict) else {}, map, profile, accept_places,
+    if corridor_map is None:
+        corridor_map = plan_map(None, plan if isinstance(plan, dict) else {})
+    check = clearance_check(path, plan if isinstance(plan, dict) else {}, corridor_map, profile, accept_places,
                             vehicle_spec.error_model())
     if check is not None:
         require_accepted(check)
@@ -136,12 +136,12 @@ def fly_plan(plan: dict[str, Any], vehicle_spec: VehicleSpec, profile: Profile |
 
         def make_mission(home: GeoPoint, identity: VehicleIdentity) -> Mission:
             flat, why = ground_of(vehicle, identity)
-            holder["mission"] = build_mission(path, profile, home, map=map, flat_ground=flat)
+            holder["mission"] = build_mission(path, profile, home, corridor_map=corridor_map, flat_ground=flat)
             holder["mission"].anchor["ground"] = {"flat_ground": flat, "why": why}
             return holder["mission"]
 
         # the limit needs the mission, which needs the home: estimate with a provisional home
-        limit = flight_timeout(build_mission(path, profile, GeoPoint(0.0, 0.0, 0.0), map=map,
+        limit = flight_timeout(build_mission(path, profile, GeoPoint(0.0, 0.0, 0.0), corridor_map=corridor_map,
                                              flat_ground=bool(vehicle.flat_ground)), profile)
         to = timeouts or Timeouts(flight=limit if max_flight_s is None else min(limit, float(max_flight_s)))
         tlog = out / "flight.tlog"
@@ -162,7 +162,7 @@ def fly_plan(plan: dict[str, Any], vehicle_spec: VehicleSpec, profile: Profile |
         track = res.track if res is not None else failure.track if failure is not None else None
         failure = LocalisationLost(f"localisation lost: {localisation['failsafe']['why']}{then}", track)
     mission: Mission = holder["mission"]
-    rep = write_report(out, mission, vehicle, logs, res=res, failure=failure, map=map, plan=plan, speedup=vehicle_spec.speedup,
+    rep = write_report(out, mission, vehicle, logs, res=res, failure=failure, corridor_map=corridor_map, plan=plan, speedup=vehicle_spec.speedup,
                        noise=vehicle_spec.noise, check=check, localisation=localisation)
     if failure is not None:
         failure.report = rep
@@ -230,12 +230,12 @@ def _start_figures(events: dict[str, Any]) -> dict[str, Any]:
 
 
 def write_report(out: Path, mission: Mission, vehicle: Vehicle, logs: dict[str, str], *, res: FlightResult | None = None,
-                 failure: FlightError | None = None, map: CorridorMap | None = None, plan: dict[str, Any] | None = None,
+                 failure: FlightError | None = None, corridor_map: CorridorMap | None = None, plan: dict[str, Any] | None = None,
                  speedup: float = 1.0, noise: float = 0.0, check: ClearanceCheck | None = None,
                  localisation: dict[str, Any] | None = None) -> dict[str, Any]:
     """The flight's files and ``report.json`` in ``out``, from its result or from the failure
     that ended it (its partial track): the track re-read from the tlog, the QGroundControl
-    ``.plan``, the analysis against ``map`` (none for a ``.plan`` file flown as it is), targets,
+    ``.plan``, the analysis against ``corridor_map`` (none for a ``.plan`` file flown as it is), targets,
     the clearance check's warnings and the localisation figures. Returns the report."""
     live = res.track if res is not None else failure.track if failure is not None else None
     if live is None:
@@ -247,8 +247,8 @@ def write_report(out: Path, mission: Mission, vehicle: Vehicle, logs: dict[str, 
     (out / "mission_items.json").write_text(json.dumps({"items": items_to_json(mission.items)}, indent=1))
     uav_radius = plan.get("uav_radius") if plan else None
     ulog_truth = read_ulog_truth(logs.get("ulog"), arm_boot_s * 1000.0 if arm_boot_s is not None else None)
-    analysis = analyse(track, mission, map=map, uav_radius=uav_radius, ulog_truth=ulog_truth)
-    png = save_report_png(analysis, out / "report.png", map=map, threshold_m=TARGET_MAX_XTE_M)
+    analysis = analyse(track, mission, corridor_map=corridor_map, uav_radius=uav_radius, ulog_truth=ulog_truth)
+    png = save_report_png(analysis, out / "report.png", corridor_map=corridor_map, threshold_m=TARGET_MAX_XTE_M)
     rep = dict(analysis.report)
     aborted = bool(res is not None and res.aborted)
     rep["completed"] = failure is None and not aborted

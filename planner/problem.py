@@ -865,22 +865,22 @@ def leg_terms_numpy(leg: LegProblem, W: np.ndarray) -> np.ndarray:
 class RouteProblem:
     """Start -> inspection points (in order) -> end on a map: one ``LegProblem`` per leg."""
 
-    def __init__(self, map: CorridorMap, fixed_points: npt.ArrayLike, n_waypoints: int = 25, weights: CostWeights | None = None,
+    def __init__(self, corridor_map: CorridorMap, fixed_points: npt.ArrayLike, n_waypoints: int = 25, weights: CostWeights | None = None,
                  safety_distance: float = 0.5, uav_radius: float = 0.25, *, name: str | None = None,
                  scene: str | None = None, sample_spacing: float | None = None,
                  search_margin: float | str | None = "auto", skip: bool = True,
                  required_clearance: float | None = None) -> None:
         """``required_clearance``: the clearance a plan for flight keeps wherever the corridor has
         room (``LegProblem``); None: none beyond the UAV radius (the paper's cost)."""
-        self.map = map
-        self.name = name or map.name
+        self.map = corridor_map
+        self.name = name or corridor_map.name
         self.scene = scene
         self.weights = weights if weights is not None else CostWeights()
         if not isinstance(self.weights, CostWeights):
             raise PlanError(f"weights must be a CostWeights, got {type(weights).__name__}")
-        fp, map = self.check(map, fixed_points, n_waypoints, safety_distance, uav_radius, sample_spacing)
+        fp, corridor_map = self.check(corridor_map, fixed_points, n_waypoints, safety_distance, uav_radius, sample_spacing)
         r, l = float(uav_radius), float(safety_distance)
-        self.map = map
+        self.map = corridor_map
         self.fixed_points = fp
         self.n_waypoints = int(n_waypoints)
         self.safety_distance, self.uav_radius = l, r
@@ -890,7 +890,7 @@ class RouteProblem:
         self.scoring = Scoring(self.weights, l, r, self.required_clearance, sample_spacing, skip)
         names = _point_names(len(fp))
         self.search_margin = search_margin
-        self.legs: list[LegProblem] = leg_problems(map, fp, self.n_waypoints, self.scoring, search_margin=search_margin)
+        self.legs: list[LegProblem] = leg_problems(corridor_map, fp, self.n_waypoints, self.scoring, search_margin=search_margin)
         #: the legs' fields are bricks (a map without a whole-map field): score paths leg by leg
         self.sparse = self.legs[0].bricked
         self._whole: tuple[np.ndarray, np.ndarray] | None = None
@@ -899,7 +899,7 @@ class RouteProblem:
                                   fp, names, r)
 
     @staticmethod
-    def check(map: CorridorMap, fixed_points: npt.ArrayLike, n_waypoints: int = 25, safety_distance: float = 0.5,
+    def check(corridor_map: CorridorMap, fixed_points: npt.ArrayLike, n_waypoints: int = 25, safety_distance: float = 0.5,
               uav_radius: float = 0.25, sample_spacing: float | None = None) -> tuple[np.ndarray, CorridorMap]:
         """Every check of a route that needs no leg region (``POST /plans`` runs it before it
         queues a plan; the job builds the legs): the arguments, and the fixed points against the
@@ -921,12 +921,12 @@ class RouteProblem:
             raise PlanError(f"safety_distance must be >= uav_radius ({r} m), got {safety_distance}")
         if sample_spacing is not None and not (math.isfinite(sample_spacing) and sample_spacing > 0):
             raise PlanError(f"sample_spacing must be a positive number of metres, got {sample_spacing}")
-        map = check_mission_points(map, fp, r)
+        corridor_map = check_mission_points(corridor_map, fp, r)
         names = _point_names(len(fp))
         for i in range(len(fp) - 1):
             if np.linalg.norm(fp[i + 1] - fp[i]) < 1e-6:
                 raise PlanError(f"{names[i]} and {names[i + 1]} are the same point: a leg needs two distinct ends")
-        return fp, map
+        return fp, corridor_map
 
     @staticmethod
     def _check_clearance(clear: np.ndarray, fp: np.ndarray, names: list[str], r: float) -> None:
@@ -1006,9 +1006,9 @@ class RouteProblem:
         return cls(scene.map, scene.fixed_points, name=scene.name, scene=scene.name, **kw)
 
 
-def leg_problems(map: CorridorMap, fp: np.ndarray, n_waypoints: int, scoring: Scoring, *,
+def leg_problems(corridor_map: CorridorMap, fp: np.ndarray, n_waypoints: int, scoring: Scoring, *,
                  search_margin: float | str | None = "auto") -> list[LegProblem]:
-    """One ``LegProblem`` per pair of consecutive fixed points ``fp`` (K, 3) on ``map``, without
+    """One ``LegProblem`` per pair of consecutive fixed points ``fp`` (K, 3) on ``corridor_map``, without
     the route's checks (``RouteProblem`` runs them first): each leg's region is the box of its
     ends grown by ``search_margin`` (``"auto"``: max(3 m, min(chord / 4, the map's cap)), doubled
     while the region's free space does not join the two ends at the safety distance (or at the
@@ -1023,15 +1023,15 @@ def leg_problems(map: CorridorMap, fp: np.ndarray, n_waypoints: int, scoring: Sc
         a, b = fp[i], fp[i + 1]
         chord = float(np.linalg.norm(b - a))
         margin = (1e9 if search_margin is None else  # the whole map (clipped to it)
-                  max(3.0, min(0.25 * chord, map.leg_margin_cap)) if search_margin == "auto" else float(search_margin))
-        lf = map.leg_field(np.minimum(a, b) - margin, np.maximum(a, b) + margin, l)
-        while search_margin == "auto" and not _ends_joined(lf, a, b, map.resolution, l):
-            wider = map.leg_field(np.minimum(a, b) - 2 * margin, np.maximum(a, b) + 2 * margin, l)
+                  max(3.0, min(0.25 * chord, corridor_map.leg_margin_cap)) if search_margin == "auto" else float(search_margin))
+        lf = corridor_map.leg_field(np.minimum(a, b) - margin, np.maximum(a, b) + margin, l)
+        while search_margin == "auto" and not _ends_joined(lf, a, b, corridor_map.resolution, l):
+            wider = corridor_map.leg_field(np.minimum(a, b) - 2 * margin, np.maximum(a, b) + 2 * margin, l)
             if wider.dense is None or wider.dense.shape == lf.dense.shape:  # type: ignore[union-attr]  # (the map's whole box)
                 break
             lf, margin = wider, 2 * margin
         legs.append(LegProblem(
-            a, b, n_waypoints, lf, map.resolution, scoring,
+            a, b, n_waypoints, lf, corridor_map.resolution, scoring,
             prev_dir=(fp[i] - fp[i - 1]) if i > 0 else None,
             next_dir=(fp[i + 2] - fp[i + 1]) if i + 2 < len(fp) else None, index=i))
     return legs
@@ -1057,7 +1057,7 @@ def _ends_joined(lf: LegField, a: np.ndarray, b: np.ndarray, resolution: float, 
     return bool(labels[tuple(ia)] > 0 and labels[tuple(ia)] == labels[tuple(ib)])
 
 
-def check_mission_points(map: CorridorMap, fp: np.ndarray, uav_radius: float) -> CorridorMap:
+def check_mission_points(corridor_map: CorridorMap, fp: np.ndarray, uav_radius: float) -> CorridorMap:
     """The checks of a mission's fixed points that need no leg region (``POST /plans`` runs them
     before it queues a plan; ``RouteProblem`` runs them first): inside the map; on a map not yet
     restricted, or one without a whole-map field (which may hold several pieces of free space),
@@ -1066,19 +1066,19 @@ def check_mission_points(map: CorridorMap, fp: np.ndarray, uav_radius: float) ->
     own fields). Returns the map the mission is planned on (``CorridorMap.for_mission``)."""
     fp = np.asarray(fp, dtype=np.float64)
     names = _point_names(len(fp))
-    for k in np.flatnonzero(~map.contains(fp)):
+    for k in np.flatnonzero(~corridor_map.contains(fp)):
         raise PlanError(f"{names[k]} {fp[k].round(3).tolist()} is outside the map "
-                        f"(bounds {np.round(map.bounds, 3).tolist()})")
-    if not map.restricted:
+                        f"(bounds {np.round(corridor_map.bounds, 3).tolist()})")
+    if not corridor_map.restricted:
         # A scan leaves the void behind the walls "free"; only the free space the mission
         # points are in counts as free, and every leg's ends must lie in one connected piece of it.
-        _check_connected(map.components(fp), fp, names)
-        map = map.for_mission(fp)
-    if map.distance_grid() is None:
-        _check_connected(map.components(fp), fp, names)
+        _check_connected(corridor_map.components(fp), fp, names)
+        corridor_map = corridor_map.for_mission(fp)
+    if corridor_map.distance_grid() is None:
+        _check_connected(corridor_map.components(fp), fp, names)
     else:
-        RouteProblem._check_clearance(map.clearance(fp), fp, names, float(uav_radius))
-    return map
+        RouteProblem._check_clearance(corridor_map.clearance(fp), fp, names, float(uav_radius))
+    return corridor_map
 
 
 def _check_connected(comp: np.ndarray, fp: np.ndarray, names: list[str]) -> None:

@@ -101,7 +101,7 @@ def run_flight(jobs: JobManager, fid: str) -> None:
         spec = VehicleSpec(target, speedup=settings.sim_speedup, noise=settings.sim_noise, seed=settings.sim_seed,
                            px4_sitl=str(settings.px4_sitl) if settings.px4_sitl else None,
                            gps=row["request"].get("gps", "on"), odometry=_odometry(row["request"]))
-        rep = fly_plan(plan["result"], spec, profile, out, progress=progress, map=m,
+        rep = fly_plan(plan["result"], spec, profile, out, progress=progress, corridor_map=m,
                        max_flight_s=settings.flight_time_limit_s, stop_event=jobs.flight_stop_event(fid),
                        accept_places=row["request"].get("accept_places") or [])
     except FlightError as exc:

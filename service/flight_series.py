@@ -136,7 +136,7 @@ def _done_series(row: dict[str, Any], plan: dict[str, Any], m: CorridorMap | Non
                  max_points: int | None) -> SeriesOut:
 
     try:
-        res = replay_tlog(d / "flight.tlog", plan["result"], map=m, profile=_profile(row),
+        res = replay_tlog(d / "flight.tlog", plan["result"], corridor_map=m, profile=_profile(row),
                           uav_radius=plan["result"].get("uav_radius"))
     except (FlightError, ValueError) as exc:
         return SeriesOut(flight_id=row["id"], status=row["status"], complete=False, flown=[],
@@ -164,7 +164,7 @@ def _live_series(row: dict[str, Any], plan: dict[str, Any], m: CorridorMap | Non
     base = {"flight_id": row["id"], "status": row["status"], "complete": False}
     try:
         fl = read_tlog(d / "flight.tlog")
-        mission, _, _ = load_mission_for_replay(plan["result"], fl, map=m, profile=_profile(row))
+        mission, _, _ = load_mission_for_replay(plan["result"], fl, corridor_map=m, profile=_profile(row))
     except (FlightError, ValueError, OSError) as exc:
         return SeriesOut(**base, flown=[], note=_note("waiting for telemetry", exc, d))
     tr = fl.track

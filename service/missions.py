@@ -97,7 +97,7 @@ def build_for_plan(plan_row: dict[str, Any], q: BaseModel, maps: MapRegistry | N
     else:
         georef_home, geo = map_home(m, doc)  # the map's georeference, when it has one
         home = georef_home or GeoPoint(**DEFAULT_HOME)
-    return build_mission(doc, profile, home, map=m, georeference=geo), profile
+    return build_mission(doc, profile, home, corridor_map=m, georeference=geo), profile
 
 
 def mission_response(plan_row: dict[str, Any], q: MissionQuery,

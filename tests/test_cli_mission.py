@@ -35,7 +35,7 @@ def test_plan_export_loads_in_mavsdk_with_the_flight_codes_items(scene_path, tmp
     out = tmp_path / "m.plan"
     assert main(["mission", "export", str(path), "--format", "plan", "--home", "47.1,8.2,500", "-o", str(out)]) == 0
     assert "from --home" in capsys.readouterr().out
-    expected = build_mission(doc, Profile(), GeoPoint(47.1, 8.2, 500.0), map=m)
+    expected = build_mission(doc, Profile(), GeoPoint(47.1, 8.2, 500.0), corridor_map=m)
     assert json.loads(out.read_text())["mission"]["plannedHomePosition"] == [47.1, 8.2, 500.0]
     assert same_as_mavsdk(expected.items, import_plan_with_mavsdk(out)) == []
 
@@ -46,7 +46,7 @@ def test_wpl_export_loads_in_pymavlink(scene_path, tmp_path):
     path, doc, m = scene_path
     assert main(["mission", "export", str(path), "--format", "wpl", "--home", "47.1,8.2,500", "-o",
                  str(tmp_path / "m.waypoints")]) == 0
-    expected = build_mission(doc, Profile(), GeoPoint(47.1, 8.2, 500.0), map=m)
+    expected = build_mission(doc, Profile(), GeoPoint(47.1, 8.2, 500.0), corridor_map=m)
     loader = mavwp.MAVWPLoader()
     assert loader.load(str(tmp_path / "m.waypoints")) == len(expected.items) + 1  # line 0 is home
     h = loader.wp(0)

@@ -56,7 +56,7 @@ def test_scene1_passes_on_map_localisation_and_is_refused_on_drifting_odometry(s
     # fly_plan refuses before it opens a vehicle (no PX4 build is needed to be refused)
     with pytest.raises(LowClearanceRefused, match="drift over the path") as exc:
         fly_plan(plan, VehicleSpec("px4-sitl", gps="off", odometry=OdometryErrorModel.preset("odometry"),
-                                 px4_sitl=str(tmp_path / "no-px4-here")), Profile(), tmp_path, map=m)
+                                 px4_sitl=str(tmp_path / "no-px4-here")), Profile(), tmp_path, corridor_map=m)
     assert exc.value.check.as_dict()["localisation_margin_m"] == drifting.localisation_margin_m
     assert not (tmp_path / "flight.tlog").exists()
 

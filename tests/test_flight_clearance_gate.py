@@ -94,7 +94,7 @@ def test_cli_flies_the_accepted_places_and_reports_them(tunnel):
 
 
 def test_a_plan_that_keeps_the_margin_flies_without_acceptance(tunnel):
-    rep = fly_plan(tunnel["for_flight"].to_json(), VehicleSpec(speedup=40), Profile(), tunnel["dir"] / "ok", map=tunnel["map"])
+    rep = fly_plan(tunnel["for_flight"].to_json(), VehicleSpec(speedup=40), Profile(), tunnel["dir"] / "ok", corridor_map=tunnel["map"])
     assert rep["completed"] and rep["clearance_check"]["places"] == [] and rep["warnings"] == []
 
 
@@ -107,7 +107,7 @@ def test_a_profile_cannot_lower_the_margin():
 
 def test_fly_plan_refuses_before_any_vehicle(tunnel):
     with pytest.raises(LowClearanceRefused) as exc:
-        fly_plan(tunnel["brushing"].to_json(), VehicleSpec("udpin://127.0.0.1:1"), Profile(), tunnel["dir"] / "no", map=tunnel["map"])
+        fly_plan(tunnel["brushing"].to_json(), VehicleSpec("udpin://127.0.0.1:1"), Profile(), tunnel["dir"] / "no", corridor_map=tunnel["map"])
     assert "accept_places" in str(exc.value)
 
 

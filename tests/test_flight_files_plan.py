@@ -34,7 +34,7 @@ def mission():
     sc = load_scene("scene1")
     pts = np.vstack([sc.start, sc.inspection_points, sc.end])
     plan = {"waypoints": pts.tolist(), "fixed_index": list(range(len(pts)))}
-    return build_mission(plan, Profile(), HOME, map=sc.map)
+    return build_mission(plan, Profile(), HOME, corridor_map=sc.map)
 
 
 def same_as_mavsdk(ours: list[dict], theirs: list[dict]) -> list[str]:

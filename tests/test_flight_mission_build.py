@@ -35,7 +35,7 @@ def scene_plan(sc):
 def test_items_are_shaped_like_px4s(scene1):
     plan = scene_plan(scene1)
     prof = Profile(simplify_tolerance_m=None)   # one item per planned waypoint
-    m = build_mission(plan, prof, HOME, map=scene1.map)
+    m = build_mission(plan, prof, HOME, corridor_map=scene1.map)
     px4 = json.loads((FLIGHTS / "zigzag_1p5" / "mission_items.json").read_text())["items"]
     assert all(list(it) == list(ITEM_KEYS) == list(px4[0]) for it in m.items)
     for it, ref in zip(m.items[:3], px4[:3], strict=True):  # takeoff, speed, first waypoint: same frames/commands/constants
@@ -55,7 +55,7 @@ def test_items_are_shaped_like_px4s(scene1):
     assert [wps[i]["param2"] for i in fixed] == pytest.approx(expected, abs=1e-3)
     assert max(wps[i]["param2"] for i in fixed) == prof.acceptance_radius_m
     assert max(w["param2"] for w in wps) <= prof.pass_radius_m
-    flat = build_mission(plan, Profile(min_acceptance_radius_m=None), HOME, map=scene1.map)
+    flat = build_mission(plan, Profile(min_acceptance_radius_m=None), HOME, corridor_map=scene1.map)
     assert {w["param2"] for w in flat.items[2:-1]} == {prof.acceptance_radius_m}
     holds = [w["param1"] for w in wps]
     assert holds[0] == prof.takeoff_hold_s
@@ -73,7 +73,7 @@ def test_home_is_the_floor_under_the_start(scene1):
     floor = floor_below(scene1.map, scene1.start)
     # scene floors are a slab whose top is at z 0.0-0.1 in the scene files
     assert -0.05 <= floor <= 0.15
-    m = build_mission(plan, Profile(simplify_tolerance_m=None), HOME, map=scene1.map)
+    m = build_mission(plan, Profile(simplify_tolerance_m=None), HOME, corridor_map=scene1.map)
     assert m.takeoff_alt == pytest.approx(scene1.start[2] - floor)
     assert m.items[0]["z"] == pytest.approx(m.takeoff_alt)
     rel = [w["z"] for w in m.items[2:-1]]
@@ -85,7 +85,7 @@ def test_home_is_the_floor_under_the_start(scene1):
 
 def test_profile_takeoff_altitude_and_loiter(scene1):
     plan = scene_plan(scene1)
-    m = build_mission(plan, Profile(takeoff_alt_m=1.0, final_action="loiter"), HOME, map=scene1.map)
+    m = build_mission(plan, Profile(takeoff_alt_m=1.0, final_action="loiter"), HOME, corridor_map=scene1.map)
     assert m.items[0]["z"] == 1.0
     assert m.items[-1]["command"] == 17 and m.items[-1]["z"] == pytest.approx(m.items[-2]["z"])
 
@@ -96,15 +96,15 @@ def test_fixed_georeference_accepts_home_at_start_and_rejects_elsewhere(scene1):
     floor = floor_below(scene1.map, scene1.start)
     lat, lon, alt = enu_to_geodetic(origin, [scene1.start[0], scene1.start[1], floor])
     good_home = GeoPoint(float(lat), float(lon), float(alt))
-    m = build_mission(plan, Profile(simplify_tolerance_m=None), good_home, map=scene1.map, georeference=origin)
+    m = build_mission(plan, Profile(simplify_tolerance_m=None), good_home, corridor_map=scene1.map, georeference=origin)
     wp_lat, wp_lon, _ = enu_to_geodetic(origin, np.array(plan["waypoints"]))
     assert [w["x"] for w in m.items[2:-1]] == list(np.rint(wp_lat * 1e7).astype(int))
     assert np.abs(m.local_to_map(m.planned_local()) - np.array(plan["waypoints"])).max() < 0.01
     lat2, lon2, _ = enu_to_geodetic(origin, [scene1.start[0] + 5.0, scene1.start[1], floor])
     with pytest.raises(AnchorMismatch, match=r"5\.00 m horizontally"):
-        build_mission(plan, Profile(), GeoPoint(float(lat2), float(lon2), float(alt)), map=scene1.map, georeference=origin)
+        build_mission(plan, Profile(), GeoPoint(float(lat2), float(lon2), float(alt)), corridor_map=scene1.map, georeference=origin)
     with pytest.raises(AnchorMismatch, match="vertically"):
-        build_mission(plan, Profile(), GeoPoint(float(lat), float(lon), float(alt) + 3.0), map=scene1.map, georeference=origin)
+        build_mission(plan, Profile(), GeoPoint(float(lat), float(lon), float(alt) + 3.0), corridor_map=scene1.map, georeference=origin)
 
 
 def test_rebuilds_px4s_uploaded_mission_from_its_definition():
@@ -148,15 +148,15 @@ def test_bad_plans_are_clear_errors(plan, msg):
 def test_anchoring_errors(scene1):
     plan = scene_plan(scene1)
     with pytest.raises(MissionError, match="no home position"):
-        build_mission(plan, Profile(), None, map=scene1.map)
+        build_mission(plan, Profile(), None, corridor_map=scene1.map)
     with pytest.raises(MissionError, match="floor"):
         build_mission(plan, Profile(), HOME)
     inside = dict(plan, waypoints=[[-30.0, 1.0, 1.0]] + plan["waypoints"][1:])
     with pytest.raises(MissionError, match="outside the map"):
-        build_mission(inside, Profile(), HOME, map=scene1.map)
+        build_mission(inside, Profile(), HOME, corridor_map=scene1.map)
     low = dict(plan, waypoints=[[2.0, 1.5, 0.2]] + plan["waypoints"][1:])
     with pytest.raises(MissionError, match="above the floor"):
-        build_mission(low, Profile(), HOME, map=scene1.map)
+        build_mission(low, Profile(), HOME, corridor_map=scene1.map)
 
 
 def test_profile_validation_and_px4_params():

@@ -74,7 +74,7 @@ def test_the_client_waits_for_mission_mode_then_flies():
 @pytest.mark.slow
 def test_the_takeoff_altitude_is_sent_as_mis_takeoff_alt(scene1, tmp_path):
     sc, plan = scene1
-    rep = fly_plan(plan, VehicleSpec(speedup=20.0), Profile(), tmp_path, map=sc.map)
+    rep = fly_plan(plan, VehicleSpec(speedup=20.0), Profile(), tmp_path, corridor_map=sc.map)
     assert rep["completed"] and rep["inspection_points_reached"]
     assert rep["flight"]["params_set"]["MIS_TAKEOFF_ALT"] == pytest.approx(rep["mission"]["takeoff_alt_m"], abs=1e-3)
 
@@ -86,7 +86,7 @@ def test_scene1_anchored_on_the_start_floor_stalls_on_a_flat_ground_and_says_so(
     sc, plan = scene1
     prof = Profile(stall_s=10.0)
     with pytest.raises(FlightStalled, match="no progress towards mission item") as err:
-        fly_plan(plan, VehicleSpec(speedup=20.0, flat_ground=False), prof, tmp_path, map=sc.map)
+        fly_plan(plan, VehicleSpec(speedup=20.0, flat_ground=False), prof, tmp_path, corridor_map=sc.map)
     rep = err.value.report
     assert not rep["completed"] and rep["end"].startswith("FlightStalled")
     assert not rep["inspection_points_reached"] and rep["flown_length_m"] > 20.0
@@ -100,7 +100,7 @@ def test_a_url_vehicle_that_is_px4_sih_is_anchored_like_the_px4_sitl_vehicle(sce
     1's descending route and the flight completes (on the start's floor it stalled, above)."""
     sc, plan = scene1
     with launch_vehicle(speedup=20.0, home=HOME) as v:
-        rep = fly_plan(plan, VehicleSpec(v.url), Profile(stall_s=10.0), tmp_path, map=sc.map)
+        rep = fly_plan(plan, VehicleSpec(v.url), Profile(stall_s=10.0), tmp_path, corridor_map=sc.map)
     assert rep["flight"]["vehicle"] == "url" and rep["completed"], rep["end"]
     assert rep["anchor"]["mode"] == "lowest-floor"
     assert rep["anchor"]["ground"]["flat_ground"] is True
@@ -144,8 +144,8 @@ def test_px4_sih_needs_its_airframe_and_its_parameter_group():
 def test_flat_ground_anchoring_puts_home_on_the_lowest_floor(scene1):
     sc, plan = scene1
     start_floor = floor_below(sc.map, plan["waypoints"][0])
-    real = build_mission(plan, Profile(), HOME_GEO, map=sc.map)
-    sim = build_mission(plan, Profile(), HOME_GEO, map=sc.map, flat_ground=True)
+    real = build_mission(plan, Profile(), HOME_GEO, corridor_map=sc.map)
+    sim = build_mission(plan, Profile(), HOME_GEO, corridor_map=sc.map, flat_ground=True)
     assert real.anchor["mode"] == "start-floor" and real.home_map[2] == pytest.approx(start_floor)
     assert sim.anchor["mode"] == "lowest-floor" and sim.home_map[2] == pytest.approx(start_floor - 3.0, abs=0.15)
     assert sim.takeoff_alt == pytest.approx(plan["waypoints"][0][2] - sim.home_map[2])
@@ -169,7 +169,7 @@ def test_a_stop_request_lands_where_the_vehicle_is_and_reports_the_partial_fligh
         if ev.get("event") == "reached" and ev["seq"] >= 5:
             stop.set()
 
-    rep = fly_plan(plan, VehicleSpec(speedup=20.0), Profile(), tmp_path, map=sc.map, progress=progress, stop_event=stop)
+    rep = fly_plan(plan, VehicleSpec(speedup=20.0), Profile(), tmp_path, corridor_map=sc.map, progress=progress, stop_event=stop)
     assert rep["aborted"] and not rep["completed"] and rep["end"].startswith("stopped by request")
     assert not rep["inspection_points_reached"]
     assert 5.0 < rep["flown_length_m"] < 0.8 * rep["planned_length_m"]
@@ -184,7 +184,7 @@ def test_simplification_keeps_fixed_points_tolerance_and_clearance(scene1):
                            uav_radius=sc.uav_radius, name=sc.name, scene=sc.name)
     w = np.asarray(plan_route(problem, population=30, iterations=30, seed=1, lower_bound=False).to_json()["waypoints"])
     fixed = list(range(0, len(w), 26))
-    kept_w, kept_fixed, kept = simplify_waypoints(w, fixed, 0.1, map=sc.map, safety_distance=sc.safety_distance)
+    kept_w, kept_fixed, kept = simplify_waypoints(w, fixed, 0.1, corridor_map=sc.map, safety_distance=sc.safety_distance)
     assert len(kept_w) < 0.5 * len(w)
     assert [kept[i] for i in kept_fixed] == fixed                 # every fixed point stays, in order
     from flight.polyline import polyline_samples

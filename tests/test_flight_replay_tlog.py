@@ -106,7 +106,7 @@ def scene():
 @pytest.mark.slow
 def test_replay_of_a_path_json_flight_with_the_upload_in_the_log(scene, tmp_path):
     sc, plan = scene
-    mission = build_mission(plan, Profile(), HOME, map=sc.map)
+    mission = build_mission(plan, Profile(), HOME, corridor_map=sc.map)
     write_flight(tmp_path / "f.tlog", mission, offset=0.1)
     (tmp_path / "path.json").write_text(json.dumps(plan))
     fl = read_tlog(tmp_path / "f.tlog")
@@ -129,7 +129,7 @@ def test_replay_of_a_path_json_flight_with_the_upload_in_the_log(scene, tmp_path
 
 def test_replay_refuses_a_plan_that_was_not_flown(scene, tmp_path):
     sc, plan = scene
-    mission = build_mission(plan, Profile(), HOME, map=sc.map)
+    mission = build_mission(plan, Profile(), HOME, corridor_map=sc.map)
     write_flight(tmp_path / "f.tlog", mission)
     other = dict(plan, waypoints=[list(plan["waypoints"][0])] + [[x, y + 0.8, z] for x, y, z in plan["waypoints"][1:]])
     (tmp_path / "other.json").write_text(json.dumps(other))
@@ -139,7 +139,7 @@ def test_replay_refuses_a_plan_that_was_not_flown(scene, tmp_path):
 
 def test_replay_without_upload_in_log_uses_the_plan(scene, tmp_path):
     sc, plan = scene
-    mission = build_mission(plan, Profile(), HOME, map=sc.map)
+    mission = build_mission(plan, Profile(), HOME, corridor_map=sc.map)
     write_flight(tmp_path / "f.tlog", mission, offset=0.2, upload=False)
     (tmp_path / "path.json").write_text(json.dumps(plan))
     res = replay_tlog(tmp_path / "f.tlog", tmp_path / "path.json", thresholds=Thresholds(max_xte=0.5))
@@ -172,7 +172,7 @@ def test_replay_takes_the_flown_items_from_the_flight_folder(scene, tmp_path):
     from flight.files import export_items_json
 
     sc, plan = scene
-    flown = build_mission(plan, Profile(acceptance_radius_m=0.8, pass_radius_m=None), HOME, map=sc.map)
+    flown = build_mission(plan, Profile(acceptance_radius_m=0.8, pass_radius_m=None), HOME, corridor_map=sc.map)
     write_flight(tmp_path / "flight.tlog", flown, upload=False)
     (tmp_path / "path.json").write_text(json.dumps(plan))
     export_items_json(flown, tmp_path / "mission_items.json")

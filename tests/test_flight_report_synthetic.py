@@ -143,16 +143,16 @@ def test_clearance_of_the_flown_track_against_the_map(tmp_path):
     m_map = Map.from_boxes([{"min": [-1, 1.5, 0], "max": [12, 2.0, 4]}, {"min": [-1, -1, -0.2], "max": [12, 12, 0]}],
                            bounds=np.array([[-1.0, -1.0, -0.2], [12.0, 12.0, 4.0]]), resolution=0.1)
     wps = [[0, 0, 2], [10, 0, 2]]
-    m = build_mission({"waypoints": wps, "fixed_index": [0, 1], "uav_radius": 0.25}, PROFILE, HOME, map=m_map)
+    m = build_mission({"waypoints": wps, "fixed_index": [0, 1], "uav_radius": 0.25}, PROFILE, HOME, corridor_map=m_map)
     assert m.home_map[2] == pytest.approx(0.0, abs=0.11)
     off = lambda k, p: np.array([0, 1.2, 0]) if k == 1 and 4.0 < p[0] < 6.0 else 0.0  # noqa: E731
-    a = analyse(fly(m, off), m, map=m_map)
+    a = analyse(fly(m, off), m, corridor_map=m_map)
     cl = a.report["clearance"]
     # the wall's first voxel centre is at y 1.55 -> clearance from y 1.2 is ~0.3 m (the EDT is between voxel centres)
     assert cl["min_m"] == pytest.approx(0.35, abs=0.06)
     assert cl["uav_radius_m"] == 0.25 and cl["ok"] is True
     assert 4.0 <= cl["position_map"][0] <= 6.0
-    png = save_report_png(a, tmp_path / "r.png", map=m_map)
+    png = save_report_png(a, tmp_path / "r.png", corridor_map=m_map)
     assert png.stat().st_size > 10_000
 
 

@@ -26,7 +26,7 @@ def scene1_flight(tmp_path_factory):
                            uav_radius=sc.uav_radius, name=sc.name, scene=sc.name)
     plan = plan_route(problem, population=30, iterations=30, seed=0, lower_bound=False).to_json()
     out = tmp_path_factory.mktemp("fly_scene1")
-    rep = fly_plan(plan, VehicleSpec(speedup=20.0), Profile(), out, map=sc.map)
+    rep = fly_plan(plan, VehicleSpec(speedup=20.0), Profile(), out, corridor_map=sc.map)
     return plan, rep, out, sc
 
 

@@ -63,12 +63,12 @@ def problem_reference_paths(problem: RouteProblem, clearance: float) -> list[Leg
                         auto_coarsen(problem.map.shape), None)
 
 
-def route_reference_lengths(map: CorridorMap, fixed_points: npt.ArrayLike, safety_distance: float, uav_radius: float = 0.25) -> list[float | None]:
+def route_reference_lengths(corridor_map: CorridorMap, fixed_points: npt.ArrayLike, safety_distance: float, uav_radius: float = 0.25) -> list[float | None]:
     """Reference length of each leg in metres (None: no path found)."""
-    return [r.length for r in route_reference_paths(map, fixed_points, safety_distance, uav_radius)]
+    return [r.length for r in route_reference_paths(corridor_map, fixed_points, safety_distance, uav_radius)]
 
 
-def route_reference_paths(map: CorridorMap, fixed_points: npt.ArrayLike, safety_distance: float, uav_radius: float = 0.25, *,
+def route_reference_paths(corridor_map: CorridorMap, fixed_points: npt.ArrayLike, safety_distance: float, uav_radius: float = 0.25, *,
                           coarsen: int | None = None) -> list[LegReference]:
     """Reference shortest path of every leg (see the package docstring for what it is).
 
@@ -82,18 +82,18 @@ def route_reference_paths(map: CorridorMap, fixed_points: npt.ArrayLike, safety_
         raise PlanError(f"fixed_points must be a finite (K >= 2, 3) array, got shape {fixed.shape}")
     if not (np.isfinite(safety_distance) and np.isfinite(uav_radius) and 0 <= uav_radius <= safety_distance):
         raise PlanError(f"need 0 <= uav_radius <= safety_distance, got {uav_radius} and {safety_distance}")
-    outside = np.flatnonzero(~map.contains(fixed))
+    outside = np.flatnonzero(~corridor_map.contains(fixed))
     if len(outside):
         raise PlanError(f"fixed point {int(outside[0])} {fixed[outside[0]].tolist()} lies outside the map")
-    if not map.is_occupied(fixed).any():
-        map = map.for_mission(fixed)  # no short cut through the void behind a scanned wall (as RouteProblem)
-    legs = leg_problems(map, fixed, 25, Scoring(CostWeights(), float(safety_distance), float(uav_radius)))
-    if map.distance_grid() is None:  # no whole-map grid (a sparse map): each leg on its own region
+    if not corridor_map.is_occupied(fixed).any():
+        corridor_map = corridor_map.for_mission(fixed)  # no short cut through the void behind a scanned wall (as RouteProblem)
+    legs = leg_problems(corridor_map, fixed, 25, Scoring(CostWeights(), float(safety_distance), float(uav_radius)))
+    if corridor_map.distance_grid() is None:  # no whole-map grid (a sparse map): each leg on its own region
         return [leg_reference(leg, safety_distance, uav_radius) for leg in legs]
-    f = int(coarsen) if coarsen else auto_coarsen(map.shape)
+    f = int(coarsen) if coarsen else auto_coarsen(corridor_map.shape)
     if f < 1:
         raise PlanError(f"coarsen must be a positive integer, got {coarsen}")
-    return _dense_route(map, legs, fixed, float(safety_distance), float(uav_radius), f, coarsen)
+    return _dense_route(corridor_map, legs, fixed, float(safety_distance), float(uav_radius), f, coarsen)
 
 
 def _dense_route(m: CorridorMap, legs: list[LegProblem], fixed: np.ndarray, l: float, r: float, f: int,

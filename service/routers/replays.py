@@ -80,7 +80,7 @@ def replay_task(tlog: str, plan_doc: dict[str, Any], out: str, map_path: str | N
     except (OSError, ValueError, KeyError):  # deleted meanwhile: no clearances
         m = None
     try:
-        rep = replay_tlog(Path(tlog), plan_doc, out_dir=Path(out), map=m)
+        rep = replay_tlog(Path(tlog), plan_doc, out_dir=Path(out), corridor_map=m)
     except FlightError as exc:
         raise type(exc)(str(exc).replace(tlog, "tlog").replace(out, "")) from None
     except (ValueError, OSError, KeyError, IndexError, struct.error) as exc:
