@@ -38,12 +38,10 @@ from types import ModuleType
 from typing import TYPE_CHECKING, Any, Protocol
 
 import pebble
-from numpy.typing import ArrayLike
 from pebble import ProcessExpired
 
 from mapping import Map
 from mapping.interface import CorridorMap
-from planner.reference import route_reference_lengths
 
 if TYPE_CHECKING:
     from service.settings import Settings
@@ -180,12 +178,6 @@ def run_leg(fn: LegFn, task: Any, plan_id: str, index: int, channel: _q.Queue[An
             raise ConnectionError(f"the progress/stop-flag manager is unreachable ({type(exc).__name__})") from None
 
     return fn(task, callback)
-
-
-def lower_bound_task(map_path: str, fixed_points: ArrayLike, safety_distance: float,
-                     uav_radius: float) -> list[float | None]:
-
-    return route_reference_lengths(worker_map(map_path), fixed_points, safety_distance, uav_radius)
 
 
 def _call(fn: Callable[..., Any], args: tuple[Any, ...]) -> Any:
@@ -481,9 +473,6 @@ class RayBackend:
 
     def call(self, fn: Callable[..., Any], *args: Any, deadline: float | None = None,
              should_stop: Callable[[], bool] | None = None) -> Any:
-        if fn is lower_bound_task:  # the map file is local: send the map itself
-
-            fn, args = _ray_lower_bound, (Map.load(args[0]),) + tuple(args[1:])
         return next(self._iter(None, [(fn, args)], deadline, should_stop, f"task {fn.__name__}"))
 
     def map_source(self, path: str, load: Callable[[], Any]) -> MapSource:
@@ -590,12 +579,6 @@ def _ray_task(fn: Callable[..., Any], args: tuple[Any, ...], nice: int) -> tuple
 
     ctx = ray.get_runtime_context()
     return fn(*args), f"{ctx.get_node_id()}/{ctx.get_worker_id()}"
-
-
-def _ray_lower_bound(m: Map, fixed_points: ArrayLike, safety_distance: float,
-                     uav_radius: float) -> list[float | None]:
-
-    return route_reference_lengths(m, fixed_points, safety_distance, uav_radius)
 
 
 def make_backend(settings: Settings) -> LocalBackend | RayBackend:
