@@ -10,7 +10,7 @@ from __future__ import annotations
 
 import asyncio
 import json
-from collections.abc import AsyncIterator, Iterator
+from collections.abc import Iterator
 from pathlib import Path
 from typing import Any
 
@@ -27,6 +27,7 @@ from flight.run import clearance_check
 from mapping.jsonable import json_safe
 from service import retention
 from service.dependencies import AUTH, JobsDep, MapsDep, SettingsDep, StoreDep
+from service.event_stream import follow_row
 from service.flight_series import SeriesOut, series
 from service.maps import MapRegistry
 from service.problem_details import MEDIA_TYPE, problem_body, responses
@@ -159,33 +160,33 @@ async def flight_events(flight_id: str, request: Request, store: StoreDep,
     (``event: idle``: reconnect if it still matters). Each client address may hold
     ``max_streams_per_client`` streams (the guard middleware)."""
     _get(store, flight_id)  # 404 before the stream starts
-    idle_s = settings.stream_idle_s
-    loop = asyncio.get_running_loop()
+    changes = FlightChanges(flight_id, asyncio.get_running_loop().time())
+    events = follow_row(flight_id, lambda: store.get_flight(flight_id), changes,
+                        lambda row: row["status"] not in ACTIVE, request, settings.stream_idle_s)
+    return EventSourceResponse(events, ping=15)
 
-    async def stream() -> AsyncIterator[dict[str, str]]:
-        last, tlog_bytes = None, 0
-        last_event = last_track = loop.time()
-        while True:
-            row = store.get_flight(flight_id)
-            if row is None:  # deleted meanwhile
-                return
-            cur = _flight_event(row)
-            if cur != last:
-                last, last_event = cur, loop.time()
-                yield {"event": "status", "data": json.dumps(cur)}
-            size = _tlog_bytes(row)
-            if size > tlog_bytes and row["status"] == Status.running and loop.time() - last_track >= TRACK_EVERY_S:
-                tlog_bytes, last_track = size, loop.time()
-                last_event = last_track
-                yield {"event": "track", "data": json.dumps({"id": flight_id, "tlog_bytes": size})}
-            if row["status"] not in ACTIVE or await request.is_disconnected():
-                return
-            if loop.time() - last_event > idle_s:
-                yield {"event": "idle", "data": json.dumps({"id": flight_id, "idle_s": idle_s})}
-                return
-            await asyncio.sleep(0.25)
 
-    return EventSourceResponse(stream(), ping=15)
+class FlightChanges:
+    """A flight follower's ``event: status`` whenever its status, progress or error changed, and
+    while it flies ``event: track`` when its telemetry log grew, at most every ``TRACK_EVERY_S``."""
+
+    def __init__(self, flight_id: str, now: float) -> None:
+        self.flight_id = flight_id
+        self.last: dict[str, Any] | None = None
+        self.tlog_bytes = 0
+        self.last_track = now
+
+    def __call__(self, row: dict[str, Any], now: float) -> list[dict[str, str]]:
+        out = []
+        cur = _flight_event(row)
+        if cur != self.last:
+            self.last = cur
+            out.append({"event": "status", "data": json.dumps(cur)})
+        size = _tlog_bytes(row)
+        if size > self.tlog_bytes and row["status"] == Status.running and now - self.last_track >= TRACK_EVERY_S:
+            self.tlog_bytes, self.last_track = size, now
+            out.append({"event": "track", "data": json.dumps({"id": self.flight_id, "tlog_bytes": size})})
+        return out
 
 
 TRACK_EVERY_S = 3.0  # the live track's refresh: a series read costs the server a tlog parse

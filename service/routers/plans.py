@@ -2,11 +2,9 @@
 cancellation, and the mission files of a finished plan."""
 from __future__ import annotations
 
-import asyncio
 import json
 import math
 from collections import OrderedDict
-from collections.abc import AsyncIterator
 from typing import Annotated, Any
 
 from fastapi import APIRouter, HTTPException, Query, Request, Response
@@ -15,6 +13,7 @@ from sse_starlette.sse import EventSourceResponse
 
 from service import plan_geometry, retention
 from service.dependencies import AUTH, JobsDep, MapsDep, SettingsDep, StoreDep
+from service.event_stream import follow_row
 from service.plan_geometry import ReferenceOut, SurroundingsOut
 from service.plan_requests import accept_plan
 from service.problem_details import responses
@@ -141,30 +140,26 @@ async def plan_events(plan_id: str, request: Request, store: StoreDep, settings:
 
     if store.get_plan_status(plan_id) is None:
         raise HTTPException(404, f"plan {plan_id!r} not found")
-    idle_s = settings.stream_idle_s
-    loop = asyncio.get_running_loop()
+    events = follow_row(plan_id, lambda: store.get_plan_status(plan_id), PlanChanges(plan_id),
+                        lambda row: row["status"] in TERMINAL, request, settings.stream_idle_s)
+    return EventSourceResponse(events, ping=15)
 
-    async def stream() -> AsyncIterator[dict[str, str]]:
-        last = None
-        last_event = loop.time()
-        while True:
-            row = store.get_plan_status(plan_id)
-            if row is None:  # deleted meanwhile
-                return
-            cur = (row["status"], round(row["progress"] or 0, 4), row["best_cost"])
-            if cur != last:
-                last, last_event = cur, loop.time()
-                yield {"event": "status", "data": json.dumps(
-                    {"id": plan_id, "status": cur[0], "progress": cur[1], "best_cost": _finite_or_none(cur[2]),
-                     "error": row["error"]})}
-            if row["status"] in TERMINAL or await request.is_disconnected():
-                return
-            if loop.time() - last_event > idle_s:
-                yield {"event": "idle", "data": json.dumps({"id": plan_id, "idle_s": idle_s})}
-                return
-            await asyncio.sleep(0.25)
 
-    return EventSourceResponse(stream(), ping=15)
+class PlanChanges:
+    """A plan follower's ``event: status`` whenever status, progress or best cost changed."""
+
+    def __init__(self, plan_id: str) -> None:
+        self.plan_id = plan_id
+        self.last: tuple[Any, ...] | None = None
+
+    def __call__(self, row: dict[str, Any], _now: float) -> list[dict[str, str]]:
+        cur = (row["status"], round(row["progress"] or 0, 4), row["best_cost"])
+        if cur == self.last:
+            return []
+        self.last = cur
+        return [{"event": "status", "data": json.dumps(
+            {"id": self.plan_id, "status": cur[0], "progress": cur[1], "best_cost": _finite_or_none(cur[2]),
+             "error": row["error"]})}]
 
 
 def done_plan(store: Store, plan_id: str) -> dict[str, Any]:
