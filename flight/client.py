@@ -29,6 +29,7 @@ from __future__ import annotations
 
 import asyncio
 import json
+import threading
 import time
 from collections.abc import Awaitable, Callable
 from dataclasses import dataclass, field
@@ -128,12 +129,32 @@ class FlightResult:
     meta: dict[str, Any] = field(default_factory=dict)
 
 
+_LOGS_QUIET = threading.Lock()
+_logs_quieted = False
+
+
 def _quiet_mavsdk_logs() -> None:
-    """MAVSDK prints every log line to stdout; keep warnings and errors only."""
-    try:
-        log_subscribe(lambda level, msg, _file, _line: level < LogLevel.WARN or "Bad file descriptor" in msg)
-    except Exception:
-        pass
+    """MAVSDK prints every log line to stdout; keep warnings and errors only. Once per process:
+    each ``log_subscribe`` frees the previous callback's C trampoline, and a MAVSDK instance
+    logging from another thread meanwhile (``mavsdk_create`` logs its version) jumps into freed
+    memory. Two flights starting at once in two threads (the service's flights, the px4 group's
+    two PX4s) died of that with SIGSEGV (CI-style run, 2026-12-21; tests/test_flight_mavsdk_threads.py)."""
+    global _logs_quieted
+    with _LOGS_QUIET:
+        if _logs_quieted:
+            return
+        try:
+            log_subscribe(lambda level, msg, _file, _line: level < LogLevel.WARN or "Bad file descriptor" in msg)
+        except Exception:
+            return
+        _logs_quieted = True
+
+
+def new_mavsdk() -> Mavsdk:
+    """A MAVSDK instance for one flight (a ground station), its logs quieted once per process:
+    safe to call from several threads at once."""
+    _quiet_mavsdk_logs()
+    return Mavsdk(Configuration.create_with_component_type(ComponentType.GROUND_STATION))
 
 
 async def _answer(coro: Awaitable[T], seconds: float, what: str) -> T:
@@ -168,9 +189,8 @@ class FlightSession:
 
     # ---- steps --------------------------------------------------------------------------------
     async def connect(self) -> None:
-        _quiet_mavsdk_logs()
         self.proxy.start()
-        self.mav = mav = Mavsdk(Configuration.create_with_component_type(ComponentType.GROUND_STATION))
+        self.mav = mav = new_mavsdk()
         await mav.add_any_connection(self.proxy.mavsdk_url)
         self.system = await mav.first_autopilot(timeout_s=self.to.connect)
         if self.system is None:
