@@ -42,6 +42,7 @@ from pebble import ProcessExpired
 
 from mapping import Map
 from mapping.interface import CorridorMap
+from service.parent_watch import die_with_parent
 
 if TYPE_CHECKING:
     from service.settings import Settings
@@ -67,23 +68,6 @@ class WorkerCrashed(Exception):
 # Worker side (runs in the worker processes)
 
 _MAPS: OrderedDict[str, CorridorMap] = OrderedDict()
-
-
-def die_with_parent() -> None:
-    """Exit when the parent (the server) is gone, so a killed server never leaves workers (or a
-    Manager) behind computing for nobody. A watcher thread polls ``getppid`` once a second:
-    ``PR_SET_PDEATHSIG`` is no use here, it fires when the *thread* that started the process
-    exits, and pebble starts workers from short-lived threads."""
-
-    parent = os.getppid()
-
-    def watch() -> None:
-        while True:
-            time.sleep(1.0)
-            if os.getppid() != parent:
-                os._exit(1)
-
-    threading.Thread(target=watch, name="parent-watch", daemon=True).start()
 
 
 def init_worker(nice: int) -> None:
