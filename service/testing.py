@@ -32,6 +32,10 @@ def _die_with_parent() -> None:
 
 
 TEST_SCENES = '["scene1", "scene2", "scene3"]'
+#: how often ``start`` asks ``/health`` and the waits ask for a job's row: a bound on how late a
+#: test notices, not a pause it needs (a /health or row read costs the server ~1 ms)
+READY_POLL_S = 0.05
+ROW_POLL_S = 0.1
 
 
 def free_port() -> int:
@@ -81,7 +85,7 @@ class ServerProcess:
                     return self
             except httpx.HTTPError:
                 pass
-            time.sleep(0.2)
+            time.sleep(READY_POLL_S)
         self.stop()
         raise RuntimeError(f"server did not answer within {timeout} s:\n{self.log()}")
 
@@ -158,5 +162,5 @@ class ServerProcess:
                 d = row
                 if d["status"] in until:
                     return d
-                time.sleep(0.2)
+                time.sleep(ROW_POLL_S)
         raise TimeoutError(f"{kind[:-1]} {job_id} still {d['status']} after {timeout} s")
