@@ -24,21 +24,29 @@ LONG = {"map_id": "scene1", "start": [2, 1.5, 1.5], "inspection_points": [], "en
 MISSION = {"start": [1, 2, 1.5], "inspection_points": [], "end": [9, 2, 1.5]}
 
 
+@pytest.fixture(scope="module")
+def server(tmp_path_factory):
+    """One server with the default settings for the tests that need nothing else (each leaves
+    no job running: what it started it waits for or cancels and waits for)."""
+    with ServerProcess(tmp_path_factory.mktemp("retention") / "data", workers=1) as s:
+        yield s
+
+
 @pytest.mark.slow
-def test_delete_maps_and_plans(tmp_path):
-    with ServerProcess(tmp_path / "data", workers=1) as s, s.client() as c:
+def test_delete_maps_and_plans(server):
+    with server.client() as c:
         m = c.post("/maps", json=BOXES).json()
-        f = s.data_dir / "maps" / f"{m['id']}.npz"
+        f = server.data_dir / "maps" / f"{m['id']}.npz"
         assert f.is_file()
-        plan = s.wait_plan(c.post("/plans", json={"map_id": m["id"], **MISSION, **SMALL}).json()["id"])
+        plan = server.wait_plan(c.post("/plans", json={"map_id": m["id"], **MISSION, **SMALL}).json()["id"])
         assert plan["status"] == "done"
         long = c.post("/plans", json={"map_id": m["id"], **MISSION, "population": 40, "iterations": 5000}).json()["id"]
-        s.wait_plan(long, until=("running",))
+        server.wait_plan(long, until=("running",))
         r = c.delete(f"/maps/{m['id']}")
         assert r.status_code == 409 and "running" in r.json()["detail"]  # in use
         assert c.delete(f"/plans/{long}", params={"purge": True}).status_code == 409  # cancel it first
         c.delete(f"/plans/{long}")
-        assert s.wait_plan(long)["status"] == "cancelled"
+        assert server.wait_plan(long)["status"] == "cancelled"
         assert c.delete(f"/maps/{m['id']}").status_code == 204
         assert not f.exists() and c.get(f"/maps/{m['id']}").status_code == 404
         assert c.delete("/maps/scene1").status_code == 409  # the scenes are configuration
@@ -72,15 +80,15 @@ SHELVES = {"name": "shelves", "resolution": 0.05, "bounds": [[0, 0, 0], [12, 4, 
 
 
 @pytest.mark.slow
-def test_octree_statistics_are_computed_on_the_workers(tmp_path):
+def test_octree_statistics_are_computed_on_the_workers(server):
     """An uploaded map's octree statistics (GET /maps/{id}) are computed on a worker, not in
     the API process. (The scenes' are computed once per scene version and kept beside the
     scene cache, so a server with a fresh data folder does not compute them again.)"""
-    with ServerProcess(tmp_path / "data", workers=1) as s, s.client() as c:
+    with server.client() as c:
         r = c.post("/maps", json=SHELVES, timeout=300)
         assert r.status_code == 201, r.text
         m = r.json()
-        api = psutil.Process(s.proc.pid)
+        api = psutil.Process(server.proc.pid)
         before = sum(api.cpu_times()[:2])
         kids = {p.pid: sum(p.cpu_times()[:2]) for p in api.children(recursive=True)}
         d = c.get(f"/maps/{m['id']}", timeout=300).json()
