@@ -43,11 +43,11 @@ def _fly(server, plan: dict, profile: dict | None = None) -> str:
         for f in c.get("/flights?status=running").json()["flights"]:  # the vehicle free for this test
             c.delete(f"/flights/{f['id']}")
         body = {"plan_id": plan["id"], "vehicle": "sim", **({"profile": profile} if profile else {})}
-        for _ in range(600):  # a stopped flight releases the vehicle once it has landed
+        for _ in range(3000):  # a stopped flight releases the vehicle once it has landed (<= 300 s)
             r = c.post("/flights", json=body)
             if not (r.status_code == 409 and "busy" in r.text):
                 break
-            time.sleep(0.5)
+            time.sleep(0.1)
         assert r.status_code == 202, r.text
         return r.json()["id"]
 

@@ -67,7 +67,7 @@ def test_retention_purges_old_finished_jobs_only(tmp_path):
         t0 = time.time()
         while c.get(f"/plans/{done}").status_code != 404:
             assert time.time() - t0 < 60, "the finished plan was not purged"
-            time.sleep(0.5)
+            time.sleep(0.1)
         time.sleep(1.5)  # a few more retention checks
         r = c.get(f"/plans/{running}")
         assert r.status_code == 200 and r.json()["status"] == "running", r.text  # never a running one
