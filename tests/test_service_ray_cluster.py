@@ -32,6 +32,13 @@ RAY = str(Path(sys.executable).with_name("ray"))
 PLAN = {"map_id": "scene2", "population": 40, "iterations": 150, "waypoints": 12, "seed": 7}
 
 
+#: the head's GCS declares a node dead after 3 failed health checks 0.5 s apart (Ray's default:
+#: 5 checks 3 s apart, ~15 s): the killed node's tasks are re-run and its CPUs leave the
+#: cluster's view ~13 s sooner. What the server does about the loss is the same either way; a
+#: live node answers a check within milliseconds, loaded or not (each check may take 10 s).
+FAST_NODE_DEATH = {"RAY_health_check_period_ms": "500", "RAY_health_check_failure_threshold": "3"}
+
+
 def _ray(env: dict, *args: str) -> str:
     r = subprocess.run([RAY, *args], env=env, capture_output=True, text=True, timeout=180)
     assert r.returncode == 0, f"ray {' '.join(args)} failed:\n{r.stdout[-3000:]}\n{r.stderr[-3000:]}"
@@ -77,7 +84,7 @@ def test_plan_survives_losing_a_ray_node_mid_plan():
 
 def _plan_through_a_node_loss(tmp: Path) -> None:
     env = {**os.environ, "RAY_USAGE_STATS_ENABLED": "0", "RAY_AUTH_MODE": "token",
-           "RAY_AUTH_TOKEN_PATH": str(tmp / "auth_token")}
+           "RAY_AUTH_TOKEN_PATH": str(tmp / "auth_token"), **FAST_NODE_DEATH}
     # the README's procedure: a token made once on the head (in its ~/.ray), the same file on
     # every node and for the server
     (tmp / "home").mkdir()
