@@ -196,7 +196,10 @@ def test_event_streams_are_capped_per_client_and_idle_ones_end(server, c):
     body that never comes): held past it here."""
     running = c.post("/plans", json=LONG).json()["id"]
     server.wait_plan(running, until=("running",), timeout=120)
-    queued = c.post("/plans", json={**LONG, "seed": 2}).json()["id"]  # one worker: it waits
+    # one worker: these wait. LONG alone takes ~10 s on an idle machine, about what the test
+    # needs the last one queued for: it waits behind two
+    ahead = c.post("/plans", json={**LONG, "seed": 3}).json()["id"]
+    queued = c.post("/plans", json={**LONG, "seed": 2}).json()["id"]
     clients = [server.client(timeout=30) for _ in range(3)]
     streams, held = [], []
     try:
@@ -229,9 +232,10 @@ def test_event_streams_are_capped_per_client_and_idle_ones_end(server, c):
             cm.__exit__(None, None, None)
         for k in clients:
             k.close()
-        for pid in (running, queued):
+        for pid in (queued, ahead, running):  # the waiting ones first: none starts when the worker frees
             c.delete(f"/plans/{pid}")
-    server.wait_plan(running, timeout=60)
+    for pid in (queued, ahead, running):
+        server.wait_plan(pid, timeout=60)
 
 
 # -- replays on the workers (item 10) --------------------------------------------------------------
