@@ -110,7 +110,6 @@ def mission_response(plan_row: dict[str, Any], q: MissionQuery,
         return JSONResponse({"plan_id": plan_row["id"], "home": mission.home.as_dict(), "items": items_to_json(mission.items)})
     if fmt == "plan":
         doc = export_plan(mission)
-        return JSONResponse(doc if isinstance(doc, dict) else __import__("json").loads(doc),
-                            headers={"Content-Disposition": f'attachment; filename="{name}.plan"'})
+        return JSONResponse(doc, headers={"Content-Disposition": f'attachment; filename="{name}.plan"'})
     text = export_wpl(mission)
     return PlainTextResponse(text, headers={"Content-Disposition": f'attachment; filename="{name}.waypoints"'})

@@ -8,6 +8,7 @@ from pydantic import AfterValidator, BaseModel, ConfigDict, Field, ValidationInf
 
 from planner import ALGORITHMS
 from planner.algorithms import min_population
+from service.problem_details import Problem, responses
 from service.store import Status
 
 Finite = Annotated[float, Field(allow_inf_nan=False)]
@@ -307,8 +308,6 @@ class Health(BaseModel):
     reads_need_token: bool = Field(True, description="GETs other than /health and the docs need the token "
                                                      "(false when CORRIDOR_PUBLIC_READS opens them)")
 
-
-from service.problem_details import Problem, responses  # noqa: E402
 
 ErrorOut = Problem
 ERRORS = responses(400, 401, 404, 408, 409, 413, 422, 507)

@@ -14,6 +14,7 @@ from sse_starlette.sse import EventSourceResponse
 from service import plan_geometry, retention
 from service.dependencies import AUTH, JobsDep, MapsDep, SettingsDep, StoreDep
 from service.event_stream import follow_row
+from service.missions import MissionQuery, mission_response
 from service.plan_geometry import ReferenceOut, SurroundingsOut
 from service.plan_requests import accept_plan
 from service.problem_details import responses
@@ -168,11 +169,6 @@ def done_plan(store: Store, plan_id: str) -> dict[str, Any]:
         raise HTTPException(409, f"plan {plan_id!r} is {row['status']}, not done: no path yet"
                                  + (f" ({row['error']})" if row.get("error") else ""))
     return row
-
-
-
-
-from service.missions import MissionQuery, mission_response  # noqa: E402
 
 
 @router.get("/{plan_id}/mission", responses={**ERRORS, 200: {"content": {"application/json": {}, "text/plain": {}}}},
