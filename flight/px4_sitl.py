@@ -30,6 +30,7 @@ from pathlib import Path
 from typing import Any
 
 from flight.errors import FlightError
+from flight.tied_process import popen_tied
 
 #: the environment variable (and service setting) naming the PX4 build folder
 PX4_SITL_ENV = "CORRIDOR_PX4_SITL"
@@ -238,10 +239,10 @@ def launch_px4_sitl(build: str | os.PathLike[str] | None = None, *, workdir: str
         if boot_params:
             env["PATH"] = f"{_boot_params_dir(wd, boot_params)}{os.pathsep}{env.get('PATH', '')}"
         with open(log, "wb") as out:
-            proc = subprocess.Popen([str(wd / "bin" / "px4"), "-d", "-i", str(instance), "-w", str(wd / "rootfs"),
-                                     str(b / "etc")], cwd=wd / "rootfs", stdout=out, stderr=subprocess.STDOUT,
-                                    stdin=subprocess.DEVNULL, env=env, start_new_session=True,
-                                    preexec_fn=raise_priority)
+            # tied: a flight process that dies without stop() (SIGKILL, a crash) takes its PX4 with it
+            proc = popen_tied([str(wd / "bin" / "px4"), "-d", "-i", str(instance), "-w", str(wd / "rootfs"),
+                               str(b / "etc")], cwd=wd / "rootfs", stdout=out, stderr=subprocess.STDOUT,
+                              stdin=subprocess.DEVNULL, env=env, start_new_session=True, preexec_fn=raise_priority)
         sitl = Px4Sitl(proc, instance, wd, fd, keep_workdir=keep_workdir,
                        options={"build": str(b), "nice": _niceness(proc.pid)})
     except BaseException:

@@ -1,14 +1,18 @@
-"""The flight's helper processes (the odometry feed, the built-in vehicle) end with the flight
-that started them: a feed left behind by a killed flight kept its PX4 instance's port, and the
-next PX4 flight on that instance failed to start its feed ("Address already in use")."""
+"""The flight's helper processes (the odometry feed, the built-in vehicle, PX4 itself) end with
+the flight that started them: a feed left behind by a killed flight kept its PX4 instance's port,
+and the next PX4 flight on that instance failed to start its feed ("Address already in use"); a
+PX4 left behind by a crashed test run kept its ports while its instance lock was free again."""
 from __future__ import annotations
 
 import subprocess
 import sys
+import threading
 import time
 from pathlib import Path
 
 import pytest
+
+from flight.tied_process import popen_tied
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -59,3 +63,37 @@ def test_the_built_in_vehicle_ends_when_its_parent_is_killed():
     while Path(f"/proc/{sim_pid}").exists() and "Z" not in _state(sim_pid):
         assert time.monotonic() < deadline, "the built-in vehicle outlived its killed parent"
         time.sleep(0.2)
+
+
+def test_a_tied_process_ends_when_its_parent_is_killed():
+    # as a flight starts PX4 (flight.px4_sitl): from a pool thread that ends before the process does
+    parent = subprocess.Popen(
+        [sys.executable, "-c",
+         "import threading, time; from flight.tied_process import popen_tied; out = []; "
+         "t = threading.Thread(target=lambda: out.append(popen_tied(['sleep', '600'], start_new_session=True))); "
+         "t.start(); t.join(); print(out[0].pid, flush=True); time.sleep(600)"],
+        cwd=ROOT, stdout=subprocess.PIPE, text=True)
+    child_pid = int(parent.stdout.readline())
+    assert _state(child_pid) != "Z", "the tied child did not outlive the thread that started it"
+    parent.kill()
+    parent.wait()
+    deadline = time.monotonic() + 20
+    while Path(f"/proc/{child_pid}").exists() and "Z" not in _state(child_pid):
+        assert time.monotonic() < deadline, "the tied child outlived its killed parent"
+        time.sleep(0.2)
+
+
+def test_a_tied_process_outlives_the_thread_that_started_it():
+    """PR_SET_PDEATHSIG fires when the forking *thread* ends: a child forked from the flight's own
+    (short-lived) thread would be killed as soon as that thread returned, mid-flight."""
+    started: list[subprocess.Popen[bytes]] = []
+    t = threading.Thread(target=lambda: started.append(popen_tied(["sleep", "600"])))
+    t.start()
+    t.join()
+    proc = started[0]
+    try:
+        with pytest.raises(subprocess.TimeoutExpired):
+            proc.wait(timeout=2.0)  # bounds the check: a child killed with its thread is gone in milliseconds
+    finally:
+        proc.kill()
+        proc.wait()
