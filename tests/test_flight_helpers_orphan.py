@@ -34,9 +34,13 @@ def test_the_feed_ends_when_its_parent_is_killed(tmp_path):
         time.sleep(0.1)
     parent.kill()
     parent.wait()
-    deadline = time.monotonic() + 20
-    while Path(f"/proc/{feed_pid}").exists() and "Z" not in _state(feed_pid):
-        assert time.monotonic() < deadline, "the feed outlived its killed parent"
+    _wait_gone(feed_pid, "the feed outlived its killed parent", 20)
+
+
+def _wait_gone(pid: int, what: str, timeout_s: float) -> None:
+    deadline = time.monotonic() + timeout_s
+    while Path(f"/proc/{pid}").exists() and "Z" not in _state(pid):
+        assert time.monotonic() < deadline, what
         time.sleep(0.2)
 
 
@@ -59,10 +63,7 @@ def test_the_built_in_vehicle_ends_when_its_parent_is_killed():
     sim_pid = int(parent.stdout.readline())
     parent.kill()           # at once: a vehicle still starting must notice too
     parent.wait()
-    deadline = time.monotonic() + 60
-    while Path(f"/proc/{sim_pid}").exists() and "Z" not in _state(sim_pid):
-        assert time.monotonic() < deadline, "the built-in vehicle outlived its killed parent"
-        time.sleep(0.2)
+    _wait_gone(sim_pid, "the built-in vehicle outlived its killed parent", 60)
 
 
 def test_a_tied_process_ends_when_its_parent_is_killed():
@@ -77,10 +78,7 @@ def test_a_tied_process_ends_when_its_parent_is_killed():
     assert _state(child_pid) != "Z", "the tied child did not outlive the thread that started it"
     parent.kill()
     parent.wait()
-    deadline = time.monotonic() + 20
-    while Path(f"/proc/{child_pid}").exists() and "Z" not in _state(child_pid):
-        assert time.monotonic() < deadline, "the tied child outlived its killed parent"
-        time.sleep(0.2)
+    _wait_gone(child_pid, "the tied child outlived its killed parent", 20)
 
 
 def test_a_tied_process_outlives_the_thread_that_started_it():
