@@ -13,6 +13,7 @@ import json
 import os
 import re
 import time
+from contextlib import contextmanager
 from pathlib import Path
 
 import numpy as np
@@ -61,13 +62,32 @@ def _open(browser, server, width=1400, height=900, token=True):
     return ctx, pg
 
 
+@contextmanager
+def _fresh_page(browser, server):
+    """A new operator's page (its own browser context) on the loaded page; on the way out, the
+    page raised no error and asked no other host for anything."""
+    ctx, pg = _open(browser, server)
+    try:
+        yield pg
+        assert pg.errors == [], pg.errors
+        assert pg.foreign == [], pg.foreign
+    finally:
+        ctx.close()
+
+
 @pytest.fixture()
 def page(browser, server):
-    ctx, pg = _open(browser, server)
-    yield pg
-    assert pg.errors == [], pg.errors
-    assert pg.foreign == [], pg.foreign
-    ctx.close()
+    with _fresh_page(browser, server) as pg:
+        yield pg
+
+
+@pytest.fixture(scope="module")
+def plan1_page(browser, server, plan1):
+    """One page with plan1 opened, for the tests that only read it (04, 05 and the plotly/favicon
+    responses of 14): each page load costs plotly's parse and a first WebGL draw (~7 s here)."""
+    with _fresh_page(browser, server) as pg:
+        _open_plan(pg, plan1["id"])
+        yield pg
 
 
 def _wait(pg, js: str, what: str, timeout_s: float = 100, arg=None) -> None:
@@ -135,13 +155,16 @@ def plan1(server) -> dict:
 
 
 @pytest.fixture(scope="module")
-def flown1(server, plan1) -> dict:
-    """plan1 flown once (through the API) to the end."""
+def flight1(server, plan1) -> dict:
+    """A flight of plan1 (through the API), ended: test 02 needs plan1 to have a flight to list.
+    It is stopped once the vehicle runs it (flying it to the end proves nothing more there and
+    costs the whole mission)."""
     _free_vehicle(server)
     with server.client(timeout=120) as c:
         r = c.post("/flights", json={"plan_id": plan1["id"], "vehicle": "sim"})
         assert r.status_code == 202, r.text
-        return _wait_until_done(c, "flights", r.json()["id"])
+    _free_vehicle(server)  # stopped (or already ended) and waited for
+    return server.client(timeout=120).get(f"/flights/{r.json()['id']}").json()
 
 
 def _open_plan(pg, plan_id: str) -> None:
@@ -184,14 +207,14 @@ def test_01_reload_mid_flight_reattaches_and_stop_works(browser, server):
             + server.client(timeout=120).get("/flights?status=queued").json()["flights"]] == [fid]
     ctx, pg = _open(browser, server)
     try:
-        for _ in range(2):  # the first load, then a reload mid-flight
+        for reload in (False, True):  # the first load, then a reload mid-flight
+            if reload:
+                pg.reload()
+                pg.wait_for_selector("body[data-ready='1']", timeout=LOAD_MS)
             _wait_text(pg, "#flight-status", f"flight {fid}", 60)
             assert pg.is_enabled("#stop-btn") and not pg.is_enabled("#fly-btn")
             assert _text(pg, "#plan-status").startswith(f"plan {plan1['id']}: done")
             assert "busy" in _text(pg, "#vehicle-select")
-            pg.reload()
-            pg.wait_for_selector("body[data-ready='1']", timeout=LOAD_MS)
-        _wait_text(pg, "#flight-status", f"flight {fid}", 60)
         _wait(pg, "document.getElementById('scene3d').data.some(t => (t.name || '').startsWith('flown track'))",
               "the live track", 120)
         # 5: the XTE plot is live while the vehicle flies (the distance to the planned path)
@@ -226,7 +249,7 @@ def _assert_stopped_flights_report(pg, fid: str) -> None:
 
 # ---------------------------------------------------------------------------------- 2
 @pytest.mark.slow
-def test_02_opening_a_plan_shows_its_points_flights_and_replans_them(page, server, plan1, flown1):
+def test_02_opening_a_plan_shows_its_points_flights_and_replans_them(page, server, plan1, flight1):
     fixed = plan1["request"]["fixed_points"]
     assert len(fixed) == 3  # start, one inspection point, end: not scene1's default mission
     _open_plan(page, plan1["id"])
@@ -260,10 +283,10 @@ def _polyline_distance(points, line):
     return best
 
 
-def test_04_obstacles_near_the_path_at_full_density_and_scaling_stated(page, server, plan1):
+def test_04_obstacles_near_the_path_at_full_density_and_scaling_stated(plan1_page, server, plan1):
     from mapping.scenes import load_scene
 
-    _open_plan(page, plan1["id"])
+    page = plan1_page
     _wait_obstacles(page)
     g = load_scene("scene1").map.grid
     centres = g.index_to_world(g.occupied_indices())
@@ -292,35 +315,43 @@ def test_04_obstacles_near_the_path_at_full_density_and_scaling_stated(page, ser
 
 # ---------------------------------------------------------------------------------- 3
 @pytest.mark.slow
-def test_03_a_stopped_flight_shows_its_partial_report_and_downloads(browser, tmp_path):
+def test_03_a_stopped_flight_shows_its_partial_report_and_downloads(browser, server, plan1):
     """A flight flown from the page and stopped there shows its partial report and downloads, and
-    the Stop is said as information (blue), not as a red error. Its own real-time server: the
-    flight must still be flying when Stop is pressed, on any machine."""
-    with ServerProcess(tmp_path / "data", workers=1, env={"CORRIDOR_SIM_SPEEDUP": "1",
-                                                          "CORRIDOR_PUBLIC_READS": "1"}) as srv:
-        plan = _plan(srv)
-        ctx, pg = _open(browser, srv)
-        try:
-            _open_plan(pg, plan["id"])
+    the Stop is said as information (blue), not as a red error. The flight must still be flying
+    when Stop is pressed, on any machine: the page's own request gets the long holds on its way
+    to the server (the page sends no profile; everything else it sends is unchanged), so the
+    module's 20x vehicle holds after takeoff for longer than any machine takes to show the track."""
+    _free_vehicle(server)
+    sent = []
+
+    def long_hold(route):
+        body = json.loads(route.request.post_data or "{}")
+        sent.append(dict(body))
+        return route.continue_(post_data=json.dumps({**body, "profile": LONG_HOLD}))
+
+    try:
+        with _fresh_page(browser, server) as pg:
+            pg.route("**/flights", lambda r: long_hold(r) if r.request.method == "POST" else r.continue_())
+            _open_plan(pg, plan1["id"])
             pg.click("#fly-btn")
             _wait(pg, "(document.getElementById('scene3d').data || []).some(t => (t.name || '').startsWith('flown track'))",
                   "the live track", 120)
+            assert len(sent) == 1 and sent[0]["plan_id"] == plan1["id"] and "profile" not in sent[0], sent
+            fid = _text(pg, "#flight-status").split()[1].rstrip(":")
             pg.click("#stop-btn")
             _wait_text(pg, "#report-summary", "cross-track", 120)
-            flights = srv.client(timeout=120).get("/flights").json()["flights"]
-            assert [f["status"] for f in flights] == ["cancelled"], flights
-            _assert_stopped_flights_report(pg, flights[0]["id"])
-            assert pg.errors == []
-        finally:
-            ctx.close()
+            assert server.client(timeout=120).get(f"/flights/{fid}").json()["status"] == "cancelled"
+            _assert_stopped_flights_report(pg, fid)
+    finally:
+        _free_vehicle(server)
 
 
 # ---------------------------------------------------------------------------------- 5
 @pytest.mark.slow
-def test_05_status_fly_and_stop_stay_in_view_with_the_3d_view(page, plan1):
+def test_05_status_fly_and_stop_stay_in_view_with_the_3d_view(plan1_page):
     """The control bar keeps status, Fly and Stop in view with the 3-D view at 1400x900, at the
     top and scrolled down (sticky). The live XTE plot: test 01, whose flight lasts long enough."""
-    _open_plan(page, plan1["id"])
+    page = plan1_page
     vh = 900
     for scroll in (0, 2000):
         page.evaluate(f"window.scrollTo(0, {scroll})")
@@ -431,7 +462,8 @@ def test_07_input_errors_at_the_field_and_the_plan_kept(page, server, plan1):
 
 
 # ---------------------------------------------------------------------------------- 10
-def test_10_clearance_below_the_safety_distance_is_a_warning(page, server):
+def test_10_clearance_below_the_safety_distance_is_a_warning(browser, server):
+    """The page loads after the plan exists (it lists plans when it loads): one load, no reload."""
     # a 6 m x 2 m x 2 m box room; the start 0.35 m from its wall: any path keeps < 0.5 m there
     with server.client(timeout=120) as c:
         m = c.post("/maps", json={"name": "narrow room", "resolution": 0.05, "bounds": [[0, 0, 0], [6, 2, 2]],
@@ -441,15 +473,14 @@ def test_10_clearance_below_the_safety_distance_is_a_warning(page, server):
                  uav_radius=0.25)
     r = plan["result"]
     assert r["uav_radius"] <= r["min_clearance"] < r["safety_distance"], r  # the case under test
-    page.reload()
-    page.wait_for_selector("body[data-ready='1']", timeout=LOAD_MS)
-    page.select_option("#plan-select", plan["id"])
-    _wait_text(page, "#plan-status", f"plan {plan['id']}: done", 120)
-    row = page.locator("#cost-table tr[data-row='clearance'] td").nth(1)
-    assert row.get_attribute("class") == "warn"
-    assert "below the safety distance" in row.text_content()
-    # 14: the plan list names the map
-    assert "narrow room" in page.locator(f"#plan-select option[value='{plan['id']}']").text_content()
+    with _fresh_page(browser, server) as page:
+        page.select_option("#plan-select", plan["id"])
+        _wait_text(page, "#plan-status", f"plan {plan['id']}: done", 120)
+        row = page.locator("#cost-table tr[data-row='clearance'] td").nth(1)
+        assert row.get_attribute("class") == "warn"
+        assert "below the safety distance" in row.text_content()
+        # 14: the plan list names the map
+        assert "narrow room" in page.locator(f"#plan-select option[value='{plan['id']}']").text_content()
 
 
 # ---------------------------------------------------------------------------------- 11
@@ -550,7 +581,8 @@ def test_13_labels_tab_stops_focus_and_enter(page, server, plan1):
 
 
 # ---------------------------------------------------------------------------------- 14
-def test_14_plotly_gzip_and_favicon(page, server):
+def test_14_plotly_gzip_and_favicon(plan1_page, server):
+    page = plan1_page
     js = [r for r in page.responses if r.url.endswith("/ui/vendor/plotly.min.js")]
     assert js and js[0].status == 200 and js[0].headers.get("content-encoding") == "gzip"
     assert int(js[0].headers["content-length"]) < 2_000_000  # 4.8 MB uncompressed
@@ -619,4 +651,9 @@ def test_fly_refused_with_narrow_places_lists_them_and_flies_the_accepted(page, 
     _wait_text(page, "#flight-status", "flight ", 60)
     assert sent[-1]["accept_places"] == [2, 4]
     assert page.is_hidden("#places-section")
+    # the real server runs it: the page follows the flight the server made (the vehicle busy),
+    # then it is stopped (flying the mission to its end proves nothing more here)
+    fid = _text(page, "#flight-status").split()[1].rstrip(":")
+    assert server.client(timeout=120).get(f"/flights/{fid}").json()["plan_id"] == plan1["id"]
+    _free_vehicle(server)
     _wait(page, "document.getElementById('stop-btn').disabled", "the flight's end", 400)
