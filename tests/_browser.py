@@ -12,8 +12,11 @@ from urllib.parse import urlparse
 import pytest
 
 CHROMIUM = Path("/usr/bin/chromium")
-#: swiftshader: WebGL (plotly's 3-D scene) without a GPU
-CHROMIUM_ARGS = ["--no-sandbox", "--enable-unsafe-swiftshader", "--use-angle=swiftshader"]
+#: swiftshader: WebGL (plotly's 3-D scene) without a GPU; the page itself composited in software
+#: (SwiftShader compositing every frame cost ~15% of a page load: 6.65 s -> 5.7 s mean of 6 loads
+#: each, alternating, /tmp script against one server); WebGL still draws (test_ui_browser's
+#: screenshot check reads the 3-D region)
+CHROMIUM_ARGS = ["--no-sandbox", "--enable-unsafe-swiftshader", "--use-angle=swiftshader", "--disable-gpu-compositing"]
 
 
 @contextmanager
