@@ -588,6 +588,8 @@ function askForToken(refused) {
 async function connect() {
   if (state.health.reads_need_token && !token()) { askForToken(false); return; }
   let flying = null, plan = null;
+  drawConvergence(state.conv);   // the first draws load plotly (plots.js): not before the token is known
+  clearXte();
   try {
     await loadVehicles();
     flying = await runningFlight();
@@ -653,8 +655,6 @@ async function init() {
   $("server-info").textContent = `server ${h.version}, ${h.backend} backend, ${h.workers} workers`;
   const algs = await algorithms();   // /openapi.json is public
   $("algorithm").replaceChildren(...algs.map((a) => el("option", { value: a, text: a })));
-  drawConvergence(state.conv);
-  clearXte();
   await connect();
 }
 

@@ -4,6 +4,22 @@
 
 /* global Plotly */
 
+// plotly (4.8 MB, ~2-3 s of script evaluation here) is loaded on the first draw, not in the
+// page's head: a page that first asks for the API token shows the question at once and never
+// evaluates plotly until it has something to draw.
+const PLOTLY_URL = "/ui/vendor/plotly.min.js";
+let plotlyLoaded = null;
+export function loadPlotly() {
+  plotlyLoaded ||= new Promise((resolve, reject) => {
+    const s = document.createElement("script");
+    s.src = PLOTLY_URL;
+    s.onload = () => resolve();
+    s.onerror = () => { plotlyLoaded = null; reject(new Error(`the page could not load its plotting library (${PLOTLY_URL})`)); };
+    document.head.append(s);
+  });
+  return plotlyLoaded;
+}
+
 const CONFIG = { displaylogo: false, responsive: true };
 const TITLE = (text) => ({ text, font: { size: 13 }, x: 0.01, xanchor: "left" });  // left: the modebar sits right
 export const EYE = { x: -0.6, y: -1.6, z: 1.0 };
@@ -16,6 +32,7 @@ function untab(div) {
 }
 
 async function react(div, traces, layout) {
+  await loadPlotly();
   await Plotly.react(div, traces, layout, CONFIG);
   untab(div);
 }
