@@ -167,6 +167,15 @@ def flight1(server, plan1) -> dict:
     return server.client(timeout=120).get(f"/flights/{r.json()['id']}").json()
 
 
+@pytest.fixture(scope="module")
+def mission_plan(server) -> dict:
+    """scene1's own mission (several inspection points to hold at): with LONG_HOLD its flight
+    holds >= 4 x 600 s of vehicle time, minutes at any speed-up the machine allows (tests 01, 03)."""
+    plan = _plan(server)
+    assert len(plan["request"]["fixed_points"]) >= 4
+    return plan
+
+
 def _open_plan(pg, plan_id: str) -> None:
     """Open a plan from the list and wait until the page says it is done and has drawn its 3-D
     view. Only that: a test of one defect must not stop at another's fix (the obstacle trace is
@@ -192,12 +201,11 @@ def _table_points(pg) -> list[list[float]]:
 
 # ---------------------------------------------------------------------------------- 1
 @pytest.mark.slow
-def test_01_reload_mid_flight_reattaches_and_stop_works(browser, server):
+def test_01_reload_mid_flight_reattaches_and_stop_works(browser, server, mission_plan):
     """A flight running on the server is shown (and can be stopped) after a reload; the vehicle
     list says busy while it flies and not after. Also 3: the stopped flight's partial report
     and downloads, the Stop said as information, not as a red error."""
-    plan1 = _plan(server)  # scene1's own mission: several inspection points to hold at
-    assert len(plan1["request"]["fixed_points"]) >= 4
+    plan1 = mission_plan
     _free_vehicle(server)
     with server.client(timeout=120) as c:
         r = c.post("/flights", json={"plan_id": plan1["id"], "vehicle": "sim", "profile": LONG_HOLD})
@@ -315,12 +323,13 @@ def test_04_obstacles_near_the_path_at_full_density_and_scaling_stated(plan1_pag
 
 # ---------------------------------------------------------------------------------- 3
 @pytest.mark.slow
-def test_03_a_stopped_flight_shows_its_partial_report_and_downloads(browser, server, plan1):
+def test_03_a_stopped_flight_shows_its_partial_report_and_downloads(browser, server, mission_plan):
     """A flight flown from the page and stopped there shows its partial report and downloads, and
     the Stop is said as information (blue), not as a red error. The flight must still be flying
     when Stop is pressed, on any machine: the page's own request gets the long holds on its way
     to the server (the page sends no profile; everything else it sends is unchanged), so the
-    module's 20x vehicle holds after takeoff for longer than any machine takes to show the track."""
+    module's 20x vehicle holds at each of the mission's points for longer than any machine takes
+    to show the track."""
     _free_vehicle(server)
     sent = []
 
@@ -332,11 +341,11 @@ def test_03_a_stopped_flight_shows_its_partial_report_and_downloads(browser, ser
     try:
         with _fresh_page(browser, server) as pg:
             pg.route("**/flights", lambda r: long_hold(r) if r.request.method == "POST" else r.continue_())
-            _open_plan(pg, plan1["id"])
+            _open_plan(pg, mission_plan["id"])
             pg.click("#fly-btn")
             _wait(pg, "(document.getElementById('scene3d').data || []).some(t => (t.name || '').startsWith('flown track'))",
                   "the live track", 120)
-            assert len(sent) == 1 and sent[0]["plan_id"] == plan1["id"] and "profile" not in sent[0], sent
+            assert len(sent) == 1 and sent[0]["plan_id"] == mission_plan["id"] and "profile" not in sent[0], sent
             fid = _text(pg, "#flight-status").split()[1].rstrip(":")
             pg.click("#stop-btn")
             _wait_text(pg, "#report-summary", "cross-track", 120)
