@@ -27,4 +27,7 @@ command -v "$PY" >/dev/null || PY=python3
 [ -x .venv/bin/python ] || "$PY" -m venv .venv
 .venv/bin/python -m pip install -q --upgrade pip
 .venv/bin/python -m pip install -q -e ".[test,peers,ray]"  # the tests also run the peers (corridor bench --peers) and the Ray backend
+# the planner's numba kernels into numba's cache (the __pycache__ folders beside the sources), so
+# the first plan after an install does not spend ~26 CPU-s compiling them (planner/precompile.py)
+.venv/bin/python -m planner.precompile
 echo "setup: done (.venv ready; run .venv/bin/corridor --help)"
