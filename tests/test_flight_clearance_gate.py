@@ -113,7 +113,10 @@ def test_fly_plan_refuses_before_any_vehicle(tunnel):
 
 def test_http_409_with_the_places_then_flies_when_accepted(tunnel):
     c = tunnel["corridor"]
-    with ServerProcess(tunnel["dir"] / "srv", workers=1) as s, s.client(timeout=300) as http:
+    # the built-in vehicle at the CLI tests' speed-up: what is asserted is the refusal and the
+    # accepted places in the report, not real-time flying (at speed-up 1 the flight was 40 s)
+    with ServerProcess(tunnel["dir"] / "srv", workers=1, env={"CORRIDOR_SIM_SPEEDUP": "40"}) as s, \
+            s.client(timeout=300) as http:
         r = http.post("/maps", files={"file": ("bent.ply", tunnel["ply"].read_bytes())}, data={"resolution": "0.1"})
         assert r.status_code == 201, r.text
         assert r.json()["dust_points_removed"] >= 0.9 * len(c.dust)
@@ -145,13 +148,7 @@ def test_http_409_with_the_places_then_flies_when_accepted(tunnel):
         assert r.status_code == 409 and [q["segment"] for q in r.json()["places"]] == segs[-1:]
         r = http.post("/flights", json={"plan_id": plan["id"], "vehicle": "sim", "accept_places": segs})
         assert r.status_code == 202, r.text
-        fid = r.json()["id"]
-        import time
-
-        deadline = time.monotonic() + 600
-        while (f := http.get(f"/flights/{fid}").json())["status"] in ("queued", "running"):
-            assert time.monotonic() < deadline
-            time.sleep(1.0)
+        f = s.wait_flight(r.json()["id"], timeout=600)
         assert f["status"] == "done", f.get("error")
         accepted = [q["segment"] for q in f["report"]["clearance_check"]["accepted_places"]]
         assert accepted == segs
