@@ -76,9 +76,11 @@ def test_unsupported_command_is_rejected_by_the_vehicle_itself():
 def test_arming_denied():
     with launch_vehicle(speedup=5.0, home=HOME, faults=Faults(deny_arming=True)) as v:
         # refused at the arm command, or (when its pre-arm report already says so) before it: both
-        # with the vehicle's own words
+        # with the vehicle's own words. The arming budget is short (as in test_flight_start_sequence's
+        # never-armable vehicle): the default 30 s is a wait for checks that pass later, and this
+        # vehicle's never do, so the default only made the not-ready branch wait 30 s to raise
         with pytest.raises(ArmingDenied, match=r"vehicle refused to arm.*(DENIED|denied)|not ready to arm.*pre-arm check failing"):
-            fly_mission(short_mission(), v.url, timeouts=Timeouts(connect=10.0))
+            fly_mission(short_mission(), v.url, timeouts=Timeouts(connect=10.0, arming=3.0))
 
 
 @pytest.mark.slow
