@@ -196,31 +196,49 @@ def waypoint_positions(rec: Recording) -> dict[int, np.ndarray]:
     return {s: p for s, p in pos.items() if rec.items[s]["command"] == NAV_WAYPOINT}
 
 
-def _point_to_polyline(p: np.ndarray, line: np.ndarray) -> float:
+#: points x segments per block of ``_points_to_polyline`` (bounds its temporaries to a few MB)
+_BLOCK_ELEMENTS = 1 << 17
+
+
+def _points_to_polyline(p: np.ndarray, line: np.ndarray) -> np.ndarray:
+    """Distance of each point of ``p`` (n, 3) to the polyline ``line`` (k, 3): per point, the
+    same arithmetic as one point at a time (projection clipped to each segment, nearest), in
+    blocks of points."""
     if len(line) == 1:
-        return float(np.linalg.norm(line[0] - p))
+        return np.array([float(np.linalg.norm(line[0] - q)) for q in p])
     a, b = line[:-1], line[1:]
     ab = b - a
     L2 = np.einsum("ij,ij->i", ab, ab)
-    u = np.clip(np.einsum("ij,ij->i", p - a, ab) / np.where(L2 > 0, L2, 1.0), 0.0, 1.0)
-    q = a + ab * u[:, None]
-    return float(np.min(np.linalg.norm(q - p, axis=1)))
+    den = np.where(L2 > 0, L2, 1.0)
+    out = np.empty(len(p))
+    step = max(1, _BLOCK_ELEMENTS // len(a))
+    for i in range(0, len(p), step):
+        pb = p[i:i + step, None, :]                            # (m, 1, 3)
+        u = np.clip(np.einsum("mkj,kj->mk", pb - a, ab) / den, 0.0, 1.0)   # (m, k)
+        # |a + ab u - p| per component: what np.linalg.norm(q - p, axis=1) sums, in its order
+        d = [a[:, c] + ab[:, c] * u - pb[:, :, c] for c in range(3)]
+        out[i:i + step] = np.min(np.sqrt(d[0] * d[0] + d[1] * d[1] + d[2] * d[2]), axis=1)
+    return out
 
 
 def track_distances(t: np.ndarray, pos: np.ndarray, seq: np.ndarray, rec: Recording, t_end: float) -> np.ndarray:
-    """Progress-aware distance of each of our samples (0 <= t <= t_end) to PX4's track."""
+    """Progress-aware distance of each of our samples (0 <= t <= t_end) to PX4's track: the
+    samples of one current item ``s`` together, against the polylines of PX4's samples whose
+    item is within ``s - 1 .. s + 1``."""
     m_px = (rec.t >= 0.0) & (rec.t <= rec.last_reached_t)
     px_pos, px_seq = rec.pos[m_px], rec.seq[m_px]
     m = (t >= 0.0) & (t <= t_end)
-    out = []
-    for p, s in zip(pos[m], seq[m], strict=True):
+    pts, sq = pos[m], seq[m]
+    out = np.empty(len(pts))
+    for s in np.unique(sq):
+        mine = np.flatnonzero(sq == s)
         sel = np.flatnonzero(np.abs(px_seq - s) <= 1)
         if sel.size == 0:
             sel = np.arange(len(px_pos))
         # contiguous runs of selected samples form polylines
         runs = np.split(sel, np.flatnonzero(np.diff(sel) > 1) + 1)
-        out.append(min(_point_to_polyline(p, px_pos[r]) for r in runs if r.size))
-    return np.array(out)
+        out[mine] = np.min([_points_to_polyline(pts[mine], px_pos[r]) for r in runs if r.size], axis=0)
+    return out
 
 
 def closest_approaches(t: np.ndarray, pos: np.ndarray, wps: dict[int, np.ndarray], t_land: float) -> dict[int, float]:
