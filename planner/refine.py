@@ -244,33 +244,66 @@ def _value_grad(x: np.ndarray, a: np.ndarray, b: np.ndarray, prev_dir: np.ndarra
     """``SmoothLeg.value_grad``: b1 F1 + the clearance terms (``_clearance_terms``) + the angle
     terms (``_angle_terms``, with the neighbouring legs' directions ``prev_dir`` / ``next_dir``
     when they have rows) of the path a -> x -> b; writes the gradient to ``g`` (3N,)."""
+    # Element by element, in the order the array expressions this replaced computed (numba's
+    # ``(S * S).sum(axis=1)``: ((0 + x0) + x1) + x2; ``L.sum()``: sequential from 0; ``gP[1:] +=
+    # gS`` before ``gP[:-1] -= gS``), so the cost and the gradient are the same to the bit: the
+    # array expressions' axis sums, broadcasting checks and their error messages were ~15 s of
+    # numba compilation in the first plan of a fresh install (a cold cache), for no speed.
     N = x.shape[0] // 3
+    K = N + 1  # segments
     P = np.empty((N + 2, 3))
-    P[0] = a
-    P[1:N + 1] = x.reshape(N, 3)
-    P[N + 1] = b
-    S = P[1:] - P[:-1]  # (N+1, 3) segments
-    L = np.sqrt((S * S).sum(axis=1))
-    Ls = np.maximum(L, 1e-12)
-    gS = np.zeros_like(S)  # dF/dsegment
-    gP = np.zeros_like(P)  # dF/dpoint (direct terms)
-    F: float = b1 * L.sum()
-    for j in range(S.shape[0]):
+    for d in range(3):
+        P[0, d] = a[d]
+        P[N + 1, d] = b[d]
+    for i in range(N):
+        for d in range(3):
+            P[i + 1, d] = x[3 * i + d]
+    S = np.empty((K, 3))  # segments P_j+1 - P_j
+    L = np.empty(K)
+    Ls = np.empty(K)
+    length = 0.0
+    for j in range(K):
+        for d in range(3):
+            S[j, d] = P[j + 1, d] - P[j, d]
+        ss = 0.0
+        for d in range(3):
+            ss += S[j, d] * S[j, d]
+        L[j] = math.sqrt(ss)
+        Ls[j] = L[j] if (L[j] >= 1e-12 or L[j] != L[j]) else 1e-12  # np.maximum(L, 1e-12), NaN kept
+        length += L[j]
+    gS = np.zeros((K, 3))  # dF/dsegment
+    gP = np.zeros((N + 2, 3))  # dF/dpoint (direct terms)
+    F: float = b1 * length
+    for j in range(K):
         for d in range(3):
             gS[j, d] += b1 * S[j, d] / Ls[j]
     F += _clearance_terms(P, S, L, Ls, t, field, shape, strides, bricked, btab, bstr, origin, res,
                           l, r, q, k2, kr, kq, gP, gS)
     off = prev_dir.shape[0]
-    D = np.empty((off + S.shape[0] + next_dir.shape[0], 3))
-    D[:off] = prev_dir
-    D[off:off + S.shape[0]] = S
-    D[off + S.shape[0]:] = next_dir
-    gD = np.zeros_like(D)
+    D = np.empty((off + K + next_dir.shape[0], 3))
+    for j in range(off):
+        for d in range(3):
+            D[j, d] = prev_dir[j, d]
+    for j in range(K):
+        for d in range(3):
+            D[off + j, d] = S[j, d]
+    for j in range(next_dir.shape[0]):
+        for d in range(3):
+            D[off + K + j, d] = next_dir[j, d]
+    gD = np.zeros((D.shape[0], 3))
     F += _angle_terms(D, ta, ca, gD)
-    gS += gD[off:off + S.shape[0]]
-    gP[1:] += gS
-    gP[:-1] -= gS
-    g[:] = gP[1:-1].ravel()
+    for j in range(K):
+        for d in range(3):
+            gS[j, d] += gD[off + j, d]
+    for j in range(K):
+        for d in range(3):
+            gP[j + 1, d] += gS[j, d]
+    for j in range(K):
+        for d in range(3):
+            gP[j, d] -= gS[j, d]
+    for i in range(N):
+        for d in range(3):
+            g[3 * i + d] = gP[i + 1, d]
     return F
 
 
