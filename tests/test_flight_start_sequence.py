@@ -21,17 +21,18 @@ pytestmark = pytest.mark.slow  # starts vehicles
 
 
 def test_a_flight_started_at_boot_waits_for_the_health_report_then_arms_first_time():
-    """Arming checks fail for the first 16 simulated seconds (4 s at speed-up 4) and for 2 s
-    after the switch to mission mode: the client sends its arm once, after both."""
+    """Arming checks fail for the first 64 simulated seconds (4 s at speed-up 16) and for 8 s
+    after the switch to mission mode (0.5 s): the client sends its arm once, after both. (The
+    same wall-time windows as at speed-up 4 with 16 s and 2 s, the flight after them 4x faster.)"""
     events = []
-    with launch_vehicle(speedup=4.0, home=HOME, boot_checks_s=16.0, mission_mode_checks_s=2.0) as v:
+    with launch_vehicle(speedup=16.0, home=HOME, boot_checks_s=64.0, mission_mode_checks_s=8.0) as v:
         res = fly_mission(short_mission(), v.url, params={"EKF2_RNG_CTRL": 0, "MPC_XY_CRUISE": 2.0},
                           timeouts=Timeouts(connect=10.0), progress=events.append)
     ev = res.meta["events"]
     assert ev["arm_attempts"] == 1, res.statustexts
     assert not any("Arming denied" in s for _, _, s in res.statustexts)
     # the waits are real: the boot checks ran out only after the parameters were written, and the
-    # vehicle's mission-mode checks held the arm back for 2 s of its time (0.5 s wall)
+    # vehicle's mission-mode checks held the arm back for 8 s of its time (0.5 s wall)
     assert ev["armable_after_params_s"] > 0.5
     assert ev["armable_in_mission_mode_s"] >= 0.4
     assert {2, 3} <= set(res.reached) and not res.aborted
