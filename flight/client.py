@@ -53,6 +53,7 @@ from flight.errors import (
     FlightError,
     FlightStalled,
     FlightTimeout,
+    LandedEarly,
     LinkLost,
     MissionStartRefused,
     NoVehicle,
@@ -622,6 +623,13 @@ class FlightSession:
             await asyncio.sleep(0.05)
         if stall_msg:
             raise FlightStalled(f"flight stalled: {stall_msg}; landed there", rec.track())
+        if not rec.mission_done and "land_reason" not in rec.events and not lands_itself:  # land_reason: self.land
+            # PX4 SIH once lost its simulated baro and compass right after take-off, failsafe-landed
+            # and disarmed: the loop above ended as after a finished mission (2026-12-21, px4 group)
+            texts = self.rec.warnings_since(0)
+            raise LandedEarly(f"the vehicle landed and disarmed by itself at mission item {rec.cur_seq} of "
+                              f"{len(items)}, before the mission's end"
+                              + (f"; vehicle says: {'; '.join(dict.fromkeys(texts[-3:]))}" if texts else ""), rec.track())
 
     def result(self, items: list[dict[str, Any]], home: GeoPoint, mission: Mission | None) -> FlightResult:
         track = self.rec.track()

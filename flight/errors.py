@@ -88,6 +88,16 @@ class FlightStalled(FlightError):
         self.track = track
 
 
+class LandedEarly(FlightError):
+    """The vehicle landed and disarmed before the mission's end without being asked to (PX4's
+    failsafe, most often); ``track`` holds the flight until then. A flight that ended so is not
+    complete, whatever the mission protocol said last."""
+
+    def __init__(self, message: str, track: Any = None):
+        super().__init__(message)
+        self.track = track
+
+
 class LocalisationLost(FlightError):
     """A GPS-denied flight lost its position feed for longer than the error model's
     ``max_dropout_s``: the product landed the vehicle where it was (``track``: what was flown)."""

@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 from flight.client import Timeouts, fly_mission
-from flight.errors import ArmingDenied, LinkLost, NoVehicle, UploadRejected
+from flight.errors import ArmingDenied, LandedEarly, LinkLost, NoVehicle, UploadRejected
 from flight.geo import deg_to_e7
 from flight.mission_items import make_item
 from flight.sim import free_udp_port, launch_vehicle
@@ -94,6 +94,17 @@ def test_link_lost_mid_flight_keeps_the_partial_track():
     # the track runs from before arming to the moment the vehicle went silent (9 s after arming)
     assert t_air.min() <= 0.5 and 8.0 <= t_air.max() <= 9.5
     assert tr.pos[tr.airborne()][:, 2].max() > 1.0      # it was climbing / flying when the link went
+
+
+@pytest.mark.slow
+def test_a_vehicle_that_lands_by_itself_mid_mission_is_not_a_completed_flight():
+    """PX4 SIH once lost its simulated baro and compass after take-off, failsafe-landed and
+    disarmed; the client ended as after a finished mission and the report said "completed"."""
+    with launch_vehicle(speedup=5.0, home=HOME, faults=Faults(failsafe_land_after_s=4.0)) as v:
+        with pytest.raises(LandedEarly, match="landed and disarmed by itself at mission item .*Failsafe activated") as ei:
+            fly_mission(short_mission(), v.url, timeouts=Timeouts(connect=10.0))
+    tr = ei.value.track
+    assert tr is not None and tr.pos[:, 2].max() > 0.05  # the flight until the landing is kept (it had lifted off)
 
 
 @pytest.mark.slow

@@ -6,7 +6,9 @@ server that acts on it.
 ``MAV_MISSION_NO_SPACE``, or its code); ``ignore_mission_counts``: stay silent to the first N
 ``MISSION_COUNT`` messages (a vehicle too busy to answer: the ground station's transfer times
 out); ``deny_arming``: refuse to arm; ``link_loss_after_s``: go silent this many simulated
-seconds after arming; ``no_home``: no GPS fix, no home position."""
+seconds after arming; ``failsafe_land_after_s``: land by itself this many simulated seconds
+after arming, as PX4's failsafe does (the client never asked); ``no_home``: no GPS fix, no home
+position."""
 from __future__ import annotations
 
 import argparse
@@ -32,6 +34,7 @@ class Faults:
     ignore_mission_counts: int = 0
     deny_arming: bool = False
     link_loss_after_s: float | None = None
+    failsafe_land_after_s: float | None = None
     no_home: bool = False
 
     @property
@@ -49,6 +52,8 @@ class Faults:
             out += ["--deny-arming"]
         if self.link_loss_after_s is not None:
             out += ["--link-loss-after", repr(float(self.link_loss_after_s))]
+        if self.failsafe_land_after_s is not None:
+            out += ["--failsafe-land-after", repr(float(self.failsafe_land_after_s))]
         if self.no_home:
             out += ["--no-home"]
         return out
@@ -56,7 +61,8 @@ class Faults:
     @classmethod
     def from_args(cls, args: argparse.Namespace) -> Faults:
         faults = cls(reject_upload=args.reject_upload, ignore_mission_counts=args.ignore_mission_counts,
-                     deny_arming=args.deny_arming, link_loss_after_s=args.link_loss_after, no_home=args.no_home)
+                     deny_arming=args.deny_arming, link_loss_after_s=args.link_loss_after,
+                     failsafe_land_after_s=args.failsafe_land_after, no_home=args.no_home)
         _ = faults.reject_code     # an unknown result name fails at start
         return faults
 
@@ -67,4 +73,6 @@ def add_fault_options(p: argparse.ArgumentParser) -> None:
                    help="fault: no answer to the first N MISSION_COUNT messages")
     p.add_argument("--deny-arming", action="store_true", help="fault: refuse to arm")
     p.add_argument("--link-loss-after", type=float, default=None, help="fault: go silent this many seconds after arming")
+    p.add_argument("--failsafe-land-after", type=float, default=None,
+                   help="fault: land by itself this many seconds after arming (as PX4's failsafe)")
     p.add_argument("--no-home", action="store_true", help="fault: no GPS fix, no home position")

@@ -84,6 +84,7 @@ class VehicleServer:
         self.stats = {"rx": 0, "tx": 0}
         self.running = False
         self._silent = False
+        self._failsafe = False  # the failsafe_land_after_s fault has fired
         self._armed_t: float | None = None
         self.log = log
         self.uid = 0x1234_5678_9ABC
@@ -211,6 +212,11 @@ class VehicleServer:
         if self.faults.link_loss_after_s is not None and self._armed_t is not None and not self._silent:
             if m.state.t - self._armed_t >= self.faults.link_loss_after_s:
                 self._silent = True
+        if self.faults.failsafe_land_after_s is not None and self._armed_t is not None and not self._failsafe:
+            if m.state.t - self._armed_t >= self.faults.failsafe_land_after_s:
+                self._failsafe = True
+                self.statustext("Failsafe activated: switching to Land", M.MAV_SEVERITY_WARNING)
+                m.land()
         self._streams()
 
     # ---- telemetry ----------------------------------------------------------------------------
