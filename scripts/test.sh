@@ -3,8 +3,10 @@
 # ones on both cores (pyproject's addopts: -n 2 --dist loadgroup), then the px4 group in one
 # process of its own. PX4 SIH runs in real time; inside the parallel run (alone on the machine by
 # tests/conftest.py's room) a Ctrl-C flight still lost its simulated baro and magnetometer once,
-# while the group run by itself has passed in every run. Without CORRIDOR_PX4_SITL the px4 group
-# skips. Extra arguments go to both runs.
+# and once (session 11) in the group run by itself, PX4 SIH's hp_default work queue stopped at arming
+# (baro, compass and battery data with it) and PX4 failsafe-landed: the flight then ends with
+# LandedEarly (flight/client.py) and fails its test rather than reporting a completed mission.
+# Without CORRIDOR_PX4_SITL the px4 group skips. Extra arguments go to both runs.
 set -uo pipefail
 cd "$(dirname "$0")/.."
 .venv/bin/python -m pytest -m "not px4" "$@"
