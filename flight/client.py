@@ -158,6 +158,11 @@ def new_mavsdk() -> Mavsdk:
     return Mavsdk(Configuration.create_with_component_type(ComponentType.GROUND_STATION))
 
 
+def _vehicle_says(texts: list[str]) -> str:
+    """The vehicle's last three distinct warnings as a message's tail ("" when it said none)."""
+    return f"; vehicle says: {'; '.join(dict.fromkeys(texts[-3:]))}" if texts else ""
+
+
 async def _answer(coro: Awaitable[T], seconds: float, what: str) -> T:
     try:
         return await asyncio.wait_for(coro, seconds)
@@ -456,8 +461,7 @@ class FlightSession:
                     "vehicle refused to start the mission"
                     + (f" for {budget_s:.0f} s ({attempts} attempts, last answer {last})" if transient
                        else f": {last}")
-                    + (f"; vehicle says: {'; '.join(dict.fromkeys(texts[-3:]))}" if texts
-                       else "; the vehicle gave no reason"), last)
+                    + (_vehicle_says(texts) or "; the vehicle gave no reason"), last)
             await asyncio.sleep(0.2)
 
     def _down(self) -> bool:
@@ -548,8 +552,7 @@ class FlightSession:
                 raise ArmingDenied(f"vehicle refused to arm: {exc.result.name}"
                                    + (f" (COMMAND_ACK {enum_name('MAV_RESULT', code)})" if code is not None else "")
                                    + (f" after {attempts} attempts" if attempts > 1 else "")
-                                   + (f"; vehicle says: {'; '.join(dict.fromkeys(texts[-3:]))}" if texts else ""),
-                                   exc.result) from None
+                                   + _vehicle_says(texts), exc.result) from None
             except TimeoutError:
                 raise ArmingDenied("vehicle did not answer the arm command within 15 s") from None
 
@@ -629,7 +632,7 @@ class FlightSession:
             texts = self.rec.warnings_since(0)
             raise LandedEarly(f"the vehicle landed and disarmed by itself at mission item {rec.cur_seq} of "
                               f"{len(items)}, before the mission's end"
-                              + (f"; vehicle says: {'; '.join(dict.fromkeys(texts[-3:]))}" if texts else ""), rec.track())
+                              + _vehicle_says(texts), rec.track())
 
     def result(self, items: list[dict[str, Any]], home: GeoPoint, mission: Mission | None) -> FlightResult:
         track = self.rec.track()
