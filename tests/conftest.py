@@ -118,7 +118,8 @@ def pytest_runtest_protocol(item, nextitem):
 
 @pytest.fixture(scope="module")
 def browser():
-    """One headless chromium per browser test module (tests/_browser.py)."""
+    """One headless chromium and its profile per browser test module (tests/_browser.py: each
+    test opens its own tabs in it, ``browser.new_context``)."""
     from _browser import launch_browser
 
     with launch_browser() as b:

@@ -224,7 +224,7 @@ def test_token_only_server_asks_for_the_token(browser, tmp_path):
         assert srv.anon_client().get("/maps").status_code == 401          # reads need the token here
         with srv.client() as c:   # planned while the page loads: the page may open it running (events) or done
             plan_id = c.post("/plans", json={"map_id": "scene1", "population": 8, "iterations": 4, "waypoints": 4}).json()["id"]
-        ctx = browser.new_context(viewport={"width": 1400, "height": 1000}, accept_downloads=True)
+        ctx = browser.new_context(viewport={"width": 1400, "height": 1000})
         pg = ctx.new_page()
         errors = []
         pg.on("pageerror", lambda e: errors.append(str(e)))

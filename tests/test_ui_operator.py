@@ -44,7 +44,7 @@ def server(tmp_path_factory):
 
 
 def _open(browser, server, width=1400, height=900, token=True):
-    ctx = browser.new_context(viewport={"width": width, "height": height}, accept_downloads=True)
+    ctx = browser.new_context(viewport={"width": width, "height": height})
     ctx.set_default_timeout(int(100_000 * WAIT_FACTOR))  # any action (plotly's load: 30+ s on a shared machine)
     ctx.set_default_navigation_timeout(LOAD_MS)
     pg = ctx.new_page()
