@@ -34,7 +34,9 @@ def _tab(ctx, base: str, state: str):
 
 
 def test_token_kept_for_the_tab_unless_remembered_and_forgotten_on_request(browser, tmp_path):
-    with ServerProcess(tmp_path / "data", workers=1) as srv:  # reads need the token (the default)
+    # reads need the token (the default); no maps: what the page keeps of the token is under
+    # test, and a page with a map draws its 3-D view on every load (~3 s of a loaded page here)
+    with ServerProcess(tmp_path / "data", workers=1, env={"CORRIDOR_SCENES": "[]"}) as srv:
         ctx = browser.new_context(viewport={"width": 1400, "height": 900})
         ctx.set_default_timeout(WAIT_MS)
         ctx.set_default_navigation_timeout(WAIT_MS)
