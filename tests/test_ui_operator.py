@@ -155,19 +155,6 @@ def plan1(server) -> dict:
 
 
 @pytest.fixture(scope="module")
-def flight1(server, plan1) -> dict:
-    """A flight of plan1 (through the API), ended: test 02 needs plan1 to have a flight to list.
-    It is stopped once the vehicle runs it (flying it to the end proves nothing more there and
-    costs the whole mission)."""
-    _free_vehicle(server)
-    with server.client(timeout=120) as c:
-        r = c.post("/flights", json={"plan_id": plan1["id"], "vehicle": "sim"})
-        assert r.status_code == 202, r.text
-    _free_vehicle(server)  # stopped (or already ended) and waited for
-    return server.client(timeout=120).get(f"/flights/{r.json()['id']}").json()
-
-
-@pytest.fixture(scope="module")
 def mission_plan(server) -> dict:
     """scene1's own mission (several inspection points to hold at): with LONG_HOLD its flight
     holds >= 4 x 600 s of vehicle time, minutes at any speed-up the machine allows (tests 01, 03)."""
@@ -257,7 +244,9 @@ def _assert_stopped_flights_report(pg, fid: str) -> None:
 
 # ---------------------------------------------------------------------------------- 2
 @pytest.mark.slow
-def test_02_opening_a_plan_shows_its_points_flights_and_replans_them(page, server, plan1, flight1):
+def test_02_opening_a_plan_shows_its_points_flights_and_replans_them(page, server, plan1, page_flight):
+    """``page_flight`` (plan1 flown from another page, tests 06, 08, 09) gives plan1 the flight
+    this page must list: no flight of its own."""
     fixed = plan1["request"]["fixed_points"]
     assert len(fixed) == 3  # start, one inspection point, end: not scene1's default mission
     _open_plan(page, plan1["id"])
