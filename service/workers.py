@@ -24,6 +24,7 @@ and use one thread each for numba/BLAS so N workers use N cores.
 from __future__ import annotations
 
 import concurrent.futures as cf
+import importlib
 import logging
 import multiprocessing
 import os
@@ -70,8 +71,15 @@ class WorkerCrashed(Exception):
 _MAPS: OrderedDict[str, CorridorMap] = OrderedDict()
 
 
-def init_worker(nice: int) -> None:
-    """Runs once in every local worker process."""
+#: the modules of the pool's tasks (a plan's steps: the planner, numba, scipy; maps built from
+#: uploads; replays: the flight layer), imported by every local worker as it starts
+#: (``init_worker``), at the workers' lower priority while the server is idle: a server's first
+#: plan or replay used to wait for these imports in each worker (seconds on a loaded machine)
+WARM_MODULES = ("service.plan_runner", "service.maps", "service.routers.replays")
+
+
+def init_worker(nice: int, warm: tuple[str, ...] = ()) -> None:
+    """Runs once in every local worker process: lower priority, then the modules in ``warm``."""
     die_with_parent()
     for k in THREAD_ENV:
         os.environ.setdefault(k, "1")
@@ -80,6 +88,22 @@ def init_worker(nice: int) -> None:
             os.nice(nice)
         except OSError:  # not permitted: run at normal priority
             pass
+    warm_imports(warm)
+
+
+def warm_imports(names: tuple[str, ...]) -> None:
+    """Import ``names`` now. An import that fails is left to the task that needs the module
+    (it raises there, as it would have without the warm-up): an initializer that raised would
+    end the worker, and pebble would start it again and again."""
+    for name in names:
+        try:
+            importlib.import_module(name)
+        except Exception as exc:
+            log.warning("worker warm-up: importing %s failed (%s: %s)", name, type(exc).__name__, exc)
+
+
+def _started() -> None:
+    """The task ``LocalBackend`` schedules first: pebble starts its workers on the first task."""
 
 
 def worker_map(path: str) -> CorridorMap:
@@ -195,7 +219,8 @@ class LocalBackend:
         ctx = multiprocessing.get_context("spawn")
         self.workers = int(workers)
         self.pool = pebble.ProcessPool(max_workers=self.workers, context=ctx, initializer=init_worker,
-                                       initargs=(nice,))
+                                       initargs=(nice, WARM_MODULES))
+        self.pool.schedule(_started)  # the workers start (and warm up) now, not at the first plan
 
         self._manager = SyncManager(ctx=ctx)
         self._manager.start(die_with_parent)

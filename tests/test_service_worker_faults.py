@@ -62,6 +62,25 @@ def _health_ok(s: ServerProcess, c, timeout: float = 60) -> dict:
     raise AssertionError(f"/health still {h}")
 
 
+def _maps_numba(p: psutil.Process) -> bool:
+    """Whether the process has numba's LLVM library loaded (``import numba`` maps it)."""
+    try:
+        return any("llvmlite" in m.path for m in p.memory_maps())
+    except psutil.Error:
+        return False
+
+
+def test_the_workers_import_the_planner_before_the_first_plan(server):
+    """The pool's workers start with the server and import what its tasks need (the planner,
+    numba) while it is idle (``service.workers.WARM_MODULES``), so the first plan does not wait
+    for those imports. Runs first in this file: no task has reached the pool yet."""
+    t0 = time.time()
+    while sum(_maps_numba(p) for p in _children(server)) < server.workers:
+        assert time.time() - t0 < 120, [(p.pid, p.cmdline()[-2:]) for p in _children(server)]
+        time.sleep(0.2)
+    assert not _maps_numba(_manager(server))  # the Manager imports nothing of the planner
+
+
 @pytest.mark.slow
 def test_a_worker_that_dies_fails_only_its_job(server):
     s = server
