@@ -18,7 +18,7 @@ pytestmark = pytest.mark.slow  # the inner loop (-m "not slow") leaves out what 
 @pytest.fixture(scope="module")
 def server(tmp_path_factory):
     with ServerProcess(tmp_path_factory.mktemp("serve-fly"), workers=2,
-                       env={"CORRIDOR_SIM_SPEEDUP": "10"}) as s:
+                       env={"CORRIDOR_SIM_SPEEDUP": "20"}) as s:
         yield s
 
 
