@@ -89,6 +89,8 @@ def create_app(settings: Settings | None = None, *, start_jobs: bool = True) -> 
             jobs.start()
         _import_algorithms()
         _build_routes(app)
+        if start_jobs:
+            jobs.start_workers()  # last: their start-up would compete with the server's
         try:
             yield
         finally:

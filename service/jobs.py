@@ -88,6 +88,11 @@ class JobManager:
             self.submit_plan(pid)
         threading.Thread(target=self._warm_octrees, name="octree-warm-up", daemon=True).start()
 
+    def start_workers(self) -> None:
+        """The backend's workers start now and import what their tasks need (``service.workers``),
+        called when the server is ready: the first plan does not wait for that."""
+        self.backend.start_workers()  # type: ignore[union-attr]  # set by start(), called before this
+
     def _warm_octrees(self) -> None:
         """Octree statistics of the maps that lack them (the scenes at first start), computed
         on the workers in the background so the first ``GET /maps/{id}`` need not wait."""
@@ -149,6 +154,7 @@ class JobManager:
             old = self.backend
             try:
                 self.backend = self._new_backend()
+                self.backend.start_workers()
             except Exception as exc:
                 self.backend_error = f"{why}; a new worker pool could not be started: {type(exc).__name__}: {exc}"
                 log.error("%s", self.backend_error)

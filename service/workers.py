@@ -103,7 +103,7 @@ def warm_imports(names: tuple[str, ...]) -> None:
 
 
 def _started() -> None:
-    """The task ``LocalBackend`` schedules first: pebble starts its workers on the first task."""
+    """The task ``LocalBackend.start_workers`` schedules: pebble starts its workers on the first task."""
 
 
 def worker_map(path: str) -> CorridorMap:
@@ -220,7 +220,6 @@ class LocalBackend:
         self.workers = int(workers)
         self.pool = pebble.ProcessPool(max_workers=self.workers, context=ctx, initializer=init_worker,
                                        initargs=(nice, WARM_MODULES))
-        self.pool.schedule(_started)  # the workers start (and warm up) now, not at the first plan
 
         self._manager = SyncManager(ctx=ctx)
         self._manager.start(die_with_parent)
@@ -233,6 +232,13 @@ class LocalBackend:
         self._reader = threading.Thread(target=self._read_progress, name="progress-reader", daemon=True)
         self._closing = False
         self._reader.start()
+
+    def start_workers(self) -> None:
+        """Start the worker processes now (pebble starts them at the first task), so they import
+        their tasks' modules (``WARM_MODULES``) before the first plan. Called once the server is
+        ready to serve: the workers' own start-up runs at normal priority until ``init_worker``
+        lowers it, and would otherwise compete with the server's."""
+        self.pool.schedule(_started)
 
     # progress ------------------------------------------------------------------------------
     def listen(self, plan_id: str, fn: Callable[[int, float, float], None] | None) -> None:
@@ -448,6 +454,9 @@ class RayBackend:
 
     def healthy(self) -> tuple[bool, str]:
         return (True, "") if self.ray.is_initialized() else (False, "Ray is not initialised")
+
+    def start_workers(self) -> None:
+        """Nothing to do: Ray starts (and re-uses) its own worker processes."""
 
     # progress ------------------------------------------------------------------------------
     def listen(self, plan_id: str, fn: Callable[[int, float, float], None] | None) -> None:
