@@ -71,11 +71,12 @@ class WorkerCrashed(Exception):
 _MAPS: OrderedDict[str, CorridorMap] = OrderedDict()
 
 
-#: the modules of the pool's tasks (a plan's steps: the planner, numba, scipy; maps built from
-#: uploads; replays: the flight layer), imported by every local worker as it starts
-#: (``init_worker``), at the workers' lower priority while the server is idle: a server's first
-#: plan or replay used to wait for these imports in each worker (seconds on a loaded machine)
-WARM_MODULES = ("service.plan_runner", "service.maps", "service.routers.replays")
+#: the modules of a plan's tasks (the planner, numba, scipy: 1.4 CPU-s beside the worker's own
+#: 1.2 s start), imported by every local worker as it starts (``init_worker``), at the workers'
+#: lower priority while the server is idle: a server's first plan used to wait for them in each
+#: worker. The other tasks' modules (maps from uploads 0.3 s, replays 0.6 s) are left to the
+#: first such task: a replacement worker (after a plan stopped by force) would pay for them too.
+WARM_MODULES = ("service.plan_runner",)
 
 
 def init_worker(nice: int, warm: tuple[str, ...] = ()) -> None:

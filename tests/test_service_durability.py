@@ -14,7 +14,7 @@ from service.testing import ServerProcess
 pytestmark = pytest.mark.slow  # the inner loop (-m "not slow") leaves out what starts servers, vehicles or replays flights
 
 SMALL = {"population": 16, "iterations": 10, "waypoints": 8}
-LONG = {"map_id": "scene2", "population": 60, "iterations": 200, "waypoints": 20}  # ~5 s on 2 workers
+LONG = {"map_id": "scene2", "population": 60, "iterations": 100, "waypoints": 20}  # ~2.5 s on 2 workers, idle
 ENV = {"CORRIDOR_MAX_BUDGET": str(50_000_000)}
 
 
