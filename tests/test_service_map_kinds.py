@@ -49,7 +49,7 @@ def server(tmp_path_factory):
     (scenes / "lbend_sparse").mkdir()
     (scenes / "lbend_sparse" / "scene.yaml").write_text(LBEND)
     with ServerProcess(tmp_path_factory.mktemp("serve-kinds"), workers=2,
-                       env={"CORRIDOR_SIM_SPEEDUP": "40", "CORRIDOR_SCENES_DIR": str(scenes),
+                       env={"CORRIDOR_SIM_SPEEDUP": "20", "CORRIDOR_SCENES_DIR": str(scenes),
                             "CORRIDOR_SCENES": None}) as s:  # the product's default: every scene
         yield s
 
