@@ -77,9 +77,24 @@ def test_plan_survives_losing_a_ray_node_mid_plan():
     try:
         _plan_through_a_node_loss(tmp)
     finally:
-        # only this namespace's processes are visible to it (its own PID namespace)
-        subprocess.run([RAY, "stop", "--force"], capture_output=True, timeout=120)
+        _stop_ray()
         shutil.rmtree(tmp, ignore_errors=True)
+
+
+def _stop_ray() -> None:
+    """SIGKILL the cluster's processes, as ``ray stop --force`` does, before the test's folder
+    goes (the namespace would end them when the test ends, but they write logs there till then):
+    every process of this PID namespace but this test and its parents is the cluster's (the
+    server is stopped already). ``ray stop --force`` took 3 s here, most of it the ray CLI's start."""
+    me = psutil.Process()
+    keep = {me.pid, *(p.pid for p in me.parents())}
+    cluster = [p for p in psutil.process_iter() if p.pid not in keep]
+    for p in cluster:
+        try:
+            p.kill()
+        except psutil.NoSuchProcess:
+            pass
+    psutil.wait_procs(cluster, timeout=10)  # the namespace's init (sh) reaps them
 
 
 def _plan_through_a_node_loss(tmp: Path) -> None:
