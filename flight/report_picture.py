@@ -21,6 +21,19 @@ if TYPE_CHECKING:  # matplotlib itself is imported lazily (see report_figure)
 
 #: colour map of the flown track by cross-track error (perceptually uniform, readable in grey)
 ERROR_CMAP = "viridis"
+#: the figure's width (in); its height follows the map's extent (``report_figure``)
+FIG_WIDTH_IN = 14.0
+#: fixed margins (in) around the axes, sized for the figure's text: the suptitle and the top
+#: view's title above the first row; tick labels and the next row's title between rows; tick
+#: labels and axis labels at the left and the bottom; the colour bar and its label at the right
+_TOP_IN, _BOTTOM_IN, _LEFT_IN, _RIGHT_IN = 0.55, 0.5, 0.75, 0.95
+_SUPTITLE_IN = 0.06                    # the suptitle's top below the figure's
+_GAPS_IN = (0.55, 0.75, 0.55)         # above the side view, the close-ups, the error plot
+_ZOOM_GAP_IN = 0.9                    # between the two close-ups (the right one's y labels)
+_CBAR_PAD_IN, _CBAR_W_IN = 0.13, 0.25
+#: zlib level of report.png: level 1 writes the same pixels in a fraction of the default (6)
+#: level's time, for a file about a sixth larger
+PNG_COMPRESS_LEVEL = 1
 
 
 def error_axis_top_cm(max_err_cm: float, threshold_cm: float | None) -> float:
@@ -63,12 +76,10 @@ def report_figure(analysis: TrackingAnalysis, corridor_map: CorridorMap | None =
     lo, hi = (corridor_map.bounds[0], corridor_map.bounds[1]) if corridor_map is not None else (np.minimum(fl.min(0), pl.min(0)) - 1,
                                                                     np.maximum(fl.max(0), pl.max(0)) + 1)
     ext = np.maximum(hi - lo, 1e-3)
-    width = 14.0
-    heights = [min(max(ext[1] / ext[0] * width, 1.2), 7.0), min(max(ext[2] / ext[0] * width, 1.2), 4.0), 4.2, 3.4]
-    fig = plt.figure(figsize=(width, sum(heights) + 1.6), layout="constrained")
-    gs = fig.add_gridspec(4, 2, height_ratios=heights)
-    ax = {"top": fig.add_subplot(gs[0, :]), "side": fig.add_subplot(gs[1, :]),
-          "zoom_top": fig.add_subplot(gs[2, 0]), "zoom_side": fig.add_subplot(gs[2, 1]), "err": fig.add_subplot(gs[3, :])}
+    width = FIG_WIDTH_IN - _LEFT_IN - _RIGHT_IN  # the overviews fill it at the map's aspect, up to 7 and 4 in high
+    heights = [min(max(ext[1] / ext[0] * width, 0.4), 7.0), min(max(ext[2] / ext[0] * width, 0.4), 4.0), 3.9, 3.2]
+    fig = plt.figure(figsize=(FIG_WIDTH_IN, sum(heights) + _TOP_IN + sum(_GAPS_IN) + _BOTTOM_IN))
+    ax = _add_axes(fig, heights)
     if corridor_map is not None:
 
         draw_map(ax["top"], ax["side"], corridor_map)
@@ -79,12 +90,38 @@ def report_figure(analysis: TrackingAnalysis, corridor_map: CorridorMap | None =
         ax["side"].set_ylabel("z up (m)")
     _draw_overview(ax["top"], ax["side"], analysis, win, err_cm, vmax)
     sc = _draw_zoom(ax["zoom_top"], ax["zoom_side"], analysis, win, err_cm, vmax)
-    cb = fig.colorbar(sc, ax=[ax["top"], ax["side"], ax["zoom_top"], ax["zoom_side"]], fraction=0.02, pad=0.01)
+    cb = fig.colorbar(sc, cax=ax["colorbar"])
     cb.set_label("cross-track error (cm)")
-    ax["colorbar"] = cb.ax
     _draw_error_over_time(ax["err"], analysis, threshold_m)
-    fig.suptitle(title or f"{analysis.report['plan']}: planned vs flown (colour: cross-track error)")
+    fig.suptitle(title or f"{analysis.report['plan']}: planned vs flown (colour: cross-track error)",
+                 y=1.0 - _SUPTITLE_IN / fig.get_size_inches()[1])
     return fig, ax
+
+
+def _add_axes(fig: Figure, row_h: list[float]) -> dict[str, Axes]:
+    """The five axes and the colour bar's at fixed places: four rows of heights ``row_h`` (in)
+    between fixed margins. A fixed layout draws the picture matplotlib's constrained layout drew,
+    without measuring every label first (constrained layout took about a second of each
+    flight's report, as long as drawing the picture)."""
+    w_in, h_in = fig.get_size_inches()
+    tops = [h_in - _TOP_IN]
+    for h, gap in zip(row_h[:-1], _GAPS_IN, strict=True):
+        tops.append(tops[-1] - h - gap)
+    x0, x1 = _LEFT_IN, w_in - _RIGHT_IN
+    half = (x1 - x0 - _ZOOM_GAP_IN) / 2
+
+    def rect(left: float, top: float, width: float, height: float) -> tuple[float, float, float, float]:
+        return left / w_in, (top - height) / h_in, width / w_in, height / h_in
+
+    ax = {"top": fig.add_axes(rect(x0, tops[0], x1 - x0, row_h[0])),
+          "side": fig.add_axes(rect(x0, tops[1], x1 - x0, row_h[1])),
+          "zoom_top": fig.add_axes(rect(x0, tops[2], half, row_h[2])),
+          "zoom_side": fig.add_axes(rect(x1 - half, tops[2], half, row_h[2])),
+          "err": fig.add_axes(rect(x0, tops[3], x1 - x0, row_h[3]))}
+    bar_bottom = tops[2] - row_h[2]
+    bar_h = 0.7 * (tops[0] - bar_bottom)  # centred beside the rows it colours, as a colour bar is
+    ax["colorbar"] = fig.add_axes(rect(x1 + _CBAR_PAD_IN, tops[0] - 0.15 * (tops[0] - bar_bottom), _CBAR_W_IN, bar_h))
+    return ax
 
 
 def _draw_overview(top: Axes, side: Axes, analysis: TrackingAnalysis, win: np.ndarray, err_cm: np.ndarray, vmax: float) -> None:
@@ -168,6 +205,6 @@ def save_report_png(analysis: TrackingAnalysis, path: str | Path, corridor_map: 
     import matplotlib.pyplot as plt  # lazy, with matplotlib above
 
     fig, _ = report_figure(analysis, corridor_map=corridor_map, title=title, threshold_m=threshold_m)
-    fig.savefig(path, dpi=100)
+    fig.savefig(path, dpi=100, pil_kwargs={"compress_level": PNG_COMPRESS_LEVEL})
     plt.close(fig)
     return Path(path)
