@@ -200,9 +200,7 @@ def human(s: dict) -> str:
 
 def save_plan_png(result, m, path: Path) -> Path:
     """Path over the map (top and side views) and the convergence curve."""
-    import matplotlib.pyplot as plt
-
-    from mapping.render import draw_map, draw_path, draw_points, new_figure
+    from mapping.render import draw_map, draw_path, draw_points, new_figure, save_png
 
     fig, (top, side, curve) = new_figure(m, extra_rows=1)
     draw_map(top, side, m)
@@ -219,6 +217,4 @@ def save_plan_png(result, m, path: Path) -> Path:
                     + ("" if result.lower_bound is None else f"; length {result.length:.1f} m, lower bound {result.lower_bound:.1f} m"))
     curve.grid(True, which="both", alpha=0.3)
     fig.tight_layout()
-    fig.savefig(path, dpi=100)
-    plt.close(fig)
-    return Path(path)
+    return save_png(fig, path, dpi=100)

@@ -12,7 +12,7 @@ import numpy as np
 from flight.errors import FlightError
 from flight.report import TrackingAnalysis
 from mapping.interface import CorridorMap
-from mapping.render import draw_map, draw_path
+from mapping.render import draw_map, draw_path, save_png
 
 if TYPE_CHECKING:  # matplotlib itself is imported lazily (see report_figure)
     from matplotlib.axes import Axes
@@ -31,9 +31,6 @@ _SUPTITLE_IN = 0.06                    # the suptitle's top below the figure's
 _GAPS_IN = (0.55, 0.75, 0.55)         # above the side view, the close-ups, the error plot
 _ZOOM_GAP_IN = 0.9                    # between the two close-ups (the right one's y labels)
 _CBAR_PAD_IN, _CBAR_W_IN = 0.13, 0.25
-#: zlib level of report.png: level 1 writes the same pixels in a fraction of the default (6)
-#: level's time, for a file about a sixth larger
-PNG_COMPRESS_LEVEL = 1
 
 
 def error_axis_top_cm(max_err_cm: float, threshold_cm: float | None) -> float:
@@ -202,9 +199,5 @@ def _draw_error_over_time(err: Axes, analysis: TrackingAnalysis, threshold_m: fl
 def save_report_png(analysis: TrackingAnalysis, path: str | Path, corridor_map: CorridorMap | None = None, title: str | None = None,
                     threshold_m: float | None = None) -> Path:
     """``report_figure`` written as a PNG."""
-    import matplotlib.pyplot as plt  # lazy, with matplotlib above
-
     fig, _ = report_figure(analysis, corridor_map=corridor_map, title=title, threshold_m=threshold_m)
-    fig.savefig(path, dpi=100, pil_kwargs={"compress_level": PNG_COMPRESS_LEVEL})
-    plt.close(fig)
-    return Path(path)
+    return save_png(fig, path, dpi=100)

@@ -73,14 +73,25 @@ def draw_path(ax_top: Axes, ax_side: Axes, path: np.ndarray, label: str, color: 
     ax_side.plot(p[:, 0], p[:, 2], "-", color=color, lw=1.5, **kw)
 
 
+#: zlib level of the PNGs written here: level 1 writes the same pixels in a fraction of the
+#: default (6) level's time (0.3 s of a flight report's 1400 x 1200 picture), for a file about a
+#: sixth larger
+PNG_COMPRESS_LEVEL = 1
+
+
+def save_png(fig: Figure, path: str | Path, dpi: int) -> Path:
+    """Write ``fig`` as a PNG at ``dpi`` (fast zlib level: ``PNG_COMPRESS_LEVEL``) and close it."""
+    import matplotlib.pyplot as plt  # lazy: matplotlib only when a picture is drawn
+
+    fig.savefig(path, dpi=dpi, pil_kwargs={"compress_level": PNG_COMPRESS_LEVEL})
+    plt.close(fig)
+    return Path(path)
+
+
 def save_map_png(m: CorridorMap, path: str | Path, start: np.ndarray | None = None, points: np.ndarray | None = None,
                  end: np.ndarray | None = None) -> Path:
     fig, (top, side) = new_figure(m)
     draw_map(top, side, m)
     draw_points(top, side, start, points, end)
     fig.tight_layout()
-    fig.savefig(path, dpi=110)
-    import matplotlib.pyplot as plt  # lazy, with matplotlib above
-
-    plt.close(fig)
-    return Path(path)
+    return save_png(fig, path, dpi=110)
