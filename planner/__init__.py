@@ -1,25 +1,33 @@
 """UAV inspection path planning on corridor maps: the paper's cost (Eqs. 1-7), GSPSODE and the
 baselines (SPSO, DE, PSO, GA, ACO), a grid lower bound, and the path file.
 
-``plan_route`` and ``PlanResult`` are imported lazily (they pull in the algorithm registry).
+The package's names are imported lazily (PEP 562), so that importing a light submodule
+(``planner.errors``, ``planner.result``, ``planner.safety``: what ``corridor replay``,
+``corridor mission export`` and the flight report need) does not load the cost kernels and
+numba (about a second of every such command's start).
 """
-from typing import Any
+import importlib
+from typing import TYPE_CHECKING, Any
 
-from planner.algorithms import ALGORITHMS, get_algorithm
 from planner.errors import PlanError
-from planner.problem import CostWeights, LegProblem, RouteProblem
+
+if TYPE_CHECKING:  # what mypy sees of the lazy names below
+    from planner.algorithms import ALGORITHMS, get_algorithm
+    from planner.problem import CostWeights, LegProblem, RouteProblem
+    from planner.result import PlanResult
+    from planner.route import plan_route
 
 __all__ = ["PlanError", "CostWeights", "LegProblem", "RouteProblem", "ALGORITHMS", "get_algorithm",
            "plan_route", "PlanResult"]
 
+#: lazy name -> the module that defines it
+_LAZY = {"ALGORITHMS": "planner.algorithms", "get_algorithm": "planner.algorithms",
+         "CostWeights": "planner.problem", "LegProblem": "planner.problem", "RouteProblem": "planner.problem",
+         "plan_route": "planner.route", "PlanResult": "planner.result"}
+
 
 def __getattr__(name: str) -> Any:  # PEP 562: the lazy attributes' types differ by name
-    if name == "plan_route":
-        from planner.route import plan_route  # lazy package attribute (PEP 562): `import planner` stays light
-
-        return plan_route
-    if name == "PlanResult":
-        from planner.result import PlanResult  # lazy package attribute (PEP 562)
-
-        return PlanResult
-    raise AttributeError(f"module 'planner' has no attribute {name!r}")
+    module = _LAZY.get(name)
+    if module is None:
+        raise AttributeError(f"module 'planner' has no attribute {name!r}")
+    return getattr(importlib.import_module(module), name)

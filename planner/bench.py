@@ -127,7 +127,7 @@ def run_benchmark(cfg: BenchConfig, out_dir: str | Path | None = None,
                 inside = bool(sc.map.contains(path).all())
                 bd = res.breakdown
                 rec = {"algorithm": alg, "scene": sc.name, "run": run, "seed": seed,
-                       "cost": float(res.cost), "cost_legs": float(res.cost_legs), "init": cfg.init,
+                       "cost": float(res.cost), "cost_legs": None if res.cost_legs is None else float(res.cost_legs), "init": cfg.init,
                        "feasible": bool(res.feasible),
                        "length": float(res.length), "lower_bound": res.lower_bound,
                        "min_clearance": float(bd["min_clearance"]), "min_clearance_exact": exact,
