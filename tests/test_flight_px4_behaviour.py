@@ -74,7 +74,7 @@ def test_the_client_waits_for_mission_mode_then_flies():
 @pytest.mark.slow
 def test_the_takeoff_altitude_is_sent_as_mis_takeoff_alt(scene1, tmp_path):
     sc, plan = scene1
-    rep = fly_plan(plan, VehicleSpec(speedup=20.0), Profile(), tmp_path, corridor_map=sc.map)
+    rep = fly_plan(plan, VehicleSpec(speedup=40.0), Profile(), tmp_path, corridor_map=sc.map)
     assert rep["completed"] and rep["inspection_points_reached"]
     assert rep["flight"]["params_set"]["MIS_TAKEOFF_ALT"] == pytest.approx(rep["mission"]["takeoff_alt_m"], abs=1e-3)
 
@@ -99,7 +99,7 @@ def test_a_url_vehicle_that_is_px4_sih_is_anchored_like_the_px4_sitl_vehicle(sce
     SIH (SYS_AUTOSTART 10040, SIH_VEHICLE_TYPE), so home goes on the lowest floor under scene
     1's descending route and the flight completes (on the start's floor it stalled, above)."""
     sc, plan = scene1
-    with launch_vehicle(speedup=20.0, home=HOME) as v:
+    with launch_vehicle(speedup=40.0, home=HOME) as v:
         rep = fly_plan(plan, VehicleSpec(v.url), Profile(stall_s=10.0), tmp_path, corridor_map=sc.map)
     assert rep["flight"]["vehicle"] == "url" and rep["completed"], rep["end"]
     assert rep["anchor"]["mode"] == "lowest-floor"

@@ -89,7 +89,7 @@ def test_plan_export_fly_report_replay(kind, sources, tmp_path):
         corridor("mission", "export", str(path_json), "--format", fmt, "--output", str(out), cwd=ROOT)
         assert first in out.read_text()
 
-    rep = corridor("fly", str(path_json), "--speedup", "20", "--json", "--out", str(tmp_path / "f"), cwd=ROOT)
+    rep = corridor("fly", str(path_json), "--speedup", "40", "--json", "--out", str(tmp_path / "f"), cwd=ROOT)
     assert rep["completed"], rep["end"]
     assert rep["inspection_points_reached"]
     clear = rep["clearance"]
