@@ -63,9 +63,7 @@ def load_map(ref: str | None, doc: dict, base_dir: Path | None = None):
 
 def mission_for_path(doc: dict, home_arg: str | None, map_ref: str | None, profile, base_dir: Path | None = None):
     """(mission, where the home came from)."""
-    from flight.geo import GeoPoint
-    from flight.mission import build_mission
-    from service.missions import DEFAULT_HOME, map_home
+    from flight.mission import DEFAULT_HOME, build_mission, map_home
 
     m = load_map(map_ref, doc, base_dir)
     geo = None
@@ -75,7 +73,7 @@ def mission_for_path(doc: dict, home_arg: str | None, map_ref: str | None, profi
         home, geo = map_home(m, doc)
         source = "the map's georeference"
         if home is None:
-            home, source = GeoPoint(**DEFAULT_HOME), "PX4 SITL's default home (the map has no georeference)"
+            home, source = DEFAULT_HOME, "PX4 SITL's default home (the map has no georeference)"
     return build_mission(doc, profile, home, corridor_map=m, georeference=geo), source
 
 

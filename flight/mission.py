@@ -126,6 +126,26 @@ def floor_below(m: CorridorMap, point: npt.ArrayLike) -> float:
         raise MissionError(f"{exc}: give ground_z") from exc
 
 
+
+#: Home used to anchor a mission when neither the map has a georeference nor the caller gives
+#: one: PX4 SITL's default home (Zurich), which the built-in vehicle uses too.
+DEFAULT_HOME = GeoPoint(47.397742, 8.545594, 488.0)
+
+
+def map_home(m: CorridorMap | None, plan_doc: dict[str, Any]) -> tuple[GeoPoint, GeoPoint] | tuple[None, None]:
+    """(home, georeference) from a map's georeference: home is the floor under the plan's start
+    point, projected from the map origin's lat/lon/alt; the georeference makes the mission
+    fly the map's own projection (``build_mission(georeference=...)``). ``(None, None)`` when
+    the map has none."""
+    if m is None or m.georef is None:
+        return None, None
+
+    geo = GeoPoint(*m.georef)
+    start = PlannedPath.from_json(plan_doc).start
+    lat, lon, alt = enu_to_geodetic(geo, [float(start[0]), float(start[1]), floor_below(m, start)])
+    return GeoPoint(float(lat), float(lon), float(alt)), geo
+
+
 @dataclass
 class Mission:
     """MAVLink mission of a planned path: ``items``, the ``home`` it was anchored to, the plan,

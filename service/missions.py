@@ -11,21 +11,15 @@ from fastapi.responses import JSONResponse, PlainTextResponse
 from pydantic import BaseModel, ConfigDict, Field, create_model
 
 from flight.files import export_plan, export_wpl
-from flight.geo import GeoPoint, enu_to_geodetic
-from flight.mission import Mission, PlannedPath, build_mission, floor_below
+from flight.geo import GeoPoint
+from flight.mission import DEFAULT_HOME, Mission, build_mission, map_home
 from flight.mission_items import items_to_json
 from flight.profile import Profile
-from mapping.interface import CorridorMap
 
 if TYPE_CHECKING:
     from service.maps import MapRegistry
 
 MissionFormat = Literal["mavlink", "plan", "wpl"]
-
-#: Home used to anchor a mission when neither the map has a georeference nor the caller gives
-#: one: PX4 SITL's default home (Zurich), which the built-in vehicle uses too.
-DEFAULT_HOME = {"lat": 47.397742, "lon": 8.545594, "alt": 488.0}
-
 
 def _profile_query_model() -> type[BaseModel]:
     fields: dict[str, Any] = {"format": (MissionFormat, Field(
@@ -49,20 +43,6 @@ if TYPE_CHECKING:
         format: MissionFormat
 else:
     MissionQuery = _profile_query_model()
-
-
-def map_home(m: CorridorMap | None, plan_doc: dict[str, Any]) -> tuple[GeoPoint, GeoPoint] | tuple[None, None]:
-    """(home, georeference) from a map's georeference: home is the floor under the plan's start
-    point, projected from the map origin's lat/lon/alt; the georeference makes the mission
-    fly the map's own projection (``build_mission(georeference=...)``). ``(None, None)`` when
-    the map has none."""
-    if m is None or m.georef is None:
-        return None, None
-
-    geo = GeoPoint(*m.georef)
-    start = PlannedPath.from_json(plan_doc).start
-    lat, lon, alt = enu_to_geodetic(geo, [float(start[0]), float(start[1]), floor_below(m, start)])
-    return GeoPoint(float(lat), float(lon), float(alt)), geo
 
 
 def _checked_numbers(q: BaseModel) -> dict[str, Any]:
@@ -96,7 +76,7 @@ def build_for_plan(plan_row: dict[str, Any], q: BaseModel, maps: MapRegistry | N
         home = GeoPoint(home_q["home_lat"], home_q["home_lon"], home_q["home_alt"] or 0.0)
     else:
         georef_home, geo = map_home(m, doc)  # the map's georeference, when it has one
-        home = georef_home or GeoPoint(**DEFAULT_HOME)
+        home = georef_home or DEFAULT_HOME
     return build_mission(doc, profile, home, corridor_map=m, georeference=geo), profile
 
 
