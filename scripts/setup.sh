@@ -30,9 +30,4 @@ command -v "$PY" >/dev/null || PY=python3
 # the planner's numba kernels into numba's cache (the __pycache__ folders beside the sources), so
 # the first plan after an install does not spend ~26 CPU-s compiling them (planner/precompile.py)
 .venv/bin/python -m planner.precompile
-# the project's own modules as bytecode too: pip compiles what it installs, but not an editable
-# install's sources, and where PYTHONDONTWRITEBYTECODE is set (this machine) every process (each
-# `corridor` command, server, worker, built-in vehicle) compiled them again on import (~0.3-0.9 CPU-s
-# for the service's stack). Python checks each file's stamp and recompiles what changed since.
-.venv/bin/python -m compileall -q -j 0 mapping planner flight service cli > /dev/null
 echo "setup: done (.venv ready; run .venv/bin/corridor --help)"
