@@ -24,6 +24,7 @@ and use one thread each for numba/BLAS so N workers use N cores.
 from __future__ import annotations
 
 import concurrent.futures as cf
+import importlib
 import logging
 import multiprocessing
 import os
@@ -70,8 +71,16 @@ class WorkerCrashed(Exception):
 _MAPS: OrderedDict[str, CorridorMap] = OrderedDict()
 
 
-def init_worker(nice: int) -> None:
-    """Runs once in every local worker process."""
+#: the modules of a plan's tasks (the planner, numba, scipy: 1.4 CPU-s beside the worker's own
+#: 1.2 s start), imported by every local worker as it starts (``init_worker``), at the workers'
+#: lower priority while the server is idle: a server's first plan used to wait for them in each
+#: worker. The other tasks' modules (maps from uploads 0.3 s, replays 0.6 s) are left to the
+#: first such task: a replacement worker (after a plan stopped by force) would pay for them too.
+WARM_MODULES = ("service.plan_runner",)
+
+
+def init_worker(nice: int, warm: tuple[str, ...] = ()) -> None:
+    """Runs once in every local worker process: lower priority, then the modules in ``warm``."""
     die_with_parent()
     for k in THREAD_ENV:
         os.environ.setdefault(k, "1")
@@ -80,6 +89,22 @@ def init_worker(nice: int) -> None:
             os.nice(nice)
         except OSError:  # not permitted: run at normal priority
             pass
+    warm_imports(warm)
+
+
+def warm_imports(names: tuple[str, ...]) -> None:
+    """Import ``names`` now. An import that fails is left to the task that needs the module
+    (it raises there, as it would have without the warm-up): an initializer that raised would
+    end the worker, and pebble would start it again and again."""
+    for name in names:
+        try:
+            importlib.import_module(name)
+        except Exception as exc:
+            log.warning("worker warm-up: importing %s failed (%s: %s)", name, type(exc).__name__, exc)
+
+
+def _started() -> None:
+    """The task ``LocalBackend.start_workers`` schedules: pebble starts its workers on the first task."""
 
 
 def worker_map(path: str) -> CorridorMap:
@@ -195,7 +220,7 @@ class LocalBackend:
         ctx = multiprocessing.get_context("spawn")
         self.workers = int(workers)
         self.pool = pebble.ProcessPool(max_workers=self.workers, context=ctx, initializer=init_worker,
-                                       initargs=(nice,))
+                                       initargs=(nice, WARM_MODULES))
 
         self._manager = SyncManager(ctx=ctx)
         self._manager.start(die_with_parent)
@@ -208,6 +233,13 @@ class LocalBackend:
         self._reader = threading.Thread(target=self._read_progress, name="progress-reader", daemon=True)
         self._closing = False
         self._reader.start()
+
+    def start_workers(self) -> None:
+        """Start the worker processes now (pebble starts them at the first task), so they import
+        their tasks' modules (``WARM_MODULES``) before the first plan. Called once the server is
+        ready to serve: the workers' own start-up runs at normal priority until ``init_worker``
+        lowers it, and would otherwise compete with the server's."""
+        self.pool.schedule(_started)
 
     # progress ------------------------------------------------------------------------------
     def listen(self, plan_id: str, fn: Callable[[int, float, float], None] | None) -> None:
@@ -423,6 +455,9 @@ class RayBackend:
 
     def healthy(self) -> tuple[bool, str]:
         return (True, "") if self.ray.is_initialized() else (False, "Ray is not initialised")
+
+    def start_workers(self) -> None:
+        """Nothing to do: Ray starts (and re-uses) its own worker processes."""
 
     # progress ------------------------------------------------------------------------------
     def listen(self, plan_id: str, fn: Callable[[int, float, float], None] | None) -> None:
