@@ -33,7 +33,10 @@ LOOPBACK = ("127.0.0.1", "localhost")
 #: screenshot check reads the 3-D region). No host name but loopback resolves (the pages' guard
 #: below records any other request; this makes it fail without leaving the machine).
 CHROMIUM_ARGS = ["--no-sandbox", "--enable-unsafe-swiftshader", "--use-angle=swiftshader", "--disable-gpu-compositing",
-                 "--host-resolver-rules=MAP * ~NOTFOUND, EXCLUDE 127.0.0.1, EXCLUDE localhost"]
+                 "--host-resolver-rules=MAP * ~NOTFOUND, EXCLUDE 127.0.0.1, EXCLUDE localhost",
+                 # and an address literal (no name to resolve) goes to a proxy on a closed loopback
+                 # port, which refuses it; loopback itself bypasses any proxy (chromium's own rule)
+                 "--proxy-server=http://127.0.0.1:9"]
 #: what a profile's tabs leave behind that another test's page could read
 PROFILE_STORAGE = "local_storage,indexeddb,cookies,cache_storage,service_workers,websql"
 
