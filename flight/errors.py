@@ -14,6 +14,24 @@ class FlightError(RuntimeError):
     report: dict[str, Any] | None = None
 
 
+
+class VehicleRefusal(FlightError):
+    """The vehicle said no to a request; ``result`` is its MAVLink/MAVSDK answer."""
+
+    def __init__(self, message: str, result: Any = None):
+        super().__init__(message)
+        self.result = result
+
+
+class InFlightFailure(FlightError):
+    """A flight that ended before its mission's end; ``track`` holds what was flown until then
+    (none when it ended before take-off)."""
+
+    def __init__(self, message: str, track: Any = None):
+        super().__init__(message)
+        self.track = track
+
+
 class MissionError(FlightError, ValueError):
     """A plan, profile, anchoring or mission item that cannot become (or come from) a mission."""
 
@@ -38,70 +56,38 @@ class NoVehicle(FlightError):
     """No MAVLink vehicle answered on the connection URL in time."""
 
 
-class UploadRejected(FlightError):
+class UploadRejected(VehicleRefusal):
     """The vehicle refused the mission upload (``result`` is the MAVLink/MAVSDK result code)."""
 
-    def __init__(self, message: str, result: Any = None):
-        super().__init__(message)
-        self.result = result
 
-
-class ArmingDenied(FlightError):
+class ArmingDenied(VehicleRefusal):
     """The vehicle refused to arm."""
 
-    def __init__(self, message: str, result: Any = None):
-        super().__init__(message)
-        self.result = result
 
-
-class FlightTimeout(FlightError):
+class FlightTimeout(InFlightFailure):
     """A flight phase took longer than allowed (``track`` holds what was recorded so far)."""
 
-    def __init__(self, message: str, track: Any = None):
-        super().__init__(message)
-        self.track = track
 
-
-class LinkLost(FlightError):
+class LinkLost(InFlightFailure):
     """Telemetry stopped mid-flight; ``track`` is the partial track recorded until then."""
 
-    def __init__(self, message: str, track: Any = None):
-        super().__init__(message)
-        self.track = track
 
-
-class MissionStartRefused(FlightError):
+class MissionStartRefused(VehicleRefusal):
     """The vehicle kept refusing mission mode (``result``: its last answer); the message carries
     the vehicle's own reason when it gave one."""
 
-    def __init__(self, message: str, result: Any = None):
-        super().__init__(message)
-        self.result = result
 
-
-class FlightStalled(FlightError):
+class FlightStalled(InFlightFailure):
     """No progress towards the active mission item for too long; the vehicle was landed there
     and ``track`` holds the flight until then."""
 
-    def __init__(self, message: str, track: Any = None):
-        super().__init__(message)
-        self.track = track
 
-
-class LandedEarly(FlightError):
+class LandedEarly(InFlightFailure):
     """The vehicle landed and disarmed before the mission's end without being asked to (PX4's
     failsafe, most often); ``track`` holds the flight until then. A flight that ended so is not
     complete, whatever the mission protocol said last."""
 
-    def __init__(self, message: str, track: Any = None):
-        super().__init__(message)
-        self.track = track
 
-
-class LocalisationLost(FlightError):
+class LocalisationLost(InFlightFailure):
     """A GPS-denied flight lost its position feed for longer than the error model's
     ``max_dropout_s``: the product landed the vehicle where it was (``track``: what was flown)."""
-
-    def __init__(self, message: str, track: Any = None):
-        super().__init__(message)
-        self.track = track
