@@ -3,9 +3,10 @@
 built-in vehicle. Every wait is on the page's state (a selector, a text, plotly's data), never
 a fixed sleep, so the tests hold on a loaded 2-core machine.
 
-One server for the module (tests 03 and 14 start their own: a real-time vehicle, a token-only
-server); plans and flights the tests need are made through the API (the
-page is what is under test) except where the page's own handling is the point. Screenshots of
+One server for the module with a 20x vehicle, and one with a 2x vehicle for the flights a test
+stops midway (01, 03: ``slow_server``); test 14 starts a token-only server of its own. Plans and
+flights the tests need are made through the API (the page is what is under test) except where
+the page's own handling is the point. Screenshots of
 the fixed page (1400x900 and 390x844) go to docs/ when CORRIDOR_UPDATE_SCREENSHOT=1."""
 from __future__ import annotations
 
@@ -24,7 +25,7 @@ from service.testing import ServerProcess
 
 DOCS = Path(__file__).resolve().parent.parent / "docs"
 # a flight that is still running when the test stops it: 600 s (vehicle time) at the start and
-# at each of scene1's inspection points; the vehicle's 20x speed-up drops to ~7x on a busy machine
+# at each of scene1's inspection points, 300 s of wall time each on ``slow_server``'s 2x vehicle
 LONG_HOLD = {"takeoff_hold_s": 600.0, "hold_s": 600.0}
 
 pytestmark = [pytest.mark.slow, pytest.mark.timeout(1500)]  # a server and a browser: out of the inner loop
@@ -39,6 +40,20 @@ LOAD_MS = int(130_000 * WAIT_FACTOR)  # loading the page with plotly: ~130 s whe
 def server(tmp_path_factory):
     with ServerProcess(tmp_path_factory.mktemp("serve-ui-op"), workers=2,
                        env={"CORRIDOR_SIM_SPEEDUP": "20", "CORRIDOR_PUBLIC_READS": "1",
+                            "CORRIDOR_FLIGHT_TIME_LIMIT_S": "20000"}) as s:
+        yield s
+
+
+@pytest.fixture(scope="module")
+def slow_server(tmp_path_factory):
+    """The server of the flights that tests 01 and 03 stop midway. A flying vehicle costs CPU in
+    proportion to its speed-up (its telemetry is timed in vehicle time: the vehicle, the tlog
+    relay and MAVSDK handle 20x the messages at 20x): held at the module server's 20x for the
+    minute the page's loads and waits take, such a flight kept about one core busy (31 CPU-s in
+    30 s, against 14 at 5x), which the other worker's tests then lacked. At 2x the long holds
+    still outlast any page load."""
+    with ServerProcess(tmp_path_factory.mktemp("serve-ui-op-slow"), workers=1,
+                       env={"CORRIDOR_SIM_SPEEDUP": "2", "CORRIDOR_PUBLIC_READS": "1",
                             "CORRIDOR_FLIGHT_TIME_LIMIT_S": "20000"}) as s:
         yield s
 
@@ -155,10 +170,10 @@ def plan1(server) -> dict:
 
 
 @pytest.fixture(scope="module")
-def mission_plan(server) -> dict:
-    """scene1's own mission (several inspection points to hold at): with LONG_HOLD its flight
-    holds >= 4 x 600 s of vehicle time, minutes at any speed-up the machine allows (tests 01, 03)."""
-    plan = _plan(server)
+def mission_plan(slow_server) -> dict:
+    """scene1's own mission (several inspection points to hold at) on ``slow_server``: with
+    LONG_HOLD its flight holds >= 4 x 600 s of vehicle time, 20 minutes at 2x (tests 01, 03)."""
+    plan = _plan(slow_server)
     assert len(plan["request"]["fixed_points"]) >= 4
     return plan
 
@@ -188,19 +203,19 @@ def _table_points(pg) -> list[list[float]]:
 
 # ---------------------------------------------------------------------------------- 1
 @pytest.mark.slow
-def test_01_reload_mid_flight_reattaches_and_stop_works(browser, server, mission_plan):
+def test_01_reload_mid_flight_reattaches_and_stop_works(browser, slow_server, mission_plan):
     """A flight running on the server is shown (and can be stopped) after a reload; the vehicle
     list says busy while it flies and not after. Also 3: the stopped flight's partial report
     and downloads, the Stop said as information, not as a red error."""
     plan1 = mission_plan
-    _free_vehicle(server)
-    with server.client(timeout=120) as c:
+    _free_vehicle(slow_server)
+    with slow_server.client(timeout=120) as c:
         r = c.post("/flights", json={"plan_id": plan1["id"], "vehicle": "sim", "profile": LONG_HOLD})
         assert r.status_code == 202, r.text
         fid = r.json()["id"]
-    assert [f["id"] for f in server.client(timeout=120).get("/flights?status=running").json()["flights"]
-            + server.client(timeout=120).get("/flights?status=queued").json()["flights"]] == [fid]
-    ctx, pg = _open(browser, server)
+    assert [f["id"] for f in slow_server.client(timeout=120).get("/flights?status=running").json()["flights"]
+            + slow_server.client(timeout=120).get("/flights?status=queued").json()["flights"]] == [fid]
+    ctx, pg = _open(browser, slow_server)
     try:
         for reload in (False, True):  # the first load, then a reload mid-flight
             if reload:
@@ -218,7 +233,7 @@ def test_01_reload_mid_flight_reattaches_and_stop_works(browser, server, mission
         assert pg.is_enabled("#stop-btn") and "live" in pg.evaluate("document.getElementById('xte').layout.title.text")
         pg.click("#stop-btn")
         _wait_text(pg, "#flight-status", "stopped", 180)
-        assert server.client(timeout=120).get(f"/flights/{fid}").json()["status"] == "cancelled"
+        assert slow_server.client(timeout=120).get(f"/flights/{fid}").json()["status"] == "cancelled"
         # 1: the vehicle is free again, and the page says so without a reload
         _wait(pg, "!document.getElementById('vehicle-select').textContent.includes('busy')", "busy cleared", 30)
         assert pg.is_enabled("#fly-btn") and not pg.is_enabled("#stop-btn")
@@ -226,7 +241,7 @@ def test_01_reload_mid_flight_reattaches_and_stop_works(browser, server, mission
         assert pg.errors == []
     finally:
         ctx.close()
-        _free_vehicle(server)
+        _free_vehicle(slow_server)
 
 
 def _assert_stopped_flights_report(pg, fid: str) -> None:
@@ -312,14 +327,14 @@ def test_04_obstacles_near_the_path_at_full_density_and_scaling_stated(plan1_pag
 
 # ---------------------------------------------------------------------------------- 3
 @pytest.mark.slow
-def test_03_a_stopped_flight_shows_its_partial_report_and_downloads(browser, server, mission_plan):
+def test_03_a_stopped_flight_shows_its_partial_report_and_downloads(browser, slow_server, mission_plan):
     """A flight flown from the page and stopped there shows its partial report and downloads, and
     the Stop is said as information (blue), not as a red error. The flight must still be flying
     when Stop is pressed, on any machine: the page's own request gets the long holds on its way
-    to the server (the page sends no profile; everything else it sends is unchanged), so the
-    module's 20x vehicle holds at each of the mission's points for longer than any machine takes
-    to show the track."""
-    _free_vehicle(server)
+    to the server (the page sends no profile; everything else it sends is unchanged), so
+    ``slow_server``'s 2x vehicle holds at each of the mission's points for longer than any
+    machine takes to show the track."""
+    _free_vehicle(slow_server)
     sent = []
 
     def long_hold(route):
@@ -328,7 +343,7 @@ def test_03_a_stopped_flight_shows_its_partial_report_and_downloads(browser, ser
         return route.continue_(post_data=json.dumps({**body, "profile": LONG_HOLD}))
 
     try:
-        with _fresh_page(browser, server) as pg:
+        with _fresh_page(browser, slow_server) as pg:
             pg.route("**/flights", lambda r: long_hold(r) if r.request.method == "POST" else r.continue_())
             _open_plan(pg, mission_plan["id"])
             pg.click("#fly-btn")
@@ -338,10 +353,10 @@ def test_03_a_stopped_flight_shows_its_partial_report_and_downloads(browser, ser
             fid = _text(pg, "#flight-status").split()[1].rstrip(":")
             pg.click("#stop-btn")
             _wait_text(pg, "#report-summary", "cross-track", 120)
-            assert server.client(timeout=120).get(f"/flights/{fid}").json()["status"] == "cancelled"
+            assert slow_server.client(timeout=120).get(f"/flights/{fid}").json()["status"] == "cancelled"
             _assert_stopped_flights_report(pg, fid)
     finally:
-        _free_vehicle(server)
+        _free_vehicle(slow_server)
 
 
 # ---------------------------------------------------------------------------------- 5
