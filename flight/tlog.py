@@ -14,10 +14,14 @@ Positions: LOCAL_POSITION_NED relative to the home position valid during the fli
 (HOME_POSITION x/y/z, the latest one set between arming and the end of the mission), converted
 to ENU; when GLOBAL_POSITION_INT is more than twice as dense (or the only one), it is used
 instead, projected around home (heights: its relative altitude).
+
+A log being written (a flight watched live): ``TlogFollower`` reads only the bytes appended
+since its last call, into the same streams, and gives what ``read_tlog`` would of the file then.
 """
 from __future__ import annotations
 
 import gzip
+import os
 import re
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -88,13 +92,22 @@ def vehicle_id(path: str | Path) -> tuple[int, int]:
 
 
 def _vehicle_id(data: bytes) -> tuple[int, int]:
+    return _autopilot(data) or (1, 1)
+
+
+def _autopilot(data: bytes, *, final_only: bool = False) -> tuple[int, int] | None:
+    """(system, component) of the first autopilot heartbeat, None when there is none
+    (``final_only``: none among the frames more bytes cannot change, ``FrameWalk.settled``)."""
     decoder = Decoder(data)
-    for f in FrameWalk(data):
+    walk = FrameWalk(data)
+    for f in walk:
+        if final_only and walk.cut_short:
+            return None
         if f.msgid == mavlink.MAVLINK_MSG_ID_HEARTBEAT:
             typ, autopilot = decoder.fields(f, HEARTBEAT_KIND)
             if autopilot != mavlink.MAV_AUTOPILOT_INVALID and typ not in NOT_A_VEHICLE:
                 return f.system, f.component
-    return 1, 1
+    return None
 
 
 @dataclass
@@ -118,6 +131,9 @@ class TlogStreams:
     counts: dict[str, int] = field(default_factory=dict)  # message type -> count (every source)
     mission_sets: list[dict[str, Any]] = field(default_factory=list)  # {"count", "items", "from_vehicle"}
     truth: list[tuple[float, float, float, float]] = field(default_factory=list)  # (boot_ms, lat, lon, alt m) HIL_STATE_QUATERNION (flight.truth)
+    # the scan's running state, kept here so that a log read in pieces (TlogFollower) reads as one
+    boot_ms: float | None = None  # latest vehicle boot time seen
+    bad_records: int = 0
 
 
 def read_tlog(path: str | Path, *, system: int | None = None, component: int | None = None,
@@ -137,6 +153,77 @@ def read_tlog(path: str | Path, *, system: int | None = None, component: int | N
     return _build(streams, items)
 
 
+class TlogFollower:
+    """A tlog being written, read as it grows: each ``flight()`` reads only the bytes appended
+    since the last call (a flight watched live asks every few seconds; re-reading a 20-minute
+    log each time costs seconds of CPU) and gives what ``read_tlog`` gives of the file then.
+
+    The vehicle is decided as ``read_tlog`` decides it (the first autopilot heartbeat); until
+    one is in the log, every call reads the whole file (it is short then). A record cut short
+    by the end of the file, and whatever follows damage too near the end to be final, are read
+    again next time (``FrameWalk.settled``). A file that shrank or was replaced is read from the
+    start. A gzipped log is not being written: read whole. Not thread-safe: one caller at a time.
+    """
+
+    def __init__(self, path: str | Path) -> None:
+        self.path = Path(path)
+        self._streams: TlogStreams | None = None
+        self._offset = 0  # bytes of the file read into the streams for good
+        self._file: tuple[int, int] | None = None  # (device, inode) the streams were read from
+
+    def flight(self, items: list[dict[str, Any]] | None = None) -> TlogFlight:
+        """The flight as the log tells it now (``read_tlog``'s answer for the file as it is).
+        Its ``counts`` are a copy and it has no ``raw`` streams: the follower's go on growing."""
+        if self.path.suffix == ".gz":
+            return read_tlog(self.path, items=items)
+        fl = _build(self._update(), items)
+        fl.counts, fl.raw = dict(fl.counts), None
+        return fl
+
+    def _update(self) -> TlogStreams:
+        """The streams with the bytes appended since the last call read into them; when the
+        rest of the file holds frames more bytes could change, streams of the whole file
+        read once instead (the kept ones stay at the last final byte)."""
+        p = self.path
+        try:
+            st = p.stat()
+        except OSError:
+            st = None
+        if st is None or not p.is_file():
+            raise TlogError(f"{p}: no such tlog file")
+        if st.st_size < 16:
+            raise TlogError(f"{p}: file is empty or too short to be a tlog")
+        if (st.st_dev, st.st_ino) != self._file or st.st_size < self._offset:
+            self._streams, self._offset, self._file = None, 0, (st.st_dev, st.st_ino)
+        data = _read_from(p, self._offset)
+        if self._streams is None:
+            vehicle = _autopilot(data, final_only=True)
+            if vehicle is None:  # not decided yet: read as read_tlog reads, keep nothing
+                return _scanned(p, data, _vehicle_id(data))
+            self._streams = TlogStreams(p, *vehicle)
+        s = self._streams
+        settled, whole = _scan(data, s, final_only=True)
+        self._offset += settled
+        if not whole:  # frames after a cut-short one (damage near the end): read as read_tlog reads
+            return _scanned(p, _read_from(p, 0), (s.system, s.component))
+        return s
+
+
+def _read_from(p: Path, offset: int) -> bytes:
+    try:
+        with p.open("rb") as f:
+            f.seek(offset, os.SEEK_SET)
+            return f.read()
+    except OSError as exc:
+        raise TlogError(f"{p}: not readable: {exc}") from exc
+
+
+def _scanned(p: Path, data: bytes, vehicle: tuple[int, int]) -> TlogStreams:
+    s = TlogStreams(p, *vehicle)
+    _scan(data, s)
+    return s
+
+
 def _read_bytes(p: Path) -> bytes:
     """The log's bytes; a gzipped tlog (how the recorded flights are kept) unpacked in memory."""
     if not p.is_file():
@@ -153,15 +240,21 @@ def _read_bytes(p: Path) -> bytes:
         raise TlogError(f"{p}: not {kind}: {exc}") from exc
 
 
-def _scan(data: bytes, s: TlogStreams) -> None:
+def _scan(data: bytes, s: TlogStreams, *, final_only: bool = False) -> tuple[int, bool]:
     """One pass over the frames: the mission transfers of every peer, the vehicle's own messages
     into ``s``. Untimed messages get the latest boot time seen before them. Only the messages
-    the report reads are decoded (``flight.tlog_frames``)."""
+    the report reads are decoded (``flight.tlog_frames``). ``final_only``: stop before the first
+    frame that more bytes could change (``FrameWalk.settled``), for a log being written.
+    Returns (how many bytes were read for good, whether every frame of ``data`` was scanned)."""
     decoder = Decoder(data)
     walk = FrameWalk(data)
-    boot_ms = None  # latest vehicle boot time seen
     vehicle = (s.system, s.component)
+    bad, whole = 0, True
     for f in walk:
+        if final_only and walk.cut_short:
+            whole = False
+            break
+        bad = walk.bad_records
         typ = type_name(f.msgid)
         s.counts[typ] = s.counts.get(typ, 0) + 1
         if typ.startswith("UNKNOWN"):
@@ -173,7 +266,8 @@ def _scan(data: bytes, s: TlogStreams) -> None:
             continue
         tb = decoder.boot_ms(f)
         if tb is not None:
-            boot_ms = float(tb)
+            s.boot_ms = float(tb)
+        boot_ms = s.boot_ms
         if typ == "LOCAL_POSITION_NED" and tb is not None:  # both carry time_boot_ms (tb is never None here)
             s.lpn.append((float(tb), *decoder.fields(f, LPN_FIELDS)))
         elif typ == "GLOBAL_POSITION_INT" and tb is not None:
@@ -183,8 +277,11 @@ def _scan(data: bytes, s: TlogStreams) -> None:
             s.truth.append(truth_sample(boot_ms, *decoder.fields(f, TRUTH_FIELDS)))
         elif boot_ms is not None and typ in EVENT_TYPES:
             _collect_event(s, typ, decoder.message(f), boot_ms)
-    if walk.bad_records:
-        s.counts["BAD_DATA"] = walk.bad_records
+    s.bad_records += bad
+    if s.bad_records:  # counted last, as one pass over the whole log counts it
+        s.counts.pop("BAD_DATA", None)
+        s.counts["BAD_DATA"] = s.bad_records
+    return walk.settled, whole
 
 
 def _collect_event(s: TlogStreams, typ: str, msg: mavlink.MAVLink_message, boot_ms: float) -> None:

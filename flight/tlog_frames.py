@@ -14,6 +14,9 @@ of the file or fails its checksum counts as bad data, and the walk moves on byte
 record holds a frame of a known message with a good checksum (as pymavlink's robust parsing
 skips to the next good message). A last record cut short ends the walk (not bad data: a log
 being written, or copied while it was).
+
+A log being written: the walk tells how far its answer is final (``FrameWalk.settled``), so
+that a reader following the log (``flight.tlog.TlogFollower``) reads each byte once.
 """
 from __future__ import annotations
 
@@ -66,10 +69,19 @@ class Frame:
 
 @dataclass
 class FrameWalk:
-    """Frames of one log and how much of it was bad data."""
+    """Frames of one log and how much of it was bad data.
+
+    ``settled``: the end of the last frame found before the walk first met a frame running past
+    the end of the data (``cut_short``). Up to there the walk is final: however the log goes
+    on, the same frames and bad records. After it, more bytes can complete the cut frame and
+    change what follows (a record being written, or a resync candidate's length reaching past
+    the end), so a reader following a growing log resumes at ``settled`` and takes the frames
+    found after ``cut_short`` turned True as provisional."""
 
     data: bytes
     bad_records: int = 0
+    settled: int = 0
+    cut_short: bool = False
 
     def __iter__(self) -> Iterator[Frame]:
         data, n = self.data, len(self.data)
@@ -80,6 +92,8 @@ class FrameWalk:
             if frame is None or (resyncing and frame.msgid not in mavlink.mavlink_map):
                 # after damage only a known message's good checksum proves a frame; a damaged
                 # last record (cut short) ends the walk without counting as bad data
+                if frame is None and not self.cut_short and _runs_past(data, pos + STAMP_LEN, n):
+                    self.cut_short = True
                 resyncing = True
                 pos += 1
                 continue
@@ -88,6 +102,8 @@ class FrameWalk:
                 resyncing = False
             yield frame
             pos = frame.end
+            if not self.cut_short:
+                self.settled = pos
 
 
 def _frame_at(data: bytes, i: int, n: int) -> Frame | None:
@@ -119,6 +135,19 @@ def _frame_at(data: bytes, i: int, n: int) -> Frame | None:
         if crc != data[p1] | data[p1 + 1] << 8:
             return None
     return Frame(msgid, system, component, i, p0, p1, end)
+
+
+def _runs_past(data: bytes, i: int, n: int) -> bool:
+    """Whether a frame starting at ``i`` would run past the end of the data (its header or its
+    length say so): with more bytes it could be a good frame."""
+    magic = data[i]
+    if magic == MAGIC_V2:
+        if i + HEADER_V2 + 2 > n:
+            return True
+        return i + HEADER_V2 + data[i + 1] + 2 + (SIGNATURE_LEN if data[i + 2] & _SIGNED else 0) > n
+    if magic == MAGIC_V1:
+        return i + HEADER_V1 + 2 > n or i + HEADER_V1 + data[i + 1] + 2 > n
+    return False
 
 
 class Decoder:
