@@ -2,10 +2,15 @@
 (``GET /flights/{id}/series``, ``service.routers.flights``): read from the flight's ``.tlog``
 while it flies and after; while flying, each sample's distance to the planned path; once done,
 the cross-track error per sample with its leg, computed exactly as the tracking report
-(``flight.replay``), and the inspection points' closest approach."""
+(``flight.replay``), and the inspection points' closest approach.
+
+A running flight's page asks every few seconds while its tlog grows: the tlog is followed
+(``flight.tlog.TlogFollower``, a few kept per running flight) rather than read whole each time."""
 from __future__ import annotations
 
 import json
+import threading
+from collections import OrderedDict
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
@@ -18,9 +23,10 @@ from flight.polyline import polyline_distance
 from flight.profile import Profile
 from flight.replay import load_mission_for_replay, replay_tlog
 from flight.run import TARGET_MAX_XTE_M
-from flight.tlog import read_tlog
+from flight.tlog import TlogFlight, TlogFollower, read_tlog
 from mapping.interface import CorridorMap
 from service.problem_details import scrub
+from service.store import TERMINAL
 
 if TYPE_CHECKING:
     from service.maps import MapRegistry
@@ -60,6 +66,8 @@ def series(row: dict[str, Any], store: Store, maps: MapRegistry, max_points: int
     empty = {"flight_id": fid, "status": status, "complete": False, "flown": []}
     if d is None or not (d / "flight.tlog").is_file():
         return SeriesOut(**empty, note="no telemetry recorded yet")
+    if status in TERMINAL:
+        _FOLLOWERS.drop(d / "flight.tlog")
     if status == "done":
         return _decimated(_full_series(row, store, maps, d), max_points)
     plan = _plan_of(row, store)
@@ -156,14 +164,43 @@ def _done_series(row: dict[str, Any], plan: dict[str, Any], m: CorridorMap | Non
                      leg=a.leg[idx].astype(int).tolist(), threshold_m=TARGET_MAX_XTE_M, inspection=insp)
 
 
+class _Followers:
+    """The tlog followers of the flights being watched, by tlog path: at most ``kept`` (the
+    least recently asked dropped first), one caller at a time per follower (the endpoint runs
+    in a thread pool; two pages may ask at once), dropped when the flight ends."""
+
+    def __init__(self, kept: int) -> None:
+        self.kept = kept
+        self._lock = threading.Lock()
+        self._by_path: OrderedDict[Path, tuple[threading.Lock, TlogFollower]] = OrderedDict()
+
+    def flight(self, path: Path) -> TlogFlight:
+        with self._lock:
+            entry = self._by_path.pop(path, None) or (threading.Lock(), TlogFollower(path))
+            self._by_path[path] = entry
+            while len(self._by_path) > self.kept:
+                self._by_path.popitem(last=False)
+        lock, follower = entry
+        with lock:
+            return follower.flight()
+
+    def drop(self, path: Path) -> None:
+        with self._lock:
+            self._by_path.pop(path, None)
+
+
+_FOLLOWERS = _Followers(kept=4)  # running flights watched at once (each keeps its streams in memory)
+
+
 def _live_series(row: dict[str, Any], plan: dict[str, Any], m: CorridorMap | None, d: Path,
                  max_points: int) -> SeriesOut:
-    """The track so far, read from the tlog the flight is writing (a partial last message is
-    skipped by pymavlink's robust parsing)."""
+    """The track so far, read from the tlog the flight is writing (followed: a partial last
+    record is left for the next read); a failed or cancelled flight's, whole."""
 
     base = {"flight_id": row["id"], "status": row["status"], "complete": False}
     try:
-        fl = read_tlog(d / "flight.tlog")
+        tlog = d / "flight.tlog"
+        fl = read_tlog(tlog) if row["status"] in TERMINAL else _FOLLOWERS.flight(tlog)
         mission, _, _ = load_mission_for_replay(plan["result"], fl, corridor_map=m, profile=_profile(row))
     except (FlightError, ValueError, OSError) as exc:
         return SeriesOut(**base, flown=[], note=_note("waiting for telemetry", exc, d))

@@ -8,11 +8,11 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from pymavlink.dialects.v20 import all as mavlink
 
 from flight.errors import TlogError
 from flight.tlog import TlogFlight, TlogFollower, read_tlog
 from flight.tlog_frames import STAMP_LEN, FrameWalk, type_name, x25_crc
-from pymavlink.dialects.v20 import all as mavlink
 
 ROOT = Path(__file__).resolve().parent.parent
 FLIGHTS = ROOT / "missions" / "flights"
