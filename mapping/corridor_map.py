@@ -26,7 +26,6 @@ from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
-from scipy import ndimage
 
 from mapping.distance import DistanceField
 from mapping.enclosure import enclosed
@@ -200,6 +199,7 @@ class Map(OnGrid):
     @cached_property
     def _free_labels(self) -> np.ndarray:
         """Face-connected components of the free space (0 = not free), computed once."""
+        from scipy import ndimage  # lazy: scipy (~0.4 s) where a grid is computed, not to load a map
 
         result: np.ndarray = ndimage.label(self._free)[0]
         return result

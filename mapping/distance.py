@@ -16,7 +16,6 @@ clearance 0 (unknown space is not safe).
 from __future__ import annotations
 
 import numpy as np
-from scipy import ndimage
 
 from mapping.grid import OccupancyGrid
 
@@ -41,6 +40,8 @@ class DistanceField:
         obstacle = grid.occupied if blocked is None else (grid.occupied | blocked)
         if not obstacle.any():
             return np.full(grid.shape, NO_OBSTACLE, dtype=np.float32)
+        from scipy import ndimage  # lazy: scipy (~0.4 s) where a grid is computed, not to load a map
+
         d = ndimage.distance_transform_edt(~obstacle, sampling=grid.resolution)
         result: np.ndarray = d.astype(np.float32)
         return result
@@ -65,6 +66,8 @@ class DistanceField:
             lin = idx @ self._strides
             out = np.where(inside, self._flat[np.where(inside, lin, 0)], 0.0)
         elif method == "linear":
+            from scipy import ndimage  # lazy: scipy (~0.4 s) at the first such query, not to load a map
+
             coords = ((flat - g.origin) / g.resolution - 0.5).T
             out = ndimage.map_coordinates(self.centre_distance, coords, order=1, mode="nearest")
             out = np.where(g.contains(flat), out, 0.0)

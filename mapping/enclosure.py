@@ -17,7 +17,6 @@ from __future__ import annotations
 import itertools
 
 import numpy as np
-from scipy import ndimage
 
 #: share of the 26 directions that must hit a surface: inside a straight tube open at both
 #: ends 24/26 do, at an open end's mouth 17/26; outside a wall at most 17/26 (the half-space
@@ -54,6 +53,7 @@ def _shift2d(s: np.ndarray, du: int, dv: int) -> np.ndarray:
 
 def hit_share(occupied: np.ndarray) -> np.ndarray:
     """float32 grid: for each voxel, the share of the 26 directions whose ray hits a surface."""
+    from scipy import ndimage  # lazy: scipy (~0.4 s) where a grid is computed, not to load a map
 
     walls = ndimage.binary_dilation(occupied)
     count = np.zeros(occupied.shape, dtype=np.uint8)

@@ -11,7 +11,6 @@ from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
-from scipy.spatial import cKDTree
 
 from mapping.errors import MapError
 
@@ -367,6 +366,7 @@ def remove_dust(points: np.ndarray, flt: DustFilter = DustFilter()) -> tuple[np.
     pts = check_points(points)
     if len(pts) <= flt.neighbours:
         return pts, 0
+    from scipy.spatial import cKDTree  # lazy: scipy (~0.4 s) where a scan is filtered, not to load a map
 
     dist, _ = cKDTree(pts).query(pts, k=flt.neighbours)
     mean = dist.mean(axis=1)

@@ -45,9 +45,6 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-from scipy import ndimage
-from scipy.sparse import coo_matrix
-from scipy.sparse.csgraph import connected_components
 
 from mapping.corridor_map import FORMAT_READERS, Map
 from mapping.errors import MapError
@@ -517,6 +514,8 @@ def _capped_edt(mask: np.ndarray, res: float, cap: float) -> np.ndarray:
         d = _edt.edt(np.ascontiguousarray(mask), anisotropy=(res, res, res), black_border=False, parallel=1)
         d = np.asarray(d, dtype=np.float32)
     else:  # pragma: no cover - edt is a dependency
+        from scipy import ndimage  # lazy: scipy (~0.4 s) where a grid is computed, not to load a map
+
         d = ndimage.distance_transform_edt(mask, sampling=res).astype(np.float32)
     np.minimum(d, np.float32(cap), out=d)
     result: np.ndarray = d
@@ -548,6 +547,8 @@ def _label_tile(grid: SparseGrid, ids: np.ndarray, t0: np.ndarray, t1: np.ndarra
         b0, b1 = np.zeros(3, np.int64), shape.copy()
     occ = np.zeros(tuple(int(v) for v in b1 - b0), dtype=bool)
     occ[tuple((idx - b0).T)] = True
+    from scipy import ndimage  # lazy: scipy (~0.4 s) where a grid is computed, not to load a map
+
     inner, n = ndimage.label(~occ)
     inner = inner.astype(np.int32, copy=False)
     if not open_sides or split:
@@ -642,6 +643,9 @@ def _reachable_bricks(grid: SparseGrid, seed_idx: np.ndarray, max_cells: int) ->
     n_nodes = int(offset[-1])
     r = np.concatenate(rows) if rows else np.zeros(0, np.int64)
     c = np.concatenate(cols) if cols else np.zeros(0, np.int64)
+    from scipy.sparse import coo_matrix  # lazy: scipy where a sparse map is built, not to load one
+    from scipy.sparse.csgraph import connected_components  # lazy, with scipy.sparse above
+
     _, comp = connected_components(coo_matrix((np.ones(len(r)), (r, c)), shape=(n_nodes, n_nodes)), directed=False)
     kept = np.unique(comp[np.asarray(seed_nodes, dtype=np.int64)])
     keep = np.isin(comp, kept)
