@@ -13,16 +13,17 @@ from planner.errors import PlanError
 
 if TYPE_CHECKING:  # what mypy sees of the lazy names below
     from planner.algorithms import ALGORITHMS, get_algorithm
-    from planner.problem import CostWeights, LegProblem, RouteProblem
+    from planner.problem import LegProblem, RouteProblem
     from planner.result import PlanResult
     from planner.route import plan_route
+    from planner.weights import CostWeights
 
 __all__ = ["PlanError", "CostWeights", "LegProblem", "RouteProblem", "ALGORITHMS", "get_algorithm",
            "plan_route", "PlanResult"]
 
 #: lazy name -> the module that defines it
 _LAZY = {"ALGORITHMS": "planner.algorithms", "get_algorithm": "planner.algorithms",
-         "CostWeights": "planner.problem", "LegProblem": "planner.problem", "RouteProblem": "planner.problem",
+         "CostWeights": "planner.weights", "LegProblem": "planner.problem", "RouteProblem": "planner.problem",
          "plan_route": "planner.route", "PlanResult": "planner.result"}
 
 

@@ -65,7 +65,7 @@ all three, and the tests that pin them together read this one file.
 from __future__ import annotations
 
 import math
-from dataclasses import asdict, dataclass, replace
+from dataclasses import dataclass, replace
 from typing import TYPE_CHECKING, Any, NamedTuple
 
 import numpy as np
@@ -76,6 +76,8 @@ from mapping.interface import CorridorMap, LegField
 from mapping.sparse_map import BRICK, brick_cell_index, brick_slot_index
 from planner.encoding import _jit, cartesian_to_spherical, sph_step, spherical_bounds, spherical_to_cartesian
 from planner.errors import PlanError
+from planner.route_checks import check_clearance, check_route, point_names
+from planner.weights import CostWeights
 
 if TYPE_CHECKING:  # a scene's file reading (yaml, the map loaders) is not the cost's to import
     from mapping.scenes import Scene
@@ -106,33 +108,6 @@ class FieldArrays(NamedTuple):
 # columns of the per-path terms array
 T_F1, T_F2, T_TURN, T_CLIMB, T_VIOL, T_MINC, T_NBAD, T_REQ = range(8)
 N_TERMS = 8
-
-
-@dataclass(frozen=True)
-class CostWeights:
-    """Weights of the paper's cost (Eqs. 2, 6, 7). The paper gives no values; these defaults
-    make one metre of length, one radian of turn and 0.1 m x 1 m of safety intrusion cost
-    about the same."""
-
-    b1: float = 1.0  #: Eq. 7 weight of F1 (length, per metre)
-    b2: float = 1.0  #: Eq. 7 weight of F2 (safety)
-    b3: float = 1.0  #: Eq. 7 weight of F3 (smoothness)
-    k: float = 10.0  #: Eq. 2 penalty per metre of path per metre inside the safety distance
-    a1: float = 1.0  #: Eq. 6 weight per radian of horizontal turning angle
-    a2: float = 1.0  #: Eq. 6 weight per radian of climb-angle change
-    infeasible_base: float = 1e4  #: added once to any infeasible path
-    infeasible_scale: float = 1e3  #: per metre of path per metre closer than the UAV radius
-    #: per metre of path per metre closer than the required clearance (a plan for flight: UAV
-    #: radius + the vehicle's tracking margin), see ``LegProblem``'s ``required_clearance``
-    clearance_scale: float = 1e3
-
-    def __post_init__(self) -> None:
-        for name, val in asdict(self).items():
-            if not (isinstance(val, (int, float)) and math.isfinite(val) and val >= 0):
-                raise PlanError(f"CostWeights.{name} must be a finite number >= 0, got {val!r}")
-
-    def as_dict(self) -> dict[str, float]:
-        return asdict(self)
 
 
 # ---------------------------------------------------------------------------------------------
@@ -878,7 +853,7 @@ class RouteProblem:
         self.weights = weights if weights is not None else CostWeights()
         if not isinstance(self.weights, CostWeights):
             raise PlanError(f"weights must be a CostWeights, got {type(weights).__name__}")
-        fp, corridor_map = self.check(corridor_map, fixed_points, n_waypoints, safety_distance, uav_radius, sample_spacing)
+        fp, corridor_map = check_route(corridor_map, fixed_points, n_waypoints, safety_distance, uav_radius, sample_spacing)
         r, l = float(uav_radius), float(safety_distance)
         self.map = corridor_map
         self.fixed_points = fp
@@ -888,51 +863,15 @@ class RouteProblem:
         self.sample_spacing = sample_spacing
         #: what the legs are scored with (the joined path too, without skipping)
         self.scoring = Scoring(self.weights, l, r, self.required_clearance, sample_spacing, skip)
-        names = _point_names(len(fp))
+        names = point_names(len(fp))
         self.search_margin = search_margin
         self.legs: list[LegProblem] = leg_problems(corridor_map, fp, self.n_waypoints, self.scoring, search_margin=search_margin)
         #: the legs' fields are bricks (a map without a whole-map field): score paths leg by leg
         self.sparse = self.legs[0].bricked
         self._whole: tuple[np.ndarray, np.ndarray] | None = None
         if self.sparse:  # the fixed points' clearance from the legs' own fields (no whole-map field)
-            self._check_clearance(np.array([self.legs[0].clearance(fp[0])] + [lg.clearance(lg.b) for lg in self.legs]),
+            check_clearance(np.array([self.legs[0].clearance(fp[0])] + [lg.clearance(lg.b) for lg in self.legs]),
                                   fp, names, r)
-
-    @staticmethod
-    def check(corridor_map: CorridorMap, fixed_points: npt.ArrayLike, n_waypoints: int = 25, safety_distance: float = 0.5,
-              uav_radius: float = 0.25, sample_spacing: float | None = None) -> tuple[np.ndarray, CorridorMap]:
-        """Every check of a route that needs no leg region (``POST /plans`` runs it before it
-        queues a plan; the job builds the legs): the arguments, and the fixed points against the
-        map (``check_mission_points``). Returns (fixed points (K, 3), the map to plan on)."""
-        try:
-            fp = np.asarray(fixed_points, dtype=np.float64)
-        except (TypeError, ValueError) as exc:
-            raise PlanError(f"fixed points must be a list of [x, y, z] in metres ({exc})") from exc
-        if fp.ndim != 2 or fp.shape[1] != 3 or len(fp) < 2:
-            raise PlanError(f"fixed points must be at least two [x, y, z] (start and end), got shape {fp.shape}")
-        if not np.isfinite(fp).all():
-            raise PlanError("fixed points must be finite numbers")
-        if not isinstance(n_waypoints, (int, np.integer)) or n_waypoints < 1:
-            raise PlanError(f"n_waypoints must be an integer >= 1, got {n_waypoints!r}")
-        r, l = float(uav_radius), float(safety_distance)
-        if not (math.isfinite(r) and r >= 0):
-            raise PlanError(f"uav_radius must be >= 0 metres, got {uav_radius}")
-        if not (math.isfinite(l) and l >= r):
-            raise PlanError(f"safety_distance must be >= uav_radius ({r} m), got {safety_distance}")
-        if sample_spacing is not None and not (math.isfinite(sample_spacing) and sample_spacing > 0):
-            raise PlanError(f"sample_spacing must be a positive number of metres, got {sample_spacing}")
-        corridor_map = check_mission_points(corridor_map, fp, r)
-        names = _point_names(len(fp))
-        for i in range(len(fp) - 1):
-            if np.linalg.norm(fp[i + 1] - fp[i]) < 1e-6:
-                raise PlanError(f"{names[i]} and {names[i + 1]} are the same point: a leg needs two distinct ends")
-        return fp, corridor_map
-
-    @staticmethod
-    def _check_clearance(clear: np.ndarray, fp: np.ndarray, names: list[str], r: float) -> None:
-        for k in np.flatnonzero(clear < r):
-            raise PlanError(f"{names[k]} {fp[k].round(3).tolist()} is {clear[k]:.2f} m from an obstacle, "
-                            f"closer than the UAV radius {r} m (inside or touching an obstacle)")
 
     @property
     def n_legs(self) -> int:
@@ -1055,42 +994,3 @@ def _ends_joined(lf: LegField, a: np.ndarray, b: np.ndarray, resolution: float, 
         return True
     labels, _ = ndimage.label(clear >= need)
     return bool(labels[tuple(ia)] > 0 and labels[tuple(ia)] == labels[tuple(ib)])
-
-
-def check_mission_points(corridor_map: CorridorMap, fp: np.ndarray, uav_radius: float) -> CorridorMap:
-    """The checks of a mission's fixed points that need no leg region (``POST /plans`` runs them
-    before it queues a plan; ``RouteProblem`` runs them first): inside the map; on a map not yet
-    restricted, or one without a whole-map field (which may hold several pieces of free space),
-    every leg's ends in one connected piece of free space; and, where the map has a whole-map
-    field, clear of obstacles by the UAV radius (a sparse map's clearance is checked on the legs'
-    own fields). Returns the map the mission is planned on (``CorridorMap.for_mission``)."""
-    fp = np.asarray(fp, dtype=np.float64)
-    names = _point_names(len(fp))
-    for k in np.flatnonzero(~corridor_map.contains(fp)):
-        raise PlanError(f"{names[k]} {fp[k].round(3).tolist()} is outside the map "
-                        f"(bounds {np.round(corridor_map.bounds, 3).tolist()})")
-    if not corridor_map.restricted:
-        # A scan leaves the void behind the walls "free"; only the free space the mission
-        # points are in counts as free, and every leg's ends must lie in one connected piece of it.
-        _check_connected(corridor_map.components(fp), fp, names)
-        corridor_map = corridor_map.for_mission(fp)
-    if corridor_map.distance_grid() is None:
-        _check_connected(corridor_map.components(fp), fp, names)
-    else:
-        RouteProblem._check_clearance(corridor_map.clearance(fp), fp, names, float(uav_radius))
-    return corridor_map
-
-
-def _check_connected(comp: np.ndarray, fp: np.ndarray, names: list[str]) -> None:
-    for k in np.flatnonzero(comp == 0):
-        raise PlanError(f"{names[k]} {fp[k].round(3).tolist()} is not in the map's free space: it lies in an "
-                        "occupied voxel (inside or touching an obstacle) or outside the free space the map was "
-                        "restricted to")
-    for i in range(len(fp) - 1):
-        if comp[i] != comp[i + 1]:
-            raise PlanError(f"{names[i]} {fp[i].round(3).tolist()} and {names[i + 1]} {fp[i + 1].round(3).tolist()} "
-                            "are not connected through free space (the map has no way between them)")
-
-
-def _point_names(n: int) -> list[str]:
-    return ["start"] + [f"inspection point {i}" for i in range(1, n - 1)] + ["end"]

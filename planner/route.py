@@ -39,6 +39,7 @@ import numpy as np
 from planner.algorithms import get_algorithm, min_population
 from planner.algorithms.base import AlgorithmResult, Callback, check_run_args
 from planner.errors import PlanError
+from planner.leg_results import collect_legs
 from planner.problem import LegProblem, RouteProblem
 from planner.reference import LegReference, ReferenceCache
 from planner.refine import refine_leg
@@ -258,23 +259,6 @@ def _run_serially(tasks: list[LegTask], iterations: int, progress: Callable[[flo
         if res.stopped:
             return results, True
     return results, False
-
-
-def collect_legs(results: Iterable[AlgorithmResult], n: int, progress: Callable[[float, float], None] | None = None,
-                 should_stop: Callable[[], bool] | None = None) -> tuple[list[AlgorithmResult | None], bool]:
-    """The legs' results as they arrive from a ``leg_map`` (in leg order; workers cannot call
-    back: progress and the stop check run as each leg's result arrives); (results, stopped),
-    None for the legs not collected."""
-    out: list[AlgorithmResult | None] = [None] * n
-    done_cost = 0.0
-    for k, lr in enumerate(results):
-        out[k] = lr
-        done_cost += lr.best_cost
-        if progress is not None:
-            progress((k + 1) / n, done_cost)
-        if should_stop is not None and should_stop() and k + 1 < n:
-            return out, True
-    return out, False
 
 
 def _leg_info(leg: LegProblem, w: np.ndarray, r: AlgorithmResult | None) -> dict[str, Any]:

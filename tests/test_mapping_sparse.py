@@ -6,7 +6,8 @@ import mapping.sparse_map as sm
 from mapping import Map, MapError, SparseMap
 from mapping.interface import LegField
 from planner import PlanError, RouteProblem, plan_route
-from planner.problem import CostWeights, LegProblem, Scoring, region_field
+from planner.problem import LegProblem, Scoring, region_field
+from planner.weights import CostWeights
 
 # An L-bend of 0.3 m walls, as a scan sees it: a corridor east along y in [1, 4], then north
 # along x in [26, 29], floor at 0.5, ceiling at 3.5. The space behind its walls (x < 25.7,

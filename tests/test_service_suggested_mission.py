@@ -14,7 +14,7 @@ import pytest
 
 from mapping import Map
 from mapping.scan_corridors import CORRIDORS, make_scan_corridor
-from planner.problem import check_mission_points
+from planner.route_checks import check_mission_points
 from service.suggested_mission import suggest as _suggest
 from tests.test_ui_operator import _diagonal_tunnel
 

@@ -8,6 +8,7 @@ planner and the service read them from.
 from __future__ import annotations
 
 import importlib
+import importlib.util
 from dataclasses import dataclass
 from typing import TYPE_CHECKING, cast
 
@@ -49,6 +50,10 @@ def _entry(name: str) -> tuple[str, AlgorithmEntry]:
     return key, ALGORITHMS[key]
 
 
+def _missing(key: str, module: str) -> PlanError:
+    return PlanError(f"algorithm {key!r} is not available in this build ({module} missing)")
+
+
 def get_algorithm(name: str) -> Run:
     """The ``run`` of algorithm ``name`` (case-insensitive); PlanError if unknown."""
     key, entry = _entry(name)
@@ -57,9 +62,20 @@ def get_algorithm(name: str) -> Run:
         mod = importlib.import_module(module)
     except ModuleNotFoundError as exc:
         if exc.name == module:
-            raise PlanError(f"algorithm {key!r} is not available in this build ({module} missing)") from exc
+            raise _missing(key, module) from exc
         raise
     return cast("Run", getattr(mod, attr))  # the registry's targets are runs (the common signature)
+
+
+def check_available(name: str) -> str:
+    """Algorithm ``name``'s registry key if this build has its module; PlanError as
+    ``get_algorithm`` raises it otherwise. The module is found, not imported: ``POST /plans``
+    checks a request in the API process, which leaves the implementations (numba) to the workers."""
+    key, entry = _entry(name)
+    module = entry.target.split(":")[0]
+    if importlib.util.find_spec(module) is None:
+        raise _missing(key, module)
+    return key
 
 
 def min_population(name: str) -> int:
@@ -67,4 +83,5 @@ def min_population(name: str) -> int:
     return _entry(name)[1].min_population
 
 
-__all__ = ["ALGORITHMS", "AlgorithmEntry", "DEFAULT_MIN_POPULATION", "get_algorithm", "min_population"]
+__all__ = ["ALGORITHMS", "AlgorithmEntry", "DEFAULT_MIN_POPULATION", "check_available", "get_algorithm",
+           "min_population"]

@@ -37,13 +37,15 @@ import math
 import time
 from collections.abc import Callable, Mapping
 from dataclasses import asdict, dataclass, field, fields
-from typing import Any, ClassVar, Generic, Protocol, TypeVar, overload
+from typing import TYPE_CHECKING, Any, ClassVar, Generic, Protocol, TypeVar, overload
 
 import numpy as np
 
 from planner.algorithms import min_population
 from planner.errors import PlanError
-from planner.problem import LegProblem
+
+if TYPE_CHECKING:  # annotations only: a leg's result (AlgorithmResult) unpickles without the cost kernels
+    from planner.problem import LegProblem
 
 Callback = Callable[[int, float], "bool | None"]
 

@@ -26,12 +26,13 @@ import numpy.typing as npt
 from mapping.interface import CorridorMap
 from mapping.sparse_map import BRICK
 from planner.errors import PlanError
-from planner.problem import CostWeights, LegProblem, RouteProblem, Scoring, leg_problems
+from planner.problem import LegProblem, RouteProblem, Scoring, leg_problems
 from planner.reference.cells import Box, Relax, brick_free_cells, dense_free_cells
 from planner.reference.clearance import ClearanceSource, DenseLegSpace, DenseSpace, LegClearance, segment_min_clearance
 from planner.reference.result import LegReference, no_path
 from planner.reference.search import NO_ATTACH, Ends, shortest_polylines
 from planner.reference.shortcut import any_angle
+from planner.weights import CostWeights
 
 #: Coarsen until the grid has at most this many cells (keeps the graph ~1 M nodes).
 MAX_COARSE_CELLS = 1_500_000
