@@ -18,7 +18,6 @@ from starlette.types import HTTPExceptionHandler
 
 from flight import errors as fe
 from mapping import MapError
-from planner.algorithms import ALGORITHMS, get_algorithm
 from planner.errors import PlanError
 from service import __version__, problem_details
 from service.dependencies import AUTH
@@ -46,17 +45,6 @@ reads for a demo. Errors are RFC 9457 problem details (`application/problem+json
 def _error_classes() -> list[tuple[type[Exception], int]]:
     return [(MapError, 400), (TooManyCells, 413), (PlanError, 400), (fe.NoVehicle, 409), (fe.FlightError, 400),
             (WorkerCrashed, 503), (TimeoutError, 503), (DiskFull, 507)]
-
-
-def _import_algorithms() -> None:
-    """Import every algorithm module now (``POST /plans`` checks that the asked one is in this
-    build: ``get_algorithm``): their first import, numba's decorators included, took ~0.1 s of
-    the first ``POST /plans`` after a start, the GIL held while ``/health`` waited."""
-    for name in ALGORITHMS:
-        try:
-            get_algorithm(name)
-        except PlanError:  # not in this build: the request that asks for it gets the 400
-            pass
 
 
 def _build_routes(app: FastAPI) -> None:
@@ -87,7 +75,6 @@ def create_app(settings: Settings | None = None, *, start_jobs: bool = True) -> 
         app.state.disk = disk
         if start_jobs:
             jobs.start()
-        _import_algorithms()
         _build_routes(app)
         if start_jobs:
             jobs.start_workers()  # last: their start-up would compete with the server's

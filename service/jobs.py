@@ -2,9 +2,9 @@
 time limits and recovery after a restart.
 
 - A plan is driven by one of ``workers`` driver threads in the API process, which only submit
-  its steps to the backend (``service.workers``) and wait: the preparation (the route problem,
-  the reference paths), every leg in parallel and the join all run there
-  (``service.plan_runner``), so nothing heavy holds the API process's GIL. The driver writes
+  its steps to the backend (``service.plan_driver``, ``service.workers``) and wait: the
+  preparation (the route problem, the reference paths), every leg in parallel and the join all
+  run there (``service.plan_runner``), so nothing heavy holds the API process's GIL. The driver writes
   progress (throttled, not fsynced) and the final result (fsynced) to the store, which is what
   ``GET /plans/{id}`` and the SSE stream read.
 - A flight is I/O (MAVLink over UDP, a SITL subprocess): it runs in a thread of its own, one
@@ -30,7 +30,7 @@ from mapping import MapError
 from planner import PlanError
 from service.diskspace import DiskFull
 from service.flight_runner import end_flight, run_flight
-from service.plan_runner import run_plan
+from service.plan_driver import run_plan
 from service.retention import purge_expired
 from service.schemas import PlanSpec
 from service.store import Status, Store

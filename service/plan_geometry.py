@@ -16,7 +16,6 @@ from pydantic import BaseModel, Field
 
 from flight.polyline import polyline_distance
 from mapping.grid import OnGrid
-from planner.reference import route_reference_paths
 from service.schemas import PlanSpec
 
 if TYPE_CHECKING:
@@ -57,6 +56,8 @@ def reference(row: dict[str, Any], maps: MapRegistry) -> ReferenceOut:
             m = maps.load(row["map_id"])
         except KeyError:
             raise HTTPException(404, f"map {row['map_id']!r} of plan {row['id']!r} is gone") from None
+        from planner.reference import route_reference_paths  # lazy: heavy (scipy), for old plans only
+
         stored = [r.as_dict() for r in route_reference_paths(m, np.asarray(spec.fixed_points, float),
                                                               spec.safety_distance, spec.uav_radius)]
     legs = [LegReferenceOut(index=k, length=r["length"], clearance_used=r["clearance_used"], note=r.get("note") or "",

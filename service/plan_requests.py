@@ -10,7 +10,9 @@ from fastapi import HTTPException
 
 from flight.profile import PX4_TRACKING_MARGIN_M
 from mapping.defaults import DEFAULT_SAFETY_DISTANCE_M, DEFAULT_UAV_RADIUS_M
-from planner import CostWeights, RouteProblem, get_algorithm
+from planner.algorithms import check_available
+from planner.route_checks import check_route
+from planner.weights import CostWeights
 from service.schemas import PlanRequest, PlanSpec
 from service.store import QueueFull, Store, new_id
 
@@ -47,7 +49,7 @@ def resolve_request(req: PlanRequest, settings: Settings, store: Store, maps: Ma
     safety = req.safety_distance if req.safety_distance is not None else scene.get("safety_distance", DEFAULT_SAFETY_DISTANCE_M)
     radius = req.uav_radius if req.uav_radius is not None else scene.get("uav_radius", DEFAULT_UAV_RADIUS_M)
 
-    get_algorithm(req.algorithm)  # PlanError (400) if this build lacks it
+    check_available(req.algorithm)  # PlanError (400) if this build lacks it
 
     wfields = set(CostWeights.__dataclass_fields__)
     unknown = sorted(set(req.weights or {}) - wfields)
@@ -61,7 +63,7 @@ def resolve_request(req: PlanRequest, settings: Settings, store: Store, maps: Ma
         raise HTTPException(404, f"map_id: map {req.map_id!r} not found") from None
     # the route's checks without its leg regions (the job builds those once): points inside the map,
     # connected, clear of obstacles where the map has a whole-map field
-    RouteProblem.check(m, fixed, req.waypoints, safety, radius)
+    check_route(m, fixed, req.waypoints, safety, radius)
     required = _required_clearance(req.required_clearance, float(radius))
     limit = min(req.time_limit_s or settings.plan_time_limit_s, settings.plan_time_limit_s)
     return PlanSpec(map_id=req.map_id, scene=req.map_id if row["kind"] == "scene" else None,

@@ -2,7 +2,8 @@
 
 Every step that computes runs on the backend (worker processes, or Ray tasks), none in the API
 process, whose event loop must keep answering (``/health``, ``GET /plans/{id}``) while plans
-start; the job's thread there only submits the steps and writes progress:
+start; the job's thread there (``service.plan_driver``, which never imports this module) only
+submits the steps and writes progress:
 
 1. ``prepare_plan`` (one task): builds the route problem once (the legs' regions), searches the
    grid reference paths once (the legs' seeds and the lower bound read the same ones) and makes
@@ -21,12 +22,8 @@ per worker; on Ray the map put in the object store once)."""
 from __future__ import annotations
 
 import io
-import math
 import pickle
-import threading
-import time
 from collections.abc import Callable
-from dataclasses import dataclass
 from typing import IO, Any
 
 import numpy as np
@@ -35,9 +32,10 @@ from mapping.interface import CorridorMap
 from mapping.jsonable import json_safe
 from planner import CostWeights, RouteProblem
 from planner.algorithms.base import AlgorithmResult
-from planner.route import RoutePlan, collect_legs, finish_route, prepare_route, solve_leg
+from planner.route import RoutePlan, finish_route, prepare_route, solve_leg
+from service.plan_driver import PreparedPlan, StashedLeg
 from service.schemas import PlanSpec
-from service.workers import JobCancelled, JobTimeout, LocalBackend, MapSource, RayBackend
+from service.workers import MapSource
 
 
 def build_problem(spec: PlanSpec, m: CorridorMap) -> RouteProblem:
@@ -49,25 +47,7 @@ def build_problem(spec: PlanSpec, m: CorridorMap) -> RouteProblem:
 
 
 # ---------------------------------------------------------------------------------------------
-# The prepared plan, as bytes between the steps
-
-
-@dataclass(frozen=True)
-class StashedLeg:
-    """One leg's task (``planner.route.LegTask``, its region included) pickled in the worker that
-    built it. ``iterations``: what the progress of the leg is a fraction of (``workers.run_leg``)."""
-
-    iterations: int
-    data: bytes
-
-
-@dataclass(frozen=True)
-class PreparedPlan:
-    """What ``prepare_plan`` hands on: the legs' tasks, and the problem with the ``RoutePlan``
-    whose legs and map are references (to ``legs`` and to the step's map), so nothing is sent twice."""
-
-    legs: list[StashedLeg]
-    plan: bytes
+# The prepared plan, as bytes between the steps (``service.plan_driver.PreparedPlan``)
 
 
 class _PlanPickler(pickle.Pickler):
@@ -126,43 +106,4 @@ def finish_plan(prepared: PreparedPlan, results: list[AlgorithmResult | None], l
     problem, prep = unpack(prepared, source.load())
     result = finish_route(problem, prep, results, stopped=False, legs_s=legs_s)
     doc: dict[str, Any] = json_safe(result.to_json())  # with its lower bound, clearance and reference paths
-    return doc
-
-
-# ---------------------------------------------------------------------------------------------
-# The job (its thread in the API process: submits the steps, writes progress)
-
-
-def run_plan(plan_id: str, spec: PlanSpec, source: MapSource, backend: LocalBackend | RayBackend, *,
-             progress: Callable[[float, float | None], None], should_stop: Callable[[], bool],
-             deadline: float) -> dict[str, Any]:
-    def stop_exc() -> Exception:
-        return JobTimeout("time limit exceeded") if time.time() > deadline else JobCancelled("cancelled")
-
-    prepared = backend.call(prepare_plan, spec, source, deadline=deadline, should_stop=should_stop)
-    n = len(prepared.legs)
-    fractions = [0.0] * n
-    bests = [float("nan")] * n
-    lock = threading.Lock()
-
-    def on_leg(index: int, frac: float, best: float) -> None:  # from the workers, per iteration
-        with lock:
-            fractions[index], bests[index] = frac, best
-            total = sum(fractions) / n
-            known = [b for b in bests if math.isfinite(b)]
-            cost = sum(known) if known else None  # legs not started yet count 0
-        progress(0.99 * total, cost)
-
-    backend.listen(plan_id, on_leg)
-    try:
-        t0 = time.perf_counter()
-        legs = backend.legs(plan_id, solve_stashed_leg, prepared.legs, deadline=deadline, should_stop=should_stop)
-        results, stopped = collect_legs(legs, n, lambda f, c: progress(0.99 * f, c), should_stop)
-        legs_s = time.perf_counter() - t0
-        if should_stop() or stopped:
-            raise stop_exc()
-    finally:
-        backend.listen(plan_id, None)
-    doc: dict[str, Any] = backend.call(finish_plan, prepared, results, legs_s, source, deadline=deadline,
-                                       should_stop=should_stop)
     return doc
