@@ -979,7 +979,8 @@ def leg_problems(corridor_map: CorridorMap, fp: np.ndarray, n_waypoints: int, sc
 def _ends_joined(lf: LegField, a: np.ndarray, b: np.ndarray, resolution: float, safety_distance: float) -> bool:
     """Whether a dense leg field's voxels of clearance >= the safety distance (or the lesser
     clearance of an end point) join ``a`` and ``b`` (face-connected, so a conservative answer);
-    True for a bricked field (a sparse map's regions are checked by ``check_mission_points``)."""
+    True for a bricked field (a sparse map's regions are checked by
+    ``planner.route_checks.check_mission_points``)."""
     if lf.dense is None:
         return True
     shape = np.asarray(lf.dense.shape)
