@@ -52,6 +52,10 @@ class _Splitter:
         return [bytes(m.get_msgbuf()) for m in msgs if m.get_type() != "BAD_DATA"]
 
 
+#: datagrams the relay takes from the vehicle per wake-up, before it looks at MAVSDK's side again
+DRAIN_MAX = 64
+
+
 class MavlinkProxy:
     """Start with ``start()``; ``mavsdk_url`` is where MAVSDK connects; ``close()`` ends it."""
 
@@ -149,6 +153,17 @@ class MavlinkProxy:
             self._log(self._up.packets(data))
         self._link.write(data)
 
+    def _read_vehicle(self) -> None:
+        """What the vehicle sent: over UDP every datagram already queued (up to ``DRAIN_MAX``),
+        not one per ``select``: a sped-up built-in vehicle sends thousands a second (20x: ~2,000),
+        and a wake-up per datagram cost the relay a fifth of a core; a byte stream's one read
+        takes what is there."""
+        for _ in range(1 if self._link.stream else DRAIN_MAX):
+            data = self._link.read()
+            if not data:
+                return
+            self._from_vehicle(data)
+
     def _run(self) -> None:
         while not self._stop.is_set():
             self._link.maintain()
@@ -167,9 +182,7 @@ class MavlinkProxy:
                         continue
                     self._to_vehicle(data)
                 else:
-                    data = self._link.read()
-                    if data:
-                        self._from_vehicle(data)
+                    self._read_vehicle()
 
     def close(self) -> None:
         self._stop.set()
