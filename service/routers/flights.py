@@ -189,7 +189,7 @@ class FlightChanges:
         return out
 
 
-TRACK_EVERY_S = 3.0  # the live track's refresh: a series read costs the server a tlog parse
+TRACK_EVERY_S = 3.0  # the live track's refresh: a series read parses the bytes the tlog gained since the last and rebuilds the track (flight_series)
 
 
 def _tlog_bytes(row: dict[str, Any]) -> int:
