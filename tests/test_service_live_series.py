@@ -14,7 +14,7 @@ PLAN = {"result": json.loads((SCENE2 / "path.json").read_text()), "map_id": "sce
 
 
 class _Store:
-    def get_plan(self, plan_id):
+    def get_plan(self, _plan_id):
         return PLAN
 
 
