@@ -17,9 +17,15 @@ kill) raises ``WorkerCrashed`` for the job whose task it held; the pool replaces
 and other jobs carry on. On Ray a task lost with its node or worker runs again on a live node
 (bounded), and ``capacity_problem`` reports a cluster smaller than configured (``/health``).
 
-Workers are spawned (not forked: the API process has threads and an event loop), run at a
-lower priority (``os.nice``) so the API stays responsive when every core is busy planning,
-and use one thread each for numba/BLAS so N workers use N cores.
+Workers are forked by a multiprocessing forkserver (not forked from the API process: it has
+threads and an event loop; a forkserver is a clean single-threaded process started for this
+purpose, so forking from it is safe). The forkserver imports the tasks' modules once
+(``service.worker_preload``), so a worker, and the replacement of one, starts in a fraction of
+a CPU-second where a spawned one re-imported Python, the project and the planner (~2.6 CPU-s
+each). Workers run at a lower priority (``os.nice``) so the API stays responsive when every
+core is busy planning, and use one thread each for numba/BLAS so N workers use N cores. The
+Manager is still spawned: it starts with the backend, before the server serves, and would
+otherwise wait for the forkserver's imports.
 """
 from __future__ import annotations
 
@@ -71,17 +77,19 @@ class WorkerCrashed(Exception):
 _MAPS: OrderedDict[str, CorridorMap] = OrderedDict()
 
 
-#: the modules of a plan's tasks (the planner, numba, scipy: 1.4 CPU-s beside the worker's own
-#: 1.2 s start), imported by every local worker as it starts (``init_worker``), at the workers'
-#: lower priority while the server is idle: a server's first plan used to wait for them in each
-#: worker. The other tasks' modules (maps from uploads 0.3 s, replays 0.6 s) are left to the
-#: first such task: a replacement worker (after a plan stopped by force) would pay for them too.
+#: the modules of a plan's tasks (the planner, numba, scipy: 1.4 CPU-s beside a process's own
+#: 1.2 s start), imported by the local workers' forkserver as it starts, once the server is idle
+#: (``service.worker_preload``), so the workers it forks have them: a server's first plan used
+#: to wait for them in each worker. The other tasks' modules (maps from uploads 0.3 s, replays
+#: 0.6 s) are left to the first such task in each worker.
 WARM_MODULES = ("service.plan_runner",)
 
 
-def init_worker(nice: int, warm: tuple[str, ...] = ()) -> None:
-    """Runs once in every local worker process: lower priority, then the modules in ``warm``."""
-    die_with_parent()
+def init_worker(nice: int, warm: tuple[str, ...] = (), server: int | None = None) -> None:
+    """Runs once in every local worker process: lower priority, then the modules in ``warm``
+    (already imported by the forkserver, unless that failed there). ``server``: the server's
+    pid, watched by a worker whose parent is the forkserver (``die_with_parent``)."""
+    die_with_parent(server)
     for k in THREAD_ENV:
         os.environ.setdefault(k, "1")
     if nice:
@@ -208,21 +216,24 @@ def _crash_message(exc: BaseException) -> str:
 
 
 class LocalBackend:
-    """A pebble ``ProcessPool`` of ``workers`` spawned processes (pebble rather than
+    """A pebble ``ProcessPool`` of ``workers`` processes forked by the forkserver (pebble rather than
     ``concurrent.futures.ProcessPoolExecutor``: it can stop one running task and survives a
     worker dying, where the executor breaks as a whole)."""
 
     name = "local"
 
     def __init__(self, workers: int, nice: int = 10) -> None:
-        for k in THREAD_ENV:  # inherited by the spawned workers
+        for k in THREAD_ENV:  # inherited by the forkserver (started later) before it imports numba
             os.environ.setdefault(k, "1")
-        ctx = multiprocessing.get_context("spawn")
+        ctx = multiprocessing.get_context("forkserver")
+        # one forkserver per server process (multiprocessing's), started with the first worker
+        # and kept by the pools that replace this one; the setting applies when it starts
+        ctx.set_forkserver_preload(["service.worker_preload"])
         self.workers = int(workers)
         self.pool = pebble.ProcessPool(max_workers=self.workers, context=ctx, initializer=init_worker,
-                                       initargs=(nice, WARM_MODULES))
+                                       initargs=(nice, WARM_MODULES, os.getpid()))
 
-        self._manager = SyncManager(ctx=ctx)
+        self._manager = SyncManager(ctx=multiprocessing.get_context("spawn"))
         self._manager.start(die_with_parent)
         self.channel = self._manager.Queue()
         self.flags = self._manager.dict()
@@ -232,14 +243,26 @@ class LocalBackend:
         self._lock = threading.Lock()
         self._reader = threading.Thread(target=self._read_progress, name="progress-reader", daemon=True)
         self._closing = False
+        self._pool_started = threading.Event()  # start_workers: the pool's first workers are up
         self._reader.start()
 
     def start_workers(self) -> None:
-        """Start the worker processes now (pebble starts them at the first task), so they import
-        their tasks' modules (``WARM_MODULES``) before the first plan. Called once the server is
-        ready to serve: the workers' own start-up runs at normal priority until ``init_worker``
-        lowers it, and would otherwise compete with the server's."""
-        self.pool.schedule(_started)
+        """Start the worker processes now (pebble starts them at the first task), and with the
+        first of them the forkserver, which imports the tasks' modules (``WARM_MODULES``) before
+        the first plan. Called once the server is ready to serve: the forkserver runs at the
+        server's priority (only the workers it forks lower theirs, in ``init_worker``), and its
+        start-up would otherwise compete with the server's. From a thread of its own: pebble
+        starts its workers in the thread that first schedules a task (or asks ``active``), and
+        a forkserver's first worker waits for the forkserver's imports, seconds in which that
+        thread, and every other one asking the pool, waits (``healthy`` leaves the pool alone
+        until then)."""
+        threading.Thread(target=self._start_pool, name="worker-pool-start", daemon=True).start()
+
+    def _start_pool(self) -> None:
+        try:
+            self.pool.schedule(_started)
+        finally:
+            self._pool_started.set()
 
     # progress ------------------------------------------------------------------------------
     def listen(self, plan_id: str, fn: Callable[[int, float, float], None] | None) -> None:
@@ -335,7 +358,7 @@ class LocalBackend:
         and stop flags are gone."""
         if self._closing:
             return False, "shut down"
-        if not self.pool.active:
+        if self._pool_started.is_set() and not self.pool.active:
             return False, "the worker pool broke (a worker process died between tasks)"
         proc = getattr(self._manager, "_process", None)
         if proc is not None and not proc.is_alive():

@@ -6,7 +6,11 @@ while it cannot. The job reports the pids of the workers that ran its legs, so a
 exactly the right process (no "busiest process" guess)."""
 from __future__ import annotations
 
+import os
+import subprocess
+import sys
 import time
+from pathlib import Path
 
 import psutil
 import pytest
@@ -33,12 +37,25 @@ def _children(s: ServerProcess) -> list[psutil.Process]:
     return psutil.Process(s.proc.pid).children(recursive=True)
 
 
+def _forked(p: psutil.Process) -> bool:
+    """Whether ``p`` is the workers' forkserver or a worker it forked (they share its command line)."""
+    try:
+        return "multiprocessing.forkserver" in " ".join(p.cmdline())
+    except psutil.Error:
+        return False
+
+
+def _workers(s: ServerProcess) -> list[psutil.Process]:
+    """The pool's workers: the processes the forkserver (the server's child) forked."""
+    return [w for p in psutil.Process(s.proc.pid).children() if _forked(p) for w in p.children()]
+
+
 def _manager(s: ServerProcess) -> psutil.Process:
-    """The multiprocessing Manager (progress queue, stop flags): the one child listening on a
-    ``listener-*`` unix socket."""
+    """The multiprocessing Manager (progress queue, stop flags): the one spawned child listening
+    on a ``listener-*`` unix socket (the forkserver listens on one too)."""
     for p in _children(s):
         try:
-            if any("listener-" in (c.laddr or "") for c in p.net_connections(kind="unix")):
+            if not _forked(p) and any("listener-" in (c.laddr or "") for c in p.net_connections(kind="unix")):
                 return p
         except psutil.Error:
             continue
@@ -75,7 +92,7 @@ def test_the_workers_import_the_planner_before_the_first_plan(server):
     numba) while it is idle (``service.workers.WARM_MODULES``), so the first plan does not wait
     for those imports. Runs first in this file: no task has reached the pool yet."""
     t0 = time.time()
-    while sum(_maps_numba(p) for p in _children(server)) < server.workers:
+    while sum(_maps_numba(p) for p in _workers(server)) < server.workers:
         assert time.time() - t0 < 120, [(p.pid, p.cmdline()[-2:]) for p in _children(server)]
         time.sleep(0.2)
     assert not _maps_numba(_manager(server))  # the Manager imports nothing of the planner
@@ -127,3 +144,34 @@ def test_a_dead_manager_is_replaced_and_the_running_plan_re_run(server):
         assert d["attempts"] == 2  # re-run on the new pool
         _plans_run(s, c)
         _health_ok(s, c)
+
+
+#: a "server" of one LocalBackend whose worker is busy with a task that reports nothing
+_BUSY_BACKEND = """
+import os, time
+from service.workers import LocalBackend
+b = LocalBackend(1)
+print(b.call(os.getpid), flush=True)
+b.submit(time.sleep, 120)
+time.sleep(120)
+"""
+
+
+def test_a_busy_worker_ends_when_the_server_alone_is_killed(tmp_path):
+    """Only the server SIGKILLed (an OOM kill; not its process group, as ServerProcess.kill
+    does): its worker, busy in a task that never asks the Manager, exits within seconds. A
+    worker's parent is the forkserver, which waits for its workers before it exits: the worker
+    watches the server itself (``die_with_parent(server)``)."""
+    proc = subprocess.Popen([sys.executable, "-c", _BUSY_BACKEND], stdout=subprocess.PIPE, cwd=tmp_path,
+                            env={**os.environ, "PYTHONPATH": str(Path(__file__).resolve().parent.parent)})
+    try:
+        worker = psutil.Process(int(proc.stdout.readline()))
+        time.sleep(1.0)  # the worker has the sleep
+        proc.kill()
+        proc.wait(10)
+        t0 = time.time()
+        while worker.is_running() and worker.status() != psutil.STATUS_ZOMBIE:
+            assert time.time() - t0 < 10, "the worker outlived the server"
+            time.sleep(0.2)
+    finally:
+        proc.kill()
