@@ -21,8 +21,8 @@ Workers are forked by a multiprocessing forkserver (not forked from the API proc
 threads and an event loop; a forkserver is a clean single-threaded process started for this
 purpose, so forking from it is safe). The forkserver imports the tasks' modules once
 (``service.worker_preload``), so a worker, and the replacement of one, starts in a fraction of
-a CPU-second where a spawned one re-imported Python, the project and the planner (~2.6 CPU-s
-each). Workers run at a lower priority (``os.nice``) so the API stays responsive when every
+a CPU-second where a spawned one re-imported Python, the project and the planner (the
+replacement of a force-stopped worker: 0.08-0.17 CPU-s, 0.35-0.43 s; spawned 3.0-4.4 CPU-s, 6-7 s). Workers run at a lower priority (``os.nice``) so the API stays responsive when every
 core is busy planning, and use one thread each for numba/BLAS so N workers use N cores. The
 Manager is still spawned: it starts with the backend, before the server serves, and would
 otherwise wait for the forkserver's imports.
