@@ -1,5 +1,5 @@
 """Where the heavy work runs: worker processes on this machine (``LocalBackend``) or tasks on a
-Ray cluster (``RayBackend``). Both offer the same calls, used by ``service.plan_runner``:
+Ray cluster (``RayBackend``). Both offer the same calls, used by ``service.plan_driver``:
 
 - ``legs(plan_id, tasks, ...)``: the legs of a plan in parallel (``plan_route(leg_map=...)``),
   results yielded in order as they arrive;
@@ -173,7 +173,7 @@ def run_leg(fn: LegFn, task: Any, plan_id: str, index: int, channel: _q.Queue[An
     """One leg in a worker: ``fn(task, callback)``, reporting progress (a fraction of
     ``task.iterations``) and stopping when the plan's flag is set. The leg arrives whole: its
     pickle carries the leg region's clearance grid (a few MB) and ``LegProblem.__setstate__``
-    rebuilds the views on it (``service.plan_runner.StashedLeg``: pickled by the worker that
+    rebuilds the views on it (``service.plan_driver.StashedLeg``: pickled by the worker that
     built it, unpickled here)."""
     iterations = max(int(task.iterations), 1)
     last = [0.0]
@@ -484,7 +484,7 @@ class RayBackend:
 
     # progress ------------------------------------------------------------------------------
     def listen(self, plan_id: str, fn: Callable[[int, float, float], None] | None) -> None:
-        """Progress on Ray comes per finished leg (``plan_runner``); forgetting the plan's workers
+        """Progress on Ray comes per finished leg (``plan_driver``); forgetting the plan's workers
         when it ends is all there is to do here."""
         if fn is None:
             with self._lock:
