@@ -1,6 +1,6 @@
 #!/usr/bin/env bash
 # The whole test suite, as the README's second command and CI run it: every test but the real-PX4
-# ones on both cores (pyproject's addopts: -n 2 --dist loadgroup), then the px4 group in one
+# ones on three workers (pyproject's addopts: -n 3 --dist loadgroup), then the px4 group in one
 # process of its own. PX4 SIH runs in real time; inside the parallel run (alone on the machine by
 # tests/conftest.py's room) a Ctrl-C flight still lost its simulated baro and magnetometer once,
 # and once (session 11) in the group run by itself, PX4 SIH's hp_default work queue stopped at arming

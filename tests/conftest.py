@@ -1,6 +1,6 @@
 """Shared test set-up: a per-run cache for the generated scene maps, so tests never depend on a
 user's ~/.cache and the three scenes are built once per run; and the order the test files are
-handed to the two pytest-xdist workers (pyproject's addopts), longest first."""
+handed to the pytest-xdist workers (pyproject's addopts: three), longest first."""
 import fcntl
 import os
 import sys
@@ -29,7 +29,7 @@ if os.environ.pop("PYTHONDONTWRITEBYTECODE", None) is not None or sys.dont_write
 
 # Test files that take minutes (measured with --durations, see CONTRIBUTING.md), longest first.
 # xdist's loadfile hands files to the workers in collection order; a long file collected last
-# (test_ui_* sort last) would run alone at the end while the other worker idles.
+# (test_ui_* sort last) would run alone at the end while the other workers idle.
 LONG_FILES = (
     "test_px4_sitl.py",
     "test_px4_gps_denied.py",
@@ -67,7 +67,7 @@ def pytest_collection_modifyitems(items):
 
 class _Px4Room:
     """Under xdist, a real-PX4 test runs alone on the machine: PX4 SIH runs in real time, its
-    module threads SCHED_FIFO, and beside a test file on the other worker (a browser, a server
+    module threads SCHED_FIFO, and beside a test file on another worker (a browser, a server
     planning) it fell below real time and failed its start. Every other test holds the room
     shared, a PX4 test holds it exclusive; a turnstile taken first lets a waiting PX4 test in as
     soon as the test in progress ends (no new shared holder slips past it). The room is held
@@ -109,7 +109,7 @@ _ROOM = _Px4Room()
 @pytest.hookimpl(hookwrapper=True, tryfirst=True)
 def pytest_runtest_protocol(item, nextitem):
     """Outermost (tryfirst): the wait for the room is not part of any test's timeout (pytest-timeout
-    times the protocol inside this wrapper), as a test on the other worker may wait for the whole
+    times the protocol inside this wrapper), as a test on another worker may wait for the whole
     px4 group."""
     _ROOM.enter(item)
     yield  # pluggy hands the test's outcome (or its exception) to the caller, not to this generator
