@@ -1,6 +1,6 @@
 """Shared test set-up: a per-run cache for the generated scene maps, so tests never depend on a
 user's ~/.cache and the three scenes are built once per run; and the order the test files are
-handed to the pytest-xdist workers (pyproject's addopts: three), longest first."""
+handed to the pytest-xdist workers (pyproject's addopts: two; scripts/test.sh: three), longest first."""
 import fcntl
 import os
 import sys
