@@ -36,6 +36,8 @@ MAGIC_V1, MAGIC_V2 = 0xFE, 0xFD
 HEADER_V1, HEADER_V2 = 6, 10
 SIGNATURE_LEN = 13  # MAVLink 2 signed frames (incompat flag 0x01)
 _SIGNED = 0x01
+#: the header length before the payload, by magic byte
+_HEADER_LEN = {MAGIC_V2: HEADER_V2, MAGIC_V1: HEADER_V1}
 
 # CRC-16/MCRF4XX is the bit-reflected CRC-CCITT: reflect each byte in, run the non-reflected
 # CRC (binascii.crc_hqx, in C), reflect the 16-bit result out; 0xFFFF is its own reflection
@@ -108,27 +110,19 @@ class FrameWalk:
 
 def _frame_at(data: bytes, i: int, n: int) -> Frame | None:
     """The frame whose magic byte is at ``i``, or None when there is none or it is damaged."""
-    magic = data[i]
-    if magic == MAGIC_V2:
-        if i + HEADER_V2 + 2 > n:
-            return None
-        length, incompat = data[i + 1], data[i + 2]
-        system, component = data[i + 5], data[i + 6]
-        msgid = data[i + 7] | data[i + 8] << 8 | data[i + 9] << 16
-        p0 = i + HEADER_V2
-        sig = SIGNATURE_LEN if incompat & _SIGNED else 0
-    elif magic == MAGIC_V1:
-        if i + HEADER_V1 + 2 > n:
-            return None
-        length, system, component, msgid = data[i + 1], data[i + 3], data[i + 4], data[i + 5]
-        p0 = i + HEADER_V1
-        sig = 0
-    else:
+    header = _HEADER_LEN.get(data[i])
+    if header is None or i + header + 2 > n:
         return None
-    p1 = p0 + length
-    end = p1 + 2 + sig
+    end = _frame_end(data, i)
     if end > n:
         return None
+    if header == HEADER_V2:
+        system, component = data[i + 5], data[i + 6]
+        msgid = data[i + 7] | data[i + 8] << 8 | data[i + 9] << 16
+    else:
+        system, component, msgid = data[i + 3], data[i + 4], data[i + 5]
+    p0 = i + header
+    p1 = p0 + data[i + 1]
     msgtype = mavlink.mavlink_map.get(msgid)
     if msgtype is not None:
         crc = x25_crc(data[i + 1:p1] + bytes((msgtype.crc_extra,)))
@@ -140,14 +134,19 @@ def _frame_at(data: bytes, i: int, n: int) -> Frame | None:
 def _runs_past(data: bytes, i: int, n: int) -> bool:
     """Whether a frame starting at ``i`` would run past the end of the data (its header or its
     length say so): with more bytes it could be a good frame."""
-    magic = data[i]
-    if magic == MAGIC_V2:
-        if i + HEADER_V2 + 2 > n:
-            return True
-        return i + HEADER_V2 + data[i + 1] + 2 + (SIGNATURE_LEN if data[i + 2] & _SIGNED else 0) > n
-    if magic == MAGIC_V1:
-        return i + HEADER_V1 + 2 > n or i + HEADER_V1 + data[i + 1] + 2 > n
-    return False
+    header = _HEADER_LEN.get(data[i])
+    if header is None:
+        return False
+    return i + header + 2 > n or _frame_end(data, i) > n
+
+
+def _frame_end(data: bytes, i: int) -> int:
+    """Where the frame whose magic byte is at ``i`` ends as its header says (exclusive, after the
+    checksum and a MAVLink 2 signature): its payload length is byte 1, a signed frame's flag in
+    byte 2's incompatibility flags. The header up to the checksum must be in ``data``."""
+    if data[i] == MAGIC_V2:
+        return i + HEADER_V2 + data[i + 1] + 2 + (SIGNATURE_LEN if data[i + 2] & _SIGNED else 0)
+    return i + HEADER_V1 + data[i + 1] + 2
 
 
 class Decoder:
