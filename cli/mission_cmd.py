@@ -46,7 +46,7 @@ def parse_home(text: str):
     try:
         vals = [float(s) for s in parts]
     except ValueError:
-        raise FlightFileError(f"--home {text!r}: expected LAT,LON,ALT in degrees and metres, e.g. 47.3977,8.5456,488") from None
+        raise FlightFileError(f"--home {text!r}: expected LAT,LON,ALT in degrees and metres, e.g. 47.3977,8.5456,489.4") from None
     if len(vals) not in (2, 3) or not all(math.isfinite(v) for v in vals):
         raise FlightFileError(f"--home {text!r}: expected two or three finite numbers LAT,LON[,ALT]")
     if not (-90 <= vals[0] <= 90 and -180 <= vals[1] <= 180):
@@ -63,7 +63,8 @@ def load_map(ref: str | None, doc: dict, base_dir: Path | None = None):
 
 def mission_for_path(doc: dict, home_arg: str | None, map_ref: str | None, profile, base_dir: Path | None = None):
     """(mission, where the home came from)."""
-    from flight.mission import DEFAULT_HOME, build_mission, map_home
+    from flight.geo import PX4_SITL_HOME
+    from flight.mission import build_mission, map_home
 
     m = load_map(map_ref, doc, base_dir)
     geo = None
@@ -73,7 +74,7 @@ def mission_for_path(doc: dict, home_arg: str | None, map_ref: str | None, profi
         home, geo = map_home(m, doc)
         source = "the map's georeference"
         if home is None:
-            home, source = DEFAULT_HOME, "PX4 SITL's default home (the map has no georeference)"
+            home, source = PX4_SITL_HOME, "PX4 SITL's default home (the map has no georeference)"
     return build_mission(doc, profile, home, corridor_map=m, georeference=geo), source
 
 

@@ -52,6 +52,13 @@ class GeoPoint:
             raise MissionError(f"not a geodetic position (need lat, lon, alt): {d!r}") from exc
 
 
+#: PX4 SITL SIH's spawn point (its SIH_LOC_LAT0, SIH_LOC_LON0 and SIH_LOC_H0 defaults, Zurich, 489.4 m
+#: AMSL): where the built-in vehicle spawns too, and the home a mission is anchored to when neither
+#: its map has a georeference nor the caller gives one. One value: a mission exported for SITL
+#: said 488.0 m (Gazebo's iris world) while the vehicles it was for stood at 489.4 m.
+PX4_SITL_HOME = GeoPoint(47.397742, 8.545594, 489.4)
+
+
 class MapProjection:
     """PX4's ``MapProjection`` around a reference point, vectorised over numpy arrays."""
 

@@ -127,11 +127,6 @@ def floor_below(m: CorridorMap, point: npt.ArrayLike) -> float:
 
 
 
-#: Home used to anchor a mission when neither the map has a georeference nor the caller gives
-#: one: PX4 SITL's default home (Zurich), which the built-in vehicle uses too.
-DEFAULT_HOME = GeoPoint(47.397742, 8.545594, 488.0)
-
-
 def map_home(m: CorridorMap | None, plan_doc: dict[str, Any]) -> tuple[GeoPoint, GeoPoint] | tuple[None, None]:
     """(home, georeference) from a map's georeference: home is the floor under the plan's start
     point, projected from the map origin's lat/lon/alt; the georeference makes the mission

@@ -11,8 +11,8 @@ from fastapi.responses import JSONResponse, PlainTextResponse
 from pydantic import BaseModel, ConfigDict, Field, create_model
 
 from flight.files import export_plan, export_wpl
-from flight.geo import GeoPoint
-from flight.mission import DEFAULT_HOME, Mission, build_mission, map_home
+from flight.geo import PX4_SITL_HOME, GeoPoint
+from flight.mission import Mission, build_mission, map_home
 from flight.mission_items import items_to_json
 from flight.profile import Profile
 
@@ -76,7 +76,7 @@ def build_for_plan(plan_row: dict[str, Any], q: BaseModel, maps: MapRegistry | N
         home = GeoPoint(home_q["home_lat"], home_q["home_lon"], home_q["home_alt"] or 0.0)
     else:
         georef_home, geo = map_home(m, doc)  # the map's georeference, when it has one
-        home = georef_home or DEFAULT_HOME
+        home = georef_home or PX4_SITL_HOME
     return build_mission(doc, profile, home, corridor_map=m, georeference=geo), profile
 
 

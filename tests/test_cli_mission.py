@@ -6,16 +6,20 @@ from __future__ import annotations
 
 import json
 import math
+from pathlib import Path
 
 import numpy as np
 import pytest
 
 from cli.main import main
 from flight.files import import_plan_with_mavsdk
-from flight.geo import GeoPoint, enu_to_geodetic
+from flight.geo import GeoPoint, enu_to_geodetic, geodetic_to_enu
 from flight.mission import build_mission, floor_below
 from flight.profile import Profile
+from flight.tlog import read_tlog
 from tests.test_flight_files_plan import same_as_mavsdk
+
+ROOT = Path(__file__).resolve().parent.parent
 
 
 @pytest.fixture(scope="module")
@@ -60,10 +64,21 @@ def test_wpl_export_loads_in_pymavlink(scene_path, tmp_path):
 
 
 def test_default_home_is_px4_sitls_without_a_georeference(scene_path, tmp_path, capsys):
+    """The home a mission gets without a georeference is where PX4 SITL SIH stands before arming,
+    as its own recordings say (HOME_POSITION: EKF2's estimate, within a few centimetres of SIH's
+    spawn point, where the built-in vehicle spawns too). 488.0 m, Gazebo's, was 1.4 m below it."""
     path, _, _ = scene_path
     assert main(["mission", "export", str(path), "-o", str(tmp_path / "d.plan"), "--json"]) == 0
     s = json.loads(capsys.readouterr().out)
-    assert s["home"]["lat"] == pytest.approx(47.397742) and "default home" in s["home_source"]
+    assert "default home" in s["home_source"]
+    home = GeoPoint.from_dict(s["home"])
+    recordings = sorted((ROOT / "missions" / "flights" / "px4-sih").glob("*/flight.tlog"))
+    assert len(recordings) >= 3
+    for rec in recordings:
+        px4_home = read_tlog(rec).home_before_arming
+        assert px4_home is not None, rec
+        east, north, up = geodetic_to_enu(px4_home, home.lat, home.lon, home.alt)
+        assert math.hypot(east, north) < 0.5 and abs(up) < 0.2, (rec.parent.name, px4_home, home)
 
 
 def test_the_maps_georeference_is_the_home(tmp_path, capsys):

@@ -34,12 +34,12 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from flight.geo import GeoPoint
+    from flight.geo import PX4_SITL_HOME, GeoPoint
     from flight.sim.arming_checks import BOOT_CHECKS_S, MISSION_MODE_CHECKS_S, ArmingChecks
     from flight.sim.faults import Faults
-    from flight.sim.server import DEFAULT_HOME, VehicleServer
+    from flight.sim.server import VehicleServer
 
-    home = DEFAULT_HOME
+    home = PX4_SITL_HOME
     if args.home:
         try:
             lat, lon, alt = (float(v) for v in args.home.split(","))

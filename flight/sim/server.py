@@ -36,7 +36,7 @@ from typing import Any
 from pymavlink.dialects.v20 import common as mavlink
 
 from flight.errors import FlightError
-from flight.geo import GeoPoint
+from flight.geo import PX4_SITL_HOME, GeoPoint
 from flight.links import Link, UdpLink, link_filenos, open_link, parse_link_url
 from flight.sim.arming_checks import ArmingChecks
 from flight.sim.commands import on_command_int, on_command_long
@@ -48,7 +48,6 @@ from flight.sim.params import ParamStore
 from flight.sim.telemetry import MESSAGE_BUILDERS, StreamScheduler
 
 M = mavlink
-DEFAULT_HOME = GeoPoint(47.397742, 8.545594, 489.4)   # PX4 SITL's default spawn point (Zurich)
 
 Handler = Callable[[Any], None]
 
@@ -65,7 +64,7 @@ class _Sock:
 
 class VehicleServer:
     def __init__(self, bind: tuple[str, int] = ("127.0.0.1", 0), target: tuple[str, int] = ("127.0.0.1", 14540),
-                 home: GeoPoint = DEFAULT_HOME, speedup: float = 1.0, noise: float = 0.0, seed: int = 0,
+                 home: GeoPoint = PX4_SITL_HOME, speedup: float = 1.0, noise: float = 0.0, seed: int = 0,
                  dt: float = 0.02, params: dict[str, float] | None = None, faults: Faults | None = None, log: object = None,
                  link: str | None = None, arming_checks: ArmingChecks | None = None):
         self.checks = arming_checks or ArmingChecks()
