@@ -56,6 +56,13 @@ RUN PIP_NO_INDEX=1 /opt/corridor/bin/pip install --no-cache-dir --no-deps --no-b
 ENV PATH=/opt/corridor/bin:$PATH
 WORKDIR /
 RUN useradd --create-home --uid 1000 corridor
+# The planner's numba kernels compiled once, here, into a cache the service user owns
+# (planner/precompile.py): numba keeps a cache only in a folder it can write, and the installed
+# sources' __pycache__ are root's, so without this every container compiled them again in its
+# first plan, in each worker (~26 CPU-s each). A host whose CPU differs from the build's misses
+# the cache and compiles into the same folder once.
+ENV NUMBA_CACHE_DIR=/opt/corridor/numba-cache
+RUN python -m planner.precompile && chown -R corridor:corridor /opt/corridor/numba-cache
 # the store lives in /data, owned by the service user (a new named volume takes this ownership)
 RUN mkdir -p /data/cache && chown -R corridor:corridor /data
 WORKDIR /data

@@ -141,3 +141,19 @@ def test_dockerfile_copies_what_the_build_needs_and_owns_data():
     hc = re.search(r"^HEALTHCHECK .*", re.sub(r"\\\n", " ", text), re.M).group(0)
     assert "/health" in hc
     assert "CORRIDOR_DATA_DIR=/data" in text
+
+
+def test_the_image_compiles_the_kernels_as_setup_does_into_a_cache_its_user_owns():
+    """setup.sh compiles the planner's kernels once (``planner.precompile``); the image does too,
+    into NUMBA_CACHE_DIR owned by the user the service runs as: numba uses a cache only in a folder
+    it can write, and the installed sources' __pycache__ are root's. The docker group checks that
+    a container's first plan writes no kernel (tests/test_docker_image.py)."""
+    assert ".venv/bin/python -m planner.precompile" in SETUP.read_text()
+    text = DOCKERFILE.read_text()
+    cache = re.search(r"^ENV NUMBA_CACHE_DIR=(\S+)$", text, re.M)
+    assert cache, "the image sets no NUMBA_CACHE_DIR"
+    run = next((r for r in _dockerfile_runs() if "-m planner.precompile" in r), None)
+    assert run is not None, "the image does not run planner.precompile"
+    user = re.search(r"^USER (\S+)", text, re.M).group(1)
+    assert f"chown -R {user}:{user} {cache.group(1)}" in run, run
+    assert text.index(cache.group(0)) < text.index(run.split("&&")[0].strip()) < text.index(f"USER {user}")

@@ -150,6 +150,14 @@ def test_service_image_builds_offline_serves_plans_and_keeps_them_across_contain
             assert before["status"] == "done", before
             print(f"docker: plan {plan_id} on scene1 done in {time.monotonic() - t0:.1f} s, "
                   f"cost {before['result']['cost']:.3f}, {len(before['result']['waypoints'])} waypoints")
+        # the plan ran the kernels the image's build compiled: numba wrote no cache file anywhere
+        # in the container since it started (/etc/hostname: written when the container is made)
+        cached = _docker("exec", svc.name, "sh", "-c", "find /opt/corridor/numba-cache -name '*.nbi' | wc -l")
+        compiled = _docker("exec", svc.name, "sh", "-c",
+                           "find / -xdev \\( -name '*.nbi' -o -name '*.nbc' \\) -newer /etc/hostname 2>/dev/null; true")
+        print(f"docker: {cached} kernel index files from the build; written by the container's plan: {compiled or 'none'}")
+        assert int(cached) > 0, cached
+        assert compiled == "", f"the container compiled kernels the image should have had:\n{compiled}"
         svc.remove()  # the container is gone; only the volume remains
 
         svc = Service(volume, port)
