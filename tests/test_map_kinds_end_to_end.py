@@ -15,21 +15,15 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from _corridors import L_BEND_BOUNDS as BOUNDS
+from _corridors import L_BEND_SOLID as SOLID
 
 from mapping import Map, SparseMap
 from mapping.interface import CorridorMap
 
 ROOT = Path(__file__).resolve().parent.parent
 
-# An L-bend corridor of 0.3 m walls: east along y in [1, 4], then north along x in [26, 29];
-# floor at 0.5 m, ceiling at 3.5 m. Not the shape of any shipped scene.
-BOUNDS = np.array([[0.0, 0.0, 0.0], [30.0, 20.0, 4.0]])
-SOLID = [
-    {"min": [0, 0, 0.2], "max": [30, 20, 0.5]}, {"min": [0, 0, 3.5], "max": [30, 20, 3.8]},
-    {"min": [0, 0.7, 0], "max": [30, 1, 4]}, {"min": [0, 4, 0], "max": [25.7, 4.3, 4]},
-    {"min": [25.7, 4, 0], "max": [26, 20, 4]}, {"min": [29, 0, 0], "max": [29.3, 20, 4]},
-    {"min": [0.7, 0, 0], "max": [1, 4.3, 4]}, {"min": [25.7, 19, 0], "max": [29.3, 19.3, 4]},
-]
+# start, inspection point and end in the L-bend (tests/_corridors.py): planned dense, sparse, from a cloud
 START, POINT, END = [3.0, 2.5, 1.6], [20.0, 2.5, 2.0], [27.5, 15.0, 1.6]
 
 

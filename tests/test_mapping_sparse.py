@@ -1,6 +1,8 @@
 """Sparse maps (corridor scale): the same reachable space, distances and plans as a dense map."""
 import numpy as np
 import pytest
+from _corridors import L_BEND_BOUNDS as BOUNDS
+from _corridors import L_BEND_SOLID as SOLID
 
 import mapping.sparse_map as sm
 from mapping import Map, MapError, SparseMap
@@ -9,16 +11,7 @@ from planner import PlanError, RouteProblem, plan_route
 from planner.problem import LegProblem, Scoring, region_field
 from planner.weights import CostWeights
 
-# An L-bend of 0.3 m walls, as a scan sees it: a corridor east along y in [1, 4], then north
-# along x in [26, 29], floor at 0.5, ceiling at 3.5. The space behind its walls (x < 25.7,
-# y > 4.3) is free in the grid but not reachable from the corridor.
-BOUNDS = np.array([[0.0, 0.0, 0.0], [30.0, 20.0, 4.0]])
-SOLID = [
-    {"min": [0, 0, 0.2], "max": [30, 20, 0.5]}, {"min": [0, 0, 3.5], "max": [30, 20, 3.8]},
-    {"min": [0, 0.7, 0], "max": [30, 1, 4]}, {"min": [0, 4, 0], "max": [25.7, 4.3, 4]},
-    {"min": [25.7, 4, 0], "max": [26, 20, 4]}, {"min": [29, 0, 0], "max": [29.3, 20, 4]},
-    {"min": [0.7, 0, 0], "max": [1, 4.3, 4]}, {"min": [25.7, 19, 0], "max": [29.3, 19.3, 4]},
-]
+# points in the L-bend corridor (tests/_corridors.py), whose map here is built as a scan sees it
 FIXED = np.array([[3.0, 2.5, 2.0], [20.0, 2.5, 2.0], [27.5, 15.0, 2.0]])
 BEHIND_THE_WALL = np.array([[6.0, 13.0, 2.0]])
 

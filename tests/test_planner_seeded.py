@@ -5,21 +5,13 @@ import json
 
 import numpy as np
 import pytest
+from _corridors import BLOCK_AND_PILLAR_FIXED as FIXED
+from _corridors import block_and_pillar_map as corridor_map
 
 from cli.main import main
-from mapping import Map
 from planner import ALGORITHMS, RouteProblem, get_algorithm, plan_route
 from planner.reference import ReferenceCache
 from planner.seeding import leg_seeds, resample_polyline
-
-
-def corridor_map():
-    """12 x 4 x 3 m with a block in y < 2.5 over 5 <= x <= 7 and a pillar at x = 9."""
-    return Map.from_boxes([{"min": [5, 0, 0], "max": [7, 2.5, 3]}, {"min": [9, 1.5, 0], "max": [9.4, 2.5, 3]}],
-                          [[0, 0, 0], [12, 4, 3]], 0.1, name="corridor")
-
-
-FIXED = [[1, 1, 1.5], [4, 3.2, 1.5], [8, 3.2, 1.2], [11, 1, 1.5]]
 
 
 @pytest.fixture(scope="module")
