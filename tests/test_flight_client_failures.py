@@ -74,13 +74,17 @@ def test_unsupported_command_is_rejected_by_the_vehicle_itself():
 
 @pytest.mark.slow
 def test_arming_denied():
+    """A vehicle whose pre-arm check never passes says so as PX4 does, in every report at once
+    (HEARTBEAT MAV_STATE_UNINIT, SYS_STATUS without the pre-arm bit, the check's words when asked):
+    the client never sends an arm and ends the start with the vehicle's own reason. The arming
+    budget is short (as in test_flight_start_sequence's never-armable vehicle): the default 30 s
+    is a wait for checks that pass later, and this vehicle's never do."""
     with launch_vehicle(speedup=5.0, home=HOME, faults=Faults(deny_arming=True)) as v:
-        # refused at the arm command, or (when its pre-arm report already says so) before it: both
-        # with the vehicle's own words. The arming budget is short (as in test_flight_start_sequence's
-        # never-armable vehicle): the default 30 s is a wait for checks that pass later, and this
-        # vehicle's never do, so the default only made the not-ready branch wait 30 s to raise
-        with pytest.raises(ArmingDenied, match=r"vehicle refused to arm.*(DENIED|denied)|not ready to arm.*pre-arm check failing"):
+        with pytest.raises(ArmingDenied, match=r"not ready to arm .*its health report says MAV_STATE_UNINIT, pre-arm "
+                                               r"check failing; vehicle says: Preflight Fail: arming denied by fault "
+                                               r"injection") as ei:
             fly_mission(short_mission(), v.url, timeouts=Timeouts(connect=10.0, arming=3.0))
+    assert ei.value.result == "NOT_READY"
 
 
 @pytest.mark.slow

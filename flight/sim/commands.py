@@ -27,15 +27,11 @@ def ack(srv: VehicleServer, cmd: int, ok: bool, refused: int = M.MAV_RESULT_TEMP
 def arm_disarm(srv: VehicleServer, cmd: int, p: list[float]) -> None:
     m = srv.model
     if p[0] >= 0.5:
-        if srv.faults.deny_arming:
-            srv.statustext("Arming denied: preflight checks failed (fault injection)", M.MAV_SEVERITY_CRITICAL)
-            srv.command_ack(cmd, M.MAV_RESULT_DENIED)
-            return
         if srv.faults.no_home:
             srv.statustext("Arming denied: no GPS fix / home position", M.MAV_SEVERITY_CRITICAL)
             srv.command_ack(cmd, M.MAV_RESULT_DENIED)
             return
-        failing = [] if m.status.armed else srv.checks.failures(m.state.t)
+        failing = [] if m.status.armed else srv.arming_failures()
         if failing:          # PX4's commander: the failing checks as events, then the refusal
             report_checks(srv, failing)
             srv.statustext(ARM_DENIED_TEXT, M.MAV_SEVERITY_CRITICAL)
@@ -59,7 +55,7 @@ def report_checks(srv: VehicleServer, failing: list[str]) -> None:
 def run_prearm_checks(srv: VehicleServer, cmd: int, _p: list[float]) -> None:
     """PX4 runs its checks and reports every failing one (commander ``update(true)``)."""
     srv.command_ack(cmd, M.MAV_RESULT_ACCEPTED)
-    report_checks(srv, srv.checks.failures(srv.model.state.t))
+    report_checks(srv, srv.arming_failures())
 
 
 def set_mode(srv: VehicleServer, cmd: int, p: list[float]) -> None:

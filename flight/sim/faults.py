@@ -5,7 +5,8 @@ server that acts on it.
 ``reject_upload``: answer every mission upload with this MAV_MISSION_RESULT (a name such as
 ``MAV_MISSION_NO_SPACE``, or its code); ``ignore_mission_counts``: stay silent to the first N
 ``MISSION_COUNT`` messages (a vehicle too busy to answer: the ground station's transfer times
-out); ``deny_arming``: refuse to arm; ``link_loss_after_s``: go silent this many simulated
+out); ``deny_arming``: a pre-arm check that never passes (the health report says so, an arm is
+refused with PX4's text); ``link_loss_after_s``: go silent this many simulated
 seconds after arming; ``failsafe_land_after_s``: land by itself this many simulated seconds
 after arming, as PX4's failsafe does (the client never asked); ``no_home``: no GPS fix, no home
 position."""
@@ -26,6 +27,10 @@ def mission_result_code(v: str | int) -> int:
     if not hasattr(M, name):
         raise ValueError(f"unknown MAV_MISSION_RESULT {v!r}")
     return int(getattr(M, name))
+
+
+#: the failing check ``deny_arming`` reports (PX4 words its checks "Preflight Fail: ...")
+DENY_ARMING_TEXT = "Preflight Fail: arming denied by fault injection"
 
 
 @dataclass(frozen=True)
@@ -71,7 +76,7 @@ def add_fault_options(p: argparse.ArgumentParser) -> None:
     p.add_argument("--reject-upload", default=None, help="fault: answer mission uploads with this MAV_MISSION_RESULT")
     p.add_argument("--ignore-mission-counts", type=int, default=0, metavar="N",
                    help="fault: no answer to the first N MISSION_COUNT messages")
-    p.add_argument("--deny-arming", action="store_true", help="fault: refuse to arm")
+    p.add_argument("--deny-arming", action="store_true", help="fault: a pre-arm check that never passes (the vehicle never becomes armable)")
     p.add_argument("--link-loss-after", type=float, default=None, help="fault: go silent this many seconds after arming")
     p.add_argument("--failsafe-land-after", type=float, default=None,
                    help="fault: land by itself this many seconds after arming (as PX4's failsafe)")

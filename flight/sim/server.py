@@ -40,7 +40,7 @@ from flight.geo import PX4_SITL_HOME, GeoPoint
 from flight.links import Link, UdpLink, link_filenos, open_link, parse_link_url
 from flight.sim.arming_checks import ArmingChecks
 from flight.sim.commands import on_command_int, on_command_long
-from flight.sim.faults import Faults
+from flight.sim.faults import DENY_ARMING_TEXT, Faults
 from flight.sim.mission_protocol import MissionProtocol
 from flight.sim.model import Multicopter, Noise
 from flight.sim.param_protocol import ParamProtocol
@@ -268,9 +268,16 @@ class VehicleServer:
         if reached is not None:
             self.send(M.MAVLink_mission_item_reached_message(reached))
 
+    def arming_failures(self) -> list[str]:
+        """The failing arming checks' reasons now (empty: the vehicle may arm): the PX4-like
+        checks, and the ``deny_arming`` fault as a check that never passes, so that HEARTBEAT,
+        SYS_STATUS, an arm command and a pre-arm check request all say the same, as PX4's do."""
+        failing = self.checks.failures(self.model.state.t)
+        return failing + [DENY_ARMING_TEXT] if self.faults.deny_arming else failing
+
     def can_arm(self) -> bool:
         """Whether the arming checks pass now (what HEARTBEAT and SYS_STATUS report)."""
-        return self.checks.can_arm(self.model.state.t)
+        return not self.arming_failures()
 
     # ---- incoming messages ------------------------------------------------------------------
     def _for_us(self, msg: mavlink.MAVLink_message) -> bool:

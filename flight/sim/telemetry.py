@@ -103,7 +103,7 @@ def _sys_status(srv: VehicleServer) -> mavlink.MAVLink_message:
     health = SENSORS
     if srv.faults.no_home:
         health &= ~(M.MAV_SYS_STATUS_SENSOR_GPS | M.MAV_SYS_STATUS_PREARM_CHECK)
-    if srv.faults.deny_arming or not srv.can_arm():
+    if not srv.can_arm():
         health &= ~M.MAV_SYS_STATUS_PREARM_CHECK   # PX4 (streams/SYS_STATUS.hpp): can_arm_mode_flags
     return M.MAVLink_sys_status_message(SENSORS, SENSORS, health, 200, 16200, 500, 90, 0, 0, 0, 0, 0, 0)
 
