@@ -126,7 +126,6 @@ def floor_below(m: CorridorMap, point: npt.ArrayLike) -> float:
         raise MissionError(f"{exc}: give ground_z") from exc
 
 
-
 def map_home(m: CorridorMap | None, plan_doc: dict[str, Any]) -> tuple[GeoPoint, GeoPoint] | tuple[None, None]:
     """(home, georeference) from a map's georeference: home is the floor under the plan's start
     point, projected from the map origin's lat/lon/alt; the georeference makes the mission

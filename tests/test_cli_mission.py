@@ -65,8 +65,8 @@ def test_wpl_export_loads_in_pymavlink(scene_path, tmp_path):
 
 def test_default_home_is_px4_sitls_without_a_georeference(scene_path, tmp_path, capsys):
     """The home a mission gets without a georeference is where PX4 SITL SIH stands before arming,
-    as its own recordings say (HOME_POSITION: EKF2's estimate, within a few centimetres of SIH's
-    spawn point, where the built-in vehicle spawns too). 488.0 m, Gazebo's, was 1.4 m below it."""
+    as its own recordings say (HOME_POSITION: EKF2's estimate, 0.16 m and 2-6 cm from SIH's spawn
+    point, where the built-in vehicle spawns too). 488.0 m, Gazebo's, was 1.4 m below it."""
     path, _, _ = scene_path
     assert main(["mission", "export", str(path), "-o", str(tmp_path / "d.plan"), "--json"]) == 0
     s = json.loads(capsys.readouterr().out)

@@ -76,7 +76,8 @@ def add_fault_options(p: argparse.ArgumentParser) -> None:
     p.add_argument("--reject-upload", default=None, help="fault: answer mission uploads with this MAV_MISSION_RESULT")
     p.add_argument("--ignore-mission-counts", type=int, default=0, metavar="N",
                    help="fault: no answer to the first N MISSION_COUNT messages")
-    p.add_argument("--deny-arming", action="store_true", help="fault: a pre-arm check that never passes (the vehicle never becomes armable)")
+    p.add_argument("--deny-arming", action="store_true",
+                   help="fault: a pre-arm check that never passes (the vehicle never becomes armable)")
     p.add_argument("--link-loss-after", type=float, default=None, help="fault: go silent this many seconds after arming")
     p.add_argument("--failsafe-land-after", type=float, default=None,
                    help="fault: land by itself this many seconds after arming (as PX4's failsafe)")
